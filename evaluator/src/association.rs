@@ -1,0 +1,170 @@
+//! Association of estimate and ground-truth poses by time (SPEC 3.2, evo's `nearest_time`).
+
+/// Indices into one trajectory: a list, or `0..n` without storing it (the common case of
+/// a shorter trajectory whose every pose matched), which saves memory on large files.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Indices {
+    All(usize),
+    List(Vec<u32>),
+}
+
+impl Indices {
+    fn from_list(list: Vec<u32>) -> Self {
+        if list.iter().enumerate().all(|(k, &i)| i as usize == k) {
+            Self::All(list.len())
+        } else {
+            Self::List(list)
+        }
+    }
+
+    /// Number of indices.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::All(n) => *n,
+            Self::List(l) => l.len(),
+        }
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Index `k`.
+    pub fn get(&self, k: usize) -> usize {
+        match self {
+            Self::All(_) => k,
+            Self::List(l) => l[k] as usize,
+        }
+    }
+
+    /// The indices as a vector (for tests and reports).
+    pub fn to_vec(&self) -> Vec<usize> {
+        (0..self.len()).map(|k| self.get(k)).collect()
+    }
+}
+
+/// Associated pose indices: `est[k]` pairs with `gt[k]`, in the file order of the shorter
+/// trajectory.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Pairs {
+    pub est: Indices,
+    pub gt: Indices,
+}
+
+impl Pairs {
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.est.len()
+    }
+
+    /// True when nothing was associated.
+    pub fn is_empty(&self) -> bool {
+        self.est.is_empty()
+    }
+
+    /// Pose `i` of each trajectory with pose `i` of the other (KITTI: no stamps).
+    pub fn by_index(n: usize) -> Self {
+        Self {
+            est: Indices::All(n),
+            gt: Indices::All(n),
+        }
+    }
+
+    /// Iterates `(est_index, gt_index)`.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = (usize, usize)> + '_ {
+        (0..self.len()).map(|k| (self.est.get(k), self.gt.get(k)))
+    }
+}
+
+/// Associates two stamp vectors (seconds, non-decreasing) exactly as evo 1.38's
+/// `associate_trajectories` with `matching_time_indices`: the shorter trajectory S (the
+/// estimate on equal counts) is walked in order; each stamp takes the nearest stamp of the
+/// other within `max_diff` (inclusive; on a tie the earlier one), or is skipped.
+pub fn associate(gt: &[f64], est: &[f64], max_diff: f64) -> Pairs {
+    let est_is_short = gt.len() >= est.len();
+    let (short, long) = if est_is_short { (est, gt) } else { (gt, est) };
+    let mut short_idx = Vec::with_capacity(short.len());
+    let mut long_idx = Vec::with_capacity(short.len());
+    if let (Some(&first), Some(&last)) = (long.first(), long.last()) {
+        let lastj = long.len() - 1;
+        // j = number of long stamps <= s (numpy searchsorted side="right"); monotone in s.
+        let mut j = 0usize;
+        for (i, &s) in short.iter().enumerate() {
+            if s < first - max_diff || s > last + max_diff {
+                continue;
+            }
+            while j < long.len() && long[j] <= s {
+                j += 1;
+            }
+            let idx = j.min(lastj);
+            let ub = long[idx] - s;
+            let lb = if idx > 0 {
+                s - long[idx - 1]
+            } else {
+                f64::INFINITY
+            };
+            let best = if ub <= max_diff && ub < lb {
+                idx
+            } else if lb <= max_diff && lb <= ub {
+                idx - 1
+            } else {
+                continue;
+            };
+            short_idx.push(i as u32);
+            long_idx.push(best as u32);
+        }
+    }
+    let (short_idx, long_idx) = (Indices::from_list(short_idx), Indices::from_list(long_idx));
+    if est_is_short {
+        Pairs {
+            est: short_idx,
+            gt: long_idx,
+        }
+    } else {
+        Pairs {
+            est: long_idx,
+            gt: short_idx,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_stamp_within_max_diff_is_taken_and_others_skipped() {
+        let gt = [0.0, 1.0, 2.0, 3.0, 4.0];
+        let est = [0.005, 1.02, 2.0, 3.995];
+        let p = associate(&gt, &est, 0.01);
+        assert_eq!(p.est.to_vec(), vec![0, 2, 3]);
+        assert_eq!(p.gt.to_vec(), vec![0, 2, 4]);
+    }
+
+    #[test]
+    fn a_tie_takes_the_earlier_pose_and_max_diff_is_inclusive() {
+        let gt = [0.0, 0.5, 1.0];
+        let est = [0.25, 0.75];
+        let p = associate(&gt, &est, 0.25);
+        assert_eq!(p.gt.to_vec(), vec![0, 1]);
+    }
+
+    #[test]
+    fn the_shorter_trajectory_drives_and_long_poses_may_be_reused() {
+        // GT shorter: each GT stamp picks its nearest estimate stamp.
+        let gt = [1.0, 1.001];
+        let est = [0.0, 1.0004, 5.0, 6.0];
+        let p = associate(&gt, &est, 0.01);
+        assert_eq!(p.gt.to_vec(), vec![0, 1]);
+        assert_eq!(p.est.to_vec(), vec![1, 1]);
+    }
+
+    #[test]
+    fn stamps_outside_the_other_span_are_skipped() {
+        let gt = [10.0, 11.0];
+        let est = [0.0, 9.98, 10.0, 11.0, 11.02];
+        let p = associate(&gt, &est, 0.01);
+        assert_eq!(p.est.to_vec(), vec![2, 3]);
+    }
+}

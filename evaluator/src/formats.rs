@@ -1,0 +1,867 @@
+//! Trajectory file formats (SPEC 3.1): `tum`, `euroc`, `kitti`, `auto`, and KITTI `times.txt`.
+//!
+//! The parser streams: it reads the file in 64 KiB chunks, splits lines in place and parses
+//! fields without allocating per line, so a 1,000,000-pose file costs only the poses it yields.
+//!
+//! Rules: fields are separated by runs of spaces or tabs (commas for `euroc`, with spaces
+//! around them allowed); blank lines and lines whose first non-blank character is `#` are
+//! skipped; a UTF-8 BOM and CRLF line ends are accepted. `auto` looks at the first data line:
+//! a comma in it (or a `.csv` name) means `euroc`, else 8 fields mean `tum` and 12 `kitti`.
+
+use std::io::Read;
+use std::path::Path;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ParseError, ParseErrorKind};
+use crate::trajectory::{PackedQuaternions, Rotations, Trajectory};
+
+/// Longest accepted line, in bytes, without its line end.
+pub const MAX_LINE: usize = 4096;
+const CHUNK: usize = 1 << 16;
+/// Quaternions whose norm differs from 1 by more than this are reported in a warning.
+const UNIT_TOLERANCE: f64 = 1e-3;
+
+/// A trajectory file format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    #[default]
+    Auto,
+    Tum,
+    Euroc,
+    Kitti,
+}
+
+impl std::str::FromStr for Format {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "tum" => Ok(Self::Tum),
+            "euroc" => Ok(Self::Euroc),
+            "kitti" => Ok(Self::Kitti),
+            other => Err(format!(
+                "unknown format '{other}' (expected auto, tum, euroc or kitti)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Auto => "auto",
+            Self::Tum => "tum",
+            Self::Euroc => "euroc",
+            Self::Kitti => "kitti",
+        })
+    }
+}
+
+/// A parsed file: the trajectory, the format it was read as, and warnings for the user.
+#[derive(Debug, Clone)]
+pub struct Parsed {
+    pub trajectory: Trajectory,
+    pub format: Format,
+    pub warnings: Vec<String>,
+}
+
+/// Parses a trajectory file from disk; `max_poses` is the track's limit.
+///
+/// # Errors
+/// A [`ParseError`] naming the file (its file name), the line and the problem.
+pub fn parse_path(path: &Path, format: Format, max_poses: usize) -> Result<Parsed, ParseError> {
+    let name = display_name(path);
+    let file = std::fs::File::open(path).map_err(|e| ParseError {
+        file: name.clone(),
+        line: None,
+        kind: ParseErrorKind::Io(e.to_string()),
+    })?;
+    parse_reader(&name, file, format, max_poses)
+}
+
+/// Parses a KITTI `times.txt` from disk.
+///
+/// # Errors
+/// As [`parse_times_reader`].
+pub fn parse_times_path(path: &Path, max_poses: usize) -> Result<Vec<f64>, ParseError> {
+    let name = display_name(path);
+    let file = std::fs::File::open(path).map_err(|e| ParseError {
+        file: name.clone(),
+        line: None,
+        kind: ParseErrorKind::Io(e.to_string()),
+    })?;
+    parse_times_reader(&name, file, max_poses)
+}
+
+fn display_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+/// Parses a trajectory from any reader; `name` is the file name used in messages (and by
+/// `auto` for the `.csv` rule).
+///
+/// # Errors
+/// A [`ParseError`] naming `name`, the 1-based line and the problem.
+pub fn parse_reader<R: Read>(
+    name: &str,
+    reader: R,
+    format: Format,
+    max_poses: usize,
+) -> Result<Parsed, ParseError> {
+    let mut sink = PoseSink::new(name, format, max_poses);
+    for_each_line(name, reader, |line_no, line| sink.line(line_no, line))?;
+    sink.finish()
+}
+
+/// Parses a KITTI `times.txt`: one stamp (seconds) a line, non-decreasing.
+///
+/// # Errors
+/// A [`ParseError`] naming `name`, the line and the problem.
+pub fn parse_times_reader<R: Read>(
+    name: &str,
+    reader: R,
+    max_poses: usize,
+) -> Result<Vec<f64>, ParseError> {
+    let mut stamps: Vec<f64> = Vec::new();
+    for_each_line(name, reader, |line_no, line| {
+        let err = |kind| ParseError {
+            file: name.to_owned(),
+            line: Some(line_no),
+            kind,
+        };
+        let mut fields = [0.0; 1];
+        let n = split_whitespace_into(line, &mut fields, &["timestamp"]).map_err(err)?;
+        if n != 1 {
+            return Err(err(ParseErrorKind::FieldCount {
+                expected: "1 field (timestamp)",
+                found: n,
+            }));
+        }
+        if stamps.len() >= max_poses {
+            return Err(err(ParseErrorKind::TooManyPoses { limit: max_poses }));
+        }
+        if let Some(&prev) = stamps.last()
+            && fields[0] < prev
+        {
+            return Err(err(ParseErrorKind::TimestampDecreasing {
+                stamp: fields[0],
+                previous: prev,
+            }));
+        }
+        stamps.push(fields[0]);
+        Ok(())
+    })?;
+    if stamps.is_empty() {
+        return Err(ParseError {
+            file: name.to_owned(),
+            line: None,
+            kind: ParseErrorKind::Empty,
+        });
+    }
+    Ok(stamps)
+}
+
+/// Gives a KITTI trajectory the stamps of its `times.txt` (`times_name` for messages).
+///
+/// # Errors
+/// [`ParseErrorKind::TimesCount`] when the counts differ.
+pub fn attach_times(
+    parsed: &mut Parsed,
+    stamps: Vec<f64>,
+    times_name: &str,
+) -> Result<(), ParseError> {
+    if stamps.len() != parsed.trajectory.len() {
+        return Err(ParseError {
+            file: times_name.to_owned(),
+            line: None,
+            kind: ParseErrorKind::TimesCount {
+                expected: parsed.trajectory.len(),
+                found: stamps.len(),
+            },
+        });
+    }
+    parsed.trajectory.set_stamps(stamps);
+    Ok(())
+}
+
+/// Calls `f` with each data line (1-based number, bytes without line end, not blank, not a
+/// comment). Enforces [`MAX_LINE`], strips a BOM, refuses UTF-16.
+fn for_each_line<R: Read>(
+    name: &str,
+    mut reader: R,
+    mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+) -> Result<(), ParseError> {
+    let io_err = |e: std::io::Error| ParseError {
+        file: name.to_owned(),
+        line: None,
+        kind: ParseErrorKind::Io(e.to_string()),
+    };
+    let mut buf = vec![0u8; CHUNK];
+    let (mut start, mut end) = (0usize, 0usize);
+    let mut line_no = 0usize;
+    let mut eof = false;
+    let mut first = true;
+    loop {
+        if let Some(pos) = find_newline(&buf[start..end]) {
+            line_no += 1;
+            let line = &buf[start..start + pos];
+            handle_line(name, line_no, line, &mut first, &mut f)?;
+            start += pos + 1;
+            continue;
+        }
+        if end - start > MAX_LINE + 1 {
+            return Err(ParseError {
+                file: name.to_owned(),
+                line: Some(line_no + 1),
+                kind: ParseErrorKind::LineTooLong { limit: MAX_LINE },
+            });
+        }
+        if eof {
+            if start < end {
+                line_no += 1;
+                let line = &buf[start..end];
+                handle_line(name, line_no, line, &mut first, &mut f)?;
+            }
+            return Ok(());
+        }
+        buf.copy_within(start..end, 0);
+        end -= start;
+        start = 0;
+        loop {
+            match reader.read(&mut buf[end..]) {
+                Ok(0) => {
+                    eof = true;
+                    break;
+                }
+                Ok(n) => {
+                    end += n;
+                    break;
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io_err(e)),
+            }
+        }
+    }
+}
+
+/// Position of the first `\n`, eight bytes at a time (the classic "has zero byte" test).
+fn find_newline(s: &[u8]) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    const NL: u64 = 0x0a0a_0a0a_0a0a_0a0a;
+    let mut chunks = s.chunks_exact(8);
+    let mut offset = 0;
+    for chunk in &mut chunks {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(chunk);
+        let x = u64::from_le_bytes(word) ^ NL;
+        if (x.wrapping_sub(LO) & !x & HI) != 0 {
+            return chunk.iter().position(|&b| b == b'\n').map(|p| offset + p);
+        }
+        offset += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|&b| b == b'\n')
+        .map(|p| offset + p)
+}
+
+fn handle_line(
+    name: &str,
+    line_no: usize,
+    mut line: &[u8],
+    first: &mut bool,
+    f: &mut impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+) -> Result<(), ParseError> {
+    if *first {
+        *first = false;
+        if line.starts_with(&[0xFF, 0xFE]) || line.starts_with(&[0xFE, 0xFF]) {
+            return Err(ParseError {
+                file: name.to_owned(),
+                line: Some(1),
+                kind: ParseErrorKind::Utf16,
+            });
+        }
+        if let Some(rest) = line.strip_prefix(&[0xEF, 0xBB, 0xBF]) {
+            line = rest;
+        }
+    }
+    if let Some(rest) = line.strip_suffix(b"\r") {
+        line = rest;
+    }
+    if line.len() > MAX_LINE {
+        return Err(ParseError {
+            file: name.to_owned(),
+            line: Some(line_no),
+            kind: ParseErrorKind::LineTooLong { limit: MAX_LINE },
+        });
+    }
+    let trimmed = trim(line);
+    if trimmed.is_empty() || trimmed[0] == b'#' {
+        return Ok(());
+    }
+    f(line_no, trimmed)
+}
+
+fn is_blank(b: u8) -> bool {
+    b == b' ' || b == b'\t'
+}
+
+fn trim(mut s: &[u8]) -> &[u8] {
+    while let [first, rest @ ..] = s {
+        if is_blank(*first) {
+            s = rest;
+        } else {
+            break;
+        }
+    }
+    while let [rest @ .., last] = s {
+        if is_blank(*last) {
+            s = rest;
+        } else {
+            break;
+        }
+    }
+    s
+}
+
+/// Clinger's fast path: a plain decimal with at most 19 digits whose mantissa fits in 53 bits
+/// and whose decimal exponent is within +-22 is `mantissa * 10^e` (or `/ 10^-e`) with one
+/// rounding, hence correctly rounded, the same value `str::parse` gives. Anything else
+/// returns `None` and goes to `str::parse`.
+fn fast_decimal(b: &[u8]) -> Option<f64> {
+    const POW10: [f64; 23] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+        1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+    ];
+    let (neg, mut i) = match b.first()? {
+        b'-' => (true, 1),
+        b'+' => (false, 1),
+        _ => (false, 0),
+    };
+    // Leading zeros carry no precision; skip them before counting digits.
+    let digits_start = i;
+    while i < b.len() && b[i] == b'0' {
+        i += 1;
+    }
+    let mut mant = 0u64;
+    let mut ndigits = 0usize;
+    while i < b.len() && b[i].is_ascii_digit() {
+        mant = mant.wrapping_mul(10).wrapping_add(u64::from(b[i] - b'0'));
+        ndigits += 1;
+        i += 1;
+    }
+    let mut any = i > digits_start;
+    let mut exp = 0i32;
+    if i < b.len() && b[i] == b'.' {
+        i += 1;
+        let frac_start = i;
+        if mant == 0 {
+            while i < b.len() && b[i] == b'0' {
+                i += 1;
+            }
+        }
+        let nz = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            mant = mant.wrapping_mul(10).wrapping_add(u64::from(b[i] - b'0'));
+            i += 1;
+        }
+        ndigits += i - nz;
+        exp = -((i - frac_start) as i32);
+        any |= i > frac_start;
+    }
+    if !any || ndigits > 19 {
+        return None;
+    }
+    if i < b.len() && (b[i] | 0x20) == b'e' {
+        i += 1;
+        let eneg = match b.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let start = i;
+        let mut e = 0i32;
+        while i < b.len() && b[i].is_ascii_digit() && i - start < 5 {
+            e = e * 10 + i32::from(b[i] - b'0');
+            i += 1;
+        }
+        if i == start {
+            return None;
+        }
+        exp += if eneg { -e } else { e };
+    }
+    if i != b.len() || mant > (1u64 << 53) {
+        return None;
+    }
+    let m = mant as f64;
+    let v = if mant == 0 {
+        0.0
+    } else if (0..=22).contains(&exp) {
+        m * POW10[exp as usize]
+    } else if (-22..0).contains(&exp) {
+        m / POW10[(-exp) as usize]
+    } else {
+        return None;
+    };
+    Some(if neg { -v } else { v })
+}
+
+fn parse_field(text: &[u8], field: usize, names: &[&'static str]) -> Result<f64, ParseErrorKind> {
+    if let Some(v) = fast_decimal(text) {
+        return Ok(v);
+    }
+    let name = names.get(field - 1).copied().unwrap_or("value");
+    let shown = || String::from_utf8_lossy(&text[..text.len().min(40)]).into_owned();
+    let value: f64 = std::str::from_utf8(text)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| ParseErrorKind::NotANumber {
+            field,
+            name,
+            text: shown(),
+        })?;
+    if !value.is_finite() {
+        return Err(ParseErrorKind::NonFinite {
+            field,
+            name,
+            text: shown(),
+        });
+    }
+    Ok(value)
+}
+
+/// Splits on runs of blanks, parsing up to `out.len()` fields; returns the field count.
+fn split_whitespace_into(
+    line: &[u8],
+    out: &mut [f64],
+    names: &[&'static str],
+) -> Result<usize, ParseErrorKind> {
+    let mut count = 0;
+    for text in line.split(|&b| is_blank(b)).filter(|t| !t.is_empty()) {
+        if count < out.len() {
+            out[count] = parse_field(text, count + 1, names)?;
+        }
+        count += 1;
+    }
+    Ok(count)
+}
+
+/// Splits on commas (fields trimmed), parsing the first `out.len()`; returns the field count.
+fn split_commas_into(
+    line: &[u8],
+    out: &mut [f64],
+    names: &[&'static str],
+) -> Result<usize, ParseErrorKind> {
+    let mut count = 0;
+    for text in line.split(|&b| b == b',') {
+        if count < out.len() {
+            out[count] = parse_field(trim(text), count + 1, names)?;
+        }
+        count += 1;
+    }
+    Ok(count)
+}
+
+const TUM_NAMES: [&str; 8] = ["timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"];
+const EUROC_NAMES: [&str; 8] = ["timestamp_ns", "px", "py", "pz", "qw", "qx", "qy", "qz"];
+const KITTI_NAMES: [&str; 12] = [
+    "r11", "r12", "r13", "tx", "r21", "r22", "r23", "ty", "r31", "r32", "r33", "tz",
+];
+
+/// Accumulates poses line by line.
+struct PoseSink<'a> {
+    name: &'a str,
+    format: Format,
+    max_poses: usize,
+    stamps: Vec<f64>,
+    positions: Vec<Vector3<f64>>,
+    quats: PackedQuaternions,
+    mats: Vec<Matrix3<f64>>,
+    duplicates: usize,
+    first_duplicate: usize,
+    non_unit: usize,
+    first_non_unit: (usize, f64),
+}
+
+impl<'a> PoseSink<'a> {
+    fn new(name: &'a str, format: Format, max_poses: usize) -> Self {
+        Self {
+            name,
+            format,
+            max_poses,
+            stamps: Vec::new(),
+            positions: Vec::new(),
+            quats: PackedQuaternions::default(),
+            mats: Vec::new(),
+            duplicates: 0,
+            first_duplicate: 0,
+            non_unit: 0,
+            first_non_unit: (0, 0.0),
+        }
+    }
+
+    fn line(&mut self, line_no: usize, line: &[u8]) -> Result<(), ParseError> {
+        let err = |kind| ParseError {
+            file: self.name.to_owned(),
+            line: Some(line_no),
+            kind,
+        };
+        if self.format == Format::Auto {
+            self.format = detect(self.name, line).map_err(err)?;
+        }
+        if self.positions.len() >= self.max_poses {
+            return Err(err(ParseErrorKind::TooManyPoses {
+                limit: self.max_poses,
+            }));
+        }
+        let mut f = [0.0f64; 12];
+        match self.format {
+            Format::Tum => {
+                let n = split_whitespace_into(line, &mut f[..8], &TUM_NAMES).map_err(err)?;
+                if n != 8 {
+                    return Err(err(ParseErrorKind::FieldCount {
+                        expected: "8 fields (timestamp tx ty tz qx qy qz qw)",
+                        found: n,
+                    }));
+                }
+                self.push_quaternion_pose(
+                    line_no,
+                    f[0],
+                    [f[1], f[2], f[3]],
+                    [f[7], f[4], f[5], f[6]],
+                )
+            }
+            Format::Euroc => {
+                let n = split_commas_into(line, &mut f[..8], &EUROC_NAMES).map_err(err)?;
+                if n < 8 {
+                    return Err(err(ParseErrorKind::FieldCount {
+                        expected: "at least 8 comma-separated fields (timestamp_ns, px, py, pz, qw, qx, qy, qz)",
+                        found: n,
+                    }));
+                }
+                self.push_quaternion_pose(
+                    line_no,
+                    f[0] / 1e9,
+                    [f[1], f[2], f[3]],
+                    [f[4], f[5], f[6], f[7]],
+                )
+            }
+            Format::Kitti | Format::Auto => {
+                let n = split_whitespace_into(line, &mut f, &KITTI_NAMES).map_err(err)?;
+                if n != 12 {
+                    return Err(err(ParseErrorKind::FieldCount {
+                        expected: "12 fields (a row-major 3x4 matrix [R|t])",
+                        found: n,
+                    }));
+                }
+                let r = Matrix3::new(f[0], f[1], f[2], f[4], f[5], f[6], f[8], f[9], f[10]);
+                let det = r.determinant();
+                let ortho_err = (r.transpose() * r - Matrix3::identity()).amax();
+                if !(det > 0.0 && ortho_err <= 1e-3) {
+                    return Err(err(ParseErrorKind::NotARotation {
+                        det,
+                        err: ortho_err,
+                    }));
+                }
+                self.mats.push(r);
+                self.positions.push(Vector3::new(f[3], f[7], f[11]));
+                Ok(())
+            }
+        }
+    }
+
+    fn push_quaternion_pose(
+        &mut self,
+        line_no: usize,
+        stamp: f64,
+        p: [f64; 3],
+        q: [f64; 4],
+    ) -> Result<(), ParseError> {
+        let err = |kind| ParseError {
+            file: self.name.to_owned(),
+            line: Some(line_no),
+            kind,
+        };
+        if let Some(&prev) = self.stamps.last() {
+            if stamp < prev {
+                return Err(err(ParseErrorKind::TimestampDecreasing {
+                    stamp,
+                    previous: prev,
+                }));
+            }
+            if stamp == prev {
+                if self.duplicates == 0 {
+                    self.first_duplicate = line_no;
+                }
+                self.duplicates += 1;
+            }
+        }
+        let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+        if n2 < f64::EPSILON * 4.0 {
+            return Err(err(ParseErrorKind::ZeroQuaternion));
+        }
+        let norm = n2.sqrt();
+        if (norm - 1.0).abs() > UNIT_TOLERANCE {
+            if self.non_unit == 0 {
+                self.first_non_unit = (line_no, norm);
+            }
+            self.non_unit += 1;
+        }
+        self.stamps.push(stamp);
+        self.positions.push(Vector3::from(p));
+        self.quats.push(q);
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Parsed, ParseError> {
+        if self.positions.is_empty() {
+            return Err(ParseError {
+                file: self.name.to_owned(),
+                line: None,
+                kind: ParseErrorKind::Empty,
+            });
+        }
+        let mut warnings = Vec::new();
+        if self.duplicates > 0 {
+            warnings.push(format!(
+                "{}: {} pose(s) repeat the timestamp of the pose before them (first at line {}); kept for association as evo does, dropped for robustness",
+                self.name, self.duplicates, self.first_duplicate
+            ));
+        }
+        if self.non_unit > 0 {
+            warnings.push(format!(
+                "{}: {} quaternion(s) are not of unit length (first at line {}, norm {:.6}); they were normalised",
+                self.name, self.non_unit, self.first_non_unit.0, self.first_non_unit.1
+            ));
+        }
+        let trajectory = match self.format {
+            Format::Kitti => Trajectory::new(None, self.positions, Rotations::Matrices(self.mats)),
+            _ => Trajectory::new(
+                Some(self.stamps),
+                self.positions,
+                Rotations::Quaternions(self.quats),
+            ),
+        };
+        Ok(Parsed {
+            trajectory,
+            format: self.format,
+            warnings,
+        })
+    }
+}
+
+fn detect(name: &str, line: &[u8]) -> Result<Format, ParseErrorKind> {
+    let is_csv = name.to_ascii_lowercase().ends_with(".csv");
+    if is_csv || line.contains(&b',') {
+        return Ok(Format::Euroc);
+    }
+    let found = line
+        .split(|&b| is_blank(b))
+        .filter(|t| !t.is_empty())
+        .count();
+    match found {
+        8 => Ok(Format::Tum),
+        12 => Ok(Format::Kitti),
+        found => Err(ParseErrorKind::UnknownFormat { found }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str, format: Format) -> Result<Parsed, ParseError> {
+        parse_reader("est.txt", text.as_bytes(), format, 100)
+    }
+
+    #[test]
+    fn tum_lines_with_comments_bom_crlf_and_tabs_are_read() {
+        let text = "\u{feff}# header\r\n\r\n1.0 0 0 0 0 0 0 1\r\n  2.0\t1 2 3  0 0 0 2\r\n";
+        let p = parse(text, Format::Auto).expect("valid file");
+        assert_eq!(p.format, Format::Tum);
+        assert_eq!(p.trajectory.len(), 2);
+        assert_eq!(p.trajectory.stamps(), Some(&[1.0, 2.0][..]));
+        assert_eq!(p.trajectory.positions()[1], Vector3::new(1.0, 2.0, 3.0));
+        assert_eq!(p.warnings.len(), 1, "the quaternion of norm 2 is reported");
+    }
+
+    #[test]
+    fn wrong_field_count_names_file_line_and_counts() {
+        let e = parse("1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n", Format::Tum).expect_err("7 fields");
+        assert_eq!(
+            e.to_string(),
+            "est.txt:2: expected 8 fields (timestamp tx ty tz qx qy qz qw), found 7"
+        );
+    }
+
+    #[test]
+    fn each_bad_value_is_reported_on_its_line() {
+        let cases = [
+            (
+                "1 0 0 x 0 0 0 1\n",
+                "est.txt:1: field 4 (tz) is not a number: 'x'",
+            ),
+            (
+                "1 0 0 nan 0 0 0 1\n",
+                "est.txt:1: field 4 (tz) is not finite: 'nan'",
+            ),
+            (
+                "1 0 0 1e400 0 0 0 1\n",
+                "est.txt:1: field 4 (tz) is not finite: '1e400'",
+            ),
+            (
+                "1 0 0 0x10 0 0 0 1\n",
+                "est.txt:1: field 4 (tz) is not a number: '0x10'",
+            ),
+            ("1 0 0 0 0 0 0 0\n", "est.txt:1: quaternion has zero norm"),
+            (
+                "2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n",
+                "est.txt:2: timestamp 1 is smaller than the one before it (2)",
+            ),
+            (
+                "",
+                "est.txt: the file is empty or holds only comments and blank lines",
+            ),
+            (
+                "# only\n\n",
+                "est.txt: the file is empty or holds only comments and blank lines",
+            ),
+        ];
+        for (text, expected) in cases {
+            assert_eq!(
+                parse(text, Format::Auto).expect_err(text).to_string(),
+                expected
+            );
+        }
+    }
+
+    #[test]
+    fn too_many_poses_and_long_lines_are_refused() {
+        let many = "1 0 0 0 0 0 0 1\n".repeat(101);
+        assert_eq!(
+            parse(&many, Format::Tum)
+                .expect_err("101 poses")
+                .to_string(),
+            "est.txt:101: more than 100 poses (the limit for this track)"
+        );
+        let long = format!("1 0 0 0 0 0 0 1\n# {}\n", "x".repeat(5000));
+        assert_eq!(
+            parse(&long, Format::Tum).expect_err("long").to_string(),
+            "est.txt:2: line is longer than 4096 bytes"
+        );
+        let endless = "1".repeat(200_000);
+        assert_eq!(
+            parse(&endless, Format::Tum)
+                .expect_err("no newline")
+                .to_string(),
+            "est.txt:1: line is longer than 4096 bytes"
+        );
+    }
+
+    #[test]
+    fn utf16_is_named() {
+        let e = parse_reader("gt.txt", &b"\xff\xfe1\x00"[..], Format::Auto, 10).expect_err("utf16");
+        assert_eq!(e.kind, ParseErrorKind::Utf16);
+    }
+
+    #[test]
+    fn euroc_reads_nanoseconds_w_first_and_ignores_extra_columns() {
+        let text = "#timestamp [ns],p_x,p_y,p_z,q_w,q_x,q_y,q_z,v_x\n1403715523912143104, 1.5,2,3, 1,0,0,0, 9\n";
+        let p = parse_reader("data.csv", text.as_bytes(), Format::Auto, 10).expect("euroc");
+        assert_eq!(p.format, Format::Euroc);
+        assert_eq!(
+            p.trajectory.stamps(),
+            Some(&[1403715523912143104.0 / 1e9][..])
+        );
+        assert_eq!(p.trajectory.unit_quaternion(0).angle(), 0.0);
+    }
+
+    #[test]
+    fn kitti_rows_are_matrices_without_stamps() {
+        let text = "1 0 0 1 0 1 0 2 0 0 1 3\n";
+        let p = parse(text, Format::Auto).expect("kitti");
+        assert_eq!(p.format, Format::Kitti);
+        assert!(p.trajectory.stamps().is_none());
+        assert_eq!(p.trajectory.positions()[0], Vector3::new(1.0, 2.0, 3.0));
+        let bad = parse("1 0 0 1 0 1 0 2 0 0 -1 3\n", Format::Kitti).expect_err("reflection");
+        assert!(matches!(bad.kind, ParseErrorKind::NotARotation { .. }));
+    }
+
+    #[test]
+    fn unknown_shape_is_refused_in_auto() {
+        let e = parse("1 2 3\n", Format::Auto).expect_err("3 fields");
+        assert_eq!(e.kind, ParseErrorKind::UnknownFormat { found: 3 });
+    }
+
+    #[test]
+    fn the_fast_number_path_agrees_with_str_parse() {
+        let cases = [
+            "0",
+            "-0",
+            "1",
+            "-1.5",
+            "+2.25",
+            "1600000000.000000",
+            "0.000720",
+            ".5",
+            "5.",
+            "1e5",
+            "1E-5",
+            "-3.14159e+2",
+            "123456789012345678",
+            "9007199254740993",
+            "1234567890123456789012",
+            "1e22",
+            "1e23",
+            "1e-22",
+            "1e-23",
+            "0.1",
+            "2.2250738585072014e-308",
+            "4.9e-324",
+            "000123.4500",
+            "0.000000000000000000000000001234",
+            "12345678901234567890",
+            "1.2345678901234567890",
+            "-0.0",
+            "00",
+            "0e0",
+            "18446744073709551616",
+        ];
+        for c in cases {
+            let expected: f64 = c.parse().expect("valid");
+            let got = parse_field(c.as_bytes(), 1, &[]).expect("valid");
+            assert_eq!(got.to_bits(), expected.to_bits(), "{c}");
+        }
+        for bad in [
+            "", "-", ".", "e5", "1e", "1.2.3", "1e+", "--1", "0x10", "1,5", "1 2", "1_0",
+        ] {
+            assert!(parse_field(bad.as_bytes(), 1, &[]).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn times_file_is_one_stamp_a_line() {
+        let t = parse_times_reader("times.txt", "0.0\n1.036e-01\n\n0.2\n".as_bytes(), 10)
+            .expect("times");
+        assert_eq!(t, vec![0.0, 0.1036, 0.2]);
+        let e = parse_times_reader("times.txt", "0.0 1\n".as_bytes(), 10).expect_err("2 fields");
+        assert_eq!(
+            e.to_string(),
+            "times.txt:1: expected 1 field (timestamp), found 2"
+        );
+    }
+}

@@ -1,0 +1,155 @@
+//! One evaluation of an estimate against ground truth, and its [`Report`]: the JSON object of
+//! `slamboard eval --json` (SPEC 4), stored by the server as each sequence's report.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::alignment::{self, AlignMode, Alignment};
+use crate::association::{self, Pairs};
+use crate::ate::ate;
+use crate::error::EvalError;
+use crate::params::Params;
+use crate::robustness::{self, PoseSource, Robustness};
+use crate::rpe::{Part, rpe};
+use crate::stats::Stats;
+use crate::trajectory::Trajectory;
+
+/// The alignment as reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlignmentReport {
+    pub mode: AlignMode,
+    pub scale: f64,
+    pub rotation: [[f64; 3]; 3],
+    pub translation: [f64; 3],
+}
+
+/// Everything one evaluation computes (field names fixed by SPEC 4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// Number of associated pose pairs.
+    pub matched: usize,
+    pub alignment: AlignmentReport,
+    /// Translation ATE, metres.
+    pub ate: Stats,
+    /// Rotation ATE, degrees.
+    pub ate_rot_deg: Stats,
+    /// RPE translation, metres.
+    pub rpe_trans: Stats,
+    /// RPE rotation, degrees.
+    pub rpe_rot_deg: Stats,
+    /// R_p / R_r, or `null` when the ground truth has no stamps or no velocity sample.
+    pub robustness: Option<Robustness>,
+    pub warnings: Vec<String>,
+}
+
+struct Source<'a> {
+    stamps: &'a [f64],
+    traj: &'a Trajectory,
+    align: Option<&'a Alignment>,
+}
+
+impl PoseSource for Source<'_> {
+    fn stamps(&self) -> &[f64] {
+        self.stamps
+    }
+    fn pose(&self, i: usize) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let (p, q) = (self.traj.positions()[i], self.traj.unit_quaternion(i));
+        match self.align {
+            Some(a) => (a.position(&p), a.quaternion(&q)),
+            None => (p, q),
+        }
+    }
+}
+
+fn robustness_of(
+    gt: &Trajectory,
+    est: &Trajectory,
+    a: &Alignment,
+    params: &Params,
+    warnings: &mut Vec<String>,
+) -> Option<Robustness> {
+    let Some(gs) = gt.stamps() else {
+        warnings.push("the ground truth has no timestamps (KITTI without times.txt): robustness is not computed".to_owned());
+        return None;
+    };
+    let gt_src = Source {
+        stamps: gs,
+        traj: gt,
+        align: None,
+    };
+    let est_src = Source {
+        stamps: est.stamps().unwrap_or(gs),
+        traj: est,
+        align: Some(a),
+    };
+    let r = robustness::robustness(&gt_src, &est_src, params.dt, params.gap_max);
+    if r.is_none() {
+        warnings.push(format!(
+            "the ground truth has no velocity sample on a {} s grid with gaps up to {} s: robustness is not computed",
+            params.dt, params.gap_max
+        ));
+    }
+    r
+}
+
+/// Scores `est` against `gt` with `params`: association (or index pairing for an estimate
+/// without stamps), alignment, ATE, RPE and robustness.
+///
+/// # Errors
+/// [`EvalError`] when fewer than 3 poses associate, a KITTI estimate's pose count differs
+/// from the ground truth's, or the alignment is degenerate. Messages never hold GT values.
+pub fn evaluate(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Report, EvalError> {
+    let mut warnings = Vec::new();
+    let pairs = match (gt.stamps(), est.stamps()) {
+        (Some(gs), Some(es)) => association::associate(gs, es, params.max_diff),
+        (_, None) => {
+            if est.len() != gt.len() {
+                return Err(EvalError::KittiCount {
+                    expected: gt.len(),
+                    found: est.len(),
+                });
+            }
+            Pairs::by_index(gt.len())
+        }
+        (None, Some(_)) => return Err(EvalError::GtWithoutStamps),
+    };
+    if pairs.len() < 3 {
+        let (est_start, est_end) = est.time_span().unwrap_or((f64::NAN, f64::NAN));
+        return Err(EvalError::TooFewPairs {
+            pairs: pairs.len(),
+            max_diff: params.max_diff,
+            est_start,
+            est_end,
+        });
+    }
+    let a = alignment::align(gt, est, &pairs, params.align)?;
+    // The RPE translation on a second thread, the rest on this one: the two cores a machine
+    // has at least. Each thread has one scratch buffer of one f64 per pair (for the median).
+    let ((ate_t, ate_r), rpe_t, rpe_r, robustness) = std::thread::scope(|s| {
+        let rpe_thread = s.spawn(|| rpe(gt, est, &pairs, &a, Part::Translation, &mut Vec::new()));
+        let mut buf = Vec::with_capacity(pairs.len());
+        let ate_stats = ate(gt, est, &pairs, &a, &mut buf);
+        let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
+        drop(buf);
+        let robustness = robustness_of(gt, est, &a, params, &mut warnings);
+        let rpe_t = rpe_thread
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (ate_stats, rpe_t, rpe_r, robustness)
+    });
+    Ok(Report {
+        matched: pairs.len(),
+        alignment: AlignmentReport {
+            mode: a.mode,
+            scale: a.scale,
+            rotation: a.rotation.transpose().into(),
+            translation: a.translation.into(),
+        },
+        ate: ate_t,
+        ate_rot_deg: ate_r,
+        rpe_trans: rpe_t,
+        rpe_rot_deg: rpe_r,
+        robustness,
+        warnings,
+    })
+}
