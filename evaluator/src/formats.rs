@@ -332,6 +332,36 @@ fn trim(mut s: &[u8]) -> &[u8] {
     s
 }
 
+/// Accumulates the decimal digits of `b` from `i` into `mant` (wrapping; the caller limits
+/// the count), eight at a time where it can (the SWAR method of fast_float), and returns the
+/// index after the last digit.
+fn digits(b: &[u8], mut i: usize, mant: &mut u64) -> usize {
+    while i + 8 <= b.len() {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(&b[i..i + 8]);
+        let v = u64::from_le_bytes(word);
+        // All eight bytes are '0'..='9'?
+        if (v.wrapping_add(0x4646_4646_4646_4646) | v.wrapping_sub(0x3030_3030_3030_3030))
+            & 0x8080_8080_8080_8080
+            != 0
+        {
+            break;
+        }
+        let v = v.wrapping_sub(0x3030_3030_3030_3030);
+        let v = v.wrapping_mul(10).wrapping_add(v >> 8);
+        let v1 = (v & 0x0000_00FF_0000_00FF).wrapping_mul(100 + (1_000_000 << 32));
+        let v2 = ((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(1 + (10_000 << 32));
+        let eight = u64::from((v1.wrapping_add(v2) >> 32) as u32);
+        *mant = mant.wrapping_mul(100_000_000).wrapping_add(eight);
+        i += 8;
+    }
+    while i < b.len() && b[i].is_ascii_digit() {
+        *mant = mant.wrapping_mul(10).wrapping_add(u64::from(b[i] - b'0'));
+        i += 1;
+    }
+    i
+}
+
 /// Clinger's fast path: a plain decimal with at most 19 digits whose mantissa fits in 53 bits
 /// and whose decimal exponent is within +-22 is `mantissa * 10^e` (or `/ 10^-e`) with one
 /// rounding, hence correctly rounded, the same value `str::parse` gives. Anything else
@@ -352,12 +382,9 @@ fn fast_decimal(b: &[u8]) -> Option<f64> {
         i += 1;
     }
     let mut mant = 0u64;
-    let mut ndigits = 0usize;
-    while i < b.len() && b[i].is_ascii_digit() {
-        mant = mant.wrapping_mul(10).wrapping_add(u64::from(b[i] - b'0'));
-        ndigits += 1;
-        i += 1;
-    }
+    let int_start = i;
+    i = digits(b, i, &mut mant);
+    let mut ndigits = i - int_start;
     let mut any = i > digits_start;
     let mut exp = 0i32;
     if i < b.len() && b[i] == b'.' {
@@ -369,10 +396,7 @@ fn fast_decimal(b: &[u8]) -> Option<f64> {
             }
         }
         let nz = i;
-        while i < b.len() && b[i].is_ascii_digit() {
-            mant = mant.wrapping_mul(10).wrapping_add(u64::from(b[i] - b'0'));
-            i += 1;
-        }
+        i = digits(b, i, &mut mant);
         ndigits += i - nz;
         exp = -((i - frac_start) as i32);
         any |= i > frac_start;

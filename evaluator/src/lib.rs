@@ -21,6 +21,9 @@ pub mod so3;
 pub mod stats;
 pub mod trajectory;
 
+#[cfg(test)]
+mod proptests;
+
 pub use alignment::{AlignMode, Alignment};
 pub use error::{EvalError, ParseError, ParseErrorKind};
 pub use formats::{Format, Parsed};

@@ -123,19 +123,25 @@ pub fn evaluate(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Re
         });
     }
     let a = alignment::align(gt, est, &pairs, params.align)?;
-    // The RPE translation on a second thread, the rest on this one: the two cores a machine
-    // has at least. Each thread has one scratch buffer of one f64 per pair (for the median).
-    let ((ate_t, ate_r), rpe_t, rpe_r, robustness) = std::thread::scope(|s| {
-        let rpe_thread = s.spawn(|| rpe(gt, est, &pairs, &a, Part::Translation, &mut Vec::new()));
+    // Two threads (the two cores a machine has at least): the RPE translation and robustness
+    // on the second, ATE and the RPE rotation on this one. Each thread needs one scratch
+    // buffer of one f64 per pair, for the medians.
+    let ((ate_t, ate_r), rpe_r, (rpe_t, robustness)) = std::thread::scope(|s| {
+        let second = s.spawn(|| {
+            let rpe_t = rpe(gt, est, &pairs, &a, Part::Translation, &mut Vec::new());
+            let mut warnings = Vec::new();
+            let robustness = robustness_of(gt, est, &a, params, &mut warnings);
+            (rpe_t, (robustness, warnings))
+        });
         let mut buf = Vec::with_capacity(pairs.len());
         let ate_stats = ate(gt, est, &pairs, &a, &mut buf);
         let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
         drop(buf);
-        let robustness = robustness_of(gt, est, &a, params, &mut warnings);
-        let rpe_t = rpe_thread
+        let (rpe_t, (robustness, mut more)) = second
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-        (ate_stats, rpe_t, rpe_r, robustness)
+        warnings.append(&mut more);
+        (ate_stats, rpe_r, (rpe_t, robustness))
     });
     Ok(Report {
         matched: pairs.len(),
