@@ -28,7 +28,7 @@ pub use alignment::{AlignMode, Alignment};
 pub use error::{EvalError, ParseError, ParseErrorKind};
 pub use formats::{Format, Parsed};
 pub use params::Params;
-pub use report::{Report, evaluate};
+pub use report::{Report, evaluate, ground_truth_velocity_samples};
 pub use trajectory::Trajectory;
 
 /// The evaluator's version, recorded with every result it produces.

@@ -92,6 +92,28 @@ fn robustness_of(
     r
 }
 
+/// Number of grid indices with a ground-truth velocity (`|S_G|` of SPEC 3.6): a sequence
+/// whose ground truth has none cannot score robustness and is refused at upload. 0 without
+/// stamps.
+pub fn ground_truth_velocity_samples(gt: &Trajectory, params: &Params) -> usize {
+    let Some(stamps) = gt.stamps() else { return 0 };
+    let Some(grid) = robustness::Grid::over(stamps, params.dt) else {
+        return 0;
+    };
+    let src = Source {
+        stamps,
+        traj: gt,
+        align: None,
+    };
+    robustness::velocities(
+        &robustness::resample(&src, &grid, params.gap_max),
+        params.dt,
+    )
+    .iter()
+    .filter(|v| v.is_some())
+    .count()
+}
+
 /// Scores `est` against `gt` with `params`: association (or index pairing for an estimate
 /// without stamps), alignment, ATE, RPE and robustness.
 ///

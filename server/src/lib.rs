@@ -1,4 +1,147 @@
-//! slamboard's server crate: the command line, and (as it grows) the HTTP app, database,
-//! queue and worker. Scores come only from `slamboard-evaluator`.
+//! slamboard's server: the HTTP app, database access, durable queue and worker, auth, and the
+//! `slamboard` command line. Scores come only from `slamboard-evaluator`.
+//!
+//! [`router`] builds the app for a state; [`run`] serves it on a listener with an in-process
+//! worker until a shutdown future resolves, so tests start the real app on `127.0.0.1:0`.
 
+pub mod auth;
 pub mod cli;
+pub mod clock;
+pub mod config;
+pub mod db;
+pub mod demo;
+pub mod error;
+pub mod queue;
+pub mod ranking;
+pub mod routes;
+pub mod state;
+pub mod store;
+pub mod submit;
+pub mod upload;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use axum::Router;
+use axum::http::{HeaderValue, Request, header};
+use tokio::net::TcpListener;
+use tokio_util::sync::CancellationToken;
+use tower_http::set_header::SetResponseHeaderLayer;
+use tower_http::trace::TraceLayer;
+
+use crate::clock::SystemClock;
+use crate::config::ServeConfig;
+use crate::error::ApiError;
+use crate::queue::Worker;
+use crate::state::AppState;
+
+/// The content security policy of every response: no inline script, nothing from elsewhere.
+pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
+
+/// The whole app for `state`.
+pub fn router(state: AppState) -> Router {
+    routes::api(&state)
+        .layer(SetResponseHeaderLayer::overriding(
+            header::CONTENT_SECURITY_POLICY,
+            HeaderValue::from_static(CSP),
+        ))
+        .layer(SetResponseHeaderLayer::overriding(
+            header::X_CONTENT_TYPE_OPTIONS,
+            HeaderValue::from_static("nosniff"),
+        ))
+        .layer(SetResponseHeaderLayer::overriding(
+            header::X_FRAME_OPTIONS,
+            HeaderValue::from_static("DENY"),
+        ))
+        .layer(SetResponseHeaderLayer::overriding(
+            header::REFERRER_POLICY,
+            HeaderValue::from_static("same-origin"),
+        ))
+        .layer(
+            TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
+                let route = req
+                    .extensions()
+                    .get::<axum::extract::MatchedPath>()
+                    .map_or("", |p| p.as_str())
+                    .to_owned();
+                tracing::info_span!("request", http.method = %req.method(), http.route = %route)
+            }),
+        )
+        .with_state(state)
+}
+
+/// Opens the data directory, seeds the demo when asked, and serves the app on `listener`
+/// with an in-process worker (unless turned off) until `shutdown` resolves; then stops
+/// accepting, drains requests, stops the worker (giving back an unfinished job) and closes
+/// the database.
+///
+/// # Errors
+/// When the data directory cannot be opened or the server fails.
+pub async fn run(
+    config: ServeConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ApiError> {
+    let state = AppState::open(config, Arc::new(SystemClock)).await?;
+    serve_state(state, listener, shutdown).await
+}
+
+/// As [`run`], for an already opened state (tests inject a clock or hooks this way).
+///
+/// # Errors
+/// When the server fails.
+pub async fn serve_state(
+    state: AppState,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ApiError> {
+    let addr = listener.local_addr().map_err(ApiError::internal)?;
+    if state.config.demo {
+        demo::seed_once(&state, &format!("http://{addr}")).await?;
+    }
+    let cancel = CancellationToken::new();
+    let worker = state.config.in_process_worker.then(|| {
+        let w = Worker::new(state.clone(), format!("serve-{}", std::process::id()));
+        tokio::spawn(w.run(cancel.clone()))
+    });
+    tracing::info!("slamboard listening on http://{addr}");
+    let app = router(state.clone());
+    let stop = cancel.clone();
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            stop.cancel();
+        })
+        .await
+        .map_err(ApiError::internal)?;
+    cancel.cancel();
+    if let Some(w) = worker {
+        let _ = w.await;
+    }
+    state.db.close().await;
+    tracing::info!("slamboard stopped");
+    Ok(())
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {}
+        () = term => {}
+    }
+    tracing::info!("shutdown requested");
+}

@@ -1,9 +1,15 @@
-//! Command-line interface (SPEC 4): one clap structure, one module per subcommand.
+//! Command-line interface (SPEC 4): one clap structure; each subcommand in its own module.
 
+use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
+
+use crate::clock::SystemClock;
+use crate::config::{LogFormat, ServeConfig};
+use crate::state::AppState;
 
 pub mod eval;
 
@@ -21,50 +27,250 @@ pub enum Command {
     /// Evaluate one estimate against one ground truth with exactly the server's code.
     Eval(eval::EvalArgs),
     /// Run the web server with an in-process evaluator worker.
-    Serve(ServeArgs),
-    /// Run an evaluator worker only, on the same data directory.
-    Worker(DataDirArgs),
-    /// Administration (organisers, tracks).
-    Admin(DataDirArgs),
+    Serve(ServeConfig),
+    /// Run an evaluator worker only, on the same data directory as a server.
+    Worker(ServeConfig),
+    /// Administration: organisers and tracks.
+    Admin(AdminArgs),
+    /// Write a consistent copy of the database while the server runs.
+    Backup(BackupArgs),
     /// Check trajectory files offline with the server's upload validation.
-    Validate(DataDirArgs),
+    Validate(ClientArgs),
     /// Upload a submission to a server.
-    Submit(DataDirArgs),
+    Submit(ClientArgs),
     /// Show a submission's status.
-    Status(DataDirArgs),
-    /// Write a consistent copy of the database.
-    Backup(DataDirArgs),
+    Status(ClientArgs),
 }
 
-/// Options of `serve`.
+/// `slamboard admin`.
 #[derive(Debug, clap::Args)]
-pub struct ServeArgs {
-    /// Address to listen on.
-    #[arg(long, env = "SLAMBOARD_BIND", default_value = "127.0.0.1:8080")]
-    pub bind: String,
-    /// Data directory (database and file store).
-    #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
-    pub data_dir: PathBuf,
-    /// Seed the demo challenge on first start.
-    #[arg(long, env = "SLAMBOARD_DEMO")]
-    pub demo: bool,
+pub struct AdminArgs {
+    #[command(subcommand)]
+    pub command: AdminCommand,
 }
 
-/// Options shared by subcommands that only need the data directory.
+/// Administration commands.
+#[derive(Debug, Subcommand)]
+pub enum AdminCommand {
+    /// Create an organiser (or give an existing user the role); the password is read from
+    /// standard input.
+    CreateOrganiser {
+        #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
+        data_dir: PathBuf,
+        #[arg(long)]
+        username: String,
+        /// Read the password from standard input (required: passwords never go on the command line).
+        #[arg(long, required = true)]
+        password_stdin: bool,
+    },
+    /// Create a track with the SPEC defaults (edit it further through the API).
+    CreateTrack {
+        #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
+        data_dir: PathBuf,
+        #[arg(long)]
+        slug: String,
+        #[arg(long)]
+        name: String,
+        #[arg(long, default_value = "")]
+        modality: String,
+    },
+}
+
+/// `slamboard backup`.
 #[derive(Debug, clap::Args)]
-pub struct DataDirArgs {
-    /// Data directory (database and file store).
+pub struct BackupArgs {
     #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
     pub data_dir: PathBuf,
+    /// Where to write the copy (must not exist).
+    pub dest: PathBuf,
+}
+
+/// Options of the client subcommands (not in this build yet).
+#[derive(Debug, clap::Args)]
+pub struct ClientArgs {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub args: Vec<String>,
+}
+
+/// Starts logging (text or JSON) at `info` unless `RUST_LOG` says otherwise.
+pub fn init_tracing(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| "info,sqlx=warn,tower_http=warn".into());
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    let _ = match format {
+        LogFormat::Json => builder.json().try_init(),
+        LogFormat::Text => builder.try_init(),
+    };
+}
+
+fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+}
+
+fn fail(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("slamboard: {e}");
+    ExitCode::from(1)
 }
 
 /// Runs a parsed command line and returns the process exit code.
 pub fn run(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Eval(args) => eval::run(&args),
-        _ => {
-            eprintln!("slamboard: this subcommand is not available in this build yet");
+        Command::Serve(config) => {
+            init_tracing(config.log_format);
+            let rt = match runtime() {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            rt.block_on(async move {
+                let listener = match tokio::net::TcpListener::bind(&config.bind).await {
+                    Ok(l) => l,
+                    Err(e) => return fail(format!("cannot listen on {}: {e}", config.bind)),
+                };
+                match crate::run(config, listener, crate::shutdown_signal()).await {
+                    Ok(()) => ExitCode::SUCCESS,
+                    Err(e) => fail(e),
+                }
+            })
+        }
+        Command::Worker(config) => {
+            init_tracing(config.log_format);
+            let rt = match runtime() {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            rt.block_on(async move {
+                let state = match AppState::open(config, Arc::new(SystemClock)).await {
+                    Ok(s) => s,
+                    Err(e) => return fail(e),
+                };
+                let cancel = tokio_util::sync::CancellationToken::new();
+                let stop = cancel.clone();
+                tokio::spawn(async move {
+                    crate::shutdown_signal().await;
+                    stop.cancel();
+                });
+                crate::queue::Worker::new(state.clone(), format!("worker-{}", std::process::id()))
+                    .run(cancel)
+                    .await;
+                state.db.close().await;
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Admin(args) => admin(args),
+        Command::Backup(args) => {
+            let rt = match runtime() {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            rt.block_on(async move {
+                let state = match AppState::open(
+                    ServeConfig::for_data_dir(args.data_dir),
+                    Arc::new(SystemClock),
+                )
+                .await
+                {
+                    Ok(s) => s,
+                    Err(e) => return fail(e),
+                };
+                if args.dest.exists() {
+                    return fail(format!(
+                        "{} exists; give a new file name",
+                        args.dest.display()
+                    ));
+                }
+                match state.db.backup(&args.dest).await {
+                    Ok(()) => {
+                        println!("backup written to {}", args.dest.display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(e),
+                }
+            })
+        }
+        Command::Validate(_) | Command::Submit(_) | Command::Status(_) => {
+            eprintln!(
+                "slamboard: the client subcommands (validate, submit, status) are not in this build yet"
+            );
             ExitCode::from(1)
         }
     }
+}
+
+fn admin(args: AdminArgs) -> ExitCode {
+    let rt = match runtime() {
+        Ok(rt) => rt,
+        Err(e) => return fail(e),
+    };
+    rt.block_on(async move {
+        let data_dir = match &args.command {
+            AdminCommand::CreateOrganiser { data_dir, .. }
+            | AdminCommand::CreateTrack { data_dir, .. } => data_dir.clone(),
+        };
+        let state = match AppState::open(ServeConfig::for_data_dir(data_dir), Arc::new(SystemClock))
+            .await
+        {
+            Ok(s) => s,
+            Err(e) => return fail(e),
+        };
+        let result = match args.command {
+            AdminCommand::CreateOrganiser { username, .. } => {
+                let mut password = String::new();
+                if let Err(e) = std::io::stdin().read_to_string(&mut password) {
+                    return fail(e);
+                }
+                let password = password.trim_end_matches(['\r', '\n']).to_owned();
+                create_organiser(&state, &username, password)
+                    .await
+                    .map(|()| format!("organiser '{username}' ready"))
+            }
+            AdminCommand::CreateTrack {
+                slug,
+                name,
+                modality,
+                ..
+            } => {
+                let settings = crate::routes::tracks::TrackSettings {
+                    slug: Some(slug.clone()),
+                    name: Some(name),
+                    modality: Some(modality),
+                    ..Default::default()
+                };
+                crate::routes::tracks::create_track(&state, settings)
+                    .await
+                    .map(|_| format!("track '{slug}' created"))
+            }
+        };
+        state.db.close().await;
+        match result {
+            Ok(msg) => {
+                println!("{msg}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e.public_message()),
+        }
+    })
+}
+
+/// Creates an organiser, or gives an existing user the role and this password.
+///
+/// # Errors
+/// 422 for a bad username or password.
+pub async fn create_organiser(
+    state: &AppState,
+    username: &str,
+    password: String,
+) -> Result<(), crate::error::ApiError> {
+    crate::auth::check_username(username)?;
+    crate::auth::check_password(&password)?;
+    let hash = crate::auth::hash_password(password).await?;
+    match crate::db::users::by_name(state.db.pool(), username).await? {
+        Some(u) => crate::db::users::set_organiser(state.db.pool(), u.id, &hash).await?,
+        None => {
+            crate::db::users::insert(state.db.pool(), username, &hash, true, state.now()).await?;
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,73 @@
+//! Time, injected wherever leases, quotas or deadlines are decided, so tests do not sleep.
+
+use std::fmt::Debug;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicI64, Ordering};
+
+/// A source of the current time in milliseconds since the Unix epoch (UTC).
+pub trait Clock: Send + Sync + Debug {
+    fn now_ms(&self) -> i64;
+}
+
+/// The shared clock of the app.
+pub type SharedClock = Arc<dyn Clock>;
+
+/// The system clock.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SystemClock;
+
+impl Clock for SystemClock {
+    fn now_ms(&self) -> i64 {
+        chrono::Utc::now().timestamp_millis()
+    }
+}
+
+/// A clock that moves only when told to (tests).
+#[derive(Debug, Default)]
+pub struct ManualClock(AtomicI64);
+
+impl ManualClock {
+    /// A clock at `ms`.
+    pub fn at(ms: i64) -> Arc<Self> {
+        Arc::new(Self(AtomicI64::new(ms)))
+    }
+
+    /// Moves the clock forward by `ms`.
+    pub fn advance(&self, ms: i64) {
+        self.0.fetch_add(ms, Ordering::SeqCst);
+    }
+
+    /// Sets the clock.
+    pub fn set(&self, ms: i64) {
+        self.0.store(ms, Ordering::SeqCst);
+    }
+}
+
+impl Clock for ManualClock {
+    fn now_ms(&self) -> i64 {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// Milliseconds to an RFC 3339 UTC string (`2023-10-02T12:00:00.000Z`).
+pub fn rfc3339(ms: i64) -> String {
+    chrono::DateTime::from_timestamp_millis(ms).map_or_else(
+        || ms.to_string(),
+        |t| t.to_rfc3339_opts(chrono::SecondsFormat::Millis, true),
+    )
+}
+
+/// Parses RFC 3339 (with any offset) to milliseconds.
+///
+/// # Errors
+/// A message when the text is not RFC 3339.
+pub fn parse_rfc3339(s: &str) -> Result<i64, String> {
+    chrono::DateTime::parse_from_rfc3339(s)
+        .map(|t| t.timestamp_millis())
+        .map_err(|e| format!("'{s}' is not an RFC 3339 time such as 2023-10-02T12:00:00Z: {e}"))
+}
+
+/// The start (00:00 UTC) of the day containing `ms`.
+pub fn utc_day_start(ms: i64) -> i64 {
+    ms.div_euclid(86_400_000) * 86_400_000
+}

@@ -1,0 +1,90 @@
+//! Server configuration: one clap struct, every field also settable through `SLAMBOARD_*`.
+
+use std::path::PathBuf;
+
+/// Whether new users may register.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Registration {
+    Open,
+    Closed,
+}
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+/// Options of `slamboard serve` (and, for the worker part, `slamboard worker`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeConfig {
+    /// Address to listen on.
+    #[arg(long, env = "SLAMBOARD_BIND", default_value = "127.0.0.1:8080")]
+    pub bind: String,
+    /// Data directory: database, file store.
+    #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
+    pub data_dir: PathBuf,
+    /// Seed the demo challenge on first start.
+    #[arg(long, env = "SLAMBOARD_DEMO")]
+    pub demo: bool,
+    /// Whether registration is open.
+    #[arg(
+        long,
+        env = "SLAMBOARD_REGISTRATION",
+        value_enum,
+        default_value = "open"
+    )]
+    pub registration: Registration,
+    /// Largest upload body (submissions, ground truth), MiB.
+    #[arg(long, env = "SLAMBOARD_UPLOAD_LIMIT_MB", default_value_t = 256)]
+    pub upload_limit_mb: u64,
+    /// Largest unpacked size of a zip upload, MiB.
+    #[arg(long, env = "SLAMBOARD_UNZIP_LIMIT_MB", default_value_t = 1024)]
+    pub unzip_limit_mb: u64,
+    /// Time limit of one evaluation job, seconds.
+    #[arg(long, env = "SLAMBOARD_JOB_TIMEOUT_S", default_value_t = 600)]
+    pub job_timeout_s: u64,
+    /// Lease of a claimed job, seconds (renewed by heartbeats at a third of it).
+    #[arg(long, env = "SLAMBOARD_LEASE_S", default_value_t = 30)]
+    pub lease_s: u64,
+    /// Run an evaluator worker inside the server (turn off when workers run apart).
+    #[arg(long, env = "SLAMBOARD_IN_PROCESS_WORKER", default_value_t = true, action = clap::ArgAction::Set)]
+    pub in_process_worker: bool,
+    /// Log format.
+    #[arg(long, env = "SLAMBOARD_LOG_FORMAT", value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+}
+
+impl ServeConfig {
+    /// Defaults for a data directory (tests, the worker command).
+    pub fn for_data_dir(data_dir: PathBuf) -> Self {
+        Self {
+            bind: "127.0.0.1:0".to_owned(),
+            data_dir,
+            demo: false,
+            registration: Registration::Open,
+            upload_limit_mb: 256,
+            unzip_limit_mb: 1024,
+            job_timeout_s: 600,
+            lease_s: 30,
+            in_process_worker: true,
+            log_format: LogFormat::Text,
+        }
+    }
+
+    /// Largest upload body, bytes.
+    pub fn upload_limit(&self) -> u64 {
+        self.upload_limit_mb * 1024 * 1024
+    }
+
+    /// Largest unpacked zip, bytes.
+    pub fn unzip_limit(&self) -> u64 {
+        self.unzip_limit_mb * 1024 * 1024
+    }
+
+    /// Path of the database file.
+    pub fn db_path(&self) -> PathBuf {
+        self.data_dir.join("slamboard.db")
+    }
+}

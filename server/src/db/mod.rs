@@ -1,0 +1,98 @@
+//! Database access: every SQL statement of slamboard lives in this module's files, in small
+//! functions that take an executor (a pool, a connection or a transaction).
+//!
+//! SQLite in WAL mode with `synchronous=FULL` (an acknowledged upload survives a power cut),
+//! foreign keys on, and a busy timeout. Write transactions start with `BEGIN IMMEDIATE`, so a
+//! read-then-write transaction never fails to upgrade its lock. Times are milliseconds since
+//! the Unix epoch (UTC). Keeping all SQL here is what makes a PostgreSQL port (SPEC 10) small.
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Sqlite, SqlitePool, Transaction};
+
+pub mod jobs;
+pub mod results;
+pub mod sequences;
+pub mod sessions;
+pub mod settings;
+pub mod submissions;
+pub mod teams;
+pub mod tokens;
+pub mod tracks;
+pub mod users;
+
+/// The embedded migrations of `migrations/`, applied at start-up.
+pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
+
+/// How long a statement waits for another connection's write lock.
+pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A handle on the database (cheap to clone).
+#[derive(Debug, Clone)]
+pub struct Db {
+    pool: SqlitePool,
+}
+
+impl Db {
+    /// Opens (creating it when missing) the database file and applies pending migrations.
+    ///
+    /// # Errors
+    /// When the file cannot be opened or a migration fails.
+    pub async fn open(path: &Path) -> Result<Self, sqlx::Error> {
+        let options = SqliteConnectOptions::from_str("sqlite://")?
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Full)
+            .foreign_keys(true)
+            .busy_timeout(BUSY_TIMEOUT);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(8)
+            .min_connections(1)
+            .connect_with(options)
+            .await?;
+        MIGRATOR.run(&pool).await?;
+        Ok(Self { pool })
+    }
+
+    /// The connection pool, for reads.
+    pub fn pool(&self) -> &SqlitePool {
+        &self.pool
+    }
+
+    /// Starts a write transaction (`BEGIN IMMEDIATE`).
+    ///
+    /// # Errors
+    /// When the write lock cannot be had within the busy timeout.
+    pub async fn begin_write(&self) -> Result<Transaction<'static, Sqlite>, sqlx::Error> {
+        self.pool.begin_with("BEGIN IMMEDIATE").await
+    }
+
+    /// True when the database answers a trivial query.
+    pub async fn ping(&self) -> bool {
+        sqlx::query_scalar::<_, i64>("SELECT 1")
+            .fetch_one(&self.pool)
+            .await
+            .is_ok()
+    }
+
+    /// Writes a consistent copy of the database to `dest` (`VACUUM INTO`), while it is in use.
+    ///
+    /// # Errors
+    /// When `dest` exists or cannot be written.
+    pub async fn backup(&self, dest: &Path) -> Result<(), sqlx::Error> {
+        sqlx::query("VACUUM INTO ?")
+            .bind(dest.to_string_lossy().into_owned())
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Closes the pool (checkpointing the WAL).
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}

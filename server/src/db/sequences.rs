@@ -1,0 +1,58 @@
+//! Sequences of a track and their hidden ground truth (by hash in the GT store).
+
+use sqlx::SqliteExecutor;
+
+/// A row of `sequences`.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct SequenceRow {
+    pub id: i64,
+    pub track_id: i64,
+    pub slug: String,
+    pub name: String,
+    pub category: String,
+    pub description: String,
+    pub gt_format: String,
+    pub gt_sha256: String,
+    pub times_sha256: Option<String>,
+    pub poses: i64,
+    pub duration_s: Option<f64>,
+    pub length_m: f64,
+    pub created_at: i64,
+}
+
+const COLUMNS: &str = "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at";
+
+/// Inserts a sequence (its `id` is ignored).
+pub async fn insert(ex: impl SqliteExecutor<'_>, s: &SequenceRow) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar(
+        "INSERT INTO sequences (track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+    )
+    .bind(s.track_id)
+    .bind(&s.slug)
+    .bind(&s.name)
+    .bind(&s.category)
+    .bind(&s.description)
+    .bind(&s.gt_format)
+    .bind(&s.gt_sha256)
+    .bind(&s.times_sha256)
+    .bind(s.poses)
+    .bind(s.duration_s)
+    .bind(s.length_m)
+    .bind(s.created_at)
+    .fetch_one(ex)
+    .await
+}
+
+/// The sequences of a track in creation order (the column order of its tables).
+pub async fn of_track(
+    ex: impl SqliteExecutor<'_>,
+    track_id: i64,
+) -> Result<Vec<SequenceRow>, sqlx::Error> {
+    sqlx::query_as(&format!(
+        "SELECT {COLUMNS} FROM sequences WHERE track_id = ? ORDER BY id"
+    ))
+    .bind(track_id)
+    .fetch_all(ex)
+    .await
+}

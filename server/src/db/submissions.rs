@@ -1,0 +1,310 @@
+//! Submissions, their uploaded files and their Table-2 metadata.
+
+use sqlx::SqliteExecutor;
+
+/// The metadata a team gives with a submission (the columns of the paper's Table 2).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Metadata {
+    pub method: String,
+    pub description: String,
+    pub paper_url: String,
+    pub code_url: String,
+    pub odometry_type: String,
+    pub sensors: String,
+    pub hardware: String,
+    pub runtime_ms: String,
+    pub cpu_gpu: String,
+    pub ram: String,
+}
+
+/// A row of `submissions` with its team's name and track's slug.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct SubmissionRow {
+    pub id: String,
+    pub track_id: i64,
+    pub track_slug: String,
+    pub team_id: i64,
+    pub team_name: String,
+    pub user_id: i64,
+    pub method: String,
+    pub description: String,
+    pub paper_url: String,
+    pub code_url: String,
+    pub odometry_type: String,
+    pub sensors: String,
+    pub hardware: String,
+    pub runtime_ms: String,
+    pub cpu_gpu: String,
+    pub ram: String,
+    pub status: String,
+    pub error: Option<String>,
+    pub hidden: bool,
+    pub baseline: bool,
+    pub flagged: bool,
+    pub created_at: i64,
+    pub started_at: Option<i64>,
+    pub finished_at: Option<i64>,
+    pub evaluator_version: Option<String>,
+}
+
+impl SubmissionRow {
+    /// The metadata part.
+    pub fn metadata(&self) -> Metadata {
+        Metadata {
+            method: self.method.clone(),
+            description: self.description.clone(),
+            paper_url: self.paper_url.clone(),
+            code_url: self.code_url.clone(),
+            odometry_type: self.odometry_type.clone(),
+            sensors: self.sensors.clone(),
+            hardware: self.hardware.clone(),
+            runtime_ms: self.runtime_ms.clone(),
+            cpu_gpu: self.cpu_gpu.clone(),
+            ram: self.ram.clone(),
+        }
+    }
+}
+
+const SELECT: &str = "SELECT s.id, s.track_id, tr.slug AS track_slug, s.team_id, t.name AS team_name, s.user_id, s.method, \
+    s.description, s.paper_url, s.code_url, s.odometry_type, s.sensors, s.hardware, s.runtime_ms, s.cpu_gpu, s.ram, s.status, \
+    s.error, s.hidden, s.baseline, s.flagged, s.created_at, s.started_at, s.finished_at, s.evaluator_version \
+    FROM submissions s JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id";
+
+/// Inserts a queued submission.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one column each; the caller is the upload service only"
+)]
+pub async fn insert(
+    ex: impl SqliteExecutor<'_>,
+    id: &str,
+    track_id: i64,
+    team_id: i64,
+    user_id: i64,
+    m: &Metadata,
+    baseline: bool,
+    idempotency_key: Option<&str>,
+    now: i64,
+) -> Result<(), sqlx::Error> {
+    sqlx::query(
+        "INSERT INTO submissions (id, track_id, team_id, user_id, method, description, paper_url, code_url, odometry_type, sensors, \
+         hardware, runtime_ms, cpu_gpu, ram, status, baseline, idempotency_key, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?)",
+    )
+    .bind(id)
+    .bind(track_id)
+    .bind(team_id)
+    .bind(user_id)
+    .bind(&m.method)
+    .bind(&m.description)
+    .bind(&m.paper_url)
+    .bind(&m.code_url)
+    .bind(&m.odometry_type)
+    .bind(&m.sensors)
+    .bind(&m.hardware)
+    .bind(&m.runtime_ms)
+    .bind(&m.cpu_gpu)
+    .bind(&m.ram)
+    .bind(baseline)
+    .bind(idempotency_key)
+    .bind(now)
+    .execute(ex)
+    .await?;
+    Ok(())
+}
+
+/// Records the uploaded file of one sequence.
+pub async fn insert_file(
+    ex: impl SqliteExecutor<'_>,
+    submission_id: &str,
+    sequence_id: i64,
+    file_name: &str,
+    format: &str,
+    sha256: &str,
+) -> Result<(), sqlx::Error> {
+    sqlx::query("INSERT INTO submission_files (submission_id, sequence_id, file_name, format, sha256) VALUES (?, ?, ?, ?, ?)")
+        .bind(submission_id)
+        .bind(sequence_id)
+        .bind(file_name)
+        .bind(format)
+        .bind(sha256)
+        .execute(ex)
+        .await?;
+    Ok(())
+}
+
+/// An uploaded file with its sequence's slug.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct FileRow {
+    pub sequence_id: i64,
+    pub slug: String,
+    pub file_name: String,
+    pub format: String,
+    pub sha256: String,
+}
+
+/// The files of a submission.
+pub async fn files(
+    ex: impl SqliteExecutor<'_>,
+    submission_id: &str,
+) -> Result<Vec<FileRow>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT f.sequence_id, q.slug, f.file_name, f.format, f.sha256 FROM submission_files f \
+         JOIN sequences q ON q.id = f.sequence_id WHERE f.submission_id = ? ORDER BY q.id",
+    )
+    .bind(submission_id)
+    .fetch_all(ex)
+    .await
+}
+
+/// The submission with this id.
+pub async fn by_id(
+    ex: impl SqliteExecutor<'_>,
+    id: &str,
+) -> Result<Option<SubmissionRow>, sqlx::Error> {
+    sqlx::query_as(&format!("{SELECT} WHERE s.id = ?"))
+        .bind(id)
+        .fetch_optional(ex)
+        .await
+}
+
+/// The submission a team made with this idempotency key.
+pub async fn by_idempotency_key(
+    ex: impl SqliteExecutor<'_>,
+    team_id: i64,
+    key: &str,
+) -> Result<Option<SubmissionRow>, sqlx::Error> {
+    sqlx::query_as(&format!(
+        "{SELECT} WHERE s.team_id = ? AND s.idempotency_key = ?"
+    ))
+    .bind(team_id)
+    .bind(key)
+    .fetch_optional(ex)
+    .await
+}
+
+/// A team's submissions, newest first.
+pub async fn of_team(
+    ex: impl SqliteExecutor<'_>,
+    team_id: i64,
+) -> Result<Vec<SubmissionRow>, sqlx::Error> {
+    sqlx::query_as(&format!(
+        "{SELECT} WHERE s.team_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
+    ))
+    .bind(team_id)
+    .fetch_all(ex)
+    .await
+}
+
+/// All submissions of a track, newest first (organiser views).
+pub async fn of_track(
+    ex: impl SqliteExecutor<'_>,
+    track_id: i64,
+) -> Result<Vec<SubmissionRow>, sqlx::Error> {
+    sqlx::query_as(&format!(
+        "{SELECT} WHERE s.track_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
+    ))
+    .bind(track_id)
+    .fetch_all(ex)
+    .await
+}
+
+/// The `done`, not hidden submissions of a track, oldest first: the leaderboard's candidates.
+pub async fn ranked_candidates(
+    ex: impl SqliteExecutor<'_>,
+    track_id: i64,
+) -> Result<Vec<SubmissionRow>, sqlx::Error> {
+    sqlx::query_as(&format!("{SELECT} WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0 ORDER BY s.created_at, s.rowid"))
+        .bind(track_id)
+        .fetch_all(ex)
+        .await
+}
+
+/// Submissions of a team on a track that count against its limits (not failed or cancelled):
+/// `(since_day_start, total)`.
+pub async fn quota_use(
+    ex: impl SqliteExecutor<'_>,
+    team_id: i64,
+    track_id: i64,
+    day_start: i64,
+) -> Result<(i64, i64), sqlx::Error> {
+    sqlx::query_as(
+        "SELECT COALESCE(SUM(created_at >= ?), 0), COUNT(*) FROM submissions \
+         WHERE team_id = ? AND track_id = ? AND status NOT IN ('failed', 'cancelled')",
+    )
+    .bind(day_start)
+    .bind(team_id)
+    .bind(track_id)
+    .fetch_one(ex)
+    .await
+}
+
+/// Sets the organiser flags.
+pub async fn set_flags(
+    ex: impl SqliteExecutor<'_>,
+    id: &str,
+    hidden: bool,
+    baseline: bool,
+    flagged: bool,
+) -> Result<(), sqlx::Error> {
+    sqlx::query("UPDATE submissions SET hidden = ?, baseline = ?, flagged = ? WHERE id = ?")
+        .bind(hidden)
+        .bind(baseline)
+        .bind(flagged)
+        .bind(id)
+        .execute(ex)
+        .await?;
+    Ok(())
+}
+
+/// Sets the status (and error, times, evaluator version) of a submission.
+pub async fn set_status(
+    ex: impl SqliteExecutor<'_>,
+    id: &str,
+    status: &str,
+    error: Option<&str>,
+    finished_at: Option<i64>,
+    evaluator_version: Option<&str>,
+) -> Result<(), sqlx::Error> {
+    sqlx::query("UPDATE submissions SET status = ?, error = ?, finished_at = ?, evaluator_version = COALESCE(?, evaluator_version) WHERE id = ?")
+        .bind(status)
+        .bind(error)
+        .bind(finished_at)
+        .bind(evaluator_version)
+        .bind(id)
+        .execute(ex)
+        .await?;
+    Ok(())
+}
+
+/// Marks a submission running.
+pub async fn set_running(
+    ex: impl SqliteExecutor<'_>,
+    id: &str,
+    now: i64,
+) -> Result<(), sqlx::Error> {
+    sqlx::query("UPDATE submissions SET status = 'running', started_at = ? WHERE id = ? AND status IN ('queued', 'running')")
+        .bind(now)
+        .bind(id)
+        .execute(ex)
+        .await?;
+    Ok(())
+}
+
+/// Ids of a track's submissions that can be rescored (done or failed).
+pub async fn rescorable(
+    ex: impl SqliteExecutor<'_>,
+    track_id: i64,
+) -> Result<Vec<String>, sqlx::Error> {
+    sqlx::query_scalar("SELECT id FROM submissions WHERE track_id = ? AND status IN ('done', 'failed') ORDER BY created_at, rowid")
+        .bind(track_id)
+        .fetch_all(ex)
+        .await
+}
+
+/// Row counts of the main tables, for tests and the queue page.
+pub async fn count_all(ex: impl SqliteExecutor<'_>) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar("SELECT COUNT(*) FROM submissions")
+        .fetch_one(ex)
+        .await
+}

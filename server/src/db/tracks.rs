@@ -1,0 +1,154 @@
+//! Tracks and their settings (SPEC 2, 3.8).
+
+use slamboard_evaluator::{AlignMode, Params};
+use sqlx::SqliteExecutor;
+
+/// A row of `tracks`: every setting of a track.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct TrackRow {
+    pub id: i64,
+    pub slug: String,
+    pub name: String,
+    pub description: String,
+    pub modality: String,
+    pub opens_at: Option<i64>,
+    pub closes_at: Option<i64>,
+    pub visibility: String,
+    pub leaderboard_visibility: String,
+    pub daily_limit: Option<i64>,
+    pub total_limit: Option<i64>,
+    pub primary_metric: String,
+    pub counted_entry: String,
+    pub diagnostics: String,
+    pub averaging: String,
+    pub align: String,
+    pub max_diff: f64,
+    pub dt: f64,
+    pub gap_max: f64,
+    pub max_poses: i64,
+    pub created_at: i64,
+}
+
+impl TrackRow {
+    /// The evaluator parameters of this track.
+    pub fn params(&self) -> Params {
+        Params {
+            align: self.align.parse().unwrap_or(AlignMode::Se3),
+            max_diff: self.max_diff,
+            dt: self.dt,
+            gap_max: self.gap_max,
+            max_poses: usize::try_from(self.max_poses).unwrap_or(usize::MAX),
+        }
+    }
+
+    /// True when the public may see the track.
+    pub fn is_public(&self) -> bool {
+        self.visibility == "public"
+    }
+
+    /// True when participants get the full report (GT is public for this track).
+    pub fn full_diagnostics(&self) -> bool {
+        self.diagnostics == "full"
+    }
+}
+
+const COLUMNS: &str = "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, created_at";
+
+/// Inserts a track (its `id` is ignored) and returns its id.
+pub async fn insert(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<i64, sqlx::Error> {
+    sqlx::query_scalar(
+        "INSERT INTO tracks (slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
+         daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+    )
+    .bind(&t.slug)
+    .bind(&t.name)
+    .bind(&t.description)
+    .bind(&t.modality)
+    .bind(t.opens_at)
+    .bind(t.closes_at)
+    .bind(&t.visibility)
+    .bind(&t.leaderboard_visibility)
+    .bind(t.daily_limit)
+    .bind(t.total_limit)
+    .bind(&t.primary_metric)
+    .bind(&t.counted_entry)
+    .bind(&t.diagnostics)
+    .bind(&t.averaging)
+    .bind(&t.align)
+    .bind(t.max_diff)
+    .bind(t.dt)
+    .bind(t.gap_max)
+    .bind(t.max_poses)
+    .bind(t.created_at)
+    .fetch_one(ex)
+    .await
+}
+
+/// Writes every setting of a track (all but `id`, `slug` and `created_at`).
+pub async fn update(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<(), sqlx::Error> {
+    sqlx::query(
+        "UPDATE tracks SET name = ?, description = ?, modality = ?, opens_at = ?, closes_at = ?, visibility = ?, \
+         leaderboard_visibility = ?, daily_limit = ?, total_limit = ?, primary_metric = ?, counted_entry = ?, diagnostics = ?, \
+         averaging = ?, align = ?, max_diff = ?, dt = ?, gap_max = ?, max_poses = ? WHERE id = ?",
+    )
+    .bind(&t.name)
+    .bind(&t.description)
+    .bind(&t.modality)
+    .bind(t.opens_at)
+    .bind(t.closes_at)
+    .bind(&t.visibility)
+    .bind(&t.leaderboard_visibility)
+    .bind(t.daily_limit)
+    .bind(t.total_limit)
+    .bind(&t.primary_metric)
+    .bind(&t.counted_entry)
+    .bind(&t.diagnostics)
+    .bind(&t.averaging)
+    .bind(&t.align)
+    .bind(t.max_diff)
+    .bind(t.dt)
+    .bind(t.gap_max)
+    .bind(t.max_poses)
+    .bind(t.id)
+    .execute(ex)
+    .await?;
+    Ok(())
+}
+
+/// The track with this slug.
+pub async fn by_slug(
+    ex: impl SqliteExecutor<'_>,
+    slug: &str,
+) -> Result<Option<TrackRow>, sqlx::Error> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM tracks WHERE slug = ?"))
+        .bind(slug)
+        .fetch_optional(ex)
+        .await
+}
+
+/// The track with this id.
+pub async fn by_id(ex: impl SqliteExecutor<'_>, id: i64) -> Result<Option<TrackRow>, sqlx::Error> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM tracks WHERE id = ?"))
+        .bind(id)
+        .fetch_optional(ex)
+        .await
+}
+
+/// All tracks (or only public ones), in creation order.
+pub async fn list(
+    ex: impl SqliteExecutor<'_>,
+    include_hidden: bool,
+) -> Result<Vec<TrackRow>, sqlx::Error> {
+    let filter = if include_hidden {
+        ""
+    } else {
+        "WHERE visibility = 'public'"
+    };
+    sqlx::query_as(&format!(
+        "SELECT {COLUMNS} FROM tracks {filter} ORDER BY id"
+    ))
+    .fetch_all(ex)
+    .await
+}

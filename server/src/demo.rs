@@ -1,0 +1,409 @@
+//! The demo challenge of `serve --demo` (SPEC 4): three tracks (LiDAR, visual, fusion) with
+//! thirteen synthetic sequences in the paper's categories, and five baseline teams of clearly
+//! different quality (one incomplete), generated deterministically here and submitted through
+//! the same validation, queue and evaluator as any upload. Seeded once per data directory.
+
+use std::fmt::Write;
+
+use crate::auth::{self, TeamMember};
+use crate::db::submissions::Metadata;
+use crate::db::{settings, teams, tracks, users};
+use crate::error::{ApiError, ApiResult};
+use crate::routes::multipart::Form;
+use crate::routes::tracks::{TrackSettings, add_ground_truth, create_track};
+use crate::state::AppState;
+use crate::store::Store;
+use crate::upload::{self, IncomingFile};
+
+const SEEDED_KEY: &str = "demo_seeded";
+/// The demo organiser's username.
+pub const ORGANISER: &str = "organiser";
+
+/// SplitMix64: a tiny deterministic generator, so the demo is the same on every machine.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Standard normal (Box-Muller).
+    fn normal(&mut self) -> f64 {
+        let u = self.unit().max(1e-300);
+        let v = self.unit();
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+struct Pose {
+    t: f64,
+    p: [f64; 3],
+    /// yaw, pitch, roll (radians)
+    ypr: [f64; 3],
+}
+
+fn quaternion(ypr: [f64; 3]) -> [f64; 4] {
+    let (cy, sy) = ((ypr[0] / 2.0).cos(), (ypr[0] / 2.0).sin());
+    let (cp, sp) = ((ypr[1] / 2.0).cos(), (ypr[1] / 2.0).sin());
+    let (cr, sr) = ((ypr[2] / 2.0).cos(), (ypr[2] / 2.0).sin());
+    // x, y, z, w of R = Rz(yaw) Ry(pitch) Rx(roll)
+    [
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ]
+}
+
+fn tum(poses: &[Pose]) -> String {
+    let mut out = String::from("# timestamp tx ty tz qx qy qz qw\n");
+    for p in poses {
+        let q = quaternion(p.ypr);
+        let _ = writeln!(
+            out,
+            "{:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}",
+            p.t, p.p[0], p.p[1], p.p[2], q[0], q[1], q[2], q[3]
+        );
+    }
+    out
+}
+
+/// A smooth ground-truth path: 90 s at 20 Hz, shaped by the sequence's seed.
+fn ground_truth(seed: u64) -> Vec<Pose> {
+    let mut rng = Rng(seed);
+    let (a, b, c) = (
+        5.0 + 20.0 * rng.unit(),
+        5.0 + 15.0 * rng.unit(),
+        0.5 + 2.0 * rng.unit(),
+    );
+    let (w1, w2, w3) = (
+        0.05 + 0.1 * rng.unit(),
+        0.05 + 0.1 * rng.unit(),
+        0.1 + 0.3 * rng.unit(),
+    );
+    let phase = 6.0 * rng.unit();
+    let t0 = 1_690_000_000.0 + 1000.0 * (seed % 97) as f64;
+    (0..1800)
+        .map(|i| {
+            let s = i as f64 * 0.05;
+            let p = [
+                a * (w1 * s + phase).sin(),
+                b * (w2 * s).sin(),
+                c * (w3 * s).sin(),
+            ];
+            let (dx, dy) = (a * w1 * (w1 * s + phase).cos(), b * w2 * (w2 * s).cos());
+            Pose {
+                t: t0 + s,
+                p,
+                ypr: [dy.atan2(dx), 0.05 * (0.7 * s).sin(), 0.08 * (0.5 * s).cos()],
+            }
+        })
+        .collect()
+}
+
+/// A baseline's quality: position noise (m), drift (m/s), rotation noise (rad), and the
+/// fraction of the sequence it covers.
+#[derive(Clone, Copy)]
+struct Quality {
+    noise: f64,
+    drift: f64,
+    rot_noise: f64,
+    coverage: f64,
+}
+
+/// An estimate of `gt`: every other pose (10 Hz), seen in another frame, with drift and noise.
+fn estimate(gt: &[Pose], q: Quality, seed: u64) -> Vec<Pose> {
+    let mut rng = Rng(seed);
+    let theta = 2.0 * rng.unit();
+    let (ct, st) = (theta.cos(), theta.sin());
+    let shift = [10.0 * rng.unit(), -5.0 * rng.unit(), rng.unit()];
+    let n = ((gt.len() as f64) * q.coverage) as usize;
+    let mut walk = [0.0f64; 3];
+    gt[..n]
+        .iter()
+        .step_by(2)
+        .map(|g| {
+            let dt = g.t - gt[0].t;
+            for w in &mut walk {
+                *w += q.noise * 0.05 * rng.normal();
+            }
+            let x = [
+                g.p[0] + q.drift * dt + q.noise * rng.normal() + walk[0],
+                g.p[1] + q.noise * rng.normal() + walk[1],
+                g.p[2] - 0.5 * q.drift * dt + q.noise * rng.normal() + walk[2],
+            ];
+            let p = [
+                ct * x[0] - st * x[1] + shift[0],
+                st * x[0] + ct * x[1] + shift[1],
+                x[2] + shift[2],
+            ];
+            let ypr = [
+                g.ypr[0] + theta + q.rot_noise * rng.normal(),
+                g.ypr[1] + q.rot_noise * rng.normal(),
+                g.ypr[2] + q.rot_noise * rng.normal(),
+            ];
+            Pose {
+                t: g.t + 0.002,
+                p,
+                ypr,
+            }
+        })
+        .collect()
+}
+
+struct DemoTrack {
+    slug: &'static str,
+    name: &'static str,
+    modality: &'static str,
+    description: &'static str,
+    sequences: &'static [(&'static str, &'static str, &'static str)],
+}
+
+const TRACKS: [DemoTrack; 3] = [
+    DemoTrack {
+        slug: "lidar",
+        name: "LiDAR-inertial",
+        modality: "lidar",
+        description: "LiDAR and IMU: tunnels, caves and open spaces.",
+        sequences: &[
+            ("long-corridor", "Long corridor", "geometric"),
+            ("cave-01", "Cave 01", "geometric"),
+            ("multi-floor", "Multi-floor", "mixed"),
+            ("urban-night", "Urban at night", "mixed"),
+            ("sim-tunnel", "Simulated tunnel", "simulation"),
+        ],
+    },
+    DemoTrack {
+        slug: "visual",
+        name: "Visual-inertial",
+        modality: "visual",
+        description: "Cameras and IMU: darkness, smoke and texture-poor walls.",
+        sequences: &[
+            ("dark-room", "Dark room", "visual"),
+            ("smoke", "Smoke", "visual"),
+            ("lab-loop", "Lab loop", "mixed"),
+            ("sim-office", "Simulated office", "simulation"),
+        ],
+    },
+    DemoTrack {
+        slug: "fusion",
+        name: "Multi-modal fusion",
+        modality: "fusion",
+        description: "Any combination of LiDAR, cameras, thermal and IMU.",
+        sequences: &[
+            ("mine", "Mine", "geometric"),
+            ("night-forest", "Night forest", "visual"),
+            ("stairs", "Stairs", "mixed"),
+            ("sim-cave", "Simulated cave", "simulation"),
+        ],
+    },
+];
+
+const TEAMS: [(&str, &str, &str, Quality); 5] = [
+    (
+        "Team Tartan",
+        "SuperOdom",
+        "LiDAR + IMU + camera",
+        Quality {
+            noise: 0.01,
+            drift: 0.0005,
+            rot_noise: 0.003,
+            coverage: 1.0,
+        },
+    ),
+    (
+        "Team Kestrel",
+        "KestrelLIO",
+        "LiDAR + IMU",
+        Quality {
+            noise: 0.03,
+            drift: 0.002,
+            rot_noise: 0.01,
+            coverage: 1.0,
+        },
+    ),
+    (
+        "Team Lumen",
+        "LumenVIO",
+        "stereo camera + IMU",
+        Quality {
+            noise: 0.08,
+            drift: 0.01,
+            rot_noise: 0.02,
+            coverage: 1.0,
+        },
+    ),
+    (
+        "Team Drift",
+        "DriftyOdom",
+        "monocular camera + IMU",
+        Quality {
+            noise: 0.2,
+            drift: 0.03,
+            rot_noise: 0.06,
+            coverage: 1.0,
+        },
+    ),
+    (
+        "Team Partial",
+        "HalfSLAM",
+        "LiDAR",
+        Quality {
+            noise: 0.04,
+            drift: 0.003,
+            rot_noise: 0.01,
+            coverage: 0.5,
+        },
+    ),
+];
+
+fn temp_file(store: &Store, name: &str, text: &str) -> ApiResult<IncomingFile> {
+    let upload = store
+        .write_temp(text.as_bytes(), u64::MAX)
+        .map_err(ApiError::internal)?;
+    Ok(IncomingFile {
+        name: name.to_owned(),
+        upload,
+    })
+}
+
+/// Seeds the demo unless this data directory already has it; logs the URL and the demo
+/// organiser's login (its password is kept in `demo-organiser.txt` in the data directory).
+///
+/// # Errors
+/// Database or storage errors.
+pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
+    let cred_path = state.config.data_dir.join("demo-organiser.txt");
+    if settings::get(state.db.pool(), SEEDED_KEY).await?.is_none() {
+        let password = seed(state).await?;
+        std::fs::write(
+            &cred_path,
+            format!("username: {ORGANISER}\npassword: {password}\n"),
+        )
+        .map_err(ApiError::internal)?;
+        settings::set(state.db.pool(), SEEDED_KEY, "1").await?;
+    }
+    let creds = std::fs::read_to_string(&cred_path).unwrap_or_default();
+    let password = creds
+        .lines()
+        .find_map(|l| l.strip_prefix("password: "))
+        .unwrap_or("(see demo-organiser.txt)");
+    tracing::info!(
+        "demo challenge at {url}/api/v1/tracks — organiser login: {ORGANISER} / {password}"
+    );
+    Ok(())
+}
+
+async fn seed(state: &AppState) -> ApiResult<String> {
+    let now = state.now();
+    let password = auth::random_secret("demo-")[..21].to_owned();
+    let hash = auth::hash_password(password.clone()).await?;
+    match users::by_name(state.db.pool(), ORGANISER).await? {
+        Some(u) => users::set_organiser(state.db.pool(), u.id, &hash).await?,
+        None => {
+            users::insert(state.db.pool(), ORGANISER, &hash, true, now).await?;
+        }
+    }
+    let mut members = Vec::new();
+    for (i, (team, ..)) in TEAMS.iter().enumerate() {
+        let username = format!("baseline{}", i + 1);
+        let hash = auth::hash_password(auth::random_secret("pw-")).await?;
+        let team_id =
+            teams::insert(state.db.pool(), team, &auth::random_secret("inv_"), now).await?;
+        let user_id = users::insert(state.db.pool(), &username, &hash, false, now).await?;
+        teams::add_member(state.db.pool(), team_id, user_id, now).await?;
+        let user = users::by_id(state.db.pool(), user_id)
+            .await?
+            .ok_or_else(|| ApiError::internal("user just created"))?;
+        let team = teams::of_user(state.db.pool(), user_id)
+            .await?
+            .ok_or_else(|| ApiError::internal("team just joined"))?;
+        members.push(TeamMember { user, team });
+    }
+    let mut seed = 1u64;
+    for dt in &TRACKS {
+        let settings = TrackSettings {
+            slug: Some(dt.slug.into()),
+            name: Some(dt.name.into()),
+            modality: Some(dt.modality.into()),
+            description: Some(dt.description.into()),
+            ..TrackSettings::default()
+        };
+        let track = match tracks::by_slug(state.db.pool(), dt.slug).await? {
+            Some(t) => t,
+            None => create_track(state, settings).await?,
+        };
+        let mut gts = Vec::new();
+        for (slug, name, category) in dt.sequences {
+            let gt = ground_truth(seed);
+            seed += 1;
+            let mut form = Form::default();
+            for (k, v) in [
+                ("slug", *slug),
+                ("name", *name),
+                ("category", *category),
+                ("format", "tum"),
+            ] {
+                form.text.insert(k.into(), v.into());
+            }
+            form.files.push((
+                "file".into(),
+                temp_file(&state.store, &format!("{slug}_gt.txt"), &tum(&gt))?,
+            ));
+            add_ground_truth(state, &track, form).await?;
+            gts.push((slug, gt));
+        }
+        let expected = crate::routes::submissions::expected(state, track.id).await?;
+        for (ti, (who, (_, method, sensors, quality))) in
+            members.iter().zip(TEAMS.iter()).enumerate()
+        {
+            let mut files = Vec::new();
+            for (si, (slug, gt)) in gts.iter().enumerate() {
+                // The incomplete baseline skips the last sequence of every track and stops
+                // halfway on the others.
+                if quality.coverage < 1.0 && si + 1 == gts.len() {
+                    continue;
+                }
+                let est = estimate(gt, *quality, seed * 100 + ti as u64);
+                files.push(temp_file(&state.store, &format!("{slug}.txt"), &tum(&est))?);
+            }
+            let (max_poses, expected) = (track.params().max_poses, expected.clone());
+            let accepted = tokio::task::spawn_blocking(move || {
+                upload::validate_submission(&expected, files, max_poses)
+            })
+            .await
+            .map_err(ApiError::internal)??;
+            let metadata = Metadata {
+                method: (*method).into(),
+                description: format!("Demo baseline of {}", who.team.name),
+                sensors: (*sensors).into(),
+                odometry_type: if sensors.contains("LiDAR") {
+                    "LiDAR-based".into()
+                } else {
+                    "visual".into()
+                },
+                hardware: "Intel i7-12700, RTX 3080".into(),
+                runtime_ms: format!("{}", 20 + 15 * ti),
+                cpu_gpu: format!("{}% / {}%", 120 + 40 * ti, 10 * ti),
+                ram: format!("{:.1} GB", 1.5 + ti as f64),
+                ..Metadata::default()
+            };
+            crate::submit::create(state, who, &track, &metadata, accepted, None, true).await?;
+        }
+    }
+    tracing::info!(
+        "demo seeded: {} tracks, {} baseline teams",
+        TRACKS.len(),
+        TEAMS.len()
+    );
+    Ok(password)
+}

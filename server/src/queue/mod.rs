@@ -1,0 +1,316 @@
+//! The evaluator worker and the rules of the durable queue (SPEC 8).
+//!
+//! A job is claimed with a lease (`lease_s`) that a heartbeat renews every third of it. A
+//! worker that dies stops renewing; the next claim pass re-queues the job once the lease has
+//! expired, and after [`MAX_ATTEMPTS`] claims it ends `failed`. Every claim increments a
+//! fencing token, and a completion is accepted only with the current token, so a worker that
+//! lost its lease cannot overwrite a newer result. An evaluator panic or a job over its time
+//! limit fails that job with a message; the worker carries on with the next.
+
+pub mod scoring;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio_util::sync::CancellationToken;
+
+use crate::db::jobs::{self, Claim};
+use crate::db::results::{self, NewResult};
+use crate::db::{sequences, submissions, tracks};
+use crate::error::ApiError;
+use crate::state::AppState;
+
+/// Claims after which a job that keeps losing its worker ends `failed`.
+pub const MAX_ATTEMPTS: i64 = 3;
+/// How often an idle worker looks for work when nothing wakes it.
+pub const POLL_INTERVAL: Duration = Duration::from_secs(2);
+
+/// Why a completion was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum QueueError {
+    #[error("the lease of job {0} was lost: another worker has it now")]
+    StaleLease(String),
+    #[error(transparent)]
+    Api(#[from] ApiError),
+}
+
+impl From<sqlx::Error> for QueueError {
+    fn from(e: sqlx::Error) -> Self {
+        Self::Api(ApiError::Database(e))
+    }
+}
+
+/// What an evaluation ended with.
+#[derive(Debug)]
+pub enum Outcome {
+    /// Per-sequence results (some may be `failed`).
+    Scored(Vec<NewResult>),
+    /// The whole job failed (panic, timeout, missing data).
+    Failed(String),
+}
+
+/// Test hook: a function run inside the evaluation thread before scoring (to inject panics
+/// and delays); `None` in production.
+pub type EvalHook = Arc<dyn Fn(&str) + Send + Sync>;
+
+/// An evaluator worker.
+#[derive(Clone)]
+pub struct Worker {
+    state: AppState,
+    name: String,
+    hook: Option<EvalHook>,
+}
+
+impl std::fmt::Debug for Worker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Worker")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Worker {
+    /// A worker called `name` on `state`.
+    pub fn new(state: AppState, name: impl Into<String>) -> Self {
+        Self {
+            state,
+            name: name.into(),
+            hook: None,
+        }
+    }
+
+    /// Installs a test hook.
+    pub fn with_hook(mut self, hook: EvalHook) -> Self {
+        self.hook = Some(hook);
+        self
+    }
+
+    fn lease_ms(&self) -> i64 {
+        i64::try_from(self.state.config.lease_s.saturating_mul(1000)).unwrap_or(i64::MAX / 4)
+    }
+
+    /// Re-queues jobs whose lease expired, and fails those out of attempts.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn reap(&self) -> Result<(), QueueError> {
+        let now = self.state.now();
+        for (submission_id, attempts) in jobs::expired(self.state.db.pool(), now).await? {
+            let mut tx = self.state.db.begin_write().await?;
+            if attempts >= MAX_ATTEMPTS {
+                let msg = format!(
+                    "evaluation did not finish in {MAX_ATTEMPTS} attempts: the worker stopped answering each time"
+                );
+                jobs::finish(&mut *tx, &submission_id, "failed", Some(&msg), now).await?;
+                submissions::set_status(
+                    &mut *tx,
+                    &submission_id,
+                    "failed",
+                    Some(&msg),
+                    Some(now),
+                    None,
+                )
+                .await?;
+                tracing::warn!(submission.id = %submission_id, "job failed after {MAX_ATTEMPTS} attempts");
+            } else if jobs::requeue_expired(&mut *tx, &submission_id, now).await? {
+                submissions::set_status(&mut *tx, &submission_id, "queued", None, None, None)
+                    .await?;
+                tracing::warn!(submission.id = %submission_id, attempts, "lease expired; job queued again");
+            }
+            tx.commit().await?;
+        }
+        Ok(())
+    }
+
+    /// Claims the next job, if any, and marks its submission running.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn claim(&self) -> Result<Option<Claim>, QueueError> {
+        self.reap().await?;
+        let now = self.state.now();
+        let mut tx = self.state.db.begin_write().await?;
+        let claim = jobs::claim(&mut *tx, &self.name, now, self.lease_ms()).await?;
+        if let Some(c) = &claim {
+            submissions::set_running(&mut *tx, &c.submission_id, now).await?;
+        }
+        tx.commit().await?;
+        Ok(claim)
+    }
+
+    /// Scores a claimed job on a blocking thread with the time limit.
+    pub async fn evaluate(&self, claim: &Claim) -> Result<Outcome, QueueError> {
+        let pool = self.state.db.pool();
+        let sub = submissions::by_id(pool, &claim.submission_id)
+            .await?
+            .ok_or_else(|| ApiError::not_found("submission"))?;
+        let track = tracks::by_id(pool, sub.track_id)
+            .await?
+            .ok_or_else(|| ApiError::not_found("track"))?;
+        let seqs = sequences::of_track(pool, track.id).await?;
+        let files = submissions::files(pool, &sub.id).await?;
+        let params = track.params();
+        let store = self.state.store.clone();
+        let hook = self.hook.clone();
+        let id = sub.id.clone();
+        let task = tokio::task::spawn_blocking(move || {
+            if let Some(hook) = hook {
+                hook(&id);
+            }
+            scoring::score(&store, &seqs, &files, &params)
+        });
+        let limit = Duration::from_secs(self.state.config.job_timeout_s);
+        Ok(match tokio::time::timeout(limit, task).await {
+            Ok(Ok(results)) => Outcome::Scored(results),
+            Ok(Err(join)) if join.is_panic() => {
+                let payload = join.into_panic();
+                let msg = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| (*s).to_owned())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown".to_owned());
+                tracing::error!(submission.id = %claim.submission_id, panic = %msg, "evaluator panicked");
+                Outcome::Failed(
+                    "the evaluator crashed on this submission; the organisers have been told"
+                        .into(),
+                )
+            }
+            Ok(Err(join)) => Outcome::Failed(format!("evaluation was interrupted: {join}")),
+            Err(_) => Outcome::Failed(format!(
+                "evaluation exceeded the time limit of {} s",
+                limit.as_secs()
+            )),
+        })
+    }
+
+    /// Stores an outcome if `claim` is still the job's current claim.
+    ///
+    /// # Errors
+    /// [`QueueError::StaleLease`] when another claim has superseded this one.
+    pub async fn complete(&self, claim: &Claim, outcome: Outcome) -> Result<(), QueueError> {
+        let now = self.state.now();
+        let mut tx = self.state.db.begin_write().await?;
+        if !jobs::is_current(&mut *tx, claim).await? {
+            return Err(QueueError::StaleLease(claim.submission_id.clone()));
+        }
+        let id = &claim.submission_id;
+        let version = slamboard_evaluator::EVALUATOR_VERSION;
+        match outcome {
+            Outcome::Scored(results) => {
+                let sub = submissions::by_id(&mut *tx, id)
+                    .await?
+                    .ok_or_else(|| ApiError::not_found("submission"))?;
+                let track = tracks::by_id(&mut *tx, sub.track_id)
+                    .await?
+                    .ok_or_else(|| ApiError::not_found("track"))?;
+                let params = serde_json::to_string(&track.params()).map_err(ApiError::internal)?;
+                results::delete_of(&mut *tx, id).await?;
+                for r in &results {
+                    results::insert(&mut *tx, id, r, &params, version, now).await?;
+                }
+                let all_failed =
+                    !results.is_empty() && results.iter().all(|r| r.status == "failed");
+                if all_failed {
+                    let msg = "every sequence failed to evaluate; see the per-sequence errors";
+                    submissions::set_status(
+                        &mut *tx,
+                        id,
+                        "failed",
+                        Some(msg),
+                        Some(now),
+                        Some(version),
+                    )
+                    .await?;
+                    jobs::finish(&mut *tx, id, "failed", Some(msg), now).await?;
+                } else {
+                    submissions::set_status(&mut *tx, id, "done", None, Some(now), Some(version))
+                        .await?;
+                    jobs::finish(&mut *tx, id, "done", None, now).await?;
+                }
+            }
+            Outcome::Failed(msg) => {
+                results::delete_of(&mut *tx, id).await?;
+                submissions::set_status(
+                    &mut *tx,
+                    id,
+                    "failed",
+                    Some(&msg),
+                    Some(now),
+                    Some(version),
+                )
+                .await?;
+                jobs::finish(&mut *tx, id, "failed", Some(&msg), now).await?;
+            }
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Processes one job: claim, evaluate (renewing the lease), complete. Returns the
+    /// submission id, or `None` when the queue is empty.
+    ///
+    /// # Errors
+    /// Database errors, or a lost lease.
+    pub async fn process_next(&self) -> Result<Option<String>, QueueError> {
+        self.process_next_until(&CancellationToken::new()).await
+    }
+
+    /// As [`Worker::process_next`], giving the job back (attempt not counted) when `cancel`
+    /// fires mid-evaluation, so that shutdown leaves no job `running`.
+    ///
+    /// # Errors
+    /// Database errors, or a lost lease.
+    pub async fn process_next_until(
+        &self,
+        cancel: &CancellationToken,
+    ) -> Result<Option<String>, QueueError> {
+        let Some(claim) = self.claim().await? else {
+            return Ok(None);
+        };
+        let started = std::time::Instant::now();
+        let lease_ms = self.lease_ms();
+        let beat = Duration::from_millis(u64::try_from(lease_ms / 3).unwrap_or(1000).max(10));
+        let work = self.evaluate(&claim);
+        tokio::pin!(work);
+        let mut ticker = tokio::time::interval(beat);
+        ticker.tick().await;
+        let outcome = loop {
+            tokio::select! {
+                outcome = &mut work => break outcome?,
+                _ = ticker.tick() => {
+                    if !jobs::heartbeat(self.state.db.pool(), &claim, self.state.now(), lease_ms).await? {
+                        return Err(QueueError::StaleLease(claim.submission_id.clone()));
+                    }
+                }
+                () = cancel.cancelled() => {
+                    jobs::release(self.state.db.pool(), &claim).await?;
+                    submissions::set_status(self.state.db.pool(), &claim.submission_id, "queued", None, None, None).await?;
+                    tracing::info!(submission.id = %claim.submission_id, "shutting down: job given back to the queue");
+                    return Ok(None);
+                }
+            }
+        };
+        self.complete(&claim, outcome).await?;
+        tracing::info!(submission.id = %claim.submission_id, eval.duration_ms = started.elapsed().as_millis() as u64, "job done");
+        Ok(Some(claim.submission_id.clone()))
+    }
+
+    /// Runs until `cancel`: processes jobs, sleeps when there are none (woken by new work or
+    /// after [`POLL_INTERVAL`]).
+    pub async fn run(self, cancel: CancellationToken) {
+        tracing::info!(worker = %self.name, "evaluator worker started");
+        while !cancel.is_cancelled() {
+            match self.process_next_until(&cancel).await {
+                Ok(Some(_)) => continue,
+                Ok(None) => {}
+                Err(e) => tracing::error!(error = %e, "queue error"),
+            }
+            tokio::select! {
+                () = self.state.jobs_ready.notified() => {}
+                () = tokio::time::sleep(POLL_INTERVAL) => {}
+                () = cancel.cancelled() => {}
+            }
+        }
+        tracing::info!(worker = %self.name, "evaluator worker stopped");
+    }
+}

@@ -1,0 +1,103 @@
+//! Reading multipart uploads: file fields are streamed to temporary files in the store
+//! (never to a path named by the user), text fields are collected with a size limit.
+
+use std::collections::HashMap;
+use std::io::Write;
+
+use axum::extract::Multipart;
+use axum::extract::multipart::{Field, MultipartError};
+use axum::http::StatusCode;
+
+use crate::error::ApiError;
+use crate::store::{Store, TempUpload};
+use crate::upload::IncomingFile;
+
+/// Largest text field.
+pub const MAX_TEXT_FIELD: usize = 16 * 1024;
+
+/// A parsed multipart body.
+#[derive(Debug, Default)]
+pub struct Form {
+    /// Files by field name, in order.
+    pub files: Vec<(String, IncomingFile)>,
+    pub text: HashMap<String, String>,
+}
+
+impl Form {
+    /// A text field, trimmed; empty when absent.
+    pub fn text(&self, name: &str) -> String {
+        self.text
+            .get(name)
+            .map(|s| s.trim().to_owned())
+            .unwrap_or_default()
+    }
+
+    /// Takes the files of field `name`.
+    pub fn take_files(&mut self, name: &str) -> Vec<IncomingFile> {
+        let (matching, rest): (Vec<_>, Vec<_>) = std::mem::take(&mut self.files)
+            .into_iter()
+            .partition(|(n, _)| n == name);
+        self.files = rest;
+        matching.into_iter().map(|(_, f)| f).collect()
+    }
+}
+
+fn multipart_error(e: &MultipartError) -> ApiError {
+    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        ApiError::PayloadTooLarge("the upload is larger than this server accepts".into())
+    } else {
+        ApiError::BadRequest(format!("malformed multipart body: {}", e.body_text()))
+    }
+}
+
+async fn save_file(store: &Store, mut field: Field<'_>) -> Result<TempUpload, ApiError> {
+    let tmp = store.temp().map_err(ApiError::internal)?;
+    let mut writer = std::io::BufWriter::new(tmp.reopen().map_err(ApiError::internal)?);
+    while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(&e))? {
+        writer.write_all(&chunk).map_err(ApiError::internal)?;
+    }
+    writer.flush().map_err(ApiError::internal)?;
+    drop(writer);
+    let store = store.clone();
+    tokio::task::spawn_blocking(move || store.adopt(tmp))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(ApiError::internal)
+}
+
+/// Reads every field. Any field with a file name is a file; the rest are text.
+///
+/// # Errors
+/// 413 over the route's body limit, 400 for a malformed body or non-UTF-8 text, 422 for a
+/// text field over [`MAX_TEXT_FIELD`].
+pub async fn read(store: &Store, mut multipart: Multipart) -> Result<Form, ApiError> {
+    let mut form = Form::default();
+    while let Some(field) = multipart
+        .next_field()
+        .await
+        .map_err(|e| multipart_error(&e))?
+    {
+        let name = field.name().unwrap_or_default().to_owned();
+        if let Some(file_name) = field.file_name().map(str::to_owned) {
+            let upload = save_file(store, field).await?;
+            form.files.push((
+                name,
+                IncomingFile {
+                    name: file_name,
+                    upload,
+                },
+            ));
+        } else {
+            let bytes = field.bytes().await.map_err(|e| multipart_error(&e))?;
+            if bytes.len() > MAX_TEXT_FIELD {
+                return Err(ApiError::Unprocessable(format!(
+                    "field '{name}' is longer than {MAX_TEXT_FIELD} bytes"
+                )));
+            }
+            let text = String::from_utf8(bytes.to_vec())
+                .map_err(|_| ApiError::BadRequest(format!("field '{name}' is not UTF-8 text")))?;
+            form.text.insert(name, text);
+        }
+    }
+    Ok(form)
+}

@@ -1,0 +1,48 @@
+//! The application state shared by handlers and the worker.
+
+use std::sync::Arc;
+
+use tokio::sync::Notify;
+
+use crate::clock::SharedClock;
+use crate::config::ServeConfig;
+use crate::db::Db;
+use crate::store::Store;
+
+/// Shared state (cheap to clone).
+#[derive(Debug, Clone)]
+pub struct AppState {
+    pub db: Db,
+    pub store: Store,
+    pub clock: SharedClock,
+    pub config: Arc<ServeConfig>,
+    /// Woken when a job is queued.
+    pub jobs_ready: Arc<Notify>,
+}
+
+impl AppState {
+    /// Opens the database (migrating it) and the file store of `config.data_dir`.
+    ///
+    /// # Errors
+    /// When the data directory, database or store cannot be opened.
+    pub async fn open(
+        config: ServeConfig,
+        clock: SharedClock,
+    ) -> Result<Self, crate::error::ApiError> {
+        std::fs::create_dir_all(&config.data_dir).map_err(crate::error::ApiError::internal)?;
+        let db = Db::open(&config.db_path()).await?;
+        let store = Store::open(&config.data_dir).map_err(crate::error::ApiError::internal)?;
+        Ok(Self {
+            db,
+            store,
+            clock,
+            config: Arc::new(config),
+            jobs_ready: Arc::new(Notify::new()),
+        })
+    }
+
+    /// Now, in milliseconds.
+    pub fn now(&self) -> i64 {
+        self.clock.now_ms()
+    }
+}

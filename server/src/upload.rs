@@ -1,0 +1,270 @@
+//! Upload validation, shared by the submission route, the ground-truth route and the offline
+//! `slamboard validate`: every file is parsed with the evaluator's own parser before anything
+//! is stored, so format errors come back at once with file and line.
+//!
+//! Zip uploads: entry count, declared and actual unpacked sizes and the compression ratio
+//! are checked before and while unpacking; directories and macOS metadata are skipped,
+//! symlinks refused, and entry paths ignored (only the file stem names the sequence).
+
+use std::io::Read;
+use std::path::Path;
+
+use slamboard_evaluator::formats::{self, Format, Parsed};
+use slamboard_evaluator::{ParseError, Trajectory};
+
+use crate::error::ApiError;
+use crate::store::{Store, TempUpload};
+
+/// Largest number of entries in a zip.
+pub const MAX_ZIP_ENTRIES: usize = 500;
+/// Largest accepted ratio of unpacked to packed size of one zip entry.
+pub const MAX_COMPRESSION_RATIO: u64 = 200;
+
+/// A file as uploaded: the user's file name (for messages and matching only) and its bytes
+/// in a temporary file.
+#[derive(Debug)]
+pub struct IncomingFile {
+    pub name: String,
+    pub upload: TempUpload,
+}
+
+/// What a submission is checked against: a sequence's slug, and what is known of its GT.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExpectedSequence {
+    pub id: i64,
+    pub slug: String,
+    /// GT pose count, which a KITTI estimate (no stamps) must equal; `None` offline.
+    pub gt_poses: Option<usize>,
+}
+
+/// A validated file, ready to store.
+#[derive(Debug)]
+pub struct AcceptedFile {
+    pub sequence_id: i64,
+    pub slug: String,
+    pub file_name: String,
+    pub format: Format,
+    pub poses: usize,
+    pub upload: TempUpload,
+}
+
+/// The sequence slug a file name stands for: the base name up to its first dot.
+pub fn stem(name: &str) -> &str {
+    let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
+    base.split_once('.').map_or(base, |(s, _)| s)
+}
+
+fn is_zip(file: &IncomingFile) -> bool {
+    if file.name.to_ascii_lowercase().ends_with(".zip") {
+        return true;
+    }
+    let mut magic = [0u8; 4];
+    std::fs::File::open(file.upload.file.path())
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok()
+        && magic == *b"PK\x03\x04"
+}
+
+/// Replaces a single zip upload by its entries; other uploads are returned as they are.
+///
+/// # Errors
+/// 422 for a bad zip (or a zip mixed with other files), a symlink entry, too many entries or
+/// a suspicious compression ratio; 413 when the unpacked size exceeds `unzip_limit`.
+pub fn expand(
+    store: &Store,
+    files: Vec<IncomingFile>,
+    unzip_limit: u64,
+) -> Result<Vec<IncomingFile>, ApiError> {
+    let zips = files.iter().filter(|f| is_zip(f)).count();
+    if zips == 0 {
+        return Ok(files);
+    }
+    if files.len() > 1 {
+        return Err(ApiError::Unprocessable(
+            "send one .zip, or one or more trajectory files, not both".into(),
+        ));
+    }
+    let Some(zip_file) = files.into_iter().next() else {
+        return Ok(Vec::new());
+    };
+    let bad = |e: &dyn std::fmt::Display| {
+        ApiError::Unprocessable(format!(
+            "{}: not a readable zip archive ({e})",
+            zip_file.name
+        ))
+    };
+    let reader = std::fs::File::open(zip_file.upload.file.path()).map_err(ApiError::internal)?;
+    let mut archive = zip::ZipArchive::new(reader).map_err(|e| bad(&e))?;
+    if archive.len() > MAX_ZIP_ENTRIES {
+        return Err(ApiError::Unprocessable(format!(
+            "{}: {} entries, at most {MAX_ZIP_ENTRIES} are accepted",
+            zip_file.name,
+            archive.len()
+        )));
+    }
+    // Declared sizes first, before unpacking anything.
+    let mut declared = 0u64;
+    for i in 0..archive.len() {
+        let entry = archive.by_index_raw(i).map_err(|e| bad(&e))?;
+        declared = declared.saturating_add(entry.size());
+        if entry.is_file()
+            && entry.compressed_size() > 0
+            && entry.size() / entry.compressed_size().max(1) > MAX_COMPRESSION_RATIO
+        {
+            return Err(ApiError::Unprocessable(format!(
+                "{}: entry '{}' unpacks to more than {MAX_COMPRESSION_RATIO} times its packed size",
+                zip_file.name,
+                entry.name()
+            )));
+        }
+    }
+    if declared > unzip_limit {
+        return Err(ApiError::PayloadTooLarge(format!(
+            "{}: unpacks to more than {unzip_limit} bytes",
+            zip_file.name
+        )));
+    }
+    let mut out = Vec::new();
+    let mut unpacked = 0u64;
+    for i in 0..archive.len() {
+        let entry = archive.by_index(i).map_err(|e| bad(&e))?;
+        let name = entry.name().to_owned();
+        if entry.is_dir() || name.starts_with("__MACOSX/") || stem(&name).is_empty() {
+            continue;
+        }
+        if entry.is_symlink() {
+            return Err(ApiError::Unprocessable(format!(
+                "{}: entry '{name}' is a symbolic link; links are not accepted",
+                zip_file.name
+            )));
+        }
+        let remaining = unzip_limit - unpacked;
+        let upload = store.write_temp(entry, remaining).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::InvalidData {
+                ApiError::PayloadTooLarge(format!(
+                    "{}: unpacks to more than {unzip_limit} bytes",
+                    zip_file.name
+                ))
+            } else {
+                bad(&e)
+            }
+        })?;
+        unpacked += upload.size;
+        let base = name.rsplit('/').next().unwrap_or(&name).to_owned();
+        out.push(IncomingFile { name: base, upload });
+    }
+    Ok(out)
+}
+
+/// Parses a file with the evaluator; the message names the user's file name.
+///
+/// # Errors
+/// The parser's error (file, line, problem).
+pub fn parse_named(
+    path: &Path,
+    name: &str,
+    format: Format,
+    max_poses: usize,
+) -> Result<Parsed, ParseError> {
+    let file = std::fs::File::open(path).map_err(|e| ParseError {
+        file: name.to_owned(),
+        line: None,
+        kind: slamboard_evaluator::ParseErrorKind::Io(e.to_string()),
+    })?;
+    formats::parse_reader(name, file, format, max_poses)
+}
+
+/// Checks one estimate file against its sequence: it parses, and a KITTI estimate has exactly
+/// the GT's pose count.
+///
+/// # Errors
+/// A message naming the file and, for format errors, the line.
+pub fn check_estimate(
+    path: &Path,
+    name: &str,
+    expected: &ExpectedSequence,
+    max_poses: usize,
+) -> Result<(Format, Trajectory), String> {
+    let parsed = parse_named(path, name, Format::Auto, max_poses).map_err(|e| e.to_string())?;
+    if parsed.trajectory.stamps().is_none()
+        && let Some(n) = expected.gt_poses
+        && parsed.trajectory.len() != n
+    {
+        return Err(format!(
+            "{name}: a KITTI file has no timestamps, so it must have exactly as many poses as the ground truth of '{}' ({n}); it has {}",
+            expected.slug,
+            parsed.trajectory.len()
+        ));
+    }
+    Ok((parsed.format, parsed.trajectory))
+}
+
+/// Validates a submission's files (after [`expand`]): each names a sequence, no sequence
+/// twice, each parses. All problems are reported together, one a line.
+///
+/// # Errors
+/// 422 with every problem found.
+pub fn validate_submission(
+    sequences: &[ExpectedSequence],
+    files: Vec<IncomingFile>,
+    max_poses: usize,
+) -> Result<Vec<AcceptedFile>, ApiError> {
+    if files.is_empty() {
+        return Err(ApiError::Unprocessable(
+            "no trajectory files: send one .zip or files named <sequence>.<ext>".into(),
+        ));
+    }
+    let mut problems = Vec::new();
+    let mut accepted: Vec<AcceptedFile> = Vec::new();
+    let expected_list = sequences
+        .iter()
+        .map(|s| s.slug.as_str())
+        .collect::<Vec<_>>()
+        .join(", ");
+    for file in files {
+        let slug = stem(&file.name).to_owned();
+        let Some(seq) = sequences.iter().find(|s| s.slug == slug) else {
+            problems.push(format!(
+                "{}: '{slug}' is not a sequence of this track (expected one of: {expected_list})",
+                file.name
+            ));
+            continue;
+        };
+        if let Some(first) = accepted.iter().find(|a| a.slug == slug) {
+            problems.push(format!(
+                "{}: sequence '{slug}' was already given by {}",
+                file.name, first.file_name
+            ));
+            continue;
+        }
+        match check_estimate(file.upload.file.path(), &file.name, seq, max_poses) {
+            Ok((format, traj)) => accepted.push(AcceptedFile {
+                sequence_id: seq.id,
+                slug,
+                file_name: file.name,
+                format,
+                poses: traj.len(),
+                upload: file.upload,
+            }),
+            Err(message) => problems.push(message),
+        }
+    }
+    if problems.is_empty() {
+        Ok(accepted)
+    } else {
+        Err(ApiError::Unprocessable(problems.join("\n")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stem_ignores_folders_and_extensions() {
+        assert_eq!(stem("seq01.txt"), "seq01");
+        assert_eq!(stem("run/results/seq01.tum.txt"), "seq01");
+        assert_eq!(stem("..\\..\\evil\\seq02.csv"), "seq02");
+        assert_eq!(stem("noext"), "noext");
+    }
+}
