@@ -1,0 +1,1258 @@
+//! API tests, in-process on a fresh database each: every route with its error paths, the
+//! submission lifecycle through the real worker, ranking, privacy, and the queue's rules
+//! under an injected clock.
+
+mod common;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::http::StatusCode;
+use common::{Multipart, T0, TestApp, data};
+use serde_json::json;
+use slamboard_evaluator::formats::{Format, parse_path};
+use slamboard_evaluator::{Params, evaluate};
+use slamboard_server::queue::{Outcome, QueueError};
+use tokio_util::sync::CancellationToken;
+
+const FR1_EST: &str = "freiburg1_xyz-rgbdslam.txt";
+const FR2_EST: &str = "fr2_desk_ORB.txt";
+
+fn library_ate(gt: &str, est: &str) -> f64 {
+    let p = Params::default();
+    let gt = parse_path(&data(gt), Format::Auto, p.max_poses).expect("gt");
+    let est = parse_path(&data(est), Format::Auto, p.max_poses).expect("est");
+    evaluate(&gt.trajectory, &est.trajectory, &p)
+        .expect("scores")
+        .ate
+        .rmse
+}
+
+#[tokio::test]
+async fn healthz_answers_ok_and_unknown_routes_get_the_json_envelope() {
+    let app = TestApp::new().await;
+    let r = app.get("/healthz", None).await;
+    assert_eq!(
+        (r.status, r.json()),
+        (StatusCode::OK, json!({"status": "ok"}))
+    );
+    let r = app.get("/api/v1/nope", None).await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND);
+    assert_eq!(r.error().0, "not_found");
+    for h in [
+        "content-security-policy",
+        "x-content-type-options",
+        "x-frame-options",
+        "referrer-policy",
+    ] {
+        assert!(r.headers.contains_key(h), "{h} on every response");
+    }
+}
+
+#[tokio::test]
+async fn creating_tracks_needs_the_organiser_role_and_valid_settings() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let (member, _) = app.team("alice", "Alpha").await;
+    let body = json!({"slug": "lidar", "name": "LiDAR"});
+    assert_eq!(
+        app.create_track("", body.clone()).await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    let anon = app.json("POST", "/api/v1/tracks", None, body.clone()).await;
+    assert_eq!(
+        (anon.status, anon.error().0.as_str()),
+        (StatusCode::UNAUTHORIZED, "unauthorized")
+    );
+    assert_eq!(
+        app.create_track(&member, body.clone()).await.status,
+        StatusCode::FORBIDDEN
+    );
+    let r = app.create_track(&org, body.clone()).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let t = r.json();
+    assert_eq!(
+        (
+            t["align"].as_str(),
+            t["max_diff"].as_f64(),
+            t["dt"].as_f64(),
+            t["gap_max"].as_f64()
+        ),
+        (Some("se3"), Some(0.01), Some(0.2), Some(1.0))
+    );
+    assert_eq!(
+        app.create_track(&org, body).await.status,
+        StatusCode::CONFLICT
+    );
+    let bad = app
+        .create_track(
+            &org,
+            json!({"slug": "x", "name": "X", "primary_metric": "speed"}),
+        )
+        .await;
+    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(bad.error().1.contains("primary_metric"), "{}", bad.text());
+    let bad = app
+        .create_track(&org, json!({"slug": "x", "name": "X", "dt": 0}))
+        .await;
+    assert!(bad.error().1.contains("dt"), "{}", bad.text());
+    let bad = app
+        .create_track(&org, json!({"slug": "Bad Slug", "name": "X"}))
+        .await;
+    assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let bad = app
+        .create_track(
+            &org,
+            json!({"slug": "x", "name": "X", "opens_at": "tomorrow"}),
+        )
+        .await;
+    assert!(bad.error().1.contains("RFC 3339"), "{}", bad.text());
+    let broken = app
+        .raw(
+            "POST",
+            "/api/v1/tracks",
+            Some(&org),
+            "application/json",
+            b"{not json".to_vec(),
+        )
+        .await;
+    assert_eq!(
+        (broken.status, broken.error().0.as_str()),
+        (StatusCode::BAD_REQUEST, "bad_request")
+    );
+    let edit = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/lidar",
+            Some(&org),
+            json!({"daily_limit": 3, "diagnostics": "full"}),
+        )
+        .await;
+    assert_eq!(edit.status, StatusCode::OK, "{}", edit.text());
+    assert_eq!(
+        (
+            edit.json()["daily_limit"].as_i64(),
+            edit.json()["diagnostics"].as_str()
+        ),
+        (Some(3), Some("full"))
+    );
+    let edit = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/lidar",
+            Some(&member),
+            json!({"daily_limit": 3}),
+        )
+        .await;
+    assert_eq!(edit.status, StatusCode::FORBIDDEN);
+}
+
+#[tokio::test]
+async fn hidden_tracks_are_404_to_the_public_and_listed_for_organisers() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.create_track(&org, json!({"slug": "open", "name": "Open"}))
+        .await;
+    app.create_track(
+        &org,
+        json!({"slug": "secret", "name": "Secret", "visibility": "hidden"}),
+    )
+    .await;
+    let public: Vec<String> = app
+        .get("/api/v1/tracks", None)
+        .await
+        .json()
+        .as_array()
+        .expect("list")
+        .iter()
+        .map(|t| t["slug"].as_str().unwrap_or("").to_owned())
+        .collect();
+    assert_eq!(public, vec!["open"]);
+    assert_eq!(
+        app.get("/api/v1/tracks", Some(&org))
+            .await
+            .json()
+            .as_array()
+            .map(Vec::len),
+        Some(2)
+    );
+    assert_eq!(
+        app.get("/api/v1/tracks/secret/leaderboard", None)
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        app.get("/api/v1/tracks/secret/leaderboard", Some(&org))
+            .await
+            .status,
+        StatusCode::OK
+    );
+    assert_eq!(
+        app.get("/api/v1/tracks/nope/leaderboard", None)
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+}
+
+#[tokio::test]
+async fn ground_truth_upload_is_validated_and_reports_poses_and_length() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.create_track(&org, json!({"slug": "t", "name": "T"}))
+        .await;
+    let r = app
+        .add_sequence(
+            &org,
+            "t",
+            "fr1",
+            "geometric",
+            "freiburg1_xyz-groundtruth.txt",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let v = r.json();
+    assert_eq!(
+        (v["slug"].as_str(), v["poses"].as_i64()),
+        (Some("fr1"), Some(3000))
+    );
+    assert!(
+        v["length_m"].as_f64().is_some_and(|l| l > 5.0 && l < 10.0),
+        "fr1/xyz is about 7 m long: {v}"
+    );
+    assert_eq!(
+        app.add_sequence(
+            &org,
+            "t",
+            "fr1",
+            "geometric",
+            "freiburg1_xyz-groundtruth.txt"
+        )
+        .await
+        .status,
+        StatusCode::CONFLICT
+    );
+    let bad = Multipart::default().text("slug", "bad").file(
+        "file",
+        "bad_gt.txt",
+        b"1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n",
+    );
+    let r = app
+        .multipart("/api/v1/tracks/t/sequences", Some(&org), bad, &[])
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        r.error().1.contains("bad_gt.txt:2: expected 8 fields"),
+        "{}",
+        r.text()
+    );
+    // KITTI without times.txt has no stamps, hence no robustness: refused.
+    let kitti = std::fs::read(data("KITTI_00_gt.txt")).expect("kitti");
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/sequences",
+            Some(&org),
+            Multipart::default()
+                .text("slug", "k")
+                .file("file", "KITTI_00_gt.txt", &kitti),
+            &[],
+        )
+        .await;
+    assert!(r.error().1.contains("times.txt"), "{}", r.text());
+    let times = std::fs::read(data("KITTI_00_gt_times.txt")).expect("times");
+    let form = Multipart::default()
+        .text("slug", "k")
+        .file("file", "KITTI_00_gt.txt", &kitti)
+        .file("times", "times.txt", &times);
+    let r = app
+        .multipart("/api/v1/tracks/t/sequences", Some(&org), form, &[])
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    // Two poses 0.1 s apart have no velocity sample on a 0.2 s grid.
+    let short = Multipart::default().text("slug", "short").file(
+        "file",
+        "short.txt",
+        b"0 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n",
+    );
+    let r = app
+        .multipart("/api/v1/tracks/t/sequences", Some(&org), short, &[])
+        .await;
+    assert!(r.error().1.contains("no velocity sample"), "{}", r.text());
+    let (member, _) = app.team("bob", "Beta").await;
+    assert_eq!(
+        app.add_sequence(&member, "t", "x", "", "freiburg1_xyz-groundtruth.txt")
+            .await
+            .status,
+        StatusCode::FORBIDDEN
+    );
+    let listed = app.get("/api/v1/tracks/t", None).await.json();
+    assert_eq!(listed["sequences"].as_array().map(Vec::len), Some(2));
+    assert!(
+        listed["sequences"][0].get("poses").is_none(),
+        "no GT details in the public listing"
+    );
+}
+
+#[tokio::test]
+async fn registration_and_tokens_follow_the_rules() {
+    let app = TestApp::new().await;
+    let (_, invite) = app.team("alice", "Alpha").await;
+    let join = |invite: Option<&str>| json!({"username": "bob", "password": "a-long-password", "team": "alpha", "invite": invite});
+    let r = app.json("POST", "/api/v1/register", None, join(None)).await;
+    assert_eq!(
+        r.status,
+        StatusCode::FORBIDDEN,
+        "joining needs the invitation: {}",
+        r.text()
+    );
+    assert_eq!(
+        app.json("POST", "/api/v1/register", None, join(Some("inv_wrong")))
+            .await
+            .status,
+        StatusCode::FORBIDDEN
+    );
+    let r = app
+        .json("POST", "/api/v1/register", None, join(Some(&invite)))
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    assert_eq!(r.json()["team"], "Alpha");
+    let again = app
+        .json("POST", "/api/v1/register", None, join(Some(&invite)))
+        .await;
+    assert_eq!(again.status, StatusCode::CONFLICT);
+    let short = app
+        .json(
+            "POST",
+            "/api/v1/register",
+            None,
+            json!({"username": "carol", "password": "short", "team": "C"}),
+        )
+        .await;
+    assert_eq!(short.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let wrong = app
+        .json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "alice", "password": "not-her-password"}),
+        )
+        .await;
+    let unknown = app
+        .json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "nobody", "password": "not-her-password"}),
+        )
+        .await;
+    assert_eq!(
+        (wrong.status, unknown.status),
+        (StatusCode::UNAUTHORIZED, StatusCode::UNAUTHORIZED)
+    );
+    assert_eq!(
+        wrong.body, unknown.body,
+        "the same answer for an unknown user and a wrong password"
+    );
+    let token = app.token("bob", "a-long-password").await;
+    assert!(token.starts_with("slb_"));
+    let team = app.get("/api/v1/team", Some(&token)).await.json();
+    assert_eq!(team["members"], json!(["alice", "bob"]));
+    assert_eq!(
+        app.get("/api/v1/team", Some("slb_forged")).await.status,
+        StatusCode::UNAUTHORIZED
+    );
+}
+
+#[tokio::test]
+async fn registration_can_be_closed() {
+    let app =
+        TestApp::with_config(|c| c.registration = slamboard_server::config::Registration::Closed)
+            .await;
+    let r = app
+        .json(
+            "POST",
+            "/api/v1/register",
+            None,
+            json!({"username": "alice", "password": "a-long-password", "team": "A"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN);
+}
+
+#[tokio::test]
+async fn a_submission_is_queued_scored_by_the_worker_and_ranked() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let r = app
+        .submit(
+            &token,
+            &track,
+            &[("fr1", FR1_EST), ("fr2", FR2_EST)],
+            "RGBD-SLAM",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    let id = r.json()["id"].as_str().expect("id").to_owned();
+    assert_eq!(r.json()["status"], "queued");
+    let queued = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
+        .await
+        .json();
+    assert_eq!(queued["status"], "queued");
+    assert_eq!(app.drain().await, 1);
+    let done = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
+        .await
+        .json();
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["complete"], true);
+    // Aggregate track: headline numbers to 3 decimals, no report, for the team.
+    let ate = done["sequences"]["fr1"]["ate"].as_f64().expect("ate");
+    assert_eq!(
+        ate,
+        (library_ate("freiburg1_xyz-groundtruth.txt", FR1_EST) * 1000.0).round() / 1000.0
+    );
+    assert!(done["sequences"]["fr1"]["report"].is_null());
+    // Organisers see the full report, equal to the evaluator's.
+    let full = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .json();
+    assert_eq!(
+        full["sequences"]["fr2"]["report"]["ate"]["rmse"].as_f64(),
+        Some(library_ate("fr2_desk_groundtruth.txt", FR2_EST))
+    );
+    assert_eq!(full["sequences"]["fr2"]["report"]["matched"], 2174);
+    assert_eq!(
+        full["evaluator_version"],
+        slamboard_evaluator::EVALUATOR_VERSION
+    );
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    let row = &lb["rows"][0];
+    assert_eq!(
+        (
+            row["rank"].as_u64(),
+            row["team"].as_str(),
+            row["method"].as_str(),
+            row["complete"].as_bool()
+        ),
+        (Some(1), Some("Alpha"), Some("RGBD-SLAM"), Some(true))
+    );
+    let list = app.get("/api/v1/submissions", Some(&token)).await.json();
+    assert_eq!(list.as_array().map(Vec::len), Some(1));
+}
+
+#[tokio::test]
+async fn a_bad_file_is_a_422_naming_file_and_line_and_stores_nothing() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let form = Multipart::default()
+        .file(
+            "file",
+            "fr1.txt",
+            &std::fs::read(data(FR1_EST)).expect("est"),
+        )
+        .file(
+            "file",
+            "fr2.txt",
+            b"# comment\n1.0 0 0 0 0 0 0 1\n2.0 0 0 zero 0 0 0 1\n",
+        );
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            form,
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(
+        r.error(),
+        (
+            "invalid_input".to_owned(),
+            "fr2.txt:3: field 4 (tz) is not a number: 'zero'".to_owned()
+        )
+    );
+    let form = Multipart::default()
+        .file("file", "nope.txt", b"1 0 0 0 0 0 0 1\n")
+        .file("file", "fr1.txt", b"1 0 0 0 0 0 0 1\n")
+        .file("file", "fr1.csv", b"1,0,0,0,1,0,0,0\n");
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            form,
+            &[],
+        )
+        .await;
+    let msg = r.error().1;
+    assert!(
+        msg.contains(
+            "nope.txt: 'nope' is not a sequence of this track (expected one of: fr1, fr2)"
+        ),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("fr1.csv: sequence 'fr1' was already given by fr1.txt"),
+        "{msg}"
+    );
+    let empty = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            Multipart::default().text("method", "x"),
+            &[],
+        )
+        .await;
+    assert_eq!(empty.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let not_multipart = app
+        .raw(
+            "POST",
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            "text/plain",
+            b"hello".to_vec(),
+        )
+        .await;
+    assert_eq!(
+        not_multipart.status,
+        StatusCode::BAD_REQUEST,
+        "{}",
+        not_multipart.text()
+    );
+    assert_eq!(
+        (
+            app.count("submissions").await,
+            app.count("jobs").await,
+            app.count("submission_files").await
+        ),
+        (0, 0, 0)
+    );
+    let none = app.submit("", &track, &[("fr1", FR1_EST)], "x").await;
+    assert_eq!(none.status, StatusCode::UNAUTHORIZED);
+    let org_without_team = app.submit(&org, &track, &[("fr1", FR1_EST)], "x").await;
+    assert_eq!(org_without_team.status, StatusCode::FORBIDDEN);
+    assert_eq!(
+        app.submit(&token, "nope", &[("fr1", FR1_EST)], "x")
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+}
+
+#[tokio::test]
+async fn a_zip_of_sequence_files_is_accepted_with_folders_ignored() {
+    use std::io::Write;
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let opts = zip::write::SimpleFileOptions::default();
+    zip.start_file("results/run1/fr1.txt", opts).expect("entry");
+    zip.write_all(&std::fs::read(data(FR1_EST)).expect("est"))
+        .expect("write");
+    zip.add_directory("results/empty/", opts).expect("dir");
+    let bytes = zip.finish().expect("zip").into_inner();
+    let form = Multipart::default()
+        .text("method", "zipped")
+        .file("file", "results.zip", &bytes);
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            form,
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    app.drain().await;
+    let id = r.json()["id"].as_str().expect("id").to_owned();
+    let v = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
+        .await
+        .json();
+    assert_eq!(
+        (v["status"].as_str(), v["complete"].as_bool()),
+        (Some("done"), Some(false))
+    );
+    assert_eq!(v["sequences"]["fr2"]["status"], "missing");
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["rows"][0]["sequences"]["fr2"], serde_json::Value::Null);
+    let bad_zip =
+        Multipart::default().file("file", "broken.zip", b"PK\x03\x04 definitely not a zip");
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            bad_zip,
+            &[],
+        )
+        .await;
+    assert!(
+        r.error().1.contains("broken.zip: not a readable zip"),
+        "{}",
+        r.text()
+    );
+}
+
+#[tokio::test]
+async fn limits_count_per_utc_day_and_ignore_failed_submissions() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app
+        .standard_track(&org, json!({"daily_limit": 1, "total_limit": 2}))
+        .await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // A submission whose only sequence fails to evaluate ends `failed` and does not count.
+    let far = "1000.0 0 0 0 0 0 0 1\n1001.0 1 0 0 0 0 0 1\n1002.0 2 1 0 0 0 0 1\n";
+    let form = Multipart::default().file("file", "fr1.txt", far.as_bytes());
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            form,
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED);
+    app.drain().await;
+    let failed = app
+        .get(
+            &format!(
+                "/api/v1/submissions/{}",
+                r.json()["id"].as_str().expect("id")
+            ),
+            Some(&token),
+        )
+        .await
+        .json();
+    assert_eq!(failed["status"], "failed", "{failed}");
+    let err = failed["sequences"]["fr1"]["error"].as_str().expect("error");
+    assert!(
+        err.contains("only 0 poses matched") && err.contains("1000 .. 1002"),
+        "the message gives the estimate's span: {err}"
+    );
+    assert_eq!(
+        app.submit(&token, &track, &[("fr1", FR1_EST)], "one")
+            .await
+            .status,
+        StatusCode::ACCEPTED
+    );
+    let over = app.submit(&token, &track, &[("fr1", FR1_EST)], "two").await;
+    assert_eq!(over.status, StatusCode::TOO_MANY_REQUESTS);
+    let retry: u64 = over.headers["retry-after"]
+        .to_str()
+        .expect("ascii")
+        .parse()
+        .expect("seconds");
+    assert_eq!(
+        retry,
+        12 * 3600 + 1,
+        "T0 is noon UTC: the next submission is possible at midnight"
+    );
+    app.clock.advance(12 * 3600 * 1000);
+    assert_eq!(
+        app.submit(&token, &track, &[("fr1", FR1_EST)], "next day")
+            .await
+            .status,
+        StatusCode::ACCEPTED
+    );
+    app.clock.advance(24 * 3600 * 1000);
+    let total = app
+        .submit(&token, &track, &[("fr1", FR1_EST)], "third")
+        .await;
+    assert_eq!(total.status, StatusCode::TOO_MANY_REQUESTS);
+    assert!(
+        total.error().1.contains("all 2 submissions"),
+        "{}",
+        total.text()
+    );
+}
+
+#[tokio::test]
+async fn submissions_outside_the_window_are_a_409() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app
+        .standard_track(
+            &org,
+            json!({"opens_at": "2026-03-02T00:00:00Z", "closes_at": "2026-03-03T00:00:00Z"}),
+        )
+        .await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let early = app
+        .submit(&token, &track, &[("fr1", FR1_EST)], "early")
+        .await;
+    assert_eq!(early.status, StatusCode::CONFLICT);
+    assert!(
+        early
+            .error()
+            .1
+            .contains("opens at 2026-03-02T00:00:00.000Z"),
+        "{}",
+        early.text()
+    );
+    app.clock.set(T0 + 24 * 3600 * 1000);
+    assert_eq!(
+        app.submit(&token, &track, &[("fr1", FR1_EST)], "in time")
+            .await
+            .status,
+        StatusCode::ACCEPTED
+    );
+    app.clock.set(T0 + 48 * 3600 * 1000);
+    assert_eq!(
+        app.submit(&token, &track, &[("fr1", FR1_EST)], "late")
+            .await
+            .status,
+        StatusCode::CONFLICT
+    );
+}
+
+#[tokio::test]
+async fn an_idempotency_key_returns_the_first_submission_again() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let form = || {
+        Multipart::default().file(
+            "file",
+            "fr1.txt",
+            &std::fs::read(data(FR1_EST)).expect("est"),
+        )
+    };
+    let path = format!("/api/v1/tracks/{track}/submissions");
+    let a = app
+        .multipart(
+            &path,
+            Some(&token),
+            form(),
+            &[("Idempotency-Key", "run-42")],
+        )
+        .await;
+    let b = app
+        .multipart(
+            &path,
+            Some(&token),
+            form(),
+            &[("Idempotency-Key", "run-42")],
+        )
+        .await;
+    assert_eq!(
+        (a.status, b.status),
+        (StatusCode::ACCEPTED, StatusCode::ACCEPTED)
+    );
+    assert_eq!(a.json()["id"], b.json()["id"]);
+    assert_eq!(app.count("submissions").await, 1);
+}
+
+#[tokio::test]
+async fn another_team_s_submission_is_a_404_and_organisers_see_everything() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let (bob, _) = app.team("bob", "Beta").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let path = format!("/api/v1/submissions/{id}");
+    let theirs = app.get(&path, Some(&bob)).await;
+    let missing = app
+        .get("/api/v1/submissions/000000000000000000000000", Some(&bob))
+        .await;
+    assert_eq!(
+        (theirs.status, missing.status),
+        (StatusCode::NOT_FOUND, StatusCode::NOT_FOUND)
+    );
+    assert_eq!(
+        theirs.body, missing.body,
+        "another team's submission looks like no submission"
+    );
+    assert_eq!(app.get(&path, None).await.status, StatusCode::UNAUTHORIZED);
+    assert_eq!(app.get(&path, Some(&org)).await.status, StatusCode::OK);
+    assert_eq!(
+        app.json("POST", &format!("{path}/cancel"), Some(&bob), json!({}))
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        app.get("/api/v1/submissions", Some(&bob)).await.json(),
+        json!([])
+    );
+}
+
+#[tokio::test]
+async fn queued_submissions_can_be_cancelled_and_finished_ones_cannot() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let r = app
+        .json(
+            "POST",
+            &format!("/api/v1/submissions/{id}/cancel"),
+            Some(&alice),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(app.drain().await, 0, "a cancelled job is not evaluated");
+    let r = app
+        .json(
+            "POST",
+            &format!("/api/v1/submissions/{id}/cancel"),
+            Some(&alice),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CONFLICT);
+    assert_eq!(
+        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+            .await
+            .json()["status"],
+        "cancelled"
+    );
+}
+
+#[tokio::test]
+async fn organisers_hide_and_mark_baselines_and_the_leaderboard_follows() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let (bob, _) = app.team("bob", "Beta").await;
+    let a = app
+        .submit(
+            &alice,
+            &track,
+            &[("fr1", FR1_EST), ("fr2", FR2_EST)],
+            "full",
+        )
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    app.submit(&bob, &track, &[("fr1", FR1_EST)], "half").await;
+    app.drain().await;
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    let teams: Vec<_> = lb["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .map(|r| {
+            (
+                r["team"].as_str().unwrap_or("").to_owned(),
+                r["complete"].as_bool(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        teams,
+        vec![
+            ("Alpha".to_owned(), Some(true)),
+            ("Beta".to_owned(), Some(false))
+        ]
+    );
+    let member = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{a}"),
+            Some(&alice),
+            json!({"hidden": true}),
+        )
+        .await;
+    assert_eq!(member.status, StatusCode::FORBIDDEN);
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{a}"),
+            Some(&org),
+            json!({"baseline": true}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(
+        app.get("/api/v1/tracks/t/leaderboard", None).await.json()["rows"][0]["baseline"],
+        true
+    );
+    app.json(
+        "PATCH",
+        &format!("/api/v1/submissions/{a}"),
+        Some(&org),
+        json!({"hidden": true}),
+    )
+    .await;
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["rows"].as_array().map(Vec::len), Some(1));
+    assert_eq!(lb["rows"][0]["team"], "Beta");
+    let csv = app
+        .get("/api/v1/tracks/t/leaderboard?format=csv", None)
+        .await;
+    assert!(
+        csv.text()
+            .starts_with("rank,ate_rank,robustness_rank,team,method,complete"),
+        "{}",
+        csv.text()
+    );
+    assert_eq!(csv.text().lines().count(), 2);
+    let tex = app
+        .get("/api/v1/tracks/t/leaderboard?format=latex", None)
+        .await
+        .text();
+    assert!(
+        tex.contains("\\begin{tabular}") && tex.contains("half* (Beta)"),
+        "{tex}"
+    );
+    assert_eq!(
+        app.get("/api/v1/tracks/t/leaderboard?format=pdf", None)
+            .await
+            .status,
+        StatusCode::BAD_REQUEST
+    );
+    let queue = app.get("/api/v1/queue", Some(&org)).await.json();
+    assert_eq!(queue["counts"]["done"], 2);
+    assert_eq!(
+        app.get("/api/v1/queue", Some(&alice)).await.status,
+        StatusCode::FORBIDDEN
+    );
+}
+
+#[tokio::test]
+async fn rescoring_applies_new_track_parameters() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr2", FR2_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    app.drain().await;
+    let before = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .json()["sequences"]["fr2"]["ate"]
+        .as_f64();
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"align": "none"}),
+    )
+    .await;
+    let r = app
+        .json("POST", "/api/v1/tracks/t/rescore", Some(&org), json!({}))
+        .await;
+    assert_eq!(
+        (r.status, r.json()["queued"].as_u64()),
+        (StatusCode::ACCEPTED, Some(1))
+    );
+    assert_eq!(
+        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+            .await
+            .json()["status"],
+        "queued"
+    );
+    app.drain().await;
+    let after = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .json();
+    // evo_ape tum fr2_desk_groundtruth.txt fr2_desk_ORB.txt (no alignment): rmse 3.173994
+    assert!(
+        (after["sequences"]["fr2"]["ate"].as_f64().expect("ate") - 3.173994).abs() < 1e-6,
+        "{after}"
+    );
+    assert_ne!(before, after["sequences"]["fr2"]["ate"].as_f64());
+    assert_eq!(
+        after["sequences"]["fr2"]["report"]["alignment"]["mode"],
+        "none"
+    );
+    assert_eq!(
+        app.json("POST", "/api/v1/tracks/t/rescore", Some(&alice), json!({}))
+            .await
+            .status,
+        StatusCode::FORBIDDEN
+    );
+}
+
+#[tokio::test]
+async fn participants_never_see_ground_truth_values() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    app.drain().await;
+    // Coordinates and stamps of the fixture GT, as they appear in the file.
+    let gt = std::fs::read_to_string(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
+    let needles: Vec<String> = gt
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .step_by(50)
+        .flat_map(|l| {
+            l.split_whitespace()
+                .take(4)
+                .map(str::to_owned)
+                .collect::<Vec<_>>()
+        })
+        .filter(|v| v.len() >= 6)
+        .collect();
+    assert!(needles.len() > 100);
+    let pages = [
+        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+            .await
+            .text(),
+        app.get("/api/v1/submissions", Some(&alice)).await.text(),
+        app.get("/api/v1/tracks", Some(&alice)).await.text(),
+        app.get("/api/v1/tracks/t", None).await.text(),
+        app.get("/api/v1/tracks/t/leaderboard", None).await.text(),
+        app.get("/api/v1/tracks/t/leaderboard?format=csv", None)
+            .await
+            .text(),
+        app.get("/api/v1/tracks/t/leaderboard?format=latex", None)
+            .await
+            .text(),
+    ];
+    for page in &pages {
+        for n in &needles {
+            assert!(
+                !page.contains(n.as_str()),
+                "ground-truth value {n} leaked in {page}"
+            );
+        }
+    }
+    let full = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .text();
+    assert!(full.contains("\"report\""), "organisers get the report");
+}
+
+// ---- the queue, with an injected clock ----
+
+#[tokio::test]
+async fn an_expired_lease_is_claimed_again_and_the_stale_completion_is_refused() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    app.submit(&alice, &track, &[("fr1", FR1_EST)], "a").await;
+    let (a, b) = (
+        app.worker(),
+        slamboard_server::queue::Worker::new(app.state.clone(), "other"),
+    );
+    let first = a.claim().await.expect("claim").expect("a job");
+    assert!(
+        b.claim().await.expect("claim").is_none(),
+        "a leased job is not handed out twice"
+    );
+    app.clock.advance(29_000);
+    assert!(
+        b.claim().await.expect("claim").is_none(),
+        "the lease (30 s) has not expired yet"
+    );
+    app.clock.advance(2_000);
+    let second = b
+        .claim()
+        .await
+        .expect("claim")
+        .expect("the expired job again");
+    assert_eq!(second.submission_id, first.submission_id);
+    assert!(second.lease_token > first.lease_token);
+    assert_eq!(second.attempts, 2);
+    let outcome = a.evaluate(&first).await.expect("evaluates");
+    match a.complete(&first, outcome).await {
+        Err(QueueError::StaleLease(id)) => assert_eq!(id, first.submission_id),
+        other => panic!("a stale completion must be refused, got {other:?}"),
+    }
+    let outcome = b.evaluate(&second).await.expect("evaluates");
+    b.complete(&second, outcome)
+        .await
+        .expect("the current claim completes");
+    assert_eq!(app.count("results").await, 1, "exactly one result");
+}
+
+#[tokio::test]
+async fn a_job_whose_worker_keeps_dying_fails_after_three_attempts() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let w = app.worker();
+    for attempt in 1..=3 {
+        let c = w.claim().await.expect("claim").expect("job");
+        assert_eq!(c.attempts, attempt);
+        app.clock.advance(31_000); // the worker "dies": no heartbeat, no completion
+    }
+    assert!(w.claim().await.expect("claim").is_none());
+    let v = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+        .await
+        .json();
+    assert_eq!(v["status"], "failed");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("3 attempts")),
+        "{v}"
+    );
+}
+
+#[tokio::test]
+async fn a_panicking_evaluation_fails_that_job_and_the_worker_goes_on() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let bad = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "crashes")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let good = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "fine")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let target = bad.clone();
+    let w = app.worker().with_hook(Arc::new(move |id: &str| {
+        if id == target {
+            panic!("injected evaluator panic");
+        }
+    }));
+    assert_eq!(
+        w.process_next().await.expect("queue").as_deref(),
+        Some(bad.as_str())
+    );
+    assert_eq!(
+        w.process_next().await.expect("queue").as_deref(),
+        Some(good.as_str())
+    );
+    let v = app
+        .get(&format!("/api/v1/submissions/{bad}"), Some(&alice))
+        .await
+        .json();
+    assert_eq!(v["status"], "failed");
+    assert!(
+        v["error"].as_str().is_some_and(|e| e.contains("crashed")),
+        "{v}"
+    );
+    assert_eq!(
+        app.get(&format!("/api/v1/submissions/{good}"), Some(&alice))
+            .await
+            .json()["status"],
+        "done"
+    );
+}
+
+#[tokio::test]
+async fn an_evaluation_over_its_time_limit_fails_with_a_message() {
+    let app = TestApp::with_config(|c| c.job_timeout_s = 1).await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "slow")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let w = app.worker().with_hook(Arc::new(|_: &str| {
+        std::thread::sleep(Duration::from_millis(1500))
+    }));
+    w.process_next().await.expect("queue");
+    let v = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+        .await
+        .json();
+    assert_eq!(v["status"], "failed");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("time limit of 1 s")),
+        "{v}"
+    );
+}
+
+#[tokio::test]
+async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let w = app.worker().with_hook(Arc::new(|_: &str| {
+        std::thread::sleep(Duration::from_millis(300))
+    }));
+    let cancel = CancellationToken::new();
+    let stop = cancel.clone();
+    tokio::spawn(async move {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        stop.cancel();
+    });
+    assert_eq!(w.process_next_until(&cancel).await.expect("queue"), None);
+    let running: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'running'")
+        .fetch_one(app.state.db.pool())
+        .await
+        .expect("count");
+    assert_eq!(running, 0);
+    assert_eq!(
+        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+            .await
+            .json()["status"],
+        "queued"
+    );
+    // Given back without using up an attempt; a later worker finishes it.
+    let c = app.worker().claim().await.expect("claim").expect("job");
+    assert_eq!(c.attempts, 1);
+    let outcome = app.worker().evaluate(&c).await.expect("evaluates");
+    assert!(matches!(outcome, Outcome::Scored(_)));
+}

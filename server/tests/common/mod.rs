@@ -1,0 +1,331 @@
+//! Test harness: a fresh data directory, a manual clock and the real router, driven
+//! in-process with `oneshot`.
+
+#![allow(dead_code, reason = "each test binary uses a part of the harness")]
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use http_body_util::BodyExt;
+use serde_json::Value;
+use slamboard_server::clock::ManualClock;
+use slamboard_server::config::ServeConfig;
+use slamboard_server::queue::Worker;
+use slamboard_server::state::AppState;
+use tower::ServiceExt;
+
+/// 2026-03-01T12:00:00Z.
+pub const T0: i64 = 1_772_366_400_000;
+
+pub fn data(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real");
+    assert!(
+        dir.is_dir(),
+        "the real test data must be at {}",
+        dir.display()
+    );
+    dir.join(name)
+}
+
+pub struct TestApp {
+    pub state: AppState,
+    pub clock: Arc<ManualClock>,
+    _dir: tempfile::TempDir,
+}
+
+/// A response: status, headers, body bytes.
+pub struct Reply {
+    pub status: StatusCode,
+    pub headers: axum::http::HeaderMap,
+    pub body: Vec<u8>,
+}
+
+impl Reply {
+    pub fn json(&self) -> Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("JSON body expected ({e}): {}", self.text()))
+    }
+    pub fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+    /// The error envelope's code and message.
+    pub fn error(&self) -> (String, String) {
+        let v = self.json();
+        (
+            v["error"]["code"].as_str().unwrap_or_default().to_owned(),
+            v["error"]["message"]
+                .as_str()
+                .unwrap_or_default()
+                .to_owned(),
+        )
+    }
+}
+
+/// A multipart body under construction.
+#[derive(Default)]
+pub struct Multipart {
+    parts: Vec<u8>,
+}
+
+pub const BOUNDARY: &str = "slamboard-test-boundary-7f3a";
+
+impl Multipart {
+    pub fn text(mut self, name: &str, value: &str) -> Self {
+        self.parts.extend(
+            format!(
+                "--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"{name}\"\r\n\r\n{value}\r\n"
+            )
+            .as_bytes(),
+        );
+        self
+    }
+    pub fn file(mut self, name: &str, file_name: &str, bytes: &[u8]) -> Self {
+        self.parts.extend(
+            format!("--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"{name}\"; filename=\"{file_name}\"\r\nContent-Type: application/octet-stream\r\n\r\n")
+                .as_bytes(),
+        );
+        self.parts.extend(bytes);
+        self.parts.extend(b"\r\n");
+        self
+    }
+    pub fn finish(mut self) -> Vec<u8> {
+        self.parts.extend(format!("--{BOUNDARY}--\r\n").as_bytes());
+        self.parts
+    }
+}
+
+impl TestApp {
+    pub async fn new() -> Self {
+        Self::with_config(|_| {}).await
+    }
+
+    pub async fn with_config(f: impl FnOnce(&mut ServeConfig)) -> Self {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let mut config = ServeConfig::for_data_dir(dir.path().to_path_buf());
+        f(&mut config);
+        let clock = ManualClock::at(T0);
+        let state = AppState::open(config, clock.clone())
+            .await
+            .expect("state opens");
+        Self {
+            state,
+            clock,
+            _dir: dir,
+        }
+    }
+
+    pub fn worker(&self) -> Worker {
+        Worker::new(self.state.clone(), "test-worker")
+    }
+
+    pub async fn send(&self, req: Request<Body>) -> Reply {
+        let resp = slamboard_server::router(self.state.clone())
+            .oneshot(req)
+            .await
+            .expect("the router answers");
+        let status = resp.status();
+        let headers = resp.headers().clone();
+        let body = resp
+            .into_body()
+            .collect()
+            .await
+            .expect("body")
+            .to_bytes()
+            .to_vec();
+        Reply {
+            status,
+            headers,
+            body,
+        }
+    }
+
+    fn builder(method: &str, path: &str, token: Option<&str>) -> axum::http::request::Builder {
+        let mut b = Request::builder().method(method).uri(path);
+        if let Some(t) = token {
+            b = b.header(header::AUTHORIZATION, format!("Bearer {t}"));
+        }
+        b
+    }
+
+    pub async fn get(&self, path: &str, token: Option<&str>) -> Reply {
+        self.send(
+            Self::builder("GET", path, token)
+                .body(Body::empty())
+                .expect("request"),
+        )
+        .await
+    }
+
+    pub async fn json(&self, method: &str, path: &str, token: Option<&str>, body: Value) -> Reply {
+        let req = Self::builder(method, path, token)
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(body.to_string()))
+            .expect("request");
+        self.send(req).await
+    }
+
+    pub async fn raw(
+        &self,
+        method: &str,
+        path: &str,
+        token: Option<&str>,
+        content_type: &str,
+        body: Vec<u8>,
+    ) -> Reply {
+        let req = Self::builder(method, path, token)
+            .header(header::CONTENT_TYPE, content_type)
+            .body(Body::from(body))
+            .expect("request");
+        self.send(req).await
+    }
+
+    pub async fn multipart(
+        &self,
+        path: &str,
+        token: Option<&str>,
+        form: Multipart,
+        extra: &[(&str, &str)],
+    ) -> Reply {
+        let mut b = Self::builder("POST", path, token).header(
+            header::CONTENT_TYPE,
+            format!("multipart/form-data; boundary={BOUNDARY}"),
+        );
+        for (k, v) in extra {
+            b = b.header(*k, *v);
+        }
+        self.send(b.body(Body::from(form.finish())).expect("request"))
+            .await
+    }
+
+    /// An organiser's API token.
+    pub async fn organiser(&self) -> String {
+        slamboard_server::cli::create_organiser(&self.state, "org", "organiser-password".into())
+            .await
+            .expect("organiser created");
+        self.token("org", "organiser-password").await
+    }
+
+    pub async fn token(&self, user: &str, password: &str) -> String {
+        let r = self
+            .json(
+                "POST",
+                "/api/v1/tokens",
+                None,
+                serde_json::json!({"username": user, "password": password}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        r.json()["token"].as_str().expect("token").to_owned()
+    }
+
+    /// Registers `user` creating team `team`; returns the token and the invitation code.
+    pub async fn team(&self, user: &str, team: &str) -> (String, String) {
+        let r = self
+            .json(
+                "POST",
+                "/api/v1/register",
+                None,
+                serde_json::json!({"username": user, "password": "a-long-password", "team": team}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        let invite = r.json()["invite"].as_str().expect("invite").to_owned();
+        (self.token(user, "a-long-password").await, invite)
+    }
+
+    pub async fn create_track(&self, org: &str, body: Value) -> Reply {
+        self.json("POST", "/api/v1/tracks", Some(org), body).await
+    }
+
+    /// Uploads a GT file from the real data as sequence `slug`.
+    pub async fn add_sequence(
+        &self,
+        org: &str,
+        track: &str,
+        slug: &str,
+        category: &str,
+        gt_file: &str,
+    ) -> Reply {
+        let bytes = std::fs::read(data(gt_file)).expect("GT file");
+        let form = Multipart::default()
+            .text("slug", slug)
+            .text("name", slug)
+            .text("category", category)
+            .file("file", gt_file, &bytes);
+        self.multipart(
+            &format!("/api/v1/tracks/{track}/sequences"),
+            Some(org),
+            form,
+            &[],
+        )
+        .await
+    }
+
+    /// A track `t` with sequences `fr1` (fr1_xyz GT) and `fr2` (fr2_desk GT).
+    pub async fn standard_track(&self, org: &str, extra: Value) -> String {
+        let mut body = serde_json::json!({"slug": "t", "name": "Test track"});
+        if let (Some(b), Some(e)) = (body.as_object_mut(), extra.as_object()) {
+            for (k, v) in e {
+                b.insert(k.clone(), v.clone());
+            }
+        }
+        let r = self.create_track(org, body).await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        let r = self
+            .add_sequence(
+                org,
+                "t",
+                "fr1",
+                "geometric",
+                "freiburg1_xyz-groundtruth.txt",
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        let r = self
+            .add_sequence(org, "t", "fr2", "visual", "fr2_desk_groundtruth.txt")
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        "t".into()
+    }
+
+    /// Submits real estimates as `(sequence, file)` pairs.
+    pub async fn submit(
+        &self,
+        token: &str,
+        track: &str,
+        files: &[(&str, &str)],
+        method: &str,
+    ) -> Reply {
+        let mut form = Multipart::default().text("method", method);
+        for (slug, file) in files {
+            let bytes = std::fs::read(data(file)).expect("estimate file");
+            form = form.file("file", &format!("{slug}.txt"), &bytes);
+        }
+        self.multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(token),
+            form,
+            &[],
+        )
+        .await
+    }
+
+    /// Runs the worker until the queue is empty; returns how many jobs it processed.
+    pub async fn drain(&self) -> usize {
+        let w = self.worker();
+        let mut n = 0;
+        while w.process_next().await.expect("queue works").is_some() {
+            n += 1;
+        }
+        n
+    }
+
+    pub async fn count(&self, table: &str) -> i64 {
+        sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}"))
+            .fetch_one(self.state.db.pool())
+            .await
+            .expect("count")
+    }
+}
