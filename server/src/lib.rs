@@ -11,6 +11,7 @@ pub mod config;
 pub mod db;
 pub mod demo;
 pub mod error;
+pub mod pages;
 pub mod queue;
 pub mod ranking;
 pub mod routes;
@@ -41,6 +42,8 @@ pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; 
 /// The whole app for `state`.
 pub fn router(state: AppState) -> Router {
     routes::api(&state)
+        .merge(pages::router(&state))
+        .fallback(pages::not_found)
         .layer(SetResponseHeaderLayer::overriding(
             header::CONTENT_SECURITY_POLICY,
             HeaderValue::from_static(CSP),

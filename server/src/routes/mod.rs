@@ -56,7 +56,7 @@ pub fn api(state: &AppState) -> Router<AppState> {
         .route("/api/v1/submissions/{id}/cancel", post(submissions::cancel))
         .route("/api/v1/queue", get(admin::queue))
         .layer(DefaultBodyLimit::max(SMALL_BODY_LIMIT));
-    uploads.merge(small).fallback(not_found)
+    uploads.merge(small)
 }
 
 async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
@@ -70,7 +70,8 @@ async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
     }
 }
 
-async fn not_found() -> ApiError {
+/// The JSON 404 of unknown API routes.
+pub async fn not_found() -> ApiError {
     ApiError::NotFound("no such route".into())
 }
 

@@ -1,0 +1,151 @@
+//! Register, log in and out, the team page with its API tokens.
+
+use axum::Form;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+
+use super::{PageResult, PageUser, end_session, render, see_other, start_session};
+use crate::clock::rfc3339;
+use crate::db::{teams, tokens};
+use crate::routes::accounts::{RegisterRequest, authenticate, issue_token, register_user};
+use crate::state::AppState;
+
+/// `GET /register`.
+pub async fn register_form(user: PageUser) -> PageResult {
+    Ok(render(
+        "register.html",
+        &user,
+        minijinja::context! { form => minijinja::context! {} },
+    )?
+    .into_response())
+}
+
+/// The register form.
+#[derive(Debug, Deserialize)]
+pub struct RegisterForm {
+    pub username: String,
+    pub password: String,
+    pub team: String,
+    #[serde(default)]
+    pub invite: String,
+}
+
+/// `POST /register`: creates the user (and team, or joins one), logs in, shows the team page.
+pub async fn register(
+    State(state): State<AppState>,
+    user: PageUser,
+    headers: HeaderMap,
+    Form(f): Form<RegisterForm>,
+) -> PageResult {
+    if state.config.registration == crate::config::Registration::Closed {
+        return Err(crate::error::ApiError::Forbidden("registration is closed".into()).into());
+    }
+    let req = RegisterRequest {
+        username: f.username.clone(),
+        password: f.password,
+        team: f.team.clone(),
+        invite: Some(f.invite.clone()).filter(|s| !s.is_empty()),
+    };
+    match register_user(&state, &req).await {
+        Ok(_) => {
+            let created = authenticate(&state, &req.username, &req.password).await?;
+            let cookie = start_session(&state, &headers, created.id).await?;
+            Ok(([(header::SET_COOKIE, cookie)], see_other("/team")).into_response())
+        }
+        Err(e) => {
+            let (status, _) = e.status_and_code();
+            let ctx = minijinja::context! { error => e.public_message(), form => minijinja::context! { username => f.username, team => f.team, invite => f.invite } };
+            Ok((status, render("register.html", &user, ctx)?).into_response())
+        }
+    }
+}
+
+/// `GET /login`.
+pub async fn login_form(user: PageUser) -> PageResult {
+    Ok(render("login.html", &user, minijinja::context! {})?.into_response())
+}
+
+/// The login form.
+#[derive(Debug, Deserialize)]
+pub struct LoginForm {
+    pub username: String,
+    pub password: String,
+}
+
+/// `POST /login`: a new session (the old one, if any, is dropped).
+pub async fn login(
+    State(state): State<AppState>,
+    user: PageUser,
+    headers: HeaderMap,
+    Form(f): Form<LoginForm>,
+) -> PageResult {
+    match authenticate(&state, &f.username, &f.password).await {
+        Ok(u) => {
+            let cookie = start_session(&state, &headers, u.id).await?;
+            let to = if u.is_organiser { "/admin" } else { "/team" };
+            Ok(([(header::SET_COOKIE, cookie)], see_other(to)).into_response())
+        }
+        Err(e) => Ok((
+            StatusCode::UNAUTHORIZED,
+            render(
+                "login.html",
+                &user,
+                minijinja::context! { error => e.public_message(), username => f.username },
+            )?,
+        )
+            .into_response()),
+    }
+}
+
+/// `POST /logout`.
+pub async fn logout(State(state): State<AppState>, headers: HeaderMap) -> PageResult {
+    let cookie = end_session(&state, &headers).await?;
+    Ok(([(header::SET_COOKIE, cookie)], see_other("/")).into_response())
+}
+
+async fn team_page(state: &AppState, user: &PageUser, new_token: Option<String>) -> PageResult {
+    let u = user.require()?;
+    let members = match &user.team {
+        Some(t) => teams::member_names(state.db.pool(), t.id).await?,
+        None => Vec::new(),
+    };
+    let toks: Vec<_> = tokens::of_user(state.db.pool(), u.id)
+        .await?
+        .into_iter()
+        .map(|t| minijinja::context! { id => t.id, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
+        .collect();
+    let ctx = minijinja::context! {
+        team => user.team.as_ref().map(|t| minijinja::context! { name => t.name, invite => t.invite_code }),
+        members => members,
+        tokens => toks,
+        new_token => new_token,
+    };
+    Ok(render("team.html", user, ctx)?.into_response())
+}
+
+/// `GET /team`.
+pub async fn team(State(state): State<AppState>, user: PageUser) -> PageResult {
+    team_page(&state, &user, None).await
+}
+
+/// `POST /team/tokens`: a new API token, shown once on the page that follows.
+pub async fn create_token(State(state): State<AppState>, user: PageUser) -> PageResult {
+    let u = user.require()?;
+    let token = issue_token(&state, u.id).await?;
+    team_page(&state, &user, Some(token)).await
+}
+
+/// `POST /team/tokens/{id}/revoke`.
+pub async fn revoke_token(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<i64>,
+) -> PageResult<Response> {
+    let u = user.require()?;
+    if !tokens::revoke(state.db.pool(), u.id, id, state.now()).await? {
+        return Err(crate::error::ApiError::not_found("token").into());
+    }
+    Ok(see_other("/team"))
+}

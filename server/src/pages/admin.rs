@@ -1,0 +1,256 @@
+//! Organiser pages: tracks (create, edit every setting, publish), sequences and their ground
+//! truth, rescore, hide / flag / baseline / cancel, and the queue.
+
+use std::collections::HashMap;
+
+use axum::Form;
+use axum::extract::{Multipart, Path, State};
+use axum::response::IntoResponse;
+
+use super::{PageResult, PageUser, render, see_other};
+use crate::clock::rfc3339;
+use crate::db::{jobs, sequences, submissions, tracks};
+use crate::error::ApiError;
+use crate::routes::admin::rescore_track;
+use crate::routes::multipart;
+use crate::routes::tracks::{
+    TrackSettings, add_ground_truth, apply, create_track as create_track_service, visible_track,
+};
+use crate::state::AppState;
+
+/// `GET /admin`: tracks, the create form, the queue.
+pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
+    user.require_organiser()?;
+    index_page(&state, &user, None, HashMap::new()).await
+}
+
+async fn index_page(
+    state: &AppState,
+    user: &PageUser,
+    error: Option<String>,
+    values: HashMap<String, String>,
+) -> PageResult {
+    let all: Vec<_> = tracks::list(state.db.pool(), true)
+        .await?
+        .into_iter()
+        .map(|t| minijinja::context! { slug => t.slug, name => t.name, visibility => t.visibility, modality => t.modality })
+        .collect();
+    let counts: HashMap<String, i64> = jobs::counts(state.db.pool()).await?.into_iter().collect();
+    let recent: Vec<_> = jobs::recent(state.db.pool(), 30)
+        .await?
+        .into_iter()
+        .map(|j| {
+            let duration = j.started_at.zip(j.finished_at).map(|(a, b)| format!("{:.2} s", (b - a) as f64 / 1000.0));
+            minijinja::context! { id => j.submission_id, state => j.state, attempts => j.attempts, worker => j.worker, error => j.last_error, enqueued_at => rfc3339(j.enqueued_at), duration => duration }
+        })
+        .collect();
+    let status = if error.is_some() {
+        axum::http::StatusCode::UNPROCESSABLE_ENTITY
+    } else {
+        axum::http::StatusCode::OK
+    };
+    let ctx = minijinja::context! { tracks => all, counts => counts, jobs => recent, error => error, values => values };
+    Ok((status, render("admin.html", user, ctx)?).into_response())
+}
+
+fn text(f: &HashMap<String, String>, k: &str) -> Option<String> {
+    f.get(k).map(|v| v.trim().to_owned())
+}
+
+fn number<T: std::str::FromStr>(
+    f: &HashMap<String, String>,
+    k: &str,
+) -> Result<Option<T>, ApiError> {
+    match text(f, k).filter(|v| !v.is_empty()) {
+        None => Ok(None),
+        Some(v) => v
+            .parse()
+            .map(Some)
+            .map_err(|_| ApiError::Unprocessable(format!("{k} must be a number, got '{v}'"))),
+    }
+}
+
+/// Settings from a form: empty text keeps a setting; empty limits and times clear them.
+fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError> {
+    let clearable_int = |k: &str| -> Result<Option<Option<i64>>, ApiError> {
+        if f.contains_key(k) {
+            Ok(Some(number(f, k)?))
+        } else {
+            Ok(None)
+        }
+    };
+    let clearable_text = |k: &str| {
+        f.contains_key(k)
+            .then(|| text(f, k).filter(|v| !v.is_empty()))
+    };
+    let keep = |k: &str| text(f, k).filter(|v| !v.is_empty());
+    Ok(TrackSettings {
+        slug: keep("slug"),
+        name: keep("name"),
+        description: text(f, "description"),
+        modality: text(f, "modality"),
+        visibility: keep("visibility"),
+        leaderboard_visibility: keep("leaderboard_visibility"),
+        diagnostics: keep("diagnostics"),
+        averaging: keep("averaging"),
+        align: keep("align"),
+        max_diff: number(f, "max_diff")?,
+        dt: number(f, "dt")?,
+        gap_max: number(f, "gap_max")?,
+        max_poses: number(f, "max_poses")?,
+        primary_metric: keep("primary_metric"),
+        counted_entry: keep("counted_entry"),
+        daily_limit: clearable_int("daily_limit")?,
+        total_limit: clearable_int("total_limit")?,
+        opens_at: clearable_text("opens_at"),
+        closes_at: clearable_text("closes_at"),
+    })
+}
+
+/// `POST /admin/tracks`.
+pub async fn create_track(
+    State(state): State<AppState>,
+    user: PageUser,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    user.require_organiser()?;
+    let result = match settings_from(&f) {
+        Ok(s) => create_track_service(&state, s).await,
+        Err(e) => Err(e),
+    };
+    match result {
+        Ok(t) => Ok(see_other(&format!("/admin/tracks/{}", t.slug))),
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
+        Err(e) => index_page(&state, &user, Some(e.public_message()), f).await,
+    }
+}
+
+async fn track_page(
+    state: &AppState,
+    user: &PageUser,
+    slug: &str,
+    error: Option<String>,
+) -> PageResult {
+    let t = visible_track(state, slug, true).await?;
+    let seqs: Vec<_> = sequences::of_track(state.db.pool(), t.id)
+        .await?
+        .into_iter()
+        .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some() })
+        .collect();
+    let subs: Vec<_> = submissions::of_track(state.db.pool(), t.id)
+        .await?
+        .into_iter()
+        .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
+        .collect();
+    let fmt_time = |ms: Option<i64>| ms.map(rfc3339).unwrap_or_default();
+    let ctx = minijinja::context! {
+        track => minijinja::context! {
+            slug => t.slug, name => t.name, description => t.description, modality => t.modality,
+            visibility => t.visibility, leaderboard_visibility => t.leaderboard_visibility, diagnostics => t.diagnostics,
+            averaging => t.averaging, align => t.align, max_diff => t.max_diff, dt => t.dt, gap_max => t.gap_max,
+            max_poses => t.max_poses, primary_metric => t.primary_metric, counted_entry => t.counted_entry,
+            daily_limit => t.daily_limit, total_limit => t.total_limit, opens_at => fmt_time(t.opens_at), closes_at => fmt_time(t.closes_at),
+        },
+        sequences => seqs,
+        submissions => subs,
+        error => error.clone(),
+    };
+    let status = if error.is_some() {
+        axum::http::StatusCode::UNPROCESSABLE_ENTITY
+    } else {
+        axum::http::StatusCode::OK
+    };
+    Ok((status, render("admin_track.html", user, ctx)?).into_response())
+}
+
+/// `GET /admin/tracks/{track}`.
+pub async fn track(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(slug): Path<String>,
+) -> PageResult {
+    user.require_organiser()?;
+    track_page(&state, &user, &slug, None).await
+}
+
+/// `POST /admin/tracks/{track}`: edit settings.
+pub async fn update_track(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(slug): Path<String>,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    user.require_organiser()?;
+    let mut t = visible_track(&state, &slug, true).await?;
+    let result = settings_from(&f).and_then(|mut s| {
+        s.slug = None;
+        apply(&mut t, s)
+    });
+    match result {
+        Ok(()) => {
+            tracks::update(state.db.pool(), &t).await?;
+            Ok(see_other(&format!("/admin/tracks/{slug}")))
+        }
+        Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,
+    }
+}
+
+/// `POST /admin/tracks/{track}/sequences` (multipart GT upload).
+pub async fn add_sequence(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(slug): Path<String>,
+    body: Multipart,
+) -> PageResult {
+    user.require_organiser()?;
+    let t = visible_track(&state, &slug, true).await?;
+    let form = multipart::read(&state.store, body).await?;
+    match add_ground_truth(&state, &t, form).await {
+        Ok(_) => Ok(see_other(&format!("/admin/tracks/{slug}"))),
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
+        Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,
+    }
+}
+
+/// `POST /admin/tracks/{track}/rescore`.
+pub async fn rescore(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(slug): Path<String>,
+) -> PageResult {
+    user.require_organiser()?;
+    let t = visible_track(&state, &slug, true).await?;
+    rescore_track(&state, t.id).await?;
+    Ok(see_other(&format!("/admin/tracks/{slug}")))
+}
+
+/// `POST /admin/submissions/{id}/flags`: `hidden`, `baseline`, `flagged` checkboxes, or
+/// `cancel=1` to cancel a queued submission.
+pub async fn set_flags(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<String>,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    let organiser = user.require_organiser()?;
+    let sub = submissions::by_id(state.db.pool(), &id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("submission"))?;
+    if f.contains_key("cancel") {
+        crate::routes::submissions::cancel_submission(&state, organiser, &id).await?;
+    } else {
+        let on = |k: &str| {
+            f.get(k)
+                .is_some_and(|v| v == "on" || v == "1" || v == "true")
+        };
+        submissions::set_flags(
+            state.db.pool(),
+            &id,
+            on("hidden"),
+            on("baseline"),
+            on("flagged"),
+        )
+        .await?;
+    }
+    Ok(see_other(&format!("/admin/tracks/{}", sub.track_slug)))
+}

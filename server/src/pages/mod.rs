@@ -1,0 +1,402 @@
+//! Server-rendered web pages (SPEC 6): templates in `web/templates`, a stylesheet and one
+//! small script in `web/static` (compiled into the binary; nothing from a CDN, no build step).
+//! Handlers are thin and call the same services as the API.
+//!
+//! Browser sessions: a random cookie (`HttpOnly`, `SameSite=Lax`, `Secure` unless the host is
+//! localhost), stored server-side as its hash, rotated at every login and expiring after
+//! [`SESSION_IDLE_MS`] without use. State-changing requests from another site are refused
+//! (Fetch Metadata, then `Origin`), and no GET changes state.
+
+pub mod account;
+pub mod admin;
+pub mod plots;
+pub mod public;
+pub mod team;
+
+use std::sync::OnceLock;
+
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, FromRequestParts, Request, State};
+use axum::http::request::Parts;
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{Html, IntoResponse, Redirect, Response};
+use axum::routing::{get, post};
+use minijinja::Environment;
+use serde::Serialize;
+
+use crate::auth::hash_secret;
+use crate::db::teams::TeamRow;
+use crate::db::users::UserRow;
+use crate::db::{sessions, teams, users};
+use crate::error::ApiError;
+use crate::state::AppState;
+
+/// Name of the session cookie.
+pub const SESSION_COOKIE: &str = "slamboard_session";
+/// A session unused for this long (12 hours) has expired.
+pub const SESSION_IDLE_MS: i64 = 12 * 3600 * 1000;
+
+static TEMPLATES: OnceLock<Environment<'static>> = OnceLock::new();
+
+fn templates() -> &'static Environment<'static> {
+    TEMPLATES.get_or_init(|| {
+        let mut env = Environment::new();
+        env.set_auto_escape_callback(|_| minijinja::AutoEscape::Html);
+        for (name, source) in [
+            (
+                "base.html",
+                include_str!("../../../web/templates/base.html"),
+            ),
+            (
+                "home.html",
+                include_str!("../../../web/templates/home.html"),
+            ),
+            (
+                "track.html",
+                include_str!("../../../web/templates/track.html"),
+            ),
+            (
+                "login.html",
+                include_str!("../../../web/templates/login.html"),
+            ),
+            (
+                "register.html",
+                include_str!("../../../web/templates/register.html"),
+            ),
+            (
+                "team.html",
+                include_str!("../../../web/templates/team.html"),
+            ),
+            (
+                "submit.html",
+                include_str!("../../../web/templates/submit.html"),
+            ),
+            (
+                "submissions.html",
+                include_str!("../../../web/templates/submissions.html"),
+            ),
+            (
+                "submission.html",
+                include_str!("../../../web/templates/submission.html"),
+            ),
+            (
+                "admin.html",
+                include_str!("../../../web/templates/admin.html"),
+            ),
+            (
+                "admin_track.html",
+                include_str!("../../../web/templates/admin_track.html"),
+            ),
+            (
+                "error.html",
+                include_str!("../../../web/templates/error.html"),
+            ),
+        ] {
+            env.add_template(name, source)
+                .unwrap_or_else(|e| panic!("template {name} is valid: {e}"));
+        }
+        env
+    })
+}
+
+/// Renders a template with `ctx` (plus the caller, for the navigation bar).
+///
+/// # Errors
+/// A template error (a programming error, logged as a 500).
+pub fn render(name: &str, user: &PageUser, ctx: impl Serialize) -> Result<Html<String>, PageError> {
+    let tpl = templates()
+        .get_template(name)
+        .map_err(|e| PageError(ApiError::internal(e)))?;
+    let nav = minijinja::context! {
+        username => user.user.as_ref().map(|u| u.username.clone()),
+        organiser => user.is_organiser(),
+        team => user.team.as_ref().map(|t| t.name.clone()),
+    };
+    let html = tpl
+        .render(minijinja::context! { nav => nav, ..minijinja::Value::from_serialize(&ctx) })
+        .map_err(|e| PageError(ApiError::internal(e)))?;
+    Ok(Html(html))
+}
+
+/// An error shown as a page (404 for what the caller may not see, 403 for a missing role).
+#[derive(Debug)]
+pub struct PageError(pub ApiError);
+
+impl From<ApiError> for PageError {
+    fn from(e: ApiError) -> Self {
+        Self(e)
+    }
+}
+
+impl From<sqlx::Error> for PageError {
+    fn from(e: sqlx::Error) -> Self {
+        Self(ApiError::Database(e))
+    }
+}
+
+impl IntoResponse for PageError {
+    fn into_response(self) -> Response {
+        let (status, _) = self.0.status_and_code();
+        if status.is_server_error() {
+            tracing::error!(error = %self.0, "page failed");
+        }
+        if status == StatusCode::UNAUTHORIZED {
+            return Redirect::to("/login").into_response();
+        }
+        let title = match status {
+            StatusCode::NOT_FOUND => "Not found",
+            StatusCode::FORBIDDEN => "Not allowed",
+            s if s.is_server_error() => "Something went wrong",
+            _ => "That did not work",
+        };
+        let body = templates()
+            .get_template("error.html")
+            .and_then(|t| t.render(minijinja::context! { nav => minijinja::context! {}, status => status.as_u16(), title => title, message => self.0.public_message() }))
+            .unwrap_or_else(|_| format!("{} {title}", status.as_u16()));
+        (status, Html(body)).into_response()
+    }
+}
+
+/// Result of a page handler.
+pub type PageResult<T = Response> = Result<T, PageError>;
+
+/// The browser's user, from the session cookie (anonymous without one).
+#[derive(Debug, Clone, Default)]
+pub struct PageUser {
+    pub user: Option<UserRow>,
+    pub team: Option<TeamRow>,
+}
+
+impl PageUser {
+    /// True for organisers.
+    pub fn is_organiser(&self) -> bool {
+        self.user.as_ref().is_some_and(|u| u.is_organiser)
+    }
+
+    /// The user, or a redirect to the login page.
+    ///
+    /// # Errors
+    /// Unauthorized (rendered as a redirect to `/login`).
+    pub fn require(&self) -> Result<&UserRow, PageError> {
+        self.user
+            .as_ref()
+            .ok_or_else(|| PageError(ApiError::Unauthorized("log in first".into())))
+    }
+
+    /// The user and team, or an error page.
+    ///
+    /// # Errors
+    /// Unauthorized, or 403 when not in a team.
+    pub fn require_team(&self) -> Result<crate::auth::TeamMember, PageError> {
+        let user = self.require()?.clone();
+        let team = self
+            .team
+            .clone()
+            .ok_or_else(|| PageError(ApiError::Forbidden("you are not in a team".into())))?;
+        Ok(crate::auth::TeamMember { user, team })
+    }
+
+    /// The organiser, or a 403 page.
+    ///
+    /// # Errors
+    /// Unauthorized, or 403 without the role.
+    pub fn require_organiser(&self) -> Result<&UserRow, PageError> {
+        let user = self.require()?;
+        if user.is_organiser {
+            Ok(user)
+        } else {
+            Err(PageError(ApiError::Forbidden(
+                "this page is for organisers".into(),
+            )))
+        }
+    }
+}
+
+fn session_cookie(headers: &HeaderMap) -> Option<String> {
+    headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .find_map(|kv| {
+            let (k, v) = kv.trim().split_once('=')?;
+            (k == SESSION_COOKIE).then(|| v.to_owned())
+        })
+}
+
+impl FromRequestParts<AppState> for PageUser {
+    type Rejection = PageError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, PageError> {
+        let Some(secret) = session_cookie(&parts.headers) else {
+            return Ok(Self::default());
+        };
+        let now = state.now();
+        let Some(user_id) = sessions::touch(
+            state.db.pool(),
+            &hash_secret(&secret),
+            now - SESSION_IDLE_MS,
+            now,
+        )
+        .await?
+        else {
+            return Ok(Self::default());
+        };
+        let user = users::by_id(state.db.pool(), user_id).await?;
+        let team = match &user {
+            Some(u) => teams::of_user(state.db.pool(), u.id).await?,
+            None => None,
+        };
+        Ok(Self { user, team })
+    }
+}
+
+fn is_local(headers: &HeaderMap) -> bool {
+    let host = headers
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .unwrap_or("");
+    let name = host.rsplit_once(':').map_or(host, |(h, _)| h);
+    matches!(name, "localhost" | "127.0.0.1" | "[::1]")
+}
+
+/// Starts a session for `user_id` (a fresh id: sessions rotate at login) and returns its
+/// `Set-Cookie` value.
+///
+/// # Errors
+/// Database errors.
+pub async fn start_session(
+    state: &AppState,
+    headers: &HeaderMap,
+    user_id: i64,
+) -> Result<HeaderValue, PageError> {
+    if let Some(old) = session_cookie(headers) {
+        sessions::delete(state.db.pool(), &hash_secret(&old)).await?;
+    }
+    let secret = crate::auth::random_secret("");
+    sessions::insert(state.db.pool(), &hash_secret(&secret), user_id, state.now()).await?;
+    let secure = if is_local(headers) { "" } else { "; Secure" };
+    HeaderValue::from_str(&format!(
+        "{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Lax; Max-Age=43200{secure}"
+    ))
+    .map_err(|e| PageError(ApiError::internal(e)))
+}
+
+/// Ends the session of this request; returns the clearing `Set-Cookie` value.
+///
+/// # Errors
+/// Database errors.
+pub async fn end_session(state: &AppState, headers: &HeaderMap) -> Result<HeaderValue, PageError> {
+    if let Some(old) = session_cookie(headers) {
+        sessions::delete(state.db.pool(), &hash_secret(&old)).await?;
+    }
+    Ok(HeaderValue::from_static(
+        "slamboard_session=; Path=/; HttpOnly; SameSite=Lax; Max-Age=0",
+    ))
+}
+
+/// Refuses state-changing requests that come from another site: `Sec-Fetch-Site` must be
+/// `same-origin` or `none` when sent, and `Origin`, when sent, must name this host.
+async fn same_origin_only(req: Request, next: Next) -> Response {
+    if req.method() != Method::GET && req.method() != Method::HEAD {
+        let h = req.headers();
+        let site = h.get("sec-fetch-site").and_then(|v| v.to_str().ok());
+        let cross_site = site.is_some_and(|s| s != "same-origin" && s != "none");
+        let host = h
+            .get(header::HOST)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        let bad_origin = h
+            .get(header::ORIGIN)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|o| o.split_once("://").map(|(_, rest)| rest) != Some(host));
+        if cross_site || bad_origin {
+            return PageError(ApiError::Forbidden(
+                "cross-site form posts are refused".into(),
+            ))
+            .into_response();
+        }
+    }
+    next.run(req).await
+}
+
+async fn style() -> impl IntoResponse {
+    static_file(
+        "text/css; charset=utf-8",
+        include_str!("../../../web/static/style.css"),
+    )
+}
+
+async fn script() -> impl IntoResponse {
+    static_file(
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/app.js"),
+    )
+}
+
+fn static_file(content_type: &'static str, body: &'static str) -> impl IntoResponse {
+    (
+        [
+            (header::CONTENT_TYPE, content_type),
+            (header::CACHE_CONTROL, "public, max-age=3600"),
+        ],
+        body,
+    )
+}
+
+/// The 404 of unknown paths: JSON under `/api/`, a page elsewhere.
+pub async fn not_found(uri: axum::http::Uri) -> Response {
+    if uri.path().starts_with("/api/") {
+        crate::routes::not_found().await.into_response()
+    } else {
+        PageError(ApiError::NotFound("there is no such page".into())).into_response()
+    }
+}
+
+/// Every page route.
+pub fn router(state: &AppState) -> Router<AppState> {
+    let upload_limit = usize::try_from(state.config.upload_limit()).unwrap_or(usize::MAX);
+    let uploads = Router::new()
+        .route("/tracks/{track}/submit", post(team::submit))
+        .route("/admin/tracks/{track}/sequences", post(admin::add_sequence))
+        .layer(DefaultBodyLimit::max(upload_limit));
+    let pages = Router::new()
+        .route("/", get(public::home))
+        .route("/tracks/{track}", get(public::track))
+        .route("/tracks/{track}/submit", get(team::submit_form))
+        .route(
+            "/register",
+            get(account::register_form).post(account::register),
+        )
+        .route("/login", get(account::login_form).post(account::login))
+        .route("/logout", post(account::logout))
+        .route("/team", get(account::team))
+        .route("/team/tokens", post(account::create_token))
+        .route("/team/tokens/{id}/revoke", post(account::revoke_token))
+        .route("/submissions", get(team::submissions))
+        .route("/submissions/{id}", get(team::submission))
+        .route("/submissions/{id}/cancel", post(team::cancel))
+        .route("/admin", get(admin::index))
+        .route("/admin/tracks", post(admin::create_track))
+        .route(
+            "/admin/tracks/{track}",
+            get(admin::track).post(admin::update_track),
+        )
+        .route("/admin/tracks/{track}/rescore", post(admin::rescore))
+        .route("/admin/submissions/{id}/flags", post(admin::set_flags))
+        .route("/static/style.css", get(style))
+        .route("/static/app.js", get(script))
+        .layer(DefaultBodyLimit::max(crate::routes::SMALL_BODY_LIMIT));
+    uploads
+        .merge(pages)
+        .layer(middleware::from_fn(same_origin_only))
+}
+
+/// Redirect after a successful form post (303, so the browser GETs the target).
+pub fn see_other(to: &str) -> Response {
+    Redirect::to(to).into_response()
+}
+
+/// The state, for handlers that only need it.
+pub type St = State<AppState>;
