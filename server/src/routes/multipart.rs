@@ -80,6 +80,10 @@ pub async fn read(store: &Store, mut multipart: Multipart) -> Result<Form, ApiEr
         let name = field.name().unwrap_or_default().to_owned();
         if let Some(file_name) = field.file_name().map(str::to_owned) {
             let upload = save_file(store, field).await?;
+            // A browser sends an empty, unnamed part for a file input left empty.
+            if file_name.is_empty() && upload.size == 0 {
+                continue;
+            }
             form.files.push((
                 name,
                 IncomingFile {
