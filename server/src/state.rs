@@ -18,6 +18,8 @@ pub struct AppState {
     pub config: Arc<ServeConfig>,
     /// Woken when a job is queued.
     pub jobs_ready: Arc<Notify>,
+    /// Prometheus counters.
+    pub metrics: Arc<crate::metrics::Metrics>,
 }
 
 impl AppState {
@@ -38,6 +40,7 @@ impl AppState {
             clock,
             config: Arc::new(config),
             jobs_ready: Arc::new(Notify::new()),
+            metrics: Arc::default(),
         })
     }
 

@@ -1256,3 +1256,184 @@ async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
     let outcome = app.worker().evaluate(&c).await.expect("evaluates");
     assert!(matches!(outcome, Outcome::Scored(_)));
 }
+
+// ---- OpenAPI and metrics ----
+
+#[tokio::test]
+async fn every_route_is_in_the_openapi_document_and_every_documented_route_exists() {
+    let app = TestApp::new().await;
+    let doc = app.get("/api/openapi.json", None).await.json();
+    assert_eq!(doc["openapi"], "3.1.0");
+    let catalog = slamboard_server::routes::catalog();
+    let documented: usize = doc["paths"]
+        .as_object()
+        .expect("paths")
+        .values()
+        .map(|ops| ops.as_object().map_or(0, |o| o.len()))
+        .sum();
+    assert_eq!(
+        documented,
+        catalog.len(),
+        "one operation per route of the router"
+    );
+    for (route, _) in &catalog {
+        let op = &doc["paths"][route.path][route.method.to_lowercase()];
+        assert!(
+            op["summary"].is_string(),
+            "{} {} is documented",
+            route.method,
+            route.path
+        );
+        let path = route.path.replace("{track}", "nope").replace("{id}", "0");
+        let req = axum::http::Request::builder()
+            .method(route.method)
+            .uri(&path)
+            .body(axum::body::Body::empty())
+            .expect("request");
+        let r = app.send(req).await;
+        assert_ne!(
+            r.status,
+            StatusCode::METHOD_NOT_ALLOWED,
+            "{} {path} is routed",
+            route.method
+        );
+        let fallback = r.status == StatusCode::NOT_FOUND && r.text().contains("no such route");
+        assert!(
+            !fallback,
+            "{} {path} reaches a handler, not the fallback",
+            route.method
+        );
+    }
+    let viewer = app.get("/api/docs", None).await;
+    assert_eq!(viewer.status, StatusCode::OK);
+    assert!(viewer.text().contains("/static/docs.js"));
+    assert_eq!(
+        app.get("/static/docs.js", None).await.status,
+        StatusCode::OK
+    );
+}
+
+/// Parses Prometheus text: every sample line is `name{labels} value`; returns them.
+fn samples(text: &str) -> Vec<(String, f64)> {
+    text.lines()
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            let (name, value) = l
+                .rsplit_once(' ')
+                .unwrap_or_else(|| panic!("sample line: {l}"));
+            let metric = name.split('{').next().unwrap_or_default();
+            assert!(
+                metric.starts_with("slamboard_")
+                    && metric
+                        .bytes()
+                        .all(|b| b.is_ascii_alphanumeric() || b == b'_'),
+                "metric name: {l}"
+            );
+            if let Some(labels) = name.strip_prefix(metric) {
+                assert!(
+                    labels.is_empty() || (labels.starts_with('{') && labels.ends_with('}')),
+                    "labels: {l}"
+                );
+            }
+            (
+                name.to_owned(),
+                value
+                    .parse::<f64>()
+                    .unwrap_or_else(|_| panic!("value: {l}")),
+            )
+        })
+        .collect()
+}
+
+fn sample(all: &[(String, f64)], name: &str) -> f64 {
+    all.iter().find(|(n, _)| n == name).map_or(0.0, |(_, v)| *v)
+}
+
+#[tokio::test]
+async fn metrics_are_prometheus_text_and_move_when_a_submission_is_evaluated() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let before = samples(&app.get("/metrics", None).await.text());
+    assert_eq!(
+        sample(&before, "slamboard_evaluation_duration_seconds_count"),
+        0.0
+    );
+    app.submit(&token, &track, &[("fr1", FR1_EST)], "a").await;
+    let queued = samples(&app.get("/metrics", None).await.text());
+    assert_eq!(
+        sample(&queued, "slamboard_queue_jobs{state=\"queued\"}"),
+        1.0
+    );
+    app.drain().await;
+    let after = samples(&app.get("/metrics", None).await.text());
+    assert_eq!(
+        sample(&after, "slamboard_evaluation_duration_seconds_count"),
+        1.0
+    );
+    assert_eq!(sample(&after, "slamboard_queue_jobs{state=\"done\"}"), 1.0);
+    assert_eq!(
+        sample(&after, "slamboard_queue_jobs{state=\"queued\"}"),
+        0.0
+    );
+    assert_eq!(
+        sample(
+            &after,
+            "slamboard_http_requests_total{route=\"/api/v1/tracks/{track}/submissions\",method=\"POST\",status=\"202\"}"
+        ),
+        1.0
+    );
+    assert!(
+        sample(
+            &after,
+            "slamboard_http_request_duration_seconds_count{route=\"/api/v1/tokens\"}"
+        ) >= 2.0
+    );
+}
+
+#[tokio::test]
+async fn tokens_are_listed_without_secrets_and_revoked_tokens_stop_working() {
+    let app = TestApp::new().await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let second = app.token("alice", "a-long-password").await;
+    let list = app.get("/api/v1/tokens", Some(&token)).await;
+    assert_eq!(list.json().as_array().map(Vec::len), Some(2));
+    assert!(
+        !list.text().contains(&token[4..]),
+        "secrets are never shown again"
+    );
+    let id = list.json()[0]["id"].as_i64().expect("id");
+    let (bob, _) = app.team("bob", "Beta").await;
+    let theirs = app
+        .json(
+            "DELETE",
+            &format!("/api/v1/tokens/{id}"),
+            Some(&bob),
+            json!({}),
+        )
+        .await;
+    assert_eq!(
+        theirs.status,
+        StatusCode::NOT_FOUND,
+        "another user's token is a 404"
+    );
+    let r = app
+        .json(
+            "DELETE",
+            &format!("/api/v1/tokens/{id}"),
+            Some(&token),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    // Tokens are listed newest first: `second` was revoked.
+    assert_eq!(
+        app.get("/api/v1/team", Some(&second)).await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.get("/api/v1/team", Some(&token)).await.status,
+        StatusCode::OK
+    );
+}

@@ -1,13 +1,6 @@
 //! The `slamboard` binary's command line, run as a user runs it.
 
-use std::path::PathBuf;
 use std::process::Command;
-
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/real")
-        .join(name)
-}
 
 fn slamboard(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_slamboard"))
@@ -102,4 +95,318 @@ fn eval_table_shows_the_headline_numbers() {
         text.contains("0.009755"),
         "evo's sim3 ATE rmse appears: {text}"
     );
+}
+
+// ---- client subcommands against the app on a random port ----
+
+mod common;
+
+use common::{TestApp, data};
+
+struct Running {
+    app: TestApp,
+    base: String,
+    org: String,
+    team: String,
+    _stop: tokio::sync::oneshot::Sender<()>,
+}
+
+/// The app with track `t` (fr1, fr2 from the real data) served on 127.0.0.1, with a worker.
+async fn running() -> Running {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, serde_json::json!({})).await;
+    let (team, _) = app.team("alice", "Alpha").await;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let base = format!("http://{}", listener.local_addr().expect("addr"));
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let state = app.state.clone();
+    tokio::spawn(async move {
+        let _ = slamboard_server::serve_state(state, listener, async {
+            let _ = rx.await;
+        })
+        .await;
+    });
+    Running {
+        app,
+        base,
+        org,
+        team,
+        _stop: tx,
+    }
+}
+
+async fn cli(args: Vec<String>, token: Option<String>) -> std::process::Output {
+    tokio::task::spawn_blocking(move || {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_slamboard"));
+        cmd.args(&args)
+            .env_remove("SLAMBOARD_TOKEN")
+            .env_remove("SLAMBOARD_SERVER");
+        if let Some(t) = token {
+            cmd.env("SLAMBOARD_TOKEN", t);
+        }
+        cmd.output().expect("the binary runs")
+    })
+    .await
+    .expect("join")
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| (*x).to_owned()).collect()
+}
+
+fn out(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn validate_checks_files_offline_and_names_the_bad_line() {
+    let dir = tempfile::tempdir().expect("dir");
+    let good = dir.path().join("fr1.txt");
+    std::fs::copy(data("freiburg1_xyz-rgbdslam.txt"), &good).expect("copy");
+    let bad = dir.path().join("fr2.txt");
+    std::fs::write(&bad, "1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0\n").expect("write");
+    let ok = cli(
+        s(&[
+            "validate",
+            "--sequences",
+            "fr1,fr2",
+            good.to_str().expect("utf-8"),
+        ]),
+        None,
+    )
+    .await;
+    assert!(ok.status.success(), "{}", out(&ok));
+    let text = out(&ok);
+    assert!(
+        text.contains("fr1.txt: sequence fr1 (tum, 788 poses)")
+            && text.contains("missing (the entry will be incomplete): fr2"),
+        "{text}"
+    );
+    let no = cli(
+        s(&[
+            "validate",
+            "--sequences",
+            "fr1,fr2",
+            good.to_str().expect("utf-8"),
+            bad.to_str().expect("utf-8"),
+        ]),
+        None,
+    )
+    .await;
+    assert_eq!(no.status.code(), Some(2));
+    assert!(
+        out(&no).contains("fr2.txt:2: expected 8 fields"),
+        "{}",
+        out(&no)
+    );
+    let unknown = cli(
+        s(&[
+            "validate",
+            "--sequences",
+            "a,b",
+            good.to_str().expect("utf-8"),
+        ]),
+        None,
+    )
+    .await;
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(
+        out(&unknown).contains("'fr1' is not a sequence of this track"),
+        "{}",
+        out(&unknown)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn submit_wait_prints_the_results_and_the_leaderboard_has_the_row() {
+    let r = running().await;
+    let dir = tempfile::tempdir().expect("dir");
+    let f1 = dir.path().join("fr1.txt");
+    let f2 = dir.path().join("fr2.txt");
+    std::fs::copy(data("freiburg1_xyz-rgbdslam.txt"), &f1).expect("copy");
+    std::fs::copy(data("fr2_desk_ORB.txt"), &f2).expect("copy");
+    let v = cli(
+        s(&[
+            "validate",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            f1.to_str().expect("utf-8"),
+        ]),
+        None,
+    )
+    .await;
+    assert!(
+        v.status.success(),
+        "validate with the server's sequence list: {}",
+        out(&v)
+    );
+    let none = cli(
+        s(&[
+            "submit",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            f1.to_str().expect("utf-8"),
+        ]),
+        None,
+    )
+    .await;
+    assert_eq!(none.status.code(), Some(2));
+    assert!(out(&none).contains("SLAMBOARD_TOKEN"));
+    let o = cli(
+        s(&[
+            "submit",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--method",
+            "CLI-SLAM",
+            "--sensors",
+            "RGB-D",
+            "--wait",
+            f1.to_str().expect("utf-8"),
+            f2.to_str().expect("utf-8"),
+        ]),
+        Some(r.team.clone()),
+    )
+    .await;
+    let text = out(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("uploading [##############################] 100%"),
+        "a progress bar: {text}"
+    );
+    assert!(
+        text.contains(": done") && text.contains("fr1") && text.contains("0.013"),
+        "per-sequence results: {text}"
+    );
+    let id = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("submission ")
+                .and_then(|l| l.split_whitespace().next())
+                .map(str::to_owned)
+        })
+        .expect("the id is printed");
+    let st = cli(
+        s(&["status", "--server", &r.base, &id]),
+        Some(r.team.clone()),
+    )
+    .await;
+    assert!(
+        st.status.success() && out(&st).contains("done"),
+        "{}",
+        out(&st)
+    );
+    let other = cli(
+        s(&["status", "--server", &r.base, &id]),
+        Some("slb_not_a_token".into()),
+    )
+    .await;
+    assert_eq!(other.status.code(), Some(1));
+    let table = cli(
+        s(&["leaderboard", "--server", &r.base, "--track", "t"]),
+        None,
+    )
+    .await;
+    assert!(
+        out(&table).contains("CLI-SLAM")
+            && out(&table)
+                .lines()
+                .nth(1)
+                .is_some_and(|l| l.starts_with("1 ")),
+        "{}",
+        out(&table)
+    );
+    let csv = cli(
+        s(&[
+            "leaderboard",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--format",
+            "csv",
+        ]),
+        None,
+    )
+    .await;
+    assert!(
+        String::from_utf8_lossy(&csv.stdout)
+            .starts_with("rank,ate_rank,robustness_rank,team,method")
+    );
+    let tex = cli(
+        s(&[
+            "leaderboard",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--format",
+            "latex",
+        ]),
+        None,
+    )
+    .await;
+    assert!(String::from_utf8_lossy(&tex.stdout).contains("\\begin{tabular}"));
+    let json = cli(
+        s(&[
+            "leaderboard",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--format",
+            "json",
+        ]),
+        None,
+    )
+    .await;
+    let lb: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON");
+    assert_eq!(lb["rows"][0]["submission_id"], id.as_str());
+    drop(r.org);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn submit_wait_exits_non_zero_when_the_submission_fails() {
+    let r = running().await;
+    let dir = tempfile::tempdir().expect("dir");
+    let f = dir.path().join("fr1.txt");
+    // Valid TUM, but its stamps are nowhere near the GT's: every sequence fails to evaluate.
+    std::fs::write(
+        &f,
+        "10.0 0 0 0 0 0 0 1\n11.0 1 0 0 0 0 0 1\n12.0 2 1 0 0 0 0 1\n",
+    )
+    .expect("write");
+    let o = cli(
+        s(&[
+            "submit",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--wait",
+            f.to_str().expect("utf-8"),
+        ]),
+        Some(r.team.clone()),
+    )
+    .await;
+    assert_eq!(o.status.code(), Some(1), "{}", out(&o));
+    assert!(
+        out(&o).contains("failed") && out(&o).contains("only 0 poses matched"),
+        "{}",
+        out(&o)
+    );
+    assert_eq!(r.app.count("submissions").await, 1);
 }

@@ -11,6 +11,7 @@ use crate::clock::SystemClock;
 use crate::config::{LogFormat, ServeConfig};
 use crate::state::AppState;
 
+pub mod client;
 pub mod eval;
 
 /// slamboard: SLAM benchmark challenges with evo-exact ATE and SubT-MRS robustness.
@@ -35,11 +36,13 @@ pub enum Command {
     /// Write a consistent copy of the database while the server runs.
     Backup(BackupArgs),
     /// Check trajectory files offline with the server's upload validation.
-    Validate(ClientArgs),
-    /// Upload a submission to a server.
-    Submit(ClientArgs),
-    /// Show a submission's status.
-    Status(ClientArgs),
+    Validate(client::ValidateArgs),
+    /// Upload a submission to a server (token in SLAMBOARD_TOKEN).
+    Submit(Box<client::SubmitArgs>),
+    /// Show a submission's status and results (token in SLAMBOARD_TOKEN).
+    Status(client::StatusArgs),
+    /// Print a track's leaderboard as a table, CSV, JSON or LaTeX.
+    Leaderboard(client::LeaderboardArgs),
 }
 
 /// `slamboard admin`.
@@ -83,13 +86,6 @@ pub struct BackupArgs {
     pub data_dir: PathBuf,
     /// Where to write the copy (must not exist).
     pub dest: PathBuf,
-}
-
-/// Options of the client subcommands (not in this build yet).
-#[derive(Debug, clap::Args)]
-pub struct ClientArgs {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-    pub args: Vec<String>,
 }
 
 /// Starts logging (text or JSON) at `info` unless `RUST_LOG` says otherwise.
@@ -190,12 +186,10 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Command::Validate(_) | Command::Submit(_) | Command::Status(_) => {
-            eprintln!(
-                "slamboard: the client subcommands (validate, submit, status) are not in this build yet"
-            );
-            ExitCode::from(1)
-        }
+        Command::Validate(args) => client::validate(args),
+        Command::Submit(args) => client::submit(*args),
+        Command::Status(args) => client::status(args),
+        Command::Leaderboard(args) => client::leaderboard(args),
     }
 }
 

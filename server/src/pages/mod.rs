@@ -92,6 +92,10 @@ fn templates() -> &'static Environment<'static> {
                 "error.html",
                 include_str!("../../../web/templates/error.html"),
             ),
+            (
+                "docs.html",
+                include_str!("../../../web/templates/docs.html"),
+            ),
         ] {
             env.add_template(name, source)
                 .unwrap_or_else(|e| panic!("template {name} is valid: {e}"));
@@ -321,6 +325,17 @@ async fn same_origin_only(req: Request, next: Next) -> Response {
     next.run(req).await
 }
 
+async fn docs_script() -> impl IntoResponse {
+    static_file(
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/docs.js"),
+    )
+}
+
+async fn api_docs(user: PageUser) -> PageResult {
+    Ok(render("docs.html", &user, minijinja::context! {})?.into_response())
+}
+
 async fn style() -> impl IntoResponse {
     static_file(
         "text/css; charset=utf-8",
@@ -387,6 +402,8 @@ pub fn router(state: &AppState) -> Router<AppState> {
         .route("/admin/submissions/{id}/flags", post(admin::set_flags))
         .route("/static/style.css", get(style))
         .route("/static/app.js", get(script))
+        .route("/static/docs.js", get(docs_script))
+        .route("/api/docs", get(api_docs))
         .layer(DefaultBodyLimit::max(crate::routes::SMALL_BODY_LIMIT));
     uploads
         .merge(pages)

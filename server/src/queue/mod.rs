@@ -98,6 +98,7 @@ impl Worker {
         for (submission_id, attempts) in jobs::expired(self.state.db.pool(), now).await? {
             let mut tx = self.state.db.begin_write().await?;
             if attempts >= MAX_ATTEMPTS {
+                self.state.metrics.failure("worker_lost");
                 let msg = format!(
                     "evaluation did not finish in {MAX_ATTEMPTS} attempts: the worker stopped answering each time"
                 );
@@ -170,16 +171,20 @@ impl Worker {
                     .or_else(|| payload.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "unknown".to_owned());
                 tracing::error!(submission.id = %claim.submission_id, panic = %msg, "evaluator panicked");
+                self.state.metrics.failure("panic");
                 Outcome::Failed(
                     "the evaluator crashed on this submission; the organisers have been told"
                         .into(),
                 )
             }
             Ok(Err(join)) => Outcome::Failed(format!("evaluation was interrupted: {join}")),
-            Err(_) => Outcome::Failed(format!(
-                "evaluation exceeded the time limit of {} s",
-                limit.as_secs()
-            )),
+            Err(_) => {
+                self.state.metrics.failure("timeout");
+                Outcome::Failed(format!(
+                    "evaluation exceeded the time limit of {} s",
+                    limit.as_secs()
+                ))
+            }
         })
     }
 
@@ -207,6 +212,9 @@ impl Worker {
                 results::delete_of(&mut *tx, id).await?;
                 for r in &results {
                     results::insert(&mut *tx, id, r, &params, version, now).await?;
+                    if r.status == "failed" {
+                        self.state.metrics.failure("sequence");
+                    }
                 }
                 let all_failed =
                     !results.is_empty() && results.iter().all(|r| r.status == "failed");
@@ -291,6 +299,9 @@ impl Worker {
             }
         };
         self.complete(&claim, outcome).await?;
+        self.state
+            .metrics
+            .evaluation(started.elapsed().as_secs_f64());
         tracing::info!(submission.id = %claim.submission_id, eval.duration_ms = started.elapsed().as_millis() as u64, "job done");
         Ok(Some(claim.submission_id.clone()))
     }

@@ -160,3 +160,23 @@ pub async fn team(
         serde_json::json!({"name": who.team.name, "members": members, "invite": who.team.invite_code}),
     ))
 }
+
+/// `GET /api/v1/tokens`: the caller's tokens.
+pub async fn list_tokens(
+    State(state): State<AppState>,
+    who: crate::auth::CurrentUser,
+) -> ApiResult<Json<Vec<tokens::TokenRow>>> {
+    Ok(Json(tokens::of_user(state.db.pool(), who.user.id).await?))
+}
+
+/// `DELETE /api/v1/tokens/{id}`: revokes one of the caller's tokens (another user's is 404).
+pub async fn revoke_token(
+    State(state): State<AppState>,
+    who: crate::auth::CurrentUser,
+    axum::extract::Path(id): axum::extract::Path<i64>,
+) -> ApiResult<Json<serde_json::Value>> {
+    if !tokens::revoke(state.db.pool(), who.user.id, id, state.now()).await? {
+        return Err(ApiError::not_found("token"));
+    }
+    Ok(Json(serde_json::json!({"id": id, "revoked": true})))
+}

@@ -1,0 +1,38 @@
+# The server and a separate evaluator worker on one shared data volume (SQLite in WAL mode
+# works across containers of one host sharing a local volume). Start from the repository
+# root: docker compose -f docker/compose.yaml up --build
+services:
+  server:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    command: ["serve"]
+    environment:
+      SLAMBOARD_BIND: 0.0.0.0:8080
+      SLAMBOARD_DATA_DIR: /data
+      SLAMBOARD_IN_PROCESS_WORKER: "false"
+      SLAMBOARD_REGISTRATION: open
+      SLAMBOARD_LOG_FORMAT: json
+    ports:
+      - "8080:8080"
+    volumes:
+      - slamboard-data:/data
+    restart: unless-stopped
+  worker:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    command: ["worker"]
+    environment:
+      SLAMBOARD_DATA_DIR: /data
+      SLAMBOARD_LOG_FORMAT: json
+    volumes:
+      - slamboard-data:/data
+    depends_on:
+      server:
+        condition: service_healthy
+    healthcheck:
+      disable: true
+    restart: unless-stopped
+volumes:
+  slamboard-data:

@@ -1,0 +1,582 @@
+//! The client side of the command line (SPEC 4): `validate` (offline, with exactly the
+//! server's upload validation), `submit` (with a progress bar, `--wait` for the results),
+//! `status` and `leaderboard`. The token comes from `SLAMBOARD_TOKEN`, never from a flag.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use serde_json::Value;
+
+use crate::store::Store;
+use crate::upload::{self, ExpectedSequence, IncomingFile};
+
+/// Where the server is.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServerArgs {
+    /// Base URL of the slamboard server.
+    #[arg(
+        long,
+        env = "SLAMBOARD_SERVER",
+        default_value = "http://127.0.0.1:8080"
+    )]
+    pub server: String,
+}
+
+/// `slamboard validate`.
+#[derive(Debug, clap::Args)]
+pub struct ValidateArgs {
+    /// The track's sequence slugs (or give --server and --track to fetch them).
+    #[arg(long, value_delimiter = ',', conflicts_with = "track")]
+    pub sequences: Vec<String>,
+    /// Base URL of a server to fetch the sequence list from.
+    #[arg(long, env = "SLAMBOARD_SERVER", requires = "track")]
+    pub server: Option<String>,
+    /// Track whose sequences to fetch.
+    #[arg(long)]
+    pub track: Option<String>,
+    /// Most poses accepted per file.
+    #[arg(long, default_value_t = 2_000_000)]
+    pub max_poses: usize,
+    /// Trajectory files, or one zip.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+}
+
+/// `slamboard submit`.
+#[derive(Debug, clap::Args)]
+pub struct SubmitArgs {
+    #[command(flatten)]
+    pub server: ServerArgs,
+    /// Track to submit to.
+    #[arg(long)]
+    pub track: String,
+    /// Method name (the team's name when absent).
+    #[arg(long)]
+    pub method: Option<String>,
+    #[arg(long)]
+    pub description: Option<String>,
+    #[arg(long)]
+    pub paper_url: Option<String>,
+    #[arg(long)]
+    pub code_url: Option<String>,
+    #[arg(long)]
+    pub odometry_type: Option<String>,
+    #[arg(long)]
+    pub sensors: Option<String>,
+    #[arg(long)]
+    pub hardware: Option<String>,
+    #[arg(long)]
+    pub runtime_ms: Option<String>,
+    #[arg(long)]
+    pub cpu_gpu: Option<String>,
+    #[arg(long)]
+    pub ram: Option<String>,
+    /// Make a retry of this command return the first submission instead of a second one.
+    #[arg(long)]
+    pub idempotency_key: Option<String>,
+    /// Follow the submission to `done` or `failed` and print its results (exit 1 on failed).
+    #[arg(long)]
+    pub wait: bool,
+    /// Trajectory files named <sequence>.<ext>, or one zip.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+}
+
+/// `slamboard status`.
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    pub server: ServerArgs,
+    /// Submission id.
+    pub id: String,
+}
+
+/// Output formats of `slamboard leaderboard`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LeaderboardFormat {
+    Table,
+    Csv,
+    Json,
+    Latex,
+}
+
+/// `slamboard leaderboard`.
+#[derive(Debug, clap::Args)]
+pub struct LeaderboardArgs {
+    #[command(flatten)]
+    pub server: ServerArgs,
+    #[arg(long)]
+    pub track: String,
+    #[arg(long, value_enum, default_value = "table")]
+    pub format: LeaderboardFormat,
+}
+
+/// A failure of a client command: the message and the exit code.
+#[derive(Debug)]
+struct Failure(String, u8);
+
+type CliResult<T> = Result<T, Failure>;
+
+fn usage(msg: impl Into<String>) -> Failure {
+    Failure(msg.into(), 2)
+}
+
+fn runtime_error(msg: impl Into<String>) -> Failure {
+    Failure(msg.into(), 1)
+}
+
+fn finish(r: CliResult<()>) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure(msg, code)) => {
+            eprintln!("{msg}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn block_on<F: std::future::Future<Output = CliResult<()>>>(f: F) -> ExitCode {
+    match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => finish(rt.block_on(f)),
+        Err(e) => finish(Err(runtime_error(e.to_string()))),
+    }
+}
+
+fn token() -> CliResult<String> {
+    std::env::var("SLAMBOARD_TOKEN")
+        .ok()
+        .filter(|t| !t.is_empty())
+        .ok_or_else(|| {
+            usage("set SLAMBOARD_TOKEN to an API token (from the team page or POST /api/v1/tokens)")
+        })
+}
+
+async fn get_json(http: &reqwest::Client, url: &str, token: Option<&str>) -> CliResult<Value> {
+    let mut req = http.get(url);
+    if let Some(t) = token {
+        req = req.bearer_auth(t);
+    }
+    let resp = req
+        .send()
+        .await
+        .map_err(|e| runtime_error(format!("{url}: {e}")))?;
+    json_or_error(resp).await
+}
+
+async fn json_or_error(resp: reqwest::Response) -> CliResult<Value> {
+    let status = resp.status();
+    let body: Value = resp.json().await.unwrap_or(Value::Null);
+    if status.is_success() {
+        Ok(body)
+    } else {
+        let msg = body["error"]["message"]
+            .as_str()
+            .unwrap_or("(no message)")
+            .to_owned();
+        let code = if status.as_u16() == 422 { 2 } else { 1 };
+        Err(Failure(format!("server answered {status}: {msg}"), code))
+    }
+}
+
+async fn fetch_sequences(
+    http: &reqwest::Client,
+    server: &str,
+    track: &str,
+) -> CliResult<(Vec<ExpectedSequence>, usize)> {
+    let t = get_json(
+        http,
+        &format!("{}/api/v1/tracks/{track}", server.trim_end_matches('/')),
+        None,
+    )
+    .await?;
+    let seqs = t["sequences"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .enumerate()
+                .filter_map(|(i, s)| {
+                    Some(ExpectedSequence {
+                        id: i as i64,
+                        slug: s["slug"].as_str()?.to_owned(),
+                        gt_poses: None,
+                    })
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let max_poses = t["max_poses"]
+        .as_u64()
+        .and_then(|n| usize::try_from(n).ok())
+        .unwrap_or(2_000_000);
+    Ok((seqs, max_poses))
+}
+
+/// Validates files as the server would (without the GT pose count of KITTI files, which
+/// only the server knows): returns one line per accepted file.
+fn validate_files(
+    expected: &[ExpectedSequence],
+    files: &[PathBuf],
+    max_poses: usize,
+) -> CliResult<Vec<String>> {
+    let dir = tempfile::tempdir().map_err(|e| runtime_error(e.to_string()))?;
+    let store = Store::open(dir.path()).map_err(|e| runtime_error(e.to_string()))?;
+    let mut incoming = Vec::new();
+    for path in files {
+        let file =
+            std::fs::File::open(path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+        let upload = store
+            .write_temp(file, u64::MAX)
+            .map_err(|e| runtime_error(e.to_string()))?;
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        incoming.push(IncomingFile { name, upload });
+    }
+    let expanded = upload::expand(&store, incoming, 4 * 1024 * 1024 * 1024)
+        .map_err(|e| usage(e.public_message()))?;
+    let accepted = upload::validate_submission(expected, expanded, max_poses)
+        .map_err(|e| usage(e.public_message()))?;
+    let names: Vec<&str> = expected.iter().map(|s| s.slug.as_str()).collect();
+    let mut lines: Vec<String> = accepted
+        .iter()
+        .map(|a| {
+            format!(
+                "{}: sequence {} ({}, {} poses)",
+                a.file_name, a.slug, a.format, a.poses
+            )
+        })
+        .collect();
+    let missing: Vec<&str> = names
+        .iter()
+        .filter(|n| !accepted.iter().any(|a| a.slug == **n))
+        .copied()
+        .collect();
+    if !missing.is_empty() {
+        lines.push(format!(
+            "missing (the entry will be incomplete): {}",
+            missing.join(", ")
+        ));
+    }
+    Ok(lines)
+}
+
+/// `slamboard validate`.
+pub fn validate(args: ValidateArgs) -> ExitCode {
+    block_on(async move {
+        let (expected, max_poses) = match (&args.server, &args.track) {
+            (Some(server), Some(track)) => {
+                fetch_sequences(&reqwest::Client::new(), server, track).await?
+            }
+            _ if !args.sequences.is_empty() => (
+                args.sequences
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| ExpectedSequence {
+                        id: i as i64,
+                        slug: s.clone(),
+                        gt_poses: None,
+                    })
+                    .collect(),
+                args.max_poses,
+            ),
+            _ => {
+                return Err(usage(
+                    "give --sequences SLUG[,SLUG...] or --server URL --track SLUG",
+                ));
+            }
+        };
+        let files = args.files.clone();
+        let lines =
+            tokio::task::spawn_blocking(move || validate_files(&expected, &files, max_poses))
+                .await
+                .map_err(|e| runtime_error(e.to_string()))??;
+        for l in lines {
+            println!("{l}");
+        }
+        println!("valid");
+        Ok(())
+    })
+}
+
+fn bar(done: u64, total: u64) -> String {
+    let width = 30usize;
+    let filled = if total == 0 {
+        width
+    } else {
+        (done.min(total) as f64 / total as f64 * width as f64) as usize
+    };
+    format!(
+        "[{}{}] {:>3}% {}/{} KiB",
+        "#".repeat(filled),
+        "-".repeat(width - filled),
+        (done * 100).checked_div(total).unwrap_or(100),
+        done / 1024,
+        total / 1024
+    )
+}
+
+fn zip_files(files: &[PathBuf]) -> CliResult<Vec<u8>> {
+    if files.len() == 1
+        && files[0]
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("zip"))
+    {
+        return std::fs::read(&files[0]).map_err(|e| usage(format!("{}: {e}", files[0].display())));
+    }
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for path in files {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .ok_or_else(|| usage(format!("{}: not a file", path.display())))?;
+        let bytes = std::fs::read(path).map_err(|e| usage(format!("{}: {e}", path.display())))?;
+        zip.start_file(name, zip::write::SimpleFileOptions::default())
+            .map_err(|e| runtime_error(e.to_string()))?;
+        zip.write_all(&bytes)
+            .map_err(|e| runtime_error(e.to_string()))?;
+    }
+    Ok(zip
+        .finish()
+        .map_err(|e| runtime_error(e.to_string()))?
+        .into_inner())
+}
+
+fn print_results(v: &Value) {
+    println!(
+        "submission {} on {}: {}",
+        v["id"].as_str().unwrap_or(""),
+        v["track"].as_str().unwrap_or(""),
+        v["status"].as_str().unwrap_or("")
+    );
+    if let Some(e) = v["error"].as_str() {
+        println!("error: {e}");
+    }
+    let num = |x: &Value| {
+        x.as_f64()
+            .map_or_else(|| "-".to_owned(), |f| format!("{f:.3}"))
+    };
+    if v["summary"].is_object() {
+        println!(
+            "average: ATE {} m, R_p {}, R_r {}{}",
+            num(&v["summary"]["ate"]),
+            num(&v["summary"]["r_p"]),
+            num(&v["summary"]["r_r"]),
+            if v["complete"] == true {
+                ""
+            } else {
+                " (incomplete*)"
+            }
+        );
+    }
+    if let Some(seqs) = v["sequences"].as_object() {
+        println!(
+            "{:<24}{:<9}{:>10}{:>8}{:>8}  message",
+            "sequence", "status", "ATE (m)", "R_p", "R_r"
+        );
+        for (slug, r) in seqs {
+            println!(
+                "{slug:<24}{:<9}{:>10}{:>8}{:>8}  {}",
+                r["status"].as_str().unwrap_or(""),
+                num(&r["ate"]),
+                num(&r["r_p"]),
+                num(&r["r_r"]),
+                r["error"].as_str().unwrap_or("")
+            );
+        }
+    }
+}
+
+/// `slamboard submit`.
+pub fn submit(args: SubmitArgs) -> ExitCode {
+    block_on(async move {
+        let token = token()?;
+        let server = args.server.server.trim_end_matches('/').to_owned();
+        let http = reqwest::Client::new();
+        let (expected, max_poses) = fetch_sequences(&http, &server, &args.track).await?;
+        let files = args.files.clone();
+        let lines =
+            tokio::task::spawn_blocking(move || validate_files(&expected, &files, max_poses))
+                .await
+                .map_err(|e| runtime_error(e.to_string()))??;
+        for l in &lines {
+            eprintln!("{l}");
+        }
+        let body = zip_files(&args.files)?;
+        let total = body.len() as u64;
+        let chunks: Vec<Result<bytes::Bytes, std::io::Error>> = body
+            .chunks(64 * 1024)
+            .map(|c| Ok(bytes::Bytes::copy_from_slice(c)))
+            .collect();
+        let counter = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let stream = futures_util::stream::iter(chunks).map(
+            move |c: Result<bytes::Bytes, std::io::Error>| {
+                if let Ok(b) = &c {
+                    let now = counter
+                        .fetch_add(b.len() as u64, std::sync::atomic::Ordering::Relaxed)
+                        + b.len() as u64;
+                    eprint!("\ruploading {}", bar(now, total));
+                }
+                c
+            },
+        );
+        let part =
+            reqwest::multipart::Part::stream_with_length(reqwest::Body::wrap_stream(stream), total)
+                .file_name("submission.zip");
+        let mut form = reqwest::multipart::Form::new().part("file", part);
+        for (name, value) in [
+            ("method", &args.method),
+            ("description", &args.description),
+            ("paper_url", &args.paper_url),
+            ("code_url", &args.code_url),
+            ("odometry_type", &args.odometry_type),
+            ("sensors", &args.sensors),
+            ("hardware", &args.hardware),
+            ("runtime_ms", &args.runtime_ms),
+            ("cpu_gpu", &args.cpu_gpu),
+            ("ram", &args.ram),
+        ] {
+            if let Some(v) = value {
+                form = form.text(name, v.clone());
+            }
+        }
+        let mut req = http
+            .post(format!("{server}/api/v1/tracks/{}/submissions", args.track))
+            .bearer_auth(&token)
+            .multipart(form);
+        if let Some(k) = &args.idempotency_key {
+            req = req.header("Idempotency-Key", k);
+        }
+        let resp = req
+            .send()
+            .await
+            .map_err(|e| runtime_error(format!("upload failed: {e}")))?;
+        eprintln!();
+        let v = json_or_error(resp).await?;
+        let id = v["id"].as_str().unwrap_or_default().to_owned();
+        println!("submission {id} {}", v["status"].as_str().unwrap_or(""));
+        if !args.wait {
+            return Ok(());
+        }
+        let started = Instant::now();
+        let mut last = String::new();
+        let spinner = ['|', '/', '-', '\\'];
+        let mut tick = 0usize;
+        loop {
+            let v = get_json(
+                &http,
+                &format!("{server}/api/v1/submissions/{id}"),
+                Some(&token),
+            )
+            .await?;
+            let status = v["status"].as_str().unwrap_or("").to_owned();
+            if status != last {
+                eprint!("\r{status:<10}");
+                last = status.clone();
+            }
+            if matches!(status.as_str(), "done" | "failed" | "cancelled") {
+                eprintln!();
+                print_results(&v);
+                return if status == "done" {
+                    Ok(())
+                } else {
+                    Err(runtime_error(format!("submission {id} {status}")))
+                };
+            }
+            tick += 1;
+            eprint!(
+                "\r{status:<10} {} {:>4} s",
+                spinner[tick % 4],
+                started.elapsed().as_secs()
+            );
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+    })
+}
+
+/// `slamboard status ID`.
+pub fn status(args: StatusArgs) -> ExitCode {
+    block_on(async move {
+        let token = token()?;
+        let v = get_json(
+            &reqwest::Client::new(),
+            &format!(
+                "{}/api/v1/submissions/{}",
+                args.server.server.trim_end_matches('/'),
+                args.id
+            ),
+            Some(&token),
+        )
+        .await?;
+        print_results(&v);
+        Ok(())
+    })
+}
+
+/// `slamboard leaderboard`.
+pub fn leaderboard(args: LeaderboardArgs) -> ExitCode {
+    block_on(async move {
+        let base = format!(
+            "{}/api/v1/tracks/{}/leaderboard",
+            args.server.server.trim_end_matches('/'),
+            args.track
+        );
+        let http = reqwest::Client::new();
+        match args.format {
+            LeaderboardFormat::Csv | LeaderboardFormat::Latex => {
+                let fmt = if args.format == LeaderboardFormat::Csv {
+                    "csv"
+                } else {
+                    "latex"
+                };
+                let resp = http
+                    .get(format!("{base}?format={fmt}"))
+                    .send()
+                    .await
+                    .map_err(|e| runtime_error(e.to_string()))?;
+                if !resp.status().is_success() {
+                    return json_or_error(resp).await.map(|_| ());
+                }
+                print!(
+                    "{}",
+                    resp.text()
+                        .await
+                        .map_err(|e| runtime_error(e.to_string()))?
+                );
+            }
+            LeaderboardFormat::Json => println!("{}", get_json(&http, &base, None).await?),
+            LeaderboardFormat::Table => {
+                let lb = get_json(&http, &base, None).await?;
+                let num = |x: &Value| {
+                    x.as_f64()
+                        .map_or_else(|| "-".to_owned(), |f| format!("{f:.3}"))
+                };
+                println!(
+                    "{:<5}{:<28}{:<20}{:>10}{:>8}{:>8}{:>6}{:>6}",
+                    "rank", "method", "team", "ATE (m)", "R_p", "R_r", "ATE#", "Rob#"
+                );
+                for r in lb["rows"].as_array().into_iter().flatten() {
+                    let star = if r["complete"] == true { "" } else { "*" };
+                    println!(
+                        "{:<5}{:<28}{:<20}{:>10}{:>8}{:>8}{:>6}{:>6}",
+                        r["rank"].to_string(),
+                        format!("{}{star}", r["method"].as_str().unwrap_or("")),
+                        r["team"].as_str().unwrap_or(""),
+                        num(&r["ate"]),
+                        num(&r["r_p"]),
+                        num(&r["r_r"]),
+                        r["ate_rank"].to_string(),
+                        r["robustness_rank"].to_string()
+                    );
+                }
+            }
+        }
+        Ok(())
+    })
+}
