@@ -51,6 +51,12 @@ pub struct ServeConfig {
     /// Run an evaluator worker inside the server (turn off when workers run apart).
     #[arg(long, env = "SLAMBOARD_IN_PROCESS_WORKER", default_value_t = true, action = clap::ArgAction::Set)]
     pub in_process_worker: bool,
+    /// A request body that sends nothing for this long is cut off, seconds.
+    #[arg(long, env = "SLAMBOARD_BODY_IDLE_TIMEOUT_S", default_value_t = 30)]
+    pub body_idle_timeout_s: u64,
+    /// Longest time for one request (uploads included), seconds.
+    #[arg(long, env = "SLAMBOARD_REQUEST_TIMEOUT_S", default_value_t = 900)]
+    pub request_timeout_s: u64,
     /// Log format.
     #[arg(long, env = "SLAMBOARD_LOG_FORMAT", value_enum, default_value = "text")]
     pub log_format: LogFormat,
@@ -69,6 +75,8 @@ impl ServeConfig {
             job_timeout_s: 600,
             lease_s: 30,
             in_process_worker: true,
+            body_idle_timeout_s: 30,
+            request_timeout_s: 900,
             log_format: LogFormat::Text,
         }
     }

@@ -15,6 +15,7 @@ pub mod metrics;
 pub mod pages;
 pub mod queue;
 pub mod ranking;
+pub mod ratelimit;
 pub mod routes;
 pub mod state;
 pub mod store;
@@ -64,6 +65,13 @@ pub fn router(state: AppState) -> Router {
         .layer(SetResponseHeaderLayer::overriding(
             header::REFERRER_POLICY,
             HeaderValue::from_static("same-origin"),
+        ))
+        .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(
+            std::time::Duration::from_secs(state.config.body_idle_timeout_s),
+        ))
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
+            axum::http::StatusCode::REQUEST_TIMEOUT,
+            std::time::Duration::from_secs(state.config.request_timeout_s),
         ))
         .layer(axum::middleware::from_fn(request_span))
         .with_state(state)
@@ -141,13 +149,16 @@ pub async fn serve_state(
     tracing::info!("slamboard listening on http://{addr}");
     let app = router(state.clone());
     let stop = cancel.clone();
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            stop.cancel();
-        })
-        .await
-        .map_err(ApiError::internal)?;
+    axum::serve(
+        listener,
+        app.into_make_service_with_connect_info::<std::net::SocketAddr>(),
+    )
+    .with_graceful_shutdown(async move {
+        shutdown.await;
+        stop.cancel();
+    })
+    .await
+    .map_err(ApiError::internal)?;
     cancel.cancel();
     if let Some(w) = worker {
         let _ = w.await;

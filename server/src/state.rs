@@ -20,6 +20,8 @@ pub struct AppState {
     pub jobs_ready: Arc<Notify>,
     /// Prometheus counters.
     pub metrics: Arc<crate::metrics::Metrics>,
+    /// Login, registration and upload rate limits.
+    pub limiter: Arc<crate::ratelimit::RateLimiter>,
 }
 
 impl AppState {
@@ -41,6 +43,7 @@ impl AppState {
             config: Arc::new(config),
             jobs_ready: Arc::new(Notify::new()),
             metrics: Arc::default(),
+            limiter: Arc::default(),
         })
     }
 

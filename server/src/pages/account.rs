@@ -2,13 +2,14 @@
 
 use axum::Form;
 use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::http::{HeaderMap, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{PageResult, PageUser, end_session, render, see_other, start_session};
 use crate::clock::rfc3339;
 use crate::db::{teams, tokens};
+use crate::ratelimit::ClientAddr;
 use crate::routes::accounts::{RegisterRequest, authenticate, issue_token, register_user};
 use crate::state::AppState;
 
@@ -37,6 +38,7 @@ pub async fn register(
     State(state): State<AppState>,
     user: PageUser,
     headers: HeaderMap,
+    ClientAddr(client): ClientAddr,
     Form(f): Form<RegisterForm>,
 ) -> PageResult {
     if state.config.registration == crate::config::Registration::Closed {
@@ -48,9 +50,9 @@ pub async fn register(
         team: f.team.clone(),
         invite: Some(f.invite.clone()).filter(|s| !s.is_empty()),
     };
-    match register_user(&state, &req).await {
+    match register_user(&state, &req, &client).await {
         Ok(_) => {
-            let created = authenticate(&state, &req.username, &req.password).await?;
+            let created = authenticate(&state, &req.username, &req.password, &client).await?;
             let cookie = start_session(&state, &headers, created.id).await?;
             Ok(([(header::SET_COOKIE, cookie)], see_other("/team")).into_response())
         }
@@ -79,16 +81,17 @@ pub async fn login(
     State(state): State<AppState>,
     user: PageUser,
     headers: HeaderMap,
+    ClientAddr(client): ClientAddr,
     Form(f): Form<LoginForm>,
 ) -> PageResult {
-    match authenticate(&state, &f.username, &f.password).await {
+    match authenticate(&state, &f.username, &f.password, &client).await {
         Ok(u) => {
             let cookie = start_session(&state, &headers, u.id).await?;
             let to = if u.is_organiser { "/admin" } else { "/team" };
             Ok(([(header::SET_COOKIE, cookie)], see_other(to)).into_response())
         }
         Err(e) => Ok((
-            StatusCode::UNAUTHORIZED,
+            e.status_and_code().0,
             render(
                 "login.html",
                 &user,

@@ -21,7 +21,7 @@ use axum::http::request::Parts;
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{Html, IntoResponse, Redirect, Response};
-use axum::routing::{get, post};
+use axum::routing::{MethodRouter, get, post};
 use minijinja::Environment;
 use serde::Serialize;
 
@@ -369,44 +369,87 @@ pub async fn not_found(uri: axum::http::Uri) -> Response {
     }
 }
 
-/// Every page route.
+/// Every page route: `(method, path, takes an upload, handler)`. The router is built from
+/// this table, and the route x role test checks that each entry has its expected answers.
+pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState>)> {
+    vec![
+        ("GET", "/", false, get(public::home)),
+        ("GET", "/tracks/{track}", false, get(public::track)),
+        (
+            "GET",
+            "/tracks/{track}/submit",
+            false,
+            get(team::submit_form),
+        ),
+        ("POST", "/tracks/{track}/submit", true, post(team::submit)),
+        ("GET", "/register", false, get(account::register_form)),
+        ("POST", "/register", false, post(account::register)),
+        ("GET", "/login", false, get(account::login_form)),
+        ("POST", "/login", false, post(account::login)),
+        ("POST", "/logout", false, post(account::logout)),
+        ("GET", "/team", false, get(account::team)),
+        ("POST", "/team/tokens", false, post(account::create_token)),
+        (
+            "POST",
+            "/team/tokens/{id}/revoke",
+            false,
+            post(account::revoke_token),
+        ),
+        ("GET", "/submissions", false, get(team::submissions)),
+        ("GET", "/submissions/{id}", false, get(team::submission)),
+        (
+            "POST",
+            "/submissions/{id}/cancel",
+            false,
+            post(team::cancel),
+        ),
+        ("GET", "/admin", false, get(admin::index)),
+        ("POST", "/admin/tracks", false, post(admin::create_track)),
+        ("GET", "/admin/tracks/{track}", false, get(admin::track)),
+        (
+            "POST",
+            "/admin/tracks/{track}",
+            false,
+            post(admin::update_track),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/sequences",
+            true,
+            post(admin::add_sequence),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/rescore",
+            false,
+            post(admin::rescore),
+        ),
+        (
+            "POST",
+            "/admin/submissions/{id}/flags",
+            false,
+            post(admin::set_flags),
+        ),
+        ("GET", "/static/style.css", false, get(style)),
+        ("GET", "/static/app.js", false, get(script)),
+        ("GET", "/static/docs.js", false, get(docs_script)),
+        ("GET", "/api/docs", false, get(api_docs)),
+    ]
+}
+
+/// Every page route, with the body limit of its kind, refusing cross-site posts.
 pub fn router(state: &AppState) -> Router<AppState> {
     let upload_limit = usize::try_from(state.config.upload_limit()).unwrap_or(usize::MAX);
-    let uploads = Router::new()
-        .route("/tracks/{track}/submit", post(team::submit))
-        .route("/admin/tracks/{track}/sequences", post(admin::add_sequence))
-        .layer(DefaultBodyLimit::max(upload_limit));
-    let pages = Router::new()
-        .route("/", get(public::home))
-        .route("/tracks/{track}", get(public::track))
-        .route("/tracks/{track}/submit", get(team::submit_form))
-        .route(
-            "/register",
-            get(account::register_form).post(account::register),
-        )
-        .route("/login", get(account::login_form).post(account::login))
-        .route("/logout", post(account::logout))
-        .route("/team", get(account::team))
-        .route("/team/tokens", post(account::create_token))
-        .route("/team/tokens/{id}/revoke", post(account::revoke_token))
-        .route("/submissions", get(team::submissions))
-        .route("/submissions/{id}", get(team::submission))
-        .route("/submissions/{id}/cancel", post(team::cancel))
-        .route("/admin", get(admin::index))
-        .route("/admin/tracks", post(admin::create_track))
-        .route(
-            "/admin/tracks/{track}",
-            get(admin::track).post(admin::update_track),
-        )
-        .route("/admin/tracks/{track}/rescore", post(admin::rescore))
-        .route("/admin/submissions/{id}/flags", post(admin::set_flags))
-        .route("/static/style.css", get(style))
-        .route("/static/app.js", get(script))
-        .route("/static/docs.js", get(docs_script))
-        .route("/api/docs", get(api_docs))
-        .layer(DefaultBodyLimit::max(crate::routes::SMALL_BODY_LIMIT));
-    uploads
-        .merge(pages)
+    catalog()
+        .into_iter()
+        .fold(Router::new(), |router, (_, path, upload, handler)| {
+            let limit = if upload {
+                upload_limit
+            } else {
+                crate::routes::SMALL_BODY_LIMIT
+            };
+            router.route(path, handler.layer(DefaultBodyLimit::max(limit)))
+        })
         .layer(middleware::from_fn(same_origin_only))
 }
 

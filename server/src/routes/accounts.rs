@@ -9,6 +9,7 @@ use crate::auth::{self, TOKEN_PREFIX, TeamMember};
 use crate::config::Registration;
 use crate::db::{teams, tokens, users};
 use crate::error::{ApiError, ApiResult};
+use crate::ratelimit::{self, ClientAddr};
 use crate::routes::JsonBody;
 use crate::state::AppState;
 
@@ -25,12 +26,13 @@ pub struct RegisterRequest {
 /// Registers a user and creates or joins a team (joining needs the team's invitation code).
 pub async fn register(
     State(state): State<AppState>,
+    ClientAddr(client): ClientAddr,
     JsonBody(req): JsonBody<RegisterRequest>,
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
     if state.config.registration == Registration::Closed {
         return Err(ApiError::Forbidden("registration is closed".into()));
     }
-    let (team_name, invite) = register_user(&state, &req).await?;
+    let (team_name, invite) = register_user(&state, &req, &client).await?;
     Ok((
         StatusCode::CREATED,
         Json(serde_json::json!({"username": req.username, "team": team_name, "invite": invite})),
@@ -42,7 +44,14 @@ pub async fn register(
 ///
 /// # Errors
 /// 422 for bad names or passwords, 409 for a taken username, 403 for a wrong invitation code.
-pub async fn register_user(state: &AppState, req: &RegisterRequest) -> ApiResult<(String, String)> {
+pub async fn register_user(
+    state: &AppState,
+    req: &RegisterRequest,
+    client: &str,
+) -> ApiResult<(String, String)> {
+    state
+        .limiter
+        .check(ratelimit::REGISTER, client, state.now())?;
     auth::check_username(&req.username)?;
     auth::check_password(&req.password)?;
     let team_name = req.team.trim();
@@ -107,7 +116,13 @@ pub async fn authenticate(
     state: &AppState,
     username: &str,
     password: &str,
+    client: &str,
 ) -> ApiResult<users::UserRow> {
+    state.limiter.check(
+        ratelimit::LOGIN,
+        &format!("{client}:{username}"),
+        state.now(),
+    )?;
     let user = users::by_name(state.db.pool(), username).await?;
     let ok = auth::verify_password(
         password.to_owned(),
@@ -123,9 +138,10 @@ pub async fn authenticate(
 /// Issues an API token (shown once).
 pub async fn create_token(
     State(state): State<AppState>,
+    ClientAddr(client): ClientAddr,
     JsonBody(req): JsonBody<TokenRequest>,
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
-    let user = authenticate(&state, &req.username, &req.password).await?;
+    let user = authenticate(&state, &req.username, &req.password, &client).await?;
     let token = issue_token(&state, user.id).await?;
     Ok((
         StatusCode::CREATED,

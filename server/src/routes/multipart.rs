@@ -43,8 +43,11 @@ impl Form {
 }
 
 fn multipart_error(e: &MultipartError) -> ApiError {
+    let text = e.body_text();
     if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
         ApiError::PayloadTooLarge("the upload is larger than this server accepts".into())
+    } else if text.contains("timed out") || text.contains("timeout") {
+        ApiError::BadRequest("the upload stalled: no data arrived within the body timeout".into())
     } else {
         ApiError::BadRequest(format!("malformed multipart body: {}", e.body_text()))
     }

@@ -72,6 +72,11 @@ pub async fn submit_form(
     if let Some(prev) = submit::existing(state, who.team.id, key).await? {
         return Ok(prev.id);
     }
+    state.limiter.check(
+        crate::ratelimit::UPLOAD,
+        &format!("team {}", who.team.id),
+        state.now(),
+    )?;
     submit::check_window(&track, state.now())?;
     submit::check_quota(state.db.pool(), &track, who.team.id, state.now()).await?;
     let metadata = metadata_from(&form, &who.team.name);

@@ -329,3 +329,60 @@ impl TestApp {
             .expect("count")
     }
 }
+
+impl TestApp {
+    /// Logs in through the login page; returns the `Cookie` header value of the session.
+    pub async fn login_cookie(&self, user: &str, password: &str) -> String {
+        let body = format!("username={user}&password={password}");
+        let r = self
+            .raw(
+                "POST",
+                "/login",
+                None,
+                "application/x-www-form-urlencoded",
+                body.into_bytes(),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::SEE_OTHER, "login: {}", r.text());
+        let cookie = r
+            .headers
+            .get(header::SET_COOKIE)
+            .and_then(|v| v.to_str().ok())
+            .expect("a session cookie")
+            .to_owned();
+        cookie.split(';').next().unwrap_or_default().to_owned()
+    }
+
+    /// Sends a request with extra headers.
+    pub async fn with_headers(
+        &self,
+        method: &str,
+        path: &str,
+        headers: &[(&str, String)],
+        content_type: Option<&str>,
+        body: Vec<u8>,
+    ) -> Reply {
+        let mut b = Request::builder().method(method).uri(path);
+        for (k, v) in headers {
+            b = b.header(*k, v.as_str());
+        }
+        if let Some(ct) = content_type {
+            b = b.header(header::CONTENT_TYPE, ct);
+        }
+        self.send(b.body(Body::from(body)).expect("request")).await
+    }
+}
+
+impl TestApp {
+    /// A GET with a `Cookie` header.
+    pub async fn get_with_cookie(&self, path: &str, cookie: &str) -> Reply {
+        self.with_headers(
+            "GET",
+            path,
+            &[("cookie", cookie.to_owned())],
+            None,
+            Vec::new(),
+        )
+        .await
+    }
+}

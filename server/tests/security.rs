@@ -1,0 +1,1126 @@
+//! Security rules of SPEC 7: the route x role matrix (every API route and page against
+//! anonymous, team A, team B and an organiser), ground-truth privacy, sessions, cross-site
+//! posts, headers, upload hardening (zip bombs, zip-slip, symlinks, sizes, slow bodies) and
+//! rate limits.
+
+mod common;
+
+use std::io::Write;
+
+use axum::http::StatusCode;
+use common::{BOUNDARY, Multipart, TestApp, data};
+use serde_json::json;
+
+const ROLES: [&str; 4] = ["anon", "B", "A", "org"];
+
+type BodyFn = Box<dyn Fn(&str) -> (Option<String>, Vec<u8>)>;
+
+struct Row {
+    method: &'static str,
+    template: &'static str,
+    path: String,
+    page: bool,
+    body: BodyFn,
+    /// Expected status for anonymous, team B, team A (the owner), organiser, in that order.
+    expect: [u16; 4],
+}
+
+fn none() -> BodyFn {
+    Box::new(|_| (None, Vec::new()))
+}
+
+fn json_body(v: serde_json::Value) -> BodyFn {
+    Box::new(move |_| (Some("application/json".into()), v.to_string().into_bytes()))
+}
+
+fn json_per_role(f: fn(&str) -> serde_json::Value) -> BodyFn {
+    Box::new(move |role| {
+        (
+            Some("application/json".into()),
+            f(role).to_string().into_bytes(),
+        )
+    })
+}
+
+fn form(f: fn(&str) -> String) -> BodyFn {
+    Box::new(move |role| {
+        (
+            Some("application/x-www-form-urlencoded".into()),
+            f(role).into_bytes(),
+        )
+    })
+}
+
+fn multipart(f: fn(&str) -> Multipart) -> BodyFn {
+    Box::new(move |role| {
+        (
+            Some(format!("multipart/form-data; boundary={BOUNDARY}")),
+            f(role).finish(),
+        )
+    })
+}
+
+const TINY_EST: &[u8] = b"1305031102.1758 0 0 0 0 0 0 1\n1305031102.2 0.1 0 0 0 0 0 1\n1305031102.3 0.2 0.1 0 0 0 0 1\n";
+
+fn gt_form(role: &str) -> Multipart {
+    let gt = std::fs::read(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
+    Multipart::default()
+        .text("slug", &format!("extra-{}", role.to_lowercase()))
+        .file("file", "gt.txt", &gt)
+}
+
+fn est_form(_: &str) -> Multipart {
+    Multipart::default().file("file", "fr1.txt", TINY_EST)
+}
+
+fn row(
+    method: &'static str,
+    template: &'static str,
+    path: impl Into<String>,
+    page: bool,
+    body: BodyFn,
+    expect: [u16; 4],
+) -> Row {
+    Row {
+        method,
+        template,
+        path: path.into(),
+        page,
+        body,
+        expect,
+    }
+}
+
+#[tokio::test]
+async fn every_route_answers_each_role_as_the_matrix_says() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    app.create_track(
+        &org,
+        json!({"slug": "h", "name": "Hidden", "visibility": "hidden"}),
+    )
+    .await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    let sa = app
+        .submit(&a, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    let sb = app
+        .submit(&b, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "b")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    // Spare tokens of A, to be revoked by the API and page rows.
+    app.token("alice", "a-long-password").await;
+    app.token("alice", "a-long-password").await;
+    let ids: Vec<i64> = app
+        .get("/api/v1/tokens", Some(&a))
+        .await
+        .json()
+        .as_array()
+        .expect("tokens")
+        .iter()
+        .filter_map(|t| t["id"].as_i64())
+        .collect();
+    let (tok_api, tok_page) = (ids[0], ids[1]);
+    let bearer = [None, Some(b.clone()), Some(a.clone()), Some(org.clone())];
+    let cookies = [
+        None,
+        Some(app.login_cookie("bob", "a-long-password").await),
+        Some(app.login_cookie("alice", "a-long-password").await),
+        Some(app.login_cookie("org", "organiser-password").await),
+    ];
+    let rows = vec![
+        // ---- API ----
+        row(
+            "GET",
+            "/healthz",
+            "/healthz",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/api/openapi.json",
+            "/api/openapi.json",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks",
+            "/api/v1/tracks",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks",
+            "/api/v1/tracks",
+            false,
+            json_per_role(|r| json!({"slug": format!("new-{}", r.to_lowercase()), "name": "N"})),
+            [401, 403, 403, 201],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}",
+            "/api/v1/tracks/t",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}",
+            "/api/v1/tracks/h",
+            false,
+            none(),
+            [404, 404, 404, 200],
+        ),
+        row(
+            "PATCH",
+            "/api/v1/tracks/{track}",
+            "/api/v1/tracks/t",
+            false,
+            json_body(json!({"description": "edited"})),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/leaderboard",
+            "/api/v1/tracks/t/leaderboard",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/leaderboard",
+            "/api/v1/tracks/h/leaderboard",
+            false,
+            none(),
+            [404, 404, 404, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/sequences",
+            "/api/v1/tracks/t/sequences",
+            false,
+            multipart(gt_form),
+            [401, 403, 403, 201],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/submissions",
+            "/api/v1/tracks/t/submissions",
+            false,
+            multipart(est_form),
+            [401, 202, 202, 403],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/submissions",
+            "/api/v1/tracks/h/submissions",
+            false,
+            multipart(est_form),
+            [401, 404, 404, 403],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/submissions",
+            "/api/v1/tracks/t/submissions",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/rescore",
+            "/api/v1/tracks/t/rescore",
+            false,
+            none(),
+            [401, 403, 403, 202],
+        ),
+        row(
+            "POST",
+            "/api/v1/register",
+            "/api/v1/register",
+            false,
+            json_per_role(
+                |r| json!({"username": format!("new-{}", r.to_lowercase()), "password": "a-long-password", "team": format!("T-{r}")}),
+            ),
+            [201, 201, 201, 201],
+        ),
+        row(
+            "POST",
+            "/api/v1/tokens",
+            "/api/v1/tokens",
+            false,
+            json_body(json!({"username": "alice", "password": "a-long-password"})),
+            [201, 201, 201, 201],
+        ),
+        row(
+            "GET",
+            "/api/v1/tokens",
+            "/api/v1/tokens",
+            false,
+            none(),
+            [401, 200, 200, 200],
+        ),
+        row(
+            "DELETE",
+            "/api/v1/tokens/{id}",
+            format!("/api/v1/tokens/{tok_api}"),
+            false,
+            none(),
+            [401, 404, 200, 404],
+        ),
+        row(
+            "GET",
+            "/api/v1/team",
+            "/api/v1/team",
+            false,
+            none(),
+            [401, 200, 200, 403],
+        ),
+        row(
+            "GET",
+            "/api/v1/submissions",
+            "/api/v1/submissions",
+            false,
+            none(),
+            [401, 200, 200, 403],
+        ),
+        row(
+            "GET",
+            "/api/v1/submissions/{id}",
+            format!("/api/v1/submissions/{sa}"),
+            false,
+            none(),
+            [401, 404, 200, 200],
+        ),
+        row(
+            "PATCH",
+            "/api/v1/submissions/{id}",
+            format!("/api/v1/submissions/{sa}"),
+            false,
+            json_body(json!({"flagged": true})),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/submissions/{id}/cancel",
+            format!("/api/v1/submissions/{sa}/cancel"),
+            false,
+            none(),
+            [401, 404, 200, 409],
+        ),
+        row(
+            "GET",
+            "/api/v1/queue",
+            "/api/v1/queue",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        // ---- pages (session cookie; 303 to /login when anonymous) ----
+        row("GET", "/", "/", true, none(), [200, 200, 200, 200]),
+        row(
+            "GET",
+            "/tracks/{track}",
+            "/tracks/t",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/tracks/{track}",
+            "/tracks/h",
+            true,
+            none(),
+            [404, 404, 404, 200],
+        ),
+        row(
+            "GET",
+            "/tracks/{track}/submit",
+            "/tracks/t/submit",
+            true,
+            none(),
+            [303, 200, 200, 403],
+        ),
+        row(
+            "POST",
+            "/tracks/{track}/submit",
+            "/tracks/t/submit",
+            true,
+            multipart(est_form),
+            [303, 303, 303, 403],
+        ),
+        row(
+            "GET",
+            "/register",
+            "/register",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/login",
+            "/login",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/login",
+            "/login",
+            true,
+            form(|_| "username=alice&password=wrong-password".into()),
+            [401, 401, 401, 401],
+        ),
+        row("GET", "/team", "/team", true, none(), [303, 200, 200, 200]),
+        row(
+            "POST",
+            "/team/tokens",
+            "/team/tokens",
+            true,
+            none(),
+            [303, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/team/tokens/{id}/revoke",
+            format!("/team/tokens/{tok_page}/revoke"),
+            true,
+            none(),
+            [303, 404, 303, 404],
+        ),
+        row(
+            "GET",
+            "/submissions",
+            "/submissions",
+            true,
+            none(),
+            [303, 200, 200, 403],
+        ),
+        row(
+            "GET",
+            "/submissions/{id}",
+            format!("/submissions/{sb}"),
+            true,
+            none(),
+            [303, 200, 404, 200],
+        ),
+        row(
+            "POST",
+            "/submissions/{id}/cancel",
+            format!("/submissions/{sb}/cancel"),
+            true,
+            none(),
+            [303, 303, 404, 409],
+        ),
+        row(
+            "GET",
+            "/admin",
+            "/admin",
+            true,
+            none(),
+            [303, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/admin/tracks",
+            "/admin/tracks",
+            true,
+            form(|r| format!("slug=page-{}&name=Page", r.to_lowercase())),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "GET",
+            "/admin/tracks/{track}",
+            "/admin/tracks/t",
+            true,
+            none(),
+            [303, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}",
+            "/admin/tracks/t",
+            true,
+            form(|_| "description=from+the+page".into()),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/sequences",
+            "/admin/tracks/t/sequences",
+            true,
+            multipart(|r| gt_form(&format!("page{r}"))),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/rescore",
+            "/admin/tracks/t/rescore",
+            true,
+            none(),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/submissions/{id}/flags",
+            format!("/admin/submissions/{sa}/flags"),
+            true,
+            form(|_| "flagged=on".into()),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "GET",
+            "/static/style.css",
+            "/static/style.css",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/static/app.js",
+            "/static/app.js",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/static/docs.js",
+            "/static/docs.js",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/api/docs",
+            "/api/docs",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        // Registering (like logging in) replaces the browser's session: these two come last.
+        row(
+            "POST",
+            "/register",
+            "/register",
+            true,
+            form(|r| {
+                format!(
+                    "username=page-{}&password=a-long-password&team=P-{r}",
+                    r.to_lowercase()
+                )
+            }),
+            [303, 303, 303, 303],
+        ),
+        row(
+            "POST",
+            "/logout",
+            "/logout",
+            true,
+            none(),
+            [303, 303, 303, 303],
+        ),
+    ];
+    // A route missing from the table fails the test.
+    let mut missing = Vec::new();
+    let api = slamboard_server::routes::catalog()
+        .into_iter()
+        .map(|(d, _)| (d.method, d.path));
+    let pages = slamboard_server::pages::catalog()
+        .into_iter()
+        .map(|(m, p, _, _)| (m, p));
+    for (method, path) in api.chain(pages) {
+        if !rows
+            .iter()
+            .any(|r| r.method == method && r.template == path)
+        {
+            missing.push(format!("{method} {path}"));
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "routes missing from the matrix: {missing:?}"
+    );
+    let mut wrong = Vec::new();
+    for r in &rows {
+        for (i, role) in ROLES.iter().enumerate() {
+            let mut headers: Vec<(&str, String)> = Vec::new();
+            if r.page {
+                if let Some(c) = &cookies[i] {
+                    headers.push(("cookie", c.clone()));
+                }
+            } else if let Some(t) = &bearer[i] {
+                headers.push(("authorization", format!("Bearer {t}")));
+            }
+            let (ct, body) = (r.body)(role);
+            let reply = app
+                .with_headers(r.method, &r.path, &headers, ct.as_deref(), body)
+                .await;
+            if reply.status.as_u16() != r.expect[i] {
+                wrong.push(format!(
+                    "{} {} as {role}: {} (expected {}) {}",
+                    r.method,
+                    r.path,
+                    reply.status.as_u16(),
+                    r.expect[i],
+                    reply.text().chars().take(120).collect::<String>()
+                ));
+            }
+            for h in [
+                "content-security-policy",
+                "x-content-type-options",
+                "x-frame-options",
+                "referrer-policy",
+            ] {
+                if !reply.headers.contains_key(h) {
+                    wrong.push(format!("{} {} as {role}: no {h} header", r.method, r.path));
+                }
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "{} cells differ:\n{}",
+        wrong.len(),
+        wrong.join("\n")
+    );
+}
+
+#[tokio::test]
+async fn cross_site_form_posts_are_refused_and_same_site_ones_accepted() {
+    let app = TestApp::new().await;
+    app.team("alice", "Alpha").await;
+    let body = b"username=alice&password=a-long-password".to_vec();
+    let ct = Some("application/x-www-form-urlencoded");
+    let cross = app
+        .with_headers(
+            "POST",
+            "/login",
+            &[("sec-fetch-site", "cross-site".into())],
+            ct,
+            body.clone(),
+        )
+        .await;
+    assert_eq!(cross.status, StatusCode::FORBIDDEN);
+    assert!(cross.text().contains("cross-site"), "{}", cross.text());
+    let evil = app
+        .with_headers(
+            "POST",
+            "/login",
+            &[
+                ("origin", "https://evil.example".into()),
+                ("host", "localhost".into()),
+            ],
+            ct,
+            body.clone(),
+        )
+        .await;
+    assert_eq!(evil.status, StatusCode::FORBIDDEN);
+    let same = app
+        .with_headers(
+            "POST",
+            "/login",
+            &[
+                ("sec-fetch-site", "same-origin".into()),
+                ("origin", "http://localhost".into()),
+                ("host", "localhost".into()),
+            ],
+            ct,
+            body,
+        )
+        .await;
+    assert_eq!(same.status, StatusCode::SEE_OTHER);
+}
+
+#[tokio::test]
+async fn session_cookies_are_httponly_samesite_secure_off_localhost_rotated_and_expire() {
+    let app = TestApp::new().await;
+    app.team("alice", "Alpha").await;
+    let login = |host: &'static str, cookie: Option<String>| {
+        let app = &app;
+        async move {
+            let mut h = vec![("host", host.to_owned())];
+            if let Some(c) = cookie {
+                h.push(("cookie", c));
+            }
+            app.with_headers(
+                "POST",
+                "/login",
+                &h,
+                Some("application/x-www-form-urlencoded"),
+                b"username=alice&password=a-long-password".to_vec(),
+            )
+            .await
+        }
+    };
+    let local = login("localhost:8080", None).await;
+    let set = local.headers["set-cookie"]
+        .to_str()
+        .expect("ascii")
+        .to_owned();
+    assert!(
+        set.contains("HttpOnly") && set.contains("SameSite=Lax") && !set.contains("Secure"),
+        "{set}"
+    );
+    let remote = login("slam.example.org", None).await;
+    assert!(
+        remote.headers["set-cookie"]
+            .to_str()
+            .expect("ascii")
+            .contains("; Secure"),
+        "Secure outside localhost"
+    );
+    let first = set.split(';').next().expect("pair").to_owned();
+    assert_eq!(
+        app.get_with_cookie("/team", &first).await.status,
+        StatusCode::OK
+    );
+    // A second login rotates the session: the old cookie stops working.
+    let again = login("localhost", Some(first.clone())).await;
+    let second = again.headers["set-cookie"]
+        .to_str()
+        .expect("ascii")
+        .split(';')
+        .next()
+        .expect("pair")
+        .to_owned();
+    assert_ne!(first, second);
+    assert_eq!(
+        app.get_with_cookie("/team", &first).await.status,
+        StatusCode::SEE_OTHER
+    );
+    assert_eq!(
+        app.get_with_cookie("/team", &second).await.status,
+        StatusCode::OK
+    );
+    // 12 idle hours end it.
+    app.clock.advance(12 * 3600 * 1000 + 1000);
+    assert_eq!(
+        app.get_with_cookie("/team", &second).await.status,
+        StatusCode::SEE_OTHER
+    );
+    // Logging out ends it at once.
+    let third = app.login_cookie("alice", "a-long-password").await;
+    app.with_headers(
+        "POST",
+        "/logout",
+        &[("cookie", third.clone())],
+        None,
+        Vec::new(),
+    )
+    .await;
+    assert_eq!(
+        app.get_with_cookie("/team", &third).await.status,
+        StatusCode::SEE_OTHER
+    );
+}
+
+#[tokio::test]
+async fn tokens_work_only_in_the_authorization_header() {
+    let app = TestApp::new().await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    assert_eq!(
+        app.get(&format!("/api/v1/team?token={token}"), None)
+            .await
+            .status,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.get_with_cookie("/api/v1/team", &format!("token={token}"))
+            .await
+            .status,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.get("/api/v1/team", Some(&token)).await.status,
+        StatusCode::OK
+    );
+}
+
+fn zip_of(entries: &[(&str, &[u8])], method: zip::CompressionMethod) -> Vec<u8> {
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for (name, bytes) in entries {
+        zip.start_file(
+            *name,
+            zip::write::SimpleFileOptions::default().compression_method(method),
+        )
+        .expect("entry");
+        zip.write_all(bytes).expect("write");
+    }
+    zip.finish().expect("zip").into_inner()
+}
+
+async fn upload_zip(app: &TestApp, token: &str, bytes: &[u8]) -> common::Reply {
+    app.multipart(
+        "/api/v1/tracks/t/submissions",
+        Some(token),
+        Multipart::default().file("file", "up.zip", bytes),
+        &[],
+    )
+    .await
+}
+
+#[tokio::test]
+async fn zip_bombs_symlinks_and_too_many_entries_are_refused_and_paths_ignored() {
+    let app = TestApp::with_config(|c| c.unzip_limit_mb = 1).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // A bomb: 20 MB of one byte packs to a few KB.
+    let bomb = zip_of(
+        &[("fr1.txt", &vec![b'1'; 20 << 20])],
+        zip::CompressionMethod::Deflated,
+    );
+    assert!(bomb.len() < 100_000);
+    let r = upload_zip(&app, &token, &bomb).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(
+        r.error().1.contains("more than 200 times its packed size"),
+        "{}",
+        r.text()
+    );
+    // Stored (not compressed) but over the unpacked limit of 1 MiB.
+    let big = zip_of(
+        &[("fr1.txt", &vec![b'#'; 3 << 20])],
+        zip::CompressionMethod::Stored,
+    );
+    assert_eq!(
+        upload_zip(&app, &token, &big).await.status,
+        StatusCode::PAYLOAD_TOO_LARGE
+    );
+    // A symbolic link entry.
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    zip.add_symlink(
+        "fr1.txt",
+        "/etc/passwd",
+        zip::write::SimpleFileOptions::default(),
+    )
+    .expect("symlink");
+    let r = upload_zip(&app, &token, &zip.finish().expect("zip").into_inner()).await;
+    assert!(r.error().1.contains("symbolic link"), "{}", r.text());
+    // Too many entries.
+    let names: Vec<String> = (0..501).map(|i| format!("x{i}.txt")).collect();
+    let many: Vec<(&str, &[u8])> = names.iter().map(|n| (n.as_str(), &b"#"[..])).collect();
+    let r = upload_zip(&app, &token, &zip_of(&many, zip::CompressionMethod::Stored)).await;
+    assert!(r.error().1.contains("501 entries"), "{}", r.text());
+    // Zip-slip names: the path is ignored, only the stem names the sequence.
+    let est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
+    let slip = zip_of(
+        &[("../../../../tmp/fr1.txt", &est)],
+        zip::CompressionMethod::Deflated,
+    );
+    let r = upload_zip(&app, &token, &slip).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    assert!(
+        !std::path::Path::new("/tmp/fr1.txt").exists(),
+        "nothing is written where an entry path points"
+    );
+    assert_eq!(app.count("submissions").await, 1);
+}
+
+#[tokio::test]
+async fn oversized_bodies_are_a_413_on_upload_and_small_routes() {
+    let app = TestApp::with_config(|c| c.upload_limit_mb = 2).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let big = vec![b'#'; 3 << 20];
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&token),
+            Multipart::default().file("file", "fr1.txt", &big),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE, "{}", r.text());
+    assert_eq!(r.error().0, "payload_too_large");
+    let huge_json = json!({"username": "x".repeat(100_000), "password": "p"});
+    let r = app.json("POST", "/api/v1/tokens", None, huge_json).await;
+    assert_eq!(
+        r.status,
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "small routes take 64 KiB at most: {}",
+        r.text()
+    );
+    assert_eq!(app.count("submissions").await, 0);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stalled_upload_body_is_cut_off() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let app = TestApp::with_config(|c| c.body_idle_timeout_s = 1).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let state = app.state.clone();
+    tokio::spawn(async move {
+        let _ = slamboard_server::serve_state(state, listener, async {
+            let _ = rx.await;
+        })
+        .await;
+    });
+    tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    let mut sock = tokio::net::TcpStream::connect(addr).await.expect("connect");
+    let head = format!(
+        "POST /api/v1/tracks/t/submissions HTTP/1.1\r\nHost: localhost\r\nAuthorization: Bearer {token}\r\nContent-Type: multipart/form-data; boundary={BOUNDARY}\r\nContent-Length: 100000\r\n\r\n--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"file\"; filename=\"fr1.txt\"\r\n\r\n1 0 0 0"
+    );
+    sock.write_all(head.as_bytes()).await.expect("write");
+    let started = std::time::Instant::now();
+    let mut buf = vec![0u8; 4096];
+    let n = tokio::time::timeout(std::time::Duration::from_secs(10), sock.read(&mut buf))
+        .await
+        .expect("an answer within 10 s")
+        .expect("read");
+    let reply = String::from_utf8_lossy(&buf[..n]);
+    assert!(
+        reply.starts_with("HTTP/1.1 400") || reply.starts_with("HTTP/1.1 408"),
+        "{reply}"
+    );
+    assert!(started.elapsed() < std::time::Duration::from_secs(5));
+    assert_eq!(app.count("submissions").await, 0);
+    let _ = tx.send(());
+}
+
+#[tokio::test]
+async fn login_registration_and_upload_are_rate_limited_with_retry_after() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // team() logged alice in once; 19 more attempts use up the 20 of the window.
+    for _ in 0..19 {
+        let r = app
+            .json(
+                "POST",
+                "/api/v1/tokens",
+                None,
+                json!({"username": "alice", "password": "wrong-password"}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::UNAUTHORIZED);
+    }
+    // The 21st attempt is refused, even with the right password.
+    let over = app
+        .json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "alice", "password": "a-long-password"}),
+        )
+        .await;
+    assert_eq!(
+        over.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "{}",
+        over.text()
+    );
+    let retry: u64 = over.headers["retry-after"]
+        .to_str()
+        .expect("ascii")
+        .parse()
+        .expect("seconds");
+    assert_eq!(
+        retry, 300,
+        "the window is 5 minutes and the clock has not moved"
+    );
+    assert_eq!(
+        app.json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "org", "password": "organiser-password"})
+        )
+        .await
+        .status,
+        StatusCode::CREATED,
+        "another user is not affected"
+    );
+    app.clock.advance(301_000);
+    assert_eq!(
+        app.json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "alice", "password": "a-long-password"})
+        )
+        .await
+        .status,
+        StatusCode::CREATED
+    );
+    for i in 0..9 {
+        let r = app.json("POST", "/api/v1/register", None, json!({"username": format!("user{i}"), "password": "a-long-password", "team": format!("T{i}")})).await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    }
+    let r = app
+        .json(
+            "POST",
+            "/api/v1/register",
+            None,
+            json!({"username": "user10", "password": "a-long-password", "team": "T10"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS);
+    for _ in 0..20 {
+        let r = app
+            .multipart(
+                "/api/v1/tracks/t/submissions",
+                Some(&token),
+                Multipart::default().file("file", "fr1.txt", TINY_EST),
+                &[],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    }
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&token),
+            Multipart::default().file("file", "fr1.txt", TINY_EST),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS);
+    assert!(r.headers.contains_key("retry-after"));
+    assert_eq!(app.count("submissions").await, 20);
+}
+
+#[tokio::test]
+async fn no_participant_facing_response_contains_ground_truth_values() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(
+            &alice,
+            &track,
+            &[
+                ("fr1", "freiburg1_xyz-rgbdslam.txt"),
+                ("fr2", "fr2_desk_ORB.txt"),
+            ],
+            "a",
+        )
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    // One sequence that fails, for its error message.
+    let bad = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&alice),
+            Multipart::default().file(
+                "file",
+                "fr1.txt",
+                b"1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 1 1 0 0 0 0 1\n",
+            ),
+            &[],
+        )
+        .await;
+    let bad_id = bad.json()["id"].as_str().expect("id").to_owned();
+    app.drain().await;
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    // Stamps and coordinates of both fixture GTs, as written in the files.
+    let mut needles = Vec::new();
+    for file in ["freiburg1_xyz-groundtruth.txt", "fr2_desk_groundtruth.txt"] {
+        let text = std::fs::read_to_string(data(file)).expect("gt");
+        for line in text.lines().filter(|l| !l.starts_with('#')).step_by(97) {
+            // At least 7 characters (stamps, negative or two-digit coordinates with their 4
+            // decimals), so that no unrelated number matches by chance.
+            needles.extend(
+                line.split_whitespace()
+                    .take(4)
+                    .filter(|v| v.len() >= 7)
+                    .map(str::to_owned),
+            );
+        }
+    }
+    assert!(needles.len() > 300, "{}", needles.len());
+    let mut responses = vec![
+        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+            .await
+            .text(),
+        app.get(&format!("/api/v1/submissions/{bad_id}"), Some(&alice))
+            .await
+            .text(),
+        app.get("/api/v1/submissions", Some(&alice)).await.text(),
+        app.get("/api/v1/tracks", None).await.text(),
+        app.get("/api/v1/tracks/t", Some(&alice)).await.text(),
+        app.get("/api/v1/tracks/t/leaderboard", None).await.text(),
+        app.get("/api/v1/tracks/t/leaderboard?format=csv", None)
+            .await
+            .text(),
+        app.get("/api/v1/tracks/t/leaderboard?format=latex", None)
+            .await
+            .text(),
+        app.get("/metrics", None).await.text(),
+    ];
+    for page in [
+        "/",
+        "/tracks/t",
+        "/tracks/t?metric=r_p",
+        "/tracks/t?metric=r_r",
+        "/tracks/t/submit",
+        "/submissions",
+        &format!("/submissions/{id}"),
+        &format!("/submissions/{bad_id}"),
+    ] {
+        let r = app.get_with_cookie(page, &cookie).await;
+        assert_eq!(r.status, StatusCode::OK, "{page}");
+        responses.push(r.text());
+    }
+    let refused = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&alice),
+            Multipart::default().file("file", "fr2.txt", b"1305031102 0 0 0 x 0 0 1\n"),
+            &[],
+        )
+        .await;
+    responses.push(refused.text());
+    for text in &responses {
+        for n in &needles {
+            assert!(
+                !text.contains(n.as_str()),
+                "ground-truth value {n} appears in a participant-facing response:\n{}",
+                text.chars().take(400).collect::<String>()
+            );
+        }
+    }
+    // The check has teeth: the organiser's full report does contain GT-derived precision.
+    assert!(
+        app.get(&format!("/api/v1/submissions/{id}"), Some(&org))
+            .await
+            .text()
+            .contains("\"report\":{")
+    );
+}
