@@ -5,6 +5,7 @@
 //! worker until a shutdown future resolves, so tests start the real app on `127.0.0.1:0`.
 
 pub mod auth;
+pub mod cache;
 pub mod cli;
 pub mod clock;
 pub mod config;

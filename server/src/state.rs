@@ -20,6 +20,8 @@ pub struct AppState {
     pub jobs_ready: Arc<Notify>,
     /// Prometheus counters.
     pub metrics: Arc<crate::metrics::Metrics>,
+    /// Rendered leaderboards.
+    pub boards: Arc<crate::cache::BoardCache>,
     /// Login, registration and upload rate limits.
     pub limiter: Arc<crate::ratelimit::RateLimiter>,
 }
@@ -44,6 +46,7 @@ impl AppState {
             jobs_ready: Arc::new(Notify::new()),
             metrics: Arc::default(),
             limiter: Arc::default(),
+            boards: Arc::default(),
         })
     }
 

@@ -188,7 +188,7 @@ pub async fn update_track(
     });
     match result {
         Ok(()) => {
-            tracks::update(state.db.pool(), &t).await?;
+            crate::routes::tracks::save_track(&state, &t).await?;
             Ok(see_other(&format!("/admin/tracks/{slug}")))
         }
         Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,
@@ -243,8 +243,8 @@ pub async fn set_flags(
             f.get(k)
                 .is_some_and(|v| v == "on" || v == "1" || v == "true")
         };
-        submissions::set_flags(
-            state.db.pool(),
+        crate::routes::admin::set_submission_flags(
+            &state,
             &id,
             on("hidden"),
             on("baseline"),

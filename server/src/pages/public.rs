@@ -6,7 +6,7 @@ use axum::extract::{Path, Query, State};
 use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 
-use super::{PageResult, PageUser, plots, render};
+use super::{PageError, PageResult, PageUser, plots, render};
 use crate::clock::rfc3339;
 use crate::db::sequences::SequenceRow;
 use crate::db::tracks::TrackRow;
@@ -264,7 +264,34 @@ pub async fn track(
         _ => t.primary_metric.as_str(),
     }
     .to_owned();
-    let (seqs, ranked) = rows(&state, &t).await?;
+    if user.user.is_none() {
+        // Anonymous visitors all see the same page: serve it from the cache.
+        let key = format!("{}:page:{metric}", t.id);
+        let html = state
+            .boards
+            .get_or_build(&key, state.now(), || async {
+                let page = track_page(&state, &t, &metric, &user).await?;
+                Ok::<_, PageError>(bytes::Bytes::from(page.0))
+            })
+            .await?;
+        return Ok((
+            [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
+            html,
+        )
+            .into_response());
+    }
+    Ok(track_page(&state, &t, &metric, &user)
+        .await?
+        .into_response())
+}
+
+async fn track_page(
+    state: &AppState,
+    t: &TrackRow,
+    metric: &str,
+    user: &PageUser,
+) -> Result<axum::response::Html<String>, PageError> {
+    let (seqs, ranked) = rows(state, t).await?;
     let (order, groups) = grouped(&seqs);
     let columns: Vec<HashMap<&str, String>> = order
         .iter()
@@ -276,11 +303,11 @@ pub async fn track(
             ])
         })
         .collect();
-    let table = table_rows(&t, &order, &ranked, &metric);
+    let table = table_rows(t, &order, &ranked, metric);
     let mut pos = Vec::new();
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
-        let (v, w) = curves(&state, &r.submission.id, seqs.len()).await?;
+        let (v, w) = curves(state, &r.submission.id, seqs.len()).await?;
         let label = format!("{} ({})", r.submission.method, r.submission.team_name);
         pos.push((label.clone(), v));
         rot.push((label, w));
@@ -314,5 +341,5 @@ pub async fn track(
         figure_position => figures.as_ref().map(|f| f.0.clone()),
         figure_rotation => figures.as_ref().map(|f| f.1.clone()),
     };
-    Ok(render("track.html", &user, ctx)?.into_response())
+    render("track.html", user, ctx)
 }

@@ -119,6 +119,7 @@ impl Worker {
                 tracing::warn!(submission.id = %submission_id, attempts, "lease expired; job queued again");
             }
             tx.commit().await?;
+            self.state.boards.bump();
         }
         Ok(())
     }
@@ -251,6 +252,7 @@ impl Worker {
             }
         }
         tx.commit().await?;
+        self.state.boards.bump();
         Ok(())
     }
 

@@ -27,8 +27,25 @@ pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> 
         jobs::enqueue(&mut *tx, id, now).await?;
     }
     tx.commit().await?;
+    state.boards.bump();
     state.jobs_ready.notify_one();
     Ok(ids.len())
+}
+
+/// Sets a submission's organiser flags (the leaderboards follow at once).
+///
+/// # Errors
+/// Database errors.
+pub async fn set_submission_flags(
+    state: &AppState,
+    id: &str,
+    hidden: bool,
+    baseline: bool,
+    flagged: bool,
+) -> ApiResult<()> {
+    submissions::set_flags(state.db.pool(), id, hidden, baseline, flagged).await?;
+    state.boards.bump();
+    Ok(())
 }
 
 /// `POST /api/v1/tracks/{track}/rescore`.
@@ -69,7 +86,7 @@ pub async fn set_flags(
         f.baseline.unwrap_or(sub.baseline),
         f.flagged.unwrap_or(sub.flagged),
     );
-    submissions::set_flags(state.db.pool(), &id, hidden, baseline, flagged).await?;
+    set_submission_flags(&state, &id, hidden, baseline, flagged).await?;
     Ok(Json(
         serde_json::json!({"id": id, "hidden": hidden, "baseline": baseline, "flagged": flagged}),
     ))

@@ -3,7 +3,6 @@
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
-use axum::Json;
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
@@ -256,24 +255,29 @@ pub async fn show(
             "leaderboard of track '{slug}'"
         )));
     }
-    let (seqs, rows) = rows(&state, &track).await?;
-    let lb = to_json(&track, &seqs, &rows);
-    Ok(match q.format.as_deref() {
-        None | Some("json") => Json(lb).into_response(),
-        Some("csv") => (
-            [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
-            to_csv(&lb),
-        )
-            .into_response(),
-        Some("latex") => (
-            [(header::CONTENT_TYPE, "text/x-tex; charset=utf-8")],
-            to_latex(&lb),
-        )
-            .into_response(),
+    let (format, content_type) = match q.format.as_deref() {
+        None | Some("json") => ("json", "application/json"),
+        Some("csv") => ("csv", "text/csv; charset=utf-8"),
+        Some("latex") => ("latex", "text/x-tex; charset=utf-8"),
         Some(other) => {
             return Err(ApiError::BadRequest(format!(
                 "unknown format '{other}' (json, csv or latex)"
             )));
         }
-    })
+    };
+    let key = format!("{}:{format}", track.id);
+    let body = state
+        .boards
+        .get_or_build(&key, state.now(), || async {
+            let (seqs, ranked) = rows(&state, &track).await?;
+            let lb = to_json(&track, &seqs, &ranked);
+            let text = match format {
+                "csv" => to_csv(&lb),
+                "latex" => to_latex(&lb),
+                _ => serde_json::to_string(&lb).map_err(ApiError::internal)?,
+            };
+            Ok::<_, ApiError>(bytes::Bytes::from(text))
+        })
+        .await?;
+    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
 }

@@ -301,6 +301,7 @@ pub async fn cancel_submission(
     submissions::set_status(&mut *tx, &sub.id, "cancelled", None, Some(now), None).await?;
     jobs::finish(&mut *tx, &sub.id, "cancelled", None, now).await?;
     tx.commit().await?;
+    state.boards.bump();
     Ok(())
 }
 

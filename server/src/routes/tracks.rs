@@ -280,6 +280,16 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
     Ok(())
 }
 
+/// Writes a track's settings (the leaderboards follow at once).
+///
+/// # Errors
+/// Database errors.
+pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<()> {
+    tracks::update(state.db.pool(), t).await?;
+    state.boards.bump();
+    Ok(())
+}
+
 /// A track with the SPEC defaults.
 pub fn default_track(slug: String, now: i64) -> TrackRow {
     let p = slamboard_evaluator::Params::default();
@@ -357,7 +367,7 @@ pub async fn update(
     }
     let mut t = visible_track(&state, &slug, true).await?;
     apply(&mut t, s)?;
-    tracks::update(state.db.pool(), &t).await?;
+    save_track(&state, &t).await?;
     let seqs = sequences::of_track(state.db.pool(), t.id).await?;
     Ok(Json(TrackResponse::new(&t, &seqs)))
 }
@@ -463,6 +473,7 @@ pub async fn add_ground_truth(
     }
     seq.id = sequences::insert(&mut *tx, &seq).await?;
     tx.commit().await?;
+    state.boards.bump();
     Ok(seq)
 }
 

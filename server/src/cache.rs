@@ -1,0 +1,63 @@
+//! A small cache of rendered leaderboards (JSON, CSV, LaTeX, the anonymous page), so that a
+//! popular table costs a lookup rather than a ranking per request (SPEC 9).
+//!
+//! An entry is valid while the app's generation is unchanged (every write in this process
+//! that can change a table bumps it) and for at most [`TTL_MS`], which bounds how stale a
+//! table can be when a separate `slamboard worker` process writes results.
+
+use std::collections::HashMap;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use bytes::Bytes;
+
+/// Longest life of an entry, milliseconds.
+pub const TTL_MS: i64 = 1000;
+const MAX_ENTRIES: usize = 1024;
+
+/// The cache.
+#[derive(Debug, Default)]
+pub struct BoardCache {
+    generation: AtomicU64,
+    entries: Mutex<HashMap<String, (u64, i64, Bytes)>>,
+}
+
+impl BoardCache {
+    /// Invalidates every entry (call after any write that can change a leaderboard).
+    pub fn bump(&self) {
+        self.generation.fetch_add(1, Ordering::SeqCst);
+    }
+
+    /// The entry for `key`, or `build()`'s result, stored for the next caller.
+    ///
+    /// # Errors
+    /// `build`'s error (nothing is stored then).
+    pub async fn get_or_build<E, F: std::future::Future<Output = Result<Bytes, E>>>(
+        &self,
+        key: &str,
+        now: i64,
+        build: impl FnOnce() -> F,
+    ) -> Result<Bytes, E> {
+        let generation = self.generation.load(Ordering::SeqCst);
+        if let Some((g, at, bytes)) = self.lock().get(key)
+            && *g == generation
+            && now - *at < TTL_MS
+            && now >= *at
+        {
+            return Ok(bytes.clone());
+        }
+        let bytes = build().await?;
+        let mut map = self.lock();
+        if map.len() >= MAX_ENTRIES {
+            map.clear();
+        }
+        map.insert(key.to_owned(), (generation, now, bytes.clone()));
+        Ok(bytes)
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, (u64, i64, Bytes)>> {
+        self.entries
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
