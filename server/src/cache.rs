@@ -20,6 +20,7 @@ const MAX_ENTRIES: usize = 1024;
 pub struct BoardCache {
     generation: AtomicU64,
     entries: Mutex<HashMap<String, (u64, i64, Bytes)>>,
+    building: tokio::sync::Mutex<()>,
 }
 
 impl BoardCache {
@@ -38,15 +39,38 @@ impl BoardCache {
         now: i64,
         build: impl FnOnce() -> F,
     ) -> Result<Bytes, E> {
-        let generation = self.generation.load(Ordering::SeqCst);
-        if let Some((g, at, bytes)) = self.lock().get(key)
-            && *g == generation
-            && now - *at < TTL_MS
-            && now >= *at
-        {
-            return Ok(bytes.clone());
+        let fresh = |entry: Option<&(u64, i64, Bytes)>| -> Option<Bytes> {
+            let (g, at, bytes) = entry?;
+            (*g == self.generation.load(Ordering::SeqCst) && now - *at < TTL_MS)
+                .then(|| bytes.clone())
+        };
+        if let Some(bytes) = fresh(self.lock().get(key)) {
+            return Ok(bytes);
         }
+        // One build at a time. While one runs, a request that has an older copy gets it
+        // (stale while revalidating) rather than waiting; one without waits for the build.
+        let building = match self.building.try_lock() {
+            Ok(guard) => guard,
+            Err(_) => {
+                if let Some((_, _, stale)) = self.lock().get(key) {
+                    return Ok(stale.clone());
+                }
+                self.building.lock().await
+            }
+        };
+        if let Some(bytes) = fresh(self.lock().get(key)) {
+            return Ok(bytes);
+        }
+        let generation = self.generation.load(Ordering::SeqCst);
+        let started = std::time::Instant::now();
         let bytes = build().await?;
+        drop(building);
+        tracing::debug!(
+            cache.key = key,
+            cache.build_ms = started.elapsed().as_millis() as u64,
+            cache.bytes = bytes.len(),
+            "leaderboard built"
+        );
         let mut map = self.lock();
         if map.len() >= MAX_ENTRIES {
             map.clear();

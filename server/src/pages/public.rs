@@ -341,5 +341,8 @@ async fn track_page(
         figure_position => figures.as_ref().map(|f| f.0.clone()),
         figure_rotation => figures.as_ref().map(|f| f.1.clone()),
     };
-    render("track.html", user, ctx)
+    let user = user.clone();
+    tokio::task::spawn_blocking(move || render("track.html", &user, ctx))
+        .await
+        .map_err(|e| PageError(ApiError::internal(e)))?
 }

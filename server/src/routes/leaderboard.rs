@@ -26,8 +26,14 @@ pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<(Vec<Sequence
     let seqs = sequences::of_track(state.db.pool(), track.id).await?;
     let subs = submissions::ranked_candidates(state.db.pool(), track.id).await?;
     let res = results::of_ranked_candidates(state.db.pool(), track.id).await?;
-    let rows = ranking::leaderboard(track, &seqs, subs, &res);
-    Ok((seqs, rows))
+    // Ranking a large table is CPU work: off the async executor.
+    let t = track.clone();
+    tokio::task::spawn_blocking(move || {
+        let rows = ranking::leaderboard(&t, &seqs, subs, &res);
+        (seqs, rows)
+    })
+    .await
+    .map_err(ApiError::internal)
 }
 
 /// Rounds to 3 decimals where the track hides diagnostics (SPEC 7).
@@ -270,13 +276,18 @@ pub async fn show(
         .boards
         .get_or_build(&key, state.now(), || async {
             let (seqs, ranked) = rows(&state, &track).await?;
-            let lb = to_json(&track, &seqs, &ranked);
-            let text = match format {
-                "csv" => to_csv(&lb),
-                "latex" => to_latex(&lb),
-                _ => serde_json::to_string(&lb).map_err(ApiError::internal)?,
-            };
-            Ok::<_, ApiError>(bytes::Bytes::from(text))
+            let t = track.clone();
+            tokio::task::spawn_blocking(move || {
+                let lb = to_json(&t, &seqs, &ranked);
+                let text = match format {
+                    "csv" => to_csv(&lb),
+                    "latex" => to_latex(&lb),
+                    _ => serde_json::to_string(&lb).map_err(ApiError::internal)?,
+                };
+                Ok::<_, ApiError>(bytes::Bytes::from(text))
+            })
+            .await
+            .map_err(ApiError::internal)?
         })
         .await?;
     Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())

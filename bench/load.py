@@ -1,0 +1,168 @@
+#!/usr/bin/env python3
+"""SPEC 9 load benchmark, against a release `slamboard serve` on 127.0.0.1 only.
+
+1. Leaderboard with 1,000 entries (seeded directly into the database: 1,000 teams with one
+   done submission each on a 4-sequence track): `wrk` on the JSON and on the page, 10 s
+   each, 2 threads. Prints requests/s, p50 / p99 latency and errors.
+   wrk measures the most requests/s; the open-loop generator `tests/benches/http_load.rs`
+   (wrk2's method) measures p50 / p99 at the target rate of 2,000 req/s. Targets: >= 2,000
+   req/s, p99 < 50 ms.
+2. 50 teams uploading at once (one 4-sequence submission of 2,000 poses per file each):
+   time to accept all 50, and until all 50 are scored; p50 / p99 of the upload requests.
+
+usage: bench/load.py      (needs wrk: apt-get install wrk; run from the repository root)
+Bounded: every phase has a fixed duration or count, and the server is stopped at the end.
+"""
+import hashlib, io, json, math, os, random, re, shutil, socket, sqlite3, subprocess, sys, tempfile, threading, time
+import urllib.request, zipfile
+
+root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if not shutil.which("wrk"):
+    sys.exit("needs wrk (apt-get install wrk)")
+subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "slamboard-server"], cwd=root, check=True)
+subprocess.run(["cargo", "bench", "--no-run", "--quiet", "-p", "slamboard-tests", "--bench", "http_load"], cwd=root, check=True)
+binary = os.path.join(root, "target", "release", "slamboard")
+SEQS = ["geo-1", "geo-2", "vis-1", "mix-1"]
+ENTRIES, UPLOADERS, POSES = 1000, 50, 2000
+
+
+def tum(seed, noise):
+    rng = random.Random(seed)
+    out = []
+    for i in range(POSES):
+        s = i * 0.01
+        x, y = 5 * math.sin(0.1 * s) + rng.gauss(0, noise), 3 * math.cos(0.1 * s) + rng.gauss(0, noise)
+        out.append(f"{1_700_000_000 + s:.6f} {x:.6f} {y:.6f} 0.1 0 0 {math.sin(s / 20):.9f} {math.cos(s / 20):.9f}\n")
+    return "".join(out).encode()
+
+
+def call(method, url, body=None, token=None, ctype="application/json"):
+    req = urllib.request.Request(url, data=body, method=method)
+    if body is not None:
+        req.add_header("Content-Type", ctype)
+    if token:
+        req.add_header("Authorization", f"Bearer {token}")
+    with urllib.request.urlopen(req, timeout=120) as r:
+        return json.loads(r.read())
+
+
+def multipart(files, fields):
+    b = "load-boundary"
+    out = io.BytesIO()
+    for k, v in fields.items():
+        out.write(f'--{b}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n{v}\r\n'.encode())
+    for name, data in files:
+        out.write(f'--{b}\r\nContent-Disposition: form-data; name="file"; filename="{name}"\r\n\r\n'.encode() + data + b"\r\n")
+    out.write(f"--{b}--\r\n".encode())
+    return out.getvalue(), f"multipart/form-data; boundary={b}"
+
+
+def wrk(url, connections):
+    out = subprocess.run(["wrk", "-t2", f"-c{connections}", "-d10s", "--latency", url], capture_output=True, text=True, check=True).stdout
+    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))
+    lat = dict(re.findall(r"^\s+(50|99)%\s+(\S+)", out, re.M))
+    errors = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
+    sock = re.search(r"Socket errors: (.*)", out)
+    return rps, lat.get("50"), lat.get("99"), int(errors.group(1)) if errors else 0, sock.group(1) if sock else "none"
+
+
+with tempfile.TemporaryDirectory() as data_dir:
+    subprocess.run([binary, "admin", "create-organiser", "--data-dir", data_dir, "--username", "org", "--password-stdin"], input=b"load-organiser-pw\n", check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([binary, "admin", "create-track", "--data-dir", data_dir, "--slug", "load", "--name", "Load"], check=True, stdout=subprocess.DEVNULL)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    base = f"http://127.0.0.1:{port}"
+    log = open(os.environ.get("SLAMBOARD_LOAD_LOG", os.devnull), "w")
+    server = subprocess.Popen([binary, "serve", "--data-dir", data_dir, "--bind", f"127.0.0.1:{port}"], stdout=log, stderr=log)
+    try:
+        for _ in range(200):
+            try:
+                call("GET", f"{base}/healthz")
+                break
+            except OSError:
+                time.sleep(0.05)
+        org = call("POST", f"{base}/api/v1/tokens", json.dumps({"username": "org", "password": "load-organiser-pw"}).encode())["token"]
+        for i, slug in enumerate(SEQS):
+            body, ct = multipart([(f"{slug}.txt", tum(i, 0.0))], {"slug": slug, "category": slug.split("-")[0]})
+            call("POST", f"{base}/api/v1/tracks/load/sequences", body, org, ct)
+        # Seed 1,000 entries straight into the database (teams, users, done submissions, results).
+        db = sqlite3.connect(os.path.join(data_dir, "slamboard.db"), timeout=30)
+        track_id = db.execute("SELECT id FROM tracks WHERE slug = 'load'").fetchone()[0]
+        seq_ids = [r[0] for r in db.execute("SELECT id FROM sequences WHERE track_id = ? ORDER BY id", (track_id,))]
+        now = int(time.time() * 1000)
+        rng = random.Random(7)
+        with db:
+            for i in range(ENTRIES):
+                team = db.execute("INSERT INTO teams (name, invite_code, created_at) VALUES (?, 'x', ?)", (f"Seed {i:04d}", now)).lastrowid
+                user = db.execute("INSERT INTO users (username, password_hash, created_at) VALUES (?, 'x', ?)", (f"seed{i:04d}", now)).lastrowid
+                db.execute("INSERT INTO team_members (team_id, user_id, joined_at) VALUES (?, ?, ?)", (team, user, now))
+                sid = hashlib.sha1(str(i).encode()).hexdigest()[:24]
+                db.execute("INSERT INTO submissions (id, track_id, team_id, user_id, method, status, created_at, finished_at) VALUES (?, ?, ?, ?, ?, 'done', ?, ?)", (sid, track_id, team, user, f"Method {i}", now - i, now))
+                for q in seq_ids:
+                    if i % 10 == 9 and q == seq_ids[-1]:
+                        continue  # every tenth entry is incomplete
+                    db.execute("INSERT INTO results (submission_id, sequence_id, status, ate, r_p, r_r, params, evaluator_version, created_at) VALUES (?, ?, 'done', ?, ?, ?, '{}', 'seed', ?)",
+                               (sid, q, rng.uniform(0.01, 2.0), rng.uniform(0, 1), rng.uniform(0, 1), now))
+            tokens = []
+            for i in range(UPLOADERS):
+                team = db.execute("INSERT INTO teams (name, invite_code, created_at) VALUES (?, 'x', ?)", (f"Uploader {i:02d}", now)).lastrowid
+                user = db.execute("INSERT INTO users (username, password_hash, created_at) VALUES (?, 'x', ?)", (f"up{i:02d}", now)).lastrowid
+                db.execute("INSERT INTO team_members (team_id, user_id, joined_at) VALUES (?, ?, ?)", (team, user, now))
+                secret = f"slb_load_{i:02d}_" + hashlib.sha256(str(i).encode()).hexdigest()
+                db.execute("INSERT INTO api_tokens (user_id, token_hash, prefix, created_at) VALUES (?, ?, ?, ?)", (user, hashlib.sha256(secret.encode()).hexdigest(), secret[:12], now))
+                tokens.append(secret)
+        db.close()
+        rows = len(call("GET", f"{base}/api/v1/tracks/load/leaderboard")["rows"])
+        print(f"leaderboard entries: {rows}")
+        for name, url in [("leaderboard JSON", f"{base}/api/v1/tracks/load/leaderboard"), ("leaderboard page", f"{base}/tracks/load")]:
+            rps, p50, p99, errors, sock = wrk(url, 32)
+            print(f"{name:<17} wrk, 32 conns, as fast as it goes: {rps:8.0f} req/s   p50 {p50:>8}   p99 {p99:>8}   non-2xx {errors}   socket errors {sock}")
+            env = dict(os.environ, SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32")
+            out = subprocess.run(["cargo", "bench", "--quiet", "-p", "slamboard-tests", "--bench", "http_load"], cwd=root, env=env, capture_output=True, text=True, check=True).stdout
+            line = next(l for l in out.splitlines() if l.startswith("http_load:"))
+            print(f"{name:<17} open loop at 2,000 req/s: {line[len('http_load: '):]}")
+        # 50 teams upload at once.
+        zbuf = io.BytesIO()
+        with zipfile.ZipFile(zbuf, "w", zipfile.ZIP_DEFLATED) as z:
+            for i, slug in enumerate(SEQS):
+                z.writestr(f"{slug}.txt", tum(i, 0.02))
+        body, ct = multipart([("results.zip", zbuf.getvalue())], {"method": "concurrent"})
+        latencies, ids, errors = [], [], []
+        lock = threading.Lock()
+
+        def upload(token):
+            t0 = time.perf_counter()
+            try:
+                sid = call("POST", f"{base}/api/v1/tracks/load/submissions", body, token, ct)["id"]
+                with lock:
+                    latencies.append(time.perf_counter() - t0)
+                    ids.append((sid, token))
+            except Exception as e:  # noqa: BLE001 - counted and printed
+                with lock:
+                    errors.append(str(e))
+
+        start = time.perf_counter()
+        threads = [threading.Thread(target=upload, args=(t,)) for t in tokens]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        accepted = time.perf_counter() - start
+        deadline = time.time() + 300
+        pending = set(ids)
+        while pending and time.time() < deadline:
+            for sid, token in list(pending):
+                if call("GET", f"{base}/api/v1/submissions/{sid}", token=token)["status"] in ("done", "failed"):
+                    pending.discard((sid, token))
+            time.sleep(0.2)
+        scored = time.perf_counter() - start
+        latencies.sort()
+        p = lambda q: latencies[min(len(latencies) - 1, int(q * len(latencies)))] if latencies else float("nan")
+        print(f"50 concurrent uploads: {len(ids)} accepted, {len(errors)} errors, all accepted in {accepted:.2f} s, "
+              f"upload p50 {p(0.5) * 1000:.0f} ms p99 {p(0.99) * 1000:.0f} ms, all scored after {scored:.2f} s, {len(pending)} unfinished")
+        for e in errors[:5]:
+            print("  error:", e)
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
