@@ -139,6 +139,13 @@ pub async fn serve_state(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ApiError> {
     let addr = listener.local_addr().map_err(ApiError::internal)?;
+    let leftovers = state.store.clear_tmp().map_err(ApiError::internal)?;
+    if leftovers > 0 {
+        tracing::info!(
+            files = leftovers,
+            "removed unfinished uploads left by an earlier stop"
+        );
+    }
     if state.config.demo {
         demo::seed_once(&state, &format!("http://{addr}")).await?;
     }

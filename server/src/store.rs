@@ -43,6 +43,21 @@ impl Store {
         Ok(Self { root })
     }
 
+    /// Removes what is left in `tmp/`: uploads that never completed (a crash mid-request),
+    /// to which nothing refers. Only the server calls it, at start-up, before it accepts.
+    ///
+    /// # Errors
+    /// When `tmp/` cannot be read.
+    pub fn clear_tmp(&self) -> io::Result<usize> {
+        let mut n = 0;
+        for entry in fs::read_dir(self.root.join("tmp"))?.flatten() {
+            if fs::remove_file(entry.path()).is_ok() {
+                n += 1;
+            }
+        }
+        Ok(n)
+    }
+
     fn dir(&self, kind: Kind) -> PathBuf {
         self.root.join(match kind {
             Kind::Upload => "uploads",

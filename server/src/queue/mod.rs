@@ -53,6 +53,19 @@ pub enum Outcome {
 /// and delays); `None` in production.
 pub type EvalHook = Arc<dyn Fn(&str) + Send + Sync>;
 
+/// The fault-injection hook of the crash tests: `SLAMBOARD_TEST_EVAL_DELAY_MS=N` makes every
+/// evaluation sleep N ms first (so a test can kill a process mid-job). Unset in production.
+pub fn hook_from_env() -> Option<EvalHook> {
+    let ms: u64 = std::env::var("SLAMBOARD_TEST_EVAL_DELAY_MS")
+        .ok()?
+        .parse()
+        .ok()?;
+    tracing::warn!(delay_ms = ms, "test hook: every evaluation is delayed");
+    Some(Arc::new(move |_: &str| {
+        std::thread::sleep(Duration::from_millis(ms))
+    }))
+}
+
 /// An evaluator worker.
 #[derive(Clone)]
 pub struct Worker {
@@ -75,7 +88,7 @@ impl Worker {
         Self {
             state,
             name: name.into(),
-            hook: None,
+            hook: hook_from_env(),
         }
     }
 
