@@ -57,6 +57,9 @@ pub struct ServeConfig {
     /// Longest time for one request (uploads included), seconds.
     #[arg(long, env = "SLAMBOARD_REQUEST_TIMEOUT_S", default_value_t = 900)]
     pub request_timeout_s: u64,
+    /// How long a database statement waits for another writer, milliseconds.
+    #[arg(long, env = "SLAMBOARD_BUSY_TIMEOUT_MS", default_value_t = 10_000)]
+    pub busy_timeout_ms: u64,
     /// Log format.
     #[arg(long, env = "SLAMBOARD_LOG_FORMAT", value_enum, default_value = "text")]
     pub log_format: LogFormat,
@@ -77,6 +80,7 @@ impl ServeConfig {
             in_process_worker: true,
             body_idle_timeout_s: 30,
             request_timeout_s: 900,
+            busy_timeout_ms: 10_000,
             log_format: LogFormat::Text,
         }
     }

@@ -27,8 +27,10 @@ pub enum ApiError {
         message: String,
         retry_after_s: Option<u64>,
     },
+    #[error("{0}")]
+    Unavailable(String),
     #[error("database: {0}")]
-    Database(#[from] sqlx::Error),
+    Database(sqlx::Error),
     #[error("internal: {0}")]
     Internal(String),
 }
@@ -45,6 +47,7 @@ impl ApiError {
             Self::PayloadTooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),
             Self::Unprocessable(_) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid_input"),
             Self::TooManyRequests { .. } => (StatusCode::TOO_MANY_REQUESTS, "too_many_requests"),
+            Self::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
             Self::Database(_) | Self::Internal(_) => {
                 (StatusCode::INTERNAL_SERVER_ERROR, "internal")
             }
@@ -80,6 +83,11 @@ impl IntoResponse for ApiError {
         }
         let body = serde_json::json!({"error": {"code": code, "message": self.public_message()}});
         let mut response = (status, Json(body)).into_response();
+        if matches!(self, Self::Unavailable(_)) {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+        }
         if let Self::TooManyRequests {
             retry_after_s: Some(s),
             ..
@@ -90,6 +98,37 @@ impl IntoResponse for ApiError {
         }
         response
     }
+}
+
+impl From<sqlx::Error> for ApiError {
+    /// A database held by another writer for longer than the busy timeout is a 503 (try
+    /// again), not an internal error.
+    fn from(e: sqlx::Error) -> Self {
+        let busy = match &e {
+            sqlx::Error::Database(d) => {
+                matches!(d.code().as_deref(), Some("5" | "6" | "517"))
+                    || d.message().contains("database is locked")
+            }
+            sqlx::Error::PoolTimedOut => true,
+            _ => false,
+        };
+        if busy {
+            tracing::warn!(error = %e, "database busy");
+            Self::Unavailable("the database is busy; try again in a moment".into())
+        } else {
+            Self::Database(e)
+        }
+    }
+}
+
+/// A storage failure (disk full, read-only or broken data directory) as a 503 with a clear
+/// message; the cause is logged.
+pub fn storage_error(e: std::io::Error) -> ApiError {
+    tracing::error!(error = %e, "cannot write to the data directory");
+    ApiError::Unavailable(
+        "the server cannot store files right now (its disk is full or read-only); try again later"
+            .into(),
+    )
 }
 
 /// Result of a handler.

@@ -36,7 +36,11 @@ impl AppState {
         clock: SharedClock,
     ) -> Result<Self, crate::error::ApiError> {
         std::fs::create_dir_all(&config.data_dir).map_err(crate::error::ApiError::internal)?;
-        let db = Db::open(&config.db_path()).await?;
+        let db = Db::open(
+            &config.db_path(),
+            std::time::Duration::from_millis(config.busy_timeout_ms),
+        )
+        .await?;
         let store = Store::open(&config.data_dir).map_err(crate::error::ApiError::internal)?;
         Ok(Self {
             db,

@@ -123,7 +123,7 @@ pub async fn create(
     })
     .await
     .map_err(ApiError::internal)?
-    .map_err(ApiError::internal)?;
+    .map_err(crate::error::storage_error)?;
     let now = state.now();
     let id = random_id();
     let mut tx = state.db.begin_write().await?;

@@ -27,9 +27,6 @@ pub mod users;
 /// The embedded migrations of `migrations/`, applied at start-up.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
 
-/// How long a statement waits for another connection's write lock.
-pub const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
-
 /// A handle on the database (cheap to clone).
 #[derive(Debug, Clone)]
 pub struct Db {
@@ -41,14 +38,14 @@ impl Db {
     ///
     /// # Errors
     /// When the file cannot be opened or a migration fails.
-    pub async fn open(path: &Path) -> Result<Self, sqlx::Error> {
+    pub async fn open(path: &Path, busy_timeout: Duration) -> Result<Self, sqlx::Error> {
         let options = SqliteConnectOptions::from_str("sqlite://")?
             .filename(path)
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(BUSY_TIMEOUT);
+            .busy_timeout(busy_timeout);
         let pool = SqlitePoolOptions::new()
             .max_connections(8)
             .min_connections(1)

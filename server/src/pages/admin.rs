@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 
 use axum::Form;
-use axum::extract::{Multipart, Path, State};
+use axum::extract::{Path, State};
 use axum::response::IntoResponse;
 
 use super::{PageResult, PageUser, render, see_other};
@@ -200,7 +200,7 @@ pub async fn add_sequence(
     State(state): State<AppState>,
     user: PageUser,
     Path(slug): Path<String>,
-    body: Multipart,
+    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
 ) -> PageResult {
     user.require_organiser()?;
     let t = visible_track(&state, &slug, true).await?;

@@ -1,7 +1,7 @@
 //! Team pages: the submit form, the team's submissions, one submission with live status,
 //! per-sequence results, F1 curves and (on `full` tracks) a trajectory plot.
 
-use axum::extract::{Multipart, Path, State};
+use axum::extract::{Path, State};
 use axum::response::IntoResponse;
 
 use super::{PageResult, PageUser, plots, render, see_other};
@@ -78,7 +78,7 @@ pub async fn submit(
     State(state): State<AppState>,
     user: PageUser,
     Path(slug): Path<String>,
-    body: Multipart,
+    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
 ) -> PageResult {
     let who = user.require_team()?;
     let form = multipart::read(&state.store, body).await?;

@@ -54,12 +54,14 @@ fn multipart_error(e: &MultipartError) -> ApiError {
 }
 
 async fn save_file(store: &Store, mut field: Field<'_>) -> Result<TempUpload, ApiError> {
-    let tmp = store.temp().map_err(ApiError::internal)?;
-    let mut writer = std::io::BufWriter::new(tmp.reopen().map_err(ApiError::internal)?);
+    let tmp = store.temp().map_err(crate::error::storage_error)?;
+    let mut writer = std::io::BufWriter::new(tmp.reopen().map_err(crate::error::storage_error)?);
     while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(&e))? {
-        writer.write_all(&chunk).map_err(ApiError::internal)?;
+        writer
+            .write_all(&chunk)
+            .map_err(crate::error::storage_error)?;
     }
-    writer.flush().map_err(ApiError::internal)?;
+    writer.flush().map_err(crate::error::storage_error)?;
     drop(writer);
     let store = store.clone();
     tokio::task::spawn_blocking(move || store.adopt(tmp))
@@ -107,4 +109,25 @@ pub async fn read(store: &Store, mut multipart: Multipart) -> Result<Form, ApiEr
         }
     }
     Ok(form)
+}
+
+/// The multipart extractor, with its rejections (no or bad boundary, wrong content type) in
+/// the JSON error envelope.
+#[derive(Debug)]
+pub struct Upload(pub Multipart);
+
+impl<S: Send + Sync> axum::extract::FromRequest<S> for Upload {
+    type Rejection = ApiError;
+
+    async fn from_request(req: axum::extract::Request, state: &S) -> Result<Self, ApiError> {
+        Multipart::from_request(req, state)
+            .await
+            .map(Self)
+            .map_err(|r| {
+                ApiError::BadRequest(format!(
+                    "send the upload as multipart/form-data: {}",
+                    r.body_text()
+                ))
+            })
+    }
 }

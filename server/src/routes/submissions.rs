@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use axum::Json;
-use axum::extract::{Multipart, Path, State};
+use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use serde::{Deserialize, Serialize};
 
@@ -103,7 +103,7 @@ pub async fn create(
     who: TeamMember,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    body: Multipart,
+    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
     let key = headers
         .get("idempotency-key")

@@ -1,7 +1,7 @@
 //! Tracks and their sequences: public listing, organiser creation and editing, GT upload.
 
 use axum::Json;
-use axum::extract::{Multipart, Path, State};
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use slamboard_evaluator::formats::{self, Format};
@@ -459,7 +459,7 @@ pub async fn add_ground_truth(
     })
     .await
     .map_err(ApiError::internal)?
-    .map_err(ApiError::internal)?;
+    .map_err(crate::error::storage_error)?;
     let mut tx = state.db.begin_write().await?;
     if sequences::of_track(&mut *tx, track.id)
         .await?
@@ -482,7 +482,7 @@ pub async fn add_sequence(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-    body: Multipart,
+    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
     let track = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;

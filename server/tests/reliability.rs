@@ -1,0 +1,635 @@
+//! Reliability under bad input and faults (SPEC 8): a corpus of malformed files and requests,
+//! each with its documented status and message and no change to the database; a database
+//! held by another writer; a broken data directory; a backup taken while in use and restored;
+//! and bounded property-based fuzzing of the upload validation.
+
+mod common;
+
+use std::io::Write;
+
+use axum::http::StatusCode;
+use common::{Multipart, TestApp, data};
+use proptest::prelude::*;
+use serde_json::json;
+
+async fn counts(app: &TestApp) -> Vec<i64> {
+    let mut v = Vec::new();
+    for t in [
+        "users",
+        "teams",
+        "tracks",
+        "sequences",
+        "submissions",
+        "submission_files",
+        "jobs",
+        "results",
+        "api_tokens",
+    ] {
+        v.push(app.count(t).await);
+    }
+    v
+}
+
+fn zip_of(entries: &[(&str, &[u8])]) -> Vec<u8> {
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for (name, bytes) in entries {
+        zip.start_file(*name, zip::write::SimpleFileOptions::default())
+            .expect("entry");
+        zip.write_all(bytes).expect("write");
+    }
+    zip.finish().expect("zip").into_inner()
+}
+
+#[tokio::test]
+async fn every_malformed_upload_gets_its_status_and_message_and_changes_nothing() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let ok = "1305031102.1758 0 0 0 0 0 0 1\n";
+    let long_line = format!("# {}\n", "x".repeat(5000));
+    let kitti_rows = "1 0 0 0 0 1 0 0 0 0 1 0\n".repeat(3);
+    let utf16: Vec<u8> = [0xFF, 0xFE]
+        .into_iter()
+        .chain(
+            "1 0 0 0 0 0 0 1\n"
+                .encode_utf16()
+                .flat_map(u16::to_le_bytes),
+        )
+        .collect();
+    let binary: Vec<u8> = (0..=255u8).cycle().take(2000).collect();
+    let good_est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
+    let files: Vec<(&str, Vec<(String, Vec<u8>)>, u16, &str)> = vec![
+        (
+            "7 fields",
+            vec![(
+                "fr1.txt".into(),
+                format!("{ok}2 0 0 0 0 0 1\n").into_bytes(),
+            )],
+            422,
+            "fr1.txt:2: expected 8 fields (timestamp tx ty tz qx qy qz qw), found 7",
+        ),
+        (
+            "9 fields",
+            vec![(
+                "fr1.txt".into(),
+                format!("{ok}2\t0 0 0 0 0 0 1 5\n").into_bytes(),
+            )],
+            422,
+            "fr1.txt:2: expected 8 fields",
+        ),
+        (
+            "7 fields on the first line",
+            vec![("fr1.txt".into(), b"1 0 0 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: cannot detect the format: expected 8 fields (tum), 12 (kitti) or 8+ comma-separated (euroc), found 7",
+        ),
+        (
+            "not a number",
+            vec![(
+                "fr1.txt".into(),
+                format!("{ok}2 0 0 zero 0 0 0 1\n").into_bytes(),
+            )],
+            422,
+            "fr1.txt:2: field 4 (tz) is not a number: 'zero'",
+        ),
+        (
+            "trailing junk",
+            vec![("fr1.txt".into(), b"1.0abc 0 0 0 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 1 (timestamp) is not a number",
+        ),
+        (
+            "NaN",
+            vec![("fr1.txt".into(), b"1 NaN 0 0 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 2 (tx) is not finite",
+        ),
+        (
+            "inf",
+            vec![("fr1.txt".into(), b"1 0 inf 0 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 3 (ty) is not finite",
+        ),
+        (
+            "-infinity",
+            vec![("fr1.txt".into(), b"1 0 -infinity 0 0 0 0 1\n".to_vec())],
+            422,
+            "is not finite",
+        ),
+        (
+            "1e400",
+            vec![("fr1.txt".into(), b"1 0 0 1e400 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 4 (tz) is not finite: '1e400'",
+        ),
+        (
+            "hex float",
+            vec![("fr1.txt".into(), b"1 0x1p3 0 0 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 2 (tx) is not a number: '0x1p3'",
+        ),
+        (
+            "zero quaternion",
+            vec![("fr1.txt".into(), b"1 0 0 0 0 0 0 0\n".to_vec())],
+            422,
+            "fr1.txt:1: quaternion has zero norm",
+        ),
+        (
+            "unsorted stamps",
+            vec![(
+                "fr1.txt".into(),
+                b"2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n".to_vec(),
+            )],
+            422,
+            "fr1.txt:2: timestamp 1 is smaller than the one before it (2)",
+        ),
+        (
+            "huge line",
+            vec![("fr1.txt".into(), format!("{ok}{long_line}").into_bytes())],
+            422,
+            "fr1.txt:2: line is longer than 4096 bytes",
+        ),
+        (
+            "no newline at all",
+            vec![("fr1.txt".into(), vec![b'1'; 10_000])],
+            422,
+            "fr1.txt:1: line is longer than 4096 bytes",
+        ),
+        (
+            "empty file",
+            vec![("fr1.txt".into(), Vec::new())],
+            422,
+            "fr1.txt: the file is empty",
+        ),
+        (
+            "only comments",
+            vec![("fr1.txt".into(), b"# a\n\n   \n# b\n".to_vec())],
+            422,
+            "fr1.txt: the file is empty",
+        ),
+        (
+            "UTF-16",
+            vec![("fr1.txt".into(), utf16)],
+            422,
+            "fr1.txt:1: the file is UTF-16 text",
+        ),
+        (
+            "binary",
+            vec![("fr1.txt".into(), binary)],
+            422,
+            "fr1.txt:1:",
+        ),
+        (
+            "non-UTF-8 field",
+            vec![("fr1.txt".into(), b"1 0 0 \xff 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 4 (tz) is not a number",
+        ),
+        (
+            "unknown shape",
+            vec![("fr1.txt".into(), b"1 2 3 4 5\n".to_vec())],
+            422,
+            "fr1.txt:1: cannot detect the format",
+        ),
+        (
+            "mixed separators",
+            vec![("fr1.txt".into(), b"1,0 0 0 0 0 0 1\n".to_vec())],
+            422,
+            "fr1.txt:1: field 2 (px) is not a number: '0 0 0 0 0 0 1'",
+        ),
+        (
+            "euroc 7 columns",
+            vec![(
+                "fr1.csv".into(),
+                b"1403715523912143104,0,0,0,1,0,0\n".to_vec(),
+            )],
+            422,
+            "fr1.csv:1: expected at least 8 comma-separated fields",
+        ),
+        (
+            "kitti wrong count",
+            vec![("fr1.txt".into(), kitti_rows.into_bytes())],
+            422,
+            "must have exactly as many poses as the ground truth of 'fr1' (3000); it has 3",
+        ),
+        (
+            "kitti not a rotation",
+            vec![("fr1.txt".into(), b"1 0 0 0 0 1 0 0 0 0 -1 0\n".to_vec())],
+            422,
+            "fr1.txt:1: rotation part is not a rotation matrix",
+        ),
+        (
+            "unknown sequence",
+            vec![("seq9.txt".into(), ok.as_bytes().to_vec())],
+            422,
+            "seq9.txt: 'seq9' is not a sequence of this track (expected one of: fr1, fr2)",
+        ),
+        (
+            "duplicate sequence",
+            vec![
+                ("fr1.txt".into(), good_est.clone()),
+                ("fr1.tum".into(), good_est.clone()),
+            ],
+            422,
+            "fr1.tum: sequence 'fr1' was already given by fr1.txt",
+        ),
+        (
+            "bad zip",
+            vec![("up.zip".into(), b"PK\x03\x04garbage".to_vec())],
+            422,
+            "up.zip: not a readable zip archive",
+        ),
+        (
+            "zip with a bad file",
+            vec![("up.zip".into(), zip_of(&[("fr2.txt", b"1 0 0 0 0 0 0\n")]))],
+            422,
+            "fr2.txt:1: cannot detect the format",
+        ),
+        (
+            "zip and a file",
+            vec![
+                ("up.zip".into(), zip_of(&[("fr2.txt", ok.as_bytes())])),
+                ("fr1.txt".into(), good_est.clone()),
+            ],
+            422,
+            "send one .zip, or one or more trajectory files, not both",
+        ),
+        (
+            "empty zip",
+            vec![("up.zip".into(), zip_of(&[]))],
+            422,
+            "no trajectory files",
+        ),
+    ];
+    let before = counts(&app).await;
+    for (case, parts, status, message) in &files {
+        let mut form = Multipart::default().text("method", case);
+        for (name, bytes) in parts {
+            form = form.file("file", name, bytes);
+        }
+        // A minute apart, so that the upload rate limit (20 a minute) does not answer instead.
+        app.clock.advance(60_001);
+        let r = app
+            .multipart("/api/v1/tracks/t/submissions", Some(&token), form, &[])
+            .await;
+        assert_eq!(r.status.as_u16(), *status, "{case}: {}", r.text());
+        assert!(
+            r.error().1.contains(message),
+            "{case}: expected '{message}' in '{}'",
+            r.error().1
+        );
+    }
+    // Requests that are wrong in themselves.
+    let requests: Vec<(&str, &str, &str, Vec<u8>, Option<&str>, u16, &str)> = vec![
+        (
+            "text body on upload",
+            "POST",
+            "/api/v1/tracks/t/submissions",
+            b"hello".to_vec(),
+            Some("text/plain"),
+            400,
+            "send the upload as multipart/form-data",
+        ),
+        (
+            "multipart without boundary",
+            "POST",
+            "/api/v1/tracks/t/submissions",
+            b"--x\r\n".to_vec(),
+            Some("multipart/form-data"),
+            400,
+            "",
+        ),
+        (
+            "no files",
+            "POST",
+            "/api/v1/tracks/t/submissions",
+            Multipart::default().text("method", "m").finish(),
+            None,
+            422,
+            "no trajectory files",
+        ),
+        (
+            "invalid JSON",
+            "POST",
+            "/api/v1/tracks",
+            b"{\"slug\": ".to_vec(),
+            Some("application/json"),
+            400,
+            "",
+        ),
+        (
+            "JSON without content type",
+            "POST",
+            "/api/v1/tracks",
+            b"{}".to_vec(),
+            Some("text/plain"),
+            400,
+            "Content-Type: application/json",
+        ),
+        (
+            "unknown JSON field",
+            "PATCH",
+            "/api/v1/tracks/t",
+            b"{\"colour\": \"red\"}".to_vec(),
+            Some("application/json"),
+            422,
+            "unknown field",
+        ),
+        (
+            "wrong JSON type",
+            "PATCH",
+            "/api/v1/tracks/t",
+            b"{\"daily_limit\": \"three\"}".to_vec(),
+            Some("application/json"),
+            422,
+            "",
+        ),
+        (
+            "missing JSON field",
+            "POST",
+            "/api/v1/register",
+            b"{\"username\": \"zed\"}".to_vec(),
+            Some("application/json"),
+            422,
+            "missing field",
+        ),
+        (
+            "unknown track",
+            "POST",
+            "/api/v1/tracks/nope/submissions",
+            Multipart::default()
+                .file("file", "fr1.txt", ok.as_bytes())
+                .finish(),
+            None,
+            404,
+            "track 'nope' not found",
+        ),
+        (
+            "GT without slug",
+            "POST",
+            "/api/v1/tracks/t/sequences",
+            Multipart::default()
+                .file("file", "gt.txt", ok.as_bytes())
+                .finish(),
+            None,
+            422,
+            "sequence slug",
+        ),
+        (
+            "GT without file",
+            "POST",
+            "/api/v1/tracks/t/sequences",
+            Multipart::default().text("slug", "x").finish(),
+            None,
+            422,
+            "exactly one ground-truth file",
+        ),
+    ];
+    for (case, method, path, body, ct, status, message) in requests {
+        let content_type = ct.map_or_else(
+            || format!("multipart/form-data; boundary={}", common::BOUNDARY),
+            str::to_owned,
+        );
+        let who = if path.contains("/sequences")
+            || path.starts_with("/api/v1/tracks/t") && method == "PATCH"
+            || path == "/api/v1/tracks"
+        {
+            &org
+        } else {
+            &token
+        };
+        app.clock.advance(60_001);
+        let r = app.raw(method, path, Some(who), &content_type, body).await;
+        assert_eq!(r.status.as_u16(), status, "{case}: {}", r.text());
+        assert!(
+            r.error().1.contains(message),
+            "{case}: expected '{message}' in '{}'",
+            r.error().1
+        );
+    }
+    assert!(files.len() + 11 >= 30, "a corpus of at least 30");
+    assert_eq!(
+        counts(&app).await,
+        before,
+        "no bad input changed the database"
+    );
+}
+
+#[tokio::test]
+async fn odd_but_valid_files_are_accepted_with_warnings() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let est = std::fs::read_to_string(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
+    let crlf_bom = format!("\u{feff}{}", est.replace('\n', "\r\n"));
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&token),
+            Multipart::default().file("file", "fr1.txt", crlf_bom.as_bytes()),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "BOM and CRLF: {}", r.text());
+    let dup = "1305031102.1758 0 0 0 0 0 0 1\n".repeat(5);
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&token),
+            Multipart::default().file("file", "fr2.txt", dup.as_bytes()),
+            &[],
+        )
+        .await;
+    assert_eq!(
+        r.status,
+        StatusCode::ACCEPTED,
+        "duplicate-only stamps are kept (as evo does): {}",
+        r.text()
+    );
+    let id = r.json()["id"].as_str().expect("id").to_owned();
+    app.drain().await;
+    let v = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .json();
+    assert_eq!(v["sequences"]["fr2"]["status"], "failed", "{v}");
+    assert!(
+        v["sequences"]["fr2"]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("poses matched")),
+        "{v}"
+    );
+}
+
+#[tokio::test]
+async fn a_database_held_by_another_writer_gives_503_and_recovers() {
+    let app = TestApp::with_config(|c| c.busy_timeout_ms = 300).await;
+    let url = format!("sqlite://{}", app.state.config.db_path().display());
+    let mut other = <sqlx::SqliteConnection as sqlx::Connection>::connect(&url)
+        .await
+        .expect("second connection");
+    sqlx::query("BEGIN EXCLUSIVE")
+        .execute(&mut other)
+        .await
+        .expect("lock");
+    let body = json!({"username": "alice", "password": "a-long-password", "team": "Alpha"});
+    let r = app
+        .json("POST", "/api/v1/register", None, body.clone())
+        .await;
+    assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "{}", r.text());
+    assert_eq!(
+        r.error(),
+        (
+            "unavailable".to_owned(),
+            "the database is busy; try again in a moment".to_owned()
+        )
+    );
+    assert_eq!(r.headers["retry-after"], "1");
+    sqlx::query("ROLLBACK")
+        .execute(&mut other)
+        .await
+        .expect("unlock");
+    assert_eq!(
+        app.json("POST", "/api/v1/register", None, body)
+            .await
+            .status,
+        StatusCode::CREATED
+    );
+}
+
+#[tokio::test]
+async fn a_broken_data_directory_gives_a_clear_503_and_stores_nothing() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // uploads/ replaced by a file: nothing can be stored there (as on a full or read-only disk).
+    let uploads = app.state.config.data_dir.join("uploads");
+    std::fs::remove_dir_all(&uploads).expect("rm");
+    std::fs::write(&uploads, b"not a directory").expect("file");
+    let before = counts(&app).await;
+    let r = app
+        .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "x")
+        .await;
+    assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "{}", r.text());
+    assert!(r.error().1.contains("cannot store files"), "{}", r.text());
+    assert_eq!(counts(&app).await, before);
+    std::fs::remove_file(&uploads).expect("rm");
+    std::fs::create_dir(&uploads).expect("dir");
+    assert_eq!(
+        app.submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "x")
+            .await
+            .status,
+        StatusCode::ACCEPTED
+    );
+}
+
+#[tokio::test]
+async fn a_backup_taken_in_use_restores_every_submission_and_result() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let a = app
+        .submit(
+            &token,
+            "t",
+            &[
+                ("fr1", "freiburg1_xyz-rgbdslam.txt"),
+                ("fr2", "fr2_desk_ORB.txt"),
+            ],
+            "a",
+        )
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    app.drain().await;
+    let b = app
+        .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "b")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    // Taken while a submission is queued and the pool is open.
+    let dest = tempfile::tempdir().expect("dir");
+    let copy = dest.path().join("slamboard.db");
+    app.state.db.backup(&copy).await.expect("backup");
+    // Restore: the database copy plus the content-addressed files.
+    for sub in ["uploads", "gt"] {
+        copy_dir(&app.state.config.data_dir.join(sub), &dest.path().join(sub));
+    }
+    let restored = slamboard_server::state::AppState::open(
+        slamboard_server::config::ServeConfig::for_data_dir(dest.path().to_path_buf()),
+        app.clock.clone(),
+    )
+    .await
+    .expect("the copy opens");
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM results")
+        .fetch_one(restored.db.pool())
+        .await
+        .expect("count");
+    assert_eq!(n, 2, "both results of the finished submission");
+    let first = slamboard_server::db::submissions::by_id(restored.db.pool(), &a)
+        .await
+        .expect("query")
+        .expect("a is there");
+    assert_eq!(first.status, "done");
+    let second = slamboard_server::db::submissions::by_id(restored.db.pool(), &b)
+        .await
+        .expect("query")
+        .expect("b is there");
+    assert_eq!(second.status, "queued");
+    // The restored copy is a working data directory: its queue finishes the second one.
+    let w = slamboard_server::queue::Worker::new(restored.clone(), "restored");
+    assert_eq!(
+        w.process_next().await.expect("queue").as_deref(),
+        Some(b.as_str())
+    );
+    let after = slamboard_server::db::submissions::by_id(restored.db.pool(), &b)
+        .await
+        .expect("query")
+        .expect("b");
+    assert_eq!(after.status, "done");
+    assert!(
+        app.state.db.backup(&copy).await.is_err(),
+        "an existing destination is refused"
+    );
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).expect("dir");
+    for e in std::fs::read_dir(from).expect("read").flatten() {
+        let target = to.join(e.file_name());
+        if e.path().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).expect("copy");
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Any bytes under any name: the validation answers Ok or a 4xx, never panics.
+    #[test]
+    fn upload_validation_never_panics(bytes in prop::collection::vec(any::<u8>(), 0..2000), name in "[a-z0-9]{1,6}\\.(txt|csv|zip|tum)", zip_it in any::<bool>()) {
+        let dir = tempfile::tempdir().expect("dir");
+        let store = slamboard_server::store::Store::open(dir.path()).expect("store");
+        let content = if zip_it { zip_of(&[(name.as_str(), bytes.as_slice())]) } else { bytes };
+        let upload = store.write_temp(content.as_slice(), u64::MAX).expect("temp");
+        let file_name = if zip_it { "up.zip".to_owned() } else { name };
+        let files = vec![slamboard_server::upload::IncomingFile { name: file_name, upload }];
+        let expected = vec![slamboard_server::upload::ExpectedSequence { id: 1, slug: "abc".into(), gt_poses: Some(10) }];
+        let result = slamboard_server::upload::expand(&store, files, 1 << 20).and_then(|f| slamboard_server::upload::validate_submission(&expected, f, 1000));
+        if let Err(e) = result {
+            let (status, _) = e.status_and_code();
+            prop_assert!(status.is_client_error(), "{e:?}");
+        }
+    }
+}
