@@ -40,6 +40,19 @@ fn zip_of(entries: &[(&str, &[u8])]) -> Vec<u8> {
     zip.finish().expect("zip").into_inner()
 }
 
+/// (case, files as (name, bytes), status, message).
+type FileCase = (&'static str, Vec<(String, Vec<u8>)>, u16, &'static str);
+/// (case, method, path, body, content type, status, message).
+type RequestCase = (
+    &'static str,
+    &'static str,
+    &'static str,
+    Vec<u8>,
+    Option<&'static str>,
+    u16,
+    &'static str,
+);
+
 #[tokio::test]
 async fn every_malformed_upload_gets_its_status_and_message_and_changes_nothing() {
     let app = TestApp::new().await;
@@ -59,7 +72,7 @@ async fn every_malformed_upload_gets_its_status_and_message_and_changes_nothing(
         .collect();
     let binary: Vec<u8> = (0..=255u8).cycle().take(2000).collect();
     let good_est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
-    let files: Vec<(&str, Vec<(String, Vec<u8>)>, u16, &str)> = vec![
+    let files: Vec<FileCase> = vec![
         (
             "7 fields",
             vec![(
@@ -281,7 +294,7 @@ async fn every_malformed_upload_gets_its_status_and_message_and_changes_nothing(
         );
     }
     // Requests that are wrong in themselves.
-    let requests: Vec<(&str, &str, &str, Vec<u8>, Option<&str>, u16, &str)> = vec![
+    let requests: Vec<RequestCase> = vec![
         (
             "text body on upload",
             "POST",
