@@ -23,6 +23,15 @@ pub struct AlignmentReport {
     pub translation: [f64; 3],
 }
 
+impl AlignmentReport {
+    /// Applies the reported alignment to an estimate position: `c R p + t` (metres).
+    pub fn position(&self, p: [f64; 3]) -> [f64; 3] {
+        let q = p.map(|v| self.scale * v);
+        let r = &self.rotation;
+        [0, 1, 2].map(|i| r[i][0] * q[0] + r[i][1] * q[1] + r[i][2] * q[2] + self.translation[i])
+    }
+}
+
 /// Everything one evaluation computes (field names fixed by SPEC 4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
@@ -180,4 +189,36 @@ pub fn evaluate(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Re
         robustness,
         warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajectory::Rotations;
+    use nalgebra::UnitQuaternion;
+
+    #[test]
+    fn the_reported_alignment_maps_the_estimate_onto_the_ground_truth() {
+        let stamps: Vec<f64> = (0..50).map(|i| f64::from(i) * 0.1).collect();
+        let gt: Vec<Vector3<f64>> = stamps
+            .iter()
+            .map(|t| Vector3::new(t.sin() * 3.0, t * 0.7, (t * 2.0).cos()))
+            .collect();
+        let rot = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.9);
+        let est: Vec<Vector3<f64>> = gt
+            .iter()
+            .map(|p| rot * p + Vector3::new(4.0, -1.0, 2.0))
+            .collect();
+        let q = || Rotations::Quaternions(std::iter::repeat_n([1.0, 0.0, 0.0, 0.0], 50).collect());
+        let r = evaluate(
+            &Trajectory::new(Some(stamps.clone()), gt.clone(), q()),
+            &Trajectory::new(Some(stamps), est.clone(), q()),
+            &Params::default(),
+        )
+        .expect("scores");
+        for (e, g) in est.iter().zip(&gt) {
+            let p = r.alignment.position([e.x, e.y, e.z]);
+            assert!((Vector3::from(p) - g).norm() < 1e-9);
+        }
+    }
 }

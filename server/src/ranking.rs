@@ -256,29 +256,12 @@ mod tests {
     use super::*;
 
     fn track(primary: &str, counted: &str, averaging: &str) -> TrackRow {
-        TrackRow {
-            id: 1,
-            slug: "t".into(),
-            name: "T".into(),
-            description: String::new(),
-            modality: String::new(),
-            opens_at: None,
-            closes_at: None,
-            visibility: "public".into(),
-            leaderboard_visibility: "public".into(),
-            daily_limit: None,
-            total_limit: None,
-            primary_metric: primary.into(),
-            counted_entry: counted.into(),
-            diagnostics: "aggregate".into(),
-            averaging: averaging.into(),
-            align: "se3".into(),
-            max_diff: 0.01,
-            dt: 0.2,
-            gap_max: 1.0,
-            max_poses: 100,
-            created_at: 0,
-        }
+        let mut t = crate::routes::tracks::default_track("t".into(), 0);
+        t.id = 1;
+        t.primary_metric = primary.into();
+        t.counted_entry = counted.into();
+        t.averaging = averaging.into();
+        t
     }
 
     fn seqs() -> Vec<SequenceRow> {

@@ -141,25 +141,17 @@ fn trajectory_points(
         params.max_poses,
     )
     .ok()?;
-    let a = &report.alignment;
-    let r = aligned_xy(a.rotation, a.scale, a.translation);
     let gt_xy = gt.positions().iter().map(|p| (p[0], p[1])).collect();
     let est_xy = est
         .trajectory
         .positions()
         .iter()
-        .map(|p| r([p[0], p[1], p[2]]))
+        .map(|p| {
+            let [x, y, _] = report.alignment.position([p[0], p[1], p[2]]);
+            (x, y)
+        })
         .collect();
     Some((gt_xy, est_xy))
-}
-
-fn aligned_xy(rot: [[f64; 3]; 3], scale: f64, t: [f64; 3]) -> impl Fn([f64; 3]) -> (f64, f64) {
-    move |p| {
-        let q = [scale * p[0], scale * p[1], scale * p[2]];
-        let x = rot[0][0] * q[0] + rot[0][1] * q[1] + rot[0][2] * q[2] + t[0];
-        let y = rot[1][0] * q[0] + rot[1][1] * q[1] + rot[1][2] * q[2] + t[1];
-        (x, y)
-    }
 }
 
 /// `GET /submissions/{id}`: its team and organisers; others get the 404 page.
