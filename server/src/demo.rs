@@ -298,7 +298,7 @@ pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
         .find_map(|l| l.strip_prefix("password: "))
         .unwrap_or("(see demo-organiser.txt)");
     tracing::info!(
-        "demo challenge at {url}/api/v1/tracks — organiser login: {ORGANISER} / {password}"
+        "demo challenge at {url}/ (API: {url}/api/v1/tracks) — organiser login: {ORGANISER} / {password}"
     );
     Ok(())
 }

@@ -1437,3 +1437,63 @@ async fn tokens_are_listed_without_secrets_and_revoked_tokens_stop_working() {
         StatusCode::OK
     );
 }
+
+#[tokio::test]
+async fn full_diagnostics_tracks_show_the_trajectory_plot_and_aggregate_ones_do_not() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app
+        .standard_track(&org, json!({"diagnostics": "full"}))
+        .await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .json()["id"]
+        .as_str()
+        .expect("id")
+        .to_owned();
+    app.drain().await;
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let page = app
+        .get_with_cookie(&format!("/submissions/{id}"), &cookie)
+        .await
+        .text();
+    assert!(
+        page.contains("id=\"trajectory-fr1\"") && page.contains("<polyline"),
+        "a top-down plot on a full track"
+    );
+    let full = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&alice))
+        .await
+        .json();
+    assert!(
+        full["sequences"]["fr1"]["report"]["ate"]["rmse"].is_f64(),
+        "participants get the report on full tracks"
+    );
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"diagnostics": "aggregate"}),
+    )
+    .await;
+    let page = app
+        .get_with_cookie(&format!("/submissions/{id}"), &cookie)
+        .await
+        .text();
+    assert!(
+        !page.contains("trajectory-fr1"),
+        "no GT plot on an aggregate track"
+    );
+    assert!(page.contains("id=\"f1-position\""), "the F1 curves stay");
+    let listed = app.get("/api/v1/tokens", Some(&alice)).await.json();
+    assert!(
+        listed
+            .as_array()
+            .expect("tokens")
+            .iter()
+            .any(|t| t["last_used_at"].is_i64()),
+        "a token's last use is recorded"
+    );
+}
