@@ -137,17 +137,6 @@ pub async fn requeue_expired(
     Ok(r.rows_affected() == 1)
 }
 
-/// The state of a submission's job.
-pub async fn state_of(
-    ex: impl SqliteExecutor<'_>,
-    submission_id: &str,
-) -> Result<Option<(String, i64, Option<String>)>, sqlx::Error> {
-    sqlx::query_as("SELECT state, attempts, last_error FROM jobs WHERE submission_id = ?")
-        .bind(submission_id)
-        .fetch_optional(ex)
-        .await
-}
-
 /// Number of jobs in each state.
 pub async fn counts(ex: impl SqliteExecutor<'_>) -> Result<Vec<(String, i64)>, sqlx::Error> {
     sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state")

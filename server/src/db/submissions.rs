@@ -301,10 +301,3 @@ pub async fn rescorable(
         .fetch_all(ex)
         .await
 }
-
-/// Row counts of the main tables, for tests and the queue page.
-pub async fn count_all(ex: impl SqliteExecutor<'_>) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar("SELECT COUNT(*) FROM submissions")
-        .fetch_one(ex)
-        .await
-}

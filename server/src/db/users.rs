@@ -2,8 +2,8 @@
 
 use sqlx::SqliteExecutor;
 
-/// A row of `users`.
-#[derive(Debug, Clone, sqlx::FromRow)]
+/// A row of `users`. Its `Debug` leaves the password hash out.
+#[derive(Clone, sqlx::FromRow)]
 pub struct UserRow {
     pub id: i64,
     pub username: String,
@@ -12,10 +12,13 @@ pub struct UserRow {
     pub created_at: i64,
 }
 
-impl UserRow {
-    /// Never prints the hash.
-    pub fn redacted(&self) -> String {
-        format!("user {} ({})", self.id, self.username)
+impl std::fmt::Debug for UserRow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("UserRow")
+            .field("id", &self.id)
+            .field("username", &self.username)
+            .field("is_organiser", &self.is_organiser)
+            .finish_non_exhaustive()
     }
 }
 

@@ -16,7 +16,7 @@ pub mod team;
 use std::sync::OnceLock;
 
 use axum::Router;
-use axum::extract::{DefaultBodyLimit, FromRequestParts, Request, State};
+use axum::extract::{DefaultBodyLimit, FromRequestParts, Request};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
@@ -457,6 +457,3 @@ pub fn router(state: &AppState) -> Router<AppState> {
 pub fn see_other(to: &str) -> Response {
     Redirect::to(to).into_response()
 }
-
-/// The state, for handlers that only need it.
-pub type St = State<AppState>;
