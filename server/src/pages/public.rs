@@ -253,23 +253,33 @@ pub async fn track(
     Path(slug): Path<String>,
     Query(q): Query<TrackQuery>,
 ) -> PageResult {
-    let t = visible_track(&state, &slug, user.is_organiser()).await?;
-    if t.leaderboard_visibility != "public" && !user.is_organiser() {
-        return Err(ApiError::not_found("leaderboard").into());
-    }
-    let metric = match q.metric.as_deref() {
-        Some("r_p") => "r_p",
-        Some("r_r") => "r_r",
-        Some("ate") => "ate",
-        _ => t.primary_metric.as_str(),
-    }
-    .to_owned();
+    let organiser = user.is_organiser();
+    let check = async || {
+        let t = visible_track(&state, &slug, organiser).await?;
+        if t.leaderboard_visibility != "public" && !organiser {
+            return Err(PageError::from(ApiError::not_found("leaderboard")));
+        }
+        let metric = match q.metric.as_deref() {
+            Some("r_p") => "r_p",
+            Some("r_r") => "r_r",
+            Some("ate") => "ate",
+            _ => t.primary_metric.as_str(),
+        }
+        .to_owned();
+        Ok((t, metric))
+    };
     if user.user.is_none() {
-        // Anonymous visitors all see the same page: serve it from the cache.
-        let key = format!("{}:page:{metric}", t.id);
+        // Anonymous visitors all see the same page: serve it from the cache, keyed by what
+        // they asked for, so that a hit needs no query at all.
+        let asked = match q.metric.as_deref() {
+            Some(m @ ("ate" | "r_p" | "r_r")) => m,
+            _ => "default",
+        };
+        let key = format!("pub:{slug}:page:{asked}");
         let html = state
             .boards
             .get_or_build(&key, state.now(), || async {
+                let (t, metric) = check().await?;
                 let page = track_page(&state, &t, &metric, &user).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
@@ -280,6 +290,7 @@ pub async fn track(
         )
             .into_response());
     }
+    let (t, metric) = check().await?;
     Ok(track_page(&state, &t, &metric, &user)
         .await?
         .into_response())

@@ -255,12 +255,6 @@ pub async fn show(
     Query(q): Query<LeaderboardQuery>,
 ) -> ApiResult<Response> {
     let organiser = who.is_organiser();
-    let track = visible_track(&state, &slug, organiser).await?;
-    if track.leaderboard_visibility != "public" && !organiser {
-        return Err(ApiError::not_found(&format!(
-            "leaderboard of track '{slug}'"
-        )));
-    }
     let (format, content_type) = match q.format.as_deref() {
         None | Some("json") => ("json", "application/json"),
         Some("csv") => ("csv", "text/csv; charset=utf-8"),
@@ -271,14 +265,21 @@ pub async fn show(
             )));
         }
     };
-    let key = format!("{}:{format}", track.id);
+    // Keyed by what the caller may see, so that a cached answer needs no query at all; the
+    // visibility rules run when the entry is built (refusals are never cached).
+    let key = format!("{}:{slug}:{format}", if organiser { "org" } else { "pub" });
     let body = state
         .boards
         .get_or_build(&key, state.now(), || async {
+            let track = visible_track(&state, &slug, organiser).await?;
+            if track.leaderboard_visibility != "public" && !organiser {
+                return Err(ApiError::not_found(&format!(
+                    "leaderboard of track '{slug}'"
+                )));
+            }
             let (seqs, ranked) = rows(&state, &track).await?;
-            let t = track.clone();
             tokio::task::spawn_blocking(move || {
-                let lb = to_json(&t, &seqs, &ranked);
+                let lb = to_json(&track, &seqs, &ranked);
                 let text = match format {
                     "csv" => to_csv(&lb),
                     "latex" => to_latex(&lb),
