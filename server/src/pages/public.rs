@@ -271,10 +271,11 @@ pub async fn track(
     if user.user.is_none() {
         // Anonymous visitors all see the same page: serve it from the cache, keyed by what
         // they asked for, so that a hit needs no query at all.
-        let asked = match q.metric.as_deref() {
-            Some(m @ ("ate" | "r_p" | "r_r")) => m,
-            _ => "default",
-        };
+        let asked = q
+            .metric
+            .as_deref()
+            .filter(|m| matches!(*m, "ate" | "r_p" | "r_r"))
+            .unwrap_or("default");
         let key = format!("pub:{slug}:page:{asked}");
         let html = state
             .boards
