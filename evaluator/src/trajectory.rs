@@ -35,11 +35,12 @@ impl PackedQuaternions {
             }
         }
         let sign = if q[m] < 0.0 { -1.0 } else { 1.0 };
+        let scale = sign / norm;
         let mut rest = [0.0; 3];
         let mut k = 0;
         for (i, v) in q.iter().enumerate() {
             if i != m {
-                rest[k] = sign * v / norm;
+                rest[k] = v * scale;
                 k += 1;
             }
         }
