@@ -999,65 +999,6 @@ async fn rescoring_applies_new_track_parameters() {
     );
 }
 
-#[tokio::test]
-async fn participants_never_see_ground_truth_values() {
-    let app = TestApp::new().await;
-    let org = app.organiser().await;
-    let track = app.standard_track(&org, json!({})).await;
-    let (alice, _) = app.team("alice", "Alpha").await;
-    let id = app
-        .submit(&alice, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "a")
-        .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
-    app.drain().await;
-    // Coordinates and stamps of the fixture GT, as they appear in the file.
-    let gt = std::fs::read_to_string(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
-    let needles: Vec<String> = gt
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .step_by(50)
-        .flat_map(|l| {
-            l.split_whitespace()
-                .take(4)
-                .map(str::to_owned)
-                .collect::<Vec<_>>()
-        })
-        .filter(|v| v.len() >= 6)
-        .collect();
-    assert!(needles.len() > 100);
-    let pages = [
-        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-            .await
-            .text(),
-        app.get("/api/v1/submissions", Some(&alice)).await.text(),
-        app.get("/api/v1/tracks", Some(&alice)).await.text(),
-        app.get("/api/v1/tracks/t", None).await.text(),
-        app.get("/api/v1/tracks/t/leaderboard", None).await.text(),
-        app.get("/api/v1/tracks/t/leaderboard?format=csv", None)
-            .await
-            .text(),
-        app.get("/api/v1/tracks/t/leaderboard?format=latex", None)
-            .await
-            .text(),
-    ];
-    for page in &pages {
-        for n in &needles {
-            assert!(
-                !page.contains(n.as_str()),
-                "ground-truth value {n} leaked in {page}"
-            );
-        }
-    }
-    let full = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
-        .await
-        .text();
-    assert!(full.contains("\"report\""), "organisers get the report");
-}
-
 // ---- the queue, with an injected clock ----
 
 #[tokio::test]

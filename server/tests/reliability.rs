@@ -5,8 +5,6 @@
 
 mod common;
 
-use std::io::Write;
-
 use axum::http::StatusCode;
 use common::{Multipart, TestApp, data};
 use proptest::prelude::*;
@@ -31,13 +29,7 @@ async fn counts(app: &TestApp) -> Vec<i64> {
 }
 
 fn zip_of(entries: &[(&str, &[u8])]) -> Vec<u8> {
-    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    for (name, bytes) in entries {
-        zip.start_file(*name, zip::write::SimpleFileOptions::default())
-            .expect("entry");
-        zip.write_all(bytes).expect("write");
-    }
-    zip.finish().expect("zip").into_inner()
+    common::zip_with(entries, zip::CompressionMethod::Deflated)
 }
 
 /// (case, files as (name, bytes), status, message).

@@ -5,8 +5,6 @@
 
 mod common;
 
-use std::io::Write;
-
 use axum::http::StatusCode;
 use common::{BOUNDARY, Multipart, TestApp, data};
 use serde_json::json;
@@ -760,16 +758,7 @@ async fn tokens_work_only_in_the_authorization_header() {
 }
 
 fn zip_of(entries: &[(&str, &[u8])], method: zip::CompressionMethod) -> Vec<u8> {
-    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    for (name, bytes) in entries {
-        zip.start_file(
-            *name,
-            zip::write::SimpleFileOptions::default().compression_method(method),
-        )
-        .expect("entry");
-        zip.write_all(bytes).expect("write");
-    }
-    zip.finish().expect("zip").into_inner()
+    common::zip_with(entries, method)
 }
 
 async fn upload_zip(app: &TestApp, token: &str, bytes: &[u8]) -> common::Reply {
