@@ -9,7 +9,7 @@ use crate::association::{self, Pairs};
 use crate::ate::ate;
 use crate::error::EvalError;
 use crate::params::Params;
-use crate::robustness::{self, PoseSource, Robustness};
+use crate::robustness::{self, PoseSource, Robustness, Unscorable};
 use crate::rpe::{Part, rpe};
 use crate::stats::Stats;
 use crate::trajectory::Trajectory;
@@ -91,36 +91,32 @@ fn robustness_of(
         traj: est,
         align: Some(a),
     };
-    let r = robustness::robustness(&gt_src, &est_src, params.dt, params.gap_max);
-    if r.is_none() {
-        warnings.push(format!(
-            "the ground truth has no velocity sample on a {} s grid with gaps up to {} s: robustness is not computed",
-            params.dt, params.gap_max
-        ));
-    }
-    r
+    robustness::robustness(&gt_src, &est_src, params.dt, params.gap_max)
+        .map_err(|e| warnings.push(format!("{e}: robustness is not computed")))
+        .ok()
 }
 
 /// Number of grid indices with a ground-truth velocity (`|S_G|` of SPEC 3.6): a sequence
-/// whose ground truth has none cannot score robustness and is refused at upload. 0 without
-/// stamps.
-pub fn ground_truth_velocity_samples(gt: &Trajectory, params: &Params) -> usize {
-    let Some(stamps) = gt.stamps() else { return 0 };
-    let Some(grid) = robustness::Grid::over(stamps, params.dt) else {
-        return 0;
+/// whose ground truth cannot score robustness is refused at upload.
+///
+/// # Errors
+/// [`Unscorable`] without a velocity sample, or for a grid too large to walk; a ground truth
+/// without stamps has no velocity sample.
+pub fn ground_truth_velocity_samples(
+    gt: &Trajectory,
+    params: &Params,
+) -> Result<usize, Unscorable> {
+    let no_velocity = Unscorable::NoVelocity {
+        dt: params.dt,
+        gap_max: params.gap_max,
     };
+    let stamps = gt.stamps().ok_or(no_velocity)?;
     let src = Source {
         stamps,
         traj: gt,
         align: None,
     };
-    robustness::velocities(
-        &robustness::resample(&src, &grid, params.gap_max),
-        params.dt,
-    )
-    .iter()
-    .filter(|v| v.is_some())
-    .count()
+    robustness::gt_velocity_samples(&src, params.dt, params.gap_max)
 }
 
 /// Scores `est` against `gt` with `params`: association (or index pairing for an estimate

@@ -14,8 +14,12 @@ use crate::so3;
 
 /// Number of thresholds.
 pub const THRESHOLDS: usize = 10;
-/// Largest grid accepted (samples); a longer ground truth is refused with a warning.
-pub const MAX_GRID: usize = 50_000_000;
+/// Most grid points one evaluation visits. A walk skips the grid points inside ground-truth
+/// gaps longer than `gap_max` without visiting them and keeps no per-point memory, so this
+/// bounds time only (about 5 s); a ground truth that needs more is not scored.
+pub const MAX_VISITED: usize = 50_000_000;
+/// Largest grid index: beyond 2^53, `k as f64` and so `tau_k` would no longer be exact.
+const MAX_K: f64 = 9_007_199_254_740_992.0;
 
 /// Threshold `T_j = 0.05 + 0.1 j` (m/s for linear, rad/s for angular velocity errors).
 pub fn threshold(j: usize) -> f64 {
@@ -45,6 +49,31 @@ pub struct Robustness {
     pub f1_w: Vec<f64>,
 }
 
+/// Why a ground truth cannot score robustness; its `Display` is the reason, without values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Unscorable {
+    /// `|S_G| = 0` (SPEC 3.6 step 7): no grid index has a ground-truth velocity.
+    NoVelocity { dt: f64, gap_max: f64 },
+    /// The walk would visit more than [`MAX_VISITED`] grid points, or the grid has more
+    /// than 2^53 indices (or a span that is not a finite, non-negative number).
+    TooLarge { dt: f64 },
+}
+
+impl std::fmt::Display for Unscorable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoVelocity { dt, gap_max } => write!(
+                f,
+                "the ground truth has no velocity sample on a {dt} s grid with gaps up to {gap_max} s"
+            ),
+            Self::TooLarge { dt } => write!(
+                f,
+                "the ground truth would need more than {MAX_VISITED} samples on a {dt} s grid"
+            ),
+        }
+    }
+}
+
 /// A trajectory as the robustness computation sees it: stamps (seconds, non-decreasing),
 /// and a pose accessor giving the position (metres) and orientation of pose `i`.
 pub trait PoseSource {
@@ -53,6 +82,8 @@ pub trait PoseSource {
 }
 
 type Sample = Option<(Vector3<f64>, UnitQuaternion<f64>)>;
+/// A knot velocity: linear (world frame, m/s) and angular (body frame, rad/s).
+type Velocity = (Vector3<f64>, Vector3<f64>);
 
 /// The grid `tau_k = t0 + k dt`, `k = 0..=K`, `K = floor((t_last - t0) / dt)`.
 #[derive(Debug, Clone, Copy)]
@@ -63,11 +94,12 @@ pub struct Grid {
 }
 
 impl Grid {
-    /// The grid over a ground truth's span, or `None` when it would exceed [`MAX_GRID`].
+    /// The grid over a ground truth's span; `None` without stamps, or when `K` is not a
+    /// finite number in `0..=2^53`.
     pub fn over(gt_stamps: &[f64], dt: f64) -> Option<Self> {
         let (t0, t1) = (*gt_stamps.first()?, *gt_stamps.last()?);
         let k = ((t1 - t0) / dt).floor();
-        if !(k.is_finite() && k >= 0.0 && k < MAX_GRID as f64) {
+        if !(0.0..=MAX_K).contains(&k) {
             return None;
         }
         Some(Self {
@@ -80,91 +112,213 @@ impl Grid {
     fn tau(&self, k: usize) -> f64 {
         self.t0 + k as f64 * self.dt
     }
+
+    /// The first index after `k` whose `tau` is at least `t` (`k_max + 1` when none is).
+    fn first_at_or_after(&self, k: usize, t: f64) -> usize {
+        let guess = ((t - self.t0) / self.dt).floor();
+        let mut n = if guess >= (self.k_max + 1) as f64 {
+            self.k_max + 1
+        } else {
+            (guess.max(0.0) as usize).max(k + 1)
+        };
+        while n <= self.k_max && self.tau(n) < t {
+            n += 1;
+        }
+        while n > k + 1 && self.tau(n - 1) >= t {
+            n -= 1;
+        }
+        n
+    }
 }
 
-/// Resamples `src` on the grid (steps 1 and 3 of SPEC 3.6): duplicate stamps keep their first
-/// pose; a grid point takes the pose at its stamp, or interpolates between the last pose
-/// before it and the next when they are at most `gap_max` apart, or is missing.
-pub fn resample(src: &impl PoseSource, grid: &Grid, gap_max: f64) -> Vec<Sample> {
-    let s = src.stamps();
-    let mut out = Vec::with_capacity(grid.k_max + 1);
-    // `j` = number of stamps <= tau; `run` = first index of the run of equal stamps ending at j-1.
-    let (mut j, mut run) = (0usize, 0usize);
-    for k in 0..=grid.k_max {
-        let tau = grid.tau(k);
-        while j < s.len() && s[j] <= tau {
-            if j == 0 || s[j] != s[j - 1] {
-                run = j;
+/// Resamples one trajectory at non-decreasing grid times (steps 1 and 3 of SPEC 3.6):
+/// duplicate stamps keep their first pose; a grid point takes the pose at its stamp, or
+/// interpolates between the last pose before it and the next when they are at most
+/// `gap_max` apart, or is missing. A cursor, so a walk costs O(poses + points visited).
+struct Cursor<'a, S> {
+    src: &'a S,
+    gap_max: f64,
+    /// Number of stamps `<= tau` of the last call.
+    j: usize,
+    /// First index of the run of equal stamps ending at `j - 1`.
+    run: usize,
+}
+
+impl<'a, S: PoseSource> Cursor<'a, S> {
+    fn new(src: &'a S, gap_max: f64) -> Self {
+        Self {
+            src,
+            gap_max,
+            j: 0,
+            run: 0,
+        }
+    }
+
+    fn at(&mut self, tau: f64) -> Sample {
+        let s = self.src.stamps();
+        while self.j < s.len() && s[self.j] <= tau {
+            if self.j == 0 || s[self.j] != s[self.j - 1] {
+                self.run = self.j;
             }
-            j += 1;
+            self.j += 1;
         }
-        if j == 0 {
-            out.push(None);
-            continue;
+        if self.j == 0 {
+            return None;
         }
-        let i = run;
+        let (i, j) = (self.run, self.j);
         let ti = s[i];
         if ti == tau {
-            out.push(Some(src.pose(i)));
-        } else if j < s.len() && s[j] - ti <= gap_max {
+            Some(self.src.pose(i))
+        } else if j < s.len() && s[j] - ti <= self.gap_max {
             let a = (tau - ti) / (s[j] - ti);
-            let (p0, q0) = src.pose(i);
-            let (p1, q1) = src.pose(j);
-            out.push(Some((p0 + (p1 - p0) * a, so3::slerp(&q0, &q1, a))));
+            let (p0, q0) = self.src.pose(i);
+            let (p1, q1) = self.src.pose(j);
+            Some((p0 + (p1 - p0) * a, so3::slerp(&q0, &q1, a)))
         } else {
-            out.push(None);
+            None
         }
     }
-    out
-}
 
-/// Knot velocities (step 4): linear (world frame) and angular (body frame) at each grid index
-/// `1..K-1` whose three neighbouring samples exist.
-pub fn velocities(samples: &[Sample], dt: f64) -> Vec<Option<(Vector3<f64>, Vector3<f64>)>> {
-    let mut out = vec![None; samples.len()];
-    for k in 1..samples.len().saturating_sub(1) {
-        if let (Some(a), Some(b), Some(c)) = (samples[k - 1], samples[k], samples[k + 1]) {
-            let v = (c.0 - a.0) / (2.0 * dt);
-            let d_minus = so3::log(&(a.1.inverse() * b.1));
-            let d_plus = so3::log(&(b.1.inverse() * c.1));
-            let w = (so3::exp(&(-d_plus / 6.0)) * d_minus + d_plus) / (2.0 * dt);
-            out[k] = Some((v, w));
-        }
+    /// After a missing sample: the stamp before which every later grid point is missing
+    /// too (the end of the gap), or `None` when no pose follows.
+    fn gap_end(&self) -> Option<f64> {
+        self.src.stamps().get(self.j).copied()
     }
-    out
 }
 
-/// Computes R_p and R_r of an aligned estimate against the ground truth; `None` when the
-/// ground truth has no velocity sample or its grid is too large.
+/// The knot velocity at the middle of three consecutive samples (step 4).
+fn knot(
+    a: &(Vector3<f64>, UnitQuaternion<f64>),
+    b: &(Vector3<f64>, UnitQuaternion<f64>),
+    c: &(Vector3<f64>, UnitQuaternion<f64>),
+    dt: f64,
+) -> Velocity {
+    let v = (c.0 - a.0) / (2.0 * dt);
+    let d_minus = so3::log(&(a.1.inverse() * b.1));
+    let d_plus = so3::log(&(b.1.inverse() * c.1));
+    let w = (so3::exp(&(-d_plus / 6.0)) * d_minus + d_plus) / (2.0 * dt);
+    (v, w)
+}
+
+/// The velocity of a window of three samples, when all three exist.
+fn window_velocity(w: &[Sample; 3], dt: f64) -> Option<Velocity> {
+    match w {
+        [Some(a), Some(b), Some(c)] => Some(knot(a, b, c, dt)),
+        _ => None,
+    }
+}
+
+/// Calls `each(gt_velocity, est_velocity)` for every grid index of `S_G`, in order (steps
+/// 2 to 5). Runs of grid points inside a ground-truth gap are skipped, not visited: they
+/// hold no GT sample, so no velocity needs them. Memory is constant.
+fn walk<G: PoseSource, E: PoseSource>(
+    gt: &G,
+    est: Option<&E>,
+    dt: f64,
+    gap_max: f64,
+    mut each: impl FnMut(&Velocity, Option<Velocity>),
+) -> Result<(), Unscorable> {
+    let grid = Grid::over(gt.stamps(), dt).ok_or(Unscorable::TooLarge { dt })?;
+    if visits_bound(gt.stamps(), dt, gap_max) > MAX_VISITED as f64 {
+        return Err(Unscorable::TooLarge { dt });
+    }
+    let mut g_cursor = Cursor::new(gt, gap_max);
+    let mut e_cursor = est.map(|e| Cursor::new(e, gap_max));
+    let (mut g_win, mut e_win): ([Sample; 3], [Sample; 3]) = ([None; 3], [None; 3]);
+    let mut k = 0usize;
+    while k <= grid.k_max {
+        let tau = grid.tau(k);
+        let Some(g) = g_cursor.at(tau) else {
+            let Some(end) = g_cursor.gap_end() else { break };
+            (g_win, e_win) = ([None; 3], [None; 3]);
+            k = grid.first_at_or_after(k, end);
+            continue;
+        };
+        g_win = [g_win[1], g_win[2], Some(g)];
+        e_win = [
+            e_win[1],
+            e_win[2],
+            e_cursor.as_mut().and_then(|c| c.at(tau)),
+        ];
+        if let Some(gv) = window_velocity(&g_win, dt) {
+            each(&gv, window_velocity(&e_win, dt));
+        }
+        k += 1;
+    }
+    Ok(())
+}
+
+/// At least the number of grid points [`walk`] visits: those within bridged spans
+/// (`len / dt + 1` for each interval of at most `gap_max`), plus one per pose for exact hits
+/// and gap ends. O(poses), so an oversized grid is refused before any work.
+fn visits_bound(stamps: &[f64], dt: f64, gap_max: f64) -> f64 {
+    let bridged: f64 = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&len| len <= gap_max)
+        .map(|len| len / dt + 1.0)
+        .sum();
+    bridged + 2.0 * stamps.len() as f64
+}
+
+/// `|S_G|`: the grid indices with a ground-truth velocity.
+///
+/// # Errors
+/// [`Unscorable`] when there is none or the grid is too large.
+pub fn gt_velocity_samples(
+    gt: &impl PoseSource,
+    dt: f64,
+    gap_max: f64,
+) -> Result<usize, Unscorable> {
+    let mut n = 0usize;
+    walk(gt, None::<&G0>, dt, gap_max, |_, _| n += 1)?;
+    if n == 0 {
+        return Err(Unscorable::NoVelocity { dt, gap_max });
+    }
+    Ok(n)
+}
+
+/// A pose source with no poses, the type of "no estimate".
+struct G0;
+impl PoseSource for G0 {
+    fn stamps(&self) -> &[f64] {
+        &[]
+    }
+    fn pose(&self, _: usize) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        unreachable!("an empty source has no pose")
+    }
+}
+
+/// Computes R_p and R_r of an aligned estimate against the ground truth.
+///
+/// # Errors
+/// [`Unscorable`] when the ground truth has no velocity sample or its grid is too large.
 pub fn robustness(
     gt: &impl PoseSource,
     est: &impl PoseSource,
     dt: f64,
     gap_max: f64,
-) -> Option<Robustness> {
-    let grid = Grid::over(gt.stamps(), dt)?;
-    let vg = velocities(&resample(gt, &grid, gap_max), dt);
-    let ve = velocities(&resample(est, &grid, gap_max), dt);
-    let mut gt_samples = 0usize;
-    let (mut ev, mut ew) = (Vec::new(), Vec::new());
-    for (g, e) in vg.iter().zip(&ve) {
-        if let Some((gv, gw)) = g {
-            gt_samples += 1;
-            if let Some((evv, eww)) = e {
-                ev.push((evv - gv).norm());
-                ew.push((eww - gw).norm());
+) -> Result<Robustness, Unscorable> {
+    let (mut gt_samples, mut est_samples) = (0usize, 0usize);
+    // Inliers n_j of the linear and angular velocity errors at each threshold.
+    let (mut n_v, mut n_w) = ([0usize; THRESHOLDS], [0usize; THRESHOLDS]);
+    walk(gt, Some(est), dt, gap_max, |(gv, gw), e| {
+        gt_samples += 1;
+        if let Some((ev, ew)) = e {
+            est_samples += 1;
+            let (e_v, e_w) = ((ev - gv).norm(), (ew - gw).norm());
+            for j in 0..THRESHOLDS {
+                n_v[j] += usize::from(e_v <= threshold(j));
+                n_w[j] += usize::from(e_w <= threshold(j));
             }
         }
-    }
+    })?;
     if gt_samples == 0 {
-        return None;
+        return Err(Unscorable::NoVelocity { dt, gap_max });
     }
-    let est_samples = ev.len();
-    let f1 = |errors: &[f64]| -> Vec<f64> {
-        (0..THRESHOLDS)
-            .map(|j| {
-                let t = threshold(j);
-                let n = errors.iter().filter(|&&e| e <= t).count();
+    let f1 = |n: &[usize; THRESHOLDS]| -> Vec<f64> {
+        n.iter()
+            .map(|&n| {
                 if n == 0 {
                     0.0
                 } else {
@@ -173,14 +327,14 @@ pub fn robustness(
             })
             .collect()
     };
-    let (f1_v, f1_w) = (f1(&ev), f1(&ew));
+    let (f1_v, f1_w) = (f1(&n_v), f1(&n_w));
     let integrate = |f: &[f64]| {
         f.iter()
             .enumerate()
             .map(|(j, v)| weight(j) * v)
             .sum::<f64>()
     };
-    Some(Robustness {
+    Ok(Robustness {
         r_p: integrate(&f1_v),
         r_r: integrate(&f1_w),
         gt_samples,
@@ -322,17 +476,167 @@ mod tests {
 
     #[test]
     fn knot_velocity_of_a_constant_rotation_rate_is_that_rate() {
-        let samples: Vec<Sample> = (0..3)
-            .map(|k| {
-                Some((
-                    Vector3::new(k as f64, 0.0, 0.0),
-                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1 * k as f64),
-                ))
-            })
-            .collect();
-        let v = velocities(&samples, 0.2);
-        let (lin, ang) = v[1].expect("middle knot");
+        let s = |k: usize| {
+            (
+                Vector3::new(k as f64, 0.0, 0.0),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1 * k as f64),
+            )
+        };
+        let (lin, ang) = knot(&s(0), &s(1), &s(2), 0.2);
         assert_relative_eq!(lin, Vector3::new(5.0, 0.0, 0.0), epsilon = 1e-12);
         assert_relative_eq!(ang, Vector3::new(0.0, 0.0, 0.5), epsilon = 1e-12);
+    }
+
+    /// SPEC 3.6 written out the plain way: every grid point resampled into a vector, then
+    /// every velocity, then the errors. The streaming walk must give the same bits.
+    fn reference(
+        gt: &impl PoseSource,
+        est: &impl PoseSource,
+        dt: f64,
+        gap_max: f64,
+    ) -> Option<Robustness> {
+        fn resample(src: &impl PoseSource, grid: &Grid, gap_max: f64) -> Vec<Sample> {
+            let s = src.stamps();
+            (0..=grid.k_max)
+                .map(|k| {
+                    let tau = grid.tau(k);
+                    let j = s.partition_point(|&t| t <= tau);
+                    if j == 0 {
+                        return None;
+                    }
+                    let i = s.partition_point(|&t| t < s[j - 1]);
+                    if s[i] == tau {
+                        Some(src.pose(i))
+                    } else if j < s.len() && s[j] - s[i] <= gap_max {
+                        let a = (tau - s[i]) / (s[j] - s[i]);
+                        let ((p0, q0), (p1, q1)) = (src.pose(i), src.pose(j));
+                        Some((p0 + (p1 - p0) * a, so3::slerp(&q0, &q1, a)))
+                    } else {
+                        None
+                    }
+                })
+                .collect()
+        }
+        fn velocities(x: &[Sample], dt: f64) -> Vec<Option<Velocity>> {
+            (0..x.len())
+                .map(|k| {
+                    if k == 0 || k + 1 >= x.len() {
+                        return None;
+                    }
+                    window_velocity(&[x[k - 1], x[k], x[k + 1]], dt)
+                })
+                .collect()
+        }
+        let grid = Grid::over(gt.stamps(), dt)?;
+        let vg = velocities(&resample(gt, &grid, gap_max), dt);
+        let ve = velocities(&resample(est, &grid, gap_max), dt);
+        let (mut ev, mut ew, mut gt_samples) = (Vec::new(), Vec::new(), 0);
+        for (g, e) in vg.iter().zip(&ve) {
+            if let Some((gv, gw)) = g {
+                gt_samples += 1;
+                if let Some((v, w)) = e {
+                    ev.push((v - gv).norm());
+                    ew.push((w - gw).norm());
+                }
+            }
+        }
+        if gt_samples == 0 {
+            return None;
+        }
+        let n = ev.len();
+        let f1 = |errors: &[f64]| -> Vec<f64> {
+            (0..THRESHOLDS)
+                .map(|j| {
+                    let c = errors.iter().filter(|&&e| e <= threshold(j)).count();
+                    if c == 0 {
+                        0.0
+                    } else {
+                        2.0 * c as f64 / (n + gt_samples) as f64
+                    }
+                })
+                .collect()
+        };
+        let (f1_v, f1_w) = (f1(&ev), f1(&ew));
+        let r = |f: &[f64]| {
+            f.iter()
+                .enumerate()
+                .map(|(j, v)| weight(j) * v)
+                .sum::<f64>()
+        };
+        Some(Robustness {
+            r_p: r(&f1_v),
+            r_r: r(&f1_w),
+            gt_samples,
+            est_samples: n,
+            coverage: n as f64 / gt_samples as f64,
+            f1_v,
+            f1_w,
+        })
+    }
+
+    /// Stamps with gaps of every kind: short steps, exact grid hits, duplicates, gaps just
+    /// below and above `gap_max`, and long holes.
+    fn ragged(seed: u64, n: usize, start: f64) -> Vec<f64> {
+        let mut x = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut t = start;
+        let mut out = Vec::with_capacity(n);
+        for _ in 0..n {
+            out.push(t);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            t += match (x >> 33) % 10 {
+                0 => 0.0,
+                1 => 0.2,
+                2 => 0.999,
+                3 => 1.001,
+                4 => 7.3,
+                5 => 1.0,
+                _ => 0.01 + ((x >> 40) % 100) as f64 * 0.003,
+            };
+        }
+        out
+    }
+
+    #[test]
+    fn the_streaming_walk_matches_the_plain_resampling_bit_for_bit() {
+        for seed in 0..40u64 {
+            let gt = traj(ragged(seed, 400, 0.0), Vector3::zeros());
+            let est = traj(
+                ragged(seed + 1000, 300, 0.37 * seed as f64),
+                Vector3::new(0.02, 0.0, -0.01),
+            );
+            for (dt, gap_max) in [(0.2, 1.0), (0.05, 0.5), (0.3, 2.0)] {
+                let expected = reference(&gt, &est, dt, gap_max);
+                let got = robustness(&gt, &est, dt, gap_max).ok();
+                assert_eq!(got, expected, "seed {seed}, dt {dt}, gap_max {gap_max}");
+                assert_eq!(
+                    gt_velocity_samples(&gt, dt, gap_max).ok(),
+                    expected.as_ref().map(|r| r.gt_samples)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_ground_truth_spanning_months_is_scored_without_visiting_its_holes() {
+        // Three bursts of 2 s, 2^22 s (48 days) apart, all binary-exact: 33.5 million grid
+        // points, of which 3 x 9 hold samples and 3 x 7 a velocity.
+        let mut st = Vec::new();
+        for burst in 0..3 {
+            st.extend((0..=16).map(|i| f64::from(burst) * 4_194_304.0 + f64::from(i) * 0.125));
+        }
+        let gt = traj(st, Vector3::zeros());
+        let r = robustness(&gt, &gt, 0.25, 1.0).expect("scored");
+        assert_eq!((r.gt_samples, r.est_samples), (21, 21));
+        assert_eq!(gt_velocity_samples(&gt, 0.25, 1.0), Ok(21));
+        // A grid whose bridged spans hold more than MAX_VISITED points is refused up front.
+        let dense = traj(stamps(3, 0.9), Vector3::zeros());
+        assert_eq!(
+            robustness(&dense, &dense, 1e-8, 1.0),
+            Err(Unscorable::TooLarge { dt: 1e-8 })
+        );
     }
 }

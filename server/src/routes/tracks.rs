@@ -427,10 +427,10 @@ pub async fn add_ground_truth(
             gt_file.name
         )));
     }
-    if samples == 0 {
+    if let Err(e) = samples {
         return Err(ApiError::Unprocessable(format!(
-            "{}: the ground truth has no velocity sample on a {} s grid with gaps up to {} s, so robustness cannot be scored",
-            gt_file.name, params.dt, params.gap_max
+            "{}: {e}, so robustness cannot be scored",
+            gt_file.name
         )));
     }
     let traj = &parsed.trajectory;
