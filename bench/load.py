@@ -6,14 +6,17 @@
    each, 2 threads. Prints requests/s, p50 / p99 latency and errors.
    wrk measures the most requests/s; the open-loop generator `tests/benches/http_load.rs`
    (wrk2's method) measures p50 / p99 at the target rate of 2,000 req/s. Targets: >= 2,000
-   req/s, p99 < 50 ms.
+   req/s, p99 < 50 ms. The same for the 5 KB stylesheet, and (when nginx is installed) for
+   nginx serving that file: a control for what the machine allows. Before all of it, a
+   10 s probe counts how often the host stalls a spinning thread.
 2. 50 teams uploading at once (one 4-sequence submission of 2,000 poses per file each):
    time to accept all 50, and until all 50 are scored; p50 / p99 of the upload requests.
 
-usage: bench/load.py      (needs wrk: apt-get install wrk; run from the repository root)
+usage: [SLAMBOARD_LOAD_ROUNDS=3] bench/load.py   (needs wrk: apt-get install wrk; nginx-light
+       for the control; run from the repository root)
 Bounded: every phase has a fixed duration or count, and the server is stopped at the end.
 """
-import hashlib, io, json, math, os, random, re, shutil, socket, sqlite3, subprocess, sys, tempfile, threading, time
+import contextlib, hashlib, io, json, math, os, random, re, shutil, socket, sqlite3, subprocess, sys, tempfile, threading, time
 import urllib.request, zipfile
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -24,6 +27,7 @@ subprocess.run(["cargo", "bench", "--no-run", "--quiet", "-p", "slamboard-tests"
 binary = os.path.join(root, "target", "release", "slamboard")
 SEQS = ["geo-1", "geo-2", "vis-1", "mix-1"]
 ENTRIES, UPLOADERS, POSES = 1000, 50, 2000
+ROUNDS = max(1, min(10, int(os.environ.get("SLAMBOARD_LOAD_ROUNDS", "3"))))
 
 
 def tum(seed, noise):
@@ -66,12 +70,63 @@ def wrk(url, connections):
     return rps, lat.get("50"), lat.get("99"), int(errors.group(1)) if errors else 0, sock.group(1) if sock else "none"
 
 
+def http_load(**env):
+    out = subprocess.run(["cargo", "bench", "--quiet", "-p", "slamboard-tests", "--bench", "http_load"], cwd=root, env=dict(os.environ, **env), capture_output=True, text=True, check=True).stdout
+    return "\n".join(l for l in out.splitlines() if l.startswith("http_load"))
+
+
+def open_loop(url):
+    line = http_load(SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32")
+    return line[len("http_load: "):]
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def nginx_control():
+    """nginx serving the same stylesheet, for the same open-loop load: what a server that is not
+    ours gets from this machine. Yields its URL, or None (and says so) without nginx."""
+    nginx = shutil.which("nginx") or (os.path.exists("/usr/sbin/nginx") and "/usr/sbin/nginx")
+    if not nginx:
+        print("nginx control: not run (apt-get install nginx-light to compare with nginx)")
+        yield None
+        return
+    with tempfile.TemporaryDirectory() as d:
+        os.chmod(d, 0o755)  # nginx's workers run as nobody
+        shutil.copy(os.path.join(root, "web", "static", "style.css"), d)
+        os.chmod(os.path.join(d, "style.css"), 0o644)
+        port = free_port()
+        temp = "".join(f" {k}_temp_path {d}/{k};" for k in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi"))
+        conf = os.path.join(d, "nginx.conf")
+        with open(conf, "w") as f:
+            f.write(f"worker_processes 2; pid {d}/nginx.pid; error_log {d}/error.log; daemon off;\n"
+                    f"events {{ worker_connections 1024; }}\n"
+                    f"http {{ access_log off;{temp} keepalive_requests 1000000; server {{ listen 127.0.0.1:{port}; root {d}; }} }}\n")
+        proc = subprocess.Popen([nginx, "-c", conf, "-e", f"{d}/error.log"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        url = f"http://127.0.0.1:{port}/style.css"
+        try:
+            for _ in range(100):
+                try:
+                    urllib.request.urlopen(url, timeout=5).read()
+                    break
+                except OSError:
+                    time.sleep(0.05)
+            yield url
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+
+
+# The machine check, before anything runs: how often the host stalls a running thread.
+print(http_load(SLAMBOARD_LOAD_PROBE_SECONDS="10"))
 with tempfile.TemporaryDirectory() as data_dir:
     subprocess.run([binary, "admin", "create-organiser", "--data-dir", data_dir, "--username", "org", "--password-stdin"], input=b"load-organiser-pw\n", check=True, stdout=subprocess.DEVNULL)
     subprocess.run([binary, "admin", "create-track", "--data-dir", data_dir, "--slug", "load", "--name", "Load"], check=True, stdout=subprocess.DEVNULL)
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     base = f"http://127.0.0.1:{port}"
     log = open(os.environ.get("SLAMBOARD_LOAD_LOG", os.devnull), "w")
     server = subprocess.Popen([binary, "serve", "--data-dir", data_dir, "--bind", f"127.0.0.1:{port}"], stdout=log, stderr=log)
@@ -115,13 +170,24 @@ with tempfile.TemporaryDirectory() as data_dir:
         db.close()
         rows = len(call("GET", f"{base}/api/v1/tracks/load/leaderboard")["rows"])
         print(f"leaderboard entries: {rows}")
-        for name, url in [("leaderboard JSON", f"{base}/api/v1/tracks/load/leaderboard"), ("leaderboard page", f"{base}/tracks/load")]:
+        targets = [("leaderboard JSON", f"{base}/api/v1/tracks/load/leaderboard"), ("leaderboard page", f"{base}/tracks/load"), ("stylesheet", f"{base}/static/style.css")]
+        for name, url in targets:
             rps, p50, p99, errors, sock = wrk(url, 32)
             print(f"{name:<17} wrk, 32 conns, as fast as it goes: {rps:8.0f} req/s   p50 {p50:>8}   p99 {p99:>8}   non-2xx {errors}   socket errors {sock}")
-            env = dict(os.environ, SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32")
-            out = subprocess.run(["cargo", "bench", "--quiet", "-p", "slamboard-tests", "--bench", "http_load"], cwd=root, env=env, capture_output=True, text=True, check=True).stdout
-            line = next(l for l in out.splitlines() if l.startswith("http_load:"))
-            print(f"{name:<17} open loop at 2,000 req/s: {line[len('http_load: '):]}")
+        # Open loop, ROUNDS rounds of every target in turn (the machine's stalls come and go,
+        # so one run of each says little): every run, then min / median / max of the p99.
+        p99s = {}
+        with nginx_control() as nginx_url:
+            if nginx_url:
+                targets.append(("nginx, stylesheet", nginx_url))
+            for r in range(ROUNDS):
+                for name, url in targets:
+                    line = open_loop(url)
+                    p99s.setdefault(name, []).append(float(re.search(r"p99 ([\d.]+) ms", line).group(1)))
+                    print(f"{name:<17} open loop at 2,000 req/s, round {r + 1}: {line}")
+        for name, values in p99s.items():
+            v = sorted(values)
+            print(f"{name:<17} open-loop p99 over {len(v)} rounds: min {v[0]:.1f} ms, median {v[len(v) // 2]:.1f} ms, max {v[-1]:.1f} ms")
         # 50 teams upload at once.
         zbuf = io.BytesIO()
         with zipfile.ZipFile(zbuf, "w", zipfile.ZIP_DEFLATED) as z:
