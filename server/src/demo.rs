@@ -10,9 +10,9 @@ use crate::db::submissions::Metadata;
 use crate::db::{settings, teams, tracks, users};
 use crate::error::{ApiError, ApiResult};
 use crate::routes::multipart::Form;
-use crate::routes::tracks::{TrackSettings, add_ground_truth, create_track};
 use crate::state::AppState;
 use crate::store::Store;
+use crate::tracks::{TrackSettings, add_ground_truth, create_track};
 use crate::upload::{self, IncomingFile};
 
 const SEEDED_KEY: &str = "demo_seeded";

@@ -21,6 +21,7 @@ pub mod routes;
 pub mod state;
 pub mod store;
 pub mod submit;
+pub mod tracks;
 pub mod upload;
 
 use std::future::Future;

@@ -256,7 +256,7 @@ mod tests {
     use super::*;
 
     fn track(primary: &str, counted: &str, averaging: &str) -> TrackRow {
-        let mut t = crate::routes::tracks::default_track("t".into(), 0);
+        let mut t = crate::tracks::default_track("t".into(), 0);
         t.id = 1;
         t.primary_metric = primary.into();
         t.counted_entry = counted.into();

@@ -158,6 +158,28 @@ async fn hidden_tracks_are_404_to_the_public_and_listed_for_organisers() {
         json!({"slug": "secret", "name": "Secret", "visibility": "hidden"}),
     )
     .await;
+    for (track, seq) in [("open", "o1"), ("secret", "s1"), ("open", "o2")] {
+        let r = app
+            .add_sequence(&org, track, seq, "geo", "freiburg1_xyz-groundtruth.txt")
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    }
+    // Each listed track carries its own sequences, in creation order.
+    let listed = app.get("/api/v1/tracks", Some(&org)).await.json();
+    let seqs_of = |slug: &str| -> Vec<String> {
+        listed
+            .as_array()
+            .and_then(|a| a.iter().find(|t| t["slug"] == slug))
+            .and_then(|t| t["sequences"].as_array())
+            .map(|a| {
+                a.iter()
+                    .map(|s| s["slug"].as_str().unwrap_or("").to_owned())
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    assert_eq!(seqs_of("open"), ["o1", "o2"]);
+    assert_eq!(seqs_of("secret"), ["s1"]);
     let public: Vec<String> = app
         .get("/api/v1/tracks", None)
         .await

@@ -226,13 +226,13 @@ fn admin(args: AdminArgs) -> ExitCode {
                 modality,
                 ..
             } => {
-                let settings = crate::routes::tracks::TrackSettings {
+                let settings = crate::tracks::TrackSettings {
                     slug: Some(slug.clone()),
                     name: Some(name),
                     modality: Some(modality),
                     ..Default::default()
                 };
-                crate::routes::tracks::create_track(&state, settings)
+                crate::tracks::create_track(&state, settings)
                     .await
                     .map(|_| format!("track '{slug}' created"))
             }

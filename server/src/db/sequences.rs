@@ -56,3 +56,12 @@ pub async fn of_track(
     .fetch_all(ex)
     .await
 }
+
+/// Every sequence of every track, by track then creation order (one query for a listing).
+pub async fn all(ex: impl SqliteExecutor<'_>) -> Result<Vec<SequenceRow>, sqlx::Error> {
+    sqlx::query_as(&format!(
+        "SELECT {COLUMNS} FROM sequences ORDER BY track_id, id"
+    ))
+    .fetch_all(ex)
+    .await
+}

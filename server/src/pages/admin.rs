@@ -13,10 +13,10 @@ use crate::db::{jobs, sequences, submissions, tracks};
 use crate::error::ApiError;
 use crate::routes::admin::rescore_track;
 use crate::routes::multipart;
-use crate::routes::tracks::{
+use crate::state::AppState;
+use crate::tracks::{
     TrackSettings, add_ground_truth, apply, create_track as create_track_service, visible_track,
 };
-use crate::state::AppState;
 
 /// `GET /admin`: tracks, the create form, the queue.
 pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
@@ -188,7 +188,7 @@ pub async fn update_track(
     });
     match result {
         Ok(()) => {
-            crate::routes::tracks::save_track(&state, &t).await?;
+            crate::tracks::save_track(&state, &t).await?;
             Ok(see_other(&format!("/admin/tracks/{slug}")))
         }
         Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,

@@ -14,8 +14,8 @@ use crate::db::{results, settings, tracks};
 use crate::error::ApiError;
 use crate::ranking::Row;
 use crate::routes::leaderboard::{rows, shown};
-use crate::routes::tracks::visible_track;
 use crate::state::AppState;
+use crate::tracks::visible_track;
 
 /// How many entries the home page shows per track, and the figures draw.
 pub const TOP: usize = 5;

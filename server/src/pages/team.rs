@@ -12,9 +12,9 @@ use crate::routes::multipart;
 use crate::routes::submissions::{
     cancel_submission, describe, submit_form as submit_service, visible_submission,
 };
-use crate::routes::tracks::visible_track;
 use crate::state::AppState;
 use crate::store::Kind;
+use crate::tracks::visible_track;
 use crate::upload::parse_named;
 
 /// Plot points (x, y) in metres.

@@ -10,8 +10,8 @@ use crate::clock::rfc3339;
 use crate::db::{jobs, submissions};
 use crate::error::{ApiError, ApiResult};
 use crate::routes::JsonBody;
-use crate::routes::tracks::visible_track;
 use crate::state::AppState;
+use crate::tracks::visible_track;
 
 /// Queues every finished submission of a track again, to be scored with the current evaluator
 /// and the track's current parameters; returns how many.

@@ -15,8 +15,8 @@ use crate::db::tracks::TrackRow;
 use crate::db::{results, submissions};
 use crate::error::{ApiError, ApiResult};
 use crate::ranking::{self, Row};
-use crate::routes::tracks::visible_track;
 use crate::state::AppState;
+use crate::tracks::visible_track;
 
 /// Loads a track's candidates and ranks them.
 ///

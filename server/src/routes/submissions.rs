@@ -15,9 +15,9 @@ use crate::error::{ApiError, ApiResult};
 use crate::ranking;
 use crate::routes::leaderboard::shown;
 use crate::routes::multipart;
-use crate::routes::tracks::visible_track;
 use crate::state::AppState;
 use crate::submit;
+use crate::tracks::visible_track;
 use crate::upload::{self, ExpectedSequence};
 
 /// Reads the Table-2 metadata fields of a form (the method defaults to the team's name).

@@ -1,0 +1,349 @@
+//! Track and sequence rules: who may see a track, the settings organisers may set and how
+//! they are checked, creating and saving tracks, and validating and storing a ground truth as
+//! a sequence. The API (`routes::tracks`), the organiser pages, the demo and the admin CLI all
+//! call these, so each rule is written once; none of them knows about HTTP beyond the
+//! multipart form a ground truth arrives in.
+
+use serde::Deserialize;
+use slamboard_evaluator::formats::{self, Format};
+
+use crate::clock::parse_rfc3339;
+use crate::db::sequences::{self, SequenceRow};
+use crate::db::tracks::{self, TrackRow};
+use crate::error::{ApiError, ApiResult};
+use crate::routes::multipart;
+use crate::state::AppState;
+use crate::store::Kind;
+use crate::upload::parse_named;
+
+/// The track `slug` if the caller may see it (hidden tracks: organisers only; others 404).
+///
+/// # Errors
+/// 404.
+pub async fn visible_track(state: &AppState, slug: &str, organiser: bool) -> ApiResult<TrackRow> {
+    match tracks::by_slug(state.db.pool(), slug).await? {
+        Some(t) if t.is_public() || organiser => Ok(t),
+        _ => Err(ApiError::not_found(&format!("track '{slug}'"))),
+    }
+}
+
+/// Track settings as sent by organisers; absent fields keep their value (defaults on create).
+/// `daily_limit` / `total_limit` / `opens_at` / `closes_at` may be `null` to clear them.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackSettings {
+    pub slug: Option<String>,
+    pub name: Option<String>,
+    pub description: Option<String>,
+    pub modality: Option<String>,
+    pub visibility: Option<String>,
+    pub leaderboard_visibility: Option<String>,
+    pub diagnostics: Option<String>,
+    pub averaging: Option<String>,
+    pub align: Option<String>,
+    pub max_diff: Option<f64>,
+    pub dt: Option<f64>,
+    pub gap_max: Option<f64>,
+    pub max_poses: Option<i64>,
+    pub primary_metric: Option<String>,
+    pub counted_entry: Option<String>,
+    #[serde(default, with = "double_option")]
+    pub daily_limit: Option<Option<i64>>,
+    #[serde(default, with = "double_option")]
+    pub total_limit: Option<Option<i64>>,
+    #[serde(default, with = "double_option")]
+    pub opens_at: Option<Option<String>>,
+    #[serde(default, with = "double_option")]
+    pub closes_at: Option<Option<String>>,
+}
+
+mod double_option {
+    use serde::{Deserialize, Deserializer};
+
+    pub fn deserialize<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        d: D,
+    ) -> Result<Option<Option<T>>, D::Error> {
+        Option::<T>::deserialize(d).map(Some)
+    }
+}
+
+/// Checks a slug: 1 to 64 of `a-z 0-9 _ -`, starting with a letter or digit.
+///
+/// # Errors
+/// 422 saying what is allowed.
+pub fn check_slug(what: &str, slug: &str) -> ApiResult<()> {
+    let ok = (1..=64).contains(&slug.len())
+        && slug
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
+        && slug.as_bytes()[0].is_ascii_alphanumeric();
+    if ok {
+        Ok(())
+    } else {
+        Err(ApiError::Unprocessable(format!(
+            "{what} slug must be 1 to 64 characters of a-z, 0-9, '_', '-'"
+        )))
+    }
+}
+
+fn one_of(field: &str, value: String, allowed: &[&str]) -> ApiResult<String> {
+    if allowed.contains(&value.as_str()) {
+        Ok(value)
+    } else {
+        Err(ApiError::Unprocessable(format!(
+            "{field} must be one of {}, got '{value}'",
+            allowed.join(", ")
+        )))
+    }
+}
+
+/// Applies settings to a track row, validating every field (the rules for create and edit).
+///
+/// # Errors
+/// 422 naming the first bad field.
+pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
+    if let Some(v) = s.name {
+        if v.trim().is_empty() || v.chars().count() > 200 {
+            return Err(ApiError::Unprocessable(
+                "name must be 1 to 200 characters".into(),
+            ));
+        }
+        t.name = v;
+    }
+    if let Some(v) = s.description {
+        t.description = v;
+    }
+    if let Some(v) = s.modality {
+        t.modality = v;
+    }
+    if let Some(v) = s.visibility {
+        t.visibility = one_of("visibility", v, &["public", "hidden"])?;
+    }
+    if let Some(v) = s.leaderboard_visibility {
+        t.leaderboard_visibility = one_of("leaderboard_visibility", v, &["public", "hidden"])?;
+    }
+    if let Some(v) = s.diagnostics {
+        t.diagnostics = one_of("diagnostics", v, &["aggregate", "full"])?;
+    }
+    if let Some(v) = s.averaging {
+        t.averaging = one_of("averaging", v, &["mean", "length_weighted"])?;
+    }
+    if let Some(v) = s.align {
+        t.align = one_of("align", v, &["se3", "sim3", "none"])?;
+    }
+    if let Some(v) = s.primary_metric {
+        t.primary_metric = one_of("primary_metric", v, &["ate", "r_p", "r_r"])?;
+    }
+    if let Some(v) = s.counted_entry {
+        t.counted_entry = one_of("counted_entry", v, &["best", "latest"])?;
+    }
+    t.max_diff = s.max_diff.unwrap_or(t.max_diff);
+    t.dt = s.dt.unwrap_or(t.dt);
+    t.gap_max = s.gap_max.unwrap_or(t.gap_max);
+    t.max_poses = s.max_poses.unwrap_or(t.max_poses);
+    if t.max_poses > 20_000_000 {
+        return Err(ApiError::Unprocessable(
+            "max_poses must be at most 20000000".into(),
+        ));
+    }
+    t.params().validate().map_err(ApiError::Unprocessable)?;
+    for (field, value, slot) in [
+        ("daily_limit", s.daily_limit, &mut t.daily_limit),
+        ("total_limit", s.total_limit, &mut t.total_limit),
+    ] {
+        if let Some(v) = value {
+            if v.is_some_and(|n| n < 0) {
+                return Err(ApiError::Unprocessable(format!(
+                    "{field} must be >= 0 or null"
+                )));
+            }
+            *slot = v;
+        }
+    }
+    for (value, slot) in [
+        (s.opens_at, &mut t.opens_at),
+        (s.closes_at, &mut t.closes_at),
+    ] {
+        if let Some(v) = value {
+            *slot = v
+                .map(|text| parse_rfc3339(&text))
+                .transpose()
+                .map_err(ApiError::Unprocessable)?;
+        }
+    }
+    if let (Some(o), Some(c)) = (t.opens_at, t.closes_at)
+        && o >= c
+    {
+        return Err(ApiError::Unprocessable(
+            "opens_at must be before closes_at".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes a track's settings (the leaderboards follow at once).
+///
+/// # Errors
+/// Database errors.
+pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<()> {
+    tracks::update(state.db.pool(), t).await?;
+    state.boards.bump();
+    Ok(())
+}
+
+/// A track with the SPEC defaults.
+pub fn default_track(slug: String, now: i64) -> TrackRow {
+    let p = slamboard_evaluator::Params::default();
+    TrackRow {
+        id: 0,
+        slug,
+        name: String::new(),
+        description: String::new(),
+        modality: String::new(),
+        opens_at: None,
+        closes_at: None,
+        visibility: "public".into(),
+        leaderboard_visibility: "public".into(),
+        daily_limit: None,
+        total_limit: None,
+        primary_metric: "ate".into(),
+        counted_entry: "best".into(),
+        diagnostics: "aggregate".into(),
+        averaging: "mean".into(),
+        align: p.align.to_string(),
+        max_diff: p.max_diff,
+        dt: p.dt,
+        gap_max: p.gap_max,
+        max_poses: i64::try_from(p.max_poses).unwrap_or(2_000_000),
+        created_at: now,
+    }
+}
+
+/// Creates a track from settings (slug and name required).
+///
+/// # Errors
+/// 422 for bad settings, 409 for a taken slug.
+pub async fn create_track(state: &AppState, mut s: TrackSettings) -> ApiResult<TrackRow> {
+    let slug = s
+        .slug
+        .take()
+        .ok_or_else(|| ApiError::Unprocessable("slug is required".into()))?;
+    check_slug("track", &slug)?;
+    if s.name.is_none() {
+        return Err(ApiError::Unprocessable("name is required".into()));
+    }
+    let mut t = default_track(slug, state.now());
+    apply(&mut t, s)?;
+    let mut tx = state.db.begin_write().await?;
+    if tracks::by_slug(&mut *tx, &t.slug).await?.is_some() {
+        return Err(ApiError::Conflict(format!("track '{}' exists", t.slug)));
+    }
+    t.id = tracks::insert(&mut *tx, &t).await?;
+    tx.commit().await?;
+    Ok(t)
+}
+
+/// Validates and stores a ground truth (and KITTI times) as a new sequence of `track`.
+///
+/// # Errors
+/// 422 for a bad file, no stamps or no velocity sample; 409 for a taken slug.
+pub async fn add_ground_truth(
+    state: &AppState,
+    track: &TrackRow,
+    mut form: multipart::Form,
+) -> ApiResult<SequenceRow> {
+    let slug = form.text("slug");
+    check_slug("sequence", &slug)?;
+    let name = Some(form.text("name"))
+        .filter(|n| !n.is_empty())
+        .unwrap_or_else(|| slug.clone());
+    let format: Format = Some(form.text("format"))
+        .filter(|f| !f.is_empty())
+        .unwrap_or_else(|| "auto".into())
+        .parse()
+        .map_err(ApiError::Unprocessable)?;
+    let mut gt_files = form.take_files("file");
+    if gt_files.len() != 1 {
+        return Err(ApiError::Unprocessable(
+            "send exactly one ground-truth file in the field 'file'".into(),
+        ));
+    }
+    let gt_file = gt_files.remove(0);
+    let times_file = form.take_files("times").into_iter().next();
+    let params = track.params();
+    let (gt_file, times_file, parsed, samples) = tokio::task::spawn_blocking(move || {
+        let mut parsed = parse_named(
+            gt_file.upload.file.path(),
+            &gt_file.name,
+            format,
+            params.max_poses,
+        )
+        .map_err(|e| e.to_string())?;
+        if let Some(t) = &times_file {
+            let file = std::fs::File::open(t.upload.file.path()).map_err(|e| e.to_string())?;
+            let stamps = formats::parse_times_reader(&t.name, file, params.max_poses)
+                .map_err(|e| e.to_string())?;
+            formats::attach_times(&mut parsed, stamps, &t.name).map_err(|e| e.to_string())?;
+        }
+        let samples =
+            slamboard_evaluator::ground_truth_velocity_samples(&parsed.trajectory, &params);
+        Ok::<_, String>((gt_file, times_file, parsed, samples))
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(ApiError::Unprocessable)?;
+    if parsed.trajectory.stamps().is_none() {
+        return Err(ApiError::Unprocessable(format!(
+            "{}: a KITTI ground truth needs its times.txt in the field 'times'",
+            gt_file.name
+        )));
+    }
+    if let Err(e) = samples {
+        return Err(ApiError::Unprocessable(format!(
+            "{}: {e}, so robustness cannot be scored",
+            gt_file.name
+        )));
+    }
+    let traj = &parsed.trajectory;
+    let mut seq = SequenceRow {
+        id: 0,
+        track_id: track.id,
+        slug,
+        name,
+        category: form.text("category"),
+        description: form.text("description"),
+        gt_format: parsed.format.to_string(),
+        gt_sha256: gt_file.upload.sha256.clone(),
+        times_sha256: times_file.as_ref().map(|t| t.upload.sha256.clone()),
+        poses: i64::try_from(traj.len()).unwrap_or(i64::MAX),
+        duration_s: traj.time_span().map(|(a, b)| b - a),
+        length_m: traj.path_length(),
+        created_at: state.now(),
+    };
+    let store = state.store.clone();
+    tokio::task::spawn_blocking(move || {
+        store.persist(Kind::GroundTruth, gt_file.upload)?;
+        if let Some(t) = times_file {
+            store.persist(Kind::GroundTruth, t.upload)?;
+        }
+        Ok::<_, std::io::Error>(())
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(crate::error::storage_error)?;
+    let mut tx = state.db.begin_write().await?;
+    if sequences::of_track(&mut *tx, track.id)
+        .await?
+        .iter()
+        .any(|s| s.slug == seq.slug)
+    {
+        return Err(ApiError::Conflict(format!(
+            "sequence '{}' exists in track '{}'",
+            seq.slug, track.slug
+        )));
+    }
+    seq.id = sequences::insert(&mut *tx, &seq).await?;
+    tx.commit().await?;
+    state.boards.bump();
+    Ok(seq)
+}
