@@ -316,6 +316,17 @@ pub fn robustness(
     if gt_samples == 0 {
         return Err(Unscorable::NoVelocity { dt, gap_max });
     }
+    Ok(scores(gt_samples, est_samples, &n_v, &n_w))
+}
+
+/// Steps 6 to 8 from the counts: `|S_G|`, `|S_E|` and the inliers `n_j` of the linear and
+/// angular velocity errors at each threshold (`gt_samples > 0`).
+fn scores(
+    gt_samples: usize,
+    est_samples: usize,
+    n_v: &[usize; THRESHOLDS],
+    n_w: &[usize; THRESHOLDS],
+) -> Robustness {
     let f1 = |n: &[usize; THRESHOLDS]| -> Vec<f64> {
         n.iter()
             .map(|&n| {
@@ -327,14 +338,14 @@ pub fn robustness(
             })
             .collect()
     };
-    let (f1_v, f1_w) = (f1(&n_v), f1(&n_w));
+    let (f1_v, f1_w) = (f1(n_v), f1(n_w));
     let integrate = |f: &[f64]| {
         f.iter()
             .enumerate()
             .map(|(j, v)| weight(j) * v)
             .sum::<f64>()
     };
-    Ok(Robustness {
+    Robustness {
         r_p: integrate(&f1_v),
         r_r: integrate(&f1_w),
         gt_samples,
@@ -342,7 +353,7 @@ pub fn robustness(
         coverage: est_samples as f64 / gt_samples as f64,
         f1_v,
         f1_w,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -543,35 +554,12 @@ mod tests {
         if gt_samples == 0 {
             return None;
         }
-        let n = ev.len();
-        let f1 = |errors: &[f64]| -> Vec<f64> {
-            (0..THRESHOLDS)
-                .map(|j| {
-                    let c = errors.iter().filter(|&&e| e <= threshold(j)).count();
-                    if c == 0 {
-                        0.0
-                    } else {
-                        2.0 * c as f64 / (n + gt_samples) as f64
-                    }
-                })
-                .collect()
+        // Steps 6 to 8 are shared ([`scores`]; the known answers above check them): only
+        // the walk is what this reference re-derives.
+        let inliers = |errors: &[f64]| -> [usize; THRESHOLDS] {
+            std::array::from_fn(|j| errors.iter().filter(|&&e| e <= threshold(j)).count())
         };
-        let (f1_v, f1_w) = (f1(&ev), f1(&ew));
-        let r = |f: &[f64]| {
-            f.iter()
-                .enumerate()
-                .map(|(j, v)| weight(j) * v)
-                .sum::<f64>()
-        };
-        Some(Robustness {
-            r_p: r(&f1_v),
-            r_r: r(&f1_w),
-            gt_samples,
-            est_samples: n,
-            coverage: n as f64 / gt_samples as f64,
-            f1_v,
-            f1_w,
-        })
+        Some(scores(gt_samples, ev.len(), &inliers(&ev), &inliers(&ew)))
     }
 
     /// Stamps with gaps of every kind: short steps, exact grid hits, duplicates, gaps just
