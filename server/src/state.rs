@@ -24,6 +24,8 @@ pub struct AppState {
     pub boards: Arc<crate::cache::BoardCache>,
     /// Login, registration and upload rate limits.
     pub limiter: Arc<crate::ratelimit::RateLimiter>,
+    /// Parsed ground truths, for the worker and the trajectory plots.
+    pub ground_truths: Arc<crate::queue::scoring::GroundTruths>,
 }
 
 impl AppState {
@@ -51,6 +53,7 @@ impl AppState {
             metrics: Arc::default(),
             limiter: Arc::default(),
             boards: Arc::default(),
+            ground_truths: Arc::default(),
         })
     }
 

@@ -133,7 +133,10 @@ fn trajectory_points(
     report: &slamboard_evaluator::Report,
     params: &slamboard_evaluator::Params,
 ) -> Option<(Points, Points)> {
-    let gt = crate::queue::scoring::load_ground_truth(&state.store, gt_seq, params).ok()?;
+    let gt = state
+        .ground_truths
+        .load(&state.store, gt_seq, params)
+        .ok()?;
     let est = parse_named(
         &state.store.path(Kind::Upload, &file.sha256),
         &file.file_name,

@@ -165,14 +165,14 @@ impl Worker {
         let seqs = sequences::of_track(pool, track.id).await?;
         let files = submissions::files(pool, &sub.id).await?;
         let params = track.params();
-        let store = self.state.store.clone();
+        let (store, gts) = (self.state.store.clone(), self.state.ground_truths.clone());
         let hook = self.hook.clone();
         let id = sub.id.clone();
         let task = tokio::task::spawn_blocking(move || {
             if let Some(hook) = hook {
                 hook(&id);
             }
-            scoring::score(&store, &seqs, &files, &params)
+            scoring::score(&store, &gts, &seqs, &files, &params)
         });
         let limit = Duration::from_secs(self.state.config.job_timeout_s);
         Ok(match tokio::time::timeout(limit, task).await {
