@@ -60,6 +60,11 @@ pub struct ServeConfig {
     /// How long a database statement waits for another writer, milliseconds.
     #[arg(long, env = "SLAMBOARD_BUSY_TIMEOUT_MS", default_value_t = 10_000)]
     pub busy_timeout_ms: u64,
+    /// Seconds after which a database connection is replaced by a new one. A connection
+    /// opened while the data directory was read-only stays read-only, so this bounds how
+    /// long writes fail (503, try again) once the disk is writable again.
+    #[arg(long, env = "SLAMBOARD_DB_CONNECTION_LIFETIME_S", default_value_t = 60)]
+    pub db_connection_lifetime_s: u64,
     /// Log format.
     #[arg(long, env = "SLAMBOARD_LOG_FORMAT", value_enum, default_value = "text")]
     pub log_format: LogFormat,
@@ -81,6 +86,7 @@ impl ServeConfig {
             body_idle_timeout_s: 30,
             request_timeout_s: 900,
             busy_timeout_ms: 10_000,
+            db_connection_lifetime_s: 60,
             log_format: LogFormat::Text,
         }
     }

@@ -101,23 +101,36 @@ impl IntoResponse for ApiError {
 }
 
 impl From<sqlx::Error> for ApiError {
-    /// A database held by another writer for longer than the busy timeout is a 503 (try
-    /// again), not an internal error.
+    /// A database held by another writer for longer than the busy timeout, or one that
+    /// cannot be written (disk full, read-only, I/O error), is a 503 (try again) with a
+    /// message that says which, not an internal error.
     fn from(e: sqlx::Error) -> Self {
-        let busy = match &e {
-            sqlx::Error::Database(d) => {
-                matches!(d.code().as_deref(), Some("5" | "6" | "517"))
-                    || d.message().contains("database is locked")
-            }
-            sqlx::Error::PoolTimedOut => true,
-            _ => false,
+        // SQLite's primary result code (the low byte of the extended code sqlx reports).
+        let primary = match &e {
+            sqlx::Error::Database(d) => d
+                .code()
+                .and_then(|c| c.parse::<i32>().ok())
+                .map(|c| c & 0xff),
+            _ => None,
         };
-        if busy {
-            tracing::warn!(error = %e, "database busy");
-            Self::Unavailable("the database is busy; try again in a moment".into())
-        } else {
-            Self::Database(e)
+        let locked =
+            matches!(&e, sqlx::Error::Database(d) if d.message().contains("database is locked"));
+        match primary {
+            // SQLITE_BUSY, SQLITE_LOCKED; or no connection free within the pool's timeout.
+            Some(5 | 6) => {}
+            // SQLITE_READONLY, SQLITE_IOERR, SQLITE_FULL, SQLITE_CANTOPEN: the disk.
+            Some(8 | 10 | 13 | 14) => {
+                tracing::error!(error = %e, "cannot write the database");
+                return Self::Unavailable(
+                    "the server cannot write its database right now (its disk is full or read-only); try again later"
+                        .into(),
+                );
+            }
+            _ if locked || matches!(e, sqlx::Error::PoolTimedOut) => {}
+            _ => return Self::Database(e),
         }
+        tracing::warn!(error = %e, "database busy");
+        Self::Unavailable("the database is busy; try again in a moment".into())
     }
 }
 

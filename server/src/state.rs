@@ -41,6 +41,7 @@ impl AppState {
         let db = Db::open(
             &config.db_path(),
             std::time::Duration::from_millis(config.busy_timeout_ms),
+            std::time::Duration::from_secs(config.db_connection_lifetime_s.max(1)),
         )
         .await?;
         let store = Store::open(&config.data_dir).map_err(crate::error::ApiError::internal)?;

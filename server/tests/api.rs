@@ -1054,12 +1054,12 @@ async fn an_expired_lease_is_claimed_again_and_the_stale_completion_is_refused()
     assert!(second.lease_token > first.lease_token);
     assert_eq!(second.attempts, 2);
     let outcome = a.evaluate(&first).await.expect("evaluates");
-    match a.complete(&first, outcome).await {
+    match a.complete(&first, &outcome).await {
         Err(QueueError::StaleLease(id)) => assert_eq!(id, first.submission_id),
         other => panic!("a stale completion must be refused, got {other:?}"),
     }
     let outcome = b.evaluate(&second).await.expect("evaluates");
-    b.complete(&second, outcome)
+    b.complete(&second, &outcome)
         .await
         .expect("the current claim completes");
     assert_eq!(app.count("results").await, 1, "exactly one result");

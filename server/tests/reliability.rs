@@ -1,7 +1,8 @@
 //! Reliability under bad input and faults (SPEC 8): a corpus of malformed files and requests,
 //! each with its documented status and message and no change to the database; a database
-//! held by another writer; a broken data directory; a backup taken while in use and restored;
-//! and bounded property-based fuzzing of the upload validation.
+//! held by another writer; a disk that fills up mid-job and a read-only upload store (real
+//! tmpfs mounts: these two need root); a backup taken while in use and restored; and bounded
+//! property-based fuzzing of the upload validation.
 
 mod common;
 
@@ -504,31 +505,286 @@ async fn a_database_held_by_another_writer_gives_503_and_recovers() {
     );
 }
 
+/// A real, small file system: a tmpfs of `size` mounted on a fresh directory (and unmounted
+/// when dropped), so that "disk full" and "read-only" are the kernel's own ENOSPC and EROFS.
+/// Mounting needs root, as the CI runs; elsewhere these tests fail saying so.
+struct SmallDisk {
+    dir: tempfile::TempDir,
+}
+
+fn mount(args: &[&str], target: &std::path::Path) {
+    let status = std::process::Command::new("mount")
+        .args(args)
+        .arg(target)
+        .status()
+        .expect("run mount");
+    assert!(
+        status.success(),
+        "mount {args:?} {} failed: these tests need root to mount a tmpfs (as the CI runs)",
+        target.display()
+    );
+}
+
+impl SmallDisk {
+    fn new(size: &str) -> Self {
+        let dir = tempfile::tempdir().expect("temp dir");
+        mount(
+            &["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"],
+            dir.path(),
+        );
+        Self { dir }
+    }
+
+    fn path(&self) -> &std::path::Path {
+        self.dir.path()
+    }
+
+    fn filler(&self) -> std::path::PathBuf {
+        self.path().join("filler")
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(self.dir.path())
+            .status();
+    }
+}
+
+/// Writes zeros to `path` until the file system is full.
+fn fill(path: &std::path::Path) {
+    use std::io::Write;
+    let mut f = std::fs::File::create(path).expect("filler");
+    let chunk = vec![0u8; 64 * 1024];
+    while f.write_all(&chunk).is_ok() {}
+    let _ = f.sync_all();
+}
+
 #[tokio::test]
-async fn a_broken_data_directory_gives_a_clear_503_and_stores_nothing() {
-    let app = TestApp::new().await;
+async fn a_full_disk_gives_clear_503s_loses_no_submission_and_recovers_when_space_returns() {
+    let disk = SmallDisk::new("8m");
+    let data_dir = disk.path().join("data");
+    let app = TestApp::with_config(|c| c.data_dir = data_dir).await;
     let org = app.organiser().await;
     app.standard_track(&org, json!({})).await;
     let (token, _) = app.team("alice", "Alpha").await;
-    // uploads/ replaced by a file: nothing can be stored there (as on a full or read-only disk).
-    let uploads = app.state.config.data_dir.join("uploads");
-    std::fs::remove_dir_all(&uploads).expect("rm");
-    std::fs::write(&uploads, b"not a directory").expect("file");
+    let r = app
+        .submit(
+            &token,
+            "t",
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "first",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    let id = r.json()["id"].as_str().expect("id").to_owned();
+
+    // The disk fills up while the submission is evaluated, so its result cannot be stored.
+    let filled = std::sync::Arc::new(tokio::sync::Notify::new());
+    let (filler, signal) = (disk.filler(), filled.clone());
+    let worker = app.worker().with_hook(std::sync::Arc::new(move |_: &str| {
+        fill(&filler);
+        signal.notify_one();
+    }));
+    let job = tokio::spawn(async move { worker.process_next().await });
+    tokio::time::timeout(std::time::Duration::from_secs(30), filled.notified())
+        .await
+        .expect("the evaluation started and filled the disk");
+    tokio::time::sleep(std::time::Duration::from_millis(800)).await;
+
+    // Meanwhile: uploads and database writes get a 503 that says why, reads go on.
+    let before = counts(&app).await;
+    let up = app
+        .submit(
+            &token,
+            "t",
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "second",
+        )
+        .await;
+    assert_eq!(up.status, StatusCode::SERVICE_UNAVAILABLE, "{}", up.text());
+    assert!(
+        up.error().1.contains("disk is full or read-only"),
+        "{}",
+        up.text()
+    );
+    assert!(up.headers.contains_key("retry-after"));
+    let edit = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"daily_limit": 7}),
+        )
+        .await;
+    assert_eq!(
+        edit.status,
+        StatusCode::SERVICE_UNAVAILABLE,
+        "{}",
+        edit.text()
+    );
+    assert!(
+        edit.error().1.contains("cannot write its database"),
+        "{}",
+        edit.text()
+    );
+    assert_eq!(
+        app.get("/api/v1/tracks/t/leaderboard", None).await.status,
+        StatusCode::OK
+    );
+    assert_eq!(counts(&app).await, before, "nothing half-stored");
+    let status = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
+        .await;
+    assert_eq!(
+        status.json()["status"],
+        "running",
+        "kept, neither lost nor failed"
+    );
+    assert!(
+        !job.is_finished(),
+        "the worker keeps its result and waits for space"
+    );
+
+    // Space returns: the kept result is stored (first attempt, one result), and every
+    // connection of the pool writes again.
+    std::fs::remove_file(disk.filler()).expect("free the disk");
+    let done = tokio::time::timeout(std::time::Duration::from_secs(30), job)
+        .await
+        .expect("the result is stored once there is space")
+        .expect("worker task");
+    assert_eq!(done.expect("no queue error").as_deref(), Some(id.as_str()));
+    let status = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
+        .await;
+    assert_eq!(status.json()["status"], "done", "{}", status.text());
+    assert_eq!(app.count("results").await, 1);
+    let attempts: i64 = sqlx::query_scalar("SELECT attempts FROM jobs WHERE submission_id = ?")
+        .bind(&id)
+        .fetch_one(app.state.db.pool())
+        .await
+        .expect("job");
+    assert_eq!(attempts, 1, "the full disk cost no attempt");
+    for limit in 1..=12 {
+        let edit = app
+            .json(
+                "PATCH",
+                "/api/v1/tracks/t",
+                Some(&org),
+                json!({"daily_limit": limit}),
+            )
+            .await;
+        assert_eq!(
+            edit.status,
+            StatusCode::OK,
+            "write {limit}: {}",
+            edit.text()
+        );
+    }
+    let again = app
+        .submit(
+            &token,
+            "t",
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "third",
+        )
+        .await;
+    assert_eq!(again.status, StatusCode::ACCEPTED, "{}", again.text());
+    assert_eq!(app.drain().await, 1);
+    assert_eq!(app.count("results").await, 2);
+}
+
+#[tokio::test]
+async fn a_connection_left_in_a_transaction_that_sqlite_ended_is_never_reused() {
+    // What a full disk can do mid-transaction: SQLite rolls the transaction back itself, so
+    // sqlx's ROLLBACK on drop fails and the connection returns to the pool still counting an
+    // open transaction. Reused, every `BEGIN` on it would fail until a restart (seen with the
+    // real binary on a full tmpfs: every upload a 500, the queue stuck).
+    let app = TestApp::new().await;
+    let mut tx = app.state.db.begin_write().await.expect("begin");
+    sqlx::query("ROLLBACK")
+        .execute(&mut *tx)
+        .await
+        .expect("SQLite ends the transaction");
+    drop(tx);
+    for i in 0..16 {
+        let tx = app
+            .state
+            .db
+            .begin_write()
+            .await
+            .unwrap_or_else(|e| panic!("write transaction {i}: {e}"));
+        tx.commit().await.expect("commit");
+    }
+    let org = app.organiser().await;
+    let r = app
+        .json(
+            "POST",
+            "/api/v1/tracks",
+            Some(&org),
+            json!({"slug": "after", "name": "After"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+}
+
+#[tokio::test]
+async fn a_read_only_data_directory_gives_a_clear_503_and_stores_nothing() {
+    let disk = SmallDisk::new("16m");
+    let data_dir = disk.path().join("data");
+    let app = TestApp::with_config(|c| {
+        c.data_dir = data_dir.clone();
+        c.db_connection_lifetime_s = 1;
+    })
+    .await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // The data directory made read-only by the kernel: a read-only bind mount of itself.
+    // Files the server already holds open (the database) stay writable through the mount
+    // below; every new file (an upload) is refused with EROFS.
+    let dir = data_dir.to_str().expect("utf-8 path");
+    mount(&["--bind", dir], &data_dir);
+    mount(&["-o", "remount,bind,ro"], &data_dir);
     let before = counts(&app).await;
     let r = app
         .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "x")
         .await;
     assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "{}", r.text());
-    assert!(r.error().1.contains("cannot store files"), "{}", r.text());
-    assert_eq!(counts(&app).await, before);
-    std::fs::remove_file(&uploads).expect("rm");
-    std::fs::create_dir(&uploads).expect("dir");
-    assert_eq!(
-        app.submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "x")
-            .await
-            .status,
-        StatusCode::ACCEPTED
+    // Its files, or its database rows when a connection opened read-only gets there first.
+    assert!(
+        r.error().1.contains("disk is full or read-only"),
+        "{}",
+        r.text()
     );
+    assert!(r.headers.contains_key("retry-after"));
+    assert_eq!(counts(&app).await, before);
+    assert_eq!(
+        std::fs::read_dir(data_dir.join("tmp"))
+            .expect("tmp")
+            .count(),
+        0,
+        "no temporary file left behind"
+    );
+    assert_eq!(
+        app.get("/api/v1/tracks/t/leaderboard", None).await.status,
+        StatusCode::OK,
+        "reads go on"
+    );
+    mount(&["-o", "remount,bind,rw"], &data_dir);
+    // A connection the pool opened while the disk was read-only is read-only for good
+    // (SQLite's choice); it is renewed after its lifetime (1 s here, 60 s by default).
+    tokio::time::sleep(std::time::Duration::from_millis(1100)).await;
+    let r = app
+        .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "x")
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    let _ = std::process::Command::new("umount")
+        .arg("-l")
+        .arg(&data_dir)
+        .status();
 }
 
 #[tokio::test]

@@ -35,13 +35,14 @@ pub enum QueueError {
 }
 
 impl From<sqlx::Error> for QueueError {
+    /// Through [`ApiError`]'s mapping, so a busy or unwritable database is `Unavailable`.
     fn from(e: sqlx::Error) -> Self {
-        Self::Api(ApiError::Database(e))
+        Self::Api(ApiError::from(e))
     }
 }
 
 /// What an evaluation ended with.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub enum Outcome {
     /// Per-sequence results (some may be `failed`).
     Scored(Vec<NewResult>),
@@ -206,7 +207,7 @@ impl Worker {
     ///
     /// # Errors
     /// [`QueueError::StaleLease`] when another claim has superseded this one.
-    pub async fn complete(&self, claim: &Claim, outcome: Outcome) -> Result<(), QueueError> {
+    pub async fn complete(&self, claim: &Claim, outcome: &Outcome) -> Result<(), QueueError> {
         let now = self.state.now();
         let mut tx = self.state.db.begin_write().await?;
         if !jobs::is_current(&mut *tx, claim).await? {
@@ -224,7 +225,7 @@ impl Worker {
                     .ok_or_else(|| ApiError::not_found("track"))?;
                 let params = serde_json::to_string(&track.params()).map_err(ApiError::internal)?;
                 results::delete_of(&mut *tx, id).await?;
-                for r in &results {
+                for r in results {
                     results::insert(&mut *tx, id, r, &params, version, now).await?;
                     if r.status == "failed" {
                         self.state.metrics.failure("sequence");
@@ -256,17 +257,44 @@ impl Worker {
                     &mut *tx,
                     id,
                     "failed",
-                    Some(&msg),
+                    Some(msg),
                     Some(now),
                     Some(version),
                 )
                 .await?;
-                jobs::finish(&mut *tx, id, "failed", Some(&msg), now).await?;
+                jobs::finish(&mut *tx, id, "failed", Some(msg), now).await?;
             }
         }
         tx.commit().await?;
         self.state.boards.bump();
         Ok(())
+    }
+
+    /// As [`Worker::complete`], but while the database cannot be written (disk full or
+    /// read-only, or busy past its timeout) the outcome is kept and stored again every 0.25
+    /// to 5 s, so a full disk costs neither the evaluation nor one of the job's attempts.
+    /// Ends at success, a lost lease (another worker has claimed the job since), any other
+    /// error, or `cancel` (the lease then expires and the job is claimed again).
+    async fn complete_patiently(
+        &self,
+        claim: &Claim,
+        outcome: &Outcome,
+        cancel: &CancellationToken,
+    ) -> Result<(), QueueError> {
+        let mut wait = Duration::from_millis(250);
+        loop {
+            match self.complete(claim, outcome).await {
+                Err(QueueError::Api(ApiError::Unavailable(why))) => {
+                    tracing::warn!(submission.id = %claim.submission_id, retry_in_ms = wait.as_millis() as u64, "result not stored yet: {why}");
+                    tokio::select! {
+                        () = tokio::time::sleep(wait) => {}
+                        () = cancel.cancelled() => return Err(ApiError::Unavailable(why).into()),
+                    }
+                    wait = (wait * 2).min(Duration::from_secs(5));
+                }
+                done => return done,
+            }
+        }
     }
 
     /// Processes one job: claim, evaluate (renewing the lease), complete. Returns the
@@ -313,7 +341,7 @@ impl Worker {
                 }
             }
         };
-        self.complete(&claim, outcome).await?;
+        self.complete_patiently(&claim, &outcome, cancel).await?;
         self.state
             .metrics
             .evaluation(started.elapsed().as_secs_f64());
