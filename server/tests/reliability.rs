@@ -635,6 +635,13 @@ async fn a_full_disk_gives_clear_503s_loses_no_submission_and_recovers_when_spac
         StatusCode::OK
     );
     assert_eq!(counts(&app).await, before, "nothing half-stored");
+    assert_eq!(
+        std::fs::read_dir(disk.path().join("data").join("tmp"))
+            .expect("tmp")
+            .count(),
+        0,
+        "the refused upload left no temporary file"
+    );
     let status = app
         .get(&format!("/api/v1/submissions/{id}"), Some(&token))
         .await;
