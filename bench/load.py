@@ -86,6 +86,15 @@ def free_port():
         return s.getsockname()[1]
 
 
+def server_histograms(base):
+    """The server's request-duration histogram per route, from /metrics: {route: {le: count}}."""
+    text = urllib.request.urlopen(f"{base}/metrics", timeout=30).read().decode()
+    out = {}
+    for route, le, n in re.findall(r'^slamboard_http_request_duration_seconds_bucket\{route="([^"]*)",le="([^"]*)"\} (\d+)', text, re.M):
+        out.setdefault(route, {})[le] = int(n)
+    return out
+
+
 @contextlib.contextmanager
 def nginx_control():
     """nginx serving the same stylesheet, for the same open-loop load: what a server that is not
@@ -177,6 +186,7 @@ with tempfile.TemporaryDirectory() as data_dir:
         # Open loop, ROUNDS rounds of every target in turn (the machine's stalls come and go,
         # so one run of each says little): every run, then min / median / max of the p99.
         p99s = {}
+        hist_before = server_histograms(base)
         with nginx_control() as nginx_url:
             if nginx_url:
                 targets.append(("nginx, stylesheet", nginx_url))
@@ -185,6 +195,16 @@ with tempfile.TemporaryDirectory() as data_dir:
                     line = open_loop(url)
                     p99s.setdefault(name, []).append(float(re.search(r"p99 ([\d.]+) ms", line).group(1)))
                     print(f"{name:<17} open loop at 2,000 req/s, round {r + 1}: {line}")
+        # What the server itself took (its own histogram, handler start to response ready),
+        # over every open-loop round: the part of the tail that is ours.
+        hist_after = server_histograms(base)
+        for route in ("/api/v1/tracks/{track}/leaderboard", "/tracks/{track}", "/static/style.css"):
+            after, before = hist_after.get(route, {}), hist_before.get(route, {})
+            diff = {le: after[le] - before.get(le, 0) for le in after}
+            total = diff.get("+Inf", 0)
+            if total:
+                within = ", ".join(f"{diff[le] / total * 100:.2f} % within {float(le) * 1000:g} ms" for le in ("0.001", "0.005", "0.05") if le in diff)
+                print(f"server-side time of {route} over the open-loop rounds ({total} requests): {within}")
         for name, values in p99s.items():
             v = sorted(values)
             print(f"{name:<17} open-loop p99 over {len(v)} rounds: min {v[0]:.1f} ms, median {v[len(v) // 2]:.1f} ms, max {v[-1]:.1f} ms")
