@@ -53,17 +53,17 @@ impl Db {
         let pool = SqlitePoolOptions::new()
             .max_connections(8)
             .min_connections(1)
-            // When a COMMIT fails because the disk is full, SQLite has already rolled the
-            // transaction back, so sqlx's ROLLBACK on drop fails too and the connection comes
-            // back to the pool still counting one open transaction: every later `BEGIN` on it
-            // would fail until a restart. Such a connection is closed instead of reused.
             // SQLite opens a database file it cannot write (on a read-only mount, say)
             // read-only without a word, and such a connection stays read-only when the disk
             // comes back. Connections are renewed after `lifetime`, which bounds how long
             // writes keep failing (with a 503) after a read-only spell.
             .max_lifetime(lifetime)
-            // sqlx checks `max_lifetime` only when a connection is released; checked here
-            // too, an idle connection past its lifetime is not handed out once more.
+            // At each hand-out, two kinds of connection are closed instead of reused:
+            // - one still counting an open transaction. When a COMMIT fails because the disk
+            //   is full, SQLite has already rolled the transaction back, so sqlx's ROLLBACK on
+            //   drop fails too and the connection comes back in that state: every later
+            //   `BEGIN` on it would fail until a restart;
+            // - one past its lifetime (sqlx checks `max_lifetime` only on release).
             .before_acquire(move |conn, meta| {
                 Box::pin(async move {
                     Ok(!sqlx::Connection::is_in_transaction(conn) && meta.age < lifetime)
