@@ -42,7 +42,7 @@ impl From<sqlx::Error> for QueueError {
 }
 
 /// What an evaluation ended with.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub enum Outcome {
     /// Per-sequence results (some may be `failed`).
     Scored(Vec<NewResult>),
