@@ -16,8 +16,10 @@ usage: [SLAMBOARD_LOAD_ROUNDS=3] bench/load.py   (needs wrk: apt-get install wrk
        for the control; run from the repository root)
 Bounded: every phase has a fixed duration or count, and the server is stopped at the end.
 """
-import contextlib, hashlib, io, json, math, os, random, re, shutil, socket, sqlite3, subprocess, sys, tempfile, threading, time
+import contextlib, hashlib, io, json, math, os, random, re, shutil, sqlite3, subprocess, sys, tempfile, threading, time
 import urllib.request, zipfile
+
+from benchlib import call, free_port, multipart, start_server
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if not shutil.which("wrk"):
@@ -40,27 +42,6 @@ def tum(seed, noise):
     return "".join(out).encode()
 
 
-def call(method, url, body=None, token=None, ctype="application/json"):
-    req = urllib.request.Request(url, data=body, method=method)
-    if body is not None:
-        req.add_header("Content-Type", ctype)
-    if token:
-        req.add_header("Authorization", f"Bearer {token}")
-    with urllib.request.urlopen(req, timeout=120) as r:
-        return json.loads(r.read())
-
-
-def multipart(files, fields):
-    b = "load-boundary"
-    out = io.BytesIO()
-    for k, v in fields.items():
-        out.write(f'--{b}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n{v}\r\n'.encode())
-    for name, data in files:
-        out.write(f'--{b}\r\nContent-Disposition: form-data; name="file"; filename="{name}"\r\n\r\n'.encode() + data + b"\r\n")
-    out.write(f"--{b}--\r\n".encode())
-    return out.getvalue(), f"multipart/form-data; boundary={b}"
-
-
 def wrk(url, connections):
     out = subprocess.run(["wrk", "-t2", f"-c{connections}", "-d10s", "--latency", url], capture_output=True, text=True, check=True).stdout
     rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))
@@ -78,12 +59,6 @@ def http_load(**env):
 def open_loop(url):
     line = http_load(SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32")
     return line[len("http_load: "):]
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def server_histograms(base):
@@ -135,20 +110,12 @@ print(http_load(SLAMBOARD_LOAD_PROBE_SECONDS="10"))
 with tempfile.TemporaryDirectory() as data_dir:
     subprocess.run([binary, "admin", "create-organiser", "--data-dir", data_dir, "--username", "org", "--password-stdin"], input=b"load-organiser-pw\n", check=True, stdout=subprocess.DEVNULL)
     subprocess.run([binary, "admin", "create-track", "--data-dir", data_dir, "--slug", "load", "--name", "Load"], check=True, stdout=subprocess.DEVNULL)
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
     log = open(os.environ.get("SLAMBOARD_LOAD_LOG", os.devnull), "w")
-    server = subprocess.Popen([binary, "serve", "--data-dir", data_dir, "--bind", f"127.0.0.1:{port}"], stdout=log, stderr=log)
+    server, base = start_server(binary, data_dir, log)
     try:
-        for _ in range(200):
-            try:
-                call("GET", f"{base}/healthz")
-                break
-            except OSError:
-                time.sleep(0.05)
         org = call("POST", f"{base}/api/v1/tokens", json.dumps({"username": "org", "password": "load-organiser-pw"}).encode())["token"]
         for i, slug in enumerate(SEQS):
-            body, ct = multipart([(f"{slug}.txt", tum(i, 0.0))], {"slug": slug, "category": slug.split("-")[0]})
+            body, ct = multipart({"slug": slug, "category": slug.split("-")[0]}, [("file", f"{slug}.txt", tum(i, 0.0))])
             call("POST", f"{base}/api/v1/tracks/load/sequences", body, org, ct)
         # Seed 1,000 entries straight into the database (teams, users, done submissions, results).
         db = sqlite3.connect(os.path.join(data_dir, "slamboard.db"), timeout=30)
@@ -213,7 +180,7 @@ with tempfile.TemporaryDirectory() as data_dir:
         with zipfile.ZipFile(zbuf, "w", zipfile.ZIP_DEFLATED) as z:
             for i, slug in enumerate(SEQS):
                 z.writestr(f"{slug}.txt", tum(i, 0.02))
-        body, ct = multipart([("results.zip", zbuf.getvalue())], {"method": "concurrent"})
+        body, ct = multipart({"method": "concurrent"}, [("file", "results.zip", zbuf.getvalue())])
         latencies, ids, errors = [], [], []
         lock = threading.Lock()
 

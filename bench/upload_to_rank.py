@@ -7,7 +7,9 @@ usage: bench/upload_to_rank.py [RUNS]     (run from the repository root; builds 
 
 Standard library only. Prints each run's time and the median.
 """
-import io, json, math, os, random, socket, subprocess, sys, tempfile, time, urllib.request, zipfile
+import io, json, math, os, random, subprocess, sys, tempfile, time, zipfile
+
+from benchlib import call, multipart, start_server
 
 RUNS = int(sys.argv[1]) if len(sys.argv) > 1 else 5
 SEQUENCES, POSES = 12, 10_000
@@ -30,44 +32,11 @@ def trajectory(seed, noise):
     return "".join(lines).encode()
 
 
-def multipart(fields, files):
-    boundary = "bench-boundary-5b1f"
-    out = io.BytesIO()
-    for k, v in fields.items():
-        out.write(f'--{boundary}\r\nContent-Disposition: form-data; name="{k}"\r\n\r\n{v}\r\n'.encode())
-    for k, name, data in files:
-        out.write(f'--{boundary}\r\nContent-Disposition: form-data; name="{k}"; filename="{name}"\r\n\r\n'.encode())
-        out.write(data + b"\r\n")
-    out.write(f"--{boundary}--\r\n".encode())
-    return out.getvalue(), f"multipart/form-data; boundary={boundary}"
-
-
-def call(method, url, body=None, token=None, ctype="application/json"):
-    req = urllib.request.Request(url, data=body, method=method)
-    if body is not None:
-        req.add_header("Content-Type", ctype)
-    if token:
-        req.add_header("Authorization", f"Bearer {token}")
-    with urllib.request.urlopen(req) as resp:
-        return json.loads(resp.read())
-
-
 with tempfile.TemporaryDirectory() as data_dir:
     subprocess.run([binary, "admin", "create-organiser", "--data-dir", data_dir, "--username", "org", "--password-stdin"],
                    input=b"bench-organiser-pw\n", check=True, stdout=subprocess.DEVNULL)
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    base = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([binary, "serve", "--data-dir", data_dir, "--bind", f"127.0.0.1:{port}"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server, base = start_server(binary, data_dir)
     try:
-        for _ in range(200):
-            try:
-                call("GET", f"{base}/healthz")
-                break
-            except OSError:
-                time.sleep(0.05)
         org = call("POST", f"{base}/api/v1/tokens", json.dumps({"username": "org", "password": "bench-organiser-pw"}).encode())["token"]
         call("POST", f"{base}/api/v1/tracks", json.dumps({"slug": "bench", "name": "Bench"}).encode(), org)
         for i in range(SEQUENCES):

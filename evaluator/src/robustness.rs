@@ -265,28 +265,17 @@ fn visits_bound(stamps: &[f64], dt: f64, gap_max: f64) -> f64 {
 ///
 /// # Errors
 /// [`Unscorable`] when there is none or the grid is too large.
-pub fn gt_velocity_samples(
-    gt: &impl PoseSource,
+pub fn gt_velocity_samples<G: PoseSource>(
+    gt: &G,
     dt: f64,
     gap_max: f64,
 ) -> Result<usize, Unscorable> {
     let mut n = 0usize;
-    walk(gt, None::<&G0>, dt, gap_max, |_, _| n += 1)?;
+    walk(gt, None::<&G>, dt, gap_max, |_, _| n += 1)?;
     if n == 0 {
         return Err(Unscorable::NoVelocity { dt, gap_max });
     }
     Ok(n)
-}
-
-/// A pose source with no poses, the type of "no estimate".
-struct G0;
-impl PoseSource for G0 {
-    fn stamps(&self) -> &[f64] {
-        &[]
-    }
-    fn pose(&self, _: usize) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        unreachable!("an empty source has no pose")
-    }
 }
 
 /// Computes R_p and R_r of an aligned estimate against the ground truth.

@@ -417,18 +417,12 @@ async fn a_submission_is_queued_scored_by_the_worker_and_ranked() {
         )
         .await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
-    let id = r.json()["id"].as_str().expect("id").to_owned();
+    let id = r.id();
     assert_eq!(r.json()["status"], "queued");
-    let queued = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
-        .await
-        .json();
+    let queued = app.submission(&id, &token).await;
     assert_eq!(queued["status"], "queued");
     assert_eq!(app.drain().await, 1);
-    let done = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
-        .await
-        .json();
+    let done = app.submission(&id, &token).await;
     assert_eq!(done["status"], "done", "{done}");
     assert_eq!(done["complete"], true);
     // Aggregate track: headline numbers to 3 decimals, no report, for the team.
@@ -439,10 +433,7 @@ async fn a_submission_is_queued_scored_by_the_worker_and_ranked() {
     );
     assert!(done["sequences"]["fr1"]["report"].is_null());
     // Organisers see the full report, equal to the evaluator's.
-    let full = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
-        .await
-        .json();
+    let full = app.submission(&id, &org).await;
     assert_eq!(
         full["sequences"]["fr2"]["report"]["ate"]["rmse"].as_f64(),
         Some(library_ate("fr2_desk_groundtruth.txt", FR2_EST))
@@ -594,11 +585,8 @@ async fn a_zip_of_sequence_files_is_accepted_with_folders_ignored() {
         .await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
     app.drain().await;
-    let id = r.json()["id"].as_str().expect("id").to_owned();
-    let v = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&token))
-        .await
-        .json();
+    let id = r.id();
+    let v = app.submission(&id, &token).await;
     assert_eq!(
         (v["status"].as_str(), v["complete"].as_bool()),
         (Some("done"), Some(false))
@@ -784,10 +772,7 @@ async fn another_team_s_submission_is_a_404_and_organisers_see_everything() {
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let path = format!("/api/v1/submissions/{id}");
     let theirs = app.get(&path, Some(&bob)).await;
     let missing = app
@@ -824,10 +809,7 @@ async fn queued_submissions_can_be_cancelled_and_finished_ones_cannot() {
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let r = app
         .json(
             "POST",
@@ -847,12 +829,7 @@ async fn queued_submissions_can_be_cancelled_and_finished_ones_cannot() {
         )
         .await;
     assert_eq!(r.status, StatusCode::CONFLICT);
-    assert_eq!(
-        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-            .await
-            .json()["status"],
-        "cancelled"
-    );
+    assert_eq!(app.submission(&id, &alice).await["status"], "cancelled");
 }
 
 #[tokio::test]
@@ -870,10 +847,7 @@ async fn organisers_hide_and_mark_baselines_and_the_leaderboard_follows() {
             "full",
         )
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     app.submit(&bob, &track, &[("fr1", FR1_EST)], "half").await;
     app.drain().await;
     let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
@@ -968,16 +942,9 @@ async fn rescoring_applies_new_track_parameters() {
     let id = app
         .submit(&alice, &track, &[("fr2", FR2_EST)], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     app.drain().await;
-    let before = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
-        .await
-        .json()["sequences"]["fr2"]["ate"]
-        .as_f64();
+    let before = app.submission(&id, &org).await["sequences"]["fr2"]["ate"].as_f64();
     app.json(
         "PATCH",
         "/api/v1/tracks/t",
@@ -992,17 +959,9 @@ async fn rescoring_applies_new_track_parameters() {
         (r.status, r.json()["queued"].as_u64()),
         (StatusCode::ACCEPTED, Some(1))
     );
-    assert_eq!(
-        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-            .await
-            .json()["status"],
-        "queued"
-    );
+    assert_eq!(app.submission(&id, &alice).await["status"], "queued");
     app.drain().await;
-    let after = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
-        .await
-        .json();
+    let after = app.submission(&id, &org).await;
     // evo_ape tum fr2_desk_groundtruth.txt fr2_desk_ORB.txt (no alignment): rmse 3.173994
     assert!(
         (after["sequences"]["fr2"]["ate"].as_f64().expect("ate") - 3.173994).abs() < 1e-6,
@@ -1074,10 +1033,7 @@ async fn a_job_whose_worker_keeps_dying_fails_after_three_attempts() {
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let w = app.worker();
     for attempt in 1..=3 {
         let c = w.claim().await.expect("claim").expect("job");
@@ -1085,10 +1041,7 @@ async fn a_job_whose_worker_keeps_dying_fails_after_three_attempts() {
         app.clock.advance(31_000); // the worker "dies": no heartbeat, no completion
     }
     assert!(w.claim().await.expect("claim").is_none());
-    let v = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-        .await
-        .json();
+    let v = app.submission(&id, &alice).await;
     assert_eq!(v["status"], "failed");
     assert!(
         v["error"]
@@ -1107,17 +1060,11 @@ async fn a_panicking_evaluation_fails_that_job_and_the_worker_goes_on() {
     let bad = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "crashes")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let good = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "fine")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let target = bad.clone();
     let w = app.worker().with_hook(Arc::new(move |id: &str| {
         if id == target {
@@ -1158,18 +1105,12 @@ async fn an_evaluation_over_its_time_limit_fails_with_a_message() {
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "slow")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let w = app.worker().with_hook(Arc::new(|_: &str| {
         std::thread::sleep(Duration::from_millis(1500))
     }));
     w.process_next().await.expect("queue");
-    let v = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-        .await
-        .json();
+    let v = app.submission(&id, &alice).await;
     assert_eq!(v["status"], "failed");
     assert!(
         v["error"]
@@ -1188,10 +1129,7 @@ async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let w = app.worker().with_hook(Arc::new(|_: &str| {
         std::thread::sleep(Duration::from_millis(300))
     }));
@@ -1207,12 +1145,7 @@ async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
         .await
         .expect("count");
     assert_eq!(running, 0);
-    assert_eq!(
-        app.get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-            .await
-            .json()["status"],
-        "queued"
-    );
+    assert_eq!(app.submission(&id, &alice).await["status"], "queued");
     // Given back without using up an attempt; a later worker finishes it.
     let c = app.worker().claim().await.expect("claim").expect("job");
     assert_eq!(c.attempts, 1);
@@ -1412,10 +1345,7 @@ async fn full_diagnostics_tracks_show_the_trajectory_plot_and_aggregate_ones_do_
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     app.drain().await;
     let cookie = app.login_cookie("alice", "a-long-password").await;
     let page = app
@@ -1426,10 +1356,7 @@ async fn full_diagnostics_tracks_show_the_trajectory_plot_and_aggregate_ones_do_
         page.contains("id=\"trajectory-fr1\"") && page.contains("<polyline"),
         "a top-down plot on a full track"
     );
-    let full = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&alice))
-        .await
-        .json();
+    let full = app.submission(&id, &alice).await;
     assert!(
         full["sequences"]["fr1"]["report"]["ate"]["rmse"].is_f64(),
         "participants get the report on full tracks"

@@ -454,12 +454,9 @@ async fn odd_but_valid_files_are_accepted_with_warnings() {
         "duplicate-only stamps are kept (as evo does): {}",
         r.text()
     );
-    let id = r.json()["id"].as_str().expect("id").to_owned();
+    let id = r.id();
     app.drain().await;
-    let v = app
-        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
-        .await
-        .json();
+    let v = app.submission(&id, &org).await;
     assert_eq!(v["sequences"]["fr2"]["status"], "failed", "{v}");
     assert!(
         v["sequences"]["fr2"]["error"]
@@ -579,7 +576,7 @@ async fn a_full_disk_gives_clear_503s_loses_no_submission_and_recovers_when_spac
         )
         .await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
-    let id = r.json()["id"].as_str().expect("id").to_owned();
+    let id = r.id();
 
     // The disk fills up while the submission is evaluated, so its result cannot be stored.
     let filled = std::sync::Arc::new(tokio::sync::Notify::new());
@@ -811,18 +808,12 @@ async fn a_backup_taken_in_use_restores_every_submission_and_result() {
             "a",
         )
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     app.drain().await;
     let b = app
         .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "b")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     // Taken while a submission is queued and the pool is open.
     let dest = tempfile::tempdir().expect("dir");
     let copy = dest.path().join("slamboard.db");

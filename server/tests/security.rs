@@ -104,17 +104,11 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
     let sa = app
         .submit(&a, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "a")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     let sb = app
         .submit(&b, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "b")
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     // Spare tokens of A, to be revoked by the API and page rows.
     app.token("alice", "a-long-password").await;
     app.token("alice", "a-long-password").await;
@@ -1018,10 +1012,7 @@ async fn no_participant_facing_response_contains_ground_truth_values() {
             "a",
         )
         .await
-        .json()["id"]
-        .as_str()
-        .expect("id")
-        .to_owned();
+        .id();
     // One sequence that fails, for its error message.
     let bad = app
         .multipart(
@@ -1035,7 +1026,7 @@ async fn no_participant_facing_response_contains_ground_truth_values() {
             &[],
         )
         .await;
-    let bad_id = bad.json()["id"].as_str().expect("id").to_owned();
+    let bad_id = bad.id();
     app.drain().await;
     let cookie = app.login_cookie("alice", "a-long-password").await;
     // Stamps and coordinates of both fixture GTs, as written in the files.

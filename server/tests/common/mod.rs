@@ -50,6 +50,13 @@ impl Reply {
     pub fn text(&self) -> String {
         String::from_utf8_lossy(&self.body).into_owned()
     }
+    /// The `id` of what the request created (a submission, say).
+    pub fn id(&self) -> String {
+        self.json()["id"]
+            .as_str()
+            .map(str::to_owned)
+            .unwrap_or_else(|| panic!("an id expected: {}", self.text()))
+    }
     /// The error envelope's code and message.
     pub fn error(&self) -> (String, String) {
         let v = self.json();
@@ -156,6 +163,13 @@ impl TestApp {
                 .expect("request"),
         )
         .await
+    }
+
+    /// `GET /api/v1/submissions/{id}` as `token` sees it, as JSON.
+    pub async fn submission(&self, id: &str, token: &str) -> Value {
+        self.get(&format!("/api/v1/submissions/{id}"), Some(token))
+            .await
+            .json()
     }
 
     pub async fn json(&self, method: &str, path: &str, token: Option<&str>, body: Value) -> Reply {
