@@ -213,7 +213,7 @@ fn organiser(dir: &Path) {
     assert!(child.wait().expect("admin ends").success());
 }
 
-async fn sql_count(dir: &Path, sql: &str) -> i64 {
+async fn sql_count(dir: &Path, sql: &'static str) -> i64 {
     let url = format!("sqlite://{}?mode=ro", dir.join("slamboard.db").display());
     let pool = sqlx::SqlitePool::connect(&url)
         .await

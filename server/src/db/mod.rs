@@ -24,6 +24,22 @@ pub mod tokens;
 pub mod tracks;
 pub mod users;
 
+/// The oldest SQLite the server accepts: 3.7.0 to 3.51.2 have a WAL-reset race that can corrupt
+/// a database when several connections of one process write and checkpoint at once (SQLite's
+/// WAL page, "WAL-reset bug"). The bundled library is pinned in `Cargo.toml`; this is checked
+/// again at start-up so that a build against an older library refuses to run.
+pub const MIN_SQLITE: (u32, u32, u32) = (3, 51, 3);
+
+/// True when the dotted `version` (`3.51.3`) is at least `min`; an unreadable one is not.
+pub fn at_least(version: &str, min: (u32, u32, u32)) -> bool {
+    let mut parts = version.split('.').map(str::parse::<u32>);
+    let mut next = || parts.next().unwrap_or(Ok(0));
+    match (next(), next(), next()) {
+        (Ok(a), Ok(b), Ok(c)) => (a, b, c) >= min,
+        _ => false,
+    }
+}
+
 /// The embedded migrations of `migrations/`, applied at start-up.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
 
@@ -71,8 +87,32 @@ impl Db {
             })
             .connect_with(options)
             .await?;
+        let version: String = sqlx::query_scalar("SELECT sqlite_version()")
+            .fetch_one(&pool)
+            .await?;
+        if !at_least(&version, MIN_SQLITE) {
+            pool.close().await;
+            return Err(sqlx::Error::Configuration(
+                format!(
+                    "SQLite {version} is older than {}.{}.{}, which fixes a WAL-reset race that can corrupt the database",
+                    MIN_SQLITE.0, MIN_SQLITE.1, MIN_SQLITE.2
+                )
+                .into(),
+            ));
+        }
+        tracing::info!(sqlite.version = %version, "database opened");
         MIGRATOR.run(&pool).await?;
         Ok(Self { pool })
+    }
+
+    /// The version of the SQLite library that serves this database (the bundled one).
+    ///
+    /// # Errors
+    /// When the database does not answer.
+    pub async fn sqlite_version(&self) -> Result<String, sqlx::Error> {
+        sqlx::query_scalar("SELECT sqlite_version()")
+            .fetch_one(&self.pool)
+            .await
     }
 
     /// The connection pool, for reads.
@@ -111,5 +151,35 @@ impl Db {
     /// Closes the pool (checkpointing the WAL).
     pub async fn close(&self) {
         self.pool.close().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sqlite_versions_are_compared_by_number_not_text() {
+        assert!(at_least("3.51.3", MIN_SQLITE));
+        assert!(at_least("3.52.0", MIN_SQLITE));
+        assert!(at_least("4.0", MIN_SQLITE));
+        assert!(!at_least("3.51.2", MIN_SQLITE));
+        assert!(!at_least("3.46.0", MIN_SQLITE));
+        assert!(!at_least("3.9.10", MIN_SQLITE));
+        assert!(!at_least("garbage", MIN_SQLITE));
+    }
+
+    #[tokio::test]
+    async fn the_sqlite_inside_the_binary_has_the_wal_reset_fix() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let db = Db::open(
+            &dir.path().join("v.db"),
+            Duration::from_secs(1),
+            Duration::from_secs(60),
+        )
+        .await
+        .expect("opens");
+        let version = db.sqlite_version().await.expect("answers");
+        assert!(at_least(&version, (3, 51, 3)), "bundled SQLite {version}");
     }
 }

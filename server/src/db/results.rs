@@ -71,15 +71,20 @@ pub async fn insert(
     Ok(())
 }
 
-const SELECT: &str = "SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, r.report, r.params, \
-    r.evaluator_version FROM results r JOIN sequences q ON q.id = r.sequence_id";
+/// The shared `SELECT ... FROM ... JOIN ...` followed by the given SQL, as one static string.
+macro_rules! select_results {
+    ($tail:literal) => {
+        concat!("SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, r.report, r.params, \
+    r.evaluator_version FROM results r JOIN sequences q ON q.id = r.sequence_id", " ", $tail)
+    };
+}
 
 /// The results of one submission.
 pub async fn of_submission(
     ex: impl SqliteExecutor<'_>,
     submission_id: &str,
 ) -> Result<Vec<ResultRow>, sqlx::Error> {
-    sqlx::query_as(&format!("{SELECT} WHERE r.submission_id = ? ORDER BY q.id"))
+    sqlx::query_as(select_results!("WHERE r.submission_id = ? ORDER BY q.id"))
         .bind(submission_id)
         .fetch_all(ex)
         .await

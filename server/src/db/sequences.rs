@@ -20,7 +20,12 @@ pub struct SequenceRow {
     pub created_at: i64,
 }
 
-const COLUMNS: &str = "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at";
+/// `SELECT <columns> FROM sequences ` followed by the given SQL, as one static string.
+macro_rules! select_sequences {
+    ($tail:literal) => {
+        concat!("SELECT ", "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at", " FROM sequences ", $tail)
+    };
+}
 
 /// Inserts a sequence (its `id` is ignored).
 pub async fn insert(ex: impl SqliteExecutor<'_>, s: &SequenceRow) -> Result<i64, sqlx::Error> {
@@ -49,19 +54,15 @@ pub async fn of_track(
     ex: impl SqliteExecutor<'_>,
     track_id: i64,
 ) -> Result<Vec<SequenceRow>, sqlx::Error> {
-    sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM sequences WHERE track_id = ? ORDER BY id"
-    ))
-    .bind(track_id)
-    .fetch_all(ex)
-    .await
+    sqlx::query_as(select_sequences!("WHERE track_id = ? ORDER BY id"))
+        .bind(track_id)
+        .fetch_all(ex)
+        .await
 }
 
 /// Every sequence of every track, by track then creation order (one query for a listing).
 pub async fn all(ex: impl SqliteExecutor<'_>) -> Result<Vec<SequenceRow>, sqlx::Error> {
-    sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM sequences ORDER BY track_id, id"
-    ))
-    .fetch_all(ex)
-    .await
+    sqlx::query_as(select_sequences!("ORDER BY track_id, id"))
+        .fetch_all(ex)
+        .await
 }

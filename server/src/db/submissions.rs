@@ -65,10 +65,15 @@ impl SubmissionRow {
     }
 }
 
-const SELECT: &str = "SELECT s.id, s.track_id, tr.slug AS track_slug, s.team_id, t.name AS team_name, s.user_id, s.method, \
+/// The shared `SELECT ... FROM ... JOIN ...` followed by the given SQL, as one static string.
+macro_rules! select_submissions {
+    ($tail:literal) => {
+        concat!("SELECT s.id, s.track_id, tr.slug AS track_slug, s.team_id, t.name AS team_name, s.user_id, s.method, \
     s.description, s.paper_url, s.code_url, s.odometry_type, s.sensors, s.hardware, s.runtime_ms, s.cpu_gpu, s.ram, s.status, \
     s.error, s.hidden, s.baseline, s.flagged, s.created_at, s.started_at, s.finished_at, s.evaluator_version \
-    FROM submissions s JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id";
+    FROM submissions s JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id", " ", $tail)
+    };
+}
 
 /// Inserts a queued submission.
 #[expect(
@@ -162,7 +167,7 @@ pub async fn by_id(
     ex: impl SqliteExecutor<'_>,
     id: &str,
 ) -> Result<Option<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(&format!("{SELECT} WHERE s.id = ?"))
+    sqlx::query_as(select_submissions!("WHERE s.id = ?"))
         .bind(id)
         .fetch_optional(ex)
         .await
@@ -174,8 +179,8 @@ pub async fn by_idempotency_key(
     team_id: i64,
     key: &str,
 ) -> Result<Option<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(&format!(
-        "{SELECT} WHERE s.team_id = ? AND s.idempotency_key = ?"
+    sqlx::query_as(select_submissions!(
+        "WHERE s.team_id = ? AND s.idempotency_key = ?"
     ))
     .bind(team_id)
     .bind(key)
@@ -188,8 +193,8 @@ pub async fn of_team(
     ex: impl SqliteExecutor<'_>,
     team_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(&format!(
-        "{SELECT} WHERE s.team_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
+    sqlx::query_as(select_submissions!(
+        "WHERE s.team_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
     ))
     .bind(team_id)
     .fetch_all(ex)
@@ -201,8 +206,8 @@ pub async fn of_track(
     ex: impl SqliteExecutor<'_>,
     track_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(&format!(
-        "{SELECT} WHERE s.track_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
+    sqlx::query_as(select_submissions!(
+        "WHERE s.track_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
     ))
     .bind(track_id)
     .fetch_all(ex)
@@ -214,10 +219,12 @@ pub async fn ranked_candidates(
     ex: impl SqliteExecutor<'_>,
     track_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(&format!("{SELECT} WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0 ORDER BY s.created_at, s.rowid"))
-        .bind(track_id)
-        .fetch_all(ex)
-        .await
+    sqlx::query_as(select_submissions!(
+        "WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0 ORDER BY s.created_at, s.rowid"
+    ))
+    .bind(track_id)
+    .fetch_all(ex)
+    .await
 }
 
 /// Submissions of a team on a track that count against its limits (not failed or cancelled):

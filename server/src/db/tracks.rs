@@ -52,8 +52,13 @@ impl TrackRow {
     }
 }
 
-const COLUMNS: &str = "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, created_at";
+/// `SELECT <every column> FROM tracks ` followed by the given SQL, as one static string.
+macro_rules! select_tracks {
+    ($tail:literal) => {
+        concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, created_at", " FROM tracks ", $tail)
+    };
+}
 
 /// Inserts a track (its `id` is ignored) and returns its id.
 pub async fn insert(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<i64, sqlx::Error> {
@@ -122,7 +127,7 @@ pub async fn by_slug(
     ex: impl SqliteExecutor<'_>,
     slug: &str,
 ) -> Result<Option<TrackRow>, sqlx::Error> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM tracks WHERE slug = ?"))
+    sqlx::query_as(select_tracks!("WHERE slug = ?"))
         .bind(slug)
         .fetch_optional(ex)
         .await
@@ -130,7 +135,7 @@ pub async fn by_slug(
 
 /// The track with this id.
 pub async fn by_id(ex: impl SqliteExecutor<'_>, id: i64) -> Result<Option<TrackRow>, sqlx::Error> {
-    sqlx::query_as(&format!("SELECT {COLUMNS} FROM tracks WHERE id = ?"))
+    sqlx::query_as(select_tracks!("WHERE id = ?"))
         .bind(id)
         .fetch_optional(ex)
         .await
@@ -141,14 +146,10 @@ pub async fn list(
     ex: impl SqliteExecutor<'_>,
     include_hidden: bool,
 ) -> Result<Vec<TrackRow>, sqlx::Error> {
-    let filter = if include_hidden {
-        ""
+    let sql = if include_hidden {
+        select_tracks!("ORDER BY id")
     } else {
-        "WHERE visibility = 'public'"
+        select_tracks!("WHERE visibility = 'public' ORDER BY id")
     };
-    sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM tracks {filter} ORDER BY id"
-    ))
-    .fetch_all(ex)
-    .await
+    sqlx::query_as(sql).fetch_all(ex).await
 }
