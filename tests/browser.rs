@@ -80,8 +80,8 @@ async fn app(demo: bool) -> App {
 
 /// A track `t` ("Test track", public) with the real fr1/xyz and fr2/desk ground truths.
 async fn track_with_ground_truth(app: &App) {
-    use slamboard_server::routes::multipart::Form;
     use slamboard_server::tracks::{TrackSettings, add_ground_truth, create_track};
+    use slamboard_server::upload::multipart::Form;
     let t = create_track(
         &app.state,
         TrackSettings {

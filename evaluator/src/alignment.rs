@@ -36,6 +36,14 @@ impl std::str::FromStr for AlignMode {
     }
 }
 
+/// For rows that store the mode as text: an unknown value is an error, never a default.
+impl TryFrom<String> for AlignMode {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
 impl std::fmt::Display for AlignMode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {

@@ -49,6 +49,14 @@ impl std::str::FromStr for Format {
     }
 }
 
+/// For rows that store the format as text: an unknown value is an error, never `auto`.
+impl TryFrom<String> for Format {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
 impl std::fmt::Display for Format {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {

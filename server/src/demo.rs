@@ -9,10 +9,11 @@ use crate::auth::{self, TeamMember};
 use crate::db::submissions::Metadata;
 use crate::db::{settings, teams, tracks, users};
 use crate::error::{ApiError, ApiResult};
-use crate::routes::multipart::Form;
 use crate::state::AppState;
 use crate::store::Store;
+use crate::submissions::Role;
 use crate::tracks::{TrackSettings, add_ground_truth, create_track};
+use crate::upload::multipart::Form;
 use crate::upload::{self, IncomingFile};
 
 const SEEDED_KEY: &str = "demo_seeded";
@@ -362,7 +363,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             add_ground_truth(state, &track, form).await?;
             gts.push((slug, gt));
         }
-        let expected = crate::routes::submissions::expected(state, track.id).await?;
+        let expected = crate::submissions::expected(state, track.id).await?;
         for (ti, (who, (_, method, sensors, quality))) in
             members.iter().zip(TEAMS.iter()).enumerate()
         {
@@ -397,7 +398,16 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 ram: format!("{:.1} GB", 1.5 + ti as f64),
                 ..Metadata::default()
             };
-            crate::submit::create(state, who, &track, &metadata, accepted, None, true).await?;
+            crate::submissions::create(
+                state,
+                who,
+                &track,
+                &metadata,
+                accepted,
+                None,
+                Role::Baseline,
+            )
+            .await?;
         }
     }
     tracing::info!(

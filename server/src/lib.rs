@@ -11,7 +11,11 @@ pub mod clock;
 pub mod config;
 pub mod db;
 pub mod demo;
+pub mod domain;
 pub mod error;
+pub mod figures;
+pub mod ground_truths;
+pub mod leaderboard;
 pub mod metrics;
 pub mod pages;
 pub mod queue;
@@ -20,7 +24,7 @@ pub mod ratelimit;
 pub mod routes;
 pub mod state;
 pub mod store;
-pub mod submit;
+pub mod submissions;
 pub mod tracks;
 pub mod upload;
 
@@ -46,10 +50,10 @@ pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; 
 pub fn router(state: AppState) -> Router {
     routes::api(&state)
         .merge(pages::router(&state))
-        .route("/metrics", axum::routing::get(metrics::scrape))
+        .route("/metrics", axum::routing::get(routes::metrics::scrape))
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),
-            metrics::track,
+            routes::metrics::track,
         ))
         .fallback(pages::not_found)
         .layer(SetResponseHeaderLayer::overriding(

@@ -1,17 +1,11 @@
 //! Prometheus metrics (text exposition format), kept in the app state: HTTP requests and
 //! latency by matched route and status, evaluation durations and failures by kind; the queue
 //! depth by state is read from the database at scrape time. Every name starts `slamboard_`.
+//! The middleware that counts requests and the `/metrics` route are in `routes::metrics`.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::sync::Mutex;
-use std::time::Instant;
-
-use axum::extract::{MatchedPath, Request, State};
-use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
-
-use crate::state::AppState;
 
 const HTTP_BUCKETS: [f64; 10] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0];
 const EVAL_BUCKETS: [f64; 9] = [0.01, 0.05, 0.1, 0.5, 1.0, 5.0, 30.0, 120.0, 600.0];
@@ -141,40 +135,4 @@ impl Metrics {
         }
         out
     }
-}
-
-/// Route-level middleware: counts the request under its matched route and records the route
-/// on the request's span.
-pub async fn track(
-    State(state): State<AppState>,
-    path: MatchedPath,
-    req: Request,
-    next: Next,
-) -> Response {
-    let started = Instant::now();
-    let method = req.method().as_str().to_owned();
-    tracing::Span::current().record("http.route", path.as_str());
-    let response = next.run(req).await;
-    state.metrics.request(
-        path.as_str(),
-        &method,
-        response.status().as_u16(),
-        started.elapsed().as_secs_f64(),
-    );
-    response
-}
-
-/// `GET /metrics`.
-pub async fn scrape(State(state): State<AppState>) -> Response {
-    let queue = crate::db::jobs::counts(state.db.pool())
-        .await
-        .unwrap_or_default();
-    (
-        [(
-            axum::http::header::CONTENT_TYPE,
-            "text/plain; version=0.0.4; charset=utf-8",
-        )],
-        state.metrics.render(&queue),
-    )
-        .into_response()
 }

@@ -19,6 +19,7 @@ use crate::db::results::ResultRow;
 use crate::db::sequences::SequenceRow;
 use crate::db::submissions::SubmissionRow;
 use crate::db::tracks::TrackRow;
+use crate::domain::{Averaging, CountedEntry, PrimaryMetric, ResultStatus};
 
 /// Headline numbers of one sequence of an entry.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -101,7 +102,7 @@ fn entry(
         .iter()
         .map(|q| {
             let r = results.get(&(sub.id.as_str(), q.id))?;
-            if r.status != "done" {
+            if r.status != ResultStatus::Done {
                 return None;
             }
             Some(SequenceScore {
@@ -111,12 +112,9 @@ fn entry(
             })
         })
         .collect();
-    let weight = |q: &SequenceRow| {
-        if track.averaging == "length_weighted" {
-            q.length_m.max(0.0)
-        } else {
-            1.0
-        }
+    let weight = |q: &SequenceRow| match track.averaging {
+        Averaging::LengthWeighted => q.length_m.max(0.0),
+        Averaging::Mean => 1.0,
     };
     let ate = weighted_mean(
         seqs.iter()
@@ -167,10 +165,10 @@ fn by_rotation(a: &Entry, b: &Entry) -> Ordering {
 }
 
 fn primary(track: &TrackRow) -> fn(&Entry, &Entry) -> Ordering {
-    match track.primary_metric.as_str() {
-        "r_p" => by_robustness,
-        "r_r" => by_rotation,
-        _ => by_ate,
+    match track.primary_metric {
+        PrimaryMetric::Ate => by_ate,
+        PrimaryMetric::RP => by_robustness,
+        PrimaryMetric::RR => by_rotation,
     }
 }
 
@@ -211,13 +209,15 @@ pub fn leaderboard(
     for sub in candidates {
         let e = entry(track, seqs, sub, &by_key);
         let team = e.submission.team_id;
-        let replace = match best.get(&team) {
-            None => true,
-            Some(cur) if track.counted_entry == "latest" => {
+        let replace = match (best.get(&team), track.counted_entry) {
+            (None, _) => true,
+            (Some(cur), CountedEntry::Latest) => {
                 (e.submission.created_at, &e.submission.id)
                     > (cur.submission.created_at, &cur.submission.id)
             }
-            Some(cur) => cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less,
+            (Some(cur), CountedEntry::Best) => {
+                cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less
+            }
         };
         if replace {
             best.insert(team, e);
@@ -258,9 +258,9 @@ mod tests {
     fn track(primary: &str, counted: &str, averaging: &str) -> TrackRow {
         let mut t = crate::tracks::default_track("t".into(), 0);
         t.id = 1;
-        t.primary_metric = primary.into();
-        t.counted_entry = counted.into();
-        t.averaging = averaging.into();
+        t.primary_metric = primary.parse().expect("a primary metric");
+        t.counted_entry = counted.parse().expect("a counted entry");
+        t.averaging = averaging.parse().expect("an averaging");
         t
     }
 
@@ -273,7 +273,7 @@ mod tests {
                 name: String::new(),
                 category: String::new(),
                 description: String::new(),
-                gt_format: "tum".into(),
+                gt_format: slamboard_evaluator::formats::Format::Tum,
                 gt_sha256: String::new(),
                 times_sha256: None,
                 poses: 10,
@@ -292,17 +292,11 @@ mod tests {
             team_id: team,
             team_name: format!("team{team}"),
             user_id: 1,
-            method: id.into(),
-            description: String::new(),
-            paper_url: String::new(),
-            code_url: String::new(),
-            odometry_type: String::new(),
-            sensors: String::new(),
-            hardware: String::new(),
-            runtime_ms: String::new(),
-            cpu_gpu: String::new(),
-            ram: String::new(),
-            status: "done".into(),
+            metadata: crate::db::submissions::Metadata {
+                method: id.into(),
+                ..Default::default()
+            },
+            status: crate::domain::SubmissionStatus::Done,
             error: None,
             hidden: false,
             baseline: false,
@@ -319,14 +313,12 @@ mod tests {
             submission_id: sub.into(),
             sequence_id: seq,
             slug: format!("s{seq}"),
-            status: "done".into(),
+            status: ResultStatus::Done,
             error: None,
             ate: Some(ate),
             r_p: Some(r),
             r_r: Some(r),
             report: None,
-            params: String::new(),
-            evaluator_version: String::new(),
         }
     }
 

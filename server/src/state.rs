@@ -25,7 +25,7 @@ pub struct AppState {
     /// Login, registration and upload rate limits.
     pub limiter: Arc<crate::ratelimit::RateLimiter>,
     /// Parsed ground truths, for the worker and the trajectory plots.
-    pub ground_truths: Arc<crate::queue::scoring::GroundTruths>,
+    pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
 }
 
 impl AppState {

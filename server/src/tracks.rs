@@ -5,15 +5,17 @@
 //! multipart form a ground truth arrives in.
 
 use serde::Deserialize;
+use slamboard_evaluator::AlignMode;
 use slamboard_evaluator::formats::{self, Format};
 
 use crate::clock::parse_rfc3339;
 use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::{self, TrackRow};
+use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibility};
 use crate::error::{ApiError, ApiResult};
-use crate::routes::multipart;
 use crate::state::AppState;
 use crate::store::Kind;
+use crate::upload::multipart;
 use crate::upload::parse_named;
 
 /// The track `slug` if the caller may see it (hidden tracks: organisers only; others 404).
@@ -28,6 +30,7 @@ pub async fn visible_track(state: &AppState, slug: &str, organiser: bool) -> Api
 }
 
 /// Track settings as sent by organisers; absent fields keep their value (defaults on create).
+/// The closed sets are typed: an unknown value is refused with the list of allowed ones.
 /// `daily_limit` / `total_limit` / `opens_at` / `closes_at` may be `null` to clear them.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -36,17 +39,17 @@ pub struct TrackSettings {
     pub name: Option<String>,
     pub description: Option<String>,
     pub modality: Option<String>,
-    pub visibility: Option<String>,
-    pub leaderboard_visibility: Option<String>,
-    pub diagnostics: Option<String>,
-    pub averaging: Option<String>,
-    pub align: Option<String>,
+    pub visibility: Option<Visibility>,
+    pub leaderboard_visibility: Option<Visibility>,
+    pub diagnostics: Option<Diagnostics>,
+    pub averaging: Option<Averaging>,
+    pub align: Option<AlignMode>,
     pub max_diff: Option<f64>,
     pub dt: Option<f64>,
     pub gap_max: Option<f64>,
     pub max_poses: Option<i64>,
-    pub primary_metric: Option<String>,
-    pub counted_entry: Option<String>,
+    pub primary_metric: Option<PrimaryMetric>,
+    pub counted_entry: Option<CountedEntry>,
     #[serde(default, with = "double_option")]
     pub daily_limit: Option<Option<i64>>,
     #[serde(default, with = "double_option")]
@@ -86,17 +89,6 @@ pub fn check_slug(what: &str, slug: &str) -> ApiResult<()> {
     }
 }
 
-fn one_of(field: &str, value: String, allowed: &[&str]) -> ApiResult<String> {
-    if allowed.contains(&value.as_str()) {
-        Ok(value)
-    } else {
-        Err(ApiError::Unprocessable(format!(
-            "{field} must be one of {}, got '{value}'",
-            allowed.join(", ")
-        )))
-    }
-}
-
 /// Applies settings to a track row, validating every field (the rules for create and edit).
 ///
 /// # Errors
@@ -116,27 +108,13 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
     if let Some(v) = s.modality {
         t.modality = v;
     }
-    if let Some(v) = s.visibility {
-        t.visibility = one_of("visibility", v, &["public", "hidden"])?;
-    }
-    if let Some(v) = s.leaderboard_visibility {
-        t.leaderboard_visibility = one_of("leaderboard_visibility", v, &["public", "hidden"])?;
-    }
-    if let Some(v) = s.diagnostics {
-        t.diagnostics = one_of("diagnostics", v, &["aggregate", "full"])?;
-    }
-    if let Some(v) = s.averaging {
-        t.averaging = one_of("averaging", v, &["mean", "length_weighted"])?;
-    }
-    if let Some(v) = s.align {
-        t.align = one_of("align", v, &["se3", "sim3", "none"])?;
-    }
-    if let Some(v) = s.primary_metric {
-        t.primary_metric = one_of("primary_metric", v, &["ate", "r_p", "r_r"])?;
-    }
-    if let Some(v) = s.counted_entry {
-        t.counted_entry = one_of("counted_entry", v, &["best", "latest"])?;
-    }
+    t.visibility = s.visibility.unwrap_or(t.visibility);
+    t.leaderboard_visibility = s.leaderboard_visibility.unwrap_or(t.leaderboard_visibility);
+    t.diagnostics = s.diagnostics.unwrap_or(t.diagnostics);
+    t.averaging = s.averaging.unwrap_or(t.averaging);
+    t.align = s.align.unwrap_or(t.align);
+    t.primary_metric = s.primary_metric.unwrap_or(t.primary_metric);
+    t.counted_entry = s.counted_entry.unwrap_or(t.counted_entry);
     t.max_diff = s.max_diff.unwrap_or(t.max_diff);
     t.dt = s.dt.unwrap_or(t.dt);
     t.gap_max = s.gap_max.unwrap_or(t.gap_max);
@@ -202,15 +180,15 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         modality: String::new(),
         opens_at: None,
         closes_at: None,
-        visibility: "public".into(),
-        leaderboard_visibility: "public".into(),
+        visibility: Visibility::Public,
+        leaderboard_visibility: Visibility::Public,
         daily_limit: None,
         total_limit: None,
-        primary_metric: "ate".into(),
-        counted_entry: "best".into(),
-        diagnostics: "aggregate".into(),
-        averaging: "mean".into(),
-        align: p.align.to_string(),
+        primary_metric: PrimaryMetric::Ate,
+        counted_entry: CountedEntry::Best,
+        diagnostics: Diagnostics::Aggregate,
+        averaging: Averaging::Mean,
+        align: p.align,
         max_diff: p.max_diff,
         dt: p.dt,
         gap_max: p.gap_max,
@@ -238,7 +216,7 @@ pub async fn create_track(state: &AppState, mut s: TrackSettings) -> ApiResult<T
     if tracks::by_slug(&mut *tx, &t.slug).await?.is_some() {
         return Err(ApiError::Conflict(format!("track '{}' exists", t.slug)));
     }
-    t.id = tracks::insert(&mut *tx, &t).await?;
+    t.id = tracks::insert(&mut tx, &t).await?;
     tx.commit().await?;
     Ok(t)
 }
@@ -312,7 +290,7 @@ pub async fn add_ground_truth(
         name,
         category: form.text("category"),
         description: form.text("description"),
-        gt_format: parsed.format.to_string(),
+        gt_format: parsed.format,
         gt_sha256: gt_file.upload.sha256.clone(),
         times_sha256: times_file.as_ref().map(|t| t.upload.sha256.clone()),
         poses: i64::try_from(traj.len()).unwrap_or(i64::MAX),

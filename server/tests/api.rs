@@ -980,6 +980,58 @@ async fn rescoring_applies_new_track_parameters() {
     );
 }
 
+#[tokio::test]
+async fn rescoring_keeps_the_earlier_result_in_a_history_that_only_organisers_see() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr2", FR2_EST)], "a")
+        .await
+        .id();
+    app.drain().await;
+    let first = app.submission(&id, &org).await["sequences"]["fr2"]["ate"].as_f64();
+    app.clock.advance(60_000);
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"align": "none"}),
+    )
+    .await;
+    app.json("POST", "/api/v1/tracks/t/rescore", Some(&org), json!({}))
+        .await;
+    app.drain().await;
+
+    let v = app.submission(&id, &org).await;
+    let history = v["history"].as_array().expect("organisers get the history");
+    assert_eq!(history.len(), 2, "{v}");
+    assert_eq!(history[0]["current"], true);
+    assert_eq!(history[1]["current"], false);
+    assert_eq!(history[0]["params"]["align"], "none");
+    assert_eq!(history[1]["params"]["align"], "se3");
+    assert_eq!(
+        history[0]["sequences"]["fr2"]["ate"], v["sequences"]["fr2"]["ate"],
+        "the current result is the newest scoring"
+    );
+    assert_eq!(history[1]["sequences"]["fr2"]["ate"].as_f64(), first);
+    assert_ne!(history[0]["scored_at"], history[1]["scored_at"]);
+    assert!(history[1]["evaluator_version"].is_string());
+    assert_eq!(app.count("results").await, 2, "nothing was deleted");
+
+    let team_view = app.submission(&id, &alice).await;
+    assert!(team_view.get("history").is_none(), "{team_view}");
+    // The leaderboard ranks the current (newest) result only.
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["rows"].as_array().map(Vec::len), Some(1));
+    let shown = lb["rows"][0]["sequences"]["fr2"]["ate"]
+        .as_f64()
+        .expect("ate");
+    let current = v["sequences"]["fr2"]["ate"].as_f64().expect("ate");
+    assert!((shown - current).abs() < 5e-4, "{shown} vs {current}");
+}
+
 // ---- the queue, with an injected clock ----
 
 #[tokio::test]
@@ -1151,6 +1203,105 @@ async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
     assert_eq!(c.attempts, 1);
     let outcome = app.worker().evaluate(&c).await.expect("evaluates");
     assert!(matches!(outcome, Outcome::Scored(_)));
+}
+
+#[tokio::test]
+async fn a_worker_stopping_after_its_lease_passed_to_another_leaves_that_worker_s_job_alone() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .id();
+    // Worker A claims the job and is slow; its lease expires and B claims the job.
+    let slow = app.worker().with_hook(Arc::new(|_: &str| {
+        std::thread::sleep(Duration::from_millis(400))
+    }));
+    let cancel = CancellationToken::new();
+    let a = {
+        let (slow, cancel) = (slow.clone(), cancel.clone());
+        tokio::spawn(async move { slow.process_next_until(&cancel).await })
+    };
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    app.clock.advance(31_000);
+    let b = slamboard_server::queue::Worker::new(app.state.clone(), "b");
+    let second = b
+        .claim()
+        .await
+        .expect("claim")
+        .expect("the expired job, for B");
+    assert_eq!(second.attempts, 2);
+    // A is stopped now (shutdown): it no longer holds the job, so it must give nothing back.
+    cancel.cancel();
+    assert_eq!(a.await.expect("joins").expect("queue"), None);
+    assert_eq!(
+        app.submission(&id, &alice).await["status"],
+        "running",
+        "the submission is still B's running job"
+    );
+    let (state, token): (String, i64) =
+        sqlx::query_as("SELECT state, lease_token FROM jobs WHERE submission_id = ?")
+            .bind(&id)
+            .fetch_one(app.state.db.pool())
+            .await
+            .expect("job");
+    assert_eq!((state.as_str(), token), ("running", second.lease_token));
+    let outcome = b.evaluate(&second).await.expect("evaluates");
+    b.complete(&second, &outcome).await.expect("B completes");
+    assert_eq!(app.submission(&id, &alice).await["status"], "done");
+}
+
+#[tokio::test]
+async fn a_stored_value_outside_its_closed_set_is_an_error_not_a_default() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    // `gt_format` has no CHECK in the schema; a damaged value must not read as `auto`.
+    sqlx::query("UPDATE sequences SET gt_format = 'tumm'")
+        .execute(app.state.db.pool())
+        .await
+        .expect("update");
+    let track = slamboard_server::db::tracks::by_slug(app.state.db.pool(), "t")
+        .await
+        .expect("query")
+        .expect("track");
+    let read = slamboard_server::db::sequences::of_track(app.state.db.pool(), track.id).await;
+    let err = read.expect_err("an unknown format is a decoding error");
+    assert!(
+        err.to_string().contains("gt_format"),
+        "names the column: {err}"
+    );
+}
+
+#[tokio::test]
+async fn an_unknown_track_setting_is_refused_with_the_allowed_values() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let r = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"primary_metric": "rpe"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let (_, message) = r.error();
+    for allowed in ["ate", "r_p", "r_r"] {
+        assert!(message.contains(allowed), "{message}");
+    }
+    let r = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"align": "se4"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
 }
 
 // ---- OpenAPI and metrics ----

@@ -837,12 +837,12 @@ async fn a_backup_taken_in_use_restores_every_submission_and_result() {
         .await
         .expect("query")
         .expect("a is there");
-    assert_eq!(first.status, "done");
+    assert_eq!(first.status.as_str(), "done");
     let second = slamboard_server::db::submissions::by_id(restored.db.pool(), &b)
         .await
         .expect("query")
         .expect("b is there");
-    assert_eq!(second.status, "queued");
+    assert_eq!(second.status.as_str(), "queued");
     // The restored copy is a working data directory: its queue finishes the second one.
     let w = slamboard_server::queue::Worker::new(restored.clone(), "restored");
     assert_eq!(
@@ -853,7 +853,7 @@ async fn a_backup_taken_in_use_restores_every_submission_and_result() {
         .await
         .expect("query")
         .expect("b");
-    assert_eq!(after.status, "done");
+    assert_eq!(after.status.as_str(), "done");
     assert!(
         app.state.db.backup(&copy).await.is_err(),
         "an existing destination is refused"

@@ -3,6 +3,8 @@
 //! Roles are checked here and only here: handlers take [`CurrentUser`], [`TeamMember`] or
 //! [`Organiser`] and never look at headers themselves.
 
+pub mod accounts;
+
 use std::sync::OnceLock;
 
 use argon2::Argon2;

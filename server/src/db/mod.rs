@@ -14,6 +14,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, S
 use sqlx::{Sqlite, SqlitePool, Transaction};
 
 pub mod jobs;
+pub mod lifecycle;
 pub mod results;
 pub mod sequences;
 pub mod sessions;

@@ -1,12 +1,17 @@
-//! Per-sequence results.
+//! Per-sequence results and their history. Each completed evaluation of a submission is a
+//! scoring (outcome, parameters, evaluator version, time) that owns its per-sequence results;
+//! nothing is deleted when a submission is rescored. The current results of a submission are
+//! those of the scoring its row points at (`submissions.scoring_id`, the newest).
 
-use sqlx::SqliteExecutor;
+use sqlx::{SqliteConnection, SqliteExecutor};
+
+use crate::domain::ResultStatus;
 
 /// A result to store.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NewResult {
     pub sequence_id: i64,
-    pub status: &'static str,
+    pub status: ResultStatus,
     pub error: Option<String>,
     pub ate: Option<f64>,
     pub r_p: Option<f64>,
@@ -20,98 +25,168 @@ pub struct ResultRow {
     pub submission_id: String,
     pub sequence_id: i64,
     pub slug: String,
-    pub status: String,
+    pub status: ResultStatus,
     pub error: Option<String>,
     pub ate: Option<f64>,
     pub r_p: Option<f64>,
     pub r_r: Option<f64>,
     pub report: Option<String>,
+}
+
+/// One scoring of a submission, for its history.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct ScoringRow {
+    pub id: i64,
+    pub status: ResultStatus,
+    pub error: Option<String>,
+    /// The track's metric parameters at the time, as JSON.
     pub params: String,
     pub evaluator_version: String,
+    pub created_at: i64,
 }
 
-/// Replaces the results of a submission.
-pub async fn delete_of(
-    ex: impl SqliteExecutor<'_>,
+/// Records a scoring of `submission_id` with its results and makes it the current one.
+/// Call inside the transaction that finishes the job.
+///
+/// # Errors
+/// Database errors.
+pub async fn record_scoring(
+    tx: &mut SqliteConnection,
     submission_id: &str,
-) -> Result<(), sqlx::Error> {
-    sqlx::query("DELETE FROM results WHERE submission_id = ?")
-        .bind(submission_id)
-        .execute(ex)
-        .await?;
-    Ok(())
-}
-
-/// Stores one result.
-pub async fn insert(
-    ex: impl SqliteExecutor<'_>,
-    submission_id: &str,
-    r: &NewResult,
-    params: &str,
-    evaluator_version: &str,
-    now: i64,
-) -> Result<(), sqlx::Error> {
-    sqlx::query(
-        "INSERT INTO results (submission_id, sequence_id, status, error, ate, r_p, r_r, report, params, evaluator_version, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    scoring: &ScoringRow,
+    results: &[NewResult],
+) -> Result<i64, sqlx::Error> {
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO scorings (submission_id, status, error, params, evaluator_version, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?) RETURNING id",
     )
     .bind(submission_id)
-    .bind(r.sequence_id)
-    .bind(r.status)
-    .bind(&r.error)
-    .bind(r.ate)
-    .bind(r.r_p)
-    .bind(r.r_r)
-    .bind(&r.report)
-    .bind(params)
-    .bind(evaluator_version)
-    .bind(now)
-    .execute(ex)
+    .bind(scoring.status)
+    .bind(&scoring.error)
+    .bind(&scoring.params)
+    .bind(&scoring.evaluator_version)
+    .bind(scoring.created_at)
+    .fetch_one(&mut *tx)
     .await?;
-    Ok(())
+    for r in results {
+        sqlx::query(
+            "INSERT INTO results (scoring_id, submission_id, sequence_id, status, error, ate, r_p, r_r, report) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(id)
+        .bind(submission_id)
+        .bind(r.sequence_id)
+        .bind(r.status)
+        .bind(&r.error)
+        .bind(r.ate)
+        .bind(r.r_p)
+        .bind(r.r_r)
+        .bind(&r.report)
+        .execute(&mut *tx)
+        .await?;
+    }
+    sqlx::query("UPDATE submissions SET scoring_id = ? WHERE id = ?")
+        .bind(id)
+        .bind(submission_id)
+        .execute(&mut *tx)
+        .await?;
+    Ok(id)
 }
 
-/// The shared `SELECT ... FROM ... JOIN ...` followed by the given SQL, as one static string.
+/// `SELECT <result columns> FROM results r JOIN sequences q ` followed by the given SQL.
 macro_rules! select_results {
-    ($tail:literal) => {
-        concat!("SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, r.report, r.params, \
-    r.evaluator_version FROM results r JOIN sequences q ON q.id = r.sequence_id", " ", $tail)
+    ($report:literal, $tail:literal) => {
+        concat!(
+            "SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, ",
+            $report,
+            " AS report FROM results r JOIN sequences q ON q.id = r.sequence_id ",
+            $tail
+        )
     };
 }
 
-/// The results of one submission.
+/// The current results of one submission (none before its first scoring).
+///
+/// # Errors
+/// Database errors.
 pub async fn of_submission(
     ex: impl SqliteExecutor<'_>,
     submission_id: &str,
 ) -> Result<Vec<ResultRow>, sqlx::Error> {
-    sqlx::query_as(select_results!("WHERE r.submission_id = ? ORDER BY q.id"))
-        .bind(submission_id)
-        .fetch_all(ex)
-        .await
+    sqlx::query_as(select_results!(
+        "r.report",
+        "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = ? ORDER BY q.id"
+    ))
+    .bind(submission_id)
+    .fetch_all(ex)
+    .await
 }
 
-/// The headline results of every ranked candidate of a track (no reports: they are large).
+/// The results of one scoring (history).
+///
+/// # Errors
+/// Database errors.
+pub async fn of_scoring(
+    ex: impl SqliteExecutor<'_>,
+    scoring_id: i64,
+) -> Result<Vec<ResultRow>, sqlx::Error> {
+    sqlx::query_as(select_results!(
+        "NULL",
+        "WHERE r.scoring_id = ? ORDER BY q.id"
+    ))
+    .bind(scoring_id)
+    .fetch_all(ex)
+    .await
+}
+
+/// The current headline results of every ranked candidate of a track (no reports: they are
+/// large).
+///
+/// # Errors
+/// Database errors.
 pub async fn of_ranked_candidates(
     ex: impl SqliteExecutor<'_>,
     track_id: i64,
 ) -> Result<Vec<ResultRow>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, NULL AS report, r.params, \
-         r.evaluator_version FROM results r JOIN sequences q ON q.id = r.sequence_id JOIN submissions s ON s.id = r.submission_id \
-         WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0",
-    )
+    sqlx::query_as(select_results!(
+        "NULL",
+        "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0"
+    ))
     .bind(track_id)
     .fetch_all(ex)
     .await
 }
 
-/// The robustness curves (`f1_v`, `f1_w` from the reports) of chosen submissions.
+/// Every scoring of a submission, newest first.
+///
+/// # Errors
+/// Database errors.
+pub async fn scorings_of(
+    ex: impl SqliteExecutor<'_>,
+    submission_id: &str,
+) -> Result<Vec<ScoringRow>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT id, status, error, params, evaluator_version, created_at FROM scorings \
+         WHERE submission_id = ? ORDER BY id DESC",
+    )
+    .bind(submission_id)
+    .fetch_all(ex)
+    .await
+}
+
+/// The current robustness curves (`f1_v`, `f1_w` in the reports) of a submission.
+///
+/// # Errors
+/// Database errors.
 pub async fn reports_of(
     ex: impl SqliteExecutor<'_>,
     submission_id: &str,
 ) -> Result<Vec<(String, Option<String>)>, sqlx::Error> {
-    sqlx::query_as("SELECT q.slug, r.report FROM results r JOIN sequences q ON q.id = r.sequence_id WHERE r.submission_id = ? ORDER BY q.id")
-        .bind(submission_id)
-        .fetch_all(ex)
-        .await
+    sqlx::query_as(
+        "SELECT q.slug, r.report FROM results r JOIN sequences q ON q.id = r.sequence_id \
+         JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = ? ORDER BY q.id",
+    )
+    .bind(submission_id)
+    .fetch_all(ex)
+    .await
 }

@@ -1,5 +1,6 @@
 //! Sequences of a track and their hidden ground truth (by hash in the GT store).
 
+use slamboard_evaluator::formats::Format;
 use sqlx::SqliteExecutor;
 
 /// A row of `sequences`.
@@ -11,7 +12,8 @@ pub struct SequenceRow {
     pub name: String,
     pub category: String,
     pub description: String,
-    pub gt_format: String,
+    #[sqlx(try_from = "String")]
+    pub gt_format: Format,
     pub gt_sha256: String,
     pub times_sha256: Option<String>,
     pub poses: i64,
@@ -38,7 +40,7 @@ pub async fn insert(ex: impl SqliteExecutor<'_>, s: &SequenceRow) -> Result<i64,
     .bind(&s.name)
     .bind(&s.category)
     .bind(&s.description)
-    .bind(&s.gt_format)
+    .bind(s.gt_format.to_string())
     .bind(&s.gt_sha256)
     .bind(&s.times_sha256)
     .bind(s.poses)

@@ -1,9 +1,14 @@
 //! Submissions, their uploaded files and their Table-2 metadata.
 
+use slamboard_evaluator::formats::Format;
 use sqlx::SqliteExecutor;
 
-/// The metadata a team gives with a submission (the columns of the paper's Table 2).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+use crate::domain::SubmissionStatus;
+
+/// The metadata a team gives with a submission (the columns of the paper's Table 2). This
+/// struct is the one definition of the fields: the row flattens it, the API, the pages
+/// and the CLI use [`Metadata::from_fields`] and [`Metadata::pairs`] for the names.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize, sqlx::FromRow)]
 pub struct Metadata {
     pub method: String,
     pub description: String,
@@ -26,17 +31,9 @@ pub struct SubmissionRow {
     pub team_id: i64,
     pub team_name: String,
     pub user_id: i64,
-    pub method: String,
-    pub description: String,
-    pub paper_url: String,
-    pub code_url: String,
-    pub odometry_type: String,
-    pub sensors: String,
-    pub hardware: String,
-    pub runtime_ms: String,
-    pub cpu_gpu: String,
-    pub ram: String,
-    pub status: String,
+    #[sqlx(flatten)]
+    pub metadata: Metadata,
+    pub status: SubmissionStatus,
     pub error: Option<String>,
     pub hidden: bool,
     pub baseline: bool,
@@ -47,21 +44,47 @@ pub struct SubmissionRow {
     pub evaluator_version: Option<String>,
 }
 
-impl SubmissionRow {
-    /// The metadata part.
-    pub fn metadata(&self) -> Metadata {
-        Metadata {
-            method: self.method.clone(),
-            description: self.description.clone(),
-            paper_url: self.paper_url.clone(),
-            code_url: self.code_url.clone(),
-            odometry_type: self.odometry_type.clone(),
-            sensors: self.sensors.clone(),
-            hardware: self.hardware.clone(),
-            runtime_ms: self.runtime_ms.clone(),
-            cpu_gpu: self.cpu_gpu.clone(),
-            ram: self.ram.clone(),
+impl Metadata {
+    /// Builds the metadata from a lookup of field name to text (a form); an empty method is
+    /// `default_method` (the team's name).
+    pub fn from_fields(mut get: impl FnMut(&str) -> String, default_method: &str) -> Self {
+        let mut m = Self {
+            method: get("method"),
+            description: get("description"),
+            paper_url: get("paper_url"),
+            code_url: get("code_url"),
+            odometry_type: get("odometry_type"),
+            sensors: get("sensors"),
+            hardware: get("hardware"),
+            runtime_ms: get("runtime_ms"),
+            cpu_gpu: get("cpu_gpu"),
+            ram: get("ram"),
+        };
+        if m.method.trim().is_empty() {
+            default_method.clone_into(&mut m.method);
         }
+        m
+    }
+
+    /// The fields as `(form name, value)` pairs, in Table 2's order.
+    pub fn pairs(&self) -> [(&'static str, &str); 10] {
+        [
+            ("method", &self.method),
+            ("description", &self.description),
+            ("paper_url", &self.paper_url),
+            ("code_url", &self.code_url),
+            ("odometry_type", &self.odometry_type),
+            ("sensors", &self.sensors),
+            ("hardware", &self.hardware),
+            ("runtime_ms", &self.runtime_ms),
+            ("cpu_gpu", &self.cpu_gpu),
+            ("ram", &self.ram),
+        ]
+    }
+
+    /// The form names of the fields, in Table 2's order.
+    pub fn names() -> [&'static str; 10] {
+        Self::default().pairs().map(|(name, _)| name)
     }
 }
 
@@ -124,14 +147,14 @@ pub async fn insert_file(
     submission_id: &str,
     sequence_id: i64,
     file_name: &str,
-    format: &str,
+    format: Format,
     sha256: &str,
 ) -> Result<(), sqlx::Error> {
     sqlx::query("INSERT INTO submission_files (submission_id, sequence_id, file_name, format, sha256) VALUES (?, ?, ?, ?, ?)")
         .bind(submission_id)
         .bind(sequence_id)
         .bind(file_name)
-        .bind(format)
+        .bind(format.to_string())
         .bind(sha256)
         .execute(ex)
         .await?;
@@ -144,7 +167,8 @@ pub struct FileRow {
     pub sequence_id: i64,
     pub slug: String,
     pub file_name: String,
-    pub format: String,
+    #[sqlx(try_from = "String")]
+    pub format: Format,
     pub sha256: String,
 }
 
@@ -258,40 +282,6 @@ pub async fn set_flags(
         .bind(hidden)
         .bind(baseline)
         .bind(flagged)
-        .bind(id)
-        .execute(ex)
-        .await?;
-    Ok(())
-}
-
-/// Sets the status (and error, times, evaluator version) of a submission.
-pub async fn set_status(
-    ex: impl SqliteExecutor<'_>,
-    id: &str,
-    status: &str,
-    error: Option<&str>,
-    finished_at: Option<i64>,
-    evaluator_version: Option<&str>,
-) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE submissions SET status = ?, error = ?, finished_at = ?, evaluator_version = COALESCE(?, evaluator_version) WHERE id = ?")
-        .bind(status)
-        .bind(error)
-        .bind(finished_at)
-        .bind(evaluator_version)
-        .bind(id)
-        .execute(ex)
-        .await?;
-    Ok(())
-}
-
-/// Marks a submission running.
-pub async fn set_running(
-    ex: impl SqliteExecutor<'_>,
-    id: &str,
-    now: i64,
-) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE submissions SET status = 'running', started_at = ? WHERE id = ? AND status IN ('queued', 'running')")
-        .bind(now)
         .bind(id)
         .execute(ex)
         .await?;

@@ -3,6 +3,8 @@
 use slamboard_evaluator::{AlignMode, Params};
 use sqlx::SqliteExecutor;
 
+use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibility};
+
 /// A row of `tracks`: every setting of a track.
 #[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
 pub struct TrackRow {
@@ -13,15 +15,16 @@ pub struct TrackRow {
     pub modality: String,
     pub opens_at: Option<i64>,
     pub closes_at: Option<i64>,
-    pub visibility: String,
-    pub leaderboard_visibility: String,
+    pub visibility: Visibility,
+    pub leaderboard_visibility: Visibility,
     pub daily_limit: Option<i64>,
     pub total_limit: Option<i64>,
-    pub primary_metric: String,
-    pub counted_entry: String,
-    pub diagnostics: String,
-    pub averaging: String,
-    pub align: String,
+    pub primary_metric: PrimaryMetric,
+    pub counted_entry: CountedEntry,
+    pub diagnostics: Diagnostics,
+    pub averaging: Averaging,
+    #[sqlx(try_from = "String")]
+    pub align: AlignMode,
     pub max_diff: f64,
     pub dt: f64,
     pub gap_max: f64,
@@ -33,7 +36,7 @@ impl TrackRow {
     /// The evaluator parameters of this track.
     pub fn params(&self) -> Params {
         Params {
-            align: self.align.parse().unwrap_or(AlignMode::Se3),
+            align: self.align,
             max_diff: self.max_diff,
             dt: self.dt,
             gap_max: self.gap_max,
@@ -43,12 +46,17 @@ impl TrackRow {
 
     /// True when the public may see the track.
     pub fn is_public(&self) -> bool {
-        self.visibility == "public"
+        self.visibility == Visibility::Public
+    }
+
+    /// True when the public may see the track's leaderboard.
+    pub fn leaderboard_is_public(&self) -> bool {
+        self.leaderboard_visibility == Visibility::Public
     }
 
     /// True when participants get the full report (GT is public for this track).
     pub fn full_diagnostics(&self) -> bool {
-        self.diagnostics == "full"
+        self.diagnostics == Diagnostics::Full
     }
 }
 
@@ -60,35 +68,20 @@ macro_rules! select_tracks {
     };
 }
 
-/// Inserts a track (its `id` is ignored) and returns its id.
-pub async fn insert(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar(
-        "INSERT INTO tracks (slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-         daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+/// Inserts a track (its `id` is ignored) and returns its id. Written as an insert of the
+/// identity followed by [`update`], so the settings' column list exists once; call it inside
+/// a transaction.
+pub async fn insert(tx: &mut sqlx::SqliteConnection, t: &TrackRow) -> Result<i64, sqlx::Error> {
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO tracks (slug, name, created_at) VALUES (?, ?, ?) RETURNING id",
     )
     .bind(&t.slug)
     .bind(&t.name)
-    .bind(&t.description)
-    .bind(&t.modality)
-    .bind(t.opens_at)
-    .bind(t.closes_at)
-    .bind(&t.visibility)
-    .bind(&t.leaderboard_visibility)
-    .bind(t.daily_limit)
-    .bind(t.total_limit)
-    .bind(&t.primary_metric)
-    .bind(&t.counted_entry)
-    .bind(&t.diagnostics)
-    .bind(&t.averaging)
-    .bind(&t.align)
-    .bind(t.max_diff)
-    .bind(t.dt)
-    .bind(t.gap_max)
-    .bind(t.max_poses)
     .bind(t.created_at)
-    .fetch_one(ex)
-    .await
+    .fetch_one(&mut *tx)
+    .await?;
+    update(&mut *tx, &TrackRow { id, ..t.clone() }).await?;
+    Ok(id)
 }
 
 /// Writes every setting of a track (all but `id`, `slug` and `created_at`).
@@ -103,15 +96,15 @@ pub async fn update(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<(), sql
     .bind(&t.modality)
     .bind(t.opens_at)
     .bind(t.closes_at)
-    .bind(&t.visibility)
-    .bind(&t.leaderboard_visibility)
+    .bind(t.visibility)
+    .bind(t.leaderboard_visibility)
     .bind(t.daily_limit)
     .bind(t.total_limit)
-    .bind(&t.primary_metric)
-    .bind(&t.counted_entry)
-    .bind(&t.diagnostics)
-    .bind(&t.averaging)
-    .bind(&t.align)
+    .bind(t.primary_metric)
+    .bind(t.counted_entry)
+    .bind(t.diagnostics)
+    .bind(t.averaging)
+    .bind(t.align.to_string())
     .bind(t.max_diff)
     .bind(t.dt)
     .bind(t.gap_max)

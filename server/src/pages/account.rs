@@ -7,10 +7,10 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{PageResult, PageUser, end_session, render, see_other, start_session};
+use crate::auth::accounts::{RegisterRequest, authenticate, issue_token, register_user};
 use crate::clock::rfc3339;
 use crate::db::{teams, tokens};
 use crate::ratelimit::ClientAddr;
-use crate::routes::accounts::{RegisterRequest, authenticate, issue_token, register_user};
 use crate::state::AppState;
 
 /// `GET /register`.

@@ -11,12 +11,12 @@ use super::{PageResult, PageUser, render, see_other};
 use crate::clock::rfc3339;
 use crate::db::{jobs, sequences, submissions, tracks};
 use crate::error::ApiError;
-use crate::routes::admin::rescore_track;
-use crate::routes::multipart;
 use crate::state::AppState;
+use crate::submissions::rescore_track;
 use crate::tracks::{
     TrackSettings, add_ground_truth, apply, create_track as create_track_service, visible_track,
 };
+use crate::upload::multipart;
 
 /// `GET /admin`: tracks, the create form, the queue.
 pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
@@ -70,6 +70,19 @@ fn number<T: std::str::FromStr>(
     }
 }
 
+fn choice<T: std::str::FromStr>(f: &HashMap<String, String>, k: &str) -> Result<Option<T>, ApiError>
+where
+    T::Err: std::fmt::Display,
+{
+    match text(f, k).filter(|v| !v.is_empty()) {
+        None => Ok(None),
+        Some(v) => v
+            .parse()
+            .map(Some)
+            .map_err(|e| ApiError::Unprocessable(format!("{k}: {e}"))),
+    }
+}
+
 /// Settings from a form: empty text keeps a setting; empty limits and times clear them.
 fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError> {
     let clearable_int = |k: &str| -> Result<Option<Option<i64>>, ApiError> {
@@ -89,17 +102,17 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         name: keep("name"),
         description: text(f, "description"),
         modality: text(f, "modality"),
-        visibility: keep("visibility"),
-        leaderboard_visibility: keep("leaderboard_visibility"),
-        diagnostics: keep("diagnostics"),
-        averaging: keep("averaging"),
-        align: keep("align"),
+        visibility: choice(f, "visibility")?,
+        leaderboard_visibility: choice(f, "leaderboard_visibility")?,
+        diagnostics: choice(f, "diagnostics")?,
+        averaging: choice(f, "averaging")?,
+        align: choice(f, "align")?,
         max_diff: number(f, "max_diff")?,
         dt: number(f, "dt")?,
         gap_max: number(f, "gap_max")?,
         max_poses: number(f, "max_poses")?,
-        primary_metric: keep("primary_metric"),
-        counted_entry: keep("counted_entry"),
+        primary_metric: choice(f, "primary_metric")?,
+        counted_entry: choice(f, "counted_entry")?,
         daily_limit: clearable_int("daily_limit")?,
         total_limit: clearable_int("total_limit")?,
         opens_at: clearable_text("opens_at"),
@@ -140,7 +153,7 @@ async fn track_page(
     let subs: Vec<_> = submissions::of_track(state.db.pool(), t.id)
         .await?
         .into_iter()
-        .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
+        .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
         .collect();
     let fmt_time = |ms: Option<i64>| ms.map(rfc3339).unwrap_or_default();
     let ctx = minijinja::context! {
@@ -200,7 +213,7 @@ pub async fn add_sequence(
     State(state): State<AppState>,
     user: PageUser,
     Path(slug): Path<String>,
-    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
+    crate::upload::multipart::Upload(body): crate::upload::multipart::Upload,
 ) -> PageResult {
     user.require_organiser()?;
     let t = visible_track(&state, &slug, true).await?;
@@ -237,20 +250,18 @@ pub async fn set_flags(
         .await?
         .ok_or_else(|| ApiError::not_found("submission"))?;
     if f.contains_key("cancel") {
-        crate::routes::submissions::cancel_submission(&state, organiser, &id).await?;
+        crate::submissions::cancel_submission(&state, organiser, &id).await?;
     } else {
         let on = |k: &str| {
             f.get(k)
                 .is_some_and(|v| v == "on" || v == "1" || v == "true")
         };
-        crate::routes::admin::set_submission_flags(
-            &state,
-            &id,
-            on("hidden"),
-            on("baseline"),
-            on("flagged"),
-        )
-        .await?;
+        let change = crate::submissions::FlagChange {
+            hidden: Some(on("hidden")),
+            baseline: Some(on("baseline")),
+            flagged: Some(on("flagged")),
+        };
+        crate::submissions::set_flags(&state, &id, change).await?;
     }
     Ok(see_other(&format!("/admin/tracks/{}", sub.track_slug)))
 }

@@ -10,12 +10,12 @@ use super::{PageError, PageResult, PageUser, plots, render};
 use crate::clock::rfc3339;
 use crate::db::sequences::SequenceRow;
 use crate::db::tracks::TrackRow;
-use crate::db::{results, settings, tracks};
+use crate::db::{settings, tracks};
+use crate::domain::PrimaryMetric;
 use crate::error::ApiError;
+use crate::leaderboard::{rows, shown, visible_leaderboard};
 use crate::ranking::Row;
-use crate::routes::leaderboard::{rows, shown};
 use crate::state::AppState;
-use crate::tracks::visible_track;
 
 /// How many entries the home page shows per track, and the figures draw.
 pub const TOP: usize = 5;
@@ -58,7 +58,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
     let mut cards = Vec::new();
     for t in tracks::list(state.db.pool(), user.is_organiser()).await? {
         let (seqs, ranked) = rows(&state, &t).await?;
-        let leaderboard_public = t.leaderboard_visibility == "public" || user.is_organiser();
+        let leaderboard_public = t.leaderboard_is_public() || user.is_organiser();
         let top = if leaderboard_public {
             ranked
                 .iter()
@@ -66,7 +66,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
                 .map(|r| Entry {
                     rank: r.rank,
                     team: r.submission.team_name.clone(),
-                    method: r.submission.method.clone(),
+                    method: r.submission.metadata.method.clone(),
                     ate: fmt(r.ate.map(|v| shown(&t, v))),
                     r_p: fmt(Some(shown(&t, r.r_p))),
                     complete: r.complete,
@@ -157,42 +157,16 @@ pub fn grouped(seqs: &[SequenceRow]) -> (Vec<usize>, Vec<(String, usize)>) {
     (order, groups)
 }
 
-/// The mean F1 curves (over all sequences; missing ones count as 0) of a submission.
-///
-/// # Errors
-/// Database errors.
-pub async fn curves(
-    state: &AppState,
-    submission_id: &str,
-    n_sequences: usize,
-) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
-    let mut v = [0.0; 10];
-    let mut w = [0.0; 10];
-    for (_, report) in results::reports_of(state.db.pool(), submission_id).await? {
-        let Some(rb) = report
-            .as_deref()
-            .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
-            .and_then(|r| r.robustness)
-        else {
-            continue;
-        };
-        for j in 0..10 {
-            v[j] += rb.f1_v.get(j).copied().unwrap_or(0.0);
-            w[j] += rb.f1_w.get(j).copied().unwrap_or(0.0);
-        }
-    }
-    let n = n_sequences.max(1) as f64;
-    Ok((
-        v.iter().map(|x| x / n).collect(),
-        w.iter().map(|x| x / n).collect(),
-    ))
-}
-
-fn table_rows(track: &TrackRow, order: &[usize], ranked: &[Row], metric: &str) -> Vec<TableRow> {
+fn table_rows(
+    track: &TrackRow,
+    order: &[usize],
+    ranked: &[Row],
+    metric: PrimaryMetric,
+) -> Vec<TableRow> {
     let value = |s: &crate::ranking::SequenceScore| match metric {
-        "r_p" => s.r_p,
-        "r_r" => s.r_r,
-        _ => s.ate,
+        PrimaryMetric::Ate => s.ate,
+        PrimaryMetric::RP => s.r_p,
+        PrimaryMetric::RR => s.r_r,
     };
     let mut out: Vec<TableRow> = ranked
         .iter()
@@ -211,9 +185,9 @@ fn table_rows(track: &TrackRow, order: &[usize], ranked: &[Row], metric: &str) -
                 })
                 .collect();
             let avg = match metric {
-                "r_p" => Some(r.r_p),
-                "r_r" => Some(r.r_r),
-                _ => r.ate,
+                PrimaryMetric::Ate => r.ate,
+                PrimaryMetric::RP => Some(r.r_p),
+                PrimaryMetric::RR => Some(r.r_r),
             };
             let star = if r.complete { "" } else { "*" };
             TableRow {
@@ -221,7 +195,7 @@ fn table_rows(track: &TrackRow, order: &[usize], ranked: &[Row], metric: &str) -
                 ate_rank: r.ate_rank,
                 robustness_rank: r.robustness_rank,
                 team: r.submission.team_name.clone(),
-                method: r.submission.method.clone(),
+                method: r.submission.metadata.method.clone(),
                 complete: r.complete,
                 baseline: r.submission.baseline,
                 submission_id: r.submission.id.clone(),
@@ -230,14 +204,14 @@ fn table_rows(track: &TrackRow, order: &[usize], ranked: &[Row], metric: &str) -
                     text: format!("{}{star}", fmt(avg.map(|v| shown(track, v)))),
                     sort: avg.unwrap_or(f64::NAN),
                 },
-                meta: r.submission.metadata(),
+                meta: r.submission.metadata.clone(),
             }
         })
         .collect();
     match metric {
-        "ate" => out.sort_by_key(|r| r.ate_rank),
-        "r_p" => out.sort_by_key(|r| r.robustness_rank),
-        _ => out.sort_by(|a, b| {
+        PrimaryMetric::Ate => out.sort_by_key(|r| r.ate_rank),
+        PrimaryMetric::RP => out.sort_by_key(|r| r.robustness_rank),
+        PrimaryMetric::RR => out.sort_by(|a, b| {
             b.complete
                 .cmp(&a.complete)
                 .then(b.average.sort.total_cmp(&a.average.sort))
@@ -254,34 +228,23 @@ pub async fn track(
     Query(q): Query<TrackQuery>,
 ) -> PageResult {
     let organiser = user.is_organiser();
+    let asked: Option<PrimaryMetric> = q.metric.as_deref().and_then(|m| m.parse().ok());
     let check = async || {
-        let t = visible_track(&state, &slug, organiser).await?;
-        if t.leaderboard_visibility != "public" && !organiser {
-            return Err(PageError::from(ApiError::not_found("leaderboard")));
-        }
-        let metric = match q.metric.as_deref() {
-            Some("r_p") => "r_p",
-            Some("r_r") => "r_r",
-            Some("ate") => "ate",
-            _ => t.primary_metric.as_str(),
-        }
-        .to_owned();
-        Ok((t, metric))
+        let t = visible_leaderboard(&state, &slug, organiser).await?;
+        // An unknown `?metric=` shows the track's own order, like no choice at all.
+        let metric = asked.unwrap_or(t.primary_metric);
+        Ok::<_, PageError>((t, metric))
     };
     if user.user.is_none() {
         // Anonymous visitors all see the same page: serve it from the cache, keyed by what
         // they asked for, so that a hit needs no query at all.
-        let asked = q
-            .metric
-            .as_deref()
-            .filter(|m| matches!(*m, "ate" | "r_p" | "r_r"))
-            .unwrap_or("default");
+        let asked = asked.map_or("default", PrimaryMetric::as_str);
         let key = format!("pub:{slug}:page:{asked}");
         let html = state
             .boards
             .get_or_build(&key, state.now(), || async {
                 let (t, metric) = check().await?;
-                let page = track_page(&state, &t, &metric, &user).await?;
+                let page = track_page(&state, &t, metric, &user).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;
@@ -292,15 +255,13 @@ pub async fn track(
             .into_response());
     }
     let (t, metric) = check().await?;
-    Ok(track_page(&state, &t, &metric, &user)
-        .await?
-        .into_response())
+    Ok(track_page(&state, &t, metric, &user).await?.into_response())
 }
 
 async fn track_page(
     state: &AppState,
     t: &TrackRow,
-    metric: &str,
+    metric: PrimaryMetric,
     user: &PageUser,
 ) -> Result<axum::response::Html<String>, PageError> {
     let (seqs, ranked) = rows(state, t).await?;
@@ -319,8 +280,11 @@ async fn track_page(
     let mut pos = Vec::new();
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
-        let (v, w) = curves(state, &r.submission.id, seqs.len()).await?;
-        let label = format!("{} ({})", r.submission.method, r.submission.team_name);
+        let (v, w) = crate::figures::curves(state, &r.submission.id, seqs.len()).await?;
+        let label = format!(
+            "{} ({})",
+            r.submission.metadata.method, r.submission.team_name
+        );
         pos.push((label.clone(), v));
         rot.push((label, w));
     }

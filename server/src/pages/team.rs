@@ -6,32 +6,17 @@ use axum::response::IntoResponse;
 
 use super::{PageResult, PageUser, plots, render, see_other};
 use crate::clock::{rfc3339, utc_day_start};
+use crate::db::submissions::Metadata;
 use crate::db::{sequences, submissions, tracks};
+use crate::domain::SubmissionStatus;
 use crate::error::ApiError;
-use crate::routes::multipart;
-use crate::routes::submissions::{
+use crate::figures;
+use crate::state::AppState;
+use crate::submissions::{
     cancel_submission, describe, submit_form as submit_service, visible_submission,
 };
-use crate::state::AppState;
-use crate::store::Kind;
 use crate::tracks::visible_track;
-use crate::upload::parse_named;
-
-/// Plot points (x, y) in metres.
-type Points = Vec<(f64, f64)>;
-
-const META_FIELDS: [&str; 10] = [
-    "method",
-    "description",
-    "paper_url",
-    "code_url",
-    "odometry_type",
-    "sensors",
-    "hardware",
-    "runtime_ms",
-    "cpu_gpu",
-    "ram",
-];
+use crate::upload::multipart::{self, Upload};
 
 async fn form_page(
     state: &AppState,
@@ -46,7 +31,7 @@ async fn form_page(
     let (today, total) =
         submissions::quota_use(state.db.pool(), who.team.id, t.id, utc_day_start(now)).await?;
     let seqs = sequences::of_track(state.db.pool(), t.id).await?;
-    let closed = crate::submit::check_window(&t, now)
+    let closed = crate::submissions::check_window(&t, now)
         .err()
         .map(|e| e.public_message());
     let ctx = minijinja::context! {
@@ -78,11 +63,11 @@ pub async fn submit(
     State(state): State<AppState>,
     user: PageUser,
     Path(slug): Path<String>,
-    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
+    Upload(body): Upload,
 ) -> PageResult {
     let who = user.require_team()?;
     let form = multipart::read(&state.store, body).await?;
-    let values: serde_json::Map<String, serde_json::Value> = META_FIELDS
+    let values: serde_json::Map<String, serde_json::Value> = Metadata::names()
         .iter()
         .map(|k| ((*k).to_owned(), form.text(k).into()))
         .collect();
@@ -115,7 +100,7 @@ pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageR
     let subs: Vec<_> = submissions::of_team(state.db.pool(), who.team.id)
         .await?
         .into_iter()
-        .map(|s| minijinja::context! { id => s.id, track => s.track_slug, method => s.method, status => s.status, created_at => rfc3339(s.created_at) })
+        .map(|s| minijinja::context! { id => s.id, track => s.track_slug, method => s.metadata.method, status => s.status, created_at => rfc3339(s.created_at) })
         .collect();
     Ok(render(
         "submissions.html",
@@ -123,38 +108,6 @@ pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageR
         minijinja::context! { submissions => subs },
     )?
     .into_response())
-}
-
-/// Aligned estimate and GT positions (x, y) of one sequence, for the plot on `full` tracks.
-fn trajectory_points(
-    state: &AppState,
-    gt_seq: &crate::db::sequences::SequenceRow,
-    file: &crate::db::submissions::FileRow,
-    report: &slamboard_evaluator::Report,
-    params: &slamboard_evaluator::Params,
-) -> Option<(Points, Points)> {
-    let gt = state
-        .ground_truths
-        .load(&state.store, gt_seq, params)
-        .ok()?;
-    let est = parse_named(
-        &state.store.path(Kind::Upload, &file.sha256),
-        &file.file_name,
-        file.format.parse().ok()?,
-        params.max_poses,
-    )
-    .ok()?;
-    let gt_xy = gt.positions().iter().map(|p| (p[0], p[1])).collect();
-    let est_xy = est
-        .trajectory
-        .positions()
-        .iter()
-        .map(|p| {
-            let [x, y, _] = report.alignment.position([p[0], p[1], p[2]]);
-            (x, y)
-        })
-        .collect();
-    Some((gt_xy, est_xy))
 }
 
 /// `GET /submissions/{id}`: its team and organisers; others get the 404 page.
@@ -170,12 +123,12 @@ pub async fn submission(
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
     let seqs = sequences::of_track(state.db.pool(), track.id).await?;
-    let live = matches!(sub.status.as_str(), "queued" | "running");
+    let live = sub.status.is_pending();
     let mut figures = Vec::new();
     let mut plots_xy = Vec::new();
-    if sub.status == "done" {
-        let (v, w) = crate::pages::public::curves(&state, &sub.id, seqs.len()).await?;
-        let label = format!("{} ({})", sub.method, sub.team_name);
+    if sub.status == SubmissionStatus::Done {
+        let (v, w) = figures::curves(&state, &sub.id, seqs.len()).await?;
+        let label = format!("{} ({})", sub.metadata.method, sub.team_name);
         figures.push(plots::f1_figure(
             "f1-position",
             "F1 of linear velocity against threshold",
@@ -189,28 +142,10 @@ pub async fn submission(
             &[(label, w)],
         ));
         if track.full_diagnostics() {
-            let files = submissions::files(state.db.pool(), &sub.id).await?;
-            let params = track.params();
-            for (slug, report) in crate::db::results::reports_of(state.db.pool(), &sub.id).await? {
-                let (Some(seq), Some(file), Some(report)) = (
-                    seqs.iter().find(|s| s.slug == slug),
-                    files.iter().find(|f| f.slug == slug),
-                    report
-                        .as_deref()
-                        .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok()),
-                ) else {
-                    continue;
-                };
-                let (seq, file) = (seq.clone(), file.clone());
-                let st = state.clone();
-                let pts = tokio::task::spawn_blocking(move || {
-                    trajectory_points(&st, &seq, &file, &report, &params)
-                })
-                .await
-                .map_err(ApiError::internal)?;
-                if let Some((gt, est)) = pts {
-                    plots_xy.push(minijinja::context! { slug => slug.clone(), svg => plots::trajectory_figure(&format!("trajectory-{slug}"), &gt, &est) });
-                }
+            for p in figures::trajectories(&state, &track, &seqs, &sub).await? {
+                let svg =
+                    plots::trajectory_figure(&format!("trajectory-{}", p.slug), &p.gt, &p.est);
+                plots_xy.push(minijinja::context! { slug => p.slug, svg => svg });
             }
         }
     }
@@ -221,7 +156,7 @@ pub async fn submission(
         .map(|(slug, r)| minijinja::context! { slug => slug, status => r.status, ate => f(r.ate), r_p => f(r.r_p), r_r => f(r.r_r), error => r.error })
         .collect();
     let summary = view.summary.as_ref().map(|s| {
-        minijinja::context! { ate => f(s["ate"].as_f64()), r_p => f(s["r_p"].as_f64()), r_r => f(s["r_r"].as_f64()) }
+        minijinja::context! { ate => f(s.ate), r_p => f(Some(s.r_p)), r_r => f(Some(s.r_r)) }
     });
     let ctx = minijinja::context! {
         sub => view,

@@ -14,9 +14,11 @@ use std::time::Duration;
 
 use tokio_util::sync::CancellationToken;
 
-use crate::db::jobs::{self, Claim};
-use crate::db::results::{self, NewResult};
+use crate::db::jobs;
+use crate::db::lifecycle::{self, Claim, Final};
+use crate::db::results::{self, NewResult, ScoringRow};
 use crate::db::{sequences, submissions, tracks};
+use crate::domain::ResultStatus;
 use crate::error::ApiError;
 use crate::state::AppState;
 
@@ -103,36 +105,32 @@ impl Worker {
         i64::try_from(self.state.config.lease_s.saturating_mul(1000)).unwrap_or(i64::MAX / 4)
     }
 
-    /// Re-queues jobs whose lease expired, and fails those out of attempts.
+    /// Re-queues jobs whose lease expired, and fails those out of attempts. Each change is
+    /// conditional on the claim the reaper read, so a job that its worker renewed or finished
+    /// meanwhile, or that another reaper handled, is left alone.
     ///
     /// # Errors
     /// Database errors.
     pub async fn reap(&self) -> Result<(), QueueError> {
         let now = self.state.now();
-        for (submission_id, attempts) in jobs::expired(self.state.db.pool(), now).await? {
-            let mut tx = self.state.db.begin_write().await?;
-            if attempts >= MAX_ATTEMPTS {
-                self.state.metrics.failure("worker_lost");
+        let mut tx = self.state.db.begin_write().await?;
+        let expired = lifecycle::expired(&mut tx, now).await?;
+        for job in &expired {
+            let id = &job.submission_id;
+            if job.attempts >= MAX_ATTEMPTS {
                 let msg = format!(
                     "evaluation did not finish in {MAX_ATTEMPTS} attempts: the worker stopped answering each time"
                 );
-                jobs::finish(&mut *tx, &submission_id, "failed", Some(&msg), now).await?;
-                submissions::set_status(
-                    &mut *tx,
-                    &submission_id,
-                    "failed",
-                    Some(&msg),
-                    Some(now),
-                    None,
-                )
-                .await?;
-                tracing::warn!(submission.id = %submission_id, "job failed after {MAX_ATTEMPTS} attempts");
-            } else if jobs::requeue_expired(&mut *tx, &submission_id, now).await? {
-                submissions::set_status(&mut *tx, &submission_id, "queued", None, None, None)
-                    .await?;
-                tracing::warn!(submission.id = %submission_id, attempts, "lease expired; job queued again");
+                if lifecycle::fail_expired(&mut tx, job, &msg, now).await? {
+                    self.state.metrics.failure("worker_lost");
+                    tracing::warn!(submission.id = %id, "job failed after {MAX_ATTEMPTS} attempts");
+                }
+            } else if lifecycle::requeue_expired(&mut tx, job, now).await? {
+                tracing::warn!(submission.id = %id, attempts = job.attempts, "lease expired; job queued again");
             }
-            tx.commit().await?;
+        }
+        tx.commit().await?;
+        if !expired.is_empty() {
             self.state.boards.bump();
         }
         Ok(())
@@ -146,10 +144,7 @@ impl Worker {
         self.reap().await?;
         let now = self.state.now();
         let mut tx = self.state.db.begin_write().await?;
-        let claim = jobs::claim(&mut *tx, &self.name, now, self.lease_ms()).await?;
-        if let Some(c) = &claim {
-            submissions::set_running(&mut *tx, &c.submission_id, now).await?;
-        }
+        let claim = lifecycle::claim_next(&mut tx, &self.name, now, self.lease_ms()).await?;
         tx.commit().await?;
         Ok(claim)
     }
@@ -203,69 +198,69 @@ impl Worker {
         })
     }
 
-    /// Stores an outcome if `claim` is still the job's current claim.
+    /// Stores an outcome if `claim` is still the job's current claim: the fenced transition
+    /// comes first, then the scoring and its results, in one transaction.
     ///
     /// # Errors
     /// [`QueueError::StaleLease`] when another claim has superseded this one.
     pub async fn complete(&self, claim: &Claim, outcome: &Outcome) -> Result<(), QueueError> {
         let now = self.state.now();
-        let mut tx = self.state.db.begin_write().await?;
-        if !jobs::is_current(&mut *tx, claim).await? {
-            return Err(QueueError::StaleLease(claim.submission_id.clone()));
-        }
         let id = &claim.submission_id;
         let version = slamboard_evaluator::EVALUATOR_VERSION;
-        match outcome {
-            Outcome::Scored(results) => {
-                let sub = submissions::by_id(&mut *tx, id)
-                    .await?
-                    .ok_or_else(|| ApiError::not_found("submission"))?;
-                let track = tracks::by_id(&mut *tx, sub.track_id)
-                    .await?
-                    .ok_or_else(|| ApiError::not_found("track"))?;
-                let params = serde_json::to_string(&track.params()).map_err(ApiError::internal)?;
-                results::delete_of(&mut *tx, id).await?;
-                for r in results {
-                    results::insert(&mut *tx, id, r, &params, version, now).await?;
-                    if r.status == "failed" {
-                        self.state.metrics.failure("sequence");
-                    }
-                }
-                let all_failed =
-                    !results.is_empty() && results.iter().all(|r| r.status == "failed");
-                if all_failed {
-                    let msg = "every sequence failed to evaluate; see the per-sequence errors";
-                    submissions::set_status(
-                        &mut *tx,
-                        id,
-                        "failed",
-                        Some(msg),
-                        Some(now),
-                        Some(version),
-                    )
-                    .await?;
-                    jobs::finish(&mut *tx, id, "failed", Some(msg), now).await?;
-                } else {
-                    submissions::set_status(&mut *tx, id, "done", None, Some(now), Some(version))
-                        .await?;
-                    jobs::finish(&mut *tx, id, "done", None, now).await?;
-                }
-            }
-            Outcome::Failed(msg) => {
-                results::delete_of(&mut *tx, id).await?;
-                submissions::set_status(
-                    &mut *tx,
-                    id,
-                    "failed",
-                    Some(msg),
-                    Some(now),
-                    Some(version),
-                )
-                .await?;
-                jobs::finish(&mut *tx, id, "failed", Some(msg), now).await?;
-            }
+        let all_failed = |results: &[NewResult]| {
+            !results.is_empty() && results.iter().all(|r| r.status == ResultStatus::Failed)
+        };
+        let (fin, results): (Final<'_>, &[NewResult]) = match outcome {
+            Outcome::Scored(results) if all_failed(results) => (
+                Final::Failed {
+                    error: "every sequence failed to evaluate; see the per-sequence errors",
+                    evaluator_version: Some(version),
+                },
+                results,
+            ),
+            Outcome::Scored(results) => (
+                Final::Done {
+                    evaluator_version: version,
+                },
+                results,
+            ),
+            Outcome::Failed(msg) => (
+                Final::Failed {
+                    error: msg,
+                    evaluator_version: Some(version),
+                },
+                &[],
+            ),
+        };
+        let mut tx = self.state.db.begin_write().await?;
+        if !lifecycle::finish_claimed(&mut tx, claim, fin, now).await? {
+            return Err(QueueError::StaleLease(id.clone()));
         }
+        let sub = submissions::by_id(&mut *tx, id)
+            .await?
+            .ok_or_else(|| ApiError::not_found("submission"))?;
+        let track = tracks::by_id(&mut *tx, sub.track_id)
+            .await?
+            .ok_or_else(|| ApiError::not_found("track"))?;
+        let scoring = ScoringRow {
+            id: 0,
+            status: match fin {
+                Final::Done { .. } => ResultStatus::Done,
+                Final::Failed { .. } => ResultStatus::Failed,
+            },
+            error: match fin {
+                Final::Done { .. } => None,
+                Final::Failed { error, .. } => Some(error.to_owned()),
+            },
+            params: serde_json::to_string(&track.params()).map_err(ApiError::internal)?,
+            evaluator_version: version.to_owned(),
+            created_at: now,
+        };
+        results::record_scoring(&mut tx, id, &scoring, results).await?;
         tx.commit().await?;
+        for _ in results.iter().filter(|r| r.status == ResultStatus::Failed) {
+            self.state.metrics.failure("sequence");
+        }
         self.state.boards.bump();
         Ok(())
     }
@@ -334,9 +329,14 @@ impl Worker {
                     }
                 }
                 () = cancel.cancelled() => {
-                    jobs::release(self.state.db.pool(), &claim).await?;
-                    submissions::set_status(self.state.db.pool(), &claim.submission_id, "queued", None, None, None).await?;
-                    tracing::info!(submission.id = %claim.submission_id, "shutting down: job given back to the queue");
+                    let mut tx = self.state.db.begin_write().await?;
+                    let released = lifecycle::release(&mut tx, &claim).await?;
+                    tx.commit().await?;
+                    if released {
+                        tracing::info!(submission.id = %claim.submission_id, "shutting down: job given back to the queue");
+                    } else {
+                        tracing::info!(submission.id = %claim.submission_id, "shutting down: the job's lease had passed to another worker");
+                    }
                     return Ok(None);
                 }
             }

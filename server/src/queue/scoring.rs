@@ -1,128 +1,16 @@
 //! Scoring one submission: each uploaded file against its sequence's ground truth, with the
 //! track's parameters. Runs on a blocking thread; it only reads files. Parsed ground truths
-//! are kept in a small cache ([`GroundTruths`]).
+//! come from the process's cache ([`GroundTruths`]).
 
-use std::sync::{Arc, Mutex};
-
-use slamboard_evaluator::formats::{self, Format};
-use slamboard_evaluator::{Params, Trajectory, evaluate};
+use slamboard_evaluator::{Params, evaluate};
 
 use crate::db::results::NewResult;
 use crate::db::sequences::SequenceRow;
 use crate::db::submissions::FileRow;
+use crate::domain::ResultStatus;
+use crate::ground_truths::GroundTruths;
 use crate::store::{Kind, Store};
 use crate::upload::parse_named;
-
-/// Poses the ground-truth cache holds at most (about 50 to 100 MB); a larger ground truth is
-/// parsed each time and not kept.
-pub const GT_CACHE_POSES: usize = 2_000_000;
-
-/// What identifies a parsed ground truth: the GT file's and the times file's hashes, and the
-/// pose limit it was parsed under. Files are content-addressed and never change, so an entry
-/// never goes stale.
-type GtKey = (String, Option<String>, usize);
-
-/// Parsed ground truths, shared by the worker and the pages of one process: a sequence's GT
-/// is parsed once, not once per scored file or page view. The least recently used entries
-/// leave first when more than the budget of poses is held.
-#[derive(Debug)]
-pub struct GroundTruths {
-    budget: usize,
-    /// Most recently used last.
-    entries: Mutex<Vec<(GtKey, Arc<Trajectory>)>>,
-}
-
-impl Default for GroundTruths {
-    fn default() -> Self {
-        Self::with_budget(GT_CACHE_POSES)
-    }
-}
-
-impl GroundTruths {
-    /// A cache holding at most `budget` poses.
-    pub fn with_budget(budget: usize) -> Self {
-        Self {
-            budget,
-            entries: Mutex::default(),
-        }
-    }
-
-    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<(GtKey, Arc<Trajectory>)>> {
-        // A panic elsewhere cannot leave the list half-changed: every change is one call.
-        self.entries
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-    }
-
-    /// Sequence `seq`'s ground truth (with its KITTI times, if any), from the cache or parsed.
-    ///
-    /// # Errors
-    /// A message for the organisers' log; GT files were validated at upload, so this means
-    /// the store was damaged.
-    pub fn load(
-        &self,
-        store: &Store,
-        seq: &SequenceRow,
-        params: &Params,
-    ) -> Result<Arc<Trajectory>, String> {
-        let key = (
-            seq.gt_sha256.clone(),
-            seq.times_sha256.clone(),
-            params.max_poses,
-        );
-        {
-            let mut entries = self.lock();
-            if let Some(i) = entries.iter().position(|(k, _)| *k == key) {
-                let hit = entries.remove(i);
-                let gt = Arc::clone(&hit.1);
-                entries.push(hit);
-                return Ok(gt);
-            }
-        }
-        // Parsed without the lock: two loads of one new GT may both parse it, once.
-        let gt = Arc::new(parse_ground_truth(store, seq, params)?);
-        if gt.len() <= self.budget {
-            let mut entries = self.lock();
-            if !entries.iter().any(|(k, _)| *k == key) {
-                entries.push((key, Arc::clone(&gt)));
-            }
-            let mut held: usize = entries.iter().map(|(_, t)| t.len()).sum();
-            while held > self.budget {
-                held -= entries.remove(0).1.len();
-            }
-        }
-        Ok(gt)
-    }
-
-    /// Number of ground truths held.
-    pub fn len(&self) -> usize {
-        self.lock().len()
-    }
-
-    /// Whether none is held.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
-
-fn parse_ground_truth(
-    store: &Store,
-    seq: &SequenceRow,
-    params: &Params,
-) -> Result<Trajectory, String> {
-    let format: Format = seq.gt_format.parse().unwrap_or(Format::Auto);
-    let path = store.path(Kind::GroundTruth, &seq.gt_sha256);
-    let mut gt = parse_named(&path, &seq.slug, format, params.max_poses)
-        .map_err(|e| format!("ground truth of '{}': {e}", seq.slug))?;
-    if let Some(times) = &seq.times_sha256 {
-        let stamps =
-            formats::parse_times_path(&store.path(Kind::GroundTruth, times), params.max_poses)
-                .map_err(|e| format!("times of '{}': {e}", seq.slug))?;
-        formats::attach_times(&mut gt, stamps, "times")
-            .map_err(|e| format!("times of '{}': {e}", seq.slug))?;
-    }
-    Ok(gt.trajectory)
-}
 
 /// Scores every file of a submission. A file that cannot be scored gives a `failed` result
 /// with a message that holds no ground-truth value.
@@ -138,7 +26,7 @@ pub fn score(
         .map(|f| {
             let failed = |error: String| NewResult {
                 sequence_id: f.sequence_id,
-                status: "failed",
+                status: ResultStatus::Failed,
                 error: Some(error),
                 ate: None,
                 r_p: None,
@@ -155,8 +43,7 @@ pub fn score(
                     return failed(format!("{}: the ground truth of '{}' could not be read; the organisers have been told", f.file_name, seq.slug));
                 }
             };
-            let est_format: Format = f.format.parse().unwrap_or(Format::Auto);
-            let est = match parse_named(&store.path(Kind::Upload, &f.sha256), &f.file_name, est_format, params.max_poses) {
+            let est = match parse_named(&store.path(Kind::Upload, &f.sha256), &f.file_name, f.format, params.max_poses) {
                 Ok(p) => p,
                 Err(e) => return failed(e.to_string()),
             };
@@ -168,7 +55,7 @@ pub fn score(
                     let (r_p, r_r) = report.robustness.as_ref().map_or((None, None), |r| (Some(r.r_p), Some(r.r_r)));
                     NewResult {
                         sequence_id: f.sequence_id,
-                        status: "done",
+                        status: ResultStatus::Done,
                         error: None,
                         ate: Some(report.ate.rmse),
                         r_p,
@@ -180,71 +67,4 @@ pub fn score(
             }
         })
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn real(name: &str) -> Vec<u8> {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../shared/data/real")
-            .join(name);
-        std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-    }
-
-    fn sequence(store: &Store, slug: &str, file: &str) -> SequenceRow {
-        SequenceRow {
-            id: 1,
-            track_id: 1,
-            slug: slug.into(),
-            name: slug.into(),
-            category: String::new(),
-            description: String::new(),
-            gt_format: "tum".into(),
-            gt_sha256: store
-                .put_bytes(Kind::GroundTruth, &real(file))
-                .expect("stored"),
-            times_sha256: None,
-            poses: 0,
-            duration_s: None,
-            length_m: 0.0,
-            created_at: 0,
-        }
-    }
-
-    #[test]
-    fn a_ground_truth_is_parsed_once_and_the_least_recently_used_leaves_first() {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let store = Store::open(dir.path()).expect("store");
-        let fr1 = sequence(&store, "fr1", "freiburg1_xyz-groundtruth.txt");
-        let fr2 = sequence(&store, "fr2", "fr2_desk_groundtruth.txt");
-        let params = Params::default();
-        let cache = GroundTruths::default();
-        let a = cache.load(&store, &fr1, &params).expect("fr1");
-        let again = cache.load(&store, &fr1, &params).expect("fr1 again");
-        assert!(
-            Arc::ptr_eq(&a, &again),
-            "the second load is the cached copy"
-        );
-        assert_eq!(a.len(), 3000);
-
-        // Room for fr1 or fr2 but not both: loading fr2 drops fr1, the older.
-        let b_len = GroundTruths::default()
-            .load(&store, &fr2, &params)
-            .expect("fr2")
-            .len();
-        let small = GroundTruths::with_budget(a.len().max(b_len));
-        let a1 = small.load(&store, &fr1, &params).expect("fr1");
-        small.load(&store, &fr2, &params).expect("fr2");
-        assert_eq!(small.len(), 1);
-        let a2 = small.load(&store, &fr1, &params).expect("fr1 parsed again");
-        assert!(!Arc::ptr_eq(&a1, &a2), "fr1 had left the cache");
-        assert_eq!(*a1, *a2, "and parses to the same trajectory");
-
-        // A ground truth larger than the whole budget is served but not kept.
-        let tiny = GroundTruths::with_budget(10);
-        assert_eq!(tiny.load(&store, &fr1, &params).expect("fr1").len(), 3000);
-        assert!(tiny.is_empty());
-    }
 }

@@ -1,52 +1,16 @@
 //! Organiser operations: rescore, hide / flag / baseline, the queue, a track's submissions.
 
-use axum::Json;
-use axum::extract::{Path, State};
-use axum::http::StatusCode;
-use serde::Deserialize;
-
 use crate::auth::Organiser;
 use crate::clock::rfc3339;
 use crate::db::{jobs, submissions};
-use crate::error::{ApiError, ApiResult};
+use crate::error::ApiResult;
 use crate::routes::JsonBody;
 use crate::state::AppState;
+use crate::submissions::{FlagChange, rescore_track};
 use crate::tracks::visible_track;
-
-/// Queues every finished submission of a track again, to be scored with the current evaluator
-/// and the track's current parameters; returns how many.
-///
-/// # Errors
-/// Database errors.
-pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> {
-    let now = state.now();
-    let mut tx = state.db.begin_write().await?;
-    let ids = submissions::rescorable(&mut *tx, track_id).await?;
-    for id in &ids {
-        submissions::set_status(&mut *tx, id, "queued", None, None, None).await?;
-        jobs::enqueue(&mut *tx, id, now).await?;
-    }
-    tx.commit().await?;
-    state.boards.bump();
-    state.jobs_ready.notify_one();
-    Ok(ids.len())
-}
-
-/// Sets a submission's organiser flags (the leaderboards follow at once).
-///
-/// # Errors
-/// Database errors.
-pub async fn set_submission_flags(
-    state: &AppState,
-    id: &str,
-    hidden: bool,
-    baseline: bool,
-    flagged: bool,
-) -> ApiResult<()> {
-    submissions::set_flags(state.db.pool(), id, hidden, baseline, flagged).await?;
-    state.boards.bump();
-    Ok(())
-}
+use axum::Json;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
 
 /// `POST /api/v1/tracks/{track}/rescore`.
 pub async fn rescore(
@@ -62,33 +26,16 @@ pub async fn rescore(
     ))
 }
 
-/// `PATCH /api/v1/submissions/{id}` body: the flags to change.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Flags {
-    pub hidden: Option<bool>,
-    pub baseline: Option<bool>,
-    pub flagged: Option<bool>,
-}
-
 /// `PATCH /api/v1/submissions/{id}` (organiser): hide, flag, mark as baseline.
 pub async fn set_flags(
     State(state): State<AppState>,
     _: Organiser,
     Path(id): Path<String>,
-    JsonBody(f): JsonBody<Flags>,
+    JsonBody(change): JsonBody<FlagChange>,
 ) -> ApiResult<Json<serde_json::Value>> {
-    let sub = submissions::by_id(state.db.pool(), &id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("submission"))?;
-    let (hidden, baseline, flagged) = (
-        f.hidden.unwrap_or(sub.hidden),
-        f.baseline.unwrap_or(sub.baseline),
-        f.flagged.unwrap_or(sub.flagged),
-    );
-    set_submission_flags(&state, &id, hidden, baseline, flagged).await?;
+    let sub = crate::submissions::set_flags(&state, &id, change).await?;
     Ok(Json(
-        serde_json::json!({"id": id, "hidden": hidden, "baseline": baseline, "flagged": flagged}),
+        serde_json::json!({"id": id, "hidden": sub.hidden, "baseline": sub.baseline, "flagged": sub.flagged}),
     ))
 }
 
@@ -125,7 +72,7 @@ pub async fn track_submissions(
     Ok(Json(
         subs.iter()
             .map(|s| {
-                serde_json::json!({"id": s.id, "team": s.team_name, "method": s.method, "status": s.status, "hidden": s.hidden,
+                serde_json::json!({"id": s.id, "team": s.team_name, "method": s.metadata.method, "status": s.status, "hidden": s.hidden,
                     "baseline": s.baseline, "flagged": s.flagged, "created_at": rfc3339(s.created_at)})
             })
             .collect(),

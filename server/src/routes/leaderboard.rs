@@ -1,245 +1,15 @@
 //! `GET /api/v1/tracks/{track}/leaderboard`: JSON (default), `?format=csv`, `?format=latex`.
-
-use std::collections::BTreeMap;
-use std::fmt::Write;
+//! The rules and exports are in [`crate::leaderboard`].
 
 use axum::extract::{Path, Query, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use crate::auth::MaybeUser;
-use crate::clock::rfc3339;
-use crate::db::sequences::{self, SequenceRow};
-use crate::db::tracks::TrackRow;
-use crate::db::{results, submissions};
 use crate::error::{ApiError, ApiResult};
-use crate::ranking::{self, Row};
+use crate::leaderboard::{Export, rows, to_json, visible_leaderboard};
 use crate::state::AppState;
-use crate::tracks::visible_track;
-
-/// Loads a track's candidates and ranks them.
-///
-/// # Errors
-/// Database errors.
-pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<(Vec<SequenceRow>, Vec<Row>)> {
-    let seqs = sequences::of_track(state.db.pool(), track.id).await?;
-    let subs = submissions::ranked_candidates(state.db.pool(), track.id).await?;
-    let res = results::of_ranked_candidates(state.db.pool(), track.id).await?;
-    // Ranking a large table is CPU work: off the async executor.
-    let t = track.clone();
-    tokio::task::spawn_blocking(move || {
-        let rows = ranking::leaderboard(&t, &seqs, subs, &res);
-        (seqs, rows)
-    })
-    .await
-    .map_err(ApiError::internal)
-}
-
-/// Rounds to 3 decimals where the track hides diagnostics (SPEC 7).
-pub fn shown(track: &TrackRow, v: f64) -> f64 {
-    if track.full_diagnostics() {
-        v
-    } else {
-        (v * 1000.0).round() / 1000.0
-    }
-}
-
-/// Headline numbers of a sequence cell.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct CellJson {
-    pub ate: f64,
-    pub r_p: f64,
-    pub r_r: f64,
-}
-
-/// One row of the JSON leaderboard (SPEC 5).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct RowJson {
-    pub rank: usize,
-    pub ate_rank: usize,
-    pub robustness_rank: usize,
-    pub team: String,
-    pub method: String,
-    pub complete: bool,
-    pub baseline: bool,
-    pub submission_id: String,
-    pub submitted_at: String,
-    pub ate: Option<f64>,
-    pub r_p: f64,
-    pub r_r: f64,
-    pub sequences: BTreeMap<String, Option<CellJson>>,
-    pub metadata: crate::db::submissions::Metadata,
-}
-
-/// The JSON leaderboard.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct LeaderboardJson {
-    pub track: String,
-    pub primary_metric: String,
-    pub sequences: Vec<String>,
-    pub rows: Vec<RowJson>,
-}
-
-/// Converts ranked rows to the JSON form.
-pub fn to_json(track: &TrackRow, seqs: &[SequenceRow], rows: &[Row]) -> LeaderboardJson {
-    let r = |v: f64| shown(track, v);
-    LeaderboardJson {
-        track: track.slug.clone(),
-        primary_metric: track.primary_metric.clone(),
-        sequences: seqs.iter().map(|s| s.slug.clone()).collect(),
-        rows: rows
-            .iter()
-            .map(|row| RowJson {
-                rank: row.rank,
-                ate_rank: row.ate_rank,
-                robustness_rank: row.robustness_rank,
-                team: row.submission.team_name.clone(),
-                method: row.submission.method.clone(),
-                complete: row.complete,
-                baseline: row.submission.baseline,
-                submission_id: row.submission.id.clone(),
-                submitted_at: rfc3339(row.submission.created_at),
-                ate: row.ate.map(r),
-                r_p: r(row.r_p),
-                r_r: r(row.r_r),
-                sequences: seqs
-                    .iter()
-                    .zip(&row.sequences)
-                    .map(|(q, c)| {
-                        (
-                            q.slug.clone(),
-                            c.map(|c| CellJson {
-                                ate: r(c.ate),
-                                r_p: r(c.r_p),
-                                r_r: r(c.r_r),
-                            }),
-                        )
-                    })
-                    .collect(),
-                metadata: row.submission.metadata(),
-            })
-            .collect(),
-    }
-}
-
-fn csv_field(s: &str) -> String {
-    // Also defuses spreadsheet formulas.
-    let s = if s.starts_with(['=', '+', '-', '@']) {
-        format!("'{s}")
-    } else {
-        s.to_owned()
-    };
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s
-    }
-}
-
-fn num(v: Option<f64>) -> String {
-    v.map_or_else(String::new, |v| v.to_string())
-}
-
-/// The CSV form: one line per row, one column per sequence and metric.
-pub fn to_csv(lb: &LeaderboardJson) -> String {
-    let mut out = String::from(
-        "rank,ate_rank,robustness_rank,team,method,complete,baseline,submission_id,submitted_at,ate,r_p,r_r",
-    );
-    for s in &lb.sequences {
-        let _ = write!(out, ",{s}_ate,{s}_r_p,{s}_r_r");
-    }
-    out.push('\n');
-    for row in &lb.rows {
-        let _ = write!(
-            out,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
-            row.rank,
-            row.ate_rank,
-            row.robustness_rank,
-            csv_field(&row.team),
-            csv_field(&row.method),
-            row.complete,
-            row.baseline,
-            row.submission_id,
-            row.submitted_at,
-            num(row.ate),
-            row.r_p,
-            row.r_r
-        );
-        for s in &lb.sequences {
-            let c = row.sequences.get(s).cloned().flatten();
-            let _ = write!(
-                out,
-                ",{},{},{}",
-                num(c.as_ref().map(|c| c.ate)),
-                num(c.as_ref().map(|c| c.r_p)),
-                num(c.as_ref().map(|c| c.r_r))
-            );
-        }
-        out.push('\n');
-    }
-    out
-}
-
-fn latex_escape(s: &str) -> String {
-    let mut out = String::new();
-    for ch in s.chars() {
-        match ch {
-            '\\' => out.push_str("\\textbackslash{}"),
-            '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
-                out.push('\\');
-                out.push(ch);
-            }
-            '~' => out.push_str("\\textasciitilde{}"),
-            '^' => out.push_str("\\textasciicircum{}"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
-/// The LaTeX form: a tabular like the paper's tables (ATE per sequence in metres, the
-/// average, R_p / R_r and both ranks; `*` marks incomplete entries).
-pub fn to_latex(lb: &LeaderboardJson) -> String {
-    let mut out = String::new();
-    let cols = "l".to_owned() + &"r".repeat(lb.sequences.len() + 5);
-    let _ = writeln!(out, "\\begin{{tabular}}{{{cols}}}");
-    out.push_str("\\hline\n");
-    let mut head = vec!["Method".to_owned()];
-    head.extend(lb.sequences.iter().map(|s| latex_escape(s)));
-    head.extend(["Avg ATE (m)", "$R_p$", "$R_r$", "ATE rank", "Rob. rank"].map(str::to_owned));
-    let _ = writeln!(out, "{} \\\\", head.join(" & "));
-    out.push_str("\\hline\n");
-    for row in &lb.rows {
-        let star = if row.complete { "" } else { "*" };
-        let mut cells = vec![format!(
-            "{}{star} ({})",
-            latex_escape(&row.method),
-            latex_escape(&row.team)
-        )];
-        for s in &lb.sequences {
-            cells.push(
-                row.sequences
-                    .get(s)
-                    .cloned()
-                    .flatten()
-                    .map_or_else(|| "--".to_owned(), |c| format!("{:.3}", c.ate)),
-            );
-        }
-        cells.push(
-            row.ate
-                .map_or_else(|| "--".to_owned(), |a| format!("{a:.3}{star}")),
-        );
-        cells.push(format!("{:.3}", row.r_p));
-        cells.push(format!("{:.3}", row.r_r));
-        cells.push(row.ate_rank.to_string());
-        cells.push(row.robustness_rank.to_string());
-        let _ = writeln!(out, "{} \\\\", cells.join(" & "));
-    }
-    out.push_str("\\hline\n\\end{tabular}\n");
-    out
-}
 
 /// Query of the leaderboard route.
 #[derive(Debug, Deserialize)]
@@ -255,10 +25,10 @@ pub async fn show(
     Query(q): Query<LeaderboardQuery>,
 ) -> ApiResult<Response> {
     let organiser = who.is_organiser();
-    let (format, content_type) = match q.format.as_deref() {
-        None | Some("json") => ("json", "application/json"),
-        Some("csv") => ("csv", "text/csv; charset=utf-8"),
-        Some("latex") => ("latex", "text/x-tex; charset=utf-8"),
+    let format = match q.format.as_deref() {
+        None | Some("json") => Export::Json,
+        Some("csv") => Export::Csv,
+        Some("latex") => Export::Latex,
         Some(other) => {
             return Err(ApiError::BadRequest(format!(
                 "unknown format '{other}' (json, csv or latex)"
@@ -267,29 +37,22 @@ pub async fn show(
     };
     // Keyed by what the caller may see, so that a cached answer needs no query at all; the
     // visibility rules run when the entry is built (refusals are never cached).
-    let key = format!("{}:{slug}:{format}", if organiser { "org" } else { "pub" });
+    let key = format!(
+        "{}:{slug}:{format:?}",
+        if organiser { "org" } else { "pub" }
+    );
     let body = state
         .boards
         .get_or_build(&key, state.now(), || async {
-            let track = visible_track(&state, &slug, organiser).await?;
-            if track.leaderboard_visibility != "public" && !organiser {
-                return Err(ApiError::not_found(&format!(
-                    "leaderboard of track '{slug}'"
-                )));
-            }
+            let track = visible_leaderboard(&state, &slug, organiser).await?;
             let (seqs, ranked) = rows(&state, &track).await?;
             tokio::task::spawn_blocking(move || {
-                let lb = to_json(&track, &seqs, &ranked);
-                let text = match format {
-                    "csv" => to_csv(&lb),
-                    "latex" => to_latex(&lb),
-                    _ => serde_json::to_string(&lb).map_err(ApiError::internal)?,
-                };
+                let text = format.render(&to_json(&track, &seqs, &ranked))?;
                 Ok::<_, ApiError>(bytes::Bytes::from(text))
             })
             .await
             .map_err(ApiError::internal)?
         })
         .await?;
-    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
+    Ok(([(header::CONTENT_TYPE, format.content_type())], body).into_response())
 }

@@ -3,7 +3,7 @@
 pub mod accounts;
 pub mod admin;
 pub mod leaderboard;
-pub mod multipart;
+pub mod metrics;
 pub mod submissions;
 pub mod tracks;
 

@@ -5,17 +5,20 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
+use slamboard_evaluator::AlignMode;
 
 use crate::auth::{MaybeUser, Organiser};
 use crate::clock::rfc3339;
 use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::{self, TrackRow};
+use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibility};
 use crate::error::{ApiError, ApiResult};
-use crate::routes::{JsonBody, multipart};
+use crate::routes::JsonBody;
 use crate::state::AppState;
 use crate::tracks::{
     TrackSettings, add_ground_truth, apply, create_track, save_track, visible_track,
 };
+use crate::upload::multipart::{self, Upload};
 
 /// A sequence as the public sees it: no ground-truth values.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -48,13 +51,13 @@ pub struct TrackResponse {
     pub modality: String,
     pub opens_at: Option<String>,
     pub closes_at: Option<String>,
-    pub visibility: String,
-    pub leaderboard_visibility: String,
-    pub diagnostics: String,
-    pub primary_metric: String,
-    pub counted_entry: String,
-    pub averaging: String,
-    pub align: String,
+    pub visibility: Visibility,
+    pub leaderboard_visibility: Visibility,
+    pub diagnostics: Diagnostics,
+    pub primary_metric: PrimaryMetric,
+    pub counted_entry: CountedEntry,
+    pub averaging: Averaging,
+    pub align: AlignMode,
     pub max_diff: f64,
     pub dt: f64,
     pub gap_max: f64,
@@ -74,13 +77,13 @@ impl TrackResponse {
             modality: t.modality.clone(),
             opens_at: t.opens_at.map(rfc3339),
             closes_at: t.closes_at.map(rfc3339),
-            visibility: t.visibility.clone(),
-            leaderboard_visibility: t.leaderboard_visibility.clone(),
-            diagnostics: t.diagnostics.clone(),
-            primary_metric: t.primary_metric.clone(),
-            counted_entry: t.counted_entry.clone(),
-            averaging: t.averaging.clone(),
-            align: t.align.clone(),
+            visibility: t.visibility,
+            leaderboard_visibility: t.leaderboard_visibility,
+            diagnostics: t.diagnostics,
+            primary_metric: t.primary_metric,
+            counted_entry: t.counted_entry,
+            averaging: t.averaging,
+            align: t.align,
             max_diff: t.max_diff,
             dt: t.dt,
             gap_max: t.gap_max,
@@ -156,7 +159,7 @@ pub async fn add_sequence(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-    crate::routes::multipart::Upload(body): crate::routes::multipart::Upload,
+    Upload(body): Upload,
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
     let track = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;

@@ -6,6 +6,8 @@
 //! are checked before and while unpacking; directories and macOS metadata are skipped,
 //! symlinks refused, and entry paths ignored (only the file stem names the sequence).
 
+pub mod multipart;
+
 use std::io::Read;
 use std::path::Path;
 

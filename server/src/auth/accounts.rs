@@ -1,0 +1,139 @@
+//! Accounts: registering (creating or joining a team), checking a password, issuing an API
+//! token. The API (`routes::accounts`) and the pages (`pages::account`) both call these, so
+//! each rule (registration closed, name checks, rate limits, invitation codes) is written once.
+
+use serde::Deserialize;
+
+use crate::auth::{self, TOKEN_PREFIX};
+use crate::config::Registration;
+use crate::db::{teams, tokens, users};
+use crate::error::{ApiError, ApiResult};
+use crate::ratelimit;
+use crate::state::AppState;
+
+/// `POST /api/v1/register` body.
+#[derive(Debug, Deserialize)]
+pub struct RegisterRequest {
+    pub username: String,
+    pub password: String,
+    pub team: String,
+    #[serde(default)]
+    pub invite: Option<String>,
+}
+
+/// The registration rules, shared by the API and the register page; returns the team name and
+/// its invitation code.
+///
+/// # Errors
+/// 403 when registration is closed or the invitation code is wrong, 422 for bad names or
+/// passwords, 409 for a taken username.
+pub async fn register_user(
+    state: &AppState,
+    req: &RegisterRequest,
+    client: &str,
+) -> ApiResult<(String, String)> {
+    if state.config.registration == Registration::Closed {
+        return Err(ApiError::Forbidden("registration is closed".into()));
+    }
+    state
+        .limiter
+        .check(ratelimit::REGISTER, client, state.now())?;
+    auth::check_username(&req.username)?;
+    auth::check_password(&req.password)?;
+    let team_name = req.team.trim();
+    if team_name.is_empty()
+        || team_name.chars().count() > 64
+        || team_name.chars().any(char::is_control)
+    {
+        return Err(ApiError::Unprocessable(
+            "team must be 1 to 64 printable characters".into(),
+        ));
+    }
+    let hash = auth::hash_password(req.password.clone()).await?;
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    if users::by_name(&mut *tx, &req.username).await?.is_some() {
+        return Err(ApiError::Conflict(format!(
+            "username '{}' is taken",
+            req.username
+        )));
+    }
+    let (team_id, name, invite) = match teams::by_name(&mut *tx, team_name).await? {
+        Some(team) => {
+            let given = req.invite.as_deref().unwrap_or_default();
+            if given.is_empty() || !constant_time_eq(given.as_bytes(), team.invite_code.as_bytes())
+            {
+                return Err(ApiError::Forbidden(format!(
+                    "team '{}' exists: joining it needs its invitation code",
+                    team.name
+                )));
+            }
+            (team.id, team.name, team.invite_code)
+        }
+        None => {
+            let invite = auth::random_secret("inv_");
+            let id = teams::insert(&mut *tx, team_name, &invite, now).await?;
+            (id, team_name.to_owned(), invite)
+        }
+    };
+    let user_id = users::insert(&mut *tx, &req.username, &hash, false, now).await?;
+    teams::add_member(&mut *tx, team_id, user_id, now).await?;
+    tx.commit().await?;
+    tracing::info!(user = %req.username, team = %name, "user registered");
+    Ok((name, invite))
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// `POST /api/v1/tokens` body.
+#[derive(Debug, Deserialize)]
+pub struct TokenRequest {
+    pub username: String,
+    pub password: String,
+}
+
+/// Checks a username and password; the same answer for an unknown user and a wrong password.
+///
+/// # Errors
+/// 401 when they do not match.
+pub async fn authenticate(
+    state: &AppState,
+    username: &str,
+    password: &str,
+    client: &str,
+) -> ApiResult<users::UserRow> {
+    state.limiter.check(
+        ratelimit::LOGIN,
+        &format!("{client}:{username}"),
+        state.now(),
+    )?;
+    let user = users::by_name(state.db.pool(), username).await?;
+    let ok = auth::verify_password(
+        password.to_owned(),
+        user.as_ref().map(|u| u.password_hash.clone()),
+    )
+    .await;
+    match user {
+        Some(u) if ok => Ok(u),
+        _ => Err(ApiError::Unauthorized("wrong username or password".into())),
+    }
+}
+
+/// Creates and stores a token for a user; returns the secret (stored only as its hash).
+///
+/// # Errors
+/// Database errors.
+pub async fn issue_token(state: &AppState, user_id: i64) -> ApiResult<String> {
+    let token = auth::random_secret(TOKEN_PREFIX);
+    tokens::insert(
+        state.db.pool(),
+        user_id,
+        &auth::hash_secret(&token),
+        &token[..12],
+        state.now(),
+    )
+    .await?;
+    Ok(token)
+}

@@ -1,0 +1,337 @@
+//! The lifecycle of a submission and its queue job: one function per transition (queued,
+//! running, done or failed, cancelled, queued again), each writing both rows. Call them inside
+//! one write transaction.
+//!
+//! Every transition is conditional on the state it was decided from (SCALEOUT 2.4): the job
+//! row is updated first, with the expected state (and, for a claimed job, the fencing token)
+//! in its `WHERE`, and the submission row follows only when that update took effect. A
+//! transition whose condition no longer holds writes nothing and returns `false`, so two
+//! workers, a worker and an organiser, or a worker and the reaper can never both win.
+
+use sqlx::SqliteConnection;
+
+use crate::domain::SubmissionStatus;
+
+/// A claimed job: the submission and the fencing token of this claim.
+#[derive(Debug, Clone, PartialEq, Eq, sqlx::FromRow)]
+pub struct Claim {
+    pub submission_id: String,
+    pub lease_token: i64,
+    pub attempts: i64,
+}
+
+/// A running job whose lease has expired, as the reaper read it.
+#[derive(Debug, Clone, PartialEq, Eq, sqlx::FromRow)]
+pub struct Expired {
+    pub submission_id: String,
+    pub lease_token: i64,
+    pub attempts: i64,
+}
+
+/// How a claimed evaluation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Final<'a> {
+    /// Scored (some sequences may have failed).
+    Done { evaluator_version: &'a str },
+    /// The whole submission failed, with a message for its team.
+    Failed {
+        error: &'a str,
+        evaluator_version: Option<&'a str>,
+    },
+}
+
+async fn set_submission(
+    tx: &mut SqliteConnection,
+    id: &str,
+    status: SubmissionStatus,
+    error: Option<&str>,
+    finished_at: Option<i64>,
+    evaluator_version: Option<&str>,
+) -> Result<(), sqlx::Error> {
+    sqlx::query("UPDATE submissions SET status = ?, error = ?, finished_at = ?, evaluator_version = COALESCE(?, evaluator_version) WHERE id = ?")
+        .bind(status)
+        .bind(error)
+        .bind(finished_at)
+        .bind(evaluator_version)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    Ok(())
+}
+
+/// Queued: the job of a submission just inserted (in `queued`).
+///
+/// # Errors
+/// Database errors (a second job for one submission is one).
+pub async fn queue_new(
+    tx: &mut SqliteConnection,
+    submission_id: &str,
+    now: i64,
+) -> Result<(), sqlx::Error> {
+    sqlx::query(
+        "INSERT INTO jobs (submission_id, state, attempts, enqueued_at) VALUES (?, 'queued', 0, ?)",
+    )
+    .bind(submission_id)
+    .bind(now)
+    .execute(&mut *tx)
+    .await?;
+    Ok(())
+}
+
+/// Queued again for a rescore, with fresh attempts: only a job that has ended `done` or
+/// `failed` (a queued, running or cancelled one is left alone).
+///
+/// # Errors
+/// Database errors.
+pub async fn requeue_scored(
+    tx: &mut SqliteConnection,
+    submission_id: &str,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let r = sqlx::query(
+        "UPDATE jobs SET state = 'queued', attempts = 0, lease_expires_at = NULL, worker = NULL, last_error = NULL, \
+         enqueued_at = ?, started_at = NULL, finished_at = NULL WHERE submission_id = ? AND state IN ('done', 'failed')",
+    )
+    .bind(now)
+    .bind(submission_id)
+    .execute(&mut *tx)
+    .await?;
+    if r.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(
+        tx,
+        submission_id,
+        SubmissionStatus::Queued,
+        None,
+        None,
+        None,
+    )
+    .await?;
+    Ok(true)
+}
+
+/// Running: claims the oldest queued job (one more attempt, a new fencing token, a lease until
+/// `now + lease_ms`) and marks its submission running.
+///
+/// # Errors
+/// Database errors.
+pub async fn claim_next(
+    tx: &mut SqliteConnection,
+    worker: &str,
+    now: i64,
+    lease_ms: i64,
+) -> Result<Option<Claim>, sqlx::Error> {
+    let claim: Option<Claim> = sqlx::query_as(
+        "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = ?, \
+         worker = ?, started_at = ? \
+         WHERE state = 'queued' AND submission_id = (SELECT submission_id FROM jobs WHERE state = 'queued' ORDER BY enqueued_at, rowid LIMIT 1) \
+         RETURNING submission_id, lease_token, attempts",
+    )
+    .bind(now + lease_ms)
+    .bind(worker)
+    .bind(now)
+    .fetch_optional(&mut *tx)
+    .await?;
+    if let Some(c) = &claim {
+        sqlx::query("UPDATE submissions SET status = 'running', started_at = ? WHERE id = ?")
+            .bind(now)
+            .bind(&c.submission_id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    Ok(claim)
+}
+
+/// Done or failed, for the holder of `claim`: the fenced update is the first statement, so a
+/// worker whose lease was lost (and re-claimed by another) writes nothing and gets `false`.
+/// The caller stores the results in the same transaction only after `true`.
+///
+/// # Errors
+/// Database errors.
+pub async fn finish_claimed(
+    tx: &mut SqliteConnection,
+    claim: &Claim,
+    outcome: Final<'_>,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let (status, error, version) = match outcome {
+        Final::Done { evaluator_version } => {
+            (SubmissionStatus::Done, None, Some(evaluator_version))
+        }
+        Final::Failed {
+            error,
+            evaluator_version,
+        } => (SubmissionStatus::Failed, Some(error), evaluator_version),
+    };
+    let r = sqlx::query(
+        "UPDATE jobs SET state = ?, last_error = ?, finished_at = ?, lease_expires_at = NULL \
+         WHERE submission_id = ? AND lease_token = ? AND state = 'running'",
+    )
+    .bind(status)
+    .bind(error)
+    .bind(now)
+    .bind(&claim.submission_id)
+    .bind(claim.lease_token)
+    .execute(&mut *tx)
+    .await?;
+    if r.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(tx, &claim.submission_id, status, error, Some(now), version).await?;
+    Ok(true)
+}
+
+/// Running jobs whose lease expired before `now`.
+///
+/// # Errors
+/// Database errors.
+pub async fn expired(tx: &mut SqliteConnection, now: i64) -> Result<Vec<Expired>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT submission_id, lease_token, attempts FROM jobs WHERE state = 'running' AND lease_expires_at < ?",
+    )
+    .bind(now)
+    .fetch_all(&mut *tx)
+    .await
+}
+
+/// The condition shared by the reaper's two transitions: still running, still under the
+/// claim the reaper read, and still expired.
+macro_rules! still_expired {
+    () => {
+        "submission_id = ? AND lease_token = ? AND state = 'running' AND lease_expires_at < ?"
+    };
+}
+
+/// Queued again after a lost worker (keeping the attempt count), if `job` is still expired
+/// under the same claim.
+///
+/// # Errors
+/// Database errors.
+pub async fn requeue_expired(
+    tx: &mut SqliteConnection,
+    job: &Expired,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let sql = concat!(
+        "UPDATE jobs SET state = 'queued', lease_expires_at = NULL, worker = NULL, ",
+        "last_error = 'the worker stopped answering; the job was queued again' WHERE ",
+        still_expired!()
+    );
+    let r = sqlx::query(sql)
+        .bind(&job.submission_id)
+        .bind(job.lease_token)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+    if r.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(
+        tx,
+        &job.submission_id,
+        SubmissionStatus::Queued,
+        None,
+        None,
+        None,
+    )
+    .await?;
+    Ok(true)
+}
+
+/// Failed after its last attempt was lost, if `job` is still expired under the same claim.
+///
+/// # Errors
+/// Database errors.
+pub async fn fail_expired(
+    tx: &mut SqliteConnection,
+    job: &Expired,
+    error: &str,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let sql = concat!(
+        "UPDATE jobs SET state = 'failed', last_error = ?, finished_at = ?, lease_expires_at = NULL WHERE ",
+        still_expired!()
+    );
+    let r = sqlx::query(sql)
+        .bind(error)
+        .bind(now)
+        .bind(&job.submission_id)
+        .bind(job.lease_token)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+    if r.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(
+        tx,
+        &job.submission_id,
+        SubmissionStatus::Failed,
+        Some(error),
+        Some(now),
+        None,
+    )
+    .await?;
+    Ok(true)
+}
+
+/// Queued again at a clean shutdown, without using up the attempt, if `claim` still holds
+/// the job; a worker whose lease was taken over leaves the job and its submission alone.
+///
+/// # Errors
+/// Database errors.
+pub async fn release(tx: &mut SqliteConnection, claim: &Claim) -> Result<bool, sqlx::Error> {
+    let r = sqlx::query(
+        "UPDATE jobs SET state = 'queued', attempts = attempts - 1, lease_expires_at = NULL, worker = NULL \
+         WHERE submission_id = ? AND lease_token = ? AND state = 'running'",
+    )
+    .bind(&claim.submission_id)
+    .bind(claim.lease_token)
+    .execute(&mut *tx)
+    .await?;
+    if r.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(
+        tx,
+        &claim.submission_id,
+        SubmissionStatus::Queued,
+        None,
+        None,
+        None,
+    )
+    .await?;
+    Ok(true)
+}
+
+/// Cancelled, if the job is still queued (a claimed one runs to its end).
+///
+/// # Errors
+/// Database errors.
+pub async fn cancel(
+    tx: &mut SqliteConnection,
+    submission_id: &str,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let r = sqlx::query(
+        "UPDATE jobs SET state = 'cancelled', finished_at = ?, lease_expires_at = NULL WHERE submission_id = ? AND state = 'queued'",
+    )
+    .bind(now)
+    .bind(submission_id)
+    .execute(&mut *tx)
+    .await?;
+    if r.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(
+        tx,
+        submission_id,
+        SubmissionStatus::Cancelled,
+        None,
+        Some(now),
+        None,
+    )
+    .await?;
+    Ok(true)
+}

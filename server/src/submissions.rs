@@ -1,0 +1,525 @@
+//! Submissions, below the HTTP layer: accepting one (SPEC 5, 8: window, quota and
+//! idempotency checks, then the files, the submission and its queue entry committed together
+//! before the 202), describing one to a caller (with the SPEC 7 rounding), who may see it,
+//! cancelling, rescoring a track and the organiser flags. The API (`routes::submissions`,
+//! `routes::admin`), the pages, the demo and the CLI call these.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::auth::{TeamMember, random_id};
+use crate::clock::{rfc3339, utc_day_start};
+use crate::db::lifecycle;
+use crate::db::results::{self, ResultRow};
+use crate::db::sequences::{self, SequenceRow};
+use crate::db::submissions::{self, Metadata, SubmissionRow};
+use crate::db::tracks::{self, TrackRow};
+use crate::domain::{ResultStatus, SubmissionStatus};
+use crate::error::{ApiError, ApiResult};
+use crate::leaderboard::shown;
+use crate::ranking;
+use crate::state::AppState;
+use crate::store::Kind;
+use crate::tracks::visible_track;
+use crate::upload::multipart::Form;
+use crate::upload::{self, AcceptedFile, ExpectedSequence};
+
+/// Whether a new submission is a team's entry or an organiser's baseline (SPEC 3.7: shown,
+/// marked, ranked like any other).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Entry,
+    Baseline,
+}
+
+/// Refuses a submission outside the track's open window (409).
+///
+/// # Errors
+/// [`ApiError::Conflict`] naming the window.
+pub fn check_window(track: &TrackRow, now: i64) -> ApiResult<()> {
+    if let Some(opens) = track.opens_at
+        && now < opens
+    {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' opens at {}",
+            track.slug,
+            rfc3339(opens)
+        )));
+    }
+    if let Some(closes) = track.closes_at
+        && now >= closes
+    {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' closed at {}",
+            track.slug,
+            rfc3339(closes)
+        )));
+    }
+    Ok(())
+}
+
+/// Refuses a submission over the track's daily (UTC) or total limit (429). Failed and
+/// cancelled submissions do not count.
+///
+/// # Errors
+/// [`ApiError::TooManyRequests`], with `Retry-After` until the next UTC midnight for the
+/// daily limit.
+pub async fn check_quota(
+    ex: impl sqlx::SqliteExecutor<'_>,
+    track: &TrackRow,
+    team_id: i64,
+    now: i64,
+) -> ApiResult<()> {
+    let day_start = utc_day_start(now);
+    let (today, total) = submissions::quota_use(ex, team_id, track.id, day_start).await?;
+    if let Some(limit) = track.total_limit
+        && total >= limit
+    {
+        return Err(ApiError::TooManyRequests {
+            message: format!(
+                "your team has used all {limit} submissions of track '{}'",
+                track.slug
+            ),
+            retry_after_s: None,
+        });
+    }
+    if let Some(limit) = track.daily_limit
+        && today >= limit
+    {
+        let next = day_start + 86_400_000;
+        return Err(ApiError::TooManyRequests {
+            message: format!(
+                "your team has used its {limit} submissions of today (UTC) on track '{}'; the next one is possible at {}",
+                track.slug,
+                rfc3339(next)
+            ),
+            retry_after_s: Some(u64::try_from((next - now).div_euclid(1000)).unwrap_or(0) + 1),
+        });
+    }
+    Ok(())
+}
+
+/// The submission a team already made with this `Idempotency-Key`, if any.
+///
+/// # Errors
+/// Database errors.
+pub async fn existing(
+    state: &AppState,
+    team_id: i64,
+    key: Option<&str>,
+) -> ApiResult<Option<SubmissionRow>> {
+    match key {
+        Some(k) => Ok(submissions::by_idempotency_key(state.db.pool(), team_id, k).await?),
+        None => Ok(None),
+    }
+}
+
+/// Stores validated files and creates the queued submission, all or nothing; returns its id.
+///
+/// # Errors
+/// 409 / 429 when the window or quota no longer allow it (checked again inside the
+/// transaction), database and storage errors.
+pub async fn create(
+    state: &AppState,
+    who: &TeamMember,
+    track: &TrackRow,
+    metadata: &Metadata,
+    files: Vec<AcceptedFile>,
+    idempotency_key: Option<&str>,
+    role: Role,
+) -> ApiResult<String> {
+    let store = state.store.clone();
+    // Files first: content-addressed, so a file stored for a transaction that then fails is
+    // harmless, while a committed submission always finds its files.
+    let stored = tokio::task::spawn_blocking(move || {
+        files
+            .into_iter()
+            .map(|f| {
+                let sha = f.upload.sha256.clone();
+                store
+                    .persist(Kind::Upload, f.upload)
+                    .map(|_| (f.sequence_id, f.file_name, f.format, sha))
+            })
+            .collect::<std::io::Result<Vec<_>>>()
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(crate::error::storage_error)?;
+    let now = state.now();
+    let id = random_id();
+    let mut tx = state.db.begin_write().await?;
+    if let Some(key) = idempotency_key
+        && let Some(prev) = submissions::by_idempotency_key(&mut *tx, who.team.id, key).await?
+    {
+        return Ok(prev.id);
+    }
+    check_window(track, now)?;
+    check_quota(&mut *tx, track, who.team.id, now).await?;
+    submissions::insert(
+        &mut *tx,
+        &id,
+        track.id,
+        who.team.id,
+        who.user.id,
+        metadata,
+        role == Role::Baseline,
+        idempotency_key,
+        now,
+    )
+    .await?;
+    for (sequence_id, name, format, sha) in &stored {
+        submissions::insert_file(&mut *tx, &id, *sequence_id, name, *format, sha).await?;
+    }
+    lifecycle::queue_new(&mut tx, &id, now).await?;
+    tx.commit().await?;
+    state.jobs_ready.notify_one();
+    tracing::info!(submission.id = %id, track = %track.slug, team = %who.team.name, files = stored.len(), "submission queued");
+    Ok(id)
+}
+
+/// The expected sequences of a track, for validation.
+///
+/// # Errors
+/// Database errors.
+pub async fn expected(state: &AppState, track_id: i64) -> ApiResult<Vec<ExpectedSequence>> {
+    Ok(sequences::of_track(state.db.pool(), track_id)
+        .await?
+        .into_iter()
+        .map(|s| ExpectedSequence {
+            id: s.id,
+            slug: s.slug,
+            gt_poses: usize::try_from(s.poses).ok(),
+        })
+        .collect())
+}
+
+/// Validates and queues a submission from a parsed form; returns its id.
+///
+/// # Errors
+/// 404 track, 409 closed, 429 over the limit, 422 bad files (all problems listed).
+pub async fn submit_form(
+    state: &AppState,
+    who: &TeamMember,
+    slug: &str,
+    mut form: Form,
+    key: Option<&str>,
+) -> ApiResult<String> {
+    let track = visible_track(state, slug, who.user.is_organiser).await?;
+    if let Some(prev) = existing(state, who.team.id, key).await? {
+        return Ok(prev.id);
+    }
+    state.limiter.check(
+        crate::ratelimit::UPLOAD,
+        &format!("team {}", who.team.id),
+        state.now(),
+    )?;
+    check_window(&track, state.now())?;
+    check_quota(state.db.pool(), &track, who.team.id, state.now()).await?;
+    let metadata = Metadata::from_fields(|name| form.text(name), &who.team.name);
+    let files = form.take_files("file");
+    let expected = expected(state, track.id).await?;
+    let (store, limit, max_poses) = (
+        state.store.clone(),
+        state.config.unzip_limit(),
+        track.params().max_poses,
+    );
+    let accepted = tokio::task::spawn_blocking(move || {
+        let files = upload::expand(&store, files, limit)?;
+        upload::validate_submission(&expected, files, max_poses)
+    })
+    .await
+    .map_err(ApiError::internal)??;
+    create(state, who, &track, &metadata, accepted, key, Role::Entry).await
+}
+
+/// What became of one sequence of a submission.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum SequenceStatus {
+    Done,
+    Failed,
+    /// The submission had no file for it.
+    Missing,
+}
+
+impl From<ResultStatus> for SequenceStatus {
+    fn from(s: ResultStatus) -> Self {
+        match s {
+            ResultStatus::Done => Self::Done,
+            ResultStatus::Failed => Self::Failed,
+        }
+    }
+}
+
+/// The track-level headline numbers of a submission (SPEC 5 `summary`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Headline {
+    /// Mean ATE over the present sequences, metres; `null` when none is present.
+    pub ate: Option<f64>,
+    pub r_p: f64,
+    pub r_r: f64,
+}
+
+/// One earlier or current scoring of a submission (organisers only).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ScoringView {
+    pub status: ResultStatus,
+    pub error: Option<String>,
+    pub evaluator_version: String,
+    /// The track's metric parameters it was scored with.
+    pub params: serde_json::Value,
+    pub scored_at: String,
+    /// True for the scoring whose results are shown.
+    pub current: bool,
+    pub sequences: BTreeMap<String, SequenceResult>,
+}
+
+/// One sequence of a submission.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SequenceResult {
+    pub status: SequenceStatus,
+    pub error: Option<String>,
+    pub ate: Option<f64>,
+    pub r_p: Option<f64>,
+    pub r_r: Option<f64>,
+    /// The full `slamboard eval --json` report: organisers and `full` tracks only.
+    pub report: Option<serde_json::Value>,
+}
+
+/// A submission (SPEC 5).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SubmissionResponse {
+    pub id: String,
+    pub track: String,
+    pub team: String,
+    pub status: SubmissionStatus,
+    pub error: Option<String>,
+    pub created_at: String,
+    pub finished_at: Option<String>,
+    pub complete: Option<bool>,
+    pub summary: Option<Headline>,
+    pub sequences: BTreeMap<String, SequenceResult>,
+    pub metadata: Metadata,
+    pub hidden: bool,
+    pub baseline: bool,
+    pub flagged: bool,
+    pub evaluator_version: Option<String>,
+    /// Every scoring, newest first: organisers only (absent for teams).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<Vec<ScoringView>>,
+}
+
+/// The per-sequence view of `results` for every sequence of the track; `round` applies the
+/// caller's precision and `full` says whether reports are included.
+fn sequence_results(
+    seqs: &[SequenceRow],
+    res: &[ResultRow],
+    round: &impl Fn(f64) -> f64,
+    full: bool,
+) -> BTreeMap<String, SequenceResult> {
+    seqs.iter()
+        .map(|q| {
+            let entry = match res.iter().find(|x| x.sequence_id == q.id) {
+                Some(x) => SequenceResult {
+                    status: x.status.into(),
+                    error: x.error.clone(),
+                    ate: x.ate.map(round),
+                    r_p: x.r_p.map(round),
+                    r_r: x.r_r.map(round),
+                    report: if full {
+                        x.report
+                            .as_deref()
+                            .and_then(|j| serde_json::from_str(j).ok())
+                    } else {
+                        None
+                    },
+                },
+                None => SequenceResult {
+                    status: SequenceStatus::Missing,
+                    error: None,
+                    ate: None,
+                    r_p: None,
+                    r_r: None,
+                    report: None,
+                },
+            };
+            (q.slug.clone(), entry)
+        })
+        .collect()
+}
+
+/// Every scoring of a submission with its per-sequence headline numbers, newest first.
+async fn history(
+    state: &AppState,
+    sub: &SubmissionRow,
+    seqs: &[SequenceRow],
+) -> ApiResult<Vec<ScoringView>> {
+    let scorings = results::scorings_of(state.db.pool(), &sub.id).await?;
+    let mut out = Vec::with_capacity(scorings.len());
+    for (i, g) in scorings.into_iter().enumerate() {
+        let res = results::of_scoring(state.db.pool(), g.id).await?;
+        out.push(ScoringView {
+            status: g.status,
+            error: g.error,
+            evaluator_version: g.evaluator_version,
+            params: serde_json::from_str(&g.params).map_err(ApiError::internal)?,
+            scored_at: rfc3339(g.created_at),
+            current: i == 0,
+            sequences: sequence_results(seqs, &res, &|v| v, false),
+        });
+    }
+    Ok(out)
+}
+
+/// Builds a submission's response for a caller: organisers and `full` tracks get reports
+/// and full precision, organisers also the history of scorings; teams on `aggregate`
+/// tracks get the headline numbers rounded (SPEC 7).
+///
+/// # Errors
+/// Database errors.
+pub async fn describe(
+    state: &AppState,
+    sub: &SubmissionRow,
+    organiser: bool,
+) -> ApiResult<SubmissionResponse> {
+    let track = tracks::by_id(state.db.pool(), sub.track_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("track"))?;
+    let seqs = sequences::of_track(state.db.pool(), track.id).await?;
+    let res = results::of_submission(state.db.pool(), &sub.id).await?;
+    let full = organiser || track.full_diagnostics();
+    let r = |v: f64| if full { v } else { shown(&track, v) };
+    let sequences = if sub.status.is_scored() {
+        sequence_results(&seqs, &res, &r, full)
+    } else {
+        BTreeMap::new()
+    };
+    let summary = (sub.status == SubmissionStatus::Done)
+        .then(|| ranking::summarize(&track, &seqs, sub, &res));
+    let history = if organiser {
+        Some(history(state, sub, &seqs).await?)
+    } else {
+        None
+    };
+    Ok(SubmissionResponse {
+        id: sub.id.clone(),
+        track: sub.track_slug.clone(),
+        team: sub.team_name.clone(),
+        status: sub.status,
+        error: sub.error.clone(),
+        created_at: rfc3339(sub.created_at),
+        finished_at: sub.finished_at.map(rfc3339),
+        complete: summary.as_ref().map(|s| s.complete),
+        summary: summary.map(|s| Headline {
+            ate: s.ate.map(r),
+            r_p: r(s.r_p),
+            r_r: r(s.r_r),
+        }),
+        sequences,
+        metadata: sub.metadata.clone(),
+        hidden: sub.hidden,
+        baseline: sub.baseline,
+        flagged: sub.flagged,
+        evaluator_version: sub.evaluator_version.clone(),
+        history,
+    })
+}
+
+/// The submission `id` if the caller may see it: its team's members and organisers. Others
+/// get a 404, as for a submission that does not exist.
+///
+/// # Errors
+/// 404.
+pub async fn visible_submission(
+    state: &AppState,
+    user: &crate::db::users::UserRow,
+    id: &str,
+) -> ApiResult<SubmissionRow> {
+    let sub = submissions::by_id(state.db.pool(), id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("submission"))?;
+    if user.is_organiser {
+        return Ok(sub);
+    }
+    let team = crate::db::teams::of_user(state.db.pool(), user.id).await?;
+    match team {
+        Some(t) if t.id == sub.team_id => Ok(sub),
+        _ => Err(ApiError::not_found("submission")),
+    }
+}
+
+/// Cancels a queued submission (its team, or an organiser).
+///
+/// # Errors
+/// 404 when not visible, 409 when it is no longer queued.
+pub async fn cancel_submission(
+    state: &AppState,
+    user: &crate::db::users::UserRow,
+    id: &str,
+) -> ApiResult<()> {
+    let sub = visible_submission(state, user, id).await?;
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    if !lifecycle::cancel(&mut tx, &sub.id, now).await? {
+        let current = submissions::by_id(&mut *tx, &sub.id)
+            .await?
+            .map_or(sub.status, |s| s.status);
+        return Err(ApiError::Conflict(format!(
+            "submission {} is {current}; only queued submissions can be cancelled",
+            sub.id
+        )));
+    }
+    tx.commit().await?;
+    state.boards.bump();
+    Ok(())
+}
+
+/// Queues every finished submission of a track again, to be scored with the current evaluator
+/// and the track's current parameters; returns how many.
+///
+/// # Errors
+/// Database errors.
+pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> {
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    let ids = submissions::rescorable(&mut *tx, track_id).await?;
+    let mut queued = 0;
+    for id in &ids {
+        if lifecycle::requeue_scored(&mut tx, id, now).await? {
+            queued += 1;
+        }
+    }
+    tx.commit().await?;
+    state.boards.bump();
+    state.jobs_ready.notify_one();
+    Ok(queued)
+}
+
+/// A change of a submission's organiser flags; absent fields keep their value.
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlagChange {
+    pub hidden: Option<bool>,
+    pub baseline: Option<bool>,
+    pub flagged: Option<bool>,
+}
+
+/// Changes a submission's organiser flags (the leaderboards follow at once); returns the
+/// submission as it now is.
+///
+/// # Errors
+/// 404 for an unknown submission, database errors.
+pub async fn set_flags(state: &AppState, id: &str, change: FlagChange) -> ApiResult<SubmissionRow> {
+    let mut tx = state.db.begin_write().await?;
+    let mut sub = submissions::by_id(&mut *tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("submission"))?;
+    sub.hidden = change.hidden.unwrap_or(sub.hidden);
+    sub.baseline = change.baseline.unwrap_or(sub.baseline);
+    sub.flagged = change.flagged.unwrap_or(sub.flagged);
+    submissions::set_flags(&mut *tx, id, sub.hidden, sub.baseline, sub.flagged).await?;
+    tx.commit().await?;
+    state.boards.bump();
+    Ok(sub)
+}
