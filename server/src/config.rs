@@ -16,6 +16,65 @@ pub enum LogFormat {
     Json,
 }
 
+/// The public address of a deployment, `scheme://host[:port]` (no path): the one source for
+/// absolute links, the session cookie's `Secure` flag, HSTS and the `Origin` that form posts
+/// must carry. Without one (the default), the server behaves as it does on localhost: links
+/// use the listening address, the cookie is `Secure` unless the request's host is local, no
+/// HSTS, and a form's `Origin` must name the request's own host.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PublicUrl {
+    origin: String,
+    https: bool,
+}
+
+impl PublicUrl {
+    /// Parses `http://host[:port]` or `https://host[:port]`, with an optional trailing `/`.
+    ///
+    /// # Errors
+    /// A message saying what is expected.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let bad = || {
+            format!(
+                "public URL must be http:// or https:// followed by a host and optional port, with no path (got '{text}')"
+            )
+        };
+        let trimmed = text.strip_suffix('/').unwrap_or(text);
+        let (https, rest) = if let Some(r) = trimmed.strip_prefix("https://") {
+            (true, r)
+        } else if let Some(r) = trimmed.strip_prefix("http://") {
+            (false, r)
+        } else {
+            return Err(bad());
+        };
+        let ok = !rest.is_empty()
+            && rest
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b".-:[]".contains(&b));
+        if !ok {
+            return Err(bad());
+        }
+        Ok(Self {
+            origin: format!("{}://{}", if https { "https" } else { "http" }, rest.to_ascii_lowercase()),
+            https,
+        })
+    }
+
+    /// `scheme://host[:port]`, as browsers send it in `Origin`.
+    pub fn origin(&self) -> &str {
+        &self.origin
+    }
+
+    /// True for an `https://` address: cookies are `Secure` and HSTS is sent.
+    pub fn is_https(&self) -> bool {
+        self.https
+    }
+
+    /// The absolute link to `path` (which starts with `/`).
+    pub fn link(&self, path: &str) -> String {
+        format!("{}{path}", self.origin)
+    }
+}
+
 /// Options of `slamboard serve` (and, for the worker part, `slamboard worker`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeConfig {
@@ -68,6 +127,11 @@ pub struct ServeConfig {
     /// Log format.
     #[arg(long, env = "SLAMBOARD_LOG_FORMAT", value_enum, default_value = "text")]
     pub log_format: LogFormat,
+    /// The site's public address, e.g. `https://board.example.org`: absolute links, the
+    /// cookie `Secure` flag, HSTS and the expected `Origin` of form posts come from it.
+    /// Unset: the behaviour suits localhost (links use the listening address).
+    #[arg(long, env = "SLAMBOARD_PUBLIC_URL", value_parser = PublicUrl::parse)]
+    pub public_url: Option<PublicUrl>,
 }
 
 impl ServeConfig {
@@ -88,7 +152,15 @@ impl ServeConfig {
             busy_timeout_ms: 10_000,
             db_connection_lifetime_s: 60,
             log_format: LogFormat::Text,
+            public_url: None,
         }
+    }
+
+    /// The base of absolute links: the public URL, or the listening address `addr`.
+    pub fn base_url(&self, addr: std::net::SocketAddr) -> String {
+        self.public_url
+            .as_ref()
+            .map_or_else(|| format!("http://{addr}"), |u| u.origin().to_owned())
     }
 
     /// Largest upload body, bytes.
@@ -104,5 +176,24 @@ impl ServeConfig {
     /// Path of the database file.
     pub fn db_path(&self) -> PathBuf {
         self.data_dir.join("slamboard.db")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_public_url_is_an_origin_and_anything_else_is_refused_with_the_form_expected() {
+        let u = PublicUrl::parse("https://Board.Example.org/").expect("valid");
+        assert_eq!(u.origin(), "https://board.example.org");
+        assert!(u.is_https());
+        assert_eq!(u.link("/tracks/t"), "https://board.example.org/tracks/t");
+        let local = PublicUrl::parse("http://127.0.0.1:8080").expect("valid");
+        assert!(!local.is_https());
+        for bad in ["board.example.org", "ftp://x", "https://", "https://x/path", "https://x?q"] {
+            let e = PublicUrl::parse(bad).expect_err(bad);
+            assert!(e.contains("no path"), "{e}");
+        }
     }
 }

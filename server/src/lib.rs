@@ -48,6 +48,18 @@ pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; 
 
 /// The whole app for `state`.
 pub fn router(state: AppState) -> Router {
+    // HSTS only where the public address is https (a localhost deployment must not pin it).
+    let hsts = state
+        .config
+        .public_url
+        .as_ref()
+        .is_some_and(config::PublicUrl::is_https)
+        .then(|| {
+            SetResponseHeaderLayer::overriding(
+                header::STRICT_TRANSPORT_SECURITY,
+                HeaderValue::from_static("max-age=31536000"),
+            )
+        });
     routes::api(&state)
         .merge(pages::router(&state))
         .route("/metrics", axum::routing::get(routes::metrics::scrape))
@@ -79,6 +91,7 @@ pub fn router(state: AppState) -> Router {
             axum::http::StatusCode::REQUEST_TIMEOUT,
             std::time::Duration::from_secs(state.config.request_timeout_s),
         ))
+        .layer(tower::util::option_layer(hsts))
         .layer(axum::middleware::from_fn(request_span))
         .with_state(state)
 }
@@ -152,14 +165,17 @@ pub async fn serve_state(
         );
     }
     if state.config.demo {
-        demo::seed_once(&state, &format!("http://{addr}")).await?;
+        demo::seed_once(&state, &state.config.base_url(addr)).await?;
     }
     let cancel = CancellationToken::new();
     let worker = state.config.in_process_worker.then(|| {
         let w = Worker::new(state.clone(), format!("serve-{}", std::process::id()));
         tokio::spawn(w.run(cancel.clone()))
     });
-    tracing::info!("slamboard listening on http://{addr}");
+    tracing::info!(
+        "slamboard listening on http://{addr} (public address {})",
+        state.config.base_url(addr)
+    );
     let app = router(state.clone());
     let stop = cancel.clone();
     axum::serve(

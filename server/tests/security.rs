@@ -647,6 +647,60 @@ async fn cross_site_form_posts_are_refused_and_same_site_ones_accepted() {
 }
 
 #[tokio::test]
+async fn the_public_url_decides_the_secure_cookie_hsts_and_the_accepted_origin() {
+    let app = TestApp::with_config(|c| {
+        c.public_url = Some(
+            slamboard_server::config::PublicUrl::parse("https://board.example.org")
+                .expect("a public URL"),
+        );
+    })
+    .await;
+    app.team("alice", "Alpha").await;
+    let ct = Some("application/x-www-form-urlencoded");
+    let body = b"username=alice&password=a-long-password".to_vec();
+    // Behind a TLS proxy the app sees a local Host; the cookie is Secure all the same.
+    let ok = app
+        .with_headers(
+            "POST",
+            "/login",
+            &[
+                ("origin", "https://board.example.org".into()),
+                ("host", "127.0.0.1:8080".into()),
+            ],
+            ct,
+            body.clone(),
+        )
+        .await;
+    assert_eq!(ok.status, StatusCode::SEE_OTHER, "{}", ok.text());
+    let cookie = ok.headers["set-cookie"].to_str().expect("ascii");
+    assert!(cookie.contains("; Secure"), "{cookie}");
+    assert_eq!(
+        ok.headers
+            .get("strict-transport-security")
+            .and_then(|v| v.to_str().ok()),
+        Some("max-age=31536000")
+    );
+    // An Origin that merely matches the Host is not the public origin.
+    let local_origin = app
+        .with_headers(
+            "POST",
+            "/login",
+            &[
+                ("origin", "http://127.0.0.1:8080".into()),
+                ("host", "127.0.0.1:8080".into()),
+            ],
+            ct,
+            body,
+        )
+        .await;
+    assert_eq!(local_origin.status, StatusCode::FORBIDDEN);
+    // Without a public URL there is no HSTS (a localhost deployment must not pin it).
+    let plain = TestApp::new().await;
+    let home = plain.get("/", None).await;
+    assert!(!home.headers.contains_key("strict-transport-security"));
+}
+
+#[tokio::test]
 async fn session_cookies_are_httponly_samesite_secure_off_localhost_rotated_and_expire() {
     let app = TestApp::new().await;
     app.team("alice", "Alpha").await;

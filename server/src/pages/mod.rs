@@ -16,7 +16,7 @@ pub mod team;
 use std::sync::OnceLock;
 
 use axum::Router;
-use axum::extract::{DefaultBodyLimit, FromRequestParts, Request};
+use axum::extract::{DefaultBodyLimit, FromRequestParts, Request, State};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
@@ -280,7 +280,12 @@ pub async fn start_session(
     }
     let secret = crate::auth::random_secret("");
     sessions::insert(state.db.pool(), &hash_secret(&secret), user_id, state.now()).await?;
-    let secure = if is_local(headers) { "" } else { "; Secure" };
+    let secure = match &state.config.public_url {
+        Some(u) if u.is_https() => "; Secure",
+        Some(_) => "",
+        None if is_local(headers) => "",
+        None => "; Secure",
+    };
     HeaderValue::from_str(&format!(
         "{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Lax; Max-Age=43200{secure}"
     ))
@@ -301,8 +306,9 @@ pub async fn end_session(state: &AppState, headers: &HeaderMap) -> Result<Header
 }
 
 /// Refuses state-changing requests that come from another site: `Sec-Fetch-Site` must be
-/// `same-origin` or `none` when sent, and `Origin`, when sent, must name this host.
-async fn same_origin_only(req: Request, next: Next) -> Response {
+/// `same-origin` or `none` when sent, and `Origin`, when sent, must be the public URL's
+/// origin (or, without one, name this request's host).
+async fn same_origin_only(State(state): State<AppState>, req: Request, next: Next) -> Response {
     if req.method() != Method::GET && req.method() != Method::HEAD {
         let h = req.headers();
         let site = h.get("sec-fetch-site").and_then(|v| v.to_str().ok());
@@ -314,7 +320,10 @@ async fn same_origin_only(req: Request, next: Next) -> Response {
         let bad_origin = h
             .get(header::ORIGIN)
             .and_then(|v| v.to_str().ok())
-            .is_some_and(|o| o.split_once("://").map(|(_, rest)| rest) != Some(host));
+            .is_some_and(|o| match &state.config.public_url {
+                Some(u) => !o.eq_ignore_ascii_case(u.origin()),
+                None => o.split_once("://").map(|(_, rest)| rest) != Some(host),
+            });
         if cross_site || bad_origin {
             return PageError(ApiError::Forbidden(
                 "cross-site form posts are refused".into(),
@@ -450,7 +459,10 @@ pub fn router(state: &AppState) -> Router<AppState> {
             };
             router.route(path, handler.layer(DefaultBodyLimit::max(limit)))
         })
-        .layer(middleware::from_fn(same_origin_only))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            same_origin_only,
+        ))
 }
 
 /// Redirect after a successful form post (303, so the browser GETs the target).
