@@ -54,7 +54,11 @@ impl PublicUrl {
             return Err(bad());
         }
         Ok(Self {
-            origin: format!("{}://{}", if https { "https" } else { "http" }, rest.to_ascii_lowercase()),
+            origin: format!(
+                "{}://{}",
+                if https { "https" } else { "http" },
+                rest.to_ascii_lowercase()
+            ),
             https,
         })
     }
@@ -191,7 +195,13 @@ mod tests {
         assert_eq!(u.link("/tracks/t"), "https://board.example.org/tracks/t");
         let local = PublicUrl::parse("http://127.0.0.1:8080").expect("valid");
         assert!(!local.is_https());
-        for bad in ["board.example.org", "ftp://x", "https://", "https://x/path", "https://x?q"] {
+        for bad in [
+            "board.example.org",
+            "ftp://x",
+            "https://",
+            "https://x/path",
+            "https://x?q",
+        ] {
             let e = PublicUrl::parse(bad).expect_err(bad);
             assert!(e.contains("no path"), "{e}");
         }

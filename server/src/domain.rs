@@ -3,6 +3,8 @@
 //! `CHECK` constraints allow, the API accepts and the pages show; rows are decoded into them
 //! when they are read, so a value the schema does not allow is a decoding error, never a
 //! silent default. (The evaluator's `AlignMode` and `Format` are the other two closed sets.)
+//! The Table-2 metadata of a submission is defined here too, once for the row, the API, the
+//! forms and the command line.
 
 /// Defines an enum whose variants have one text form each, used by serde (JSON and forms),
 /// sqlx (SQLite TEXT) and `Display`/`FromStr`.
@@ -144,6 +146,97 @@ closed_set! {
         Mean = "mean",
         /// Weighted by GT path length.
         LengthWeighted = "length_weighted",
+    }
+}
+
+/// The metadata a team gives with a submission (the columns of the paper's Table 2). This
+/// struct is the one definition of the fields: the row flattens it, the API and the pages
+/// read forms with [`Metadata::from_fields`], and `slamboard submit` takes the same fields as
+/// flags and sends [`Metadata::pairs`].
+#[derive(
+    Debug,
+    Clone,
+    Default,
+    PartialEq,
+    serde::Serialize,
+    serde::Deserialize,
+    sqlx::FromRow,
+    clap::Args,
+)]
+pub struct Metadata {
+    /// Method name (the team's name when empty).
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub method: String,
+    /// What the method does.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub description: String,
+    /// Link to the paper.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub paper_url: String,
+    /// Link to the code.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub code_url: String,
+    /// Kind of odometry (e.g. LiDAR-inertial).
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub odometry_type: String,
+    /// Sensors used.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub sensors: String,
+    /// Hardware it ran on.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub hardware: String,
+    /// Runtime per frame, ms.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub runtime_ms: String,
+    /// CPU / GPU use, %.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub cpu_gpu: String,
+    /// Memory use.
+    #[arg(long, default_value = "", hide_default_value = true)]
+    pub ram: String,
+}
+
+impl Metadata {
+    /// Builds the metadata from a lookup of field name to text (a form); an empty method is
+    /// `default_method` (the team's name).
+    pub fn from_fields(mut get: impl FnMut(&str) -> String, default_method: &str) -> Self {
+        let mut m = Self {
+            method: get("method"),
+            description: get("description"),
+            paper_url: get("paper_url"),
+            code_url: get("code_url"),
+            odometry_type: get("odometry_type"),
+            sensors: get("sensors"),
+            hardware: get("hardware"),
+            runtime_ms: get("runtime_ms"),
+            cpu_gpu: get("cpu_gpu"),
+            ram: get("ram"),
+        };
+        if m.method.trim().is_empty() {
+            default_method.clone_into(&mut m.method);
+        }
+        m
+    }
+
+    /// The fields as `(form name, value)` pairs, in Table 2's order.
+    pub fn pairs(&self) -> [(&'static str, &str); 10] {
+        [
+            ("method", &self.method),
+            ("description", &self.description),
+            ("paper_url", &self.paper_url),
+            ("code_url", &self.code_url),
+            ("odometry_type", &self.odometry_type),
+            ("sensors", &self.sensors),
+            ("hardware", &self.hardware),
+            ("runtime_ms", &self.runtime_ms),
+            ("cpu_gpu", &self.cpu_gpu),
+            ("ram", &self.ram),
+        ]
+    }
+
+    /// The form names of the fields, in Table 2's order.
+    pub fn names() -> [&'static str; 10] {
+        Self::default().pairs().map(|(name, _)| name)
     }
 }
 

@@ -1022,6 +1022,22 @@ async fn rescoring_keeps_the_earlier_result_in_a_history_that_only_organisers_se
 
     let team_view = app.submission(&id, &alice).await;
     assert!(team_view.get("history").is_none(), "{team_view}");
+    let page = |cookie: String| {
+        let (app, id) = (&app, &id);
+        async move {
+            app.get_with_cookie(&format!("/submissions/{id}"), &cookie)
+                .await
+                .text()
+        }
+    };
+    let org_page = page(app.login_cookie("org", "organiser-password").await).await;
+    assert!(
+        org_page.contains(r#"id="history""#),
+        "organisers see the history"
+    );
+    assert!(org_page.contains("align none") && org_page.contains("align se3"));
+    let team_page = page(app.login_cookie("alice", "a-long-password").await).await;
+    assert!(!team_page.contains(r#"id="history""#), "teams do not");
     // The leaderboard ranks the current (newest) result only.
     let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
     assert_eq!(lb["rows"].as_array().map(Vec::len), Some(1));

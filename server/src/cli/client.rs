@@ -53,27 +53,9 @@ pub struct SubmitArgs {
     /// Track to submit to.
     #[arg(long)]
     pub track: String,
-    /// Method name (the team's name when absent).
-    #[arg(long)]
-    pub method: Option<String>,
-    #[arg(long)]
-    pub description: Option<String>,
-    #[arg(long)]
-    pub paper_url: Option<String>,
-    #[arg(long)]
-    pub code_url: Option<String>,
-    #[arg(long)]
-    pub odometry_type: Option<String>,
-    #[arg(long)]
-    pub sensors: Option<String>,
-    #[arg(long)]
-    pub hardware: Option<String>,
-    #[arg(long)]
-    pub runtime_ms: Option<String>,
-    #[arg(long)]
-    pub cpu_gpu: Option<String>,
-    #[arg(long)]
-    pub ram: Option<String>,
+    /// The Table-2 metadata of the method.
+    #[command(flatten)]
+    pub metadata: crate::domain::Metadata,
     /// Make a retry of this command return the first submission instead of a second one.
     #[arg(long)]
     pub idempotency_key: Option<String>,
@@ -430,20 +412,9 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
             reqwest::multipart::Part::stream_with_length(reqwest::Body::wrap_stream(stream), total)
                 .file_name("submission.zip");
         let mut form = reqwest::multipart::Form::new().part("file", part);
-        for (name, value) in [
-            ("method", &args.method),
-            ("description", &args.description),
-            ("paper_url", &args.paper_url),
-            ("code_url", &args.code_url),
-            ("odometry_type", &args.odometry_type),
-            ("sensors", &args.sensors),
-            ("hardware", &args.hardware),
-            ("runtime_ms", &args.runtime_ms),
-            ("cpu_gpu", &args.cpu_gpu),
-            ("ram", &args.ram),
-        ] {
-            if let Some(v) = value {
-                form = form.text(name, v.clone());
+        for (name, value) in args.metadata.pairs() {
+            if !value.is_empty() {
+                form = form.text(name, value.to_owned());
             }
         }
         let mut req = http

@@ -5,22 +5,7 @@ use sqlx::SqliteExecutor;
 
 use crate::domain::SubmissionStatus;
 
-/// The metadata a team gives with a submission (the columns of the paper's Table 2). This
-/// struct is the one definition of the fields: the row flattens it, the API, the pages
-/// and the CLI use [`Metadata::from_fields`] and [`Metadata::pairs`] for the names.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize, sqlx::FromRow)]
-pub struct Metadata {
-    pub method: String,
-    pub description: String,
-    pub paper_url: String,
-    pub code_url: String,
-    pub odometry_type: String,
-    pub sensors: String,
-    pub hardware: String,
-    pub runtime_ms: String,
-    pub cpu_gpu: String,
-    pub ram: String,
-}
+pub use crate::domain::Metadata;
 
 /// A row of `submissions` with its team's name and track's slug.
 #[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
@@ -42,50 +27,6 @@ pub struct SubmissionRow {
     pub started_at: Option<i64>,
     pub finished_at: Option<i64>,
     pub evaluator_version: Option<String>,
-}
-
-impl Metadata {
-    /// Builds the metadata from a lookup of field name to text (a form); an empty method is
-    /// `default_method` (the team's name).
-    pub fn from_fields(mut get: impl FnMut(&str) -> String, default_method: &str) -> Self {
-        let mut m = Self {
-            method: get("method"),
-            description: get("description"),
-            paper_url: get("paper_url"),
-            code_url: get("code_url"),
-            odometry_type: get("odometry_type"),
-            sensors: get("sensors"),
-            hardware: get("hardware"),
-            runtime_ms: get("runtime_ms"),
-            cpu_gpu: get("cpu_gpu"),
-            ram: get("ram"),
-        };
-        if m.method.trim().is_empty() {
-            default_method.clone_into(&mut m.method);
-        }
-        m
-    }
-
-    /// The fields as `(form name, value)` pairs, in Table 2's order.
-    pub fn pairs(&self) -> [(&'static str, &str); 10] {
-        [
-            ("method", &self.method),
-            ("description", &self.description),
-            ("paper_url", &self.paper_url),
-            ("code_url", &self.code_url),
-            ("odometry_type", &self.odometry_type),
-            ("sensors", &self.sensors),
-            ("hardware", &self.hardware),
-            ("runtime_ms", &self.runtime_ms),
-            ("cpu_gpu", &self.cpu_gpu),
-            ("ram", &self.ram),
-        ]
-    }
-
-    /// The form names of the fields, in Table 2's order.
-    pub fn names() -> [&'static str; 10] {
-        Self::default().pairs().map(|(name, _)| name)
-    }
 }
 
 /// The shared `SELECT ... FROM ... JOIN ...` followed by the given SQL, as one static string.
