@@ -80,8 +80,7 @@ async fn app(demo: bool) -> App {
 
 /// A track `t` ("Test track", public) with the real fr1/xyz and fr2/desk ground truths.
 async fn track_with_ground_truth(app: &App) {
-    use slamboard_server::tracks::{TrackSettings, add_ground_truth, create_track};
-    use slamboard_server::upload::multipart::Form;
+    use slamboard_server::tracks::{NewSequence, TrackSettings, add_ground_truth, create_track};
     let t = create_track(
         &app.state,
         TrackSettings {
@@ -96,9 +95,6 @@ async fn track_with_ground_truth(app: &App) {
         ("fr1", "freiburg1_xyz-groundtruth.txt"),
         ("fr2", "fr2_desk_groundtruth.txt"),
     ] {
-        let mut form = Form::default();
-        form.text.insert("slug".into(), slug.into());
-        form.text.insert("category".into(), "geometric".into());
         let upload = app
             .state
             .store
@@ -107,14 +103,19 @@ async fn track_with_ground_truth(app: &App) {
                 u64::MAX,
             )
             .expect("temp");
-        form.files.push((
-            "file".into(),
-            slamboard_server::upload::IncomingFile {
+        let new = NewSequence {
+            slug: slug.into(),
+            name: String::new(),
+            category: "geometric".into(),
+            description: String::new(),
+            format: slamboard_evaluator::formats::Format::Auto,
+            gt: slamboard_server::upload::IncomingFile {
                 name: file.into(),
                 upload,
             },
-        ));
-        add_ground_truth(&app.state, &t, form)
+            times: None,
+        };
+        add_ground_truth(&app.state, &t, new)
             .await
             .expect("gt accepted");
     }

@@ -5,6 +5,8 @@
 
 use std::fmt::Write;
 
+use slamboard_evaluator::formats::Format;
+
 use crate::auth::{self, TeamMember};
 use crate::db::submissions::Metadata;
 use crate::db::{settings, teams, tracks, users};
@@ -12,8 +14,7 @@ use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 use crate::store::Store;
 use crate::submissions::Role;
-use crate::tracks::{TrackSettings, add_ground_truth, create_track};
-use crate::upload::multipart::Form;
+use crate::tracks::{NewSequence, TrackSettings, add_ground_truth, create_track};
 use crate::upload::{self, IncomingFile};
 
 const SEEDED_KEY: &str = "demo_seeded";
@@ -347,20 +348,16 @@ async fn seed(state: &AppState) -> ApiResult<String> {
         for (slug, name, category) in dt.sequences {
             let gt = ground_truth(seed);
             seed += 1;
-            let mut form = Form::default();
-            for (k, v) in [
-                ("slug", *slug),
-                ("name", *name),
-                ("category", *category),
-                ("format", "tum"),
-            ] {
-                form.text.insert(k.into(), v.into());
-            }
-            form.files.push((
-                "file".into(),
-                temp_file(&state.store, &format!("{slug}_gt.txt"), &tum(&gt))?,
-            ));
-            add_ground_truth(state, &track, form).await?;
+            let new = NewSequence {
+                slug: (*slug).into(),
+                name: (*name).into(),
+                category: (*category).into(),
+                description: String::new(),
+                format: Format::Tum,
+                gt: temp_file(&state.store, &format!("{slug}_gt.txt"), &tum(&gt))?,
+                times: None,
+            };
+            add_ground_truth(state, &track, new).await?;
             gts.push((slug, gt));
         }
         let expected = crate::submissions::expected(state, track.id).await?;

@@ -1,8 +1,8 @@
 //! Track and sequence rules: who may see a track, the settings organisers may set and how
 //! they are checked, creating and saving tracks, and validating and storing a ground truth as
 //! a sequence. The API (`routes::tracks`), the organiser pages, the demo and the admin CLI all
-//! call these, so each rule is written once; none of them knows about HTTP beyond the
-//! multipart form a ground truth arrives in.
+//! call these, so each rule is written once; none of them knows about HTTP (a ground truth
+//! arrives as a [`NewSequence`]).
 
 use serde::Deserialize;
 use slamboard_evaluator::AlignMode;
@@ -15,8 +15,8 @@ use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibil
 use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 use crate::store::Kind;
-use crate::upload::multipart;
-use crate::upload::parse_named;
+use crate::upload::multipart::Form;
+use crate::upload::{IncomingFile, parse_named};
 
 /// The track `slug` if the caller may see it (hidden tracks: organisers only; others 404).
 ///
@@ -221,33 +221,69 @@ pub async fn create_track(state: &AppState, mut s: TrackSettings) -> ApiResult<T
     Ok(t)
 }
 
+/// A ground truth as an organiser sends it, before validation.
+#[derive(Debug)]
+pub struct NewSequence {
+    pub slug: String,
+    /// The slug when empty.
+    pub name: String,
+    pub category: String,
+    pub description: String,
+    pub format: Format,
+    pub gt: IncomingFile,
+    /// KITTI ground truth only: its `times.txt`.
+    pub times: Option<IncomingFile>,
+}
+
+impl NewSequence {
+    /// Reads the fields of a ground-truth upload form: `slug`, `name`, `category`,
+    /// `description`, `format` (`auto` when empty), exactly one `file`, an optional `times`.
+    ///
+    /// # Errors
+    /// 422 for an unknown format or not exactly one ground-truth file.
+    pub fn from_form(mut form: Form) -> ApiResult<Self> {
+        let format = match form.text("format").as_str() {
+            "" => Format::Auto,
+            other => other.parse().map_err(ApiError::Unprocessable)?,
+        };
+        let mut gt_files = form.take_files("file");
+        if gt_files.len() != 1 {
+            return Err(ApiError::Unprocessable(
+                "send exactly one ground-truth file in the field 'file'".into(),
+            ));
+        }
+        Ok(Self {
+            slug: form.text("slug"),
+            name: form.text("name"),
+            category: form.text("category"),
+            description: form.text("description"),
+            format,
+            gt: gt_files.remove(0),
+            times: form.take_files("times").into_iter().next(),
+        })
+    }
+}
+
 /// Validates and stores a ground truth (and KITTI times) as a new sequence of `track`.
 ///
 /// # Errors
-/// 422 for a bad file, no stamps or no velocity sample; 409 for a taken slug.
+/// 422 for a bad slug or file, no stamps or no velocity sample; 409 for a taken slug.
 pub async fn add_ground_truth(
     state: &AppState,
     track: &TrackRow,
-    mut form: multipart::Form,
+    new: NewSequence,
 ) -> ApiResult<SequenceRow> {
-    let slug = form.text("slug");
-    check_slug("sequence", &slug)?;
-    let name = Some(form.text("name"))
-        .filter(|n| !n.is_empty())
-        .unwrap_or_else(|| slug.clone());
-    let format: Format = Some(form.text("format"))
-        .filter(|f| !f.is_empty())
-        .unwrap_or_else(|| "auto".into())
-        .parse()
-        .map_err(ApiError::Unprocessable)?;
-    let mut gt_files = form.take_files("file");
-    if gt_files.len() != 1 {
-        return Err(ApiError::Unprocessable(
-            "send exactly one ground-truth file in the field 'file'".into(),
-        ));
-    }
-    let gt_file = gt_files.remove(0);
-    let times_file = form.take_files("times").into_iter().next();
+    check_slug("sequence", &new.slug)?;
+    let NewSequence {
+        slug,
+        name,
+        category,
+        description,
+        format,
+        gt: gt_file,
+        times: times_file,
+    } = new;
+    let name = if name.is_empty() { slug.clone() } else { name };
     let params = track.params();
     let (gt_file, times_file, parsed, samples) = tokio::task::spawn_blocking(move || {
         let mut parsed = parse_named(
@@ -288,8 +324,8 @@ pub async fn add_ground_truth(
         track_id: track.id,
         slug,
         name,
-        category: form.text("category"),
-        description: form.text("description"),
+        category,
+        description,
         gt_format: parsed.format,
         gt_sha256: gt_file.upload.sha256.clone(),
         times_sha256: times_file.as_ref().map(|t| t.upload.sha256.clone()),

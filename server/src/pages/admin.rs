@@ -14,7 +14,8 @@ use crate::error::ApiError;
 use crate::state::AppState;
 use crate::submissions::rescore_track;
 use crate::tracks::{
-    TrackSettings, add_ground_truth, apply, create_track as create_track_service, visible_track,
+    NewSequence, TrackSettings, add_ground_truth, apply, create_track as create_track_service,
+    visible_track,
 };
 use crate::upload::multipart;
 
@@ -218,7 +219,7 @@ pub async fn add_sequence(
     user.require_organiser()?;
     let t = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
-    match add_ground_truth(&state, &t, form).await {
+    match async { add_ground_truth(&state, &t, NewSequence::from_form(form)?).await }.await {
         Ok(_) => Ok(see_other(&format!("/admin/tracks/{slug}"))),
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,

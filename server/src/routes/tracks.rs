@@ -16,7 +16,7 @@ use crate::error::{ApiError, ApiResult};
 use crate::routes::JsonBody;
 use crate::state::AppState;
 use crate::tracks::{
-    TrackSettings, add_ground_truth, apply, create_track, save_track, visible_track,
+    NewSequence, TrackSettings, add_ground_truth, apply, create_track, save_track, visible_track,
 };
 use crate::upload::multipart::{self, Upload};
 
@@ -163,7 +163,7 @@ pub async fn add_sequence(
 ) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
     let track = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
-    let seq = add_ground_truth(&state, &track, form).await?;
+    let seq = add_ground_truth(&state, &track, NewSequence::from_form(form)?).await?;
     Ok((
         StatusCode::CREATED,
         Json(serde_json::json!({"slug": seq.slug, "poses": seq.poses, "length_m": seq.length_m})),
