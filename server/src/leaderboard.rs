@@ -18,6 +18,12 @@ use crate::ranking::{self, Row};
 use crate::state::AppState;
 use crate::tracks::visible_track;
 
+/// True when the caller may see the leaderboard of a track it may see: a public leaderboard,
+/// or an organiser.
+pub fn shows_leaderboard(track: &TrackRow, organiser: bool) -> bool {
+    track.leaderboard_is_public() || organiser
+}
+
 /// The track `slug` if the caller may see its leaderboard: the track must be visible
 /// ([`visible_track`]) and its leaderboard public, unless the caller is an organiser.
 ///
@@ -29,7 +35,7 @@ pub async fn visible_leaderboard(
     organiser: bool,
 ) -> ApiResult<TrackRow> {
     let track = visible_track(state, slug, organiser).await?;
-    if track.leaderboard_is_public() || organiser {
+    if shows_leaderboard(&track, organiser) {
         Ok(track)
     } else {
         Err(ApiError::not_found(&format!(

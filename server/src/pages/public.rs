@@ -13,7 +13,7 @@ use crate::db::tracks::TrackRow;
 use crate::db::{settings, tracks};
 use crate::domain::PrimaryMetric;
 use crate::error::ApiError;
-use crate::leaderboard::{rows, shown, visible_leaderboard};
+use crate::leaderboard::{rows, shown, shows_leaderboard, visible_leaderboard};
 use crate::ranking::Row;
 use crate::state::AppState;
 
@@ -58,7 +58,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
     let mut cards = Vec::new();
     for t in tracks::list(state.db.pool(), user.is_organiser()).await? {
         let (seqs, ranked) = rows(&state, &t).await?;
-        let leaderboard_public = t.leaderboard_is_public() || user.is_organiser();
+        let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
         let top = if leaderboard_public {
             ranked
                 .iter()
