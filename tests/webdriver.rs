@@ -1,30 +1,32 @@
-//! A small W3C WebDriver client over HTTP (enough for slamboard's browser tests), driving
-//! Debian's `chromedriver` and headless `chromium`, both started here on free ports.
+//! The browser of slamboard's browser tests: Debian's `chromedriver` and headless `chromium`,
+//! both started here on a free port with a fresh profile, driven through fantoccini (a
+//! maintained W3C WebDriver client). The methods below are the few steps the tests repeat,
+//! with errors as text so a failing step names its selector.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use serde_json::{Value, json};
+use fantoccini::elements::Element;
+use fantoccini::{Client, ClientBuilder, Locator};
+use serde_json::json;
 
 /// A browser session (and the chromedriver process behind it).
 pub struct Browser {
-    http: reqwest::Client,
-    session: String,
+    client: Client,
     driver: Child,
-    base: String,
     _profile: tempfile::TempDir,
 }
-
-/// A found element.
-#[derive(Clone)]
-pub struct Element(String);
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .expect("a free port")
+}
+
+fn text_error(what: &str) -> impl Fn(fantoccini::error::CmdError) -> String + '_ {
+    move |e| format!("{what}: {e}")
 }
 
 impl Browser {
@@ -40,18 +42,8 @@ impl Browser {
             .stderr(Stdio::null())
             .spawn()
             .expect("chromedriver must be installed (apt-get install chromium chromium-driver); .ci/run installs it");
-        let base = format!("http://127.0.0.1:{port}");
-        let http = reqwest::Client::new();
-        let started = Instant::now();
-        while http.get(format!("{base}/status")).send().await.is_err() {
-            assert!(
-                started.elapsed() < Duration::from_secs(20),
-                "chromedriver did not start"
-            );
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
         let profile = tempfile::tempdir().expect("profile dir");
-        let args = vec![
+        let args = [
             "--headless".to_owned(),
             "--no-sandbox".to_owned(),
             "--disable-gpu".to_owned(),
@@ -62,171 +54,101 @@ impl Browser {
             "--window-size=1280,1600".to_owned(),
             format!("--user-data-dir={}", profile.path().display()),
         ];
-        let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome", "goog:chromeOptions": {"binary": "/usr/bin/chromium", "args": args}}}});
-        let resp: Value = http
-            .post(format!("{base}/session"))
-            .json(&caps)
-            .send()
-            .await
-            .expect("new session")
-            .json()
-            .await
-            .expect("json");
-        let session = resp["value"]["sessionId"]
-            .as_str()
-            .unwrap_or_else(|| panic!("no session: {resp}"))
-            .to_owned();
+        let mut caps = serde_json::Map::new();
+        caps.insert(
+            "goog:chromeOptions".into(),
+            json!({"binary": "/usr/bin/chromium", "args": args}),
+        );
+        let url = format!("http://127.0.0.1:{port}");
+        let started = Instant::now();
+        // chromedriver takes a moment to listen; a refused connection is retried.
+        let client = loop {
+            let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+            match ClientBuilder::new(connector)
+                .capabilities(caps.clone())
+                .connect(&url)
+                .await
+            {
+                Ok(c) => break c,
+                Err(e) => {
+                    assert!(
+                        started.elapsed() < Duration::from_secs(20),
+                        "no browser session within 20 s: {e}"
+                    );
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            }
+        };
         Self {
-            http,
-            session,
+            client,
             driver,
-            base,
             _profile: profile,
-        }
-    }
-
-    async fn call(
-        &self,
-        method: reqwest::Method,
-        path: &str,
-        body: Option<Value>,
-    ) -> Result<Value, String> {
-        let url = format!("{}/session/{}{path}", self.base, self.session);
-        let mut req = self.http.request(method, url);
-        if let Some(b) = body {
-            req = req.json(&b);
-        }
-        let resp = req.send().await.map_err(|e| e.to_string())?;
-        let status = resp.status();
-        let v: Value = resp.json().await.map_err(|e| e.to_string())?;
-        if status.is_success() {
-            Ok(v["value"].clone())
-        } else {
-            Err(format!("webdriver {path}: {}", v["value"]["message"]))
         }
     }
 
     /// Opens `url`.
     pub async fn goto(&self, url: &str) -> Result<(), String> {
-        self.call(reqwest::Method::POST, "/url", Some(json!({"url": url})))
-            .await
-            .map(|_| ())
+        self.client.goto(url).await.map_err(text_error(url))
     }
 
     /// The current URL.
     pub async fn url(&self) -> Result<String, String> {
         Ok(self
-            .call(reqwest::Method::GET, "/url", None)
-            .await?
-            .as_str()
-            .unwrap_or_default()
-            .to_owned())
+            .client
+            .current_url()
+            .await
+            .map_err(text_error("url"))?
+            .to_string())
     }
 
     /// The page title.
     pub async fn title(&self) -> Result<String, String> {
-        Ok(self
-            .call(reqwest::Method::GET, "/title", None)
-            .await?
-            .as_str()
-            .unwrap_or_default()
-            .to_owned())
+        self.client.title().await.map_err(text_error("title"))
     }
 
     /// Elements matching a CSS selector.
     pub async fn find_all(&self, css: &str) -> Result<Vec<Element>, String> {
-        let v = self
-            .call(
-                reqwest::Method::POST,
-                "/elements",
-                Some(json!({"using": "css selector", "value": css})),
-            )
-            .await?;
-        // An element reference is an object with one key (the W3C web element identifier).
-        let id = |e: &Value| {
-            e.as_object()
-                .and_then(|o| o.values().next())
-                .and_then(Value::as_str)
-                .map(|s| Element(s.to_owned()))
-        };
-        Ok(v.as_array()
-            .map(|a| a.iter().filter_map(id).collect())
-            .unwrap_or_default())
+        self.client
+            .find_all(Locator::Css(css))
+            .await
+            .map_err(text_error(css))
     }
 
     /// The first element matching `css`.
     pub async fn find(&self, css: &str) -> Result<Element, String> {
-        self.find_all(css)
-            .await?
-            .into_iter()
-            .next()
-            .ok_or_else(|| format!("no element matches '{css}'"))
-    }
-
-    /// Visible text of an element.
-    pub async fn text(&self, e: &Element) -> Result<String, String> {
-        Ok(self
-            .call(
-                reqwest::Method::GET,
-                &format!("/element/{}/text", e.0),
-                None,
-            )
-            .await?
-            .as_str()
-            .unwrap_or_default()
-            .to_owned())
+        self.client
+            .find(Locator::Css(css))
+            .await
+            .map_err(|e| format!("no element matches '{css}': {e}"))
     }
 
     /// Text of the first element matching `css`.
     pub async fn text_of(&self, css: &str) -> Result<String, String> {
-        let e = self.find(css).await?;
-        self.text(&e).await
+        self.find(css).await?.text().await.map_err(text_error(css))
     }
 
-    /// Clicks an element.
+    /// Clicks the first element matching `css`.
     pub async fn click(&self, css: &str) -> Result<(), String> {
-        let e = self.find(css).await?;
-        self.call(
-            reqwest::Method::POST,
-            &format!("/element/{}/click", e.0),
-            Some(json!({})),
-        )
-        .await
-        .map(|_| ())
+        self.find(css).await?.click().await.map_err(text_error(css))
     }
 
-    /// Types into an input (for a file input: the file's absolute path).
+    /// Types into an input, replacing its text (for a file input: the file's absolute path).
     pub async fn type_into(&self, css: &str, text: &str) -> Result<(), String> {
         let e = self.find(css).await?;
-        self.call(
-            reqwest::Method::POST,
-            &format!("/element/{}/clear", e.0),
-            Some(json!({})),
-        )
-        .await
-        .ok();
-        self.call(
-            reqwest::Method::POST,
-            &format!("/element/{}/value", e.0),
-            Some(json!({"text": text})),
-        )
-        .await
-        .map(|_| ())
+        // A file input cannot be cleared; it has nothing to clear either.
+        let _ = e.clear().await;
+        e.send_keys(text).await.map_err(text_error(css))
     }
 
-    /// The value attribute (property) of an input.
+    /// The value property of an input.
     pub async fn value_of(&self, css: &str) -> Result<String, String> {
-        let e = self.find(css).await?;
         Ok(self
-            .call(
-                reqwest::Method::GET,
-                &format!("/element/{}/property/value", e.0),
-                None,
-            )
+            .find(css)
             .await?
-            .as_str()
-            .unwrap_or_default()
-            .to_owned())
+            .prop("value")
+            .await
+            .map_err(text_error(css))?
+            .unwrap_or_default())
     }
 
     /// Waits until `css` has text containing `needle` (pages may refresh themselves).
@@ -254,21 +176,20 @@ impl Browser {
 
     /// Saves a PNG screenshot of the page to `path`.
     pub async fn screenshot(&self, path: &Path) -> Result<(), String> {
-        let b64 = self.call(reqwest::Method::GET, "/screenshot", None).await?;
-        let bytes = decode_base64(b64.as_str().unwrap_or_default()).ok_or("bad base64")?;
+        let png = self
+            .client
+            .screenshot()
+            .await
+            .map_err(text_error("screenshot"))?;
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
         }
-        std::fs::write(path, bytes).map_err(|e| e.to_string())
+        std::fs::write(path, png).map_err(|e| e.to_string())
     }
 
     /// Ends the session and the driver.
     pub async fn quit(mut self) {
-        let _ = self
-            .http
-            .delete(format!("{}/session/{}", self.base, self.session))
-            .send()
-            .await;
+        let _ = self.client.clone().close().await;
         let _ = self.driver.kill();
         let _ = self.driver.wait();
     }
@@ -278,33 +199,6 @@ impl Drop for Browser {
     fn drop(&mut self) {
         let _ = self.driver.kill();
     }
-}
-
-fn decode_base64(s: &str) -> Option<Vec<u8>> {
-    let val = |c: u8| -> Option<u32> {
-        Some(match c {
-            b'A'..=b'Z' => u32::from(c - b'A'),
-            b'a'..=b'z' => u32::from(c - b'a') + 26,
-            b'0'..=b'9' => u32::from(c - b'0') + 52,
-            b'+' => 62,
-            b'/' => 63,
-            _ => return None,
-        })
-    };
-    let clean: Vec<u8> = s
-        .bytes()
-        .filter(|b| !b.is_ascii_whitespace() && *b != b'=')
-        .collect();
-    let mut out = Vec::with_capacity(clean.len() * 3 / 4);
-    for chunk in clean.chunks(4) {
-        let mut n = 0u32;
-        for (i, &c) in chunk.iter().enumerate() {
-            n |= val(c)? << (18 - 6 * i);
-        }
-        let bytes = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-        out.extend_from_slice(&bytes[..chunk.len().saturating_sub(1)]);
-    }
-    Some(out)
 }
 
 /// Where failure screenshots go: `tests/screenshots/NAME.png`.

@@ -340,127 +340,16 @@ fn trim(mut s: &[u8]) -> &[u8] {
     s
 }
 
-/// Accumulates the decimal digits of `b` from `i` into `mant` (wrapping; the caller limits
-/// the count), eight at a time where it can (the SWAR method of fast_float), and returns the
-/// index after the last digit.
-fn digits(b: &[u8], mut i: usize, mant: &mut u64) -> usize {
-    while i + 8 <= b.len() {
-        let mut word = [0u8; 8];
-        word.copy_from_slice(&b[i..i + 8]);
-        let v = u64::from_le_bytes(word);
-        // All eight bytes are '0'..='9'?
-        if (v.wrapping_add(0x4646_4646_4646_4646) | v.wrapping_sub(0x3030_3030_3030_3030))
-            & 0x8080_8080_8080_8080
-            != 0
-        {
-            break;
-        }
-        let v = v.wrapping_sub(0x3030_3030_3030_3030);
-        let v = v.wrapping_mul(10).wrapping_add(v >> 8);
-        let v1 = (v & 0x0000_00FF_0000_00FF).wrapping_mul(100 + (1_000_000 << 32));
-        let v2 = ((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(1 + (10_000 << 32));
-        let eight = u64::from((v1.wrapping_add(v2) >> 32) as u32);
-        *mant = mant.wrapping_mul(100_000_000).wrapping_add(eight);
-        i += 8;
-    }
-    while i < b.len() && b[i].is_ascii_digit() {
-        *mant = mant.wrapping_mul(10).wrapping_add(u64::from(b[i] - b'0'));
-        i += 1;
-    }
-    i
-}
-
-/// Clinger's fast path: a plain decimal with at most 19 digits whose mantissa fits in 53 bits
-/// and whose decimal exponent is within +-22 is `mantissa * 10^e` (or `/ 10^-e`) with one
-/// rounding, hence correctly rounded, the same value `str::parse` gives. Anything else
-/// returns `None` and goes to `str::parse`.
-fn fast_decimal(b: &[u8]) -> Option<f64> {
-    const POW10: [f64; 23] = [
-        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-        1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
-    ];
-    let (neg, mut i) = match b.first()? {
-        b'-' => (true, 1),
-        b'+' => (false, 1),
-        _ => (false, 0),
-    };
-    // Leading zeros carry no precision; skip them before counting digits.
-    let digits_start = i;
-    while i < b.len() && b[i] == b'0' {
-        i += 1;
-    }
-    let mut mant = 0u64;
-    let int_start = i;
-    i = digits(b, i, &mut mant);
-    let mut ndigits = i - int_start;
-    let mut any = i > digits_start;
-    let mut exp = 0i32;
-    if i < b.len() && b[i] == b'.' {
-        i += 1;
-        let frac_start = i;
-        if mant == 0 {
-            while i < b.len() && b[i] == b'0' {
-                i += 1;
-            }
-        }
-        let nz = i;
-        i = digits(b, i, &mut mant);
-        ndigits += i - nz;
-        exp = -((i - frac_start) as i32);
-        any |= i > frac_start;
-    }
-    if !any || ndigits > 19 {
-        return None;
-    }
-    if i < b.len() && (b[i] | 0x20) == b'e' {
-        i += 1;
-        let eneg = match b.get(i) {
-            Some(b'-') => {
-                i += 1;
-                true
-            }
-            Some(b'+') => {
-                i += 1;
-                false
-            }
-            _ => false,
-        };
-        let start = i;
-        let mut e = 0i32;
-        while i < b.len() && b[i].is_ascii_digit() && i - start < 5 {
-            e = e * 10 + i32::from(b[i] - b'0');
-            i += 1;
-        }
-        if i == start {
-            return None;
-        }
-        exp += if eneg { -e } else { e };
-    }
-    if i != b.len() || mant > (1u64 << 53) {
-        return None;
-    }
-    let m = mant as f64;
-    let v = if mant == 0 {
-        0.0
-    } else if (0..=22).contains(&exp) {
-        m * POW10[exp as usize]
-    } else if (-22..0).contains(&exp) {
-        m / POW10[(-exp) as usize]
-    } else {
-        return None;
-    };
-    Some(if neg { -v } else { v })
-}
-
+/// Parses one field as a decimal number, correctly rounded (the value `str::parse` gives),
+/// with the fast-float2 crate (Lemire's algorithm, SIMD-free and allocation-free).
 fn parse_field(text: &[u8], field: usize, names: &[&'static str]) -> Result<f64, ParseErrorKind> {
-    if let Some(v) = fast_decimal(text) {
-        return Ok(v);
-    }
     let name = names.get(field - 1).copied().unwrap_or("value");
     let shown = || String::from_utf8_lossy(&text[..text.len().min(40)]).into_owned();
-    let value: f64 = std::str::from_utf8(text)
+    // It reads exactly Rust's float grammar (signs, "5.", ".5", exponents, "inf", "nan"),
+    // which `the_number_parser_agrees_with_str_parse` checks; non-finite values are refused
+    // below.
+    let value: f64 = fast_float2::parse(text)
         .ok()
-        .and_then(|s| s.parse().ok())
         .ok_or_else(|| ParseErrorKind::NotANumber {
             field,
             name,
@@ -840,7 +729,7 @@ mod tests {
     }
 
     #[test]
-    fn the_fast_number_path_agrees_with_str_parse() {
+    fn the_number_parser_agrees_with_str_parse() {
         let cases = [
             "0",
             "-0",
@@ -872,6 +761,10 @@ mod tests {
             "00",
             "0e0",
             "18446744073709551616",
+            "1600000000.123456789",
+            "1.e5",
+            "+.5",
+            "1e05",
         ];
         for c in cases {
             let expected: f64 = c.parse().expect("valid");
