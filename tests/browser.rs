@@ -175,6 +175,37 @@ async fn login(b: &Browser, base: &str, user: &str, password: &str) -> Result<()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_api_docs_page_shows_every_operation_in_the_vendored_swagger_ui() {
+    run("api-docs", false, async |b, app| {
+        b.goto(&format!("{}/api/docs", app.base)).await?;
+        let routes = slamboard_server::routes::catalog().len();
+        let started = Instant::now();
+        loop {
+            let shown = b.find_all(".opblock").await?.len();
+            if shown == routes {
+                break;
+            }
+            ensure(
+                started.elapsed() < Duration::from_secs(20),
+                format!("Swagger UI shows {shown} of the {routes} operations"),
+            )?;
+            tokio::time::sleep(Duration::from_millis(250)).await;
+        }
+        let title = b.text_of(".swagger-ui .info .title").await?;
+        ensure(
+            title.contains("slamboard API"),
+            format!("the document's title: {title}"),
+        )?;
+        // A schema from the document is rendered (the models section lists them).
+        ensure(
+            b.find_all(".swagger-ui .models").await?.len() == 1,
+            "the schemas (models) are listed",
+        )
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_demo_shows_ranked_rows_and_both_curve_figures() {
     run("demo", true, async |b, app| {
         // The demo is evaluated in the background; wait for every baseline to be ranked.

@@ -11,7 +11,7 @@
 macro_rules! closed_set {
     ($(#[$meta:meta])* $name:ident { $($(#[$vmeta:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
         $(#[$meta])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, sqlx::Type)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, sqlx::Type, utoipa::ToSchema)]
         pub enum $name {
             $($(#[$vmeta])* #[serde(rename = $text)] #[sqlx(rename = $text)] $variant),+
         }
@@ -162,6 +162,7 @@ closed_set! {
     serde::Deserialize,
     sqlx::FromRow,
     clap::Args,
+    utoipa::ToSchema,
 )]
 pub struct Metadata {
     /// Method name (the team's name when empty).

@@ -75,13 +75,32 @@ impl ApiError {
     }
 }
 
+/// The body of every API error (SPEC 5): `{"error": {"code", "message"}}`.
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct ErrorEnvelope {
+    pub error: ErrorDetail,
+}
+
+/// What went wrong: a stable code and a message for people.
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct ErrorDetail {
+    /// e.g. `not_found`, `unprocessable`, `too_many_requests`.
+    pub code: String,
+    pub message: String,
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let (status, code) = self.status_and_code();
         if status.is_server_error() {
             tracing::error!(error = %self, "request failed");
         }
-        let body = serde_json::json!({"error": {"code": code, "message": self.public_message()}});
+        let body = ErrorEnvelope {
+            error: ErrorDetail {
+                code: code.to_owned(),
+                message: self.public_message(),
+            },
+        };
         let mut response = (status, Json(body)).into_response();
         if matches!(self, Self::Unavailable(_)) {
             response

@@ -72,7 +72,7 @@ pub fn shown(track: &TrackRow, v: f64) -> f64 {
 }
 
 /// Headline numbers of a sequence cell.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct CellJson {
     pub ate: f64,
     pub r_p: f64,
@@ -80,7 +80,7 @@ pub struct CellJson {
 }
 
 /// One row of the JSON leaderboard (SPEC 5).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct RowJson {
     pub rank: usize,
     pub ate_rank: usize,
@@ -94,12 +94,14 @@ pub struct RowJson {
     pub ate: Option<f64>,
     pub r_p: f64,
     pub r_r: f64,
+    /// Sequence slug to its `CellJson`, or `null` for a missing or failed sequence.
+    #[schema(value_type = Object)]
     pub sequences: BTreeMap<String, Option<CellJson>>,
     pub metadata: crate::db::submissions::Metadata,
 }
 
 /// The JSON leaderboard.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct LeaderboardJson {
     pub track: String,
     pub primary_metric: PrimaryMetric,

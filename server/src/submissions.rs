@@ -234,7 +234,7 @@ pub async fn submit_form(
 }
 
 /// What became of one sequence of a submission.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum SequenceStatus {
     Done,
@@ -253,7 +253,7 @@ impl From<ResultStatus> for SequenceStatus {
 }
 
 /// The track-level headline numbers of a submission (SPEC 5 `summary`).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct Headline {
     /// Mean ATE over the present sequences, metres; `null` when none is present.
     pub ate: Option<f64>,
@@ -262,12 +262,13 @@ pub struct Headline {
 }
 
 /// One earlier or current scoring of a submission (organisers only).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct ScoringView {
     pub status: ResultStatus,
     pub error: Option<String>,
     pub evaluator_version: String,
     /// The track's metric parameters it was scored with.
+    #[schema(value_type = Object)]
     pub params: serde_json::Value,
     pub scored_at: String,
     /// True for the scoring whose results are shown.
@@ -276,7 +277,7 @@ pub struct ScoringView {
 }
 
 /// One sequence of a submission.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct SequenceResult {
     pub status: SequenceStatus,
     pub error: Option<String>,
@@ -284,11 +285,12 @@ pub struct SequenceResult {
     pub r_p: Option<f64>,
     pub r_r: Option<f64>,
     /// The full `slamboard eval --json` report: organisers and `full` tracks only.
+    #[schema(value_type = Option<Object>)]
     pub report: Option<serde_json::Value>,
 }
 
 /// A submission (SPEC 5).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct SubmissionResponse {
     pub id: String,
     pub track: String,
@@ -497,7 +499,7 @@ pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> 
 }
 
 /// A change of a submission's organiser flags; absent fields keep their value.
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FlagChange {
     pub hidden: Option<bool>,

@@ -32,7 +32,7 @@ pub async fn visible_track(state: &AppState, slug: &str, organiser: bool) -> Api
 /// Track settings as sent by organisers; absent fields keep their value (defaults on create).
 /// The closed sets are typed: an unknown value is refused with the list of allowed ones.
 /// `daily_limit` / `total_limit` / `opens_at` / `closes_at` may be `null` to clear them.
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrackSettings {
     pub slug: Option<String>,
@@ -43,6 +43,8 @@ pub struct TrackSettings {
     pub leaderboard_visibility: Option<Visibility>,
     pub diagnostics: Option<Diagnostics>,
     pub averaging: Option<Averaging>,
+    /// `se3`, `sim3` or `none`.
+    #[schema(value_type = Option<String>)]
     pub align: Option<AlignMode>,
     pub max_diff: Option<f64>,
     pub dt: Option<f64>,

@@ -1339,6 +1339,28 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
         catalog.len(),
         "one operation per route of the router"
     );
+    let schemas = doc["components"]["schemas"]
+        .as_object()
+        .expect("components.schemas");
+    // Every `$ref` names a schema of the document, and no schema is an empty shell.
+    let resolves = |v: &serde_json::Value| -> bool {
+        let text = v.to_string();
+        text.split("\"#/components/schemas/").skip(1).all(|rest| {
+            rest.split('"')
+                .next()
+                .is_some_and(|name| schemas.contains_key(name))
+        })
+    };
+    for (name, schema) in schemas {
+        assert!(
+            schema.get("properties").is_some()
+                || schema.get("enum").is_some()
+                || schema.get("oneOf").is_some()
+                || schema.get("allOf").is_some(),
+            "schema {name} describes its fields: {schema}"
+        );
+    }
+    assert!(resolves(&doc["components"]), "every nested $ref resolves");
     for (route, _) in &catalog {
         let op = &doc["paths"][route.path][route.method.to_lowercase()];
         assert!(
@@ -1347,6 +1369,38 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
             route.method,
             route.path
         );
+        let ok =
+            &op["responses"][route.status.to_string()]["content"]["application/json"]["schema"];
+        assert!(
+            ok.get("$ref").is_some()
+                || ok.get("items").is_some()
+                || route.path == "/api/openapi.json",
+            "{} {} has a response schema: {ok}",
+            route.method,
+            route.path
+        );
+        assert!(resolves(ok), "{} {}: {ok}", route.method, route.path);
+        let takes_body = !matches!(route.body, slamboard_server::routes::BodyKind::None);
+        let request = &op["requestBody"]["content"];
+        if takes_body {
+            let schema = request
+                .as_object()
+                .and_then(|c| c.values().next())
+                .map(|m| &m["schema"]);
+            assert!(
+                schema.is_some_and(|s| s.get("$ref").is_some() && resolves(s)),
+                "{} {} has a request schema: {request}",
+                route.method,
+                route.path
+            );
+        } else {
+            assert!(
+                request.is_null(),
+                "{} {} takes no body",
+                route.method,
+                route.path
+            );
+        }
         let path = route.path.replace("{track}", "nope").replace("{id}", "0");
         let req = axum::http::Request::builder()
             .method(route.method)

@@ -506,6 +506,22 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         ),
         row(
             "GET",
+            "/static/swagger-ui/swagger-ui-bundle.js",
+            "/static/swagger-ui/swagger-ui-bundle.js",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/static/swagger-ui/swagger-ui.css",
+            "/static/swagger-ui/swagger-ui.css",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
             "/api/docs",
             "/api/docs",
             true,

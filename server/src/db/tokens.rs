@@ -33,7 +33,7 @@ pub async fn use_token(
 }
 
 /// A row of `api_tokens`, without the hash.
-#[derive(Debug, Clone, sqlx::FromRow, serde::Serialize)]
+#[derive(Debug, Clone, sqlx::FromRow, serde::Serialize, utoipa::ToSchema)]
 pub struct TokenRow {
     pub id: i64,
     pub prefix: String,

@@ -341,6 +341,21 @@ async fn docs_script() -> impl IntoResponse {
     )
 }
 
+/// Swagger UI's bundle, vendored from npm (`web/static/swagger-ui/VERSION`).
+async fn swagger_script() -> impl IntoResponse {
+    static_file(
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/swagger-ui/swagger-ui-bundle.js"),
+    )
+}
+
+async fn swagger_style() -> impl IntoResponse {
+    static_file(
+        "text/css; charset=utf-8",
+        include_str!("../../../web/static/swagger-ui/swagger-ui.css"),
+    )
+}
+
 async fn api_docs(user: PageUser) -> PageResult {
     Ok(render("docs.html", &user, minijinja::context! {})?.into_response())
 }
@@ -442,6 +457,18 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("GET", "/static/style.css", false, get(style)),
         ("GET", "/static/app.js", false, get(script)),
         ("GET", "/static/docs.js", false, get(docs_script)),
+        (
+            "GET",
+            "/static/swagger-ui/swagger-ui-bundle.js",
+            false,
+            get(swagger_script),
+        ),
+        (
+            "GET",
+            "/static/swagger-ui/swagger-ui.css",
+            false,
+            get(swagger_style),
+        ),
         ("GET", "/api/docs", false, get(api_docs)),
     ]
 }

@@ -3,6 +3,7 @@
 use axum::Json;
 use axum::extract::State;
 use axum::http::StatusCode;
+use serde::Serialize;
 
 use crate::auth::TeamMember;
 use crate::auth::accounts::{
@@ -14,17 +15,36 @@ use crate::ratelimit::ClientAddr;
 use crate::routes::JsonBody;
 use crate::state::AppState;
 
+/// A new account: its user, its team and the team's invitation code.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Registered {
+    pub username: String,
+    pub team: String,
+    /// Give it to teammates: joining the team needs it.
+    pub invite: String,
+}
+
 /// Registers a user and creates or joins a team (joining needs the team's invitation code).
 pub async fn register(
     State(state): State<AppState>,
     ClientAddr(client): ClientAddr,
     JsonBody(req): JsonBody<RegisterRequest>,
-) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
-    let (team_name, invite) = register_user(&state, &req, &client).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(serde_json::json!({"username": req.username, "team": team_name, "invite": invite})),
-    ))
+) -> ApiResult<(StatusCode, Json<Registered>)> {
+    let (team, invite) = register_user(&state, &req, &client).await?;
+    let username = req.username;
+    let body = Registered {
+        username,
+        team,
+        invite,
+    };
+    Ok((StatusCode::CREATED, Json(body)))
+}
+
+/// A new API token, shown this once.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct NewToken {
+    /// Send it as `Authorization: Bearer <token>`.
+    pub token: String,
 }
 
 /// Issues an API token (shown once).
@@ -32,24 +52,37 @@ pub async fn create_token(
     State(state): State<AppState>,
     ClientAddr(client): ClientAddr,
     JsonBody(req): JsonBody<TokenRequest>,
-) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
+) -> ApiResult<(StatusCode, Json<NewToken>)> {
     let user = authenticate(&state, &req.username, &req.password, &client).await?;
     let token = issue_token(&state, user.id).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(serde_json::json!({"token": token})),
-    ))
+    Ok((StatusCode::CREATED, Json(NewToken { token })))
+}
+
+/// The caller's team.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct TeamResponse {
+    pub name: String,
+    /// Usernames of the members.
+    pub members: Vec<String>,
+    /// The invitation code that lets others join.
+    pub invite: String,
 }
 
 /// The caller's team: name, members, invitation code.
-pub async fn team(
-    State(state): State<AppState>,
-    who: TeamMember,
-) -> ApiResult<Json<serde_json::Value>> {
+pub async fn team(State(state): State<AppState>, who: TeamMember) -> ApiResult<Json<TeamResponse>> {
     let members = teams::member_names(state.db.pool(), who.team.id).await?;
-    Ok(Json(
-        serde_json::json!({"name": who.team.name, "members": members, "invite": who.team.invite_code}),
-    ))
+    Ok(Json(TeamResponse {
+        name: who.team.name,
+        members,
+        invite: who.team.invite_code,
+    }))
+}
+
+/// A revoked token.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Revoked {
+    pub id: i64,
+    pub revoked: bool,
 }
 
 /// `GET /api/v1/tokens`: the caller's tokens.
@@ -65,9 +98,9 @@ pub async fn revoke_token(
     State(state): State<AppState>,
     who: crate::auth::CurrentUser,
     axum::extract::Path(id): axum::extract::Path<i64>,
-) -> ApiResult<Json<serde_json::Value>> {
+) -> ApiResult<Json<Revoked>> {
     if !tokens::revoke(state.db.pool(), who.user.id, id, state.now()).await? {
         return Err(ApiError::not_found("token"));
     }
-    Ok(Json(serde_json::json!({"id": id, "revoked": true})))
+    Ok(Json(Revoked { id, revoked: true }))
 }

@@ -1,8 +1,13 @@
 //! Organiser operations: rescore, hide / flag / baseline, the queue, a track's submissions.
 
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
 use crate::auth::Organiser;
 use crate::clock::rfc3339;
 use crate::db::{jobs, submissions};
+use crate::domain::{JobState, SubmissionStatus};
 use crate::error::ApiResult;
 use crate::routes::JsonBody;
 use crate::state::AppState;
@@ -17,13 +22,30 @@ pub async fn rescore(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
+) -> ApiResult<(StatusCode, Json<Rescored>)> {
     let track = visible_track(&state, &slug, true).await?;
-    let n = rescore_track(&state, track.id).await?;
-    Ok((
-        StatusCode::ACCEPTED,
-        Json(serde_json::json!({"track": slug, "queued": n})),
-    ))
+    let queued = rescore_track(&state, track.id).await?;
+    let body = Rescored {
+        track: slug,
+        queued,
+    };
+    Ok((StatusCode::ACCEPTED, Json(body)))
+}
+
+/// A rescore: how many submissions were queued again.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Rescored {
+    pub track: String,
+    pub queued: usize,
+}
+
+/// A submission's organiser flags.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Flags {
+    pub id: String,
+    pub hidden: bool,
+    pub baseline: bool,
+    pub flagged: bool,
 }
 
 /// `PATCH /api/v1/submissions/{id}` (organiser): hide, flag, mark as baseline.
@@ -32,33 +54,68 @@ pub async fn set_flags(
     _: Organiser,
     Path(id): Path<String>,
     JsonBody(change): JsonBody<FlagChange>,
-) -> ApiResult<Json<serde_json::Value>> {
+) -> ApiResult<Json<Flags>> {
     let sub = crate::submissions::set_flags(&state, &id, change).await?;
-    Ok(Json(
-        serde_json::json!({"id": id, "hidden": sub.hidden, "baseline": sub.baseline, "flagged": sub.flagged}),
-    ))
+    Ok(Json(Flags {
+        id,
+        hidden: sub.hidden,
+        baseline: sub.baseline,
+        flagged: sub.flagged,
+    }))
+}
+
+/// One job of the queue.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct QueueJob {
+    pub submission_id: String,
+    pub state: JobState,
+    pub attempts: i64,
+    pub worker: Option<String>,
+    pub last_error: Option<String>,
+    pub enqueued_at: String,
+    /// From claim to finish, for a finished job.
+    pub duration_ms: Option<i64>,
+}
+
+/// The queue: jobs by state and the most recent jobs.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct QueueResponse {
+    /// State name to number of jobs.
+    pub counts: BTreeMap<String, i64>,
+    /// Running and queued first, then the newest.
+    pub jobs: Vec<QueueJob>,
 }
 
 /// `GET /api/v1/queue` (organiser): jobs by state and the most recent ones.
-pub async fn queue(
-    State(state): State<AppState>,
-    _: Organiser,
-) -> ApiResult<Json<serde_json::Value>> {
-    let counts: serde_json::Map<String, serde_json::Value> = jobs::counts(state.db.pool())
+pub async fn queue(State(state): State<AppState>, _: Organiser) -> ApiResult<Json<QueueResponse>> {
+    let counts = jobs::counts(state.db.pool()).await?.into_iter().collect();
+    let jobs = jobs::recent(state.db.pool(), 100)
         .await?
         .into_iter()
-        .map(|(k, v)| (k, serde_json::Value::from(v)))
-        .collect();
-    let recent: Vec<serde_json::Value> = jobs::recent(state.db.pool(), 100)
-        .await?
-        .into_iter()
-        .map(|j| {
-            let duration_ms = j.started_at.zip(j.finished_at).map(|(a, b)| b - a);
-            serde_json::json!({"submission_id": j.submission_id, "state": j.state, "attempts": j.attempts, "worker": j.worker,
-                "last_error": j.last_error, "enqueued_at": rfc3339(j.enqueued_at), "duration_ms": duration_ms})
+        .map(|j| QueueJob {
+            duration_ms: j.started_at.zip(j.finished_at).map(|(a, b)| b - a),
+            submission_id: j.submission_id,
+            state: j.state,
+            attempts: j.attempts,
+            worker: j.worker,
+            last_error: j.last_error,
+            enqueued_at: rfc3339(j.enqueued_at),
         })
         .collect();
-    Ok(Json(serde_json::json!({"counts": counts, "jobs": recent})))
+    Ok(Json(QueueResponse { counts, jobs }))
+}
+
+/// One submission of a track, for organisers.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct TrackSubmission {
+    pub id: String,
+    pub team: String,
+    pub method: String,
+    pub status: SubmissionStatus,
+    pub hidden: bool,
+    pub baseline: bool,
+    pub flagged: bool,
+    pub created_at: String,
 }
 
 /// `GET /api/v1/tracks/{track}/submissions` (organiser): every submission of a track.
@@ -66,14 +123,20 @@ pub async fn track_submissions(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-) -> ApiResult<Json<Vec<serde_json::Value>>> {
+) -> ApiResult<Json<Vec<TrackSubmission>>> {
     let track = visible_track(&state, &slug, true).await?;
     let subs = submissions::of_track(state.db.pool(), track.id).await?;
     Ok(Json(
-        subs.iter()
-            .map(|s| {
-                serde_json::json!({"id": s.id, "team": s.team_name, "method": s.metadata.method, "status": s.status, "hidden": s.hidden,
-                    "baseline": s.baseline, "flagged": s.flagged, "created_at": rfc3339(s.created_at)})
+        subs.into_iter()
+            .map(|s| TrackSubmission {
+                id: s.id,
+                team: s.team_name,
+                method: s.metadata.method,
+                status: s.status,
+                hidden: s.hidden,
+                baseline: s.baseline,
+                flagged: s.flagged,
+                created_at: rfc3339(s.created_at),
             })
             .collect(),
     ))

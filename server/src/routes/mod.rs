@@ -10,21 +10,76 @@ pub mod tracks;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::StatusCode;
 use axum::response::IntoResponse;
-use axum::routing::{MethodRouter, delete, get, patch, post};
+use axum::routing::{MethodFilter, MethodRouter, on};
 use axum::{Json, Router};
+use utoipa::ToSchema;
+use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema};
+use utoipa::openapi::{Ref, RefOr};
 
-use crate::error::ApiError;
+use crate::auth::accounts::{RegisterRequest, TokenRequest};
+use crate::db::tokens::TokenRow;
+use crate::domain::Metadata;
+use crate::error::{ApiError, ErrorEnvelope};
+use crate::leaderboard::LeaderboardJson;
 use crate::state::AppState;
+use crate::submissions::{FlagChange, SubmissionResponse};
+use crate::tracks::TrackSettings;
+use tracks::TrackResponse;
 
 /// Body limit of every route that does not take an upload.
 pub const SMALL_BODY_LIMIT: usize = 64 * 1024;
 
-/// What a route takes as its body.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The OpenAPI schemas collected while the document is built, by name.
+pub type Components = Vec<(String, RefOr<Schema>)>;
+
+/// Produces the schema of a body, registering the named schemas it refers to.
+pub type SchemaFn = fn(&mut Components) -> RefOr<Schema>;
+
+/// A named type: registered in `components`, referred to by `$ref`.
+fn named<T: ToSchema>(components: &mut Components) -> RefOr<Schema> {
+    T::schemas(components);
+    components.push((T::name().into_owned(), T::schema()));
+    RefOr::Ref(Ref::from_schema_name(T::name()))
+}
+
+/// An array of a named type.
+fn list<T: ToSchema>(components: &mut Components) -> RefOr<Schema> {
+    ArrayBuilder::new().items(named::<T>(components)).into()
+}
+
+/// Any JSON object (the OpenAPI document itself).
+fn object(_: &mut Components) -> RefOr<Schema> {
+    ObjectBuilder::new().into()
+}
+
+/// What a route takes as its body, with the body's schema.
+#[derive(Debug, Clone, Copy)]
 pub enum BodyKind {
     None,
-    Json,
-    Multipart,
+    Json(SchemaFn),
+    Multipart(SchemaFn),
+}
+
+/// Who may call a route (the extractor its handler takes decides it; this documents it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Who {
+    Anyone,
+    /// Any logged-in user (API token).
+    User,
+    TeamMember,
+    Organiser,
+}
+
+impl Who {
+    /// As written in the document (`x-slamboard-who`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Anyone => "anyone",
+            Self::User => "user",
+            Self::TeamMember => "team member",
+            Self::Organiser => "organiser",
+        }
+    }
 }
 
 /// One API route as documented: the same table builds the router and the OpenAPI document,
@@ -35,290 +90,107 @@ pub struct RouteDoc {
     pub path: &'static str,
     pub tag: &'static str,
     pub summary: &'static str,
-    /// `anyone`, `user`, `team member` or `organiser`.
-    pub who: &'static str,
+    pub who: Who,
     pub body: BodyKind,
     /// The success status.
     pub status: u16,
+    /// The success body (JSON).
+    pub response: SchemaFn,
+    /// Other content types of the success body (text).
+    pub also: &'static [&'static str],
 }
 
-const fn doc(
-    method: &'static str,
-    path: &'static str,
-    tag: &'static str,
-    who: &'static str,
-    body: BodyKind,
-    status: u16,
-    summary: &'static str,
-) -> RouteDoc {
-    RouteDoc {
-        method,
-        path,
-        tag,
-        summary,
-        who,
-        body,
-        status,
-    }
+/// One line of [`catalog`]: `METHOD "path" => handler, tag, who, body, status => response, summary`.
+macro_rules! route {
+    ($method:ident $path:literal => $handler:expr, $tag:literal, $who:ident, $body:expr, $status:literal => $response:expr, $summary:literal $(, also $also:expr)?) => {
+        (
+            RouteDoc {
+                method: stringify!($method),
+                path: $path,
+                tag: $tag,
+                summary: $summary,
+                who: Who::$who,
+                body: $body,
+                status: $status,
+                response: $response,
+                also: route!(@also $($also)?),
+            },
+            on(MethodFilter::$method, $handler),
+        )
+    };
+    (@also) => { &[] };
+    (@also $also:expr) => { $also };
 }
 
 /// Every API route with its handler.
 pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
     use BodyKind::{Json as J, Multipart as M, None as N};
     vec![
-        (
-            doc(
-                "GET",
-                "/healthz",
-                "service",
-                "anyone",
-                N,
-                200,
-                "Health: 200 when the database answers",
-            ),
-            get(healthz),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/tracks",
-                "tracks",
-                "anyone",
-                N,
-                200,
-                "Published tracks with their sequences (all tracks for organisers)",
-            ),
-            get(tracks::list),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/tracks",
-                "organisers",
-                "organiser",
-                J,
-                201,
-                "Create a track",
-            ),
-            post(tracks::create),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/tracks/{track}",
-                "tracks",
-                "anyone",
-                N,
-                200,
-                "One track with its settings and sequences",
-            ),
-            get(tracks::show),
-        ),
-        (
-            doc(
-                "PATCH",
-                "/api/v1/tracks/{track}",
-                "organisers",
-                "organiser",
-                J,
-                200,
-                "Edit a track's settings",
-            ),
-            patch(tracks::update),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/tracks/{track}/leaderboard",
-                "tracks",
-                "anyone",
-                N,
-                200,
-                "The ranked table; ?format=csv or ?format=latex",
-            ),
-            get(leaderboard::show),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/tracks/{track}/sequences",
-                "organisers",
-                "organiser",
-                M,
-                201,
-                "Add a sequence with its ground truth (multipart slug, name, category, format, file, times)",
-            ),
-            post(tracks::add_sequence),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/tracks/{track}/submissions",
-                "submissions",
-                "team member",
-                M,
-                202,
-                "Submit trajectories (one zip or files named <sequence>.<ext>, with metadata fields); honours Idempotency-Key",
-            ),
-            post(submissions::create),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/tracks/{track}/submissions",
-                "organisers",
-                "organiser",
-                N,
-                200,
-                "Every submission of a track",
-            ),
-            get(admin::track_submissions),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/tracks/{track}/rescore",
-                "organisers",
-                "organiser",
-                N,
-                202,
-                "Queue every finished submission of the track again",
-            ),
-            post(admin::rescore),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/register",
-                "accounts",
-                "anyone",
-                J,
-                201,
-                "Register; a new team name creates the team, an existing one needs its invitation code",
-            ),
-            post(accounts::register),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/tokens",
-                "accounts",
-                "anyone",
-                J,
-                201,
-                "Exchange a username and password for an API token (shown once)",
-            ),
-            post(accounts::create_token),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/tokens",
-                "accounts",
-                "user",
-                N,
-                200,
-                "The caller's API tokens (prefixes, times; never the secrets)",
-            ),
-            get(accounts::list_tokens),
-        ),
-        (
-            doc(
-                "DELETE",
-                "/api/v1/tokens/{id}",
-                "accounts",
-                "user",
-                N,
-                200,
-                "Revoke one of the caller's tokens",
-            ),
-            delete(accounts::revoke_token),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/team",
-                "accounts",
-                "team member",
-                N,
-                200,
-                "The caller's team: name, members, invitation code",
-            ),
-            get(accounts::team),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/submissions",
-                "submissions",
-                "team member",
-                N,
-                200,
-                "The caller's team's submissions",
-            ),
-            get(submissions::list),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/submissions/{id}",
-                "submissions",
-                "team member",
-                N,
-                200,
-                "A submission's status and per-sequence results (its team and organisers; others get 404)",
-            ),
-            get(submissions::show),
-        ),
-        (
-            doc(
-                "PATCH",
-                "/api/v1/submissions/{id}",
-                "organisers",
-                "organiser",
-                J,
-                200,
-                "Set the hidden, baseline and flagged flags",
-            ),
-            patch(admin::set_flags),
-        ),
-        (
-            doc(
-                "POST",
-                "/api/v1/submissions/{id}/cancel",
-                "submissions",
-                "team member",
-                N,
-                200,
-                "Cancel a queued submission",
-            ),
-            post(submissions::cancel),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/v1/queue",
-                "organisers",
-                "organiser",
-                N,
-                200,
-                "Jobs by state and the most recent jobs",
-            ),
-            get(admin::queue),
-        ),
-        (
-            doc(
-                "GET",
-                "/api/openapi.json",
-                "service",
-                "anyone",
-                N,
-                200,
-                "This document",
-            ),
-            get(openapi_json),
-        ),
+        route!(GET "/healthz" => healthz, "service", Anyone, N, 200 => named::<Health>, "Health: 200 when the database answers"),
+        route!(GET "/api/v1/tracks" => tracks::list, "tracks", Anyone, N, 200 => list::<TrackResponse>, "Published tracks with their sequences (all tracks for organisers)"),
+        route!(POST "/api/v1/tracks" => tracks::create, "organisers", Organiser, J(named::<TrackSettings>), 201 => named::<TrackResponse>, "Create a track"),
+        route!(GET "/api/v1/tracks/{track}" => tracks::show, "tracks", Anyone, N, 200 => named::<TrackResponse>, "One track with its settings and sequences"),
+        route!(PATCH "/api/v1/tracks/{track}" => tracks::update, "organisers", Organiser, J(named::<TrackSettings>), 200 => named::<TrackResponse>, "Edit a track's settings"),
+        route!(GET "/api/v1/tracks/{track}/leaderboard" => leaderboard::show, "tracks", Anyone, N, 200 => named::<LeaderboardJson>, "The ranked table; ?format=csv or ?format=latex", also &["text/csv", "text/x-tex"]),
+        route!(POST "/api/v1/tracks/{track}/sequences" => tracks::add_sequence, "organisers", Organiser, M(named::<GroundTruthUpload>), 201 => named::<tracks::SequenceCreated>, "Add a sequence with its ground truth"),
+        route!(POST "/api/v1/tracks/{track}/submissions" => submissions::create, "submissions", TeamMember, M(named::<SubmissionUpload>), 202 => named::<submissions::StatusResponse>, "Submit trajectories (one zip or files named <sequence>.<ext>, with metadata fields); honours Idempotency-Key"),
+        route!(GET "/api/v1/tracks/{track}/submissions" => admin::track_submissions, "organisers", Organiser, N, 200 => list::<admin::TrackSubmission>, "Every submission of a track"),
+        route!(POST "/api/v1/tracks/{track}/rescore" => admin::rescore, "organisers", Organiser, N, 202 => named::<admin::Rescored>, "Queue every finished submission of the track again"),
+        route!(POST "/api/v1/register" => accounts::register, "accounts", Anyone, J(named::<RegisterRequest>), 201 => named::<accounts::Registered>, "Register; a new team name creates the team, an existing one needs its invitation code"),
+        route!(POST "/api/v1/tokens" => accounts::create_token, "accounts", Anyone, J(named::<TokenRequest>), 201 => named::<accounts::NewToken>, "Exchange a username and password for an API token (shown once)"),
+        route!(GET "/api/v1/tokens" => accounts::list_tokens, "accounts", User, N, 200 => list::<TokenRow>, "The caller's API tokens (prefixes, times; never the secrets)"),
+        route!(DELETE "/api/v1/tokens/{id}" => accounts::revoke_token, "accounts", User, N, 200 => named::<accounts::Revoked>, "Revoke one of the caller's tokens"),
+        route!(GET "/api/v1/team" => accounts::team, "accounts", TeamMember, N, 200 => named::<accounts::TeamResponse>, "The caller's team: name, members, invitation code"),
+        route!(GET "/api/v1/submissions" => submissions::list, "submissions", TeamMember, N, 200 => list::<submissions::SubmissionListItem>, "The caller's team's submissions"),
+        route!(GET "/api/v1/submissions/{id}" => submissions::show, "submissions", TeamMember, N, 200 => named::<SubmissionResponse>, "A submission's status and per-sequence results (its team and organisers; others get 404)"),
+        route!(PATCH "/api/v1/submissions/{id}" => admin::set_flags, "organisers", Organiser, J(named::<FlagChange>), 200 => named::<admin::Flags>, "Set the hidden, baseline and flagged flags"),
+        route!(POST "/api/v1/submissions/{id}/cancel" => submissions::cancel, "submissions", TeamMember, N, 200 => named::<submissions::StatusResponse>, "Cancel a queued submission"),
+        route!(GET "/api/v1/queue" => admin::queue, "organisers", Organiser, N, 200 => named::<admin::QueueResponse>, "Jobs by state and the most recent jobs"),
+        route!(GET "/api/openapi.json" => openapi_json, "service", Anyone, N, 200 => object, "This document"),
     ]
+}
+
+/// The answer of `/healthz`.
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct Health {
+    /// `ok`, or `database unavailable` (with 503).
+    pub status: String,
+}
+
+/// The multipart form of a submission (documentation only: the handler streams the parts).
+#[derive(Debug, utoipa::ToSchema)]
+#[expect(
+    dead_code,
+    reason = "describes a multipart form in the OpenAPI document"
+)]
+pub struct SubmissionUpload {
+    /// One `.zip` of `<sequence>.<ext>` files, or one or more such files.
+    #[schema(value_type = Vec<String>, format = Binary)]
+    file: Vec<String>,
+    #[serde(flatten)]
+    metadata: Metadata,
+}
+
+/// The multipart form of a ground-truth upload (documentation only).
+#[derive(Debug, utoipa::ToSchema)]
+#[expect(
+    dead_code,
+    reason = "describes a multipart form in the OpenAPI document"
+)]
+pub struct GroundTruthUpload {
+    /// Also the expected file stem of submissions.
+    slug: String,
+    name: Option<String>,
+    category: Option<String>,
+    description: Option<String>,
+    /// `auto` (default), `tum`, `euroc` or `kitti`.
+    format: Option<String>,
+    /// The ground-truth trajectory.
+    #[schema(value_type = String, format = Binary)]
+    file: String,
+    /// KITTI only: its `times.txt`.
+    #[schema(value_type = Option<String>, format = Binary)]
+    times: Option<String>,
 }
 
 /// Every API route, each with the body limit of its kind (uploads: the configured limit;
@@ -328,7 +200,7 @@ pub fn api(state: &AppState) -> Router<AppState> {
     catalog()
         .into_iter()
         .fold(Router::new(), |router, (d, handler)| {
-            let limit = if d.body == BodyKind::Multipart {
+            let limit = if matches!(d.body, BodyKind::Multipart(_)) {
                 upload_limit
             } else {
                 SMALL_BODY_LIMIT
@@ -337,9 +209,17 @@ pub fn api(state: &AppState) -> Router<AppState> {
         })
 }
 
-/// The OpenAPI 3.1 document of [`catalog`].
+fn to_json(schema: &RefOr<Schema>) -> serde_json::Value {
+    // A schema is plain data: it always serialises (the completeness test would see a null).
+    serde_json::to_value(schema).unwrap_or(serde_json::Value::Null)
+}
+
+/// The OpenAPI 3.1 document of [`catalog`], with the request and response schemas derived
+/// from the handlers' own types.
 pub fn openapi() -> serde_json::Value {
-    let error = serde_json::json!({"description": "error", "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}});
+    let mut components: Components = Vec::new();
+    let error_ref = to_json(&named::<ErrorEnvelope>(&mut components));
+    let error = serde_json::json!({"description": "error", "content": {"application/json": {"schema": error_ref}}});
     let mut paths = serde_json::Map::new();
     for (d, _) in catalog() {
         let params: Vec<serde_json::Value> = d
@@ -348,38 +228,52 @@ pub fn openapi() -> serde_json::Value {
             .filter_map(|seg| seg.strip_prefix('{').and_then(|s| s.strip_suffix('}')))
             .map(|name| serde_json::json!({"name": name, "in": "path", "required": true, "schema": {"type": "string"}}))
             .collect();
+        let mut content = serde_json::Map::new();
+        content.insert(
+            "application/json".into(),
+            serde_json::json!({"schema": to_json(&(d.response)(&mut components))}),
+        );
+        for other in d.also {
+            content.insert(
+                (*other).into(),
+                serde_json::json!({"schema": {"type": "string"}}),
+            );
+        }
         let mut op = serde_json::json!({
             "summary": d.summary,
             "tags": [d.tag],
             "operationId": format!("{}_{}", d.method.to_lowercase(), d.path.trim_start_matches('/').replace(['/', '{', '}', '.'], "_")),
             "parameters": params,
-            "x-slamboard-who": d.who,
-            "responses": {d.status.to_string(): {"description": "success"}, "default": error},
+            "x-slamboard-who": d.who.as_str(),
+            "responses": {d.status.to_string(): {"description": "success", "content": content}, "default": error},
         });
-        if d.who != "anyone" {
+        if d.who != Who::Anyone {
             op["security"] = serde_json::json!([{"bearer": []}]);
         }
-        match d.body {
-            BodyKind::Json => {
-                op["requestBody"] = serde_json::json!({"required": true, "content": {"application/json": {"schema": {"type": "object"}}}})
-            }
-            BodyKind::Multipart => {
-                op["requestBody"] = serde_json::json!({"required": true, "content": {"multipart/form-data": {"schema": {"type": "object"}}}})
-            }
-            BodyKind::None => {}
+        let body = match d.body {
+            BodyKind::Json(f) => Some(("application/json", f)),
+            BodyKind::Multipart(f) => Some(("multipart/form-data", f)),
+            BodyKind::None => None,
+        };
+        if let Some((media, f)) = body {
+            op["requestBody"] = serde_json::json!({"required": true, "content": {media: {"schema": to_json(&f(&mut components))}}});
         }
         let entry = paths
             .entry(d.path.to_owned())
             .or_insert_with(|| serde_json::json!({}));
         entry[d.method.to_lowercase()] = op;
     }
+    let schemas: std::collections::BTreeMap<String, serde_json::Value> = components
+        .iter()
+        .map(|(name, schema)| (name.clone(), to_json(schema)))
+        .collect();
     serde_json::json!({
         "openapi": "3.1.0",
         "info": {"title": "slamboard API", "version": env!("CARGO_PKG_VERSION"), "description": "SLAM benchmark challenges: tracks, hidden ground truth, submissions, ranked leaderboards. Errors are {\"error\": {\"code\", \"message\"}}."},
         "paths": paths,
         "components": {
             "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer", "description": "An API token from POST /api/v1/tokens"}},
-            "schemas": {"Error": {"type": "object", "required": ["error"], "properties": {"error": {"type": "object", "required": ["code", "message"], "properties": {"code": {"type": "string"}, "message": {"type": "string"}}}}}},
+            "schemas": schemas,
         },
     })
 }
@@ -389,14 +283,13 @@ async fn openapi_json() -> Json<serde_json::Value> {
 }
 
 async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
-    if state.db.ping().await {
-        (StatusCode::OK, Json(serde_json::json!({"status": "ok"})))
+    let (code, status) = if state.db.ping().await {
+        (StatusCode::OK, "ok")
     } else {
-        (
-            StatusCode::SERVICE_UNAVAILABLE,
-            Json(serde_json::json!({"status": "database unavailable"})),
-        )
-    }
+        (StatusCode::SERVICE_UNAVAILABLE, "database unavailable")
+    };
+    let status = status.to_owned();
+    (code, Json(Health { status }))
 }
 
 /// The JSON 404 of unknown API routes.

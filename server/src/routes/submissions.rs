@@ -18,7 +18,7 @@ use crate::submissions::{
 use crate::upload::multipart::{self, Upload};
 
 /// The answer to an upload or a cancel: the submission and its status.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct StatusResponse {
     pub id: String,
     pub status: SubmissionStatus,
@@ -64,7 +64,7 @@ pub async fn show(
 }
 
 /// One submission in the team's list.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct SubmissionListItem {
     pub id: String,
     pub track: String,

@@ -21,7 +21,7 @@ use crate::tracks::{
 use crate::upload::multipart::{self, Upload};
 
 /// A sequence as the public sees it: no ground-truth values.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct SequenceResponse {
     pub slug: String,
     pub name: String,
@@ -43,7 +43,7 @@ impl From<&SequenceRow> for SequenceResponse {
 }
 
 /// A track with its settings and sequences.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct TrackResponse {
     pub slug: String,
     pub name: String,
@@ -57,6 +57,8 @@ pub struct TrackResponse {
     pub primary_metric: PrimaryMetric,
     pub counted_entry: CountedEntry,
     pub averaging: Averaging,
+    /// `se3`, `sim3` or `none`.
+    #[schema(value_type = String)]
     pub align: AlignMode,
     pub max_diff: f64,
     pub dt: f64,
@@ -160,12 +162,22 @@ pub async fn add_sequence(
     _: Organiser,
     Path(slug): Path<String>,
     Upload(body): Upload,
-) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
+) -> ApiResult<(StatusCode, Json<SequenceCreated>)> {
     let track = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
     let seq = add_ground_truth(&state, &track, NewSequence::from_form(form)?).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(serde_json::json!({"slug": seq.slug, "poses": seq.poses, "length_m": seq.length_m})),
-    ))
+    let body = SequenceCreated {
+        slug: seq.slug,
+        poses: seq.poses,
+        length_m: seq.length_m,
+    };
+    Ok((StatusCode::CREATED, Json(body)))
+}
+
+/// A new sequence (SPEC 5): its slug, pose count and GT path length.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct SequenceCreated {
+    pub slug: String,
+    pub poses: i64,
+    pub length_m: f64,
 }
