@@ -1,138 +1,147 @@
-//! Prometheus metrics (text exposition format), kept in the app state: HTTP requests and
-//! latency by matched route and status, evaluation durations and failures by kind; the queue
-//! depth by state is read from the database at scrape time. Every name starts `slamboard_`.
-//! The middleware that counts requests and the `/metrics` route are in `routes::metrics`.
+//! Prometheus metrics, kept in the app state and encoded by the prometheus-client crate
+//! (OpenMetrics text): HTTP requests and latency by matched route and status, evaluation
+//! durations and failures by kind; the queue depth by state is read from the database at
+//! scrape time. Every name starts `slamboard_`. The middleware that counts requests and the
+//! `/metrics` route are in `routes::metrics`.
 
-use std::collections::BTreeMap;
-use std::fmt::Write;
-use std::sync::Mutex;
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::registry::Registry;
+
+use crate::domain::JobState;
 
 const HTTP_BUCKETS: [f64; 10] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0];
 const EVAL_BUCKETS: [f64; 9] = [0.01, 0.05, 0.1, 0.5, 1.0, 5.0, 30.0, 120.0, 600.0];
 
-#[derive(Debug, Clone, Default)]
-struct Histogram {
-    counts: Vec<u64>,
-    sum: f64,
-    count: u64,
+/// The `Content-Type` of [`Metrics::render`]'s text.
+pub const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
+
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RequestLabels {
+    route: String,
+    method: String,
+    status: u16,
 }
 
-impl Histogram {
-    fn observe(&mut self, buckets: &[f64], v: f64) {
-        if self.counts.is_empty() {
-            self.counts = vec![0; buckets.len()];
-        }
-        for (slot, le) in self.counts.iter_mut().zip(buckets) {
-            if v <= *le {
-                *slot += 1;
-            }
-        }
-        self.sum += v;
-        self.count += 1;
-    }
-
-    fn write(&self, out: &mut String, name: &str, labels: &str, buckets: &[f64]) {
-        let sep = if labels.is_empty() { "" } else { "," };
-        for (le, c) in buckets
-            .iter()
-            .zip(self.counts.iter().chain(std::iter::repeat(&0)))
-        {
-            let _ = writeln!(out, "{name}_bucket{{{labels}{sep}le=\"{le}\"}} {c}");
-        }
-        let _ = writeln!(
-            out,
-            "{name}_bucket{{{labels}{sep}le=\"+Inf\"}} {}",
-            self.count
-        );
-        let braces = if labels.is_empty() {
-            String::new()
-        } else {
-            format!("{{{labels}}}")
-        };
-        let _ = writeln!(out, "{name}_sum{braces} {}", self.sum);
-        let _ = writeln!(out, "{name}_count{braces} {}", self.count);
-    }
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RouteLabels {
+    route: String,
 }
 
-#[derive(Debug, Default)]
-struct Inner {
-    requests: BTreeMap<(String, String, u16), u64>,
-    latency: BTreeMap<String, Histogram>,
-    evaluations: Histogram,
-    failures: BTreeMap<String, u64>,
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct KindLabels {
+    kind: String,
 }
 
-/// The counters of one app.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct StateLabels {
+    state: &'static str,
+}
+
+type HistogramFamily<L> = Family<L, Histogram, fn() -> Histogram>;
+
+/// The metrics of one app.
+#[derive(Debug)]
 pub struct Metrics {
-    inner: Mutex<Inner>,
+    registry: Registry,
+    requests: Family<RequestLabels, Counter>,
+    latency: HistogramFamily<RouteLabels>,
+    evaluations: Histogram,
+    failures: Family<KindLabels, Counter>,
+    queue: Family<StateLabels, Gauge>,
 }
 
-fn escape(v: &str) -> String {
-    v.replace('\\', "\\\\")
-        .replace('"', "\\\"")
-        .replace('\n', "\\n")
+impl Default for Metrics {
+    fn default() -> Self {
+        let requests = Family::<RequestLabels, Counter>::default();
+        let latency: HistogramFamily<RouteLabels> =
+            Family::new_with_constructor(|| Histogram::new(HTTP_BUCKETS));
+        let evaluations = Histogram::new(EVAL_BUCKETS);
+        let failures = Family::<KindLabels, Counter>::default();
+        let queue = Family::<StateLabels, Gauge>::default();
+        let mut registry = Registry::default();
+        // Counters get their `_total` suffix from the encoder.
+        registry.register(
+            "slamboard_http_requests",
+            "HTTP requests by matched route, method and status",
+            requests.clone(),
+        );
+        registry.register(
+            "slamboard_http_request_duration_seconds",
+            "HTTP request latency by matched route",
+            latency.clone(),
+        );
+        registry.register(
+            "slamboard_evaluation_duration_seconds",
+            "Duration of evaluation jobs",
+            evaluations.clone(),
+        );
+        registry.register(
+            "slamboard_evaluation_failures",
+            "Failed evaluations by kind",
+            failures.clone(),
+        );
+        registry.register(
+            "slamboard_queue_jobs",
+            "Jobs in the queue by state",
+            queue.clone(),
+        );
+        Self {
+            registry,
+            requests,
+            latency,
+            evaluations,
+            failures,
+            queue,
+        }
+    }
 }
 
 impl Metrics {
-    fn with<T>(&self, f: impl FnOnce(&mut Inner) -> T) -> T {
-        let mut guard = self
-            .inner
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        f(&mut guard)
-    }
-
     /// Records one HTTP request.
     pub fn request(&self, route: &str, method: &str, status: u16, seconds: f64) {
-        self.with(|m| {
-            *m.requests
-                .entry((route.to_owned(), method.to_owned(), status))
-                .or_default() += 1;
-            m.latency
-                .entry(route.to_owned())
-                .or_default()
-                .observe(&HTTP_BUCKETS, seconds);
-        });
+        let labels = RequestLabels {
+            route: route.to_owned(),
+            method: method.to_owned(),
+            status,
+        };
+        self.requests.get_or_create(&labels).inc();
+        let route = RouteLabels {
+            route: labels.route,
+        };
+        self.latency.get_or_create(&route).observe(seconds);
     }
 
     /// Records one evaluation job's duration.
     pub fn evaluation(&self, seconds: f64) {
-        self.with(|m| m.evaluations.observe(&EVAL_BUCKETS, seconds));
+        self.evaluations.observe(seconds);
     }
 
-    /// Counts a failure of `kind` (`panic`, `timeout`, `worker_lost`, `sequence`, `all_sequences`).
+    /// Counts a failure of `kind` (`panic`, `timeout`, `worker_lost`, `sequence`).
     pub fn failure(&self, kind: &str) {
-        self.with(|m| *m.failures.entry(kind.to_owned()).or_default() += 1);
+        let kind = kind.to_owned();
+        self.failures.get_or_create(&KindLabels { kind }).inc();
     }
 
-    /// The exposition text, with the queue depth given by the caller.
+    /// The exposition text, with the queue depth by state given by the caller (every state
+    /// is present, 0 when it has no job).
     pub fn render(&self, queue: &[(String, i64)]) -> String {
-        let mut out = String::new();
-        self.with(|m| {
-            out.push_str("# HELP slamboard_http_requests_total HTTP requests by matched route, method and status.\n# TYPE slamboard_http_requests_total counter\n");
-            for ((route, method, status), n) in &m.requests {
-                let _ = writeln!(out, "slamboard_http_requests_total{{route=\"{}\",method=\"{method}\",status=\"{status}\"}} {n}", escape(route));
-            }
-            out.push_str("# HELP slamboard_http_request_duration_seconds HTTP request latency by matched route.\n# TYPE slamboard_http_request_duration_seconds histogram\n");
-            for (route, h) in &m.latency {
-                h.write(&mut out, "slamboard_http_request_duration_seconds", &format!("route=\"{}\"", escape(route)), &HTTP_BUCKETS);
-            }
-            out.push_str("# HELP slamboard_evaluation_duration_seconds Duration of evaluation jobs.\n# TYPE slamboard_evaluation_duration_seconds histogram\n");
-            m.evaluations.write(&mut out, "slamboard_evaluation_duration_seconds", "", &EVAL_BUCKETS);
-            out.push_str("# HELP slamboard_evaluation_failures_total Failed evaluations by kind.\n# TYPE slamboard_evaluation_failures_total counter\n");
-            for (kind, n) in &m.failures {
-                let _ = writeln!(out, "slamboard_evaluation_failures_total{{kind=\"{}\"}} {n}", escape(kind));
-            }
-        });
-        out.push_str("# HELP slamboard_queue_jobs Jobs in the queue by state.\n# TYPE slamboard_queue_jobs gauge\n");
-        for state in ["queued", "running", "done", "failed", "cancelled"] {
+        for state in JobState::ALL {
             let n = queue
                 .iter()
-                .find(|(s, _)| s == state)
+                .find(|(s, _)| s == state.as_str())
                 .map_or(0, |(_, n)| *n);
-            let _ = writeln!(out, "slamboard_queue_jobs{{state=\"{state}\"}} {n}");
+            let labels = StateLabels {
+                state: state.as_str(),
+            };
+            self.queue.get_or_create(&labels).set(n);
         }
+        let mut out = String::new();
+        // Writing to a String cannot fail.
+        let _ = prometheus_client::encoding::text::encode(&mut out, &self.registry);
         out
     }
 }
