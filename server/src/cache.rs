@@ -5,7 +5,7 @@
 //! that can change a table bumps it) and for at most [`TTL_MS`], which bounds how stale a
 //! table can be when a separate `slamboard worker` process writes results.
 
-use std::collections::HashMap;
+use std::num::NonZeroUsize;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -13,14 +13,27 @@ use bytes::Bytes;
 
 /// Longest life of an entry, milliseconds.
 pub const TTL_MS: i64 = 1000;
-const MAX_ENTRIES: usize = 1024;
+/// Most entries held; the least recently used leaves first.
+const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
+
+type Entries = lru::LruCache<String, (u64, i64, Bytes)>;
 
 /// The cache.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct BoardCache {
     generation: AtomicU64,
-    entries: Mutex<HashMap<String, (u64, i64, Bytes)>>,
+    entries: Mutex<Entries>,
     building: tokio::sync::Mutex<()>,
+}
+
+impl Default for BoardCache {
+    fn default() -> Self {
+        Self {
+            generation: AtomicU64::default(),
+            entries: Mutex::new(lru::LruCache::new(MAX_ENTRIES)),
+            building: tokio::sync::Mutex::default(),
+        }
+    }
 }
 
 impl BoardCache {
@@ -71,15 +84,12 @@ impl BoardCache {
             cache.bytes = bytes.len(),
             "leaderboard built"
         );
-        let mut map = self.lock();
-        if map.len() >= MAX_ENTRIES {
-            map.clear();
-        }
-        map.insert(key.to_owned(), (generation, now, bytes.clone()));
+        self.lock()
+            .put(key.to_owned(), (generation, now, bytes.clone()));
         Ok(bytes)
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<String, (u64, i64, Bytes)>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Entries> {
         self.entries
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)

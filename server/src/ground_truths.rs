@@ -25,8 +25,15 @@ type GtKey = (String, Option<String>, usize);
 #[derive(Debug)]
 pub struct GroundTruths {
     budget: usize,
-    /// Most recently used last.
-    entries: Mutex<Vec<(GtKey, Arc<Trajectory>)>>,
+    entries: Mutex<Held>,
+}
+
+/// The entries (the `lru` crate keeps their order of use) and the poses they hold. The budget
+/// is in poses, not entries, so the cache is unbounded in count and trimmed by weight here.
+#[derive(Debug)]
+struct Held {
+    lru: lru::LruCache<GtKey, Arc<Trajectory>>,
+    poses: usize,
 }
 
 impl Default for GroundTruths {
@@ -40,11 +47,14 @@ impl GroundTruths {
     pub fn with_budget(budget: usize) -> Self {
         Self {
             budget,
-            entries: Mutex::default(),
+            entries: Mutex::new(Held {
+                lru: lru::LruCache::unbounded(),
+                poses: 0,
+            }),
         }
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<(GtKey, Arc<Trajectory>)>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Held> {
         // A panic elsewhere cannot leave the list half-changed: every change is one call.
         self.entries
             .lock()
@@ -67,25 +77,22 @@ impl GroundTruths {
             seq.times_sha256.clone(),
             params.max_poses,
         );
-        {
-            let mut entries = self.lock();
-            if let Some(i) = entries.iter().position(|(k, _)| *k == key) {
-                let hit = entries.remove(i);
-                let gt = Arc::clone(&hit.1);
-                entries.push(hit);
-                return Ok(gt);
-            }
+        if let Some(hit) = self.lock().lru.get(&key) {
+            return Ok(Arc::clone(hit));
         }
         // Parsed without the lock: two loads of one new GT may both parse it, once.
         let gt = Arc::new(parse_ground_truth(store, seq, params)?);
         if gt.len() <= self.budget {
-            let mut entries = self.lock();
-            if !entries.iter().any(|(k, _)| *k == key) {
-                entries.push((key, Arc::clone(&gt)));
+            let mut held = self.lock();
+            if let Some(old) = held.lru.put(key, Arc::clone(&gt)) {
+                held.poses -= old.len();
             }
-            let mut held: usize = entries.iter().map(|(_, t)| t.len()).sum();
-            while held > self.budget {
-                held -= entries.remove(0).1.len();
+            held.poses += gt.len();
+            while held.poses > self.budget {
+                let Some((_, out)) = held.lru.pop_lru() else {
+                    break;
+                };
+                held.poses -= out.len();
             }
         }
         Ok(gt)
@@ -93,7 +100,7 @@ impl GroundTruths {
 
     /// Number of ground truths held.
     pub fn len(&self) -> usize {
-        self.lock().len()
+        self.lock().lru.len()
     }
 
     /// Whether none is held.
