@@ -1,11 +1,18 @@
-//! Rate limits for login, registration and upload (SPEC 7): a fixed-window counter per key,
-//! in memory, on the app's clock. Over the limit a request gets 429 with `Retry-After`.
+//! Rate limits for login, registration and upload (SPEC 7): a GCRA limiter per key (the
+//! governor crate), in memory, on the app's clock. A limit of N per window allows N at once and
+//! then one every window / N. Over the limit a request gets 429 with `Retry-After`.
 //! Keys are the client address (the socket peer; `X-Forwarded-For` is not trusted) plus,
 //! for login, the username, and the team for uploads.
 
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::num::NonZeroU32;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
+use governor::Quota;
+use governor::state::keyed::HashMapStateStore;
+
+use crate::clock::SharedClock;
 use crate::error::ApiError;
 
 /// One limit: at most `max` events per `window_ms`.
@@ -35,41 +42,83 @@ pub const UPLOAD: Limit = Limit {
     what: "uploads",
 };
 
-/// The counters.
-#[derive(Debug, Default)]
+/// The app's clock as governor's: milliseconds since the epoch, so tests move time.
+#[derive(Debug, Clone)]
+struct AppClock(SharedClock);
+
+impl governor::clock::Clock for AppClock {
+    type Instant = Duration;
+    fn now(&self) -> Duration {
+        Duration::from_millis(u64::try_from(self.0.now_ms()).unwrap_or(0))
+    }
+}
+
+type Keyed = governor::RateLimiter<
+    String,
+    HashMapStateStore<String>,
+    AppClock,
+    governor::middleware::NoOpMiddleware<Duration>,
+>;
+
+/// Keyed GCRA limiters (the governor crate), one per [`Limit`], created at first use.
+#[derive(Debug)]
 pub struct RateLimiter {
-    windows: Mutex<HashMap<String, (i64, u32)>>,
+    clock: AppClock,
+    limiters: Mutex<HashMap<&'static str, Arc<Keyed>>>,
 }
 
 impl RateLimiter {
-    /// Counts one event for `key` under `limit` at `now`.
-    ///
-    /// # Errors
-    /// 429 with the seconds until the window ends.
-    pub fn check(&self, limit: Limit, key: &str, now: i64) -> Result<(), ApiError> {
+    /// Limiters on the app's clock.
+    pub fn new(clock: SharedClock) -> Self {
+        Self {
+            clock: AppClock(clock),
+            limiters: Mutex::default(),
+        }
+    }
+
+    fn limiter(&self, limit: Limit) -> Arc<Keyed> {
         let mut map = self
-            .windows
+            .limiters
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        if map.len() > 100_000 {
-            map.retain(|_, (start, _)| now - *start < limit.window_ms.max(3_600_000));
+        let keyed = map.entry(limit.what).or_insert_with(|| {
+            // `max` at once, then one more every window / max: "at most `max` per window"
+            // as a steady rate (GCRA) rather than a window that refills all at once.
+            let max = NonZeroU32::new(limit.max.max(1)).unwrap_or(NonZeroU32::MIN);
+            let period = Duration::from_millis(
+                u64::try_from(limit.window_ms / i64::from(max.get()))
+                    .unwrap_or(1)
+                    .max(1),
+            );
+            let quota = Quota::with_period(period)
+                .unwrap_or_else(|| Quota::per_second(max))
+                .allow_burst(max);
+            Arc::new(governor::RateLimiter::hashmap_with_clock(
+                quota,
+                self.clock.clone(),
+            ))
+        });
+        Arc::clone(keyed)
+    }
+
+    /// Counts one event for `key` under `limit`.
+    ///
+    /// # Errors
+    /// 429 with the whole seconds until the next event is allowed.
+    pub fn check(&self, limit: Limit, key: &str) -> Result<(), ApiError> {
+        let keyed = self.limiter(limit);
+        if keyed.len() > 100_000 {
+            keyed.retain_recent();
         }
-        let slot = map
-            .entry(format!("{}:{key}", limit.what))
-            .or_insert((now, 0));
-        if now - slot.0 >= limit.window_ms {
-            *slot = (now, 0);
-        }
-        if slot.1 >= limit.max {
-            // Whole seconds until the window ends, rounded up.
-            let retry = (slot.0 + limit.window_ms - now + 999).div_euclid(1000);
-            return Err(ApiError::TooManyRequests {
-                message: format!("too many {}; try again in {retry} s", limit.what),
-                retry_after_s: Some(u64::try_from(retry).unwrap_or(1)),
-            });
-        }
-        slot.1 += 1;
-        Ok(())
+        let Err(not_until) = keyed.check_key(&key.to_owned()) else {
+            return Ok(());
+        };
+        let wait = not_until.wait_time_from(governor::clock::Clock::now(&self.clock));
+        let retry = wait.as_millis().div_ceil(1000).max(1);
+        Err(ApiError::TooManyRequests {
+            message: format!("too many {}; try again in {retry} s", limit.what),
+            retry_after_s: Some(u64::try_from(retry).unwrap_or(1)),
+        })
     }
 }
 

@@ -46,13 +46,13 @@ impl AppState {
         .await?;
         let store = Store::open(&config.data_dir).map_err(crate::error::ApiError::internal)?;
         Ok(Self {
+            limiter: Arc::new(crate::ratelimit::RateLimiter::new(Arc::clone(&clock))),
             db,
             store,
             clock,
             config: Arc::new(config),
             jobs_ready: Arc::new(Notify::new()),
             metrics: Arc::default(),
-            limiter: Arc::default(),
             boards: Arc::default(),
             ground_truths: Arc::default(),
         })

@@ -209,11 +209,9 @@ pub async fn submit_form(
     if let Some(prev) = existing(state, who.team.id, key).await? {
         return Ok(prev.id);
     }
-    state.limiter.check(
-        crate::ratelimit::UPLOAD,
-        &format!("team {}", who.team.id),
-        state.now(),
-    )?;
+    state
+        .limiter
+        .check(crate::ratelimit::UPLOAD, &format!("team {}", who.team.id))?;
     check_window(&track, state.now())?;
     check_quota(state.db.pool(), &track, who.team.id, state.now()).await?;
     let metadata = Metadata::from_fields(|name| form.text(name), &who.team.name);

@@ -1001,8 +1001,27 @@ async fn login_registration_and_upload_are_rate_limited_with_retry_after() {
         .parse()
         .expect("seconds");
     assert_eq!(
-        retry, 300,
-        "the window is 5 minutes and the clock has not moved"
+        retry, 15,
+        "20 per 5 minutes: after the 20, one attempt comes back every 15 s"
+    );
+    app.clock.advance(15_000);
+    let attempt = || {
+        app.json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "alice", "password": "wrong-password"}),
+        )
+    };
+    assert_eq!(
+        attempt().await.status,
+        StatusCode::UNAUTHORIZED,
+        "one is back"
+    );
+    assert_eq!(
+        attempt().await.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "and only one"
     );
     assert_eq!(
         app.json(

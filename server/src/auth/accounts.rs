@@ -35,9 +35,7 @@ pub async fn register_user(
     if state.config.registration == Registration::Closed {
         return Err(ApiError::Forbidden("registration is closed".into()));
     }
-    state
-        .limiter
-        .check(ratelimit::REGISTER, client, state.now())?;
+    state.limiter.check(ratelimit::REGISTER, client)?;
     auth::check_username(&req.username)?;
     auth::check_password(&req.password)?;
     let team_name = req.team.trim();
@@ -104,11 +102,9 @@ pub async fn authenticate(
     password: &str,
     client: &str,
 ) -> ApiResult<users::UserRow> {
-    state.limiter.check(
-        ratelimit::LOGIN,
-        &format!("{client}:{username}"),
-        state.now(),
-    )?;
+    state
+        .limiter
+        .check(ratelimit::LOGIN, &format!("{client}:{username}"))?;
     let user = users::by_name(state.db.pool(), username).await?;
     let ok = auth::verify_password(
         password.to_owned(),
