@@ -283,9 +283,15 @@ async fn submit_wait_prints_the_results_and_the_leaderboard_has_the_row() {
     .await;
     let text = out(&o);
     assert!(o.status.success(), "{text}");
+    // Off a terminal the progress bar is not drawn; one line says what was sent.
     assert!(
-        text.contains("uploading [##############################] 100%"),
-        "a progress bar: {text}"
+        text.lines()
+            .any(|l| l.starts_with("uploaded ") && l.ends_with(" KiB")),
+        "the upload's size: {text}"
+    );
+    assert!(
+        text.lines().any(|l| l == "done"),
+        "each status change on a line of its own: {text}"
     );
     assert!(
         text.contains(": done") && text.contains("fr1") && text.contains("0.013"),

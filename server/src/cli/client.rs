@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use futures_util::StreamExt;
 use serde_json::Value;
@@ -287,21 +287,23 @@ pub fn validate(args: ValidateArgs) -> ExitCode {
     })
 }
 
-fn bar(done: u64, total: u64) -> String {
-    let width = 30usize;
-    let filled = if total == 0 {
-        width
-    } else {
-        (done.min(total) as f64 / total as f64 * width as f64) as usize
-    };
-    format!(
-        "[{}{}] {:>3}% {}/{} KiB",
-        "#".repeat(filled),
-        "-".repeat(width - filled),
-        (done * 100).checked_div(total).unwrap_or(100),
-        done / 1024,
-        total / 1024
+/// The upload's progress bar (indicatif). On a terminal it is drawn in place; elsewhere
+/// (a log, a pipe) indicatif draws nothing and [`finish_upload`] prints one line instead.
+fn upload_bar(total: u64) -> indicatif::ProgressBar {
+    let style = indicatif::ProgressStyle::with_template(
+        "uploading [{bar:30}] {percent:>3}% {binary_bytes}/{binary_total_bytes}",
     )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+    .progress_chars("#-");
+    indicatif::ProgressBar::new(total).with_style(style)
+}
+
+fn finish_upload(bar: &indicatif::ProgressBar, total: u64) {
+    if bar.is_hidden() {
+        eprintln!("uploaded {} KiB", total.div_ceil(1024));
+    } else {
+        bar.finish();
+    }
 }
 
 fn zip_files(files: &[PathBuf]) -> CliResult<Vec<u8>> {
@@ -396,14 +398,12 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
             .chunks(64 * 1024)
             .map(|c| Ok(bytes::Bytes::copy_from_slice(c)))
             .collect();
-        let counter = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let progress = upload_bar(total);
+        let ticks = progress.clone();
         let stream = futures_util::stream::iter(chunks).map(
             move |c: Result<bytes::Bytes, std::io::Error>| {
                 if let Ok(b) = &c {
-                    let now = counter
-                        .fetch_add(b.len() as u64, std::sync::atomic::Ordering::Relaxed)
-                        + b.len() as u64;
-                    eprint!("\ruploading {}", bar(now, total));
+                    ticks.inc(b.len() as u64);
                 }
                 c
             },
@@ -428,17 +428,18 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
             .send()
             .await
             .map_err(|e| runtime_error(format!("upload failed: {e}")))?;
-        eprintln!();
+        finish_upload(&progress, total);
         let v = json_or_error(resp).await?;
         let id = v["id"].as_str().unwrap_or_default().to_owned();
         println!("submission {id} {}", v["status"].as_str().unwrap_or(""));
         if !args.wait {
             return Ok(());
         }
-        let started = Instant::now();
+        let waiting = indicatif::ProgressBar::new_spinner().with_style(
+            indicatif::ProgressStyle::with_template("{msg:<10} {spinner} {elapsed}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
         let mut last = String::new();
-        let spinner = ['|', '/', '-', '\\'];
-        let mut tick = 0usize;
         loop {
             let v = get_json(
                 &http,
@@ -448,11 +449,15 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
             .await?;
             let status = v["status"].as_str().unwrap_or("").to_owned();
             if status != last {
-                eprint!("\r{status:<10}");
+                // Off a terminal, each change of status is a line of its own.
+                if waiting.is_hidden() {
+                    eprintln!("{status}");
+                }
+                waiting.set_message(status.clone());
                 last = status.clone();
             }
             if matches!(status.as_str(), "done" | "failed" | "cancelled") {
-                eprintln!();
+                waiting.finish();
                 print_results(&v);
                 return if status == "done" {
                     Ok(())
@@ -460,12 +465,7 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
                     Err(runtime_error(format!("submission {id} {status}")))
                 };
             }
-            tick += 1;
-            eprint!(
-                "\r{status:<10} {} {:>4} s",
-                spinner[tick % 4],
-                started.elapsed().as_secs()
-            );
+            waiting.tick();
             tokio::time::sleep(Duration::from_millis(500)).await;
         }
     })
