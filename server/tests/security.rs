@@ -894,6 +894,54 @@ async fn zip_bombs_symlinks_and_too_many_entries_are_refused_and_paths_ignored()
 }
 
 #[tokio::test]
+async fn a_zip_entry_that_inflates_past_its_declared_size_is_refused_and_stores_nothing() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // 2 MB of digits (poorly compressible, so the ratio check passes), whose local and
+    // central headers are then made to declare 100,000 bytes.
+    let mut state = 12_345u64;
+    let content: Vec<u8> = (0..2_000_000)
+        .map(|i| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            if i % 80 == 79 {
+                b'\n'
+            } else {
+                b'0' + (state >> 60) as u8 % 10
+            }
+        })
+        .collect();
+    let mut zip = zip_of(&[("fr1.txt", &content)], zip::CompressionMethod::Deflated);
+    let declared = 100_000u32.to_le_bytes();
+    let local = zip
+        .windows(4)
+        .position(|w| w == b"PK\x03\x04")
+        .expect("local header");
+    zip[local + 22..local + 26].copy_from_slice(&declared);
+    let central = zip
+        .windows(4)
+        .position(|w| w == b"PK\x01\x02")
+        .expect("central header");
+    zip[central + 24..central + 28].copy_from_slice(&declared);
+    let r = upload_zip(&app, &token, &zip).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(
+        r.error()
+            .1
+            .contains("more than the 100000 bytes its header declares"),
+        "{}",
+        r.text()
+    );
+    assert_eq!(app.count("submissions").await, 0);
+    let tmp = app.state.config.data_dir.join("tmp");
+    let left = std::fs::read_dir(&tmp).map_or(0, |d| d.count());
+    assert_eq!(left, 0, "no temporary file is left behind");
+}
+
+#[tokio::test]
 async fn oversized_bodies_are_a_413_on_upload_and_small_routes() {
     let app = TestApp::with_config(|c| c.upload_limit_mb = 2).await;
     let org = app.organiser().await;

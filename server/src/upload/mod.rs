@@ -140,15 +140,25 @@ pub fn expand(
                 zip_file.name
             )));
         }
+        // The bytes actually inflated are counted against what the headers declared (which
+        // the checks above trusted): an entry may not write one byte more than it declared,
+        // so a lying header costs at most its declared size, not the whole unzip limit.
+        let declared_size = entry.size();
         let remaining = unzip_limit - unpacked;
-        let upload = store.write_temp(entry, remaining).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::InvalidData {
+        let limit = remaining.min(declared_size);
+        let upload = store.write_temp(entry, limit).map_err(|e| {
+            if e.kind() != std::io::ErrorKind::InvalidData {
+                bad(&e)
+            } else if limit == declared_size {
+                ApiError::Unprocessable(format!(
+                    "{}: entry '{name}' unpacks to more than the {declared_size} bytes its header declares",
+                    zip_file.name
+                ))
+            } else {
                 ApiError::PayloadTooLarge(format!(
                     "{}: unpacks to more than {unzip_limit} bytes",
                     zip_file.name
                 ))
-            } else {
-                bad(&e)
             }
         })?;
         unpacked += upload.size;
