@@ -7,7 +7,7 @@ use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
-use tempfile::NamedTempFile;
+use tempfile::{NamedTempFile, TempPath};
 
 /// What a stored file is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,9 +25,17 @@ pub struct Store {
 /// A file written to `tmp/`, with its hash and size.
 #[derive(Debug)]
 pub struct TempUpload {
-    pub file: NamedTempFile,
+    /// The file, closed (so that many uploads hold no descriptors), deleted when dropped.
+    file: TempPath,
     pub sha256: String,
     pub size: u64,
+}
+
+impl TempUpload {
+    /// Where the bytes are, while this value lives.
+    pub fn path(&self) -> &Path {
+        &self.file
+    }
 }
 
 impl Store {
@@ -105,26 +113,16 @@ impl Store {
             hasher.update(&buf[..n]);
             file.write_all(&buf[..n])?;
         }
-        Ok(TempUpload {
-            file,
-            sha256: hex::encode(hasher.finalize()),
-            size,
-        })
+        Ok(Self::finished(file, hasher, size))
     }
 
-    /// Hashes a temporary file already written (streamed uploads).
-    ///
-    /// # Errors
-    /// I/O errors.
-    pub fn adopt(&self, file: NamedTempFile) -> io::Result<TempUpload> {
-        let mut reader = File::open(file.path())?;
-        let mut hasher = Sha256::new();
-        let size = io::copy(&mut reader, &mut hasher)?;
-        Ok(TempUpload {
-            file,
+    /// A temporary file written and hashed by the caller (streamed uploads), closed.
+    pub fn finished(file: NamedTempFile, hasher: Sha256, size: u64) -> TempUpload {
+        TempUpload {
+            file: file.into_temp_path(),
             sha256: hex::encode(hasher.finalize()),
             size,
-        })
+        }
     }
 
     /// Moves a temporary file into the store under its hash, durably (file and folder
@@ -141,7 +139,8 @@ impl Store {
             .parent()
             .ok_or_else(|| io::Error::other("store path has a parent"))?;
         fs::create_dir_all(parent)?;
-        upload.file.as_file().sync_all()?;
+        // fsync applies to the file, whichever descriptor asks.
+        File::open(&upload.file)?.sync_all()?;
         upload.file.persist(&dest).map_err(|e| e.error)?;
         File::open(parent)?.sync_all()?;
         Ok(dest)

@@ -194,26 +194,37 @@ pub async fn expected(state: &AppState, track_id: i64) -> ApiResult<Vec<Expected
         .collect())
 }
 
-/// Validates and queues a submission from a parsed form; returns its id.
+/// The checks of an upload that need no body, run before the body is read (SPEC 7: cheap
+/// checks first): the track, the team's upload rate, the open window and the quota. Returns
+/// the track.
 ///
 /// # Errors
-/// 404 track, 409 closed, 429 over the limit, 422 bad files (all problems listed).
-pub async fn submit_form(
-    state: &AppState,
-    who: &TeamMember,
-    slug: &str,
-    mut form: Form,
-    key: Option<&str>,
-) -> ApiResult<String> {
+/// 404 track, 429 too many uploads or over the quota, 409 outside the window.
+pub async fn admit(state: &AppState, who: &TeamMember, slug: &str) -> ApiResult<TrackRow> {
     let track = visible_track(state, slug, who.user.is_organiser).await?;
-    if let Some(prev) = existing(state, who.team.id, key).await? {
-        return Ok(prev.id);
-    }
     state
         .limiter
         .check(crate::ratelimit::UPLOAD, &format!("team {}", who.team.id))?;
     check_window(&track, state.now())?;
     check_quota(state.db.pool(), &track, who.team.id, state.now()).await?;
+    Ok(track)
+}
+
+/// Validates and queues a submission from a parsed form, for a track that [`admit`] let in;
+/// returns its id. The window and quota are checked again when it is stored.
+///
+/// # Errors
+/// 422 bad files (all problems listed), 409 / 429 when the window or quota no longer allow it.
+pub async fn submit_form(
+    state: &AppState,
+    who: &TeamMember,
+    track: &TrackRow,
+    mut form: Form,
+    key: Option<&str>,
+) -> ApiResult<String> {
+    if let Some(prev) = existing(state, who.team.id, key).await? {
+        return Ok(prev.id);
+    }
     let metadata = Metadata::from_fields(|name| form.text(name), &who.team.name);
     let files = form.take_files("file");
     let expected = expected(state, track.id).await?;
@@ -228,7 +239,7 @@ pub async fn submit_form(
     })
     .await
     .map_err(ApiError::internal)??;
-    create(state, who, &track, &metadata, accepted, key, Role::Entry).await
+    create(state, who, track, &metadata, accepted, key, Role::Entry).await
 }
 
 /// What became of one sequence of a submission.

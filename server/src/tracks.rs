@@ -289,14 +289,14 @@ pub async fn add_ground_truth(
     let params = track.params();
     let (gt_file, times_file, parsed, samples) = tokio::task::spawn_blocking(move || {
         let mut parsed = parse_named(
-            gt_file.upload.file.path(),
+            gt_file.upload.path(),
             &gt_file.name,
             format,
             params.max_poses,
         )
         .map_err(|e| e.to_string())?;
         if let Some(t) = &times_file {
-            let file = std::fs::File::open(t.upload.file.path()).map_err(|e| e.to_string())?;
+            let file = std::fs::File::open(t.upload.path()).map_err(|e| e.to_string())?;
             let stamps = formats::parse_times_reader(&t.name, file, params.max_poses)
                 .map_err(|e| e.to_string())?;
             formats::attach_times(&mut parsed, stamps, &t.name).map_err(|e| e.to_string())?;

@@ -942,6 +942,64 @@ async fn a_zip_entry_that_inflates_past_its_declared_size_is_refused_and_stores_
 }
 
 #[tokio::test]
+async fn an_upload_of_thousands_of_parts_is_a_413_and_stores_nothing() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let mut body = Multipart::default();
+    for i in 0..2_000 {
+        body = body.file("file", &format!("x{i}.txt"), b"#");
+    }
+    let r = app
+        .multipart("/api/v1/tracks/t/submissions", Some(&token), body, &[])
+        .await;
+    assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE, "{}", r.text());
+    assert!(r.error().1.contains("more than 600 parts"), "{}", r.text());
+    assert_eq!(app.count("submissions").await, 0);
+    let tmp = app.state.config.data_dir.join("tmp");
+    assert_eq!(std::fs::read_dir(&tmp).map_or(0, |d| d.count()), 0);
+    // Within the cap, every part's file is closed once written: the upload still works.
+    let est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
+    let mut body = Multipart::default().file("file", "fr1.txt", &est);
+    for i in 0..20 {
+        body = body.text(&format!("extra{i}"), "x");
+    }
+    let r = app
+        .multipart("/api/v1/tracks/t/submissions", Some(&token), body, &[])
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+}
+
+#[tokio::test]
+async fn an_upload_to_a_closed_track_is_refused_before_its_body_is_read() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({"closes_at": "2020-01-01T00:00:00Z"}))
+        .await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    // A body that never arrives: only a check made before reading it can answer.
+    let body = axum::body::Body::from_stream(futures_util::stream::pending::<
+        Result<bytes::Bytes, std::io::Error>,
+    >());
+    let req = axum::http::Request::builder()
+        .method("POST")
+        .uri("/api/v1/tracks/t/submissions")
+        .header("authorization", format!("Bearer {token}"))
+        .header(
+            "content-type",
+            format!("multipart/form-data; boundary={}", common::BOUNDARY),
+        )
+        .body(body)
+        .expect("request");
+    let r = tokio::time::timeout(std::time::Duration::from_secs(5), app.send(req))
+        .await
+        .expect("answered without the body");
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
+    assert!(r.error().1.contains("closed"), "{}", r.text());
+}
+
+#[tokio::test]
 async fn oversized_bodies_are_a_413_on_upload_and_small_routes() {
     let app = TestApp::with_config(|c| c.upload_limit_mb = 2).await;
     let org = app.organiser().await;

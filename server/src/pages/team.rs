@@ -3,6 +3,7 @@
 
 use axum::extract::{Path, State};
 use axum::response::IntoResponse;
+use serde_json::json;
 
 use super::{PageResult, PageUser, plots, render, see_other};
 use crate::clock::{rfc3339, utc_day_start};
@@ -13,7 +14,7 @@ use crate::error::ApiError;
 use crate::figures;
 use crate::state::AppState;
 use crate::submissions::{
-    cancel_submission, describe, submit_form as submit_service, visible_submission,
+    admit, cancel_submission, describe, submit_form as submit_service, visible_submission,
 };
 use crate::tracks::visible_track;
 use crate::upload::multipart::{self, Upload};
@@ -66,12 +67,24 @@ pub async fn submit(
     Upload(body): Upload,
 ) -> PageResult {
     let who = user.require_team()?;
+    // The checks that need no body come first; their refusal shows on the form.
+    let track = match admit(&state, &who, &slug).await {
+        Ok(t) => t,
+        Err(e @ (ApiError::NotFound(_) | ApiError::Database(_) | ApiError::Internal(_))) => {
+            return Err(e.into());
+        }
+        Err(e) => {
+            let (status, _) = e.status_and_code();
+            let page = form_page(&state, &user, &slug, Some(e.public_message()), json!({}));
+            return Ok((status, page.await?).into_response());
+        }
+    };
     let form = multipart::read(&state.store, body).await?;
     let values: serde_json::Map<String, serde_json::Value> = Metadata::names()
         .iter()
         .map(|k| ((*k).to_owned(), form.text(k).into()))
         .collect();
-    match submit_service(&state, &who, &slug, form, None).await {
+    match submit_service(&state, &who, &track, form, None).await {
         Ok(id) => Ok(see_other(&format!("/submissions/{id}"))),
         Err(e @ (ApiError::NotFound(_) | ApiError::Database(_) | ApiError::Internal(_))) => {
             Err(e.into())

@@ -13,7 +13,8 @@ use crate::domain::SubmissionStatus;
 use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 use crate::submissions::{
-    SubmissionResponse, cancel_submission, describe, existing, submit_form, visible_submission,
+    SubmissionResponse, admit, cancel_submission, describe, existing, submit_form,
+    visible_submission,
 };
 use crate::upload::multipart::{self, Upload};
 
@@ -47,8 +48,9 @@ pub async fn create(
         let (id, status) = (prev.id, prev.status);
         return Ok((StatusCode::ACCEPTED, Json(StatusResponse { id, status })));
     }
+    let track = admit(&state, &who, &slug).await?;
     let form = multipart::read(&state.store, body).await?;
-    let id = submit_form(&state, &who, &slug, form, key.as_deref()).await?;
+    let id = submit_form(&state, &who, &track, form, key.as_deref()).await?;
     let status = SubmissionStatus::Queued;
     Ok((StatusCode::ACCEPTED, Json(StatusResponse { id, status })))
 }

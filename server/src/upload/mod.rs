@@ -61,7 +61,7 @@ fn is_zip(file: &IncomingFile) -> bool {
         return true;
     }
     let mut magic = [0u8; 4];
-    std::fs::File::open(file.upload.file.path())
+    std::fs::File::open(file.upload.path())
         .and_then(|mut f| f.read_exact(&mut magic))
         .is_ok()
         && magic == *b"PK\x03\x04"
@@ -95,7 +95,7 @@ pub fn expand(
             zip_file.name
         ))
     };
-    let reader = std::fs::File::open(zip_file.upload.file.path()).map_err(ApiError::internal)?;
+    let reader = std::fs::File::open(zip_file.upload.path()).map_err(ApiError::internal)?;
     let mut archive = zip::ZipArchive::new(reader).map_err(|e| bad(&e))?;
     if archive.len() > MAX_ZIP_ENTRIES {
         return Err(ApiError::Unprocessable(format!(
@@ -249,7 +249,7 @@ pub fn validate_submission(
             ));
             continue;
         }
-        match check_estimate(file.upload.file.path(), &file.name, seq, max_poses) {
+        match check_estimate(file.upload.path(), &file.name, seq, max_poses) {
             Ok((format, traj)) => accepted.push(AcceptedFile {
                 sequence_id: seq.id,
                 slug,

@@ -8,12 +8,17 @@ use axum::extract::Multipart;
 use axum::extract::multipart::{Field, MultipartError};
 use axum::http::StatusCode;
 
+use sha2::{Digest, Sha256};
+
 use crate::error::ApiError;
 use crate::store::{Store, TempUpload};
 use crate::upload::IncomingFile;
 
 /// Largest text field.
 pub const MAX_TEXT_FIELD: usize = 16 * 1024;
+/// Most parts in one body: a zip's 500 entries arrive as one part, files sent one per part
+/// are one per sequence, and the metadata is a dozen fields.
+pub const MAX_PARTS: usize = 600;
 
 /// A parsed multipart body.
 #[derive(Debug, Default)]
@@ -53,35 +58,45 @@ fn multipart_error(e: &MultipartError) -> ApiError {
     }
 }
 
+/// Streams one file part to a temporary file, hashing it on the way; the file is closed
+/// when the part ends, so a request's parts hold no descriptors.
 async fn save_file(store: &Store, mut field: Field<'_>) -> Result<TempUpload, ApiError> {
     let tmp = store.temp().map_err(crate::error::storage_error)?;
     let mut writer = std::io::BufWriter::new(tmp.reopen().map_err(crate::error::storage_error)?);
+    let mut hasher = Sha256::new();
+    let mut size = 0u64;
     while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(&e))? {
+        hasher.update(&chunk);
+        size += chunk.len() as u64;
         writer
             .write_all(&chunk)
             .map_err(crate::error::storage_error)?;
     }
     writer.flush().map_err(crate::error::storage_error)?;
     drop(writer);
-    let store = store.clone();
-    tokio::task::spawn_blocking(move || store.adopt(tmp))
-        .await
-        .map_err(ApiError::internal)?
-        .map_err(ApiError::internal)
+    Ok(Store::finished(tmp, hasher, size))
 }
 
 /// Reads every field. Any field with a file name is a file; the rest are text.
 ///
 /// # Errors
-/// 413 over the route's body limit, 400 for a malformed body or non-UTF-8 text, 422 for a
-/// text field over [`MAX_TEXT_FIELD`].
+/// 413 over the route's body limit or [`MAX_PARTS`] parts, 400 for a malformed body or
+/// non-UTF-8 text, 422 for a text field over [`MAX_TEXT_FIELD`] (found while it is read, not
+/// after buffering it whole).
 pub async fn read(store: &Store, mut multipart: Multipart) -> Result<Form, ApiError> {
     let mut form = Form::default();
-    while let Some(field) = multipart
+    let mut parts = 0usize;
+    while let Some(mut field) = multipart
         .next_field()
         .await
         .map_err(|e| multipart_error(&e))?
     {
+        parts += 1;
+        if parts > MAX_PARTS {
+            return Err(ApiError::PayloadTooLarge(format!(
+                "the upload has more than {MAX_PARTS} parts"
+            )));
+        }
         let name = field.name().unwrap_or_default().to_owned();
         if let Some(file_name) = field.file_name().map(str::to_owned) {
             let upload = save_file(store, field).await?;
@@ -97,13 +112,16 @@ pub async fn read(store: &Store, mut multipart: Multipart) -> Result<Form, ApiEr
                 },
             ));
         } else {
-            let bytes = field.bytes().await.map_err(|e| multipart_error(&e))?;
-            if bytes.len() > MAX_TEXT_FIELD {
-                return Err(ApiError::Unprocessable(format!(
-                    "field '{name}' is longer than {MAX_TEXT_FIELD} bytes"
-                )));
+            let mut bytes = Vec::new();
+            while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(&e))? {
+                if bytes.len() + chunk.len() > MAX_TEXT_FIELD {
+                    return Err(ApiError::Unprocessable(format!(
+                        "field '{name}' is longer than {MAX_TEXT_FIELD} bytes"
+                    )));
+                }
+                bytes.extend_from_slice(&chunk);
             }
-            let text = String::from_utf8(bytes.to_vec())
+            let text = String::from_utf8(bytes)
                 .map_err(|_| ApiError::BadRequest(format!("field '{name}' is not UTF-8 text")))?;
             form.text.insert(name, text);
         }
