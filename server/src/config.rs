@@ -136,6 +136,10 @@ pub struct ServeConfig {
     /// Unset: the behaviour suits localhost (links use the listening address).
     #[arg(long, env = "SLAMBOARD_PUBLIC_URL", value_parser = PublicUrl::parse)]
     pub public_url: Option<PublicUrl>,
+    /// A browser session ends this many days after its login, however active (besides the
+    /// 12 h idle limit).
+    #[arg(long, env = "SLAMBOARD_SESSION_LIFETIME_DAYS", default_value_t = 7)]
+    pub session_lifetime_days: u64,
 }
 
 impl ServeConfig {
@@ -157,7 +161,13 @@ impl ServeConfig {
             db_connection_lifetime_s: 60,
             log_format: LogFormat::Text,
             public_url: None,
+            session_lifetime_days: 7,
         }
+    }
+
+    /// The absolute session lifetime, milliseconds.
+    pub fn session_lifetime_ms(&self) -> i64 {
+        i64::try_from(self.session_lifetime_days.saturating_mul(86_400_000)).unwrap_or(i64::MAX)
     }
 
     /// The base of absolute links: the public URL, or the listening address `addr`.

@@ -28,6 +28,20 @@ pub struct AppState {
     pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
 }
 
+/// Makes `path` readable by its owner only (the data directory 0700, the database 0600): it
+/// holds the hidden ground truth, password hashes and sessions. SQLite gives its `-wal` and
+/// `-shm` files the database file's mode.
+#[cfg(unix)]
+fn private(path: &std::path::Path, mode: u32) -> std::io::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode))
+}
+
+#[cfg(not(unix))]
+fn private(_: &std::path::Path, _: u32) -> std::io::Result<()> {
+    Ok(())
+}
+
 impl AppState {
     /// Opens the database (migrating it) and the file store of `config.data_dir`.
     ///
@@ -38,12 +52,19 @@ impl AppState {
         clock: SharedClock,
     ) -> Result<Self, crate::error::ApiError> {
         std::fs::create_dir_all(&config.data_dir).map_err(crate::error::ApiError::internal)?;
+        private(&config.data_dir, 0o700).map_err(crate::error::ApiError::internal)?;
         let db = Db::open(
             &config.db_path(),
             std::time::Duration::from_millis(config.busy_timeout_ms),
             std::time::Duration::from_secs(config.db_connection_lifetime_s.max(1)),
         )
         .await?;
+        for file in ["slamboard.db", "slamboard.db-wal", "slamboard.db-shm"] {
+            let path = config.data_dir.join(file);
+            if path.exists() {
+                private(&path, 0o600).map_err(crate::error::ApiError::internal)?;
+            }
+        }
         let store = Store::open(&config.data_dir).map_err(crate::error::ApiError::internal)?;
         Ok(Self {
             limiter: Arc::new(crate::ratelimit::RateLimiter::new(Arc::clone(&clock))),

@@ -717,7 +717,7 @@ async fn the_public_url_decides_the_secure_cookie_hsts_and_the_accepted_origin()
 }
 
 #[tokio::test]
-async fn session_cookies_are_httponly_samesite_secure_off_localhost_rotated_and_expire() {
+async fn session_cookies_are_httponly_samesite_not_secure_by_host_rotated_and_expire() {
     let app = TestApp::new().await;
     app.team("alice", "Alpha").await;
     let login = |host: &'static str, cookie: Option<String>| {
@@ -746,13 +746,15 @@ async fn session_cookies_are_httponly_samesite_secure_off_localhost_rotated_and_
         set.contains("HttpOnly") && set.contains("SameSite=Lax") && !set.contains("Secure"),
         "{set}"
     );
+    // The Host header does not decide Secure (the public URL does: see
+    // the_public_url_decides_the_secure_cookie_hsts_and_the_accepted_origin).
     let remote = login("slam.example.org", None).await;
     assert!(
-        remote.headers["set-cookie"]
+        !remote.headers["set-cookie"]
             .to_str()
             .expect("ascii")
-            .contains("; Secure"),
-        "Secure outside localhost"
+            .contains("Secure"),
+        "no Secure flag from a Host header on a plain-HTTP server"
     );
     let first = set.split(';').next().expect("pair").to_owned();
     assert_eq!(
@@ -797,6 +799,57 @@ async fn session_cookies_are_httponly_samesite_secure_off_localhost_rotated_and_
         app.get_with_cookie("/team", &third).await.status,
         StatusCode::SEE_OTHER
     );
+    // A session in daily use still ends 7 days after its login.
+    let busy = app.login_cookie("alice", "a-long-password").await;
+    for _ in 0..15 {
+        app.clock.advance(11 * 3600 * 1000);
+        assert_eq!(
+            app.get_with_cookie("/team", &busy).await.status,
+            StatusCode::OK
+        );
+    }
+    app.clock.advance(11 * 3600 * 1000);
+    assert_eq!(
+        app.get_with_cookie("/team", &busy).await.status,
+        StatusCode::SEE_OTHER,
+        "7 days (168 h) after its login it is over, though used every 11 h (now 176 h)"
+    );
+}
+
+#[tokio::test]
+async fn the_origin_check_compares_the_scheme_and_the_data_is_private_to_its_owner() {
+    let app = TestApp::new().await;
+    app.team("alice", "Alpha").await;
+    let post = |origin: &'static str| {
+        let app = &app;
+        async move {
+            app.with_headers(
+                "POST",
+                "/login",
+                &[("origin", origin.into()), ("host", "localhost:8080".into())],
+                Some("application/x-www-form-urlencoded"),
+                b"username=alice&password=a-long-password".to_vec(),
+            )
+            .await
+            .status
+        }
+    };
+    assert_eq!(
+        post("https://localhost:8080").await,
+        StatusCode::FORBIDDEN,
+        "another scheme"
+    );
+    assert_eq!(post("http://localhost:8080").await, StatusCode::SEE_OTHER);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = |p: &std::path::Path| {
+            std::fs::metadata(p).expect("exists").permissions().mode() & 0o777
+        };
+        let dir = &app.state.config.data_dir;
+        assert_eq!(mode(dir), 0o700, "the data directory");
+        assert_eq!(mode(&dir.join("slamboard.db")), 0o600, "the database");
+    }
 }
 
 #[tokio::test]

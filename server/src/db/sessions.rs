@@ -21,17 +21,20 @@ pub async fn insert(
     Ok(())
 }
 
-/// The user of a session seen after `idle_since`, refreshing its last-seen time.
+/// The user of a session seen after `idle_since` and created after `born_since` (the idle
+/// and the absolute lifetime), refreshing its last-seen time.
 pub async fn touch(
     ex: impl SqliteExecutor<'_>,
     id_hash: &str,
     idle_since: i64,
+    born_since: i64,
     now: i64,
 ) -> Result<Option<i64>, sqlx::Error> {
-    sqlx::query_scalar("UPDATE sessions SET last_seen_at = ? WHERE id_hash = ? AND last_seen_at >= ? RETURNING user_id")
+    sqlx::query_scalar("UPDATE sessions SET last_seen_at = ? WHERE id_hash = ? AND last_seen_at >= ? AND created_at >= ? RETURNING user_id")
         .bind(now)
         .bind(id_hash)
         .bind(idle_since)
+        .bind(born_since)
         .fetch_optional(ex)
         .await
 }

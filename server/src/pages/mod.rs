@@ -2,8 +2,8 @@
 //! small script in `web/static` (compiled into the binary; nothing from a CDN, no build step).
 //! Handlers are thin and call the same services as the API.
 //!
-//! Browser sessions: a random cookie (`HttpOnly`, `SameSite=Lax`, `Secure` unless the host is
-//! localhost), stored server-side as its hash, rotated at every login and expiring after
+//! Browser sessions: a random cookie (`HttpOnly`, `SameSite=Lax`, `Secure` when the public URL
+//! is https), stored server-side as its hash, rotated at every login and expiring after
 //! [`SESSION_IDLE_MS`] without use. State-changing requests from another site are refused
 //! (Fetch Metadata, then `Origin`), and no GET changes state.
 
@@ -241,6 +241,7 @@ impl FromRequestParts<AppState> for PageUser {
             state.db.pool(),
             &hash_secret(&secret),
             now - SESSION_IDLE_MS,
+            now - state.config.session_lifetime_ms(),
             now,
         )
         .await?
@@ -254,15 +255,6 @@ impl FromRequestParts<AppState> for PageUser {
         };
         Ok(Self { user, team })
     }
-}
-
-fn is_local(headers: &HeaderMap) -> bool {
-    let host = headers
-        .get(header::HOST)
-        .and_then(|h| h.to_str().ok())
-        .unwrap_or("");
-    let name = host.rsplit_once(':').map_or(host, |(h, _)| h);
-    matches!(name, "localhost" | "127.0.0.1" | "[::1]")
 }
 
 /// Starts a session for `user_id` (a fresh id: sessions rotate at login) and returns its
@@ -280,11 +272,18 @@ pub async fn start_session(
     }
     let secret = crate::auth::random_secret("");
     sessions::insert(state.db.pool(), &hash_secret(&secret), user_id, state.now()).await?;
-    let secure = match &state.config.public_url {
-        Some(u) if u.is_https() => "; Secure",
-        Some(_) => "",
-        None if is_local(headers) => "",
-        None => "; Secure",
+    // Secure follows the public address, never the request's Host (which a client or a
+    // proxy chooses): without an https public URL the server speaks plain HTTP, where a
+    // Secure cookie would never come back.
+    let secure = if state
+        .config
+        .public_url
+        .as_ref()
+        .is_some_and(crate::config::PublicUrl::is_https)
+    {
+        "; Secure"
+    } else {
+        ""
     };
     HeaderValue::from_str(&format!(
         "{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Lax; Max-Age=43200{secure}"
@@ -322,7 +321,8 @@ async fn same_origin_only(State(state): State<AppState>, req: Request, next: Nex
             .and_then(|v| v.to_str().ok())
             .is_some_and(|o| match &state.config.public_url {
                 Some(u) => !o.eq_ignore_ascii_case(u.origin()),
-                None => o.split_once("://").map(|(_, rest)| rest) != Some(host),
+                // Without a public URL the server is plain HTTP: scheme and host must match.
+                None => !o.eq_ignore_ascii_case(&format!("http://{host}")),
             });
         if cross_site || bad_origin {
             return PageError(ApiError::Forbidden(
