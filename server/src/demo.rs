@@ -308,7 +308,7 @@ pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
 async fn seed(state: &AppState) -> ApiResult<String> {
     let now = state.now();
     let password = auth::random_secret("demo-")[..21].to_owned();
-    let hash = auth::hash_password(password.clone()).await?;
+    let hash = auth::hash_password(&state.hashing, password.clone()).await?;
     match users::by_name(state.db.pool(), ORGANISER).await? {
         Some(u) => users::set_organiser(state.db.pool(), u.id, &hash).await?,
         None => {
@@ -318,7 +318,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
     let mut members = Vec::new();
     for (i, (team, ..)) in TEAMS.iter().enumerate() {
         let username = format!("baseline{}", i + 1);
-        let hash = auth::hash_password(auth::random_secret("pw-")).await?;
+        let hash = auth::hash_password(&state.hashing, auth::random_secret("pw-")).await?;
         let team_id =
             teams::insert(state.db.pool(), team, &auth::random_secret("inv_"), now).await?;
         let user_id = users::insert(state.db.pool(), &username, &hash, false, now).await?;

@@ -29,6 +29,13 @@ pub const LOGIN: Limit = Limit {
     window_ms: 5 * 60_000,
     what: "login attempts",
 };
+/// Logins per client, whatever the usernames: 60 per 5 minutes (three users' worth behind one
+/// address), so that varying the name does not multiply a guesser's attempts.
+pub const LOGIN_CLIENT: Limit = Limit {
+    max: 60,
+    window_ms: 5 * 60_000,
+    what: "login attempts from your address",
+};
 /// Registrations per client: 10 per hour.
 pub const REGISTER: Limit = Limit {
     max: 10,

@@ -24,6 +24,8 @@ pub struct AppState {
     pub boards: Arc<crate::cache::BoardCache>,
     /// Login, registration and upload rate limits.
     pub limiter: Arc<crate::ratelimit::RateLimiter>,
+    /// The slots for password hashing (one per core).
+    pub hashing: Arc<crate::auth::Hashing>,
     /// Parsed ground truths, for the worker and the trajectory plots.
     pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
 }
@@ -76,6 +78,7 @@ impl AppState {
             metrics: Arc::default(),
             boards: Arc::default(),
             ground_truths: Arc::default(),
+            hashing: Arc::default(),
         })
     }
 

@@ -1122,6 +1122,67 @@ async fn a_stalled_upload_body_is_cut_off() {
 }
 
 #[tokio::test]
+async fn password_checks_wait_for_a_hashing_slot_and_a_saturated_server_answers_503() {
+    let app = TestApp::new().await;
+    app.team("alice", "Alpha").await;
+    let login = || {
+        app.json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": "nobody-at-all", "password": "a-made-up-password"}),
+        )
+    };
+    // Every slot busy (a flood of logins in progress): the next check waits a second, then
+    // gets a 503 that says to retry, instead of running one more 19 MiB hash.
+    let held = app.state.hashing.take_all().await.expect("slots");
+    let started = std::time::Instant::now();
+    let r = login().await;
+    assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "{}", r.text());
+    assert!(r.headers.contains_key("retry-after"));
+    assert!(started.elapsed() < std::time::Duration::from_secs(3));
+    assert_eq!(
+        app.get("/healthz", None).await.status,
+        StatusCode::OK,
+        "the rest of the server answers meanwhile"
+    );
+    drop(held);
+    assert_eq!(login().await.status, StatusCode::UNAUTHORIZED);
+}
+
+#[tokio::test]
+async fn failed_logins_are_limited_per_client_across_usernames() {
+    let app = TestApp::new().await;
+    let attempt = |i: usize| {
+        app.json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            json!({"username": format!("guess{i}"), "password": "a-made-up-password"}),
+        )
+    };
+    for i in 0..60 {
+        assert_eq!(
+            attempt(i).await.status,
+            StatusCode::UNAUTHORIZED,
+            "attempt {i}"
+        );
+    }
+    let over = attempt(60).await;
+    assert_eq!(
+        over.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "{}",
+        over.text()
+    );
+    assert!(
+        over.error().1.contains("from your address"),
+        "{}",
+        over.text()
+    );
+}
+
+#[tokio::test]
 async fn login_registration_and_upload_are_rate_limited_with_retry_after() {
     let app = TestApp::new().await;
     let org = app.organiser().await;

@@ -47,7 +47,7 @@ pub async fn register_user(
             "team must be 1 to 64 printable characters".into(),
         ));
     }
-    let hash = auth::hash_password(req.password.clone()).await?;
+    let hash = auth::hash_password(&state.hashing, req.password.clone()).await?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
     if users::by_name(&mut *tx, &req.username).await?.is_some() {
@@ -95,22 +95,26 @@ pub struct TokenRequest {
 /// Checks a username and password; the same answer for an unknown user and a wrong password.
 ///
 /// # Errors
-/// 401 when they do not match.
+/// 401 when they do not match; 429 over the login limits; 503 when every hashing slot is
+/// busy for a second.
 pub async fn authenticate(
     state: &AppState,
     username: &str,
     password: &str,
     client: &str,
 ) -> ApiResult<users::UserRow> {
+    // Per client across usernames (a guesser who varies the name), then per name.
+    state.limiter.check(ratelimit::LOGIN_CLIENT, client)?;
     state
         .limiter
         .check(ratelimit::LOGIN, &format!("{client}:{username}"))?;
     let user = users::by_name(state.db.pool(), username).await?;
     let ok = auth::verify_password(
+        &state.hashing,
         password.to_owned(),
         user.as_ref().map(|u| u.password_hash.clone()),
     )
-    .await;
+    .await?;
     match user {
         Some(u) if ok => Ok(u),
         _ => Err(ApiError::Unauthorized("wrong username or password".into())),

@@ -259,7 +259,7 @@ pub async fn create_organiser(
 ) -> Result<(), crate::error::ApiError> {
     crate::auth::check_username(username)?;
     crate::auth::check_password(&password)?;
-    let hash = crate::auth::hash_password(password).await?;
+    let hash = crate::auth::hash_password(&state.hashing, password).await?;
     match crate::db::users::by_name(state.db.pool(), username).await? {
         Some(u) => crate::db::users::set_organiser(state.db.pool(), u.id, &hash).await?,
         None => {
