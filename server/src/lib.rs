@@ -17,6 +17,7 @@ pub mod figures;
 pub mod ground_truths;
 pub mod leaderboard;
 pub mod metrics;
+pub mod names;
 pub mod pages;
 pub mod queue;
 pub mod ranking;

@@ -226,6 +226,8 @@ pub async fn submit_form(
         return Ok(prev.id);
     }
     let metadata = Metadata::from_fields(|name| form.text(name), &who.team.name);
+    crate::names::check_link("paper_url", &metadata.paper_url)?;
+    crate::names::check_link("code_url", &metadata.code_url)?;
     let files = form.take_files("file");
     let expected = expected(state, track.id).await?;
     let (store, limit, max_poses) = (

@@ -1151,6 +1151,66 @@ async fn password_checks_wait_for_a_hashing_slot_and_a_saturated_server_answers_
 }
 
 #[tokio::test]
+async fn look_alike_names_invisible_characters_weak_passwords_and_script_links_are_refused() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let register = |user: &str, password: &str, team: &str| {
+        app.json(
+            "POST",
+            "/api/v1/register",
+            None,
+            json!({"username": user, "password": password, "team": team}),
+        )
+    };
+    let r = register("bob", "a-long-password", "\u{0410}lpha").await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
+    assert!(
+        r.error()
+            .1
+            .contains("looks too much like the existing team 'Alpha'"),
+        "{}",
+        r.text()
+    );
+    let r = register("carol", "a-long-password", "Be\u{200B}ta").await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.error().1.contains("U+200B"), "{}", r.text());
+    let r = register("aIice", "a-long-password", "Gamma").await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
+    let r = register("dave", "password123", "Delta").await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.error().1.contains("too easy to guess"), "{}", r.text());
+    let r = register("erin", "qwertyuiop1", "Epsilon").await;
+    assert_eq!(
+        r.status,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "a keyboard walk: {}",
+        r.text()
+    );
+    assert_eq!(
+        register("frank", "a-long-password", "Ｚｅｔａ")
+            .await
+            .json()["team"],
+        "Zeta",
+        "team names are stored in NFKC"
+    );
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&token),
+            Multipart::default()
+                .text("paper_url", "javascript:alert(1)")
+                .file("file", "fr1.txt", TINY_EST),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.error().1.contains("paper_url"), "{}", r.text());
+    assert_eq!(app.count("submissions").await, 0);
+}
+
+#[tokio::test]
 async fn failed_logins_are_limited_per_client_across_usernames() {
     let app = TestApp::new().await;
     let attempt = |i: usize| {

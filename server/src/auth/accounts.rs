@@ -8,6 +8,7 @@ use crate::auth::{self, TOKEN_PREFIX};
 use crate::config::Registration;
 use crate::db::{teams, tokens, users};
 use crate::error::{ApiError, ApiResult};
+use crate::names;
 use crate::ratelimit;
 use crate::state::AppState;
 
@@ -37,22 +38,23 @@ pub async fn register_user(
     }
     state.limiter.check(ratelimit::REGISTER, client)?;
     auth::check_username(&req.username)?;
-    auth::check_password(&req.password)?;
-    let team_name = req.team.trim();
-    if team_name.is_empty()
-        || team_name.chars().count() > 64
-        || team_name.chars().any(char::is_control)
-    {
-        return Err(ApiError::Unprocessable(
-            "team must be 1 to 64 printable characters".into(),
-        ));
-    }
+    let team_name = names::team_name(&req.team)?;
+    auth::check_password(&req.password, &[&req.username, &team_name])?;
+    let team_name = team_name.as_str();
     let hash = auth::hash_password(&state.hashing, req.password.clone()).await?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
     if users::by_name(&mut *tx, &req.username).await?.is_some() {
         return Err(ApiError::Conflict(format!(
             "username '{}' is taken",
+            req.username
+        )));
+    }
+    let usernames = users::names(&mut *tx).await?;
+    if let Some(other) = names::confusable_with(&req.username, usernames.iter().map(String::as_str))
+    {
+        return Err(ApiError::Conflict(format!(
+            "username '{}' looks too much like the existing '{other}'; choose another",
             req.username
         )));
     }
@@ -69,6 +71,14 @@ pub async fn register_user(
             (team.id, team.name, team.invite_code)
         }
         None => {
+            let existing = teams::names(&mut *tx).await?;
+            if let Some(other) =
+                names::confusable_with(team_name, existing.iter().map(String::as_str))
+            {
+                return Err(ApiError::Conflict(format!(
+                    "team '{team_name}' looks too much like the existing team '{other}'; choose another name, or join '{other}' with its invitation code"
+                )));
+            }
             let invite = auth::random_secret("inv_");
             let id = teams::insert(&mut *tx, team_name, &invite, now).await?;
             (id, team_name.to_owned(), invite)

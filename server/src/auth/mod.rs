@@ -215,19 +215,35 @@ pub fn check_username(name: &str) -> Result<(), ApiError> {
     }
 }
 
-/// Checks a password: 10 to 128 characters.
+/// Checks a password: 10 to 128 characters, and not guessable: zxcvbn's strength estimate
+/// (which knows common passwords, keyboard walks, dates and the user's own names, given in
+/// `context`) must be at least 3 of 4.
 ///
 /// # Errors
-/// A message saying what is required.
-pub fn check_password(password: &str) -> Result<(), ApiError> {
+/// A message saying what is required, with zxcvbn's advice when it has some.
+pub fn check_password(password: &str, context: &[&str]) -> Result<(), ApiError> {
     let n = password.chars().count();
-    if (10..=128).contains(&n) {
-        Ok(())
-    } else {
-        Err(ApiError::Unprocessable(
+    if !(10..=128).contains(&n) {
+        return Err(ApiError::Unprocessable(
             "password must be 10 to 128 characters".into(),
-        ))
+        ));
     }
+    let estimate = zxcvbn::zxcvbn(password, context);
+    if estimate.score() >= zxcvbn::Score::Three {
+        return Ok(());
+    }
+    let advice = estimate
+        .feedback()
+        .map(|f| {
+            let warning = f.warning().map(|w| format!(" {w}.")).unwrap_or_default();
+            let tips: Vec<String> = f.suggestions().iter().map(ToString::to_string).collect();
+            format!("{warning} {}", tips.join(" "))
+        })
+        .unwrap_or_default();
+    Err(ApiError::Unprocessable(format!(
+        "this password is too easy to guess.{}",
+        advice.trim_end()
+    )))
 }
 
 /// The authenticated caller (API token in `Authorization: Bearer`).

@@ -258,7 +258,7 @@ pub async fn create_organiser(
     password: String,
 ) -> Result<(), crate::error::ApiError> {
     crate::auth::check_username(username)?;
-    crate::auth::check_password(&password)?;
+    crate::auth::check_password(&password, &[username])?;
     let hash = crate::auth::hash_password(&state.hashing, password).await?;
     match crate::db::users::by_name(state.db.pool(), username).await? {
         Some(u) => crate::db::users::set_organiser(state.db.pool(), u.id, &hash).await?,

@@ -78,3 +78,10 @@ pub async fn member_names(
         .fetch_all(ex)
         .await
 }
+
+/// Every team's name (for the look-alike check at registration).
+pub async fn names(ex: impl SqliteExecutor<'_>) -> Result<Vec<String>, sqlx::Error> {
+    sqlx::query_scalar("SELECT name FROM teams")
+        .fetch_all(ex)
+        .await
+}

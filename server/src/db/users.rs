@@ -73,3 +73,10 @@ pub async fn set_organiser(
         .await?;
     Ok(())
 }
+
+/// Every username (for the look-alike check at registration).
+pub async fn names(ex: impl SqliteExecutor<'_>) -> Result<Vec<String>, sqlx::Error> {
+    sqlx::query_scalar("SELECT username FROM users")
+        .fetch_all(ex)
+        .await
+}
