@@ -995,6 +995,40 @@ async fn a_zip_entry_that_inflates_past_its_declared_size_is_refused_and_stores_
 }
 
 #[tokio::test]
+async fn a_trajectory_file_of_comments_past_its_byte_bound_is_refused() {
+    // A track of at most 10 poses per file: 10 * 512 bytes + 1 MiB.
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let patched = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"max_poses": 10}),
+        )
+        .await;
+    assert_eq!(patched.status, StatusCode::OK, "{}", patched.text());
+    let (token, _) = app.team("alice", "Alpha").await;
+    let mut file = TINY_EST.to_vec();
+    let comment = format!("# {}\n", "x".repeat(1000));
+    while file.len() <= (10 * 512 + (1 << 20)) as usize {
+        file.extend_from_slice(comment.as_bytes());
+    }
+    let r = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&token),
+            Multipart::default().file("file", "fr1.txt", &file),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.error().1.contains("comments included"), "{}", r.text());
+    assert_eq!(app.count("submissions").await, 0);
+}
+
+#[tokio::test]
 async fn an_upload_of_thousands_of_parts_is_a_413_and_stores_nothing() {
     let app = TestApp::new().await;
     let org = app.organiser().await;

@@ -186,8 +186,23 @@ pub fn parse_named(
     formats::parse_reader(name, file, format, max_poses)
 }
 
-/// Checks one estimate file against its sequence: it parses, and a KITTI estimate has exactly
-/// the GT's pose count.
+/// Bytes a trajectory file may have per pose it may hold (`max_poses`), comment and blank lines
+/// included, plus [`FILE_SLACK`]: a pose line is about 60 to 200 bytes (EuRoC rows carry extra
+/// columns), so this bounds how long a file of comments alone keeps the parser busy.
+pub const BYTES_PER_POSE: u64 = 512;
+/// Bytes a trajectory file may have besides [`BYTES_PER_POSE`] per pose (headers, comments).
+pub const FILE_SLACK: u64 = 1 << 20;
+
+/// The largest trajectory file for `max_poses`.
+pub fn max_file_bytes(max_poses: usize) -> u64 {
+    u64::try_from(max_poses)
+        .unwrap_or(u64::MAX)
+        .saturating_mul(BYTES_PER_POSE)
+        .saturating_add(FILE_SLACK)
+}
+
+/// Checks one estimate file against its sequence: it is not larger than
+/// [`max_file_bytes`], it parses, and a KITTI estimate has exactly the GT's pose count.
 ///
 /// # Errors
 /// A message naming the file and, for format errors, the line.
@@ -197,6 +212,15 @@ pub fn check_estimate(
     expected: &ExpectedSequence,
     max_poses: usize,
 ) -> Result<(Format, Trajectory), String> {
+    let size = std::fs::metadata(path)
+        .map_err(|e| format!("{name}: {e}"))?
+        .len();
+    let limit = max_file_bytes(max_poses);
+    if size > limit {
+        return Err(format!(
+            "{name}: {size} bytes; a file for this track may have at most {limit} bytes ({BYTES_PER_POSE} per pose of its limit of {max_poses}, comments included, and 1 MiB)"
+        ));
+    }
     let parsed = parse_named(path, name, Format::Auto, max_poses).map_err(|e| e.to_string())?;
     if parsed.trajectory.stamps().is_none()
         && let Some(n) = expected.gt_poses
