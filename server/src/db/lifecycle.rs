@@ -59,6 +59,24 @@ async fn set_submission(
     Ok(())
 }
 
+/// The submission's half of a transition, written only when the job's half (`job`) took
+/// effect; returns whether it did.
+async fn follow(
+    tx: &mut SqliteConnection,
+    job: &sqlx::sqlite::SqliteQueryResult,
+    id: &str,
+    status: SubmissionStatus,
+    error: Option<&str>,
+    finished_at: Option<i64>,
+    evaluator_version: Option<&str>,
+) -> Result<bool, sqlx::Error> {
+    if job.rows_affected() != 1 {
+        return Ok(false);
+    }
+    set_submission(tx, id, status, error, finished_at, evaluator_version).await?;
+    Ok(true)
+}
+
 /// Queued: the job of a submission just inserted (in `queued`).
 ///
 /// # Errors
@@ -96,19 +114,16 @@ pub async fn requeue_scored(
     .bind(submission_id)
     .execute(&mut *tx)
     .await?;
-    if r.rows_affected() != 1 {
-        return Ok(false);
-    }
-    set_submission(
+    follow(
         tx,
+        &r,
         submission_id,
         SubmissionStatus::Queued,
         None,
         None,
         None,
     )
-    .await?;
-    Ok(true)
+    .await
 }
 
 /// Running: claims the oldest queued job (one more attempt, a new fencing token, a lease until
@@ -175,11 +190,16 @@ pub async fn finish_claimed(
     .bind(claim.lease_token)
     .execute(&mut *tx)
     .await?;
-    if r.rows_affected() != 1 {
-        return Ok(false);
-    }
-    set_submission(tx, &claim.submission_id, status, error, Some(now), version).await?;
-    Ok(true)
+    follow(
+        tx,
+        &r,
+        &claim.submission_id,
+        status,
+        error,
+        Some(now),
+        version,
+    )
+    .await
 }
 
 /// Running jobs whose lease expired before `now`.
@@ -224,19 +244,16 @@ pub async fn requeue_expired(
         .bind(now)
         .execute(&mut *tx)
         .await?;
-    if r.rows_affected() != 1 {
-        return Ok(false);
-    }
-    set_submission(
+    follow(
         tx,
+        &r,
         &job.submission_id,
         SubmissionStatus::Queued,
         None,
         None,
         None,
     )
-    .await?;
-    Ok(true)
+    .await
 }
 
 /// Failed after its last attempt was lost, if `job` is still expired under the same claim.
@@ -261,19 +278,16 @@ pub async fn fail_expired(
         .bind(now)
         .execute(&mut *tx)
         .await?;
-    if r.rows_affected() != 1 {
-        return Ok(false);
-    }
-    set_submission(
+    follow(
         tx,
+        &r,
         &job.submission_id,
         SubmissionStatus::Failed,
         Some(error),
         Some(now),
         None,
     )
-    .await?;
-    Ok(true)
+    .await
 }
 
 /// Queued again at a clean shutdown, without using up the attempt, if `claim` still holds
@@ -290,19 +304,16 @@ pub async fn release(tx: &mut SqliteConnection, claim: &Claim) -> Result<bool, s
     .bind(claim.lease_token)
     .execute(&mut *tx)
     .await?;
-    if r.rows_affected() != 1 {
-        return Ok(false);
-    }
-    set_submission(
+    follow(
         tx,
+        &r,
         &claim.submission_id,
         SubmissionStatus::Queued,
         None,
         None,
         None,
     )
-    .await?;
-    Ok(true)
+    .await
 }
 
 /// Cancelled, if the job is still queued (a claimed one runs to its end).
@@ -321,17 +332,14 @@ pub async fn cancel(
     .bind(submission_id)
     .execute(&mut *tx)
     .await?;
-    if r.rows_affected() != 1 {
-        return Ok(false);
-    }
-    set_submission(
+    follow(
         tx,
+        &r,
         submission_id,
         SubmissionStatus::Cancelled,
         None,
         Some(now),
         None,
     )
-    .await?;
-    Ok(true)
+    .await
 }
