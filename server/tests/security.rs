@@ -1399,6 +1399,41 @@ async fn login_registration_and_upload_are_rate_limited_with_retry_after() {
 }
 
 #[tokio::test]
+async fn the_leaderboard_page_sort_keys_carry_no_more_digits_than_the_shown_numbers() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    app.submit(
+        &alice,
+        &track,
+        &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+        "a",
+    )
+    .await;
+    app.drain().await;
+    for metric in ["ate", "r_p", "r_r"] {
+        let page = app
+            .get(&format!("/tracks/t?metric={metric}"), None)
+            .await
+            .text();
+        let keys: Vec<&str> = page
+            .split("data-value=\"")
+            .skip(1)
+            .filter_map(|rest| rest.split('"').next())
+            .collect();
+        assert!(!keys.is_empty(), "the table has sort keys");
+        for key in keys {
+            let decimals = key.split_once('.').map_or(0, |(_, d)| d.len());
+            assert!(
+                decimals <= 3,
+                "{metric}: a sort key with {decimals} decimals ({key}) on an aggregate track"
+            );
+        }
+    }
+}
+
+#[tokio::test]
 async fn no_participant_facing_response_contains_ground_truth_values() {
     let app = TestApp::new().await;
     let org = app.organiser().await;

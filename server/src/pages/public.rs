@@ -168,15 +168,17 @@ fn table_rows(
         PrimaryMetric::RP => s.r_p,
         PrimaryMetric::RR => s.r_r,
     };
-    let mut out: Vec<TableRow> = ranked
+    let mut out: Vec<(TableRow, f64)> = ranked
         .iter()
         .map(|r| {
             let cells = order
                 .iter()
                 .map(|&i| match &r.sequences[i] {
+                    // The sort key is the number as shown: on `aggregate` tracks a full-precision
+                    // key in the page would carry digits of the GT that SPEC 7 withholds.
                     Some(s) => Cell {
                         text: format!("{:.3}", shown(track, value(s))),
-                        sort: value(s),
+                        sort: shown(track, value(s)),
                     },
                     None => Cell {
                         text: "—".into(),
@@ -190,7 +192,7 @@ fn table_rows(
                 PrimaryMetric::RR => Some(r.r_r),
             };
             let star = if r.complete { "" } else { "*" };
-            TableRow {
+            let row = TableRow {
                 rank: r.rank,
                 ate_rank: r.ate_rank,
                 robustness_rank: r.robustness_rank,
@@ -202,22 +204,22 @@ fn table_rows(
                 cells,
                 average: Cell {
                     text: format!("{}{star}", fmt(avg.map(|v| shown(track, v)))),
-                    sort: avg.unwrap_or(f64::NAN),
+                    sort: avg.map_or(f64::NAN, |v| shown(track, v)),
                 },
                 meta: r.submission.metadata.clone(),
-            }
+            };
+            (row, r.r_r)
         })
         .collect();
+    // Rows are ordered at full precision; only the shown numbers are rounded.
     match metric {
-        PrimaryMetric::Ate => out.sort_by_key(|r| r.ate_rank),
-        PrimaryMetric::RP => out.sort_by_key(|r| r.robustness_rank),
-        PrimaryMetric::RR => out.sort_by(|a, b| {
-            b.complete
-                .cmp(&a.complete)
-                .then(b.average.sort.total_cmp(&a.average.sort))
-        }),
+        PrimaryMetric::Ate => out.sort_by_key(|(r, _)| r.ate_rank),
+        PrimaryMetric::RP => out.sort_by_key(|(r, _)| r.robustness_rank),
+        PrimaryMetric::RR => {
+            out.sort_by(|(a, ra), (b, rb)| b.complete.cmp(&a.complete).then(rb.total_cmp(ra)))
+        }
     }
-    out
+    out.into_iter().map(|(row, _)| row).collect()
 }
 
 /// `GET /tracks/{track}`: the paper-style table, a metric switch and Figure 5's curves.
