@@ -222,9 +222,8 @@ pub async fn submit_form(
     mut form: Form,
     key: Option<&str>,
 ) -> ApiResult<String> {
-    if let Some(prev) = existing(state, who.team.id, key).await? {
-        return Ok(prev.id);
-    }
+    // A repeated `Idempotency-Key` is answered by the route before the body is read, and by
+    // `create` inside its transaction (for two uploads with one key at once).
     let metadata = Metadata::from_fields(|name| form.text(name), &who.team.name);
     crate::names::check_link("paper_url", &metadata.paper_url)?;
     crate::names::check_link("code_url", &metadata.code_url)?;
@@ -369,9 +368,14 @@ async fn history(
     seqs: &[SequenceRow],
 ) -> ApiResult<Vec<ScoringView>> {
     let scorings = results::scorings_of(state.db.pool(), &sub.id).await?;
+    let all = results::history_of(state.db.pool(), &sub.id).await?;
     let mut out = Vec::with_capacity(scorings.len());
     for (i, g) in scorings.into_iter().enumerate() {
-        let res = results::of_scoring(state.db.pool(), g.id).await?;
+        let res: Vec<ResultRow> = all
+            .iter()
+            .filter(|h| h.scoring_id == g.id)
+            .map(|h| h.result.clone())
+            .collect();
         out.push(ScoringView {
             status: g.status,
             error: g.error,

@@ -1046,7 +1046,7 @@ async fn an_upload_of_thousands_of_parts_is_a_413_and_stores_nothing() {
     assert_eq!(app.count("submissions").await, 0);
     let tmp = app.state.config.data_dir.join("tmp");
     assert_eq!(std::fs::read_dir(&tmp).map_or(0, |d| d.count()), 0);
-    // Within the cap, every part's file is closed once written: the upload still works.
+    // Within the cap, an upload with many text parts is accepted as before.
     let est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
     let mut body = Multipart::default().file("file", "fr1.txt", &est);
     for i in 0..20 {

@@ -122,19 +122,27 @@ pub async fn of_submission(
     .await
 }
 
-/// The results of one scoring (history).
+/// A result with the scoring it belongs to (history).
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct HistoryRow {
+    pub scoring_id: i64,
+    #[sqlx(flatten)]
+    pub result: ResultRow,
+}
+
+/// The headline results of every scoring of a submission, in one query (no reports).
 ///
 /// # Errors
 /// Database errors.
-pub async fn of_scoring(
+pub async fn history_of(
     ex: impl SqliteExecutor<'_>,
-    scoring_id: i64,
-) -> Result<Vec<ResultRow>, sqlx::Error> {
-    sqlx::query_as(select_results!(
-        "NULL",
-        "WHERE r.scoring_id = ? ORDER BY q.id"
-    ))
-    .bind(scoring_id)
+    submission_id: &str,
+) -> Result<Vec<HistoryRow>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT r.scoring_id, r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, \
+         NULL AS report FROM results r JOIN sequences q ON q.id = r.sequence_id WHERE r.submission_id = ? ORDER BY q.id",
+    )
+    .bind(submission_id)
     .fetch_all(ex)
     .await
 }
