@@ -32,11 +32,12 @@ def free_port():
         return s.getsockname()[1]
 
 
-def start_server(binary, data_dir, log=subprocess.DEVNULL):
-    """`slamboard serve` on a free port, once it answers /healthz: (process, base URL)."""
+def start_server(binary, data_dir, log=subprocess.DEVNULL, args=()):
+    """`slamboard serve` on a free port (with extra `args`), once it answers /healthz:
+    (process, base URL)."""
     port = free_port()
     base = f"http://127.0.0.1:{port}"
-    server = subprocess.Popen([binary, "serve", "--data-dir", data_dir, "--bind", f"127.0.0.1:{port}"], stdout=log, stderr=log)
+    server = subprocess.Popen([binary, "serve", "--data-dir", data_dir, "--bind", f"127.0.0.1:{port}", *args], stdout=log, stderr=log)
     for _ in range(200):
         try:
             call("GET", f"{base}/healthz")

@@ -120,6 +120,17 @@ pub struct ServeConfig {
     /// Longest time for one request (uploads included), seconds.
     #[arg(long, env = "SLAMBOARD_REQUEST_TIMEOUT_S", default_value_t = 900)]
     pub request_timeout_s: u64,
+    /// A request head must arrive within this many seconds of the connection's start (or of
+    /// its first byte after an idle spell), or the connection is closed.
+    #[arg(long, env = "SLAMBOARD_HEADER_READ_TIMEOUT_S", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_read_timeout_s: u64,
+    /// A kept-alive connection quiet for this many seconds between requests is closed.
+    #[arg(long, env = "SLAMBOARD_IDLE_TIMEOUT_S", default_value_t = 60, value_parser = clap::value_parser!(u64).range(1..))]
+    pub idle_timeout_s: u64,
+    /// Most open HTTP connections; at the cap a new connection closes the least recently
+    /// active idle or half-sent one.
+    #[arg(long, env = "SLAMBOARD_HTTP_MAX_CONNECTIONS", default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub http_max_connections: u64,
     /// How long a database statement waits for another writer, milliseconds.
     #[arg(long, env = "SLAMBOARD_BUSY_TIMEOUT_MS", default_value_t = 10_000)]
     pub busy_timeout_ms: u64,
@@ -157,6 +168,9 @@ impl ServeConfig {
             in_process_worker: true,
             body_idle_timeout_s: 30,
             request_timeout_s: 900,
+            header_read_timeout_s: 10,
+            idle_timeout_s: 60,
+            http_max_connections: 1000,
             busy_timeout_ms: 10_000,
             db_connection_lifetime_s: 60,
             log_format: LogFormat::Text,
@@ -175,6 +189,15 @@ impl ServeConfig {
         self.public_url
             .as_ref()
             .map_or_else(|| format!("http://{addr}"), |u| u.origin().to_owned())
+    }
+
+    /// The connection limits of the HTTP server.
+    pub fn connection_limits(&self) -> crate::http::Limits {
+        crate::http::Limits {
+            header_read: std::time::Duration::from_secs(self.header_read_timeout_s),
+            idle: std::time::Duration::from_secs(self.idle_timeout_s),
+            max_connections: usize::try_from(self.http_max_connections).unwrap_or(usize::MAX),
+        }
     }
 
     /// Largest upload body, bytes.

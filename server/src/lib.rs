@@ -15,6 +15,7 @@ pub mod domain;
 pub mod error;
 pub mod figures;
 pub mod ground_truths;
+pub mod http;
 pub mod leaderboard;
 pub mod metrics;
 pub mod names;
@@ -179,17 +180,18 @@ pub async fn serve_state(
     );
     let app = router(state.clone());
     let stop = cancel.clone();
-    axum::serve(
-        listener,
-        app.into_make_service_with_connect_info::<std::net::SocketAddr>(),
-    )
-    .with_graceful_shutdown(async move {
+    tokio::spawn(async move {
         shutdown.await;
         stop.cancel();
-    })
-    .await
-    .map_err(ApiError::internal)?;
-    cancel.cancel();
+    });
+    http::serve(
+        listener,
+        app,
+        state.config.connection_limits(),
+        Arc::clone(&state.metrics),
+        cancel.clone(),
+    )
+    .await;
     if let Some(w) = worker {
         let _ = w.await;
     }

@@ -37,6 +37,11 @@ struct KindLabels {
 }
 
 #[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct ReasonLabels {
+    reason: &'static str,
+}
+
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
 struct StateLabels {
     state: &'static str,
 }
@@ -52,6 +57,8 @@ pub struct Metrics {
     evaluations: Histogram,
     failures: Family<KindLabels, Counter>,
     queue: Family<StateLabels, Gauge>,
+    connections: Gauge,
+    closed: Family<ReasonLabels, Counter>,
 }
 
 impl Default for Metrics {
@@ -62,6 +69,8 @@ impl Default for Metrics {
         let evaluations = Histogram::new(EVAL_BUCKETS);
         let failures = Family::<KindLabels, Counter>::default();
         let queue = Family::<StateLabels, Gauge>::default();
+        let connections = Gauge::default();
+        let closed = Family::<ReasonLabels, Counter>::default();
         let mut registry = Registry::default();
         // Counters get their `_total` suffix from the encoder.
         registry.register(
@@ -89,6 +98,16 @@ impl Default for Metrics {
             "Jobs in the queue by state",
             queue.clone(),
         );
+        registry.register(
+            "slamboard_http_connections",
+            "Open HTTP connections",
+            connections.clone(),
+        );
+        registry.register(
+            "slamboard_http_connections_closed",
+            "HTTP connections closed by the server, by reason (header_timeout, idle_timeout, evicted, refused)",
+            closed.clone(),
+        );
         Self {
             registry,
             requests,
@@ -96,6 +115,8 @@ impl Default for Metrics {
             evaluations,
             failures,
             queue,
+            connections,
+            closed,
         }
     }
 }
@@ -118,6 +139,16 @@ impl Metrics {
     /// Records one evaluation job's duration.
     pub fn evaluation(&self, seconds: f64) {
         self.evaluations.observe(seconds);
+    }
+
+    /// Sets the number of open HTTP connections.
+    pub fn connections_open(&self, n: usize) {
+        self.connections.set(i64::try_from(n).unwrap_or(i64::MAX));
+    }
+
+    /// Counts a connection the server closed, for `reason`.
+    pub fn connection_closed(&self, reason: &'static str) {
+        self.closed.get_or_create(&ReasonLabels { reason }).inc();
     }
 
     /// Counts a failure of `kind` (`panic`, `timeout`, `worker_lost`, `sequence`).

@@ -108,7 +108,7 @@ struct Running {
     base: String,
     org: String,
     team: String,
-    _stop: tokio::sync::oneshot::Sender<()>,
+    _served: common::Served,
 }
 
 /// The app with track `t` (fr1, fr2 from the real data) served on 127.0.0.1, with a worker.
@@ -117,24 +117,14 @@ async fn running() -> Running {
     let org = app.organiser().await;
     app.standard_track(&org, serde_json::json!({})).await;
     let (team, _) = app.team("alice", "Alpha").await;
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let base = format!("http://{}", listener.local_addr().expect("addr"));
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let state = app.state.clone();
-    tokio::spawn(async move {
-        let _ = slamboard_server::serve_state(state, listener, async {
-            let _ = rx.await;
-        })
-        .await;
-    });
+    let served = app.serve_tcp().await;
+    let base = served.base();
     Running {
         app,
         base,
         org,
         team,
-        _stop: tx,
+        _served: served,
     }
 }
 

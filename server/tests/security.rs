@@ -1121,19 +1121,8 @@ async fn a_stalled_upload_body_is_cut_off() {
     let org = app.organiser().await;
     app.standard_track(&org, json!({})).await;
     let (token, _) = app.team("alice", "Alpha").await;
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let addr = listener.local_addr().expect("addr");
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let state = app.state.clone();
-    tokio::spawn(async move {
-        let _ = slamboard_server::serve_state(state, listener, async {
-            let _ = rx.await;
-        })
-        .await;
-    });
-    tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    let served = app.serve_tcp().await;
+    let addr = served.addr;
     let mut sock = tokio::net::TcpStream::connect(addr).await.expect("connect");
     let head = format!(
         "POST /api/v1/tracks/t/submissions HTTP/1.1\r\nHost: localhost\r\nAuthorization: Bearer {token}\r\nContent-Type: multipart/form-data; boundary={BOUNDARY}\r\nContent-Length: 100000\r\n\r\n--{BOUNDARY}\r\nContent-Disposition: form-data; name=\"file\"; filename=\"fr1.txt\"\r\n\r\n1 0 0 0"
@@ -1152,7 +1141,118 @@ async fn a_stalled_upload_body_is_cut_off() {
     );
     assert!(started.elapsed() < std::time::Duration::from_secs(5));
     assert_eq!(app.count("submissions").await, 0);
-    let _ = tx.send(());
+}
+
+/// Whether the server has closed `sock` (it reads EOF or a reset without waiting).
+fn closed_by_server(sock: &std::net::TcpStream) -> bool {
+    use std::io::Read;
+    sock.set_nonblocking(true).expect("nonblocking");
+    let mut byte = [0u8; 1];
+    match (&*sock).read(&mut byte) {
+        Ok(0) => true,
+        Ok(_) => false,
+        Err(e) => e.kind() != std::io::ErrorKind::WouldBlock,
+    }
+}
+
+/// Sends `request` on a new connection and reads the answer to its end (the request says
+/// `Connection: close`).
+fn exchange(addr: std::net::SocketAddr, request: &[u8]) -> String {
+    use std::io::{Read, Write};
+    let mut sock = std::net::TcpStream::connect(addr).expect("connect");
+    sock.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+        .expect("timeout");
+    sock.write_all(request).expect("write");
+    let mut reply = Vec::new();
+    sock.read_to_end(&mut reply).expect("an answer");
+    String::from_utf8_lossy(&reply).into_owned()
+}
+
+/// A connection that completed one request and stays open (keep-alive).
+fn kept_alive(addr: std::net::SocketAddr) -> std::net::TcpStream {
+    use std::io::{Read, Write};
+    let mut sock = std::net::TcpStream::connect(addr).expect("connect");
+    sock.write_all(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")
+        .expect("write");
+    let mut reply = [0u8; 1024];
+    let n = sock.read(&mut reply).expect("read");
+    assert!(reply[..n].starts_with(b"HTTP/1.1 200"));
+    sock
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_and_half_sent_connections_past_the_cap_leave_room_and_time_out() {
+    use std::io::Write;
+    use std::thread::sleep;
+    use std::time::{Duration, Instant};
+    const CAP: usize = 16;
+    let app = TestApp::with_config(|c| {
+        c.header_read_timeout_s = 1;
+        c.idle_timeout_s = 3;
+        c.http_max_connections = CAP as u64;
+    })
+    .await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let served = app.serve_tcp().await;
+    let addr = served.addr;
+    let estimate = std::fs::read(data("freiburg1_xyz-groundtruth.txt")).expect("estimate");
+    tokio::task::spawn_blocking(move || {
+        // An attacker holds more connections than the cap: idle ones and ones that never
+        // finish their request head.
+        let idle: Vec<_> = (0..2 * CAP).map(|_| kept_alive(addr)).collect();
+        let half: Vec<_> = (0..2 * CAP)
+            .map(|_| {
+                let mut sock = std::net::TcpStream::connect(addr).expect("connect");
+                sock.write_all(b"GET /healthz HTTP/1.1\r\nHost: loc")
+                    .expect("write");
+                sock
+            })
+            .collect();
+        let started = Instant::now();
+        let health = exchange(
+            addr,
+            b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n",
+        );
+        assert!(health.starts_with("HTTP/1.1 200"), "{health}");
+        assert!(started.elapsed() < Duration::from_secs(1));
+        let body = Multipart::default()
+            .file("file", "fr1.txt", &estimate)
+            .text("method_name", "Ours")
+            .finish();
+        let mut upload = format!(
+            "POST /api/v1/tracks/t/submissions HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\nAuthorization: Bearer {token}\r\nContent-Type: multipart/form-data; boundary={BOUNDARY}\r\nContent-Length: {}\r\n\r\n",
+            body.len()
+        )
+        .into_bytes();
+        upload.extend(&body);
+        let reply = exchange(addr, &upload);
+        assert!(reply.starts_with("HTTP/1.1 202"), "{reply}");
+        // Room was made by closing the least recently active connections: at most the cap
+        // of the attacker's stay open.
+        sleep(Duration::from_millis(200));
+        let open = idle
+            .iter()
+            .chain(&half)
+            .filter(|s| !closed_by_server(s))
+            .count();
+        assert!(open <= CAP, "{open} of the attacker's connections still open");
+        // A request head that never completes is cut off after the header timeout.
+        sleep(Duration::from_millis(1500));
+        assert!(half.iter().all(closed_by_server), "half-sent heads still open");
+        drop((idle, half));
+        // A kept-alive connection outlives the header timeout, and is closed after the idle
+        // timeout.
+        let quiet: Vec<_> = (0..4).map(|_| kept_alive(addr)).collect();
+        sleep(Duration::from_millis(1800));
+        assert!(!quiet.iter().any(closed_by_server), "closed before the idle timeout");
+        sleep(Duration::from_millis(2000));
+        assert!(quiet.iter().all(closed_by_server), "idle connections still open");
+    })
+    .await
+    .expect("the client side");
+    assert_eq!(app.count("submissions").await, 1);
 }
 
 #[tokio::test]

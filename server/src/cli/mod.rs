@@ -121,7 +121,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => return fail(e),
             };
             rt.block_on(async move {
-                let listener = match tokio::net::TcpListener::bind(&config.bind).await {
+                let listener = match crate::http::bind(&config.bind).await {
                     Ok(l) => l,
                     Err(e) => return fail(format!("cannot listen on {}: {e}", config.bind)),
                 };

@@ -103,7 +103,37 @@ impl Multipart {
     }
 }
 
+/// The app served on a real socket of 127.0.0.1 until this is dropped.
+pub struct Served {
+    pub addr: std::net::SocketAddr,
+    _stop: tokio::sync::oneshot::Sender<()>,
+}
+
+impl Served {
+    pub fn base(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+}
+
 impl TestApp {
+    /// Serves this app's state over TCP (for what only a socket shows: timeouts, connection
+    /// limits, a client program).
+    pub async fn serve_tcp(&self) -> Served {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let addr = listener.local_addr().expect("addr");
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let state = self.state.clone();
+        tokio::spawn(async move {
+            let _ = slamboard_server::serve_state(state, listener, async {
+                let _ = rx.await;
+            })
+            .await;
+        });
+        Served { addr, _stop: tx }
+    }
+
     pub async fn new() -> Self {
         Self::with_config(|_| {}).await
     }
