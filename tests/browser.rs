@@ -310,7 +310,9 @@ async fn a_new_team_registers_uploads_a_zip_and_sees_its_row_ranked() {
         zip.finish().map_err(|e| e.to_string())?;
         b.goto(&format!("{}/tracks/t/submit", app.base)).await?;
         ensure(
-            b.text_of("#quota").await?.contains("No submission limit"),
+            b.text_of("#quota")
+                .await?
+                .contains("Submissions left today (UTC): 5."),
             "the quota is shown",
         )?;
         b.type_into("#file", &zip_path.display().to_string())

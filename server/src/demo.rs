@@ -263,7 +263,7 @@ const TEAMS: [(&str, &str, &str, Quality); 5] = [
             noise: 0.04,
             drift: 0.003,
             rot_noise: 0.01,
-            coverage: 0.5,
+            coverage: 0.7,
         },
     ),
 ];
@@ -367,7 +367,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             let mut files = Vec::new();
             for (si, (slug, gt)) in gts.iter().enumerate() {
                 // The incomplete baseline skips the last sequence of every track and stops
-                // halfway on the others.
+                // at 70% of the others (above the tracks' coverage floor of 50%).
                 if quality.coverage < 1.0 && si + 1 == gts.len() {
                     continue;
                 }

@@ -315,6 +315,7 @@ mod tests {
             slug: format!("s{seq}"),
             status: ResultStatus::Done,
             error: None,
+            error_detail: None,
             ate: Some(ate),
             r_p: Some(r),
             r_r: Some(r),

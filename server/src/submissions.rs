@@ -59,8 +59,8 @@ pub fn check_window(track: &TrackRow, now: i64) -> ApiResult<()> {
     Ok(())
 }
 
-/// Refuses a submission over the track's daily (UTC) or total limit (429). Failed and
-/// cancelled submissions do not count.
+/// Refuses a submission over the track's daily (UTC) or total limit (429). Cancelled
+/// submissions never count; failed ones count on `aggregate` tracks only.
 ///
 /// # Errors
 /// [`ApiError::TooManyRequests`], with `Retry-After` until the next UTC midnight for the
@@ -72,7 +72,11 @@ pub async fn check_quota(
     now: i64,
 ) -> ApiResult<()> {
     let day_start = utc_day_start(now);
-    let (today, total) = submissions::quota_use(ex, team_id, track.id, day_start).await?;
+    // On `aggregate` tracks a failed submission costs an attempt too: its failure says
+    // something about the hidden ground truth (SECURITY.md).
+    let failed_count = !track.full_diagnostics();
+    let (today, total) =
+        submissions::quota_use(ex, team_id, track.id, day_start, failed_count).await?;
     if let Some(limit) = track.total_limit
         && total >= limit
     {
@@ -323,7 +327,8 @@ pub struct SubmissionResponse {
 }
 
 /// The per-sequence view of `results` for every sequence of the track; `round` applies the
-/// caller's precision and `full` says whether reports are included.
+/// caller's precision and `full` says whether reports (when loaded) and the full failure
+/// messages are included.
 fn sequence_results(
     seqs: &[SequenceRow],
     res: &[ResultRow],
@@ -335,7 +340,7 @@ fn sequence_results(
             let entry = match res.iter().find(|x| x.sequence_id == q.id) {
                 Some(x) => SequenceResult {
                     status: x.status.into(),
-                    error: x.error.clone(),
+                    error: x.error_for(full).map(str::to_owned),
                     ate: x.ate.map(round),
                     r_p: x.r_p.map(round),
                     r_r: x.r_r.map(round),
@@ -383,7 +388,7 @@ async fn history(
             params: serde_json::from_str(&g.params).map_err(ApiError::internal)?,
             scored_at: rfc3339(g.created_at),
             current: i == 0,
-            sequences: sequence_results(seqs, &res, &|v| v, false),
+            sequences: sequence_results(seqs, &res, &|v| v, true),
         });
     }
     Ok(out)

@@ -50,6 +50,9 @@ pub struct TrackSettings {
     pub dt: Option<f64>,
     pub gap_max: Option<f64>,
     pub max_poses: Option<i64>,
+    /// Least coverage (0-1, SPEC 3.6) at which a sequence is scored; below it the sequence
+    /// fails without a number.
+    pub min_coverage: Option<f64>,
     pub primary_metric: Option<PrimaryMetric>,
     pub counted_entry: Option<CountedEntry>,
     #[serde(default, with = "double_option")]
@@ -127,6 +130,14 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
         ));
     }
     t.params().validate().map_err(ApiError::Unprocessable)?;
+    if let Some(v) = s.min_coverage {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(ApiError::Unprocessable(
+                "min_coverage must be between 0 and 1".into(),
+            ));
+        }
+        t.min_coverage = v;
+    }
     for (field, value, slot) in [
         ("daily_limit", s.daily_limit, &mut t.daily_limit),
         ("total_limit", s.total_limit, &mut t.total_limit),
@@ -171,6 +182,14 @@ pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<()> {
     Ok(())
 }
 
+/// Submissions a team may make per UTC day on a new track (SPEC 2): few enough that the
+/// scores cannot be used to search the hidden ground truth.
+pub const DEFAULT_DAILY_LIMIT: i64 = 5;
+/// Submissions a team may make in all on a new track.
+pub const DEFAULT_TOTAL_LIMIT: i64 = 100;
+/// The coverage floor of a new track (SPEC 3.8).
+pub const DEFAULT_MIN_COVERAGE: f64 = 0.5;
+
 /// A track with the SPEC defaults.
 pub fn default_track(slug: String, now: i64) -> TrackRow {
     let p = slamboard_evaluator::Params::default();
@@ -184,8 +203,8 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         closes_at: None,
         visibility: Visibility::Public,
         leaderboard_visibility: Visibility::Public,
-        daily_limit: None,
-        total_limit: None,
+        daily_limit: Some(DEFAULT_DAILY_LIMIT),
+        total_limit: Some(DEFAULT_TOTAL_LIMIT),
         primary_metric: PrimaryMetric::Ate,
         counted_entry: CountedEntry::Best,
         diagnostics: Diagnostics::Aggregate,
@@ -195,6 +214,7 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         dt: p.dt,
         gap_max: p.gap_max,
         max_poses: i64::try_from(p.max_poses).unwrap_or(2_000_000),
+        min_coverage: DEFAULT_MIN_COVERAGE,
         created_at: now,
     }
 }

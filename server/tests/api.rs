@@ -311,9 +311,11 @@ async fn ground_truth_upload_is_validated_and_reports_poses_and_length() {
     let listed = app.get("/api/v1/tracks/t", None).await.json();
     assert_eq!(listed["sequences"].as_array().map(Vec::len), Some(2));
     assert!(
-        listed["sequences"][0].get("poses").is_none(),
-        "no GT details in the public listing"
+        listed["sequences"][0]["poses"].is_null(),
+        "no GT pose count in the public listing (only KITTI sequences have it)"
     );
+    let length = listed["sequences"][0]["length_m"].as_f64().expect("length");
+    assert_eq!(length, length.round(), "the path length to the metre");
 }
 
 #[tokio::test]
@@ -612,14 +614,14 @@ async fn a_zip_of_sequence_files_is_accepted_with_folders_ignored() {
 }
 
 #[tokio::test]
-async fn limits_count_per_utc_day_and_ignore_failed_submissions() {
+async fn limits_count_per_utc_day_and_failed_submissions_only_on_aggregate_tracks() {
     let app = TestApp::new().await;
     let org = app.organiser().await;
     let track = app
         .standard_track(&org, json!({"daily_limit": 1, "total_limit": 2}))
         .await;
     let (token, _) = app.team("alice", "Alpha").await;
-    // A submission whose only sequence fails to evaluate ends `failed` and does not count.
+    // A submission whose only sequence fails to evaluate ends `failed`.
     let far = "1000.0 0 0 0 0 0 0 1\n1001.0 1 0 0 0 0 0 1\n1002.0 2 1 0 0 0 0 1\n";
     let form = Multipart::default().file("file", "fr1.txt", far.as_bytes());
     let r = app
@@ -631,23 +633,43 @@ async fn limits_count_per_utc_day_and_ignore_failed_submissions() {
         )
         .await;
     assert_eq!(r.status, StatusCode::ACCEPTED);
+    let id = r.id();
     app.drain().await;
-    let failed = app
-        .get(
-            &format!(
-                "/api/v1/submissions/{}",
-                r.json()["id"].as_str().expect("id")
-            ),
-            Some(&token),
-        )
-        .await
-        .json();
+    let failed = app.submission(&id, &token).await;
     assert_eq!(failed["status"], "failed", "{failed}");
     let err = failed["sequences"]["fr1"]["error"].as_str().expect("error");
     assert!(
-        err.contains("only 0 poses matched") && err.contains("1000 .. 1002"),
+        err.contains("does not cover enough") && err.contains("1000 .. 1002"),
         "the message gives the estimate's span: {err}"
     );
+    assert!(
+        !err.contains("only 0"),
+        "no matched count for a team: {err}"
+    );
+    let seen = app.submission(&id, &org).await;
+    let detail = seen["sequences"]["fr1"]["error"].as_str().expect("error");
+    assert!(
+        detail.contains("only 0 poses matched"),
+        "organisers see the diagnosis: {detail}"
+    );
+    // On this `aggregate` track the failure used the day's one submission.
+    let over = app.submit(&token, &track, &[("fr1", FR1_EST)], "one").await;
+    assert_eq!(
+        over.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "{}",
+        over.text()
+    );
+    // Where the GT is public (`full`), failures are free.
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/tracks/{track}"),
+            Some(&org),
+            json!({"diagnostics": "full"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     assert_eq!(
         app.submit(&token, &track, &[("fr1", FR1_EST)], "one")
             .await

@@ -400,7 +400,7 @@ async fn submit_wait_exits_non_zero_when_the_submission_fails() {
     .await;
     assert_eq!(o.status.code(), Some(1), "{}", out(&o));
     assert!(
-        out(&o).contains("failed") && out(&o).contains("only 0 poses matched"),
+        out(&o).contains("failed") && out(&o).contains("does not cover enough"),
         "{}",
         out(&o)
     );

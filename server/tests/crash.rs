@@ -106,7 +106,7 @@ async fn setup(dir: &Path, http: &reqwest::Client, base: &str) -> String {
     body(
         http.post(format!("{base}/api/v1/tracks"))
             .bearer_auth(&org)
-            .json(&json!({"slug": "t", "name": "T"}))
+            .json(&json!({"slug": "t", "name": "T", "daily_limit": null, "total_limit": null}))
             .send()
             .await
             .expect("send"),

@@ -1380,7 +1380,9 @@ async fn failed_logins_are_limited_per_client_across_usernames() {
 async fn login_registration_and_upload_are_rate_limited_with_retry_after() {
     let app = TestApp::new().await;
     let org = app.organiser().await;
-    app.standard_track(&org, json!({})).await;
+    // No quota: the rate limit is what stops the 21st upload.
+    app.standard_track(&org, json!({"daily_limit": null, "total_limit": null}))
+        .await;
     let (token, _) = app.team("alice", "Alpha").await;
     // team() logged alice in once; 19 more attempts use up the 20 of the window.
     for _ in 0..19 {

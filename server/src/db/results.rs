@@ -12,7 +12,10 @@ use crate::domain::ResultStatus;
 pub struct NewResult {
     pub sequence_id: i64,
     pub status: ResultStatus,
+    /// Why the sequence failed, without a number derived from the ground truth.
     pub error: Option<String>,
+    /// The full diagnosis, for organisers and `full` tracks, when it says more than `error`.
+    pub error_detail: Option<String>,
     pub ate: Option<f64>,
     pub r_p: Option<f64>,
     pub r_r: Option<f64>,
@@ -27,10 +30,22 @@ pub struct ResultRow {
     pub slug: String,
     pub status: ResultStatus,
     pub error: Option<String>,
+    pub error_detail: Option<String>,
     pub ate: Option<f64>,
     pub r_p: Option<f64>,
     pub r_r: Option<f64>,
     pub report: Option<String>,
+}
+
+impl ResultRow {
+    /// The failure message for a reader who may (`full`) or may not see ground-truth-derived
+    /// numbers.
+    pub fn error_for(&self, full: bool) -> Option<&str> {
+        match (&self.error_detail, full) {
+            (Some(detail), true) => Some(detail),
+            _ => self.error.as_deref(),
+        }
+    }
 }
 
 /// One scoring of a submission, for its history.
@@ -70,14 +85,15 @@ pub async fn record_scoring(
     .await?;
     for r in results {
         sqlx::query(
-            "INSERT INTO results (scoring_id, submission_id, sequence_id, status, error, ate, r_p, r_r, report) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO results (scoring_id, submission_id, sequence_id, status, error, error_detail, ate, r_p, r_r, report) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(id)
         .bind(submission_id)
         .bind(r.sequence_id)
         .bind(r.status)
         .bind(&r.error)
+        .bind(&r.error_detail)
         .bind(r.ate)
         .bind(r.r_p)
         .bind(r.r_r)
@@ -97,7 +113,7 @@ pub async fn record_scoring(
 macro_rules! select_results {
     ($report:literal, $tail:literal) => {
         concat!(
-            "SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, ",
+            "SELECT r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.error_detail, r.ate, r.r_p, r.r_r, ",
             $report,
             " AS report FROM results r JOIN sequences q ON q.id = r.sequence_id ",
             $tail
@@ -139,7 +155,7 @@ pub async fn history_of(
     submission_id: &str,
 ) -> Result<Vec<HistoryRow>, sqlx::Error> {
     sqlx::query_as(
-        "SELECT r.scoring_id, r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.ate, r.r_p, r.r_r, \
+        "SELECT r.scoring_id, r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.error_detail, r.ate, r.r_p, r.r_r, \
          NULL AS report FROM results r JOIN sequences q ON q.id = r.sequence_id WHERE r.submission_id = ? ORDER BY q.id",
     )
     .bind(submission_id)

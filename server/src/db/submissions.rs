@@ -192,21 +192,23 @@ pub async fn ranked_candidates(
     .await
 }
 
-/// Submissions of a team on a track that count against its limits (not failed or cancelled):
-/// `(since_day_start, total)`.
+/// Submissions of a team on a track that count against its limits (never cancelled ones;
+/// failed ones when `failed_count`): `(since_day_start, total)`.
 pub async fn quota_use(
     ex: impl SqliteExecutor<'_>,
     team_id: i64,
     track_id: i64,
     day_start: i64,
+    failed_count: bool,
 ) -> Result<(i64, i64), sqlx::Error> {
     sqlx::query_as(
         "SELECT COALESCE(SUM(created_at >= ?), 0), COUNT(*) FROM submissions \
-         WHERE team_id = ? AND track_id = ? AND status NOT IN ('failed', 'cancelled')",
+         WHERE team_id = ? AND track_id = ? AND status <> 'cancelled' AND (? OR status <> 'failed')",
     )
     .bind(day_start)
     .bind(team_id)
     .bind(track_id)
+    .bind(failed_count)
     .fetch_one(ex)
     .await
 }

@@ -29,6 +29,8 @@ pub struct TrackRow {
     pub dt: f64,
     pub gap_max: f64,
     pub max_poses: i64,
+    /// Least coverage (SPEC 3.6, 0-1) at which a sequence is scored.
+    pub min_coverage: f64,
     pub created_at: i64,
 }
 
@@ -64,7 +66,7 @@ impl TrackRow {
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, created_at", " FROM tracks ", $tail)
     };
 }
 
@@ -89,7 +91,7 @@ pub async fn update(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<(), sql
     sqlx::query(
         "UPDATE tracks SET name = ?, description = ?, modality = ?, opens_at = ?, closes_at = ?, visibility = ?, \
          leaderboard_visibility = ?, daily_limit = ?, total_limit = ?, primary_metric = ?, counted_entry = ?, diagnostics = ?, \
-         averaging = ?, align = ?, max_diff = ?, dt = ?, gap_max = ?, max_poses = ? WHERE id = ?",
+         averaging = ?, align = ?, max_diff = ?, dt = ?, gap_max = ?, max_poses = ?, min_coverage = ? WHERE id = ?",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -109,6 +111,7 @@ pub async fn update(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<(), sql
     .bind(t.dt)
     .bind(t.gap_max)
     .bind(t.max_poses)
+    .bind(t.min_coverage)
     .bind(t.id)
     .execute(ex)
     .await?;

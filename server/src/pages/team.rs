@@ -29,8 +29,15 @@ async fn form_page(
     let who = user.require_team()?;
     let t = visible_track(state, slug, who.user.is_organiser).await?;
     let now = state.now();
-    let (today, total) =
-        submissions::quota_use(state.db.pool(), who.team.id, t.id, utc_day_start(now)).await?;
+    let failed_count = !t.full_diagnostics();
+    let (today, total) = submissions::quota_use(
+        state.db.pool(),
+        who.team.id,
+        t.id,
+        utc_day_start(now),
+        failed_count,
+    )
+    .await?;
     let seqs = sequences::of_track(state.db.pool(), t.id).await?;
     let closed = crate::submissions::check_window(&t, now)
         .err()
@@ -40,6 +47,8 @@ async fn form_page(
         sequences => seqs.iter().map(|s| s.slug.clone()).collect::<Vec<_>>(),
         daily_left => t.daily_limit.map(|l| (l - today).max(0)),
         total_left => t.total_limit.map(|l| (l - total).max(0)),
+        failed_count => failed_count,
+        min_coverage => (t.min_coverage > 0.0).then(|| (t.min_coverage * 1000.0).round() / 10.0),
         closed => closed,
         error => error,
         values => values,

@@ -161,6 +161,7 @@ impl Worker {
         let seqs = sequences::of_track(pool, track.id).await?;
         let files = submissions::files(pool, &sub.id).await?;
         let params = track.params();
+        let min_coverage = track.min_coverage;
         let (store, gts) = (self.state.store.clone(), self.state.ground_truths.clone());
         let hook = self.hook.clone();
         let id = sub.id.clone();
@@ -168,7 +169,7 @@ impl Worker {
             if let Some(hook) = hook {
                 hook(&id);
             }
-            scoring::score(&store, &gts, &seqs, &files, &params)
+            scoring::score(&store, &gts, &seqs, &files, &params, min_coverage)
         });
         let limit = Duration::from_secs(self.state.config.job_timeout_s);
         Ok(match tokio::time::timeout(limit, task).await {

@@ -1,8 +1,16 @@
 //! Scoring one submission: each uploaded file against its sequence's ground truth, with the
 //! track's parameters. Runs on a blocking thread; it only reads files. Parsed ground truths
 //! come from the process's cache ([`GroundTruths`]).
+//!
+//! A sequence is scored only when the estimate covers at least the track's `min_coverage`
+//! of it: SPEC 3.6's coverage `|S_E| / |S_G|`, or, where robustness is not computed (a
+//! ground truth without stamps, whose poses pair one to one), the share of ground-truth
+//! poses matched. An estimate with too few matched poses and one below the floor fail with
+//! the same message, which holds no number derived from the ground truth, so that failures
+//! cannot be used to locate it; the full diagnosis (`error_detail`) is kept for organisers
+//! and `full` tracks.
 
-use slamboard_evaluator::{Params, evaluate};
+use slamboard_evaluator::{EvalError, Params, Report, Trajectory, evaluate};
 
 use crate::db::results::NewResult;
 use crate::db::sequences::SequenceRow;
@@ -12,27 +20,60 @@ use crate::ground_truths::GroundTruths;
 use crate::store::{Kind, Store};
 use crate::upload::parse_named;
 
+/// The coverage of an evaluated estimate (module doc).
+pub fn coverage(report: &Report, gt: &Trajectory) -> f64 {
+    match &report.robustness {
+        Some(r) => r.coverage,
+        None => report.matched as f64 / gt.len().max(1) as f64,
+    }
+}
+
+/// The message of an estimate that covers too little of its sequence: the track's floor and
+/// the estimate's own span, nothing about the ground truth.
+fn too_little(file: &str, est: &Trajectory, params: &Params, min_coverage: f64) -> String {
+    let needed = if min_coverage > 0.0 {
+        format!("{}% of it", (min_coverage * 1000.0).round() / 10.0)
+    } else {
+        "3 matched poses".to_owned()
+    };
+    let span = est.stamps().map_or(String::new(), |s| {
+        format!(
+            "; the estimate spans {} .. {} s",
+            s.first().copied().unwrap_or(0.0),
+            s.last().copied().unwrap_or(0.0)
+        )
+    });
+    format!(
+        "{file}: the estimate does not cover enough of the sequence to be scored (the track needs {needed}, \
+         poses matched within max_diff = {} s, gaps up to gap_max = {} s bridged); check the stamps' unit and clock{span}",
+        params.max_diff, params.gap_max
+    )
+}
+
 /// Scores every file of a submission. A file that cannot be scored gives a `failed` result
-/// with a message that holds no ground-truth value.
+/// with a message that holds no ground-truth value (and a fuller one for organisers).
 pub fn score(
     store: &Store,
     ground_truths: &GroundTruths,
     sequences: &[SequenceRow],
     files: &[FileRow],
     params: &Params,
+    min_coverage: f64,
 ) -> Vec<NewResult> {
     files
         .iter()
         .map(|f| {
-            let failed = |error: String| NewResult {
+            let failed_as = |error: String, detail: Option<String>| NewResult {
                 sequence_id: f.sequence_id,
                 status: ResultStatus::Failed,
                 error: Some(error),
+                error_detail: detail,
                 ate: None,
                 r_p: None,
                 r_r: None,
                 report: None,
             };
+            let failed = |error: String| failed_as(error, None);
             let Some(seq) = sequences.iter().find(|s| s.id == f.sequence_id) else {
                 return failed(format!("{}: the sequence no longer exists", f.file_name));
             };
@@ -48,6 +89,19 @@ pub fn score(
                 Err(e) => return failed(e.to_string()),
             };
             match evaluate(&gt, &est.trajectory, params) {
+                Ok(report) if coverage(&report, &gt) < min_coverage => failed_as(
+                    too_little(&f.file_name, &est.trajectory, params, min_coverage),
+                    Some(format!(
+                        "{}: coverage {} is below the track's min_coverage {min_coverage} ({} poses matched)",
+                        f.file_name,
+                        coverage(&report, &gt),
+                        report.matched
+                    )),
+                ),
+                Err(e @ EvalError::TooFewPairs { .. }) => failed_as(
+                    too_little(&f.file_name, &est.trajectory, params, min_coverage),
+                    Some(format!("{}: {e}", f.file_name)),
+                ),
                 Ok(mut report) => {
                     let mut warnings = est.warnings;
                     warnings.append(&mut report.warnings);
@@ -57,6 +111,7 @@ pub fn score(
                         sequence_id: f.sequence_id,
                         status: ResultStatus::Done,
                         error: None,
+                        error_detail: None,
                         ate: Some(report.ate.rmse),
                         r_p,
                         r_r,

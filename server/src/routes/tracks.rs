@@ -6,6 +6,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use slamboard_evaluator::AlignMode;
+use slamboard_evaluator::formats::Format;
 
 use crate::auth::{MaybeUser, Organiser};
 use crate::clock::rfc3339;
@@ -20,7 +21,9 @@ use crate::tracks::{
 };
 use crate::upload::multipart::{self, Upload};
 
-/// A sequence as the public sees it: no ground-truth values.
+/// A sequence as the public sees it: no ground-truth values but two static, public facts:
+/// the path length (to the metre on `aggregate` tracks, as the track page shows it) and, for
+/// a KITTI ground truth, the pose count that a stampless estimate must match.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct SequenceResponse {
     pub slug: String,
@@ -28,16 +31,21 @@ pub struct SequenceResponse {
     pub category: String,
     pub description: String,
     pub length_m: f64,
+    /// The ground truth's pose count: KITTI sequences only (`null` otherwise, except for
+    /// organisers).
+    pub poses: Option<i64>,
 }
 
-impl From<&SequenceRow> for SequenceResponse {
-    fn from(s: &SequenceRow) -> Self {
+impl SequenceResponse {
+    fn new(s: &SequenceRow, t: &TrackRow, organiser: bool) -> Self {
+        let full = organiser || t.full_diagnostics();
         Self {
             slug: s.slug.clone(),
             name: s.name.clone(),
             category: s.category.clone(),
             description: s.description.clone(),
-            length_m: s.length_m,
+            length_m: if full { s.length_m } else { s.length_m.round() },
+            poses: (full || s.gt_format == Format::Kitti).then_some(s.poses),
         }
     }
 }
@@ -64,14 +72,15 @@ pub struct TrackResponse {
     pub dt: f64,
     pub gap_max: f64,
     pub max_poses: i64,
+    pub min_coverage: f64,
     pub daily_limit: Option<i64>,
     pub total_limit: Option<i64>,
     pub sequences: Vec<SequenceResponse>,
 }
 
 impl TrackResponse {
-    /// Builds the response of a track and its sequences.
-    pub fn new(t: &TrackRow, seqs: &[SequenceRow]) -> Self {
+    /// Builds the response of a track and its sequences for a reader (`organiser` or not).
+    pub fn new(t: &TrackRow, seqs: &[SequenceRow], organiser: bool) -> Self {
         Self {
             slug: t.slug.clone(),
             name: t.name.clone(),
@@ -90,9 +99,13 @@ impl TrackResponse {
             dt: t.dt,
             gap_max: t.gap_max,
             max_poses: t.max_poses,
+            min_coverage: t.min_coverage,
             daily_limit: t.daily_limit,
             total_limit: t.total_limit,
-            sequences: seqs.iter().map(SequenceResponse::from).collect(),
+            sequences: seqs
+                .iter()
+                .map(|s| SequenceResponse::new(s, t, organiser))
+                .collect(),
         }
     }
 }
@@ -102,7 +115,8 @@ pub async fn list(
     State(state): State<AppState>,
     who: MaybeUser,
 ) -> ApiResult<Json<Vec<TrackResponse>>> {
-    let listed = tracks::list(state.db.pool(), who.is_organiser()).await?;
+    let organiser = who.is_organiser();
+    let listed = tracks::list(state.db.pool(), organiser).await?;
     let mut seqs: std::collections::HashMap<i64, Vec<SequenceRow>> = Default::default();
     for s in sequences::all(state.db.pool()).await? {
         seqs.entry(s.track_id).or_default().push(s);
@@ -110,7 +124,7 @@ pub async fn list(
     Ok(Json(
         listed
             .iter()
-            .map(|t| TrackResponse::new(t, seqs.get(&t.id).map_or(&[], Vec::as_slice)))
+            .map(|t| TrackResponse::new(t, seqs.get(&t.id).map_or(&[], Vec::as_slice), organiser))
             .collect(),
     ))
 }
@@ -121,9 +135,10 @@ pub async fn show(
     who: MaybeUser,
     Path(slug): Path<String>,
 ) -> ApiResult<Json<TrackResponse>> {
-    let t = visible_track(&state, &slug, who.is_organiser()).await?;
+    let organiser = who.is_organiser();
+    let t = visible_track(&state, &slug, organiser).await?;
     let seqs = sequences::of_track(state.db.pool(), t.id).await?;
-    Ok(Json(TrackResponse::new(&t, &seqs)))
+    Ok(Json(TrackResponse::new(&t, &seqs, organiser)))
 }
 
 /// `POST /api/v1/tracks` (organiser).
@@ -133,7 +148,7 @@ pub async fn create(
     JsonBody(s): JsonBody<TrackSettings>,
 ) -> ApiResult<(StatusCode, Json<TrackResponse>)> {
     let t = create_track(&state, s).await?;
-    Ok((StatusCode::CREATED, Json(TrackResponse::new(&t, &[]))))
+    Ok((StatusCode::CREATED, Json(TrackResponse::new(&t, &[], true))))
 }
 
 /// `PATCH /api/v1/tracks/{track}` (organiser): edit any setting; changed metric parameters
@@ -153,7 +168,7 @@ pub async fn update(
     apply(&mut t, s)?;
     save_track(&state, &t).await?;
     let seqs = sequences::of_track(state.db.pool(), t.id).await?;
-    Ok(Json(TrackResponse::new(&t, &seqs)))
+    Ok(Json(TrackResponse::new(&t, &seqs, true)))
 }
 
 /// `POST /api/v1/tracks/{track}/sequences` (organiser, multipart).
