@@ -2,8 +2,12 @@
 //! popular table costs a lookup rather than a ranking per request (SPEC 9).
 //!
 //! An entry is valid while the app's generation is unchanged (every write in this process
-//! that can change a table bumps it) and for at most [`TTL_MS`], which bounds how stale a
-//! table can be when a separate `slamboard worker` process writes results.
+//! that can change a table bumps it, after its commit) and for at most [`TTL_MS`], which
+//! bounds how stale a table can be when a separate `slamboard worker` process writes results.
+//! While one build runs, another request may get an expired entry instead of waiting, but
+//! only one of the current generation: once a write has bumped it (a track hidden, say), no
+//! older entry is served again. A build that fails (the track is now hidden: 404) removes
+//! its key.
 
 use std::num::NonZeroUsize;
 use std::sync::Mutex;
@@ -52,21 +56,23 @@ impl BoardCache {
         now: i64,
         build: impl FnOnce() -> F,
     ) -> Result<Bytes, E> {
-        let fresh = |entry: Option<&(u64, i64, Bytes)>| -> Option<Bytes> {
+        let current = |entry: Option<&(u64, i64, Bytes)>, max_age: i64| -> Option<Bytes> {
             let (g, at, bytes) = entry?;
-            (*g == self.generation.load(Ordering::SeqCst) && now - *at < TTL_MS)
+            (*g == self.generation.load(Ordering::SeqCst) && now - *at < max_age)
                 .then(|| bytes.clone())
         };
+        let fresh = |entry: Option<&(u64, i64, Bytes)>| current(entry, TTL_MS);
         if let Some(bytes) = fresh(self.lock().get(key)) {
             return Ok(bytes);
         }
-        // One build at a time. While one runs, a request that has an older copy gets it
-        // (stale while revalidating) rather than waiting; one without waits for the build.
+        // One build at a time. While one runs, a request that has an expired copy of the
+        // current generation gets it (stale while revalidating) rather than waiting; one
+        // without waits for the build.
         let building = match self.building.try_lock() {
             Ok(guard) => guard,
             Err(_) => {
-                if let Some((_, _, stale)) = self.lock().get(key) {
-                    return Ok(stale.clone());
+                if let Some(stale) = current(self.lock().get(key), i64::MAX) {
+                    return Ok(stale);
                 }
                 self.building.lock().await
             }
@@ -76,7 +82,13 @@ impl BoardCache {
         }
         let generation = self.generation.load(Ordering::SeqCst);
         let started = std::time::Instant::now();
-        let bytes = build().await?;
+        let bytes = match build().await {
+            Ok(bytes) => bytes,
+            Err(e) => {
+                self.lock().pop(key);
+                return Err(e);
+            }
+        };
         drop(building);
         tracing::debug!(
             cache.key = key,

@@ -7,7 +7,7 @@ mod common;
 
 use axum::http::StatusCode;
 use common::{BOUNDARY, Multipart, TestApp, data};
-use serde_json::json;
+use serde_json::{Value, json};
 
 const ROLES: [&str; 4] = ["anon", "B", "A", "org"];
 
@@ -1642,5 +1642,106 @@ async fn no_participant_facing_response_contains_ground_truth_values() {
             .await
             .text()
             .contains("\"report\":{")
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let app = Arc::new(TestApp::new().await);
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    for (user, team) in [("alice", "Alpha"), ("bob", "Beta"), ("carol", "Gamma")] {
+        let (token, _) = app.team(user, team).await;
+        let r = app
+            .submit(
+                &token,
+                "t",
+                &[
+                    ("fr1", "freiburg1_xyz-rgbdslam.txt"),
+                    ("fr2", "fr2_desk_ORB.txt"),
+                ],
+                team,
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    }
+    app.drain().await;
+    // The epoch is odd while a hiding change is committed and not yet undone: a request that
+    // starts and ends in the same odd epoch must not get the table.
+    let epoch = Arc::new(AtomicU64::new(0));
+    let stop = Arc::new(AtomicBool::new(false));
+    let paths = [
+        "/api/v1/tracks/t/leaderboard",
+        "/api/v1/tracks/t/leaderboard?format=csv",
+        "/api/v1/tracks/t/leaderboard?format=latex",
+        "/tracks/t",
+    ];
+    let mut readers = Vec::new();
+    for i in 0..6 {
+        let (app, epoch, stop) = (Arc::clone(&app), Arc::clone(&epoch), Arc::clone(&stop));
+        readers.push(tokio::spawn(async move {
+            let (mut leaks, mut hidden_reads, mut served) = (Vec::new(), 0, 0);
+            let mut k = i;
+            while !stop.load(Ordering::SeqCst) {
+                let path = paths[k % paths.len()];
+                k += 1;
+                let before = epoch.load(Ordering::SeqCst);
+                let status = app.get(path, None).await.status;
+                let after = epoch.load(Ordering::SeqCst);
+                if before == after && before % 2 == 1 {
+                    hidden_reads += 1;
+                    if status == StatusCode::OK {
+                        leaks.push(format!("{path} in epoch {before}"));
+                    }
+                } else if before == after && status == StatusCode::OK {
+                    served += 1;
+                }
+                // A cached answer never waits: let the organiser's task run.
+                tokio::task::yield_now().await;
+            }
+            (leaks, hidden_reads, served)
+        }));
+    }
+    let patch = |body: Value| {
+        let (app, org) = (Arc::clone(&app), org.clone());
+        async move {
+            let r = app
+                .json("PATCH", "/api/v1/tracks/t", Some(&org), body)
+                .await;
+            assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+        }
+    };
+    for round in 0..6 {
+        tokio::time::sleep(std::time::Duration::from_millis(150)).await;
+        let field = if round % 2 == 0 {
+            "leaderboard_visibility"
+        } else {
+            "visibility"
+        };
+        patch(json!({ field: "hidden" })).await;
+        epoch.fetch_add(1, Ordering::SeqCst);
+        tokio::time::sleep(std::time::Duration::from_millis(250)).await;
+        epoch.fetch_add(1, Ordering::SeqCst);
+        patch(json!({ field: "public" })).await;
+    }
+    stop.store(true, Ordering::SeqCst);
+    let (mut leaks, mut hidden_reads, mut served) = (Vec::new(), 0, 0);
+    for r in readers {
+        let (l, h, s) = r.await.expect("reader");
+        leaks.extend(l);
+        hidden_reads += h;
+        served += s;
+    }
+    assert!(
+        hidden_reads > 100 && served > 100,
+        "the load must overlap both states: {hidden_reads} hidden reads, {served} served"
+    );
+    assert!(
+        leaks.is_empty(),
+        "served while hidden ({} of {hidden_reads}): {:?}",
+        leaks.len(),
+        &leaks[..leaks.len().min(5)]
     );
 }
