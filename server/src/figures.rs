@@ -22,7 +22,13 @@ pub struct TrajectoryPlot {
     pub est: Points,
 }
 
-/// The mean F1 curves (over all sequences; missing ones count as 0) of a submission.
+/// Decimals of the F1 curves drawn for readers who may not see full precision (SPEC 7): at
+/// finer steps a figure's coordinates would carry more of the hidden ground truth than the
+/// rounded headline numbers do.
+pub const CURVE_DECIMALS: i32 = 2;
+
+/// The mean F1 curves (over all sequences; missing ones count as 0) of a submission, at
+/// full precision when `full`, else at [`CURVE_DECIMALS`].
 ///
 /// # Errors
 /// Database errors.
@@ -30,6 +36,7 @@ pub async fn curves(
     state: &AppState,
     submission_id: &str,
     n_sequences: usize,
+    full: bool,
 ) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
     let mut v = [0.0; 10];
     let mut w = [0.0; 10];
@@ -47,10 +54,16 @@ pub async fn curves(
         }
     }
     let n = n_sequences.max(1) as f64;
-    Ok((
-        v.iter().map(|x| x / n).collect(),
-        w.iter().map(|x| x / n).collect(),
-    ))
+    let scale = 10f64.powi(CURVE_DECIMALS);
+    let shown = |x: &f64| {
+        let mean = x / n;
+        if full {
+            mean
+        } else {
+            (mean * scale).round() / scale
+        }
+    };
+    Ok((v.iter().map(shown).collect(), w.iter().map(shown).collect()))
 }
 
 /// Aligned estimate and GT positions (x, y) of one sequence, for the plot on `full` tracks.

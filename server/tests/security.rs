@@ -1535,8 +1535,50 @@ async fn the_leaderboard_page_sort_keys_carry_no_more_digits_than_the_shown_numb
     }
 }
 
+/// The longest run of decimals of any number in `text`, with the number.
+fn most_decimals(text: &str) -> (usize, String) {
+    let b = text.as_bytes();
+    let mut best = (0, String::new());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'.' && i > 0 && b[i - 1].is_ascii_digit() {
+            let end = (i + 1..b.len())
+                .find(|&j| !b[j].is_ascii_digit())
+                .unwrap_or(b.len());
+            if end - i - 1 > best.0 {
+                let start = (0..i)
+                    .rev()
+                    .find(|&j| !b[j].is_ascii_digit())
+                    .map_or(0, |j| j + 1);
+                best = (end - i - 1, text[start..end].to_owned());
+            }
+            i = end;
+        } else {
+            i += 1;
+        }
+    }
+    best
+}
+
+/// The F1 values of every curve drawn in an F1 figure of `page` (SVG polylines of class
+/// `curve`; y = 20 + (1 - F1) * 240 as `pages::plots` draws it).
+fn drawn_f1(page: &str) -> Vec<f64> {
+    page.split("<polyline class=\"curve\"")
+        .skip(1)
+        .filter_map(|rest| rest.split("points=\"").nth(1)?.split('"').next())
+        .flat_map(|points| {
+            points
+                .split(' ')
+                .filter_map(|p| p.split_once(',')?.1.parse::<f64>().ok())
+                .map(|y| 1.0 - (y - 20.0) / 240.0)
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
 #[tokio::test]
-async fn no_participant_facing_response_contains_ground_truth_values() {
+async fn no_participant_facing_response_carries_ground_truth_values_or_more_than_the_shown_precision()
+ {
     let app = TestApp::new().await;
     let org = app.organiser().await;
     let track = app.standard_track(&org, json!({})).await;
@@ -1602,7 +1644,6 @@ async fn no_participant_facing_response_contains_ground_truth_values() {
         app.get("/api/v1/tracks/t/leaderboard?format=latex", None)
             .await
             .text(),
-        app.get("/metrics", None).await.text(),
     ];
     for page in [
         "/",
@@ -1627,6 +1668,28 @@ async fn no_participant_facing_response_contains_ground_truth_values() {
         )
         .await;
     responses.push(refused.text());
+    // Every number a team or visitor reads has at most the shown 3 decimals (SPEC 7).
+    for text in &responses {
+        let (decimals, number) = most_decimals(text);
+        assert!(
+            decimals <= 3,
+            "{number} ({decimals} decimals) in a participant-facing response:\n{}",
+            text.chars().take(400).collect::<String>()
+        );
+    }
+    // The F1 curves are drawn at 2 decimals, on the leaderboard and the team's own page.
+    for page in ["/tracks/t", &format!("/submissions/{id}")] {
+        let drawn = drawn_f1(&app.get_with_cookie(page, &cookie).await.text());
+        assert!(drawn.len() >= 10, "{page}: curves are drawn");
+        for f in drawn {
+            assert!(
+                (f * 100.0 - (f * 100.0).round()).abs() < 0.03,
+                "{page}: a curve point at F1 {f} is finer than 2 decimals"
+            );
+        }
+    }
+    // Metrics are public too (timings there are not GT-derived, so only the values check).
+    responses.push(app.get("/metrics", None).await.text());
     for text in &responses {
         for n in &needles {
             assert!(
@@ -1636,12 +1699,23 @@ async fn no_participant_facing_response_contains_ground_truth_values() {
             );
         }
     }
-    // The check has teeth: the organiser's full report does contain GT-derived precision.
-    assert!(
-        app.get(&format!("/api/v1/submissions/{id}"), Some(&org))
+    // The checks have teeth: the organiser's full report and page carry full precision.
+    let full = app
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .text();
+    assert!(full.contains("\"report\":{") && most_decimals(&full).0 > 3);
+    let org_cookie = app.login_cookie("org", "organiser-password").await;
+    let drawn = drawn_f1(
+        &app.get_with_cookie(&format!("/submissions/{id}"), &org_cookie)
             .await
-            .text()
-            .contains("\"report\":{")
+            .text(),
+    );
+    assert!(
+        drawn
+            .iter()
+            .any(|f| (f * 100.0 - (f * 100.0).round()).abs() >= 0.03),
+        "an organiser sees the curves at full precision"
     );
 }
 
@@ -1743,5 +1817,204 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
         "served while hidden ({} of {hidden_reads}): {:?}",
         leaks.len(),
         &leaks[..leaks.len().min(5)]
+    );
+}
+
+/// A team's view of a submission with what differs between any two submissions (id, times)
+/// and the estimate's own span (its own stamps, echoed to help) taken out.
+fn probe_view(mut v: Value) -> Value {
+    for k in ["id", "created_at", "finished_at", "metadata"] {
+        v[k] = Value::Null;
+    }
+    if let Some(seqs) = v["sequences"].as_object_mut() {
+        for s in seqs.values_mut() {
+            if let Some(e) = s["error"].as_str() {
+                s["error"] = Value::from(e.split("; the estimate spans").next().unwrap_or(e));
+            }
+        }
+    }
+    v
+}
+
+#[tokio::test]
+async fn probing_the_hidden_ground_truth_with_tiny_estimates_learns_nothing() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    // Default settings: the probing bounds are the defaults.
+    let track = app.standard_track(&org, json!({})).await;
+    let (mallory, _) = app.team("mallory", "Probe").await;
+    let gt = std::fs::read_to_string(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
+    let stamps: Vec<&str> = gt
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    // The attack: 3 poses at true GT stamps, at positions the attacker chooses; the ATE of
+    // the best fit would tell the distances between GT positions. Then 3 poses just before
+    // the GT's start, to find its first stamp from how many matched.
+    let at = |rows: &[(&str, [f64; 3])]| -> String {
+        rows.iter()
+            .map(|(t, p)| format!("{t} {} {} {} 0 0 0 1\n", p[0], p[1], p[2]))
+            .collect()
+    };
+    let probes = [
+        at(&[
+            (stamps[100], [0.0, 0.0, 0.0]),
+            (stamps[1500], [1.0, 0.0, 0.0]),
+            (stamps[2900], [0.0, 1.0, 0.0]),
+        ]),
+        at(&[
+            (stamps[100], [0.0, 0.0, 0.0]),
+            (stamps[1500], [0.3, 0.0, 0.0]),
+            (stamps[2900], [0.0, 0.7, 0.2]),
+        ]),
+        at(&[
+            (stamps[0], [0.0, 0.0, 0.0]),
+            (stamps[1], [0.1, 0.0, 0.0]),
+            (stamps[2], [0.0, 0.1, 0.0]),
+        ]),
+        {
+            let first: f64 = stamps[0].parse().expect("stamp");
+            at(&[
+                (&format!("{:.4}", first - 0.5), [0.0, 0.0, 0.0]),
+                (&format!("{:.4}", first - 0.4), [0.1, 0.0, 0.0]),
+                (&format!("{:.4}", first - 0.3), [0.0, 0.1, 0.0]),
+            ])
+        },
+    ];
+    let mut views = Vec::new();
+    for probe in &probes {
+        let r = app
+            .multipart(
+                &format!("/api/v1/tracks/{track}/submissions"),
+                Some(&mallory),
+                Multipart::default().file("file", "fr1.txt", probe.as_bytes()),
+                &[],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+        let id = r.id();
+        app.drain().await;
+        let seen = app.submission(&id, &mallory).await;
+        assert_eq!(
+            seen["status"], "failed",
+            "a 3-pose probe is not scored: {seen}"
+        );
+        let page = app
+            .get_with_cookie(
+                &format!("/submissions/{id}"),
+                &app.login_cookie("mallory", "a-long-password").await,
+            )
+            .await
+            .text();
+        assert!(page.contains("does not cover enough"), "{page}");
+        views.push(probe_view(seen));
+    }
+    // Every probe got the same answer: matched or not, wherever its poses were.
+    for v in &views[1..] {
+        assert_eq!(v, &views[0], "two probes were told apart");
+    }
+    // Each probe cost an attempt: the fifth of the day is the last.
+    let r = app
+        .submit(
+            &mallory,
+            &track,
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "real",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    let real = r.id();
+    let r = app
+        .submit(
+            &mallory,
+            &track,
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "more",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS, "{}", r.text());
+    // A real 30 Hz estimate of the 100 Hz GT is scored; its numbers have the shown precision.
+    app.drain().await;
+    let seen = app.submission(&real, &mallory).await;
+    assert_eq!(seen["sequences"]["fr1"]["status"], "done", "{seen}");
+    let ate = seen["sequences"]["fr1"]["ate"].as_f64().expect("ate");
+    assert_eq!(ate, (ate * 1000.0).round() / 1000.0);
+}
+
+#[tokio::test]
+async fn an_estimate_covering_too_little_of_its_sequence_fails_and_the_floor_is_a_setting() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({"daily_limit": null})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let est = std::fs::read_to_string(data("freiburg1_xyz-rgbdslam.txt")).expect("estimate");
+    let poses: Vec<&str> = est.lines().filter(|l| !l.starts_with('#')).collect();
+    // The first 40% of a real estimate: accurate where it exists, but most of the sequence
+    // is missing.
+    let part: String = poses[..poses.len() * 2 / 5].join("\n");
+    let send = async |body: &str| {
+        let r = app
+            .multipart(
+                &format!("/api/v1/tracks/{track}/submissions"),
+                Some(&alice),
+                Multipart::default().file("file", "fr1.txt", body.as_bytes()),
+                &[],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+        let id = r.id();
+        app.drain().await;
+        id
+    };
+    let short = send(&part).await;
+    let seen = app.submission(&short, &alice).await;
+    let err = seen["sequences"]["fr1"]["error"].as_str().expect("failed");
+    assert!(err.contains("needs 50% of it"), "{err}");
+    assert!(
+        !err.contains("coverage 0."),
+        "no coverage value for a team: {err}"
+    );
+    let detail = app.submission(&short, &org).await;
+    let detail = detail["sequences"]["fr1"]["error"]
+        .as_str()
+        .expect("failed");
+    assert!(
+        detail.contains("below the track's min_coverage 0.5"),
+        "{detail}"
+    );
+    assert!(
+        app.get_with_cookie(
+            &format!("/tracks/{track}/submit"),
+            &app.login_cookie("alice", "a-long-password").await
+        )
+        .await
+        .text()
+        .contains("covers at least 50% of it"),
+        "the submit page states the floor"
+    );
+    // An organiser lowers the floor (0-1, checked); the same estimate is then scored.
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/tracks/{track}"),
+            Some(&org),
+            json!({"min_coverage": 1.5}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/tracks/{track}"),
+            Some(&org),
+            json!({"min_coverage": 0.3}),
+        )
+        .await;
+    assert_eq!(r.json()["min_coverage"], 0.3);
+    let id = send(&part).await;
+    assert_eq!(
+        app.submission(&id, &alice).await["sequences"]["fr1"]["status"],
+        "done"
     );
 }

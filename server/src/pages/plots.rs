@@ -63,7 +63,7 @@ pub fn f1_figure(id: &str, title: &str, unit: &str, series: &[(String, Vec<f64>)
         let t = threshold(j);
         let _ = write!(
             svg,
-            r#"<text x="{}" y="{}" font-size="11" text-anchor="middle">{t:.2}</text>"#,
+            r#"<text x="{:.1}" y="{}" font-size="11" text-anchor="middle">{t:.2}</text>"#,
             x(t),
             TOP + ph + 16.0
         );

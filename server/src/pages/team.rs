@@ -48,7 +48,7 @@ async fn form_page(
         daily_left => t.daily_limit.map(|l| (l - today).max(0)),
         total_left => t.total_limit.map(|l| (l - total).max(0)),
         failed_count => failed_count,
-        min_coverage => (t.min_coverage > 0.0).then(|| (t.min_coverage * 1000.0).round() / 10.0),
+        min_coverage => (t.min_coverage > 0.0).then(|| format!("{}", (t.min_coverage * 1000.0).round() / 10.0)),
         closed => closed,
         error => error,
         values => values,
@@ -149,7 +149,8 @@ pub async fn submission(
     let mut figures = Vec::new();
     let mut plots_xy = Vec::new();
     if sub.status == SubmissionStatus::Done {
-        let (v, w) = figures::curves(&state, &sub.id, seqs.len()).await?;
+        let full = u.is_organiser || track.full_diagnostics();
+        let (v, w) = figures::curves(&state, &sub.id, seqs.len(), full).await?;
         let label = format!("{} ({})", sub.metadata.method, sub.team_name);
         figures.push(plots::f1_figure(
             "f1-position",
