@@ -9,6 +9,15 @@ pub enum Registration {
     Closed,
 }
 
+/// Whether `serve` and `worker` apply pending migrations at start-up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Migrate {
+    /// Apply them (several replicas starting together apply each once).
+    Auto,
+    /// Leave the schema alone (run `slamboard migrate` first).
+    Skip,
+}
+
 /// Log output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LogFormat {
@@ -88,6 +97,21 @@ pub struct ServeConfig {
     /// Data directory: database, file store.
     #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
     pub data_dir: PathBuf,
+    /// A `postgres://` URL selects PostgreSQL; empty means the SQLite file in the data
+    /// directory.
+    #[arg(
+        long,
+        env = "SLAMBOARD_DATABASE_URL",
+        default_value = "",
+        hide_env_values = true
+    )]
+    pub database_url: String,
+    /// Most pooled database connections.
+    #[arg(long, env = "SLAMBOARD_DB_MAX_CONNECTIONS", default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..))]
+    pub db_max_connections: u32,
+    /// Apply pending database migrations at start-up.
+    #[arg(long, env = "SLAMBOARD_MIGRATE", value_enum, default_value = "auto")]
+    pub migrate: Migrate,
     /// Seed the demo challenge on first start.
     #[arg(long, env = "SLAMBOARD_DEMO")]
     pub demo: bool,
@@ -159,6 +183,9 @@ impl ServeConfig {
         Self {
             bind: "127.0.0.1:0".to_owned(),
             data_dir,
+            database_url: String::new(),
+            db_max_connections: 8,
+            migrate: Migrate::Auto,
             demo: false,
             registration: Registration::Open,
             upload_limit_mb: 256,
@@ -189,6 +216,18 @@ impl ServeConfig {
         self.public_url
             .as_ref()
             .map_or_else(|| format!("http://{addr}"), |u| u.origin().to_owned())
+    }
+
+    /// How to open the database.
+    pub fn db_options(&self) -> crate::db::Options {
+        crate::db::Options {
+            url: (!self.database_url.is_empty()).then(|| self.database_url.clone()),
+            path: self.db_path(),
+            busy_timeout: std::time::Duration::from_millis(self.busy_timeout_ms),
+            lifetime: std::time::Duration::from_secs(self.db_connection_lifetime_s.max(1)),
+            max_connections: self.db_max_connections,
+            migrate: self.migrate == Migrate::Auto,
+        }
     }
 
     /// The connection limits of the HTTP server.

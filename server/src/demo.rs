@@ -285,14 +285,14 @@ fn temp_file(store: &Store, name: &str, text: &str) -> ApiResult<IncomingFile> {
 /// Database or storage errors.
 pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
     let cred_path = state.config.data_dir.join("demo-organiser.txt");
-    if settings::get(state.db.pool(), SEEDED_KEY).await?.is_none() {
+    if settings::get(&state.db, SEEDED_KEY).await?.is_none() {
         let password = seed(state).await?;
         std::fs::write(
             &cred_path,
             format!("username: {ORGANISER}\npassword: {password}\n"),
         )
         .map_err(ApiError::internal)?;
-        settings::set(state.db.pool(), SEEDED_KEY, "1").await?;
+        settings::set(&state.db, SEEDED_KEY, "1").await?;
     }
     let creds = std::fs::read_to_string(&cred_path).unwrap_or_default();
     let password = creds
@@ -309,24 +309,23 @@ async fn seed(state: &AppState) -> ApiResult<String> {
     let now = state.now();
     let password = auth::random_secret("demo-")[..21].to_owned();
     let hash = auth::hash_password(&state.hashing, password.clone()).await?;
-    match users::by_name(state.db.pool(), ORGANISER).await? {
-        Some(u) => users::set_organiser(state.db.pool(), u.id, &hash).await?,
+    match users::by_name(&state.db, ORGANISER).await? {
+        Some(u) => users::set_organiser(&state.db, u.id, &hash).await?,
         None => {
-            users::insert(state.db.pool(), ORGANISER, &hash, true, now).await?;
+            users::insert(&state.db, ORGANISER, &hash, true, now).await?;
         }
     }
     let mut members = Vec::new();
     for (i, (team, ..)) in TEAMS.iter().enumerate() {
         let username = format!("baseline{}", i + 1);
         let hash = auth::hash_password(&state.hashing, auth::random_secret("pw-")).await?;
-        let team_id =
-            teams::insert(state.db.pool(), team, &auth::random_secret("inv_"), now).await?;
-        let user_id = users::insert(state.db.pool(), &username, &hash, false, now).await?;
-        teams::add_member(state.db.pool(), team_id, user_id, now).await?;
-        let user = users::by_id(state.db.pool(), user_id)
+        let team_id = teams::insert(&state.db, team, &auth::random_secret("inv_"), now).await?;
+        let user_id = users::insert(&state.db, &username, &hash, false, now).await?;
+        teams::add_member(&state.db, team_id, user_id, now).await?;
+        let user = users::by_id(&state.db, user_id)
             .await?
             .ok_or_else(|| ApiError::internal("user just created"))?;
-        let team = teams::of_user(state.db.pool(), user_id)
+        let team = teams::of_user(&state.db, user_id)
             .await?
             .ok_or_else(|| ApiError::internal("team just joined"))?;
         members.push(TeamMember { user, team });
@@ -340,7 +339,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             description: Some(dt.description.into()),
             ..TrackSettings::default()
         };
-        let track = match tracks::by_slug(state.db.pool(), dt.slug).await? {
+        let track = match tracks::by_slug(&state.db, dt.slug).await? {
             Some(t) => t,
             None => create_track(state, settings).await?,
         };

@@ -119,37 +119,73 @@ impl IntoResponse for ApiError {
     }
 }
 
-impl From<sqlx::Error> for ApiError {
-    /// A database held by another writer for longer than the busy timeout, or one that
-    /// cannot be written (disk full, read-only, I/O error), is a 503 (try again) with a
-    /// message that says which, not an internal error.
-    fn from(e: sqlx::Error) -> Self {
-        // SQLite's primary result code (the low byte of the extended code sqlx reports).
-        let primary = match &e {
-            sqlx::Error::Database(d) => d
+/// What a database error means for the client.
+enum DbTrouble {
+    /// Busy (locked, a serialization conflict, no pooled connection in time): try again.
+    Busy,
+    /// Cannot be written (disk full, read-only, unreachable, shutting down): try later.
+    Unwritable,
+    /// Anything else: a bug or a broken database (500).
+    Other,
+}
+
+/// Classifies by engine: SQLite's primary result code (the low byte of the extended code
+/// sqlx reports), or PostgreSQL's SQLSTATE.
+fn trouble(e: &sqlx::Error) -> DbTrouble {
+    match e {
+        sqlx::Error::PoolTimedOut => DbTrouble::Busy,
+        sqlx::Error::Io(_) | sqlx::Error::PoolClosed => DbTrouble::Unwritable,
+        sqlx::Error::Database(d) => {
+            if let Some(pg) = d.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
+                return match pg.code() {
+                    // serialization failure, deadlock, lock not available
+                    "40001" | "40P01" | "55P03" => DbTrouble::Busy,
+                    // connection exceptions, insufficient resources (disk full, out of
+                    // memory, too many connections), shutting down, read-only after a failover
+                    c if c.starts_with("08") || c.starts_with("53") || c.starts_with("57P") => {
+                        DbTrouble::Unwritable
+                    }
+                    "25006" => DbTrouble::Unwritable,
+                    _ => DbTrouble::Other,
+                };
+            }
+            let primary = d
                 .code()
                 .and_then(|c| c.parse::<i32>().ok())
-                .map(|c| c & 0xff),
-            _ => None,
-        };
-        let locked =
-            matches!(&e, sqlx::Error::Database(d) if d.message().contains("database is locked"));
-        match primary {
-            // SQLITE_BUSY, SQLITE_LOCKED; or no connection free within the pool's timeout.
-            Some(5 | 6) => {}
-            // SQLITE_READONLY, SQLITE_IOERR, SQLITE_FULL, SQLITE_CANTOPEN: the disk.
-            Some(8 | 10 | 13 | 14) => {
+                .map(|c| c & 0xff);
+            match primary {
+                // SQLITE_BUSY, SQLITE_LOCKED
+                Some(5 | 6) => DbTrouble::Busy,
+                // SQLITE_READONLY, SQLITE_IOERR, SQLITE_FULL, SQLITE_CANTOPEN: the disk.
+                Some(8 | 10 | 13 | 14) => DbTrouble::Unwritable,
+                _ if d.message().contains("database is locked") => DbTrouble::Busy,
+                _ => DbTrouble::Other,
+            }
+        }
+        _ => DbTrouble::Other,
+    }
+}
+
+impl From<sqlx::Error> for ApiError {
+    /// A database held by another writer for longer than the busy timeout (or, on
+    /// PostgreSQL, a transaction that lost a serialization race), or one that cannot be
+    /// written (disk full, read-only, unreachable), is a 503 (try again) with a message that
+    /// says which, not an internal error.
+    fn from(e: sqlx::Error) -> Self {
+        match trouble(&e) {
+            DbTrouble::Busy => {
+                tracing::warn!(error = %e, "database busy");
+                Self::Unavailable("the database is busy; try again in a moment".into())
+            }
+            DbTrouble::Unwritable => {
                 tracing::error!(error = %e, "cannot write the database");
-                return Self::Unavailable(
+                Self::Unavailable(
                     "the server cannot write its database right now (its disk is full or read-only); try again later"
                         .into(),
-                );
+                )
             }
-            _ if locked || matches!(e, sqlx::Error::PoolTimedOut) => {}
-            _ => return Self::Database(e),
+            DbTrouble::Other => Self::Database(e),
         }
-        tracing::warn!(error = %e, "database busy");
-        Self::Unavailable("the database is busy; try again in a moment".into())
     }
 }
 

@@ -40,7 +40,7 @@ pub async fn curves(
 ) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
     let mut v = [0.0; 10];
     let mut w = [0.0; 10];
-    for (_, report) in results::reports_of(state.db.pool(), submission_id).await? {
+    for (_, report) in results::reports_of(&state.db, submission_id).await? {
         let Some(rb) = report
             .as_deref()
             .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
@@ -110,10 +110,10 @@ pub async fn trajectories(
     seqs: &[SequenceRow],
     sub: &SubmissionRow,
 ) -> Result<Vec<TrajectoryPlot>, ApiError> {
-    let files = submissions::files(state.db.pool(), &sub.id).await?;
+    let files = submissions::files(&state.db, &sub.id).await?;
     let params = track.params();
     let mut out = Vec::new();
-    for (slug, report) in results::reports_of(state.db.pool(), &sub.id).await? {
+    for (slug, report) in results::reports_of(&state.db, &sub.id).await? {
         let (Some(seq), Some(file), Some(report)) = (
             seqs.iter().find(|s| s.slug == slug),
             files.iter().find(|f| f.slug == slug),

@@ -49,9 +49,9 @@ pub async fn visible_leaderboard(
 /// # Errors
 /// Database errors.
 pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<(Vec<SequenceRow>, Vec<Row>)> {
-    let seqs = sequences::of_track(state.db.pool(), track.id).await?;
-    let subs = submissions::ranked_candidates(state.db.pool(), track.id).await?;
-    let res = results::of_ranked_candidates(state.db.pool(), track.id).await?;
+    let seqs = sequences::of_track(&state.db, track.id).await?;
+    let subs = submissions::ranked_candidates(&state.db, track.id).await?;
+    let res = results::of_ranked_candidates(&state.db, track.id).await?;
     // Ranking a large table is CPU work: off the async executor.
     let t = track.clone();
     tokio::task::spawn_blocking(move || {

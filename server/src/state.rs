@@ -55,12 +55,7 @@ impl AppState {
     ) -> Result<Self, crate::error::ApiError> {
         std::fs::create_dir_all(&config.data_dir).map_err(crate::error::ApiError::internal)?;
         private(&config.data_dir, 0o700).map_err(crate::error::ApiError::internal)?;
-        let db = Db::open(
-            &config.db_path(),
-            std::time::Duration::from_millis(config.busy_timeout_ms),
-            std::time::Duration::from_secs(config.db_connection_lifetime_s.max(1)),
-        )
-        .await?;
+        let db = Db::connect(&config.db_options()).await?;
         for file in ["slamboard.db", "slamboard.db-wal", "slamboard.db-shm"] {
             let path = config.data_dir.join(file);
             if path.exists() {

@@ -66,7 +66,7 @@ pub fn check_window(track: &TrackRow, now: i64) -> ApiResult<()> {
 /// [`ApiError::TooManyRequests`], with `Retry-After` until the next UTC midnight for the
 /// daily limit.
 pub async fn check_quota(
-    ex: impl sqlx::SqliteExecutor<'_>,
+    ex: impl Into<crate::db::Ex<'_>>,
     track: &TrackRow,
     team_id: i64,
     now: i64,
@@ -114,7 +114,7 @@ pub async fn existing(
     key: Option<&str>,
 ) -> ApiResult<Option<SubmissionRow>> {
     match key {
-        Some(k) => Ok(submissions::by_idempotency_key(state.db.pool(), team_id, k).await?),
+        Some(k) => Ok(submissions::by_idempotency_key(&state.db, team_id, k).await?),
         None => Ok(None),
     }
 }
@@ -154,14 +154,14 @@ pub async fn create(
     let id = random_id();
     let mut tx = state.db.begin_write().await?;
     if let Some(key) = idempotency_key
-        && let Some(prev) = submissions::by_idempotency_key(&mut *tx, who.team.id, key).await?
+        && let Some(prev) = submissions::by_idempotency_key(&mut tx, who.team.id, key).await?
     {
         return Ok(prev.id);
     }
     check_window(track, now)?;
-    check_quota(&mut *tx, track, who.team.id, now).await?;
+    check_quota(&mut tx, track, who.team.id, now).await?;
     submissions::insert(
-        &mut *tx,
+        &mut tx,
         &id,
         track.id,
         who.team.id,
@@ -173,7 +173,7 @@ pub async fn create(
     )
     .await?;
     for (sequence_id, name, format, sha) in &stored {
-        submissions::insert_file(&mut *tx, &id, *sequence_id, name, *format, sha).await?;
+        submissions::insert_file(&mut tx, &id, *sequence_id, name, *format, sha).await?;
     }
     lifecycle::queue_new(&mut tx, &id, now).await?;
     tx.commit().await?;
@@ -187,7 +187,7 @@ pub async fn create(
 /// # Errors
 /// Database errors.
 pub async fn expected(state: &AppState, track_id: i64) -> ApiResult<Vec<ExpectedSequence>> {
-    Ok(sequences::of_track(state.db.pool(), track_id)
+    Ok(sequences::of_track(&state.db, track_id)
         .await?
         .into_iter()
         .map(|s| ExpectedSequence {
@@ -210,7 +210,7 @@ pub async fn admit(state: &AppState, who: &TeamMember, slug: &str) -> ApiResult<
         .limiter
         .check(crate::ratelimit::UPLOAD, &format!("team {}", who.team.id))?;
     check_window(&track, state.now())?;
-    check_quota(state.db.pool(), &track, who.team.id, state.now()).await?;
+    check_quota(&state.db, &track, who.team.id, state.now()).await?;
     Ok(track)
 }
 
@@ -372,8 +372,8 @@ async fn history(
     sub: &SubmissionRow,
     seqs: &[SequenceRow],
 ) -> ApiResult<Vec<ScoringView>> {
-    let scorings = results::scorings_of(state.db.pool(), &sub.id).await?;
-    let all = results::history_of(state.db.pool(), &sub.id).await?;
+    let scorings = results::scorings_of(&state.db, &sub.id).await?;
+    let all = results::history_of(&state.db, &sub.id).await?;
     let mut out = Vec::with_capacity(scorings.len());
     for (i, g) in scorings.into_iter().enumerate() {
         let res: Vec<ResultRow> = all
@@ -405,11 +405,11 @@ pub async fn describe(
     sub: &SubmissionRow,
     organiser: bool,
 ) -> ApiResult<SubmissionResponse> {
-    let track = tracks::by_id(state.db.pool(), sub.track_id)
+    let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
-    let seqs = sequences::of_track(state.db.pool(), track.id).await?;
-    let res = results::of_submission(state.db.pool(), &sub.id).await?;
+    let seqs = sequences::of_track(&state.db, track.id).await?;
+    let res = results::of_submission(&state.db, &sub.id).await?;
     let full = organiser || track.full_diagnostics();
     let r = |v: f64| if full { v } else { shown(&track, v) };
     let sequences = if sub.status.is_scored() {
@@ -458,13 +458,13 @@ pub async fn visible_submission(
     user: &crate::db::users::UserRow,
     id: &str,
 ) -> ApiResult<SubmissionRow> {
-    let sub = submissions::by_id(state.db.pool(), id)
+    let sub = submissions::by_id(&state.db, id)
         .await?
         .ok_or_else(|| ApiError::not_found("submission"))?;
     if user.is_organiser {
         return Ok(sub);
     }
-    let team = crate::db::teams::of_user(state.db.pool(), user.id).await?;
+    let team = crate::db::teams::of_user(&state.db, user.id).await?;
     match team {
         Some(t) if t.id == sub.team_id => Ok(sub),
         _ => Err(ApiError::not_found("submission")),
@@ -484,7 +484,7 @@ pub async fn cancel_submission(
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
     if !lifecycle::cancel(&mut tx, &sub.id, now).await? {
-        let current = submissions::by_id(&mut *tx, &sub.id)
+        let current = submissions::by_id(&mut tx, &sub.id)
             .await?
             .map_or(sub.status, |s| s.status);
         return Err(ApiError::Conflict(format!(
@@ -505,7 +505,7 @@ pub async fn cancel_submission(
 pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> {
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
-    let ids = submissions::rescorable(&mut *tx, track_id).await?;
+    let ids = submissions::rescorable(&mut tx, track_id).await?;
     let mut queued = 0;
     for id in &ids {
         if lifecycle::requeue_scored(&mut tx, id, now).await? {
@@ -534,13 +534,13 @@ pub struct FlagChange {
 /// 404 for an unknown submission, database errors.
 pub async fn set_flags(state: &AppState, id: &str, change: FlagChange) -> ApiResult<SubmissionRow> {
     let mut tx = state.db.begin_write().await?;
-    let mut sub = submissions::by_id(&mut *tx, id)
+    let mut sub = submissions::by_id(&mut tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found("submission"))?;
     sub.hidden = change.hidden.unwrap_or(sub.hidden);
     sub.baseline = change.baseline.unwrap_or(sub.baseline);
     sub.flagged = change.flagged.unwrap_or(sub.flagged);
-    submissions::set_flags(&mut *tx, id, sub.hidden, sub.baseline, sub.flagged).await?;
+    submissions::set_flags(&mut tx, id, sub.hidden, sub.baseline, sub.flagged).await?;
     tx.commit().await?;
     state.boards.bump();
     Ok(sub)

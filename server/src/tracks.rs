@@ -23,7 +23,7 @@ use crate::upload::{IncomingFile, parse_named};
 /// # Errors
 /// 404.
 pub async fn visible_track(state: &AppState, slug: &str, organiser: bool) -> ApiResult<TrackRow> {
-    match tracks::by_slug(state.db.pool(), slug).await? {
+    match tracks::by_slug(&state.db, slug).await? {
         Some(t) if t.is_public() || organiser => Ok(t),
         _ => Err(ApiError::not_found(&format!("track '{slug}'"))),
     }
@@ -177,7 +177,7 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
 /// # Errors
 /// Database errors.
 pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<()> {
-    tracks::update(state.db.pool(), t).await?;
+    tracks::update(&state.db, t).await?;
     state.boards.bump();
     Ok(())
 }
@@ -235,7 +235,7 @@ pub async fn create_track(state: &AppState, mut s: TrackSettings) -> ApiResult<T
     let mut t = default_track(slug, state.now());
     apply(&mut t, s)?;
     let mut tx = state.db.begin_write().await?;
-    if tracks::by_slug(&mut *tx, &t.slug).await?.is_some() {
+    if tracks::by_slug(&mut tx, &t.slug).await?.is_some() {
         return Err(ApiError::Conflict(format!("track '{}' exists", t.slug)));
     }
     t.id = tracks::insert(&mut tx, &t).await?;
@@ -368,7 +368,7 @@ pub async fn add_ground_truth(
     .map_err(ApiError::internal)?
     .map_err(crate::error::storage_error)?;
     let mut tx = state.db.begin_write().await?;
-    if sequences::of_track(&mut *tx, track.id)
+    if sequences::of_track(&mut tx, track.id)
         .await?
         .iter()
         .any(|s| s.slug == seq.slug)
@@ -378,7 +378,7 @@ pub async fn add_ground_truth(
             seq.slug, track.slug
         )));
     }
-    seq.id = sequences::insert(&mut *tx, &seq).await?;
+    seq.id = sequences::insert(&mut tx, &seq).await?;
     tx.commit().await?;
     state.boards.bump();
     Ok(seq)

@@ -1231,7 +1231,7 @@ async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
     });
     assert_eq!(w.process_next_until(&cancel).await.expect("queue"), None);
     let running: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'running'")
-        .fetch_one(app.state.db.pool())
+        .fetch_one(app.state.db.sqlite_pool().expect("SQLite"))
         .await
         .expect("count");
     assert_eq!(running, 0);
@@ -1282,7 +1282,7 @@ async fn a_worker_stopping_after_its_lease_passed_to_another_leaves_that_worker_
     let (state, token): (String, i64) =
         sqlx::query_as("SELECT state, lease_token FROM jobs WHERE submission_id = ?")
             .bind(&id)
-            .fetch_one(app.state.db.pool())
+            .fetch_one(app.state.db.sqlite_pool().expect("SQLite"))
             .await
             .expect("job");
     assert_eq!((state.as_str(), token), ("running", second.lease_token));
@@ -1298,14 +1298,14 @@ async fn a_stored_value_outside_its_closed_set_is_an_error_not_a_default() {
     app.standard_track(&org, json!({})).await;
     // `gt_format` has no CHECK in the schema; a damaged value must not read as `auto`.
     sqlx::query("UPDATE sequences SET gt_format = 'tumm'")
-        .execute(app.state.db.pool())
+        .execute(app.state.db.sqlite_pool().expect("SQLite"))
         .await
         .expect("update");
-    let track = slamboard_server::db::tracks::by_slug(app.state.db.pool(), "t")
+    let track = slamboard_server::db::tracks::by_slug(&app.state.db, "t")
         .await
         .expect("query")
         .expect("track");
-    let read = slamboard_server::db::sequences::of_track(app.state.db.pool(), track.id).await;
+    let read = slamboard_server::db::sequences::of_track(&app.state.db, track.id).await;
     let err = read.expect_err("an unknown format is a decoding error");
     assert!(
         err.to_string().contains("gt_format"),

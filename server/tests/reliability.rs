@@ -667,7 +667,7 @@ async fn a_full_disk_gives_clear_503s_loses_no_submission_and_recovers_when_spac
     assert_eq!(app.count("results").await, 1);
     let attempts: i64 = sqlx::query_scalar("SELECT attempts FROM jobs WHERE submission_id = ?")
         .bind(&id)
-        .fetch_one(app.state.db.pool())
+        .fetch_one(app.state.db.sqlite_pool().expect("SQLite"))
         .await
         .expect("job");
     assert_eq!(attempts, 1, "the full disk cost no attempt");
@@ -708,8 +708,11 @@ async fn a_connection_left_in_a_transaction_that_sqlite_ended_is_never_reused() 
     // real binary on a full tmpfs: every upload a 500, the queue stuck).
     let app = TestApp::new().await;
     let mut tx = app.state.db.begin_write().await.expect("begin");
+    let slamboard_server::db::Tx::Sqlite(inner) = &mut tx else {
+        panic!("a SQLite test")
+    };
     sqlx::query("ROLLBACK")
-        .execute(&mut *tx)
+        .execute(&mut **inner)
         .await
         .expect("SQLite ends the transaction");
     drop(tx);
@@ -829,16 +832,16 @@ async fn a_backup_taken_in_use_restores_every_submission_and_result() {
     .await
     .expect("the copy opens");
     let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM results")
-        .fetch_one(restored.db.pool())
+        .fetch_one(restored.db.sqlite_pool().expect("SQLite"))
         .await
         .expect("count");
     assert_eq!(n, 2, "both results of the finished submission");
-    let first = slamboard_server::db::submissions::by_id(restored.db.pool(), &a)
+    let first = slamboard_server::db::submissions::by_id(&restored.db, &a)
         .await
         .expect("query")
         .expect("a is there");
     assert_eq!(first.status.as_str(), "done");
-    let second = slamboard_server::db::submissions::by_id(restored.db.pool(), &b)
+    let second = slamboard_server::db::submissions::by_id(&restored.db, &b)
         .await
         .expect("query")
         .expect("b is there");
@@ -849,7 +852,7 @@ async fn a_backup_taken_in_use_restores_every_submission_and_result() {
         w.process_next().await.expect("queue").as_deref(),
         Some(b.as_str())
     );
-    let after = slamboard_server::db::submissions::by_id(restored.db.pool(), &b)
+    let after = slamboard_server::db::submissions::by_id(&restored.db, &b)
         .await
         .expect("query")
         .expect("b");

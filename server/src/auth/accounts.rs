@@ -44,13 +44,13 @@ pub async fn register_user(
     let hash = auth::hash_password(&state.hashing, req.password.clone()).await?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
-    if users::by_name(&mut *tx, &req.username).await?.is_some() {
+    if users::by_name(&mut tx, &req.username).await?.is_some() {
         return Err(ApiError::Conflict(format!(
             "username '{}' is taken",
             req.username
         )));
     }
-    let usernames = users::names(&mut *tx).await?;
+    let usernames = users::names(&mut tx).await?;
     if let Some(other) = names::confusable_with(&req.username, usernames.iter().map(String::as_str))
     {
         return Err(ApiError::Conflict(format!(
@@ -58,7 +58,7 @@ pub async fn register_user(
             req.username
         )));
     }
-    let (team_id, name, invite) = match teams::by_name(&mut *tx, team_name).await? {
+    let (team_id, name, invite) = match teams::by_name(&mut tx, team_name).await? {
         Some(team) => {
             let given = req.invite.as_deref().unwrap_or_default();
             if given.is_empty() || !constant_time_eq(given.as_bytes(), team.invite_code.as_bytes())
@@ -71,7 +71,7 @@ pub async fn register_user(
             (team.id, team.name, team.invite_code)
         }
         None => {
-            let existing = teams::names(&mut *tx).await?;
+            let existing = teams::names(&mut tx).await?;
             if let Some(other) =
                 names::confusable_with(team_name, existing.iter().map(String::as_str))
             {
@@ -80,12 +80,12 @@ pub async fn register_user(
                 )));
             }
             let invite = auth::random_secret("inv_");
-            let id = teams::insert(&mut *tx, team_name, &invite, now).await?;
+            let id = teams::insert(&mut tx, team_name, &invite, now).await?;
             (id, team_name.to_owned(), invite)
         }
     };
-    let user_id = users::insert(&mut *tx, &req.username, &hash, false, now).await?;
-    teams::add_member(&mut *tx, team_id, user_id, now).await?;
+    let user_id = users::insert(&mut tx, &req.username, &hash, false, now).await?;
+    teams::add_member(&mut tx, team_id, user_id, now).await?;
     tx.commit().await?;
     tracing::info!(user = %req.username, team = %name, "user registered");
     Ok((name, invite))
@@ -118,7 +118,7 @@ pub async fn authenticate(
     state
         .limiter
         .check(ratelimit::LOGIN, &format!("{client}:{username}"))?;
-    let user = users::by_name(state.db.pool(), username).await?;
+    let user = users::by_name(&state.db, username).await?;
     let ok = auth::verify_password(
         &state.hashing,
         password.to_owned(),
@@ -138,7 +138,7 @@ pub async fn authenticate(
 pub async fn issue_token(state: &AppState, user_id: i64) -> ApiResult<String> {
     let token = auth::random_secret(TOKEN_PREFIX);
     tokens::insert(
-        state.db.pool(),
+        &state.db,
         user_id,
         &auth::hash_secret(&token),
         &token[..12],

@@ -269,10 +269,10 @@ impl FromRequestParts<AppState> for CurrentUser {
             .ok_or_else(|| {
                 ApiError::Unauthorized("the Authorization header must be 'Bearer <token>'".into())
             })?;
-        let user_id = tokens::use_token(state.db.pool(), &hash_secret(token), state.now())
+        let user_id = tokens::use_token(&state.db, &hash_secret(token), state.now())
             .await?
             .ok_or_else(|| ApiError::Unauthorized("the token is unknown or revoked".into()))?;
-        let user = users::by_id(state.db.pool(), user_id)
+        let user = users::by_id(&state.db, user_id)
             .await?
             .ok_or_else(|| ApiError::Unauthorized("the token's user is gone".into()))?;
         Ok(Self { user })
@@ -316,7 +316,7 @@ impl FromRequestParts<AppState> for TeamMember {
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
         let CurrentUser { user } = CurrentUser::from_request_parts(parts, state).await?;
-        let team = teams::of_user(state.db.pool(), user.id)
+        let team = teams::of_user(&state.db, user.id)
             .await?
             .ok_or_else(|| ApiError::Forbidden("you are not in a team".into()))?;
         Ok(Self { user, team })

@@ -33,8 +33,11 @@ pub enum Command {
     Worker(ServeConfig),
     /// Administration: organisers and tracks.
     Admin(AdminArgs),
-    /// Write a consistent copy of the database while the server runs.
+    /// Write a consistent copy of the database while the server runs (SQLite; on
+    /// PostgreSQL use pg_dump).
     Backup(BackupArgs),
+    /// Apply the pending database migrations and exit (for `serve --migrate skip`).
+    Migrate(DbArgs),
     /// Check trajectory files offline with the server's upload validation.
     Validate(client::ValidateArgs),
     /// Upload a submission to a server (token in SLAMBOARD_TOKEN).
@@ -43,6 +46,31 @@ pub enum Command {
     Status(client::StatusArgs),
     /// Print a track's leaderboard as a table, CSV, JSON or LaTeX.
     Leaderboard(client::LeaderboardArgs),
+}
+
+/// Where the database is: the data directory's SQLite file, or a PostgreSQL URL.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DbArgs {
+    #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
+    pub data_dir: PathBuf,
+    /// A `postgres://` URL selects PostgreSQL; empty means the SQLite file in the data
+    /// directory.
+    #[arg(
+        long,
+        env = "SLAMBOARD_DATABASE_URL",
+        default_value = "",
+        hide_env_values = true
+    )]
+    pub database_url: String,
+}
+
+impl DbArgs {
+    /// Server options for these (the defaults otherwise).
+    pub fn config(&self) -> ServeConfig {
+        let mut c = ServeConfig::for_data_dir(self.data_dir.clone());
+        c.database_url.clone_from(&self.database_url);
+        c
+    }
 }
 
 /// `slamboard admin`.
@@ -58,8 +86,8 @@ pub enum AdminCommand {
     /// Create an organiser (or give an existing user the role); the password is read from
     /// standard input.
     CreateOrganiser {
-        #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
-        data_dir: PathBuf,
+        #[command(flatten)]
+        db: DbArgs,
         #[arg(long)]
         username: String,
         /// Read the password from standard input (required: passwords never go on the command line).
@@ -68,8 +96,8 @@ pub enum AdminCommand {
     },
     /// Create a track with the SPEC defaults (edit it further through the API).
     CreateTrack {
-        #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
-        data_dir: PathBuf,
+        #[command(flatten)]
+        db: DbArgs,
         #[arg(long)]
         slug: String,
         #[arg(long)]
@@ -82,8 +110,8 @@ pub enum AdminCommand {
 /// `slamboard backup`.
 #[derive(Debug, clap::Args)]
 pub struct BackupArgs {
-    #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
-    pub data_dir: PathBuf,
+    #[command(flatten)]
+    pub db: DbArgs,
     /// Where to write the copy (must not exist).
     pub dest: PathBuf,
 }
@@ -162,12 +190,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => return fail(e),
             };
             rt.block_on(async move {
-                let state = match AppState::open(
-                    ServeConfig::for_data_dir(args.data_dir),
-                    Arc::new(SystemClock),
-                )
-                .await
-                {
+                let state = match AppState::open(args.db.config(), Arc::new(SystemClock)).await {
                     Ok(s) => s,
                     Err(e) => return fail(e),
                 };
@@ -180,6 +203,29 @@ pub fn run(cli: Cli) -> ExitCode {
                 match state.db.backup(&args.dest).await {
                     Ok(()) => {
                         println!("backup written to {}", args.dest.display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(e),
+                }
+            })
+        }
+        Command::Migrate(args) => {
+            let rt = match runtime() {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            rt.block_on(async move {
+                let mut config = args.config();
+                config.migrate = crate::config::Migrate::Skip;
+                let db = match crate::db::Db::connect(&config.db_options()).await {
+                    Ok(db) => db,
+                    Err(e) => return fail(e),
+                };
+                let done = crate::db::migrate(&db).await;
+                db.close().await;
+                match done {
+                    Ok(()) => {
+                        println!("database schema up to date");
                         ExitCode::SUCCESS
                     }
                     Err(e) => fail(e),
@@ -199,13 +245,12 @@ fn admin(args: AdminArgs) -> ExitCode {
         Err(e) => return fail(e),
     };
     rt.block_on(async move {
-        let data_dir = match &args.command {
-            AdminCommand::CreateOrganiser { data_dir, .. }
-            | AdminCommand::CreateTrack { data_dir, .. } => data_dir.clone(),
+        let db = match &args.command {
+            AdminCommand::CreateOrganiser { db, .. } | AdminCommand::CreateTrack { db, .. } => {
+                db.config()
+            }
         };
-        let state = match AppState::open(ServeConfig::for_data_dir(data_dir), Arc::new(SystemClock))
-            .await
-        {
+        let state = match AppState::open(db, Arc::new(SystemClock)).await {
             Ok(s) => s,
             Err(e) => return fail(e),
         };
@@ -260,10 +305,10 @@ pub async fn create_organiser(
     crate::auth::check_username(username)?;
     crate::auth::check_password(&password, &[username])?;
     let hash = crate::auth::hash_password(&state.hashing, password).await?;
-    match crate::db::users::by_name(state.db.pool(), username).await? {
-        Some(u) => crate::db::users::set_organiser(state.db.pool(), u.id, &hash).await?,
+    match crate::db::users::by_name(&state.db, username).await? {
+        Some(u) => crate::db::users::set_organiser(&state.db, u.id, &hash).await?,
         None => {
-            crate::db::users::insert(state.db.pool(), username, &hash, true, state.now()).await?;
+            crate::db::users::insert(&state.db, username, &hash, true, state.now()).await?;
         }
     }
     Ok(())

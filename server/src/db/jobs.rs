@@ -2,32 +2,32 @@
 //! of a job (with its submission) are in [`crate::db::lifecycle`]; the rules (leases,
 //! fencing, attempts) in `crate::queue`.
 
-use sqlx::SqliteExecutor;
+use crate::db::Ex;
 
 use crate::db::lifecycle::Claim;
 use crate::domain::JobState;
 
 /// Extends a lease; false when the claim is no longer current (expired and re-claimed).
 pub async fn heartbeat(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     c: &Claim,
     now: i64,
     lease_ms: i64,
 ) -> Result<bool, sqlx::Error> {
-    let r = sqlx::query("UPDATE jobs SET lease_expires_at = ? WHERE submission_id = ? AND lease_token = ? AND state = 'running'")
+    let r = dual!(ex, sqlx::query("UPDATE jobs SET lease_expires_at = $1 WHERE submission_id = $2 AND lease_token = $3 AND state = 'running'")
         .bind(now + lease_ms)
         .bind(&c.submission_id)
-        .bind(c.lease_token)
-        .execute(ex)
-        .await?;
-    Ok(r.rows_affected() == 1)
+        .bind(c.lease_token), execute)?;
+    Ok(r == 1)
 }
 
 /// Number of jobs in each state.
-pub async fn counts(ex: impl SqliteExecutor<'_>) -> Result<Vec<(String, i64)>, sqlx::Error> {
-    sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state")
-        .fetch_all(ex)
-        .await
+pub async fn counts(ex: impl Into<Ex<'_>>) -> Result<Vec<(String, i64)>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state"),
+        fetch_all
+    )
 }
 
 /// A job for the queue page.
@@ -44,12 +44,10 @@ pub struct JobRow {
 }
 
 /// The most recent jobs, queued and running first.
-pub async fn recent(ex: impl SqliteExecutor<'_>, limit: i64) -> Result<Vec<JobRow>, sqlx::Error> {
-    sqlx::query_as(
+pub async fn recent(ex: impl Into<Ex<'_>>, limit: i64) -> Result<Vec<JobRow>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
         "SELECT submission_id, state, attempts, worker, last_error, enqueued_at, started_at, finished_at FROM jobs \
-         ORDER BY CASE state WHEN 'running' THEN 0 WHEN 'queued' THEN 1 ELSE 2 END, enqueued_at DESC LIMIT ?",
+         ORDER BY CASE state WHEN 'running' THEN 0 WHEN 'queued' THEN 1 ELSE 2 END, enqueued_at DESC LIMIT $1",
     )
-    .bind(limit)
-    .fetch_all(ex)
-    .await
+    .bind(limit), fetch_all)
 }

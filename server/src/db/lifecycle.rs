@@ -8,7 +8,7 @@
 //! transition whose condition no longer holds writes nothing and returns `false`, so two
 //! workers, a worker and an organiser, or a worker and the reaper can never both win.
 
-use sqlx::SqliteConnection;
+use crate::db::Tx;
 
 use crate::domain::SubmissionStatus;
 
@@ -41,36 +41,34 @@ pub enum Final<'a> {
 }
 
 async fn set_submission(
-    tx: &mut SqliteConnection,
+    tx: &mut Tx,
     id: &str,
     status: SubmissionStatus,
     error: Option<&str>,
     finished_at: Option<i64>,
     evaluator_version: Option<&str>,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE submissions SET status = ?, error = ?, finished_at = ?, evaluator_version = COALESCE(?, evaluator_version) WHERE id = ?")
+    dual!(&mut *tx, sqlx::query("UPDATE submissions SET status = $1, error = $2, finished_at = $3, evaluator_version = COALESCE($4, evaluator_version) WHERE id = $5")
         .bind(status)
         .bind(error)
         .bind(finished_at)
         .bind(evaluator_version)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
+        .bind(id), execute)?;
     Ok(())
 }
 
 /// The submission's half of a transition, written only when the job's half (`job`) took
 /// effect; returns whether it did.
 async fn follow(
-    tx: &mut SqliteConnection,
-    job: &sqlx::sqlite::SqliteQueryResult,
+    tx: &mut Tx,
+    job: u64,
     id: &str,
     status: SubmissionStatus,
     error: Option<&str>,
     finished_at: Option<i64>,
     evaluator_version: Option<&str>,
 ) -> Result<bool, sqlx::Error> {
-    if job.rows_affected() != 1 {
+    if job != 1 {
         return Ok(false);
     }
     set_submission(tx, id, status, error, finished_at, evaluator_version).await?;
@@ -81,18 +79,12 @@ async fn follow(
 ///
 /// # Errors
 /// Database errors (a second job for one submission is one).
-pub async fn queue_new(
-    tx: &mut SqliteConnection,
-    submission_id: &str,
-    now: i64,
-) -> Result<(), sqlx::Error> {
-    sqlx::query(
-        "INSERT INTO jobs (submission_id, state, attempts, enqueued_at) VALUES (?, 'queued', 0, ?)",
+pub async fn queue_new(tx: &mut Tx, submission_id: &str, now: i64) -> Result<(), sqlx::Error> {
+    dual!(&mut *tx, sqlx::query(
+        "INSERT INTO jobs (submission_id, state, attempts, enqueued_at) VALUES ($1, 'queued', 0, $2)",
     )
     .bind(submission_id)
-    .bind(now)
-    .execute(&mut *tx)
-    .await?;
+    .bind(now), execute)?;
     Ok(())
 }
 
@@ -102,21 +94,19 @@ pub async fn queue_new(
 /// # Errors
 /// Database errors.
 pub async fn requeue_scored(
-    tx: &mut SqliteConnection,
+    tx: &mut Tx,
     submission_id: &str,
     now: i64,
 ) -> Result<bool, sqlx::Error> {
-    let r = sqlx::query(
+    let r = dual!(&mut *tx, sqlx::query(
         "UPDATE jobs SET state = 'queued', attempts = 0, lease_expires_at = NULL, worker = NULL, last_error = NULL, \
-         enqueued_at = ?, started_at = NULL, finished_at = NULL WHERE submission_id = ? AND state IN ('done', 'failed')",
+         enqueued_at = $1, started_at = NULL, finished_at = NULL WHERE submission_id = $2 AND state IN ('done', 'failed')",
     )
     .bind(now)
-    .bind(submission_id)
-    .execute(&mut *tx)
-    .await?;
+    .bind(submission_id), execute)?;
     follow(
         tx,
-        &r,
+        r,
         submission_id,
         SubmissionStatus::Queued,
         None,
@@ -126,34 +116,44 @@ pub async fn requeue_scored(
     .await
 }
 
+/// Claims the oldest queued job. SQLite has one writer at a time, so the subquery's row is
+/// still queued when the update runs.
+const CLAIM: &str = "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = $1, \
+     worker = $2, started_at = $3 \
+     WHERE state = 'queued' AND submission_id = (SELECT submission_id FROM jobs WHERE state = 'queued' ORDER BY enqueued_at, rowid LIMIT 1) \
+     RETURNING submission_id, lease_token, attempts";
+
+/// [`CLAIM`] for PostgreSQL: the subquery locks the row it picks and skips rows that other
+/// claimers hold, so concurrent workers never pick one job twice (without it, 8 workers on
+/// 500 jobs claimed 486 of them twice or more: SCALEOUT 2.4).
+const CLAIM_PG: &str = "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = $1, \
+     worker = $2, started_at = $3 \
+     WHERE state = 'queued' AND submission_id = (SELECT submission_id FROM jobs WHERE state = 'queued' ORDER BY enqueued_at, rowid LIMIT 1 FOR UPDATE SKIP LOCKED) \
+     RETURNING submission_id, lease_token, attempts";
+
 /// Running: claims the oldest queued job (one more attempt, a new fencing token, a lease until
 /// `now + lease_ms`) and marks its submission running.
 ///
 /// # Errors
 /// Database errors.
 pub async fn claim_next(
-    tx: &mut SqliteConnection,
+    tx: &mut Tx,
     worker: &str,
     now: i64,
     lease_ms: i64,
 ) -> Result<Option<Claim>, sqlx::Error> {
-    let claim: Option<Claim> = sqlx::query_as(
-        "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = ?, \
-         worker = ?, started_at = ? \
-         WHERE state = 'queued' AND submission_id = (SELECT submission_id FROM jobs WHERE state = 'queued' ORDER BY enqueued_at, rowid LIMIT 1) \
-         RETURNING submission_id, lease_token, attempts",
-    )
-    .bind(now + lease_ms)
-    .bind(worker)
-    .bind(now)
-    .fetch_optional(&mut *tx)
-    .await?;
+    let claim: Option<Claim> = dual!(&mut *tx, pg => sqlx::query_as(if pg { CLAIM_PG } else { CLAIM })
+        .bind(now + lease_ms)
+        .bind(worker)
+        .bind(now), fetch_optional)?;
     if let Some(c) = &claim {
-        sqlx::query("UPDATE submissions SET status = 'running', started_at = ? WHERE id = ?")
-            .bind(now)
-            .bind(&c.submission_id)
-            .execute(&mut *tx)
-            .await?;
+        dual!(
+            &mut *tx,
+            sqlx::query("UPDATE submissions SET status = 'running', started_at = $1 WHERE id = $2")
+                .bind(now)
+                .bind(&c.submission_id),
+            execute
+        )?;
     }
     Ok(claim)
 }
@@ -165,7 +165,7 @@ pub async fn claim_next(
 /// # Errors
 /// Database errors.
 pub async fn finish_claimed(
-    tx: &mut SqliteConnection,
+    tx: &mut Tx,
     claim: &Claim,
     outcome: Final<'_>,
     now: i64,
@@ -179,20 +179,18 @@ pub async fn finish_claimed(
             evaluator_version,
         } => (SubmissionStatus::Failed, Some(error), evaluator_version),
     };
-    let r = sqlx::query(
-        "UPDATE jobs SET state = ?, last_error = ?, finished_at = ?, lease_expires_at = NULL \
-         WHERE submission_id = ? AND lease_token = ? AND state = 'running'",
+    let r = dual!(&mut *tx, sqlx::query(
+        "UPDATE jobs SET state = $1, last_error = $2, finished_at = $3, lease_expires_at = NULL \
+         WHERE submission_id = $4 AND lease_token = $5 AND state = 'running'",
     )
     .bind(status)
     .bind(error)
     .bind(now)
     .bind(&claim.submission_id)
-    .bind(claim.lease_token)
-    .execute(&mut *tx)
-    .await?;
+    .bind(claim.lease_token), execute)?;
     follow(
         tx,
-        &r,
+        r,
         &claim.submission_id,
         status,
         error,
@@ -206,20 +204,18 @@ pub async fn finish_claimed(
 ///
 /// # Errors
 /// Database errors.
-pub async fn expired(tx: &mut SqliteConnection, now: i64) -> Result<Vec<Expired>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT submission_id, lease_token, attempts FROM jobs WHERE state = 'running' AND lease_expires_at < ?",
+pub async fn expired(tx: &mut Tx, now: i64) -> Result<Vec<Expired>, sqlx::Error> {
+    dual!(&mut *tx, sqlx::query_as(
+        "SELECT submission_id, lease_token, attempts FROM jobs WHERE state = 'running' AND lease_expires_at < $1",
     )
-    .bind(now)
-    .fetch_all(&mut *tx)
-    .await
+    .bind(now), fetch_all)
 }
 
 /// The condition shared by the reaper's two transitions: still running, still under the
-/// claim the reaper read, and still expired.
+/// claim the reaper read (`$1` submission, `$2` token), and still expired (`$3` now).
 macro_rules! still_expired {
     () => {
-        "submission_id = ? AND lease_token = ? AND state = 'running' AND lease_expires_at < ?"
+        "submission_id = $1 AND lease_token = $2 AND state = 'running' AND lease_expires_at < $3"
     };
 }
 
@@ -228,25 +224,23 @@ macro_rules! still_expired {
 ///
 /// # Errors
 /// Database errors.
-pub async fn requeue_expired(
-    tx: &mut SqliteConnection,
-    job: &Expired,
-    now: i64,
-) -> Result<bool, sqlx::Error> {
+pub async fn requeue_expired(tx: &mut Tx, job: &Expired, now: i64) -> Result<bool, sqlx::Error> {
     let sql = concat!(
         "UPDATE jobs SET state = 'queued', lease_expires_at = NULL, worker = NULL, ",
         "last_error = 'the worker stopped answering; the job was queued again' WHERE ",
         still_expired!()
     );
-    let r = sqlx::query(sql)
-        .bind(&job.submission_id)
-        .bind(job.lease_token)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
+    let r = dual!(
+        &mut *tx,
+        sqlx::query(sql)
+            .bind(&job.submission_id)
+            .bind(job.lease_token)
+            .bind(now),
+        execute
+    )?;
     follow(
         tx,
-        &r,
+        r,
         &job.submission_id,
         SubmissionStatus::Queued,
         None,
@@ -261,26 +255,27 @@ pub async fn requeue_expired(
 /// # Errors
 /// Database errors.
 pub async fn fail_expired(
-    tx: &mut SqliteConnection,
+    tx: &mut Tx,
     job: &Expired,
     error: &str,
     now: i64,
 ) -> Result<bool, sqlx::Error> {
     let sql = concat!(
-        "UPDATE jobs SET state = 'failed', last_error = ?, finished_at = ?, lease_expires_at = NULL WHERE ",
+        "UPDATE jobs SET state = 'failed', last_error = $4, finished_at = $3, lease_expires_at = NULL WHERE ",
         still_expired!()
     );
-    let r = sqlx::query(sql)
-        .bind(error)
-        .bind(now)
-        .bind(&job.submission_id)
-        .bind(job.lease_token)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
+    let r = dual!(
+        &mut *tx,
+        sqlx::query(sql)
+            .bind(&job.submission_id)
+            .bind(job.lease_token)
+            .bind(now)
+            .bind(error),
+        execute
+    )?;
     follow(
         tx,
-        &r,
+        r,
         &job.submission_id,
         SubmissionStatus::Failed,
         Some(error),
@@ -295,18 +290,16 @@ pub async fn fail_expired(
 ///
 /// # Errors
 /// Database errors.
-pub async fn release(tx: &mut SqliteConnection, claim: &Claim) -> Result<bool, sqlx::Error> {
-    let r = sqlx::query(
+pub async fn release(tx: &mut Tx, claim: &Claim) -> Result<bool, sqlx::Error> {
+    let r = dual!(&mut *tx, sqlx::query(
         "UPDATE jobs SET state = 'queued', attempts = attempts - 1, lease_expires_at = NULL, worker = NULL \
-         WHERE submission_id = ? AND lease_token = ? AND state = 'running'",
+         WHERE submission_id = $1 AND lease_token = $2 AND state = 'running'",
     )
     .bind(&claim.submission_id)
-    .bind(claim.lease_token)
-    .execute(&mut *tx)
-    .await?;
+    .bind(claim.lease_token), execute)?;
     follow(
         tx,
-        &r,
+        r,
         &claim.submission_id,
         SubmissionStatus::Queued,
         None,
@@ -320,21 +313,15 @@ pub async fn release(tx: &mut SqliteConnection, claim: &Claim) -> Result<bool, s
 ///
 /// # Errors
 /// Database errors.
-pub async fn cancel(
-    tx: &mut SqliteConnection,
-    submission_id: &str,
-    now: i64,
-) -> Result<bool, sqlx::Error> {
-    let r = sqlx::query(
-        "UPDATE jobs SET state = 'cancelled', finished_at = ?, lease_expires_at = NULL WHERE submission_id = ? AND state = 'queued'",
+pub async fn cancel(tx: &mut Tx, submission_id: &str, now: i64) -> Result<bool, sqlx::Error> {
+    let r = dual!(&mut *tx, sqlx::query(
+        "UPDATE jobs SET state = 'cancelled', finished_at = $1, lease_expires_at = NULL WHERE submission_id = $2 AND state = 'queued'",
     )
     .bind(now)
-    .bind(submission_id)
-    .execute(&mut *tx)
-    .await?;
+    .bind(submission_id), execute)?;
     follow(
         tx,
-        &r,
+        r,
         submission_id,
         SubmissionStatus::Cancelled,
         None,

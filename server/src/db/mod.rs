@@ -10,8 +10,45 @@ use std::path::Path;
 use std::str::FromStr;
 use std::time::Duration;
 
+use sqlx::pool::PoolConnection;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Sqlite, SqlitePool, Transaction};
+use sqlx::{PgConnection, PgPool, Postgres, Sqlite, SqliteConnection, SqlitePool, Transaction};
+
+/// Runs one query built by `$q` on whichever engine `$ex` (anything that converts into an
+/// [`Ex`]) is, and awaits it: the builder expression is written once and type-checked for
+/// each engine. `execute` gives the number of rows affected. The form `pg => $q` binds `pg`
+/// (true on PostgreSQL) for the few statements whose text differs by dialect.
+macro_rules! dual {
+    ($ex:expr, $pg:ident => $q:expr, execute) => {{
+        let mut held = Into::<$crate::db::Ex<'_>>::into($ex).hold().await?;
+        match held.conn() {
+            $crate::db::Conn::Sqlite(e) => {
+                let $pg = false;
+                $q.execute(e).await.map(|r| r.rows_affected())
+            }
+            $crate::db::Conn::Pg(e) => {
+                let $pg = true;
+                $q.execute(e).await.map(|r| r.rows_affected())
+            }
+        }
+    }};
+    ($ex:expr, $pg:ident => $q:expr, $method:ident) => {{
+        let mut held = Into::<$crate::db::Ex<'_>>::into($ex).hold().await?;
+        match held.conn() {
+            $crate::db::Conn::Sqlite(e) => {
+                let $pg = false;
+                $q.$method(e).await
+            }
+            $crate::db::Conn::Pg(e) => {
+                let $pg = true;
+                $q.$method(e).await
+            }
+        }
+    }};
+    ($ex:expr, $q:expr, $method:ident) => {
+        dual!($ex, _pg => $q, $method)
+    };
+}
 
 pub mod jobs;
 pub mod lifecycle;
@@ -44,13 +81,215 @@ pub fn at_least(version: &str, min: (u32, u32, u32)) -> bool {
 /// The embedded migrations of `migrations/`, applied at start-up.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
 
-/// A handle on the database (cheap to clone).
+/// Their PostgreSQL twins, `migrations/postgres/` (same versions; sqlx's resolver skips the
+/// subfolder when it reads `migrations/`).
+pub static PG_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/postgres");
+
+/// How to open the database.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// A `postgres://` URL, or `None` for the SQLite file `path`.
+    pub url: Option<String>,
+    /// The SQLite file (ignored with a URL).
+    pub path: std::path::PathBuf,
+    /// How long a statement waits for a lock (SQLite) or a pooled connection.
+    pub busy_timeout: Duration,
+    /// Connections are renewed after this.
+    pub lifetime: Duration,
+    /// Most pooled connections.
+    pub max_connections: u32,
+    /// Apply pending migrations at start-up.
+    pub migrate: bool,
+}
+
+/// The database engine behind a [`Db`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Engine {
+    Sqlite,
+    Postgres,
+}
+
+#[derive(Debug, Clone)]
+enum Pool {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// A handle on the database (cheap to clone): a SQLite file or a PostgreSQL server.
 #[derive(Debug, Clone)]
 pub struct Db {
-    pool: SqlitePool,
+    pool: Pool,
+}
+
+/// An open write transaction on either engine.
+#[derive(Debug)]
+pub enum Tx {
+    Sqlite(Transaction<'static, Sqlite>),
+    Postgres(Transaction<'static, Postgres>),
+}
+
+impl Tx {
+    /// Commits.
+    ///
+    /// # Errors
+    /// When the commit fails (the transaction is then rolled back).
+    pub async fn commit(self) -> Result<(), sqlx::Error> {
+        match self {
+            Self::Sqlite(t) => t.commit().await,
+            Self::Postgres(t) => t.commit().await,
+        }
+    }
+
+    /// Rolls back.
+    ///
+    /// # Errors
+    /// When the database does not answer.
+    pub async fn rollback(self) -> Result<(), sqlx::Error> {
+        match self {
+            Self::Sqlite(t) => t.rollback().await,
+            Self::Postgres(t) => t.rollback().await,
+        }
+    }
+}
+
+/// Where a query runs: a pool (for a read or a single write) or an open transaction. Every
+/// db function takes `impl Into<Ex<'_>>`, so callers pass `&state.db` or `&mut tx`.
+#[derive(Debug)]
+pub enum Ex<'a> {
+    SqlitePool(&'a SqlitePool),
+    Sqlite(&'a mut SqliteConnection),
+    PgPool(&'a PgPool),
+    Pg(&'a mut PgConnection),
+}
+
+/// A connection held for one query: taken from the pool, or the transaction's.
+#[allow(
+    missing_debug_implementations,
+    reason = "sqlx's pooled connections are not Debug"
+)]
+pub enum Held<'a> {
+    SqlitePooled(PoolConnection<Sqlite>),
+    Sqlite(&'a mut SqliteConnection),
+    PgPooled(PoolConnection<Postgres>),
+    Pg(&'a mut PgConnection),
+}
+
+/// The connection a query runs on.
+#[allow(
+    missing_debug_implementations,
+    reason = "sqlx's connections are not Debug"
+)]
+pub enum Conn<'a> {
+    Sqlite(&'a mut SqliteConnection),
+    Pg(&'a mut PgConnection),
+}
+
+impl<'a> Ex<'a> {
+    /// A connection for one query (from the pool when this is one).
+    ///
+    /// # Errors
+    /// When the pool has no connection within its acquire timeout.
+    pub async fn hold(self) -> Result<Held<'a>, sqlx::Error> {
+        Ok(match self {
+            Self::SqlitePool(p) => Held::SqlitePooled(p.acquire().await?),
+            Self::Sqlite(c) => Held::Sqlite(c),
+            Self::PgPool(p) => Held::PgPooled(p.acquire().await?),
+            Self::Pg(c) => Held::Pg(c),
+        })
+    }
+}
+
+impl Held<'_> {
+    /// The connection.
+    pub fn conn(&mut self) -> Conn<'_> {
+        match self {
+            Self::SqlitePooled(c) => Conn::Sqlite(c),
+            Self::Sqlite(c) => Conn::Sqlite(c),
+            Self::PgPooled(c) => Conn::Pg(c),
+            Self::Pg(c) => Conn::Pg(c),
+        }
+    }
+}
+
+impl<'a> From<&'a Db> for Ex<'a> {
+    fn from(db: &'a Db) -> Self {
+        match &db.pool {
+            Pool::Sqlite(p) => Self::SqlitePool(p),
+            Pool::Postgres(p) => Self::PgPool(p),
+        }
+    }
+}
+
+impl<'a> From<&'a mut Tx> for Ex<'a> {
+    fn from(tx: &'a mut Tx) -> Self {
+        match tx {
+            Tx::Sqlite(t) => Self::Sqlite(t),
+            Tx::Postgres(t) => Self::Pg(t),
+        }
+    }
 }
 
 impl Db {
+    /// Opens the database `options` name: PostgreSQL for a `postgres://` URL, else the SQLite
+    /// file.
+    ///
+    /// # Errors
+    /// When the database cannot be opened or a migration fails.
+    pub async fn connect(options: &Options) -> Result<Self, sqlx::Error> {
+        match options.url.as_deref().filter(|u| !u.is_empty()) {
+            Some(url) => Self::open_postgres(url, options).await,
+            None => {
+                let db = Self::open_file(&options.path, options).await?;
+                Ok(db)
+            }
+        }
+    }
+
+    async fn open_postgres(url: &str, options: &Options) -> Result<Self, sqlx::Error> {
+        if !(url.starts_with("postgres://") || url.starts_with("postgresql://")) {
+            return Err(sqlx::Error::Configuration(
+                format!(
+                    "the database URL must start with postgres:// (got '{}')",
+                    redact(url)
+                )
+                .into(),
+            ));
+        }
+        let connect = sqlx::postgres::PgConnectOptions::from_str(url)?
+            .application_name("slamboard")
+            // A statement that waits on a lock longer than the busy timeout gives up (55P03,
+            // a 503), as SQLite's busy timeout does.
+            .options([(
+                "lock_timeout",
+                format!("{}ms", options.busy_timeout.as_millis()),
+            )]);
+        let lifetime = options.lifetime;
+        let pool = sqlx::postgres::PgPoolOptions::new()
+            .max_connections(options.max_connections)
+            .min_connections(1)
+            .acquire_timeout(options.busy_timeout)
+            .max_lifetime(lifetime)
+            .before_acquire(move |conn, meta| {
+                Box::pin(async move {
+                    Ok(!sqlx::Connection::is_in_transaction(conn) && meta.age < lifetime)
+                })
+            })
+            .connect_with(connect)
+            .await?;
+        let version: String = sqlx::query_scalar("SHOW server_version")
+            .fetch_one(&pool)
+            .await?;
+        tracing::info!(postgres.version = %version, "database opened");
+        if options.migrate {
+            // sqlx holds an advisory lock while it migrates: replicas starting together
+            // apply each migration once.
+            PG_MIGRATOR.run(&pool).await?;
+        }
+        Ok(Self {
+            pool: Pool::Postgres(pool),
+        })
+    }
+
     /// Opens (creating it when missing) the database file and applies pending migrations.
     ///
     /// # Errors
@@ -60,6 +299,19 @@ impl Db {
         busy_timeout: Duration,
         lifetime: Duration,
     ) -> Result<Self, sqlx::Error> {
+        let options = Options {
+            url: None,
+            path: path.to_path_buf(),
+            busy_timeout,
+            lifetime,
+            max_connections: 8,
+            migrate: true,
+        };
+        Self::open_file(path, &options).await
+    }
+
+    async fn open_file(path: &Path, o: &Options) -> Result<Self, sqlx::Error> {
+        let (busy_timeout, lifetime) = (o.busy_timeout, o.lifetime);
         let options = SqliteConnectOptions::from_str("sqlite://")?
             .filename(path)
             .create_if_missing(true)
@@ -68,7 +320,7 @@ impl Db {
             .foreign_keys(true)
             .busy_timeout(busy_timeout);
         let pool = SqlitePoolOptions::new()
-            .max_connections(8)
+            .max_connections(o.max_connections)
             .min_connections(1)
             // SQLite opens a database file it cannot write (on a read-only mount, say)
             // read-only without a word, and such a connection stays read-only when the disk
@@ -102,8 +354,28 @@ impl Db {
             ));
         }
         tracing::info!(sqlite.version = %version, "database opened");
-        MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        if o.migrate {
+            MIGRATOR.run(&pool).await?;
+        }
+        Ok(Self {
+            pool: Pool::Sqlite(pool),
+        })
+    }
+
+    /// The SQLite pool, for tests and tools that speak SQLite itself (`None` on PostgreSQL).
+    pub fn sqlite_pool(&self) -> Option<&SqlitePool> {
+        match &self.pool {
+            Pool::Sqlite(p) => Some(p),
+            Pool::Postgres(_) => None,
+        }
+    }
+
+    /// The engine.
+    pub fn engine(&self) -> Engine {
+        match self.pool {
+            Pool::Sqlite(_) => Engine::Sqlite,
+            Pool::Postgres(_) => Engine::Postgres,
+        }
     }
 
     /// The version of the SQLite library that serves this database (the bundled one).
@@ -111,48 +383,108 @@ impl Db {
     /// # Errors
     /// When the database does not answer.
     pub async fn sqlite_version(&self) -> Result<String, sqlx::Error> {
-        sqlx::query_scalar("SELECT sqlite_version()")
-            .fetch_one(&self.pool)
-            .await
+        match &self.pool {
+            Pool::Sqlite(p) => {
+                sqlx::query_scalar("SELECT sqlite_version()")
+                    .fetch_one(p)
+                    .await
+            }
+            Pool::Postgres(_) => Err(sqlx::Error::Configuration(
+                "the database is PostgreSQL".into(),
+            )),
+        }
     }
 
-    /// The connection pool, for reads.
-    pub fn pool(&self) -> &SqlitePool {
-        &self.pool
-    }
-
-    /// Starts a write transaction (`BEGIN IMMEDIATE`).
+    /// Starts a write transaction: `BEGIN IMMEDIATE` on SQLite (a read-then-write never fails
+    /// to upgrade its lock), `SERIALIZABLE` on PostgreSQL (a read-then-write that raced
+    /// another fails with a serialization error: a 503, try again).
     ///
     /// # Errors
     /// When the write lock cannot be had within the busy timeout.
-    pub async fn begin_write(&self) -> Result<Transaction<'static, Sqlite>, sqlx::Error> {
-        self.pool.begin_with("BEGIN IMMEDIATE").await
+    pub async fn begin_write(&self) -> Result<Tx, sqlx::Error> {
+        Ok(match &self.pool {
+            Pool::Sqlite(p) => Tx::Sqlite(p.begin_with("BEGIN IMMEDIATE").await?),
+            Pool::Postgres(p) => {
+                Tx::Postgres(p.begin_with("BEGIN ISOLATION LEVEL SERIALIZABLE").await?)
+            }
+        })
+    }
+
+    /// Starts a transaction of the queue's transitions: every one of them is a conditional
+    /// write, correct at READ COMMITTED on PostgreSQL (`BEGIN IMMEDIATE` on SQLite).
+    ///
+    /// # Errors
+    /// When the write lock cannot be had within the busy timeout.
+    pub async fn begin_queue(&self) -> Result<Tx, sqlx::Error> {
+        Ok(match &self.pool {
+            Pool::Sqlite(p) => Tx::Sqlite(p.begin_with("BEGIN IMMEDIATE").await?),
+            Pool::Postgres(p) => Tx::Postgres(p.begin().await?),
+        })
     }
 
     /// True when the database answers a trivial query.
     pub async fn ping(&self) -> bool {
-        sqlx::query_scalar::<_, i64>("SELECT 1")
-            .fetch_one(&self.pool)
-            .await
-            .is_ok()
+        async fn one(db: &Db) -> Result<i64, sqlx::Error> {
+            dual!(
+                db,
+                sqlx::query_scalar("SELECT CAST(1 AS BIGINT)"),
+                fetch_one
+            )
+        }
+        one(self).await.is_ok()
     }
 
     /// Writes a consistent copy of the database to `dest` (`VACUUM INTO`), while it is in use.
+    /// On PostgreSQL, `pg_dump` does this job.
     ///
     /// # Errors
     /// When `dest` exists or cannot be written.
     pub async fn backup(&self, dest: &Path) -> Result<(), sqlx::Error> {
-        sqlx::query("VACUUM INTO ?")
-            .bind(dest.to_string_lossy().into_owned())
-            .execute(&self.pool)
-            .await?;
-        Ok(())
+        match &self.pool {
+            Pool::Sqlite(p) => {
+                sqlx::query("VACUUM INTO $1")
+                    .bind(dest.to_string_lossy().into_owned())
+                    .execute(p)
+                    .await?;
+                Ok(())
+            }
+            Pool::Postgres(_) => Err(sqlx::Error::Configuration(
+                "on PostgreSQL, back up with pg_dump".into(),
+            )),
+        }
     }
 
-    /// Closes the pool (checkpointing the WAL).
+    /// Closes the pool (checkpointing the WAL on SQLite).
     pub async fn close(&self) {
-        self.pool.close().await;
+        match &self.pool {
+            Pool::Sqlite(p) => p.close().await,
+            Pool::Postgres(p) => p.close().await,
+        }
     }
+}
+
+/// `url` without its password, for messages.
+pub fn redact(url: &str) -> String {
+    match (url.find("://"), url.rfind('@')) {
+        (Some(scheme), Some(at)) if at > scheme => {
+            let userinfo = &url[scheme + 3..at];
+            let user = userinfo.split(':').next().unwrap_or("");
+            format!("{}{user}:***{}", &url[..scheme + 3], &url[at..])
+        }
+        _ => url.to_owned(),
+    }
+}
+
+/// Applies the pending migrations of the database's engine (`slamboard migrate`).
+///
+/// # Errors
+/// When a migration fails.
+pub async fn migrate(db: &Db) -> Result<(), sqlx::Error> {
+    match &db.pool {
+        Pool::Sqlite(p) => MIGRATOR.run(p).await?,
+        Pool::Postgres(p) => PG_MIGRATOR.run(p).await?,
+    }
+    Ok(())
 }
 
 #[cfg(test)]

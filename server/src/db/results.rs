@@ -3,7 +3,7 @@
 //! nothing is deleted when a submission is rescored. The current results of a submission are
 //! those of the scoring its row points at (`submissions.scoring_id`, the newest).
 
-use sqlx::{SqliteConnection, SqliteExecutor};
+use crate::db::{Ex, Tx};
 
 use crate::domain::ResultStatus;
 
@@ -66,27 +66,25 @@ pub struct ScoringRow {
 /// # Errors
 /// Database errors.
 pub async fn record_scoring(
-    tx: &mut SqliteConnection,
+    tx: &mut Tx,
     submission_id: &str,
     scoring: &ScoringRow,
     results: &[NewResult],
 ) -> Result<i64, sqlx::Error> {
-    let id: i64 = sqlx::query_scalar(
+    let id: i64 = dual!(&mut *tx, sqlx::query_scalar(
         "INSERT INTO scorings (submission_id, status, error, params, evaluator_version, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?) RETURNING id",
+         VALUES ($1, $2, $3, $4, $5, $6) RETURNING id",
     )
     .bind(submission_id)
     .bind(scoring.status)
     .bind(&scoring.error)
     .bind(&scoring.params)
     .bind(&scoring.evaluator_version)
-    .bind(scoring.created_at)
-    .fetch_one(&mut *tx)
-    .await?;
+    .bind(scoring.created_at), fetch_one)?;
     for r in results {
-        sqlx::query(
+        dual!(&mut *tx, sqlx::query(
             "INSERT INTO results (scoring_id, submission_id, sequence_id, status, error, error_detail, ate, r_p, r_r, report) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)",
         )
         .bind(id)
         .bind(submission_id)
@@ -97,15 +95,15 @@ pub async fn record_scoring(
         .bind(r.ate)
         .bind(r.r_p)
         .bind(r.r_r)
-        .bind(&r.report)
-        .execute(&mut *tx)
-        .await?;
+        .bind(&r.report), execute)?;
     }
-    sqlx::query("UPDATE submissions SET scoring_id = ? WHERE id = ?")
-        .bind(id)
-        .bind(submission_id)
-        .execute(&mut *tx)
-        .await?;
+    dual!(
+        &mut *tx,
+        sqlx::query("UPDATE submissions SET scoring_id = $1 WHERE id = $2")
+            .bind(id)
+            .bind(submission_id),
+        execute
+    )?;
     Ok(id)
 }
 
@@ -126,16 +124,18 @@ macro_rules! select_results {
 /// # Errors
 /// Database errors.
 pub async fn of_submission(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     submission_id: &str,
 ) -> Result<Vec<ResultRow>, sqlx::Error> {
-    sqlx::query_as(select_results!(
-        "r.report",
-        "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = ? ORDER BY q.id"
-    ))
-    .bind(submission_id)
-    .fetch_all(ex)
-    .await
+    dual!(
+        ex,
+        sqlx::query_as(select_results!(
+            "r.report",
+            "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = $1 ORDER BY q.id"
+        ))
+        .bind(submission_id),
+        fetch_all
+    )
 }
 
 /// A result with the scoring it belongs to (history).
@@ -151,16 +151,14 @@ pub struct HistoryRow {
 /// # Errors
 /// Database errors.
 pub async fn history_of(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     submission_id: &str,
 ) -> Result<Vec<HistoryRow>, sqlx::Error> {
-    sqlx::query_as(
+    dual!(ex, sqlx::query_as(
         "SELECT r.scoring_id, r.submission_id, r.sequence_id, q.slug, r.status, r.error, r.error_detail, r.ate, r.r_p, r.r_r, \
-         NULL AS report FROM results r JOIN sequences q ON q.id = r.sequence_id WHERE r.submission_id = ? ORDER BY q.id",
+         NULL AS report FROM results r JOIN sequences q ON q.id = r.sequence_id WHERE r.submission_id = $1 ORDER BY q.id",
     )
-    .bind(submission_id)
-    .fetch_all(ex)
-    .await
+    .bind(submission_id), fetch_all)
 }
 
 /// The current headline results of every ranked candidate of a track (no reports: they are
@@ -169,16 +167,14 @@ pub async fn history_of(
 /// # Errors
 /// Database errors.
 pub async fn of_ranked_candidates(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     track_id: i64,
 ) -> Result<Vec<ResultRow>, sqlx::Error> {
-    sqlx::query_as(select_results!(
+    dual!(ex, sqlx::query_as(select_results!(
         "NULL",
-        "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0"
+        "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE"
     ))
-    .bind(track_id)
-    .fetch_all(ex)
-    .await
+    .bind(track_id), fetch_all)
 }
 
 /// Every scoring of a submission, newest first.
@@ -186,16 +182,18 @@ pub async fn of_ranked_candidates(
 /// # Errors
 /// Database errors.
 pub async fn scorings_of(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     submission_id: &str,
 ) -> Result<Vec<ScoringRow>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT id, status, error, params, evaluator_version, created_at FROM scorings \
-         WHERE submission_id = ? ORDER BY id DESC",
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT id, status, error, params, evaluator_version, created_at FROM scorings \
+         WHERE submission_id = $1 ORDER BY id DESC",
+        )
+        .bind(submission_id),
+        fetch_all
     )
-    .bind(submission_id)
-    .fetch_all(ex)
-    .await
 }
 
 /// The current robustness curves (`f1_v`, `f1_w` in the reports) of a submission.
@@ -203,14 +201,16 @@ pub async fn scorings_of(
 /// # Errors
 /// Database errors.
 pub async fn reports_of(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     submission_id: &str,
 ) -> Result<Vec<(String, Option<String>)>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT q.slug, r.report FROM results r JOIN sequences q ON q.id = r.sequence_id \
-         JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = ? ORDER BY q.id",
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT q.slug, r.report FROM results r JOIN sequences q ON q.id = r.sequence_id \
+         JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = $1 ORDER BY q.id",
+        )
+        .bind(submission_id),
+        fetch_all
     )
-    .bind(submission_id)
-    .fetch_all(ex)
-    .await
 }

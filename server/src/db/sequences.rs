@@ -1,7 +1,7 @@
 //! Sequences of a track and their hidden ground truth (by hash in the GT store).
 
+use crate::db::Ex;
 use slamboard_evaluator::formats::Format;
-use sqlx::SqliteExecutor;
 
 /// A row of `sequences`.
 #[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
@@ -30,10 +30,10 @@ macro_rules! select_sequences {
 }
 
 /// Inserts a sequence (its `id` is ignored).
-pub async fn insert(ex: impl SqliteExecutor<'_>, s: &SequenceRow) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar(
+pub async fn insert(ex: impl Into<Ex<'_>>, s: &SequenceRow) -> Result<i64, sqlx::Error> {
+    dual!(ex, sqlx::query_scalar(
         "INSERT INTO sequences (track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12) RETURNING id",
     )
     .bind(s.track_id)
     .bind(&s.slug)
@@ -46,25 +46,26 @@ pub async fn insert(ex: impl SqliteExecutor<'_>, s: &SequenceRow) -> Result<i64,
     .bind(s.poses)
     .bind(s.duration_s)
     .bind(s.length_m)
-    .bind(s.created_at)
-    .fetch_one(ex)
-    .await
+    .bind(s.created_at), fetch_one)
 }
 
 /// The sequences of a track in creation order (the column order of its tables).
 pub async fn of_track(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     track_id: i64,
 ) -> Result<Vec<SequenceRow>, sqlx::Error> {
-    sqlx::query_as(select_sequences!("WHERE track_id = ? ORDER BY id"))
-        .bind(track_id)
-        .fetch_all(ex)
-        .await
+    dual!(
+        ex,
+        sqlx::query_as(select_sequences!("WHERE track_id = $1 ORDER BY id")).bind(track_id),
+        fetch_all
+    )
 }
 
 /// Every sequence of every track, by track then creation order (one query for a listing).
-pub async fn all(ex: impl SqliteExecutor<'_>) -> Result<Vec<SequenceRow>, sqlx::Error> {
-    sqlx::query_as(select_sequences!("ORDER BY track_id, id"))
-        .fetch_all(ex)
-        .await
+pub async fn all(ex: impl Into<Ex<'_>>) -> Result<Vec<SequenceRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(select_sequences!("ORDER BY track_id, id")),
+        fetch_all
+    )
 }

@@ -1,49 +1,46 @@
 //! Server-side web sessions, keyed by the SHA-256 of the cookie value.
 
-use sqlx::SqliteExecutor;
+use crate::db::Ex;
 
 /// Creates a session.
 pub async fn insert(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     id_hash: &str,
     user_id: i64,
     now: i64,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query(
-        "INSERT INTO sessions (id_hash, user_id, created_at, last_seen_at) VALUES (?, ?, ?, ?)",
+    dual!(ex, sqlx::query(
+        "INSERT INTO sessions (id_hash, user_id, created_at, last_seen_at) VALUES ($1, $2, $3, $4)",
     )
     .bind(id_hash)
     .bind(user_id)
     .bind(now)
-    .bind(now)
-    .execute(ex)
-    .await?;
+    .bind(now), execute)?;
     Ok(())
 }
 
 /// The user of a session seen after `idle_since` and created after `born_since` (the idle
 /// and the absolute lifetime), refreshing its last-seen time.
 pub async fn touch(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     id_hash: &str,
     idle_since: i64,
     born_since: i64,
     now: i64,
 ) -> Result<Option<i64>, sqlx::Error> {
-    sqlx::query_scalar("UPDATE sessions SET last_seen_at = ? WHERE id_hash = ? AND last_seen_at >= ? AND created_at >= ? RETURNING user_id")
+    dual!(ex, sqlx::query_scalar("UPDATE sessions SET last_seen_at = $1 WHERE id_hash = $2 AND last_seen_at >= $3 AND created_at >= $4 RETURNING user_id")
         .bind(now)
         .bind(id_hash)
         .bind(idle_since)
-        .bind(born_since)
-        .fetch_optional(ex)
-        .await
+        .bind(born_since), fetch_optional)
 }
 
 /// Ends a session.
-pub async fn delete(ex: impl SqliteExecutor<'_>, id_hash: &str) -> Result<(), sqlx::Error> {
-    sqlx::query("DELETE FROM sessions WHERE id_hash = ?")
-        .bind(id_hash)
-        .execute(ex)
-        .await?;
+pub async fn delete(ex: impl Into<Ex<'_>>, id_hash: &str) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("DELETE FROM sessions WHERE id_hash = $1").bind(id_hash),
+        execute
+    )?;
     Ok(())
 }

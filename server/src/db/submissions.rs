@@ -1,7 +1,7 @@
 //! Submissions, their uploaded files and their Table-2 metadata.
 
+use crate::db::Ex;
 use slamboard_evaluator::formats::Format;
-use sqlx::SqliteExecutor;
 
 use crate::domain::SubmissionStatus;
 
@@ -45,7 +45,7 @@ macro_rules! select_submissions {
     reason = "one column each; the caller is the upload service only"
 )]
 pub async fn insert(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     id: &str,
     track_id: i64,
     team_id: i64,
@@ -55,10 +55,10 @@ pub async fn insert(
     idempotency_key: Option<&str>,
     now: i64,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query(
+    dual!(ex, sqlx::query(
         "INSERT INTO submissions (id, track_id, team_id, user_id, method, description, paper_url, code_url, odometry_type, sensors, \
          hardware, runtime_ms, cpu_gpu, ram, status, baseline, idempotency_key, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, 'queued', $15, $16, $17)",
     )
     .bind(id)
     .bind(track_id)
@@ -76,29 +76,25 @@ pub async fn insert(
     .bind(&m.ram)
     .bind(baseline)
     .bind(idempotency_key)
-    .bind(now)
-    .execute(ex)
-    .await?;
+    .bind(now), execute)?;
     Ok(())
 }
 
 /// Records the uploaded file of one sequence.
 pub async fn insert_file(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     submission_id: &str,
     sequence_id: i64,
     file_name: &str,
     format: Format,
     sha256: &str,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query("INSERT INTO submission_files (submission_id, sequence_id, file_name, format, sha256) VALUES (?, ?, ?, ?, ?)")
+    dual!(ex, sqlx::query("INSERT INTO submission_files (submission_id, sequence_id, file_name, format, sha256) VALUES ($1, $2, $3, $4, $5)")
         .bind(submission_id)
         .bind(sequence_id)
         .bind(file_name)
         .bind(format.to_string())
-        .bind(sha256)
-        .execute(ex)
-        .await?;
+        .bind(sha256), execute)?;
     Ok(())
 }
 
@@ -115,129 +111,130 @@ pub struct FileRow {
 
 /// The files of a submission.
 pub async fn files(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     submission_id: &str,
 ) -> Result<Vec<FileRow>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT f.sequence_id, q.slug, f.file_name, f.format, f.sha256 FROM submission_files f \
-         JOIN sequences q ON q.id = f.sequence_id WHERE f.submission_id = ? ORDER BY q.id",
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT f.sequence_id, q.slug, f.file_name, f.format, f.sha256 FROM submission_files f \
+         JOIN sequences q ON q.id = f.sequence_id WHERE f.submission_id = $1 ORDER BY q.id",
+        )
+        .bind(submission_id),
+        fetch_all
     )
-    .bind(submission_id)
-    .fetch_all(ex)
-    .await
 }
 
 /// The submission with this id.
-pub async fn by_id(
-    ex: impl SqliteExecutor<'_>,
-    id: &str,
-) -> Result<Option<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(select_submissions!("WHERE s.id = ?"))
-        .bind(id)
-        .fetch_optional(ex)
-        .await
+pub async fn by_id(ex: impl Into<Ex<'_>>, id: &str) -> Result<Option<SubmissionRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(select_submissions!("WHERE s.id = $1")).bind(id),
+        fetch_optional
+    )
 }
 
 /// The submission a team made with this idempotency key.
 pub async fn by_idempotency_key(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     team_id: i64,
     key: &str,
 ) -> Result<Option<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(select_submissions!(
-        "WHERE s.team_id = ? AND s.idempotency_key = ?"
-    ))
-    .bind(team_id)
-    .bind(key)
-    .fetch_optional(ex)
-    .await
+    dual!(
+        ex,
+        sqlx::query_as(select_submissions!(
+            "WHERE s.team_id = $1 AND s.idempotency_key = $2"
+        ))
+        .bind(team_id)
+        .bind(key),
+        fetch_optional
+    )
 }
 
 /// A team's submissions, newest first.
 pub async fn of_team(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     team_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(select_submissions!(
-        "WHERE s.team_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
-    ))
-    .bind(team_id)
-    .fetch_all(ex)
-    .await
+    dual!(
+        ex,
+        sqlx::query_as(select_submissions!(
+            "WHERE s.team_id = $1 ORDER BY s.created_at DESC, s.rowid DESC"
+        ))
+        .bind(team_id),
+        fetch_all
+    )
 }
 
 /// All submissions of a track, newest first (organiser views).
 pub async fn of_track(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     track_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(select_submissions!(
-        "WHERE s.track_id = ? ORDER BY s.created_at DESC, s.rowid DESC"
-    ))
-    .bind(track_id)
-    .fetch_all(ex)
-    .await
+    dual!(
+        ex,
+        sqlx::query_as(select_submissions!(
+            "WHERE s.track_id = $1 ORDER BY s.created_at DESC, s.rowid DESC"
+        ))
+        .bind(track_id),
+        fetch_all
+    )
 }
 
 /// The `done`, not hidden submissions of a track, oldest first: the leaderboard's candidates.
 pub async fn ranked_candidates(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     track_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    sqlx::query_as(select_submissions!(
-        "WHERE s.track_id = ? AND s.status = 'done' AND s.hidden = 0 ORDER BY s.created_at, s.rowid"
+    dual!(ex, sqlx::query_as(select_submissions!(
+        "WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE ORDER BY s.created_at, s.rowid"
     ))
-    .bind(track_id)
-    .fetch_all(ex)
-    .await
+    .bind(track_id), fetch_all)
 }
 
 /// Submissions of a team on a track that count against its limits (never cancelled ones;
 /// failed ones when `failed_count`): `(since_day_start, total)`.
 pub async fn quota_use(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     team_id: i64,
     track_id: i64,
     day_start: i64,
     failed_count: bool,
 ) -> Result<(i64, i64), sqlx::Error> {
-    sqlx::query_as(
-        "SELECT COALESCE(SUM(created_at >= ?), 0), COUNT(*) FROM submissions \
-         WHERE team_id = ? AND track_id = ? AND status <> 'cancelled' AND (? OR status <> 'failed')",
+    dual!(ex, sqlx::query_as(
+        "SELECT COUNT(*) FILTER (WHERE created_at >= $1), COUNT(*) FROM submissions \
+         WHERE team_id = $2 AND track_id = $3 AND status <> 'cancelled' AND ($4 OR status <> 'failed')",
     )
     .bind(day_start)
     .bind(team_id)
     .bind(track_id)
-    .bind(failed_count)
-    .fetch_one(ex)
-    .await
+    .bind(failed_count), fetch_one)
 }
 
 /// Sets the organiser flags.
 pub async fn set_flags(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     id: &str,
     hidden: bool,
     baseline: bool,
     flagged: bool,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE submissions SET hidden = ?, baseline = ?, flagged = ? WHERE id = ?")
+    dual!(
+        ex,
+        sqlx::query(
+            "UPDATE submissions SET hidden = $1, baseline = $2, flagged = $3 WHERE id = $4"
+        )
         .bind(hidden)
         .bind(baseline)
         .bind(flagged)
-        .bind(id)
-        .execute(ex)
-        .await?;
+        .bind(id),
+        execute
+    )?;
     Ok(())
 }
 
 /// Ids of a track's submissions that can be rescored (done or failed).
-pub async fn rescorable(
-    ex: impl SqliteExecutor<'_>,
-    track_id: i64,
-) -> Result<Vec<String>, sqlx::Error> {
-    sqlx::query_scalar("SELECT id FROM submissions WHERE track_id = ? AND status IN ('done', 'failed') ORDER BY created_at, rowid")
-        .bind(track_id)
-        .fetch_all(ex)
-        .await
+pub async fn rescorable(ex: impl Into<Ex<'_>>, track_id: i64) -> Result<Vec<String>, sqlx::Error> {
+    dual!(ex, sqlx::query_scalar("SELECT id FROM submissions WHERE track_id = $1 AND status IN ('done', 'failed') ORDER BY created_at, rowid")
+        .bind(track_id), fetch_all)
 }

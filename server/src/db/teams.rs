@@ -1,6 +1,6 @@
 //! Teams, their invitation codes and members.
 
-use sqlx::SqliteExecutor;
+use crate::db::Ex;
 
 /// A row of `teams`.
 #[derive(Debug, Clone, sqlx::FromRow)]
@@ -12,76 +12,69 @@ pub struct TeamRow {
 }
 
 /// The team called `name` (case-insensitive).
-pub async fn by_name(
-    ex: impl SqliteExecutor<'_>,
-    name: &str,
-) -> Result<Option<TeamRow>, sqlx::Error> {
-    sqlx::query_as("SELECT id, name, invite_code, created_at FROM teams WHERE name = ?")
-        .bind(name)
-        .fetch_optional(ex)
-        .await
+pub async fn by_name(ex: impl Into<Ex<'_>>, name: &str) -> Result<Option<TeamRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT id, name, invite_code, created_at FROM teams WHERE lower(name) = lower($1)"
+        )
+        .bind(name),
+        fetch_optional
+    )
 }
 
 /// Creates a team.
 pub async fn insert(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     name: &str,
     invite_code: &str,
     now: i64,
 ) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar(
-        "INSERT INTO teams (name, invite_code, created_at) VALUES (?, ?, ?) RETURNING id",
+    dual!(
+        ex,
+        sqlx::query_scalar(
+            "INSERT INTO teams (name, invite_code, created_at) VALUES ($1, $2, $3) RETURNING id",
+        )
+        .bind(name)
+        .bind(invite_code)
+        .bind(now),
+        fetch_one
     )
-    .bind(name)
-    .bind(invite_code)
-    .bind(now)
-    .fetch_one(ex)
-    .await
 }
 
 /// Adds a user to a team.
 pub async fn add_member(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     team_id: i64,
     user_id: i64,
     now: i64,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query("INSERT INTO team_members (team_id, user_id, joined_at) VALUES (?, ?, ?)")
-        .bind(team_id)
-        .bind(user_id)
-        .bind(now)
-        .execute(ex)
-        .await?;
+    dual!(
+        ex,
+        sqlx::query("INSERT INTO team_members (team_id, user_id, joined_at) VALUES ($1, $2, $3)")
+            .bind(team_id)
+            .bind(user_id)
+            .bind(now),
+        execute
+    )?;
     Ok(())
 }
 
 /// The team of a user, if any.
-pub async fn of_user(
-    ex: impl SqliteExecutor<'_>,
-    user_id: i64,
-) -> Result<Option<TeamRow>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT t.id, t.name, t.invite_code, t.created_at FROM teams t JOIN team_members m ON m.team_id = t.id WHERE m.user_id = ?",
+pub async fn of_user(ex: impl Into<Ex<'_>>, user_id: i64) -> Result<Option<TeamRow>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
+        "SELECT t.id, t.name, t.invite_code, t.created_at FROM teams t JOIN team_members m ON m.team_id = t.id WHERE m.user_id = $1",
     )
-    .bind(user_id)
-    .fetch_optional(ex)
-    .await
+    .bind(user_id), fetch_optional)
 }
 
 /// Usernames of a team's members, in joining order.
-pub async fn member_names(
-    ex: impl SqliteExecutor<'_>,
-    team_id: i64,
-) -> Result<Vec<String>, sqlx::Error> {
-    sqlx::query_scalar("SELECT u.username FROM users u JOIN team_members m ON m.user_id = u.id WHERE m.team_id = ? ORDER BY m.joined_at, u.id")
-        .bind(team_id)
-        .fetch_all(ex)
-        .await
+pub async fn member_names(ex: impl Into<Ex<'_>>, team_id: i64) -> Result<Vec<String>, sqlx::Error> {
+    dual!(ex, sqlx::query_scalar("SELECT u.username FROM users u JOIN team_members m ON m.user_id = u.id WHERE m.team_id = $1 ORDER BY m.joined_at, u.id")
+        .bind(team_id), fetch_all)
 }
 
 /// Every team's name (for the look-alike check at registration).
-pub async fn names(ex: impl SqliteExecutor<'_>) -> Result<Vec<String>, sqlx::Error> {
-    sqlx::query_scalar("SELECT name FROM teams")
-        .fetch_all(ex)
-        .await
+pub async fn names(ex: impl Into<Ex<'_>>) -> Result<Vec<String>, sqlx::Error> {
+    dual!(ex, sqlx::query_scalar("SELECT name FROM teams"), fetch_all)
 }

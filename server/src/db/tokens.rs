@@ -1,35 +1,31 @@
 //! API tokens, stored as SHA-256 hashes.
 
-use sqlx::SqliteExecutor;
+use crate::db::Ex;
 
 /// Stores a new token's hash.
 pub async fn insert(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     user_id: i64,
     token_hash: &str,
     prefix: &str,
     now: i64,
 ) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar("INSERT INTO api_tokens (user_id, token_hash, prefix, created_at) VALUES (?, ?, ?, ?) RETURNING id")
+    dual!(ex, sqlx::query_scalar("INSERT INTO api_tokens (user_id, token_hash, prefix, created_at) VALUES ($1, $2, $3, $4) RETURNING id")
         .bind(user_id)
         .bind(token_hash)
         .bind(prefix)
-        .bind(now)
-        .fetch_one(ex)
-        .await
+        .bind(now), fetch_one)
 }
 
 /// The user id of a live (not revoked) token, recording its use.
 pub async fn use_token(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     token_hash: &str,
     now: i64,
 ) -> Result<Option<i64>, sqlx::Error> {
-    sqlx::query_scalar("UPDATE api_tokens SET last_used_at = ? WHERE token_hash = ? AND revoked_at IS NULL RETURNING user_id")
+    dual!(ex, sqlx::query_scalar("UPDATE api_tokens SET last_used_at = $1 WHERE token_hash = $2 AND revoked_at IS NULL RETURNING user_id")
         .bind(now)
-        .bind(token_hash)
-        .fetch_optional(ex)
-        .await
+        .bind(token_hash), fetch_optional)
 }
 
 /// A row of `api_tokens`, without the hash.
@@ -43,30 +39,23 @@ pub struct TokenRow {
 }
 
 /// A user's tokens, newest first.
-pub async fn of_user(
-    ex: impl SqliteExecutor<'_>,
-    user_id: i64,
-) -> Result<Vec<TokenRow>, sqlx::Error> {
-    sqlx::query_as("SELECT id, prefix, created_at, last_used_at, revoked_at FROM api_tokens WHERE user_id = ? ORDER BY id DESC")
-        .bind(user_id)
-        .fetch_all(ex)
-        .await
+pub async fn of_user(ex: impl Into<Ex<'_>>, user_id: i64) -> Result<Vec<TokenRow>, sqlx::Error> {
+    dual!(ex, sqlx::query_as("SELECT id, prefix, created_at, last_used_at, revoked_at FROM api_tokens WHERE user_id = $1 ORDER BY id DESC")
+        .bind(user_id), fetch_all)
 }
 
 /// Revokes one of a user's tokens; false when there is no such live token.
 pub async fn revoke(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     user_id: i64,
     token_id: i64,
     now: i64,
 ) -> Result<bool, sqlx::Error> {
-    let r = sqlx::query(
-        "UPDATE api_tokens SET revoked_at = ? WHERE id = ? AND user_id = ? AND revoked_at IS NULL",
+    let r = dual!(ex, sqlx::query(
+        "UPDATE api_tokens SET revoked_at = $1 WHERE id = $2 AND user_id = $3 AND revoked_at IS NULL",
     )
     .bind(now)
     .bind(token_id)
-    .bind(user_id)
-    .execute(ex)
-    .await?;
-    Ok(r.rows_affected() == 1)
+    .bind(user_id), execute)?;
+    Ok(r == 1)
 }

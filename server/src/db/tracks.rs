@@ -1,7 +1,7 @@
 //! Tracks and their settings (SPEC 2, 3.8).
 
+use crate::db::{Ex, Tx};
 use slamboard_evaluator::{AlignMode, Params};
-use sqlx::SqliteExecutor;
 
 use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibility};
 
@@ -73,25 +73,27 @@ macro_rules! select_tracks {
 /// Inserts a track (its `id` is ignored) and returns its id. Written as an insert of the
 /// identity followed by [`update`], so the settings' column list exists once; call it inside
 /// a transaction.
-pub async fn insert(tx: &mut sqlx::SqliteConnection, t: &TrackRow) -> Result<i64, sqlx::Error> {
-    let id: i64 = sqlx::query_scalar(
-        "INSERT INTO tracks (slug, name, created_at) VALUES (?, ?, ?) RETURNING id",
-    )
-    .bind(&t.slug)
-    .bind(&t.name)
-    .bind(t.created_at)
-    .fetch_one(&mut *tx)
-    .await?;
+pub async fn insert(tx: &mut Tx, t: &TrackRow) -> Result<i64, sqlx::Error> {
+    let id: i64 = dual!(
+        &mut *tx,
+        sqlx::query_scalar(
+            "INSERT INTO tracks (slug, name, created_at) VALUES ($1, $2, $3) RETURNING id",
+        )
+        .bind(&t.slug)
+        .bind(&t.name)
+        .bind(t.created_at),
+        fetch_one
+    )?;
     update(&mut *tx, &TrackRow { id, ..t.clone() }).await?;
     Ok(id)
 }
 
 /// Writes every setting of a track (all but `id`, `slug` and `created_at`).
-pub async fn update(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<(), sqlx::Error> {
-    sqlx::query(
-        "UPDATE tracks SET name = ?, description = ?, modality = ?, opens_at = ?, closes_at = ?, visibility = ?, \
-         leaderboard_visibility = ?, daily_limit = ?, total_limit = ?, primary_metric = ?, counted_entry = ?, diagnostics = ?, \
-         averaging = ?, align = ?, max_diff = ?, dt = ?, gap_max = ?, max_poses = ?, min_coverage = ? WHERE id = ?",
+pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Error> {
+    dual!(ex, sqlx::query(
+        "UPDATE tracks SET name = $1, description = $2, modality = $3, opens_at = $4, closes_at = $5, visibility = $6, \
+         leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
+         averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19 WHERE id = $20",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -112,34 +114,31 @@ pub async fn update(ex: impl SqliteExecutor<'_>, t: &TrackRow) -> Result<(), sql
     .bind(t.gap_max)
     .bind(t.max_poses)
     .bind(t.min_coverage)
-    .bind(t.id)
-    .execute(ex)
-    .await?;
+    .bind(t.id), execute)?;
     Ok(())
 }
 
 /// The track with this slug.
-pub async fn by_slug(
-    ex: impl SqliteExecutor<'_>,
-    slug: &str,
-) -> Result<Option<TrackRow>, sqlx::Error> {
-    sqlx::query_as(select_tracks!("WHERE slug = ?"))
-        .bind(slug)
-        .fetch_optional(ex)
-        .await
+pub async fn by_slug(ex: impl Into<Ex<'_>>, slug: &str) -> Result<Option<TrackRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(select_tracks!("WHERE slug = $1")).bind(slug),
+        fetch_optional
+    )
 }
 
 /// The track with this id.
-pub async fn by_id(ex: impl SqliteExecutor<'_>, id: i64) -> Result<Option<TrackRow>, sqlx::Error> {
-    sqlx::query_as(select_tracks!("WHERE id = ?"))
-        .bind(id)
-        .fetch_optional(ex)
-        .await
+pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<TrackRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(select_tracks!("WHERE id = $1")).bind(id),
+        fetch_optional
+    )
 }
 
 /// All tracks (or only public ones), in creation order.
 pub async fn list(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     include_hidden: bool,
 ) -> Result<Vec<TrackRow>, sqlx::Error> {
     let sql = if include_hidden {
@@ -147,5 +146,5 @@ pub async fn list(
     } else {
         select_tracks!("WHERE visibility = 'public' ORDER BY id")
     };
-    sqlx::query_as(sql).fetch_all(ex).await
+    dual!(ex, sqlx::query_as(sql), fetch_all)
 }

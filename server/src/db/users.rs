@@ -1,6 +1,6 @@
 //! Users and the organiser role.
 
-use sqlx::SqliteExecutor;
+use crate::db::Ex;
 
 /// A row of `users`. Its `Debug` leaves the password hash out.
 #[derive(Clone, sqlx::FromRow)]
@@ -24,59 +24,61 @@ impl std::fmt::Debug for UserRow {
 
 /// Inserts a user; `Err` with a unique violation when the name is taken.
 pub async fn insert(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     username: &str,
     password_hash: &str,
     organiser: bool,
     now: i64,
 ) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar("INSERT INTO users (username, password_hash, is_organiser, created_at) VALUES (?, ?, ?, ?) RETURNING id")
+    dual!(ex, sqlx::query_scalar("INSERT INTO users (username, password_hash, is_organiser, created_at) VALUES ($1, $2, $3, $4) RETURNING id")
         .bind(username)
         .bind(password_hash)
         .bind(organiser)
-        .bind(now)
-        .fetch_one(ex)
-        .await
+        .bind(now), fetch_one)
 }
 
 /// The user called `username`.
 pub async fn by_name(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     username: &str,
 ) -> Result<Option<UserRow>, sqlx::Error> {
-    sqlx::query_as("SELECT id, username, password_hash, is_organiser, created_at FROM users WHERE username = ?")
-        .bind(username)
-        .fetch_optional(ex)
-        .await
+    dual!(ex, sqlx::query_as("SELECT id, username, password_hash, is_organiser, created_at FROM users WHERE username = $1")
+        .bind(username), fetch_optional)
 }
 
 /// The user with `id`.
-pub async fn by_id(ex: impl SqliteExecutor<'_>, id: i64) -> Result<Option<UserRow>, sqlx::Error> {
-    sqlx::query_as(
-        "SELECT id, username, password_hash, is_organiser, created_at FROM users WHERE id = ?",
+pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<UserRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT id, username, password_hash, is_organiser, created_at FROM users WHERE id = $1",
+        )
+        .bind(id),
+        fetch_optional
     )
-    .bind(id)
-    .fetch_optional(ex)
-    .await
 }
 
 /// Makes an existing user an organiser, or updates their password.
 pub async fn set_organiser(
-    ex: impl SqliteExecutor<'_>,
+    ex: impl Into<Ex<'_>>,
     id: i64,
     password_hash: &str,
 ) -> Result<(), sqlx::Error> {
-    sqlx::query("UPDATE users SET is_organiser = 1, password_hash = ? WHERE id = ?")
-        .bind(password_hash)
-        .bind(id)
-        .execute(ex)
-        .await?;
+    dual!(
+        ex,
+        sqlx::query("UPDATE users SET is_organiser = TRUE, password_hash = $1 WHERE id = $2")
+            .bind(password_hash)
+            .bind(id),
+        execute
+    )?;
     Ok(())
 }
 
 /// Every username (for the look-alike check at registration).
-pub async fn names(ex: impl SqliteExecutor<'_>) -> Result<Vec<String>, sqlx::Error> {
-    sqlx::query_scalar("SELECT username FROM users")
-        .fetch_all(ex)
-        .await
+pub async fn names(ex: impl Into<Ex<'_>>) -> Result<Vec<String>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_scalar("SELECT username FROM users"),
+        fetch_all
+    )
 }

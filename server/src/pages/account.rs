@@ -111,10 +111,10 @@ pub async fn logout(State(state): State<AppState>, headers: HeaderMap) -> PageRe
 async fn team_page(state: &AppState, user: &PageUser, new_token: Option<String>) -> PageResult {
     let u = user.require()?;
     let members = match &user.team {
-        Some(t) => teams::member_names(state.db.pool(), t.id).await?,
+        Some(t) => teams::member_names(&state.db, t.id).await?,
         None => Vec::new(),
     };
-    let toks: Vec<_> = tokens::of_user(state.db.pool(), u.id)
+    let toks: Vec<_> = tokens::of_user(&state.db, u.id)
         .await?
         .into_iter()
         .map(|t| minijinja::context! { id => t.id, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
@@ -147,7 +147,7 @@ pub async fn revoke_token(
     Path(id): Path<i64>,
 ) -> PageResult<Response> {
     let u = user.require()?;
-    if !tokens::revoke(state.db.pool(), u.id, id, state.now()).await? {
+    if !tokens::revoke(&state.db, u.id, id, state.now()).await? {
         return Err(crate::error::ApiError::not_found("token").into());
     }
     Ok(see_other("/team"))

@@ -31,13 +31,13 @@ async fn index_page(
     error: Option<String>,
     values: HashMap<String, String>,
 ) -> PageResult {
-    let all: Vec<_> = tracks::list(state.db.pool(), true)
+    let all: Vec<_> = tracks::list(&state.db, true)
         .await?
         .into_iter()
         .map(|t| minijinja::context! { slug => t.slug, name => t.name, visibility => t.visibility, modality => t.modality })
         .collect();
-    let counts: HashMap<String, i64> = jobs::counts(state.db.pool()).await?.into_iter().collect();
-    let recent: Vec<_> = jobs::recent(state.db.pool(), 30)
+    let counts: HashMap<String, i64> = jobs::counts(&state.db).await?.into_iter().collect();
+    let recent: Vec<_> = jobs::recent(&state.db, 30)
         .await?
         .into_iter()
         .map(|j| {
@@ -147,12 +147,12 @@ async fn track_page(
     error: Option<String>,
 ) -> PageResult {
     let t = visible_track(state, slug, true).await?;
-    let seqs: Vec<_> = sequences::of_track(state.db.pool(), t.id)
+    let seqs: Vec<_> = sequences::of_track(&state.db, t.id)
         .await?
         .into_iter()
         .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some() })
         .collect();
-    let subs: Vec<_> = submissions::of_track(state.db.pool(), t.id)
+    let subs: Vec<_> = submissions::of_track(&state.db, t.id)
         .await?
         .into_iter()
         .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
@@ -248,7 +248,7 @@ pub async fn set_flags(
     Form(f): Form<HashMap<String, String>>,
 ) -> PageResult {
     let organiser = user.require_organiser()?;
-    let sub = submissions::by_id(state.db.pool(), &id)
+    let sub = submissions::by_id(&state.db, &id)
         .await?
         .ok_or_else(|| ApiError::not_found("submission"))?;
     if f.contains_key("cancel") {

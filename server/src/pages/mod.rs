@@ -238,7 +238,7 @@ impl FromRequestParts<AppState> for PageUser {
         };
         let now = state.now();
         let Some(user_id) = sessions::touch(
-            state.db.pool(),
+            &state.db,
             &hash_secret(&secret),
             now - SESSION_IDLE_MS,
             now - state.config.session_lifetime_ms(),
@@ -248,9 +248,9 @@ impl FromRequestParts<AppState> for PageUser {
         else {
             return Ok(Self::default());
         };
-        let user = users::by_id(state.db.pool(), user_id).await?;
+        let user = users::by_id(&state.db, user_id).await?;
         let team = match &user {
-            Some(u) => teams::of_user(state.db.pool(), u.id).await?,
+            Some(u) => teams::of_user(&state.db, u.id).await?,
             None => None,
         };
         Ok(Self { user, team })
@@ -268,10 +268,10 @@ pub async fn start_session(
     user_id: i64,
 ) -> Result<HeaderValue, PageError> {
     if let Some(old) = session_cookie(headers) {
-        sessions::delete(state.db.pool(), &hash_secret(&old)).await?;
+        sessions::delete(&state.db, &hash_secret(&old)).await?;
     }
     let secret = crate::auth::random_secret("");
-    sessions::insert(state.db.pool(), &hash_secret(&secret), user_id, state.now()).await?;
+    sessions::insert(&state.db, &hash_secret(&secret), user_id, state.now()).await?;
     // Secure follows the public address, never the request's Host (which a client or a
     // proxy chooses): without an https public URL the server speaks plain HTTP, where a
     // Secure cookie would never come back.
@@ -297,7 +297,7 @@ pub async fn start_session(
 /// Database errors.
 pub async fn end_session(state: &AppState, headers: &HeaderMap) -> Result<HeaderValue, PageError> {
     if let Some(old) = session_cookie(headers) {
-        sessions::delete(state.db.pool(), &hash_secret(&old)).await?;
+        sessions::delete(&state.db, &hash_secret(&old)).await?;
     }
     Ok(HeaderValue::from_static(
         "slamboard_session=; Path=/; HttpOnly; SameSite=Lax; Max-Age=0",

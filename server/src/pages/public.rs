@@ -52,11 +52,11 @@ struct TrackCard {
 
 /// `GET /`: the challenge, its tracks with deadlines and top entries.
 pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
-    let title = settings::get(state.db.pool(), "challenge_name")
+    let title = settings::get(&state.db, "challenge_name")
         .await?
         .unwrap_or_else(|| "slamboard SLAM challenge".into());
     let mut cards = Vec::new();
-    for t in tracks::list(state.db.pool(), user.is_organiser()).await? {
+    for t in tracks::list(&state.db, user.is_organiser()).await? {
         let (seqs, ranked) = rows(&state, &t).await?;
         let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
         let top = if leaderboard_public {

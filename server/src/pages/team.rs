@@ -31,14 +31,14 @@ async fn form_page(
     let now = state.now();
     let failed_count = !t.full_diagnostics();
     let (today, total) = submissions::quota_use(
-        state.db.pool(),
+        &state.db,
         who.team.id,
         t.id,
         utc_day_start(now),
         failed_count,
     )
     .await?;
-    let seqs = sequences::of_track(state.db.pool(), t.id).await?;
+    let seqs = sequences::of_track(&state.db, t.id).await?;
     let closed = crate::submissions::check_window(&t, now)
         .err()
         .map(|e| e.public_message());
@@ -119,7 +119,7 @@ pub async fn submit(
 /// `GET /submissions`: the team's submissions.
 pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageResult {
     let who = user.require_team()?;
-    let subs: Vec<_> = submissions::of_team(state.db.pool(), who.team.id)
+    let subs: Vec<_> = submissions::of_team(&state.db, who.team.id)
         .await?
         .into_iter()
         .map(|s| minijinja::context! { id => s.id, track => s.track_slug, method => s.metadata.method, status => s.status, created_at => rfc3339(s.created_at) })
@@ -141,10 +141,10 @@ pub async fn submission(
     let u = user.require()?;
     let sub = visible_submission(&state, u, &id).await?;
     let view = describe(&state, &sub, u.is_organiser).await?;
-    let track = tracks::by_id(state.db.pool(), sub.track_id)
+    let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
-    let seqs = sequences::of_track(state.db.pool(), track.id).await?;
+    let seqs = sequences::of_track(&state.db, track.id).await?;
     let live = sub.status.is_pending();
     let mut figures = Vec::new();
     let mut plots_xy = Vec::new();

@@ -113,7 +113,7 @@ impl Worker {
     /// Database errors.
     pub async fn reap(&self) -> Result<(), QueueError> {
         let now = self.state.now();
-        let mut tx = self.state.db.begin_write().await?;
+        let mut tx = self.state.db.begin_queue().await?;
         let expired = lifecycle::expired(&mut tx, now).await?;
         for job in &expired {
             let id = &job.submission_id;
@@ -143,7 +143,7 @@ impl Worker {
     pub async fn claim(&self) -> Result<Option<Claim>, QueueError> {
         self.reap().await?;
         let now = self.state.now();
-        let mut tx = self.state.db.begin_write().await?;
+        let mut tx = self.state.db.begin_queue().await?;
         let claim = lifecycle::claim_next(&mut tx, &self.name, now, self.lease_ms()).await?;
         tx.commit().await?;
         Ok(claim)
@@ -151,7 +151,7 @@ impl Worker {
 
     /// Scores a claimed job on a blocking thread with the time limit.
     pub async fn evaluate(&self, claim: &Claim) -> Result<Outcome, QueueError> {
-        let pool = self.state.db.pool();
+        let pool = &self.state.db;
         let sub = submissions::by_id(pool, &claim.submission_id)
             .await?
             .ok_or_else(|| ApiError::not_found("submission"))?;
@@ -233,14 +233,14 @@ impl Worker {
                 &[],
             ),
         };
-        let mut tx = self.state.db.begin_write().await?;
+        let mut tx = self.state.db.begin_queue().await?;
         if !lifecycle::finish_claimed(&mut tx, claim, fin, now).await? {
             return Err(QueueError::StaleLease(id.clone()));
         }
-        let sub = submissions::by_id(&mut *tx, id)
+        let sub = submissions::by_id(&mut tx, id)
             .await?
             .ok_or_else(|| ApiError::not_found("submission"))?;
-        let track = tracks::by_id(&mut *tx, sub.track_id)
+        let track = tracks::by_id(&mut tx, sub.track_id)
             .await?
             .ok_or_else(|| ApiError::not_found("track"))?;
         let scoring = ScoringRow {
@@ -325,12 +325,12 @@ impl Worker {
             tokio::select! {
                 outcome = &mut work => break outcome?,
                 _ = ticker.tick() => {
-                    if !jobs::heartbeat(self.state.db.pool(), &claim, self.state.now(), lease_ms).await? {
+                    if !jobs::heartbeat(&self.state.db, &claim, self.state.now(), lease_ms).await? {
                         return Err(QueueError::StaleLease(claim.submission_id.clone()));
                     }
                 }
                 () = cancel.cancelled() => {
-                    let mut tx = self.state.db.begin_write().await?;
+                    let mut tx = self.state.db.begin_queue().await?;
                     let released = lifecycle::release(&mut tx, &claim).await?;
                     tx.commit().await?;
                     if released {

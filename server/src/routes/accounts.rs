@@ -70,7 +70,7 @@ pub struct TeamResponse {
 
 /// The caller's team: name, members, invitation code.
 pub async fn team(State(state): State<AppState>, who: TeamMember) -> ApiResult<Json<TeamResponse>> {
-    let members = teams::member_names(state.db.pool(), who.team.id).await?;
+    let members = teams::member_names(&state.db, who.team.id).await?;
     Ok(Json(TeamResponse {
         name: who.team.name,
         members,
@@ -90,7 +90,7 @@ pub async fn list_tokens(
     State(state): State<AppState>,
     who: crate::auth::CurrentUser,
 ) -> ApiResult<Json<Vec<tokens::TokenRow>>> {
-    Ok(Json(tokens::of_user(state.db.pool(), who.user.id).await?))
+    Ok(Json(tokens::of_user(&state.db, who.user.id).await?))
 }
 
 /// `DELETE /api/v1/tokens/{id}`: revokes one of the caller's tokens (another user's is 404).
@@ -99,7 +99,7 @@ pub async fn revoke_token(
     who: crate::auth::CurrentUser,
     axum::extract::Path(id): axum::extract::Path<i64>,
 ) -> ApiResult<Json<Revoked>> {
-    if !tokens::revoke(state.db.pool(), who.user.id, id, state.now()).await? {
+    if !tokens::revoke(&state.db, who.user.id, id, state.now()).await? {
         return Err(ApiError::not_found("token"));
     }
     Ok(Json(Revoked { id, revoked: true }))

@@ -88,8 +88,8 @@ pub struct QueueResponse {
 
 /// `GET /api/v1/queue` (organiser): jobs by state and the most recent ones.
 pub async fn queue(State(state): State<AppState>, _: Organiser) -> ApiResult<Json<QueueResponse>> {
-    let counts = jobs::counts(state.db.pool()).await?.into_iter().collect();
-    let jobs = jobs::recent(state.db.pool(), 100)
+    let counts = jobs::counts(&state.db).await?.into_iter().collect();
+    let jobs = jobs::recent(&state.db, 100)
         .await?
         .into_iter()
         .map(|j| QueueJob {
@@ -125,7 +125,7 @@ pub async fn track_submissions(
     Path(slug): Path<String>,
 ) -> ApiResult<Json<Vec<TrackSubmission>>> {
     let track = visible_track(&state, &slug, true).await?;
-    let subs = submissions::of_track(state.db.pool(), track.id).await?;
+    let subs = submissions::of_track(&state.db, track.id).await?;
     Ok(Json(
         subs.into_iter()
             .map(|s| TrackSubmission {

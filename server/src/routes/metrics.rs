@@ -32,9 +32,7 @@ pub async fn track(
 
 /// `GET /metrics`.
 pub async fn scrape(State(state): State<AppState>) -> Response {
-    let queue = crate::db::jobs::counts(state.db.pool())
-        .await
-        .unwrap_or_default();
+    let queue = crate::db::jobs::counts(&state.db).await.unwrap_or_default();
     (
         [(
             axum::http::header::CONTENT_TYPE,

@@ -81,7 +81,7 @@ pub async fn list(
     State(state): State<AppState>,
     who: TeamMember,
 ) -> ApiResult<Json<Vec<SubmissionListItem>>> {
-    let subs = submissions::of_team(state.db.pool(), who.team.id).await?;
+    let subs = submissions::of_team(&state.db, who.team.id).await?;
     Ok(Json(
         subs.into_iter()
             .map(|s| SubmissionListItem {

@@ -116,9 +116,9 @@ pub async fn list(
     who: MaybeUser,
 ) -> ApiResult<Json<Vec<TrackResponse>>> {
     let organiser = who.is_organiser();
-    let listed = tracks::list(state.db.pool(), organiser).await?;
+    let listed = tracks::list(&state.db, organiser).await?;
     let mut seqs: std::collections::HashMap<i64, Vec<SequenceRow>> = Default::default();
-    for s in sequences::all(state.db.pool()).await? {
+    for s in sequences::all(&state.db).await? {
         seqs.entry(s.track_id).or_default().push(s);
     }
     Ok(Json(
@@ -137,7 +137,7 @@ pub async fn show(
 ) -> ApiResult<Json<TrackResponse>> {
     let organiser = who.is_organiser();
     let t = visible_track(&state, &slug, organiser).await?;
-    let seqs = sequences::of_track(state.db.pool(), t.id).await?;
+    let seqs = sequences::of_track(&state.db, t.id).await?;
     Ok(Json(TrackResponse::new(&t, &seqs, organiser)))
 }
 
@@ -167,7 +167,7 @@ pub async fn update(
     let mut t = visible_track(&state, &slug, true).await?;
     apply(&mut t, s)?;
     save_track(&state, &t).await?;
-    let seqs = sequences::of_track(state.db.pool(), t.id).await?;
+    let seqs = sequences::of_track(&state.db, t.id).await?;
     Ok(Json(TrackResponse::new(&t, &seqs, true)))
 }
 

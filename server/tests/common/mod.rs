@@ -369,7 +369,7 @@ impl TestApp {
     pub async fn count(&self, table: &str) -> i64 {
         // The table name is one of the test's own literals.
         sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
-            .fetch_one(self.state.db.pool())
+            .fetch_one(self.state.db.sqlite_pool().expect("SQLite"))
             .await
             .expect("count")
     }
