@@ -25,7 +25,7 @@ SELECT r.submission_id,
        CASE WHEN s.status = 'failed' THEN s.error END,
        MIN(r.params), MIN(r.evaluator_version), MIN(r.created_at)
 FROM results r JOIN submissions s ON s.id = r.submission_id
-GROUP BY r.submission_id
+GROUP BY r.submission_id, s.status, s.error
 ORDER BY MIN(r.created_at), r.submission_id;
 
 UPDATE submissions SET scoring_id = (SELECT g.id FROM scorings g WHERE g.submission_id = submissions.id);

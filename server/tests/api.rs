@@ -1230,10 +1230,9 @@ async fn shutdown_mid_job_gives_the_job_back_instead_of_leaving_it_running() {
         stop.cancel();
     });
     assert_eq!(w.process_next_until(&cancel).await.expect("queue"), None);
-    let running: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'running'")
-        .fetch_one(app.state.db.sqlite_pool().expect("SQLite"))
-        .await
-        .expect("count");
+    let running = app
+        .scalar("SELECT COUNT(*) FROM jobs WHERE state = 'running'")
+        .await;
     assert_eq!(running, 0);
     assert_eq!(app.submission(&id, &alice).await["status"], "queued");
     // Given back without using up an attempt; a later worker finishes it.
@@ -1279,12 +1278,16 @@ async fn a_worker_stopping_after_its_lease_passed_to_another_leaves_that_worker_
         "running",
         "the submission is still B's running job"
     );
-    let (state, token): (String, i64) =
-        sqlx::query_as("SELECT state, lease_token FROM jobs WHERE submission_id = ?")
-            .bind(&id)
-            .fetch_one(app.state.db.sqlite_pool().expect("SQLite"))
-            .await
-            .expect("job");
+    let state = app
+        .text(&format!(
+            "SELECT state FROM jobs WHERE submission_id = '{id}'"
+        ))
+        .await;
+    let token = app
+        .scalar(&format!(
+            "SELECT lease_token FROM jobs WHERE submission_id = '{id}'"
+        ))
+        .await;
     assert_eq!((state.as_str(), token), ("running", second.lease_token));
     let outcome = b.evaluate(&second).await.expect("evaluates");
     b.complete(&second, &outcome).await.expect("B completes");
@@ -1297,10 +1300,7 @@ async fn a_stored_value_outside_its_closed_set_is_an_error_not_a_default() {
     let org = app.organiser().await;
     app.standard_track(&org, json!({})).await;
     // `gt_format` has no CHECK in the schema; a damaged value must not read as `auto`.
-    sqlx::query("UPDATE sequences SET gt_format = 'tumm'")
-        .execute(app.state.db.sqlite_pool().expect("SQLite"))
-        .await
-        .expect("update");
+    app.exec("UPDATE sequences SET gt_format = 'tumm'").await;
     let track = slamboard_server::db::tracks::by_slug(&app.state.db, "t")
         .await
         .expect("query")
@@ -1629,4 +1629,212 @@ async fn full_diagnostics_tracks_show_the_trajectory_plot_and_aggregate_ones_do_
             .any(|t| t["last_used_at"].is_i64()),
         "a token's last use is recorded"
     );
+}
+
+// ---- races: these run on SQLite and on PostgreSQL (SLAMBOARD_TEST_ENGINE=postgres) ----
+
+/// `n` queued submissions (rows written directly: the race is in the queue, not the upload).
+async fn queued_jobs(app: &TestApp, n: usize) -> Vec<String> {
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    app.team("alice", "Alpha").await;
+    let mut ids = Vec::with_capacity(n);
+    for i in 0..n {
+        let id = format!("race{i:08}");
+        app.exec(&format!(
+            "INSERT INTO submissions (id, track_id, team_id, user_id, method, status, created_at) \
+             VALUES ('{id}', (SELECT id FROM tracks WHERE slug = 't'), (SELECT id FROM teams WHERE name = 'Alpha'), \
+             (SELECT id FROM users WHERE username = 'alice'), 'm', 'queued', {T0})"
+        ))
+        .await;
+        app.exec(&format!(
+            "INSERT INTO jobs (submission_id, state, attempts, enqueued_at) VALUES ('{id}', 'queued', 0, {})",
+            T0 + i64::try_from(i).expect("small")
+        ))
+        .await;
+        ids.push(id);
+    }
+    ids
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn eight_concurrent_claimers_on_500_jobs_claim_each_exactly_once() {
+    let app = Arc::new(TestApp::new().await);
+    let ids = queued_jobs(&app, 500).await;
+    let mut claimers = Vec::new();
+    for w in 0..8 {
+        let worker = slamboard_server::queue::Worker::new(app.state.clone(), format!("w{w}"));
+        claimers.push(tokio::spawn(async move {
+            let mut got = Vec::new();
+            loop {
+                match worker.claim().await {
+                    Ok(Some(c)) => got.push(c.submission_id),
+                    Ok(None) => break,
+                    // A busy database (a lock or serialization conflict): try again, as the
+                    // worker loop does.
+                    Err(QueueError::Api(e)) if e.public_message().contains("busy") => {}
+                    Err(e) => panic!("claim: {e}"),
+                }
+            }
+            got
+        }));
+    }
+    let mut claimed = Vec::new();
+    for c in claimers {
+        claimed.extend(c.await.expect("claimer"));
+    }
+    let total = claimed.len();
+    claimed.sort();
+    claimed.dedup();
+    assert_eq!(total, 500, "every job claimed once, none twice");
+    assert_eq!(claimed, ids);
+    assert_eq!(
+        app.scalar("SELECT COUNT(*) FROM jobs WHERE state = 'running' AND attempts = 1")
+            .await,
+        500
+    );
+}
+
+#[tokio::test]
+async fn a_heartbeat_that_lands_after_the_reaper_read_the_lease_keeps_the_job() {
+    let app = TestApp::with_config(|c| c.lease_s = 30).await;
+    let ids = queued_jobs(&app, 1).await;
+    let worker = app.worker();
+    let claim = worker.claim().await.expect("claim").expect("a job");
+    assert_eq!(claim.submission_id, ids[0]);
+    // The worker stalls past its lease; the reaper reads the job as expired...
+    app.clock.advance(31_000);
+    let now = app.state.now();
+    let mut tx = app.state.db.begin_queue().await.expect("begin");
+    let expired = slamboard_server::db::lifecycle::expired(&mut tx, now)
+        .await
+        .expect("read");
+    tx.commit().await.expect("commit");
+    assert_eq!(expired.len(), 1);
+    // ...then the late heartbeat lands before the reaper writes.
+    assert!(
+        slamboard_server::db::jobs::heartbeat(&app.state.db, &claim, now, 30_000)
+            .await
+            .expect("heartbeat"),
+        "the lease is still this worker's"
+    );
+    let mut tx = app.state.db.begin_queue().await.expect("begin");
+    let requeued = slamboard_server::db::lifecycle::requeue_expired(&mut tx, &expired[0], now)
+        .await
+        .expect("reap");
+    tx.commit().await.expect("commit");
+    assert!(!requeued, "a renewed lease is not reaped");
+    assert_eq!(
+        app.text(&format!(
+            "SELECT state FROM jobs WHERE submission_id = '{}'",
+            ids[0]
+        ))
+        .await,
+        "running"
+    );
+    let outcome = Outcome::Failed("stopped by the test".into());
+    worker
+        .complete(&claim, &outcome)
+        .await
+        .expect("the holder completes");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_quota_of_one_holds_under_ten_concurrent_uploads() {
+    let app = Arc::new(TestApp::new().await);
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({"total_limit": 1})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let mut uploads = Vec::new();
+    for i in 0..10 {
+        let (app, token) = (Arc::clone(&app), token.clone());
+        uploads.push(tokio::spawn(async move {
+            app.submit(&token, "t", &[("fr1", FR1_EST)], &format!("m{i}"))
+                .await
+                .status
+        }));
+    }
+    let mut statuses = Vec::new();
+    for u in uploads {
+        statuses.push(u.await.expect("upload"));
+    }
+    let accepted = statuses
+        .iter()
+        .filter(|s| **s == StatusCode::ACCEPTED)
+        .count();
+    assert_eq!(accepted, 1, "{statuses:?}");
+    assert!(
+        statuses.iter().all(|s| [
+            StatusCode::ACCEPTED,
+            StatusCode::TOO_MANY_REQUESTS,
+            StatusCode::SERVICE_UNAVAILABLE
+        ]
+        .contains(s)),
+        "refused as over the quota, or busy (try again): {statuses:?}"
+    );
+    assert_eq!(app.count("submissions").await, 1);
+}
+
+/// Every `table.column` of a database's schema (the engine's own catalogue); PostgreSQL's
+/// `rowid` columns stand for SQLite's implicit rowid and are left out.
+async fn columns(db: &slamboard_server::db::Db) -> Result<Vec<String>, sqlx::Error> {
+    let mut cols: Vec<String> = slamboard_server::dual!(db, pg => sqlx::query_scalar(if pg {
+        "SELECT table_name || '.' || column_name FROM information_schema.columns \
+         WHERE table_schema = 'public' AND table_name <> '_sqlx_migrations' AND column_name <> 'rowid'"
+    } else {
+        "SELECT m.name || '.' || p.name FROM sqlite_master m, pragma_table_info(m.name) p \
+         WHERE m.type = 'table' AND m.name NOT LIKE 'sqlite_%' AND m.name <> '_sqlx_migrations'"
+    }), fetch_all)?;
+    cols.sort();
+    Ok(cols)
+}
+
+#[tokio::test]
+async fn both_migration_folders_give_the_same_tables_and_columns() {
+    let Some(url) =
+        common::postgres_url_or_skip("both_migration_folders_give_the_same_tables_and_columns")
+    else {
+        return;
+    };
+    let versions = |dir: &str| {
+        let mut v: Vec<String> =
+            std::fs::read_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(dir))
+                .expect("migrations")
+                .filter_map(|e| {
+                    let name = e.ok()?.file_name().into_string().ok()?;
+                    name.ends_with(".sql").then(|| name)
+                })
+                .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(
+        versions("../migrations"),
+        versions("../migrations/postgres"),
+        "the same versions (and names) in both folders"
+    );
+    let dir = tempfile::tempdir().expect("dir");
+    let sqlite = slamboard_server::db::Db::open(
+        &dir.path().join("s.db"),
+        Duration::from_secs(5),
+        Duration::from_secs(60),
+    )
+    .await
+    .expect("sqlite");
+    let pg = slamboard_server::db::Db::connect(&slamboard_server::db::Options {
+        url: Some(common::fresh_database(&url).await),
+        path: dir.path().join("unused.db"),
+        busy_timeout: Duration::from_secs(5),
+        lifetime: Duration::from_secs(60),
+        max_connections: 2,
+        migrate: true,
+    })
+    .await
+    .expect("postgres");
+    let (s, p) = (
+        columns(&sqlite).await.expect("sqlite schema"),
+        columns(&pg).await.expect("postgres schema"),
+    );
+    assert!(s.len() > 80, "{s:?}");
+    assert_eq!(s, p);
 }

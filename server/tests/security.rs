@@ -848,7 +848,10 @@ async fn the_origin_check_compares_the_scheme_and_the_data_is_private_to_its_own
         };
         let dir = &app.state.config.data_dir;
         assert_eq!(mode(dir), 0o700, "the data directory");
-        assert_eq!(mode(&dir.join("slamboard.db")), 0o600, "the database");
+        // A SQLite database is a file of the data directory (PostgreSQL keeps its own).
+        if app.state.db.engine() == slamboard_server::db::Engine::Sqlite {
+            assert_eq!(mode(&dir.join("slamboard.db")), 0o600, "the database");
+        }
     }
 }
 

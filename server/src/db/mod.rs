@@ -17,7 +17,9 @@ use sqlx::{PgConnection, PgPool, Postgres, Sqlite, SqliteConnection, SqlitePool,
 /// Runs one query built by `$q` on whichever engine `$ex` (anything that converts into an
 /// [`Ex`]) is, and awaits it: the builder expression is written once and type-checked for
 /// each engine. `execute` gives the number of rows affected. The form `pg => $q` binds `pg`
-/// (true on PostgreSQL) for the few statements whose text differs by dialect.
+/// (true on PostgreSQL) for the few statements whose text differs by dialect. Exported for
+/// the tests' own SQL; use it inside a function that returns `Result<_, sqlx::Error>`.
+#[macro_export]
 macro_rules! dual {
     ($ex:expr, $pg:ident => $q:expr, execute) => {{
         let mut held = Into::<$crate::db::Ex<'_>>::into($ex).hold().await?;
@@ -46,7 +48,7 @@ macro_rules! dual {
         }
     }};
     ($ex:expr, $q:expr, $method:ident) => {
-        dual!($ex, _pg => $q, $method)
+        $crate::dual!($ex, _pg => $q, $method)
     };
 }
 

@@ -115,6 +115,61 @@ impl Served {
     }
 }
 
+/// The PostgreSQL server the tests run on, when `SLAMBOARD_TEST_ENGINE=postgres`
+/// (`SLAMBOARD_TEST_DATABASE_URL` names it; without it those runs fail, never skip). Other
+/// runs use a SQLite file.
+pub fn postgres_for_tests() -> Option<String> {
+    match std::env::var("SLAMBOARD_TEST_ENGINE").as_deref() {
+        Ok("postgres") => Some(std::env::var("SLAMBOARD_TEST_DATABASE_URL").expect(
+            "SLAMBOARD_TEST_ENGINE=postgres needs SLAMBOARD_TEST_DATABASE_URL (postgres://...)",
+        )),
+        Ok("sqlite") | Err(_) => None,
+        Ok(other) => panic!("SLAMBOARD_TEST_ENGINE must be sqlite or postgres, not {other}"),
+    }
+}
+
+/// The test PostgreSQL for a test that needs one whatever the engine of the run: with `CI`
+/// set, its absence fails the test; elsewhere the test says loudly that it skipped.
+pub fn postgres_url_or_skip(test: &str) -> Option<String> {
+    match std::env::var("SLAMBOARD_TEST_DATABASE_URL") {
+        Ok(url) if !url.is_empty() => Some(url),
+        _ if std::env::var_os("CI").is_some() => {
+            panic!("{test} needs SLAMBOARD_TEST_DATABASE_URL in CI (.ci/run starts a PostgreSQL)")
+        }
+        _ => {
+            eprintln!("SKIPPED {test}: set SLAMBOARD_TEST_DATABASE_URL=postgres://... to run it");
+            None
+        }
+    }
+}
+
+/// A new, empty database on the server of `url`, for one test; its URL.
+pub async fn fresh_database(url: &str) -> String {
+    use sqlx::Connection;
+    let mut admin = sqlx::PgConnection::connect(url)
+        .await
+        .expect("the test PostgreSQL answers");
+    let name = format!("t_{:016x}", rand_u64());
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&mut admin)
+        .await
+        .expect("create the test database");
+    let _ = admin.close().await;
+    let base = url.rsplit_once('/').map_or(url, |(b, _)| b);
+    format!("{base}/{name}")
+}
+
+fn rand_u64() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u128(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos()),
+    );
+    h.finish()
+}
+
 impl TestApp {
     /// Serves this app's state over TCP (for what only a socket shows: timeouts, connection
     /// limits, a client program).
@@ -141,6 +196,9 @@ impl TestApp {
     pub async fn with_config(f: impl FnOnce(&mut ServeConfig)) -> Self {
         let dir = tempfile::tempdir().expect("temp dir");
         let mut config = ServeConfig::for_data_dir(dir.path().to_path_buf());
+        if let Some(url) = postgres_for_tests() {
+            config.database_url = fresh_database(&url).await;
+        }
         f(&mut config);
         let clock = ManualClock::at(T0);
         let state = AppState::open(config, clock.clone())
@@ -368,10 +426,43 @@ impl TestApp {
 
     pub async fn count(&self, table: &str) -> i64 {
         // The table name is one of the test's own literals.
-        sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
-            .fetch_one(self.state.db.sqlite_pool().expect("SQLite"))
-            .await
-            .expect("count")
+        self.scalar(&format!("SELECT COUNT(*) FROM {table}")).await
+    }
+
+    /// One BIGINT from the test's own SQL, on either engine.
+    pub async fn scalar(&self, sql: &str) -> i64 {
+        async fn run(db: &slamboard_server::db::Db, sql: &str) -> Result<i64, sqlx::Error> {
+            slamboard_server::dual!(
+                db,
+                sqlx::query_scalar(sqlx::AssertSqlSafe(sql.to_owned())),
+                fetch_one
+            )
+        }
+        run(&self.state.db, sql).await.expect(sql)
+    }
+
+    /// One TEXT from the test's own SQL, on either engine.
+    pub async fn text(&self, sql: &str) -> String {
+        async fn run(db: &slamboard_server::db::Db, sql: &str) -> Result<String, sqlx::Error> {
+            slamboard_server::dual!(
+                db,
+                sqlx::query_scalar(sqlx::AssertSqlSafe(sql.to_owned())),
+                fetch_one
+            )
+        }
+        run(&self.state.db, sql).await.expect(sql)
+    }
+
+    /// Runs the test's own statement, on either engine; the number of rows it changed.
+    pub async fn exec(&self, sql: &str) -> u64 {
+        async fn run(db: &slamboard_server::db::Db, sql: &str) -> Result<u64, sqlx::Error> {
+            slamboard_server::dual!(
+                db,
+                sqlx::query(sqlx::AssertSqlSafe(sql.to_owned())),
+                execute
+            )
+        }
+        run(&self.state.db, sql).await.expect(sql)
     }
 }
 
