@@ -1802,7 +1802,7 @@ async fn both_migration_folders_give_the_same_tables_and_columns() {
                 .expect("migrations")
                 .filter_map(|e| {
                     let name = e.ok()?.file_name().into_string().ok()?;
-                    name.ends_with(".sql").then(|| name)
+                    name.ends_with(".sql").then_some(name)
                 })
                 .collect();
         v.sort();
