@@ -7,6 +7,12 @@ use std::sync::atomic::{AtomicI64, Ordering};
 /// A source of the current time in milliseconds since the Unix epoch (UTC).
 pub trait Clock: Send + Sync + Debug {
     fn now_ms(&self) -> i64;
+
+    /// True for the real clock: where several machines share a PostgreSQL, the queue then
+    /// measures leases on the database's clock instead (an injected clock is kept as is).
+    fn is_system(&self) -> bool {
+        false
+    }
 }
 
 /// The shared clock of the app.
@@ -19,6 +25,10 @@ pub struct SystemClock;
 impl Clock for SystemClock {
     fn now_ms(&self) -> i64 {
         chrono::Utc::now().timestamp_millis()
+    }
+
+    fn is_system(&self) -> bool {
+        true
     }
 }
 

@@ -1838,3 +1838,47 @@ async fn both_migration_folders_give_the_same_tables_and_columns() {
     assert!(s.len() > 80, "{s:?}");
     assert_eq!(s, p);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_waiting_worker_on_postgres_wakes_when_another_process_queues_a_job() {
+    let Some(pg) = common::postgres_url_or_skip(
+        "a_waiting_worker_on_postgres_wakes_when_another_process_queues_a_job",
+    ) else {
+        return;
+    };
+    // Two app states on one database: a worker in one, the upload in the other (as on two
+    // machines).
+    let url = common::fresh_database(&pg).await;
+    let worker_side = TestApp::with_config(|c| c.database_url.clone_from(&url)).await;
+    let upload_side = TestApp::with_config(|c| c.database_url.clone_from(&url)).await;
+    let org = worker_side.organiser().await;
+    worker_side.standard_track(&org, json!({})).await;
+    let (token, _) = worker_side.team("alice", "Alpha").await;
+    let cancel = CancellationToken::new();
+    let running = tokio::spawn(worker_side.worker().run(cancel.clone()));
+    // The worker finds nothing and waits: its next poll is 2 s away.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let r = upload_side
+        .submit(&token, "t", &[("fr1", FR1_EST)], "woken")
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    let id = r.id();
+    let sent = std::time::Instant::now();
+    let claimed = loop {
+        let status = worker_side.submission(&id, &token).await["status"].clone();
+        if status != "queued" {
+            break sent.elapsed();
+        }
+        assert!(
+            sent.elapsed() < Duration::from_secs(5),
+            "the job was never claimed"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert!(
+        claimed < Duration::from_millis(1200),
+        "claimed {claimed:?} after the commit: woken by the notification, not the 2 s poll"
+    );
+    cancel.cancel();
+    running.await.expect("worker stops");
+}

@@ -58,7 +58,7 @@ async fn set_submission(
 }
 
 /// The submission's half of a transition, written only when the job's half (`job`) took
-/// effect; returns whether it did.
+/// effect; returns whether it did. A job queued again wakes the workers (PostgreSQL).
 async fn follow(
     tx: &mut Tx,
     job: u64,
@@ -72,6 +72,9 @@ async fn follow(
         return Ok(false);
     }
     set_submission(tx, id, status, error, finished_at, evaluator_version).await?;
+    if status == SubmissionStatus::Queued {
+        crate::db::notify_jobs(tx).await?;
+    }
     Ok(true)
 }
 
@@ -85,7 +88,7 @@ pub async fn queue_new(tx: &mut Tx, submission_id: &str, now: i64) -> Result<(),
     )
     .bind(submission_id)
     .bind(now), execute)?;
-    Ok(())
+    crate::db::notify_jobs(tx).await
 }
 
 /// Queued again for a rescore, with fresh attempts: only a job that has ended `done` or

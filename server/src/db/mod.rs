@@ -372,6 +372,30 @@ impl Db {
         }
     }
 
+    /// The PostgreSQL pool (`None` on SQLite), for `LISTEN`.
+    pub fn pg_pool(&self) -> Option<&PgPool> {
+        match &self.pool {
+            Pool::Postgres(p) => Some(p),
+            Pool::Sqlite(_) => None,
+        }
+    }
+
+    /// The database server's clock, milliseconds since the Unix epoch (PostgreSQL; on SQLite,
+    /// the file has no clock of its own and this is the local one).
+    ///
+    /// # Errors
+    /// When the database does not answer.
+    pub async fn now_ms(&self) -> Result<i64, sqlx::Error> {
+        match &self.pool {
+            Pool::Postgres(p) => {
+                sqlx::query_scalar("SELECT (EXTRACT(EPOCH FROM clock_timestamp()) * 1000)::BIGINT")
+                    .fetch_one(p)
+                    .await
+            }
+            Pool::Sqlite(_) => Ok(chrono::Utc::now().timestamp_millis()),
+        }
+    }
+
     /// The engine.
     pub fn engine(&self) -> Engine {
         match self.pool {
@@ -463,6 +487,24 @@ impl Db {
             Pool::Postgres(p) => p.close().await,
         }
     }
+}
+
+/// The channel on which PostgreSQL tells workers that a job was queued.
+pub const JOBS_CHANNEL: &str = "slamboard_jobs";
+
+/// On PostgreSQL, tells every listening worker, at commit, that a job is queued (a rolled
+/// back transaction sends nothing). SQLite's workers share one process or poll.
+///
+/// # Errors
+/// Database errors.
+pub async fn notify_jobs(tx: &mut Tx) -> Result<(), sqlx::Error> {
+    if let Tx::Postgres(t) = tx {
+        sqlx::query("SELECT pg_notify($1, '')")
+            .bind(JOBS_CHANNEL)
+            .execute(&mut **t)
+            .await?;
+    }
+    Ok(())
 }
 
 /// `url` without its password, for messages.

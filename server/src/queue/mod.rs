@@ -11,6 +11,7 @@ pub mod scoring;
 
 use std::sync::Arc;
 use std::time::Duration;
+use tokio::sync::Notify;
 
 use tokio_util::sync::CancellationToken;
 
@@ -101,6 +102,16 @@ impl Worker {
         self
     }
 
+    /// The time leases are measured on: the database's clock when several machines may
+    /// share it (PostgreSQL with the real clock), else the app's (an injected one in tests).
+    async fn queue_now(&self) -> Result<i64, QueueError> {
+        if self.state.db.engine() == crate::db::Engine::Postgres && self.state.clock.is_system() {
+            Ok(self.state.db.now_ms().await?)
+        } else {
+            Ok(self.state.now())
+        }
+    }
+
     fn lease_ms(&self) -> i64 {
         i64::try_from(self.state.config.lease_s.saturating_mul(1000)).unwrap_or(i64::MAX / 4)
     }
@@ -112,7 +123,7 @@ impl Worker {
     /// # Errors
     /// Database errors.
     pub async fn reap(&self) -> Result<(), QueueError> {
-        let now = self.state.now();
+        let now = self.queue_now().await?;
         let mut tx = self.state.db.begin_queue().await?;
         let expired = lifecycle::expired(&mut tx, now).await?;
         for job in &expired {
@@ -142,7 +153,7 @@ impl Worker {
     /// Database errors.
     pub async fn claim(&self) -> Result<Option<Claim>, QueueError> {
         self.reap().await?;
-        let now = self.state.now();
+        let now = self.queue_now().await?;
         let mut tx = self.state.db.begin_queue().await?;
         let claim = lifecycle::claim_next(&mut tx, &self.name, now, self.lease_ms()).await?;
         tx.commit().await?;
@@ -325,7 +336,8 @@ impl Worker {
             tokio::select! {
                 outcome = &mut work => break outcome?,
                 _ = ticker.tick() => {
-                    if !jobs::heartbeat(&self.state.db, &claim, self.state.now(), lease_ms).await? {
+                    let now = self.queue_now().await?;
+                    if !jobs::heartbeat(&self.state.db, &claim, now, lease_ms).await? {
                         return Err(QueueError::StaleLease(claim.submission_id.clone()));
                     }
                 }
@@ -354,6 +366,13 @@ impl Worker {
     /// after [`POLL_INTERVAL`]).
     pub async fn run(self, cancel: CancellationToken) {
         tracing::info!(worker = %self.name, "evaluator worker started");
+        let listener = self.state.db.pg_pool().cloned().map(|pool| {
+            tokio::spawn(listen_for_jobs(
+                pool,
+                Arc::clone(&self.state.jobs_ready),
+                cancel.clone(),
+            ))
+        });
         while !cancel.is_cancelled() {
             match self.process_next_until(&cancel).await {
                 Ok(Some(_)) => continue,
@@ -366,6 +385,46 @@ impl Worker {
                 () = cancel.cancelled() => {}
             }
         }
+        if let Some(l) = listener {
+            let _ = l.await;
+        }
         tracing::info!(worker = %self.name, "evaluator worker stopped");
+    }
+}
+
+/// Wakes `ready` whenever PostgreSQL says a job was queued (by any process), until `cancel`.
+/// A lost connection is opened again after a pause; notifications sent meanwhile are lost,
+/// which the poll covers.
+async fn listen_for_jobs(pool: sqlx::PgPool, ready: Arc<Notify>, cancel: CancellationToken) {
+    while !cancel.is_cancelled() {
+        let mut listener = match sqlx::postgres::PgListener::connect_with(&pool).await {
+            Ok(l) => l,
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot listen for new jobs; polling");
+                tokio::select! {
+                    () = tokio::time::sleep(POLL_INTERVAL) => continue,
+                    () = cancel.cancelled() => return,
+                }
+            }
+        };
+        if let Err(e) = listener.listen(crate::db::JOBS_CHANNEL).await {
+            tracing::warn!(error = %e, "cannot listen for new jobs; polling");
+            tokio::time::sleep(POLL_INTERVAL).await;
+            continue;
+        }
+        loop {
+            tokio::select! {
+                got = listener.try_recv() => match got {
+                    Ok(Some(_)) => ready.notify_one(),
+                    // The connection was lost; `try_recv` reconnects on the next call.
+                    Ok(None) => tracing::warn!("job notifications interrupted; listening again"),
+                    Err(e) => {
+                        tracing::warn!(error = %e, "job notifications failed; listening again");
+                        break;
+                    }
+                },
+                () = cancel.cancelled() => return,
+            }
+        }
     }
 }
