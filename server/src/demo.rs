@@ -278,13 +278,20 @@ fn temp_file(store: &Store, name: &str, text: &str) -> ApiResult<IncomingFile> {
     })
 }
 
-/// Seeds the demo unless this data directory already has it; logs the URL and the demo
-/// organiser's login (its password is kept in `demo-organiser.txt` in the data directory).
+/// The advisory lock key of demo seeding (PostgreSQL).
+const SEED_LOCK: i64 = 0x5e_ed_de_40;
+
+/// Seeds the demo unless this database already has it; logs the URL and the demo
+/// organiser's login (its password is kept in `demo-organiser.txt` in the data directory of
+/// the process that seeded).
 ///
 /// # Errors
 /// Database or storage errors.
 pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
     let cred_path = state.config.data_dir.join("demo-organiser.txt");
+    // Replicas that start together on one PostgreSQL seed one after the other: the first
+    // seeds, the others find the marker.
+    let lock = state.db.advisory_lock(SEED_LOCK).await?;
     if settings::get(&state.db, SEEDED_KEY).await?.is_none() {
         let password = seed(state).await?;
         std::fs::write(
@@ -293,6 +300,9 @@ pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
         )
         .map_err(ApiError::internal)?;
         settings::set(&state.db, SEEDED_KEY, "1").await?;
+    }
+    if let Some(conn) = lock {
+        let _ = sqlx::Connection::close(conn).await;
     }
     let creds = std::fs::read_to_string(&cred_path).unwrap_or_default();
     let password = creds

@@ -1882,3 +1882,31 @@ async fn a_waiting_worker_on_postgres_wakes_when_another_process_queues_a_job() 
     cancel.cancel();
     running.await.expect("worker stops");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn replicas_starting_together_on_postgres_migrate_and_seed_the_demo_once() {
+    let Some(pg) = common::postgres_url_or_skip(
+        "replicas_starting_together_on_postgres_migrate_and_seed_the_demo_once",
+    ) else {
+        return;
+    };
+    let url = common::fresh_database(&pg).await;
+    // Both open (and migrate) the empty database at once, then both seed.
+    let (a, b) = tokio::join!(
+        TestApp::with_config(|c| c.database_url.clone_from(&url)),
+        TestApp::with_config(|c| c.database_url.clone_from(&url)),
+    );
+    let (sa, sb) = tokio::join!(
+        slamboard_server::demo::seed_once(&a.state, "http://a"),
+        slamboard_server::demo::seed_once(&b.state, "http://b"),
+    );
+    sa.expect("replica a");
+    sb.expect("replica b");
+    assert_eq!(a.count("tracks").await, 3, "three demo tracks, once");
+    assert_eq!(
+        b.count("submissions").await,
+        15,
+        "five baselines per track, once"
+    );
+    assert_eq!(a.count("_sqlx_migrations").await, 3);
+}

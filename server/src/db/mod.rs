@@ -396,6 +396,26 @@ impl Db {
         }
     }
 
+    /// On PostgreSQL, waits for the session advisory lock `key` and returns the connection
+    /// that holds it (detached from the pool: dropping or closing it releases the lock, as
+    /// does the process's death). `None` on SQLite, whose one data directory has no rival.
+    ///
+    /// # Errors
+    /// When the database does not answer.
+    pub async fn advisory_lock(&self, key: i64) -> Result<Option<PgConnection>, sqlx::Error> {
+        match &self.pool {
+            Pool::Postgres(p) => {
+                let mut conn = p.acquire().await?.detach();
+                sqlx::query("SELECT pg_advisory_lock($1)")
+                    .bind(key)
+                    .execute(&mut conn)
+                    .await?;
+                Ok(Some(conn))
+            }
+            Pool::Sqlite(_) => Ok(None),
+        }
+    }
+
     /// The engine.
     pub fn engine(&self) -> Engine {
         match self.pool {
