@@ -1910,3 +1910,115 @@ async fn replicas_starting_together_on_postgres_migrate_and_seed_the_demo_once()
     );
     assert_eq!(a.count("_sqlx_migrations").await, 3);
 }
+
+#[tokio::test]
+async fn the_copy_lists_every_column_of_the_schema() {
+    let dir = tempfile::tempdir().expect("dir");
+    let db = slamboard_server::db::Db::open(
+        &dir.path().join("s.db"),
+        Duration::from_secs(5),
+        Duration::from_secs(60),
+    )
+    .await
+    .expect("sqlite");
+    let mut listed: Vec<String> = slamboard_server::db::copy::TABLES
+        .iter()
+        .flat_map(|t| {
+            t.columns
+                .iter()
+                .map(move |(c, _)| format!("{}.{c}", t.name))
+        })
+        .chain(["submissions.scoring_id".to_owned()])
+        .collect();
+    listed.sort();
+    assert_eq!(listed, columns(&db).await.expect("schema"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn copy_db_moves_a_sqlite_challenge_to_postgres_with_its_rankings_history_and_logins() {
+    let Some(pg) = common::postgres_url_or_skip(
+        "copy_db_moves_a_sqlite_challenge_to_postgres_with_its_rankings_history_and_logins",
+    ) else {
+        return;
+    };
+    let src = TestApp::with_config(|c| c.database_url.clear()).await;
+    assert_eq!(src.state.db.engine(), slamboard_server::db::Engine::Sqlite);
+    let org = src.organiser().await;
+    src.standard_track(&org, json!({})).await;
+    let (alice, _) = src.team("alice", "Alpha").await;
+    let id = src
+        .submit(&alice, "t", &[("fr1", FR1_EST), ("fr2", FR2_EST)], "a")
+        .await
+        .id();
+    let failing = src
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&alice),
+            Multipart::default().file(
+                "file",
+                "fr1.txt",
+                b"1 0 0 0 0 0 0 1\n2 1 0 0 0 0 0 1\n3 1 1 0 0 0 0 1\n",
+            ),
+            &[],
+        )
+        .await
+        .id();
+    src.drain().await;
+    let r = src
+        .json("POST", "/api/v1/tracks/t/rescore", Some(&org), json!({}))
+        .await;
+    assert!(r.status.is_success(), "{}", r.text());
+    src.drain().await;
+    let board = src.get("/api/v1/tracks/t/leaderboard", None).await.text();
+    let seen = src
+        .get(&format!("/api/v1/submissions/{id}"), Some(&org))
+        .await
+        .text();
+    let failed = src
+        .get(&format!("/api/v1/submissions/{failing}"), Some(&org))
+        .await
+        .text();
+    assert!(seen.contains("\"history\""), "{seen}");
+    let url = common::fresh_database(&pg).await;
+    let dst = TestApp::with_config(|c| c.database_url.clone_from(&url)).await;
+    assert_eq!(
+        dst.state.db.engine(),
+        slamboard_server::db::Engine::Postgres
+    );
+    let copied = slamboard_server::db::copy::copy(&src.state.db, &dst.state.db)
+        .await
+        .expect("copies");
+    assert!(
+        copied.iter().any(|(t, n)| *t == "results" && *n >= 4),
+        "{copied:?}"
+    );
+    assert_eq!(
+        dst.get("/api/v1/tracks/t/leaderboard", None).await.text(),
+        board
+    );
+    assert_eq!(
+        dst.get(&format!("/api/v1/submissions/{id}"), Some(&org))
+            .await
+            .text(),
+        seen,
+        "results, history and flags as they were (the old API token works too)"
+    );
+    assert_eq!(
+        dst.get(&format!("/api/v1/submissions/{failing}"), Some(&org))
+            .await
+            .text(),
+        failed
+    );
+    let again = dst.token("alice", "a-long-password").await;
+    assert!(!again.is_empty(), "logins carry over");
+    // New rows get new ids after the copied ones.
+    let r = dst
+        .create_track(&org, json!({"slug": "t2", "name": "After the copy"}))
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    // A second copy into a database that has data is refused.
+    let err = slamboard_server::db::copy::copy(&src.state.db, &dst.state.db)
+        .await
+        .expect_err("not empty");
+    assert!(err.to_string().contains("not empty"), "{err}");
+}

@@ -38,6 +38,9 @@ pub enum Command {
     Backup(BackupArgs),
     /// Apply the pending database migrations and exit (for `serve --migrate skip`).
     Migrate(DbArgs),
+    /// Copy every row of one database into a new, empty one (SQLite to PostgreSQL, say);
+    /// files stay in the data directory.
+    CopyDb(CopyDbArgs),
     /// Check trajectory files offline with the server's upload validation.
     Validate(client::ValidateArgs),
     /// Upload a submission to a server (token in SLAMBOARD_TOKEN).
@@ -71,6 +74,32 @@ impl DbArgs {
         c.database_url.clone_from(&self.database_url);
         c
     }
+}
+
+/// `slamboard copy-db`.
+#[derive(Debug, clap::Args)]
+pub struct CopyDbArgs {
+    /// The database to copy: `sqlite://PATH` (e.g. `sqlite://slamboard-data/slamboard.db`)
+    /// or `postgres://...`. It is brought to the current schema first.
+    #[arg(long)]
+    pub from: String,
+    /// The new, empty database: `postgres://...` or `sqlite://PATH`.
+    #[arg(long)]
+    pub to: String,
+}
+
+/// Opens `sqlite://PATH` or `postgres://...` (migrating it to the current schema).
+async fn open_url(url: &str) -> Result<crate::db::Db, sqlx::Error> {
+    let config = ServeConfig::for_data_dir(PathBuf::from("."));
+    let mut options = config.db_options();
+    match url.strip_prefix("sqlite://") {
+        Some(path) => {
+            options.url = None;
+            options.path = PathBuf::from(path);
+        }
+        None => options.url = Some(url.to_owned()),
+    }
+    crate::db::Db::connect(&options).await
 }
 
 /// `slamboard admin`.
@@ -226,6 +255,36 @@ pub fn run(cli: Cli) -> ExitCode {
                 match done {
                     Ok(()) => {
                         println!("database schema up to date");
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => fail(e),
+                }
+            })
+        }
+        Command::CopyDb(args) => {
+            init_tracing(LogFormat::Text);
+            let rt = match runtime() {
+                Ok(rt) => rt,
+                Err(e) => return fail(e),
+            };
+            rt.block_on(async move {
+                let from = match open_url(&args.from).await {
+                    Ok(db) => db,
+                    Err(e) => return fail(format!("--from {}: {e}", crate::db::redact(&args.from))),
+                };
+                let to = match open_url(&args.to).await {
+                    Ok(db) => db,
+                    Err(e) => return fail(format!("--to {}: {e}", crate::db::redact(&args.to))),
+                };
+                let copied = crate::db::copy::copy(&from, &to).await;
+                from.close().await;
+                to.close().await;
+                match copied {
+                    Ok(tables) => {
+                        for (table, rows) in tables {
+                            println!("{table}: {rows} rows");
+                        }
+                        println!("copied; point the server at the new database (files stay in the data directory)");
                         ExitCode::SUCCESS
                     }
                     Err(e) => fail(e),

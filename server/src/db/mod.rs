@@ -52,6 +52,7 @@ macro_rules! dual {
     };
 }
 
+pub mod copy;
 pub mod jobs;
 pub mod lifecycle;
 pub mod results;

@@ -1,0 +1,395 @@
+//! `slamboard copy-db`: every row of one database into another, empty one, on either engine
+//! (typically an existing SQLite challenge into PostgreSQL). Files are not copied: they stay
+//! where the store keeps them, under the data directory.
+//!
+//! The tables are copied in an order that satisfies their foreign keys, each in insertion
+//! order, inside one transaction of the target; `submissions.scoring_id` (which points at a
+//! later table) is set once the scorings exist. On PostgreSQL the identity counters are then
+//! moved past the copied ids. [`TABLES`] lists every column of the schema; a test compares it
+//! with the migrations.
+
+use sqlx::{AssertSqlSafe, Row};
+
+use crate::db::{Conn, Db, Engine, Ex, Tx};
+
+/// How a column's values are read and written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// BIGINT / INTEGER.
+    Int,
+    /// DOUBLE PRECISION / REAL.
+    Real,
+    /// TEXT.
+    Text,
+    /// BOOLEAN / 0-1 INTEGER.
+    Bool,
+}
+
+/// One table: its name, its columns, and the column(s) that give insertion order.
+#[derive(Debug)]
+pub struct Table {
+    pub name: &'static str,
+    pub columns: &'static [(&'static str, Kind)],
+    pub order: &'static str,
+    /// The identity column whose counter must follow the copied ids (PostgreSQL).
+    pub identity: Option<&'static str>,
+}
+
+use Kind::{Bool, Int, Real, Text};
+
+/// Every table and column, parents before children.
+pub const TABLES: &[Table] = &[
+    Table {
+        name: "settings",
+        columns: &[("key", Text), ("value", Text)],
+        order: "key",
+        identity: None,
+    },
+    Table {
+        name: "users",
+        columns: &[
+            ("id", Int),
+            ("username", Text),
+            ("password_hash", Text),
+            ("is_organiser", Bool),
+            ("created_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
+        name: "teams",
+        columns: &[
+            ("id", Int),
+            ("name", Text),
+            ("invite_code", Text),
+            ("created_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
+        name: "team_members",
+        columns: &[("team_id", Int), ("user_id", Int), ("joined_at", Int)],
+        order: "team_id, user_id",
+        identity: None,
+    },
+    Table {
+        name: "api_tokens",
+        columns: &[
+            ("id", Int),
+            ("user_id", Int),
+            ("token_hash", Text),
+            ("prefix", Text),
+            ("created_at", Int),
+            ("last_used_at", Int),
+            ("revoked_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
+        name: "tracks",
+        columns: &[
+            ("id", Int),
+            ("slug", Text),
+            ("name", Text),
+            ("description", Text),
+            ("modality", Text),
+            ("opens_at", Int),
+            ("closes_at", Int),
+            ("visibility", Text),
+            ("leaderboard_visibility", Text),
+            ("daily_limit", Int),
+            ("total_limit", Int),
+            ("primary_metric", Text),
+            ("counted_entry", Text),
+            ("diagnostics", Text),
+            ("averaging", Text),
+            ("align", Text),
+            ("max_diff", Real),
+            ("dt", Real),
+            ("gap_max", Real),
+            ("max_poses", Int),
+            ("created_at", Int),
+            ("min_coverage", Real),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
+        name: "sequences",
+        columns: &[
+            ("id", Int),
+            ("track_id", Int),
+            ("slug", Text),
+            ("name", Text),
+            ("category", Text),
+            ("description", Text),
+            ("gt_format", Text),
+            ("gt_sha256", Text),
+            ("times_sha256", Text),
+            ("poses", Int),
+            ("duration_s", Real),
+            ("length_m", Real),
+            ("created_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
+        // `scoring_id` is set after `scorings` (see the module doc).
+        name: "submissions",
+        columns: &[
+            ("id", Text),
+            ("track_id", Int),
+            ("team_id", Int),
+            ("user_id", Int),
+            ("method", Text),
+            ("description", Text),
+            ("paper_url", Text),
+            ("code_url", Text),
+            ("odometry_type", Text),
+            ("sensors", Text),
+            ("hardware", Text),
+            ("runtime_ms", Text),
+            ("cpu_gpu", Text),
+            ("ram", Text),
+            ("status", Text),
+            ("error", Text),
+            ("hidden", Bool),
+            ("baseline", Bool),
+            ("flagged", Bool),
+            ("idempotency_key", Text),
+            ("created_at", Int),
+            ("started_at", Int),
+            ("finished_at", Int),
+            ("evaluator_version", Text),
+        ],
+        order: "rowid",
+        identity: None,
+    },
+    Table {
+        name: "submission_files",
+        columns: &[
+            ("submission_id", Text),
+            ("sequence_id", Int),
+            ("file_name", Text),
+            ("format", Text),
+            ("sha256", Text),
+        ],
+        order: "submission_id, sequence_id",
+        identity: None,
+    },
+    Table {
+        name: "scorings",
+        columns: &[
+            ("id", Int),
+            ("submission_id", Text),
+            ("status", Text),
+            ("error", Text),
+            ("params", Text),
+            ("evaluator_version", Text),
+            ("created_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
+        name: "results",
+        columns: &[
+            ("scoring_id", Int),
+            ("submission_id", Text),
+            ("sequence_id", Int),
+            ("status", Text),
+            ("error", Text),
+            ("ate", Real),
+            ("r_p", Real),
+            ("r_r", Real),
+            ("report", Text),
+            ("error_detail", Text),
+        ],
+        order: "scoring_id, sequence_id",
+        identity: None,
+    },
+    Table {
+        name: "jobs",
+        columns: &[
+            ("submission_id", Text),
+            ("state", Text),
+            ("attempts", Int),
+            ("lease_token", Int),
+            ("lease_expires_at", Int),
+            ("worker", Text),
+            ("last_error", Text),
+            ("enqueued_at", Int),
+            ("started_at", Int),
+            ("finished_at", Int),
+        ],
+        order: "rowid",
+        identity: None,
+    },
+    Table {
+        name: "sessions",
+        columns: &[
+            ("id_hash", Text),
+            ("user_id", Int),
+            ("created_at", Int),
+            ("last_seen_at", Int),
+        ],
+        order: "id_hash",
+        identity: None,
+    },
+];
+
+/// One value on its way between engines.
+#[derive(Debug, Clone, PartialEq)]
+enum Value {
+    Int(Option<i64>),
+    Real(Option<f64>),
+    Text(Option<String>),
+    Bool(Option<bool>),
+}
+
+fn decode<R: Row>(row: &R, columns: &[(&str, Kind)]) -> Result<Vec<Value>, sqlx::Error>
+where
+    usize: sqlx::ColumnIndex<R>,
+    for<'r> Option<i64>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    for<'r> Option<f64>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    for<'r> Option<String>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    for<'r> Option<bool>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+{
+    columns
+        .iter()
+        .enumerate()
+        .map(|(i, (_, kind))| {
+            Ok(match kind {
+                Int => Value::Int(row.try_get(i)?),
+                Real => Value::Real(row.try_get(i)?),
+                Text => Value::Text(row.try_get(i)?),
+                Bool => Value::Bool(row.try_get(i)?),
+            })
+        })
+        .collect()
+}
+
+/// Every row of `t` in `db`, in insertion order.
+async fn read(db: &Db, t: &Table) -> Result<Vec<Vec<Value>>, sqlx::Error> {
+    let names: Vec<&str> = t.columns.iter().map(|(n, _)| *n).collect();
+    // Built from this module's constants only.
+    let sql = format!(
+        "SELECT {} FROM {} ORDER BY {}",
+        names.join(", "),
+        t.name,
+        t.order
+    );
+    let mut held = Ex::from(db).hold().await?;
+    match held.conn() {
+        Conn::Sqlite(c) => sqlx::query(AssertSqlSafe(sql))
+            .fetch_all(c)
+            .await?
+            .iter()
+            .map(|r| decode(r, t.columns))
+            .collect(),
+        Conn::Pg(c) => sqlx::query(AssertSqlSafe(sql))
+            .fetch_all(c)
+            .await?
+            .iter()
+            .map(|r| decode(r, t.columns))
+            .collect(),
+    }
+}
+
+/// Binds `values` in order to the query `$q`.
+macro_rules! bind_values {
+    ($q:expr, $values:expr) => {{
+        let mut q = $q;
+        for v in $values {
+            q = match v {
+                Value::Int(x) => q.bind(*x),
+                Value::Real(x) => q.bind(*x),
+                Value::Text(x) => q.bind(x.clone()),
+                Value::Bool(x) => q.bind(*x),
+            };
+        }
+        q
+    }};
+}
+
+/// Inserts `rows` of `t` in `tx`.
+async fn write(tx: &mut Tx, t: &Table, rows: &[Vec<Value>]) -> Result<(), sqlx::Error> {
+    let names: Vec<&str> = t.columns.iter().map(|(n, _)| *n).collect();
+    let marks: Vec<String> = (1..=names.len()).map(|i| format!("${i}")).collect();
+    let sql = format!(
+        "INSERT INTO {} ({}) VALUES ({})",
+        t.name,
+        names.join(", "),
+        marks.join(", ")
+    );
+    for row in rows {
+        dual!(
+            &mut *tx,
+            bind_values!(sqlx::query(AssertSqlSafe(sql.clone())), row),
+            execute
+        )?;
+    }
+    Ok(())
+}
+
+/// What was copied: rows per table.
+pub type Copied = Vec<(&'static str, usize)>;
+
+/// Copies every row of `from` into `to`, whose schema must be current and whose tables must
+/// be empty; all or nothing.
+///
+/// # Errors
+/// When `to` holds data, or a read or write fails (nothing is written then).
+pub async fn copy(from: &Db, to: &Db) -> Result<Copied, sqlx::Error> {
+    for t in ["users", "tracks", "submissions"] {
+        let n: i64 = dual!(
+            to,
+            sqlx::query_scalar(AssertSqlSafe(format!("SELECT COUNT(*) FROM {t}"))),
+            fetch_one
+        )?;
+        if n > 0 {
+            return Err(sqlx::Error::Configuration(
+                format!("the target database is not empty ({n} rows in {t}); copy into a new one")
+                    .into(),
+            ));
+        }
+    }
+    let mut tx = to.begin_write().await?;
+    let mut copied = Vec::with_capacity(TABLES.len());
+    for t in TABLES {
+        let rows = read(from, t).await?;
+        write(&mut tx, t, &rows).await?;
+        copied.push((t.name, rows.len()));
+    }
+    let links: Vec<(String, Option<i64>)> = dual!(
+        from,
+        sqlx::query_as("SELECT id, scoring_id FROM submissions WHERE scoring_id IS NOT NULL"),
+        fetch_all
+    )?;
+    for (id, scoring) in &links {
+        dual!(
+            &mut tx,
+            sqlx::query("UPDATE submissions SET scoring_id = $1 WHERE id = $2")
+                .bind(*scoring)
+                .bind(id),
+            execute
+        )?;
+    }
+    if to.engine() == Engine::Postgres {
+        for t in TABLES {
+            if let Some(col) = t.identity {
+                let sql = format!(
+                    "SELECT setval(pg_get_serial_sequence('{0}', '{col}'), COALESCE(MAX({col}), 1), MAX({col}) IS NOT NULL) FROM {0}",
+                    t.name
+                );
+                dual!(&mut tx, sqlx::query(AssertSqlSafe(sql)), execute)?;
+            }
+        }
+    }
+    tx.commit().await?;
+    Ok(copied)
+}
