@@ -3,7 +3,7 @@
 
 1. Leaderboard with 1,000 entries (seeded directly into the database: 1,000 teams with one
    done submission each on a 4-sequence track): `wrk` on the JSON and on the page, 10 s
-   each, 2 threads. Prints requests/s, p50 / p99 latency and errors.
+   each, 2 threads. Prints requests/s, p50 / p99 / p99.9 latency and errors.
    wrk measures the most requests/s; the open-loop generator `tests/benches/http_load.rs`
    (wrk2's method) measures p50 / p99 at the target rate of 2,000 req/s. Targets: >= 2,000
    req/s, p99 < 50 ms. The same for the 5 KB stylesheet, and (when nginx is installed) for
@@ -130,11 +130,13 @@ with tempfile.TemporaryDirectory() as data_dir:
                 db.execute("INSERT INTO team_members (team_id, user_id, joined_at) VALUES (?, ?, ?)", (team, user, now))
                 sid = hashlib.sha1(str(i).encode()).hexdigest()[:24]
                 db.execute("INSERT INTO submissions (id, track_id, team_id, user_id, method, status, created_at, finished_at) VALUES (?, ?, ?, ?, ?, 'done', ?, ?)", (sid, track_id, team, user, f"Method {i}", now - i, now))
+                scoring = db.execute("INSERT INTO scorings (submission_id, status, params, evaluator_version, created_at) VALUES (?, 'done', '{}', 'seed', ?)", (sid, now)).lastrowid
+                db.execute("UPDATE submissions SET scoring_id = ? WHERE id = ?", (scoring, sid))
                 for q in seq_ids:
                     if i % 10 == 9 and q == seq_ids[-1]:
                         continue  # every tenth entry is incomplete
-                    db.execute("INSERT INTO results (submission_id, sequence_id, status, ate, r_p, r_r, params, evaluator_version, created_at) VALUES (?, ?, 'done', ?, ?, ?, '{}', 'seed', ?)",
-                               (sid, q, rng.uniform(0.01, 2.0), rng.uniform(0, 1), rng.uniform(0, 1), now))
+                    db.execute("INSERT INTO results (scoring_id, submission_id, sequence_id, status, ate, r_p, r_r) VALUES (?, ?, ?, 'done', ?, ?, ?)",
+                               (scoring, sid, q, rng.uniform(0.01, 2.0), rng.uniform(0, 1), rng.uniform(0, 1)))
             tokens = []
             for i in range(UPLOADERS):
                 team = db.execute("INSERT INTO teams (name, invite_code, created_at) VALUES (?, 'x', ?)", (f"Uploader {i:02d}", now)).lastrowid
@@ -152,7 +154,7 @@ with tempfile.TemporaryDirectory() as data_dir:
             print(f"{name:<17} wrk, 32 conns, as fast as it goes: {rps:8.0f} req/s   p50 {p50:>8}   p99 {p99:>8}   non-2xx {errors}   socket errors {sock}")
         # Open loop, ROUNDS rounds of every target in turn (the machine's stalls come and go,
         # so one run of each says little): every run, then min / median / max of the p99.
-        p99s = {}
+        p99s, p999s = {}, {}
         hist_before = server_histograms(base)
         with nginx_control() as nginx_url:
             if nginx_url:
@@ -161,6 +163,7 @@ with tempfile.TemporaryDirectory() as data_dir:
                 for name, url in targets:
                     line = open_loop(url)
                     p99s.setdefault(name, []).append(float(re.search(r"p99 ([\d.]+) ms", line).group(1)))
+                    p999s.setdefault(name, []).append(float(re.search(r"p99\.9 ([\d.]+) ms", line).group(1)))
                     print(f"{name:<17} open loop at 2,000 req/s, round {r + 1}: {line}")
         # What the server itself took (its own histogram, handler start to response ready),
         # over every open-loop round: the part of the tail that is ours.
@@ -175,6 +178,8 @@ with tempfile.TemporaryDirectory() as data_dir:
         for name, values in p99s.items():
             v = sorted(values)
             print(f"{name:<17} open-loop p99 over {len(v)} rounds: min {v[0]:.1f} ms, median {v[len(v) // 2]:.1f} ms, max {v[-1]:.1f} ms")
+            w = sorted(p999s[name])
+            print(f"{name:<17} open-loop p99.9 over {len(w)} rounds: min {w[0]:.1f} ms, median {w[len(w) // 2]:.1f} ms, max {w[-1]:.1f} ms (target < 10)")
         # 50 teams upload at once.
         zbuf = io.BytesIO()
         with zipfile.ZipFile(zbuf, "w", zipfile.ZIP_DEFLATED) as z:

@@ -4,14 +4,14 @@
 //! An entry is valid while the app's generation is unchanged (every write in this process
 //! that can change a table bumps it, after its commit) and for at most [`TTL_MS`], which
 //! bounds how stale a table can be when a separate `slamboard worker` process writes results.
-//! While one build runs, another request may get an expired entry instead of waiting, but
-//! only one of the current generation: once a write has bumped it (a track hidden, say), no
-//! older entry is served again. A build that fails (the track is now hidden: 404) removes
-//! its key.
+//! An expired entry of the current generation is served while a background task builds its
+//! successor; once a write has bumped the generation (a track hidden, say), no older entry is
+//! served again. A build that fails (the track is now hidden: 404) removes its key.
 
+use std::collections::HashSet;
 use std::num::NonZeroUsize;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use bytes::Bytes;
 
@@ -28,6 +28,8 @@ pub struct BoardCache {
     generation: AtomicU64,
     entries: Mutex<Entries>,
     building: tokio::sync::Mutex<()>,
+    /// Keys whose successor a background task is building.
+    refreshing: Mutex<HashSet<String>>,
 }
 
 impl Default for BoardCache {
@@ -36,6 +38,7 @@ impl Default for BoardCache {
             generation: AtomicU64::default(),
             entries: Mutex::new(lru::LruCache::new(MAX_ENTRIES)),
             building: tokio::sync::Mutex::default(),
+            refreshing: Mutex::default(),
         }
     }
 }
@@ -48,39 +51,74 @@ impl BoardCache {
 
     /// The entry for `key`, or `build()`'s result, stored for the next caller.
     ///
+    /// An entry of the current generation that has only outlived [`TTL_MS`] is served at
+    /// once while one background task builds its successor, so no request waits for a
+    /// rebuild that only refreshes the cross-process bound (a 1,000-entry table takes tens
+    /// of milliseconds to rank and render: that wait was the leaderboard's slow tail). A
+    /// request finds no usable entry only after a write bumped the generation, or the first
+    /// time; it then builds (one build at a time) and waits for it.
+    ///
     /// # Errors
-    /// `build`'s error (nothing is stored then).
-    pub async fn get_or_build<E, F: std::future::Future<Output = Result<Bytes, E>>>(
+    /// `build`'s error (nothing is stored then, and the key is removed).
+    pub async fn get_or_build<E, F, B>(
+        self: &Arc<Self>,
+        key: &str,
+        now: i64,
+        build: B,
+    ) -> Result<Bytes, E>
+    where
+        B: FnOnce() -> F + Send + 'static,
+        F: std::future::Future<Output = Result<Bytes, E>> + Send + 'static,
+        E: Send + 'static,
+    {
+        let generation = self.generation.load(Ordering::SeqCst);
+        let found = self
+            .lock()
+            .get(key)
+            .filter(|(g, _, _)| *g == generation)
+            .map(|(_, at, bytes)| (now - *at < TTL_MS, bytes.clone()));
+        match found {
+            Some((true, bytes)) => return Ok(bytes),
+            Some((false, stale)) => {
+                if self
+                    .refreshing
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .insert(key.to_owned())
+                {
+                    let (cache, key) = (Arc::clone(self), key.to_owned());
+                    tokio::spawn(async move {
+                        let _ = cache.build_and_store(&key, now, build).await;
+                        cache
+                            .refreshing
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .remove(&key);
+                    });
+                }
+                return Ok(stale);
+            }
+            None => {}
+        }
+        self.build_and_store(key, now, build).await
+    }
+
+    /// Builds `key` (one build at a time; a build that another caller finished meanwhile is
+    /// not repeated) and stores it under the generation read before building.
+    async fn build_and_store<E, F: std::future::Future<Output = Result<Bytes, E>>>(
         &self,
         key: &str,
         now: i64,
         build: impl FnOnce() -> F,
     ) -> Result<Bytes, E> {
-        let current = |entry: Option<&(u64, i64, Bytes)>, max_age: i64| -> Option<Bytes> {
-            let (g, at, bytes) = entry?;
-            (*g == self.generation.load(Ordering::SeqCst) && now - *at < max_age)
-                .then(|| bytes.clone())
-        };
-        let fresh = |entry: Option<&(u64, i64, Bytes)>| current(entry, TTL_MS);
-        if let Some(bytes) = fresh(self.lock().get(key)) {
-            return Ok(bytes);
-        }
-        // One build at a time. While one runs, a request that has an expired copy of the
-        // current generation gets it (stale while revalidating) rather than waiting; one
-        // without waits for the build.
-        let building = match self.building.try_lock() {
-            Ok(guard) => guard,
-            Err(_) => {
-                if let Some(stale) = current(self.lock().get(key), i64::MAX) {
-                    return Ok(stale);
-                }
-                self.building.lock().await
-            }
-        };
-        if let Some(bytes) = fresh(self.lock().get(key)) {
-            return Ok(bytes);
-        }
+        let building = self.building.lock().await;
         let generation = self.generation.load(Ordering::SeqCst);
+        if let Some((g, at, bytes)) = self.lock().get(key)
+            && *g == generation
+            && now - *at < TTL_MS
+        {
+            return Ok(bytes.clone());
+        }
         let started = std::time::Instant::now();
         let bytes = match build().await {
             Ok(bytes) => bytes,
@@ -102,8 +140,67 @@ impl BoardCache {
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Entries> {
-        self.entries
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.entries.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn text(b: &Bytes) -> &str {
+        std::str::from_utf8(b).unwrap_or("?")
+    }
+
+    #[tokio::test]
+    async fn an_expired_entry_is_served_while_its_successor_builds_and_a_bump_waits_for_a_build() {
+        let cache = Arc::new(BoardCache::default());
+        let first = cache
+            .get_or_build("k", 0, || async { Ok::<_, ()>(Bytes::from("v1")) })
+            .await;
+        assert_eq!(first.as_ref().map(text), Ok("v1"));
+        // Past the TTL: the old copy comes back at once, while a build that cannot finish
+        // until the test says so runs in the background.
+        let release = Arc::new(tokio::sync::Notify::new());
+        let gate = Arc::clone(&release);
+        let stale = tokio::time::timeout(
+            std::time::Duration::from_secs(5),
+            cache.get_or_build("k", TTL_MS + 1, move || async move {
+                gate.notified().await;
+                Ok::<_, ()>(Bytes::from("v2"))
+            }),
+        )
+        .await
+        .expect("the expired copy is served without waiting for the rebuild");
+        assert_eq!(stale.as_ref().map(text), Ok("v1"));
+        release.notify_one();
+        let mut seen = String::new();
+        for _ in 0..100 {
+            let got = cache
+                .get_or_build("k", TTL_MS + 2, || async {
+                    Ok::<_, ()>(Bytes::from("never"))
+                })
+                .await
+                .expect("cached");
+            seen = text(&got).to_owned();
+            if seen == "v2" {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        assert_eq!(seen, "v2", "the background build replaced the entry");
+        // After a write, nothing older is served: the caller waits for the new build.
+        cache.bump();
+        let fresh = cache
+            .get_or_build("k", TTL_MS + 3, || async { Ok::<_, ()>(Bytes::from("v3")) })
+            .await;
+        assert_eq!(fresh.as_ref().map(text), Ok("v3"));
+        // A failed build removes the key.
+        cache.bump();
+        let failed = cache
+            .get_or_build("k", TTL_MS + 4, || async { Err::<Bytes, _>("hidden") })
+            .await;
+        assert_eq!(failed, Err("hidden"));
+        assert!(cache.lock().get("k").is_none());
     }
 }

@@ -2022,3 +2022,68 @@ async fn copy_db_moves_a_sqlite_challenge_to_postgres_with_its_rankings_history_
         .expect_err("not empty");
     assert!(err.to_string().contains("not empty"), "{err}");
 }
+
+/// A connection to the test database of `app` (PostgreSQL), beside the app's pool.
+async fn side_connection(app: &TestApp) -> sqlx::PgConnection {
+    <sqlx::PgConnection as sqlx::Connection>::connect(&app.state.config.database_url)
+        .await
+        .expect("a second connection")
+}
+
+#[tokio::test]
+async fn on_postgres_a_lock_held_elsewhere_and_killed_connections_give_503_then_recover() {
+    let Some(pg) = common::postgres_url_or_skip(
+        "on_postgres_a_lock_held_elsewhere_and_killed_connections_give_503_then_recover",
+    ) else {
+        return;
+    };
+    let url = common::fresh_database(&pg).await;
+    let app = TestApp::with_config(|c| {
+        c.database_url.clone_from(&url);
+        c.busy_timeout_ms = 300;
+    })
+    .await;
+    let body = json!({"username": "alice", "password": "a-long-password", "team": "Alpha"});
+    // Another session holds the users table: the registration waits 300 ms (lock_timeout),
+    // then is the same 503 as a busy SQLite.
+    let mut other = side_connection(&app).await;
+    sqlx::query("BEGIN")
+        .execute(&mut other)
+        .await
+        .expect("begin");
+    sqlx::query("LOCK TABLE users IN ACCESS EXCLUSIVE MODE")
+        .execute(&mut other)
+        .await
+        .expect("lock");
+    let r = app
+        .json("POST", "/api/v1/register", None, body.clone())
+        .await;
+    assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "{}", r.text());
+    assert_eq!(r.error().1, "the database is busy; try again in a moment");
+    assert_eq!(r.headers["retry-after"], "1");
+    sqlx::query("ROLLBACK")
+        .execute(&mut other)
+        .await
+        .expect("unlock");
+    // The server's sessions are killed (a failover or a restart of PostgreSQL): requests get
+    // 503s, never 500s, and the pool's new connections serve the next ones.
+    sqlx::query(
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity \
+         WHERE datname = current_database() AND pid <> pg_backend_pid()",
+    )
+    .execute(&mut other)
+    .await
+    .expect("terminate");
+    let mut statuses = Vec::new();
+    for _ in 0..3 {
+        statuses.push(app.get("/api/v1/tracks", None).await.status);
+    }
+    assert!(
+        statuses
+            .iter()
+            .all(|s| *s == StatusCode::OK || *s == StatusCode::SERVICE_UNAVAILABLE),
+        "{statuses:?}"
+    );
+    let r = app.json("POST", "/api/v1/register", None, body).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+}

@@ -155,12 +155,13 @@ fn main() {
             .unwrap_or_default()
     };
     println!(
-        "http_load: {} requests in {:.1} s = {:.0} req/s (target rate {rate:.0}), p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms, errors {errors}",
+        "http_load: {} requests in {:.1} s = {:.0} req/s (target rate {rate:.0}), p50 {:.2} ms, p99 {:.2} ms, p99.9 {:.2} ms, max {:.2} ms, errors {errors}",
         l.len(),
         elapsed.as_secs_f64() - 0.1,
         l.len() as f64 / seconds,
         pct(0.5).as_secs_f64() * 1000.0,
         pct(0.99).as_secs_f64() * 1000.0,
+        pct(0.999).as_secs_f64() * 1000.0,
         l.last().copied().unwrap_or_default().as_secs_f64() * 1000.0
     );
 }

@@ -240,13 +240,17 @@ pub async fn track(
     if user.user.is_none() {
         // Anonymous visitors all see the same page: serve it from the cache, keyed by what
         // they asked for, so that a hit needs no query at all.
-        let asked = asked.map_or("default", PrimaryMetric::as_str);
-        let key = format!("pub:{slug}:page:{asked}");
+        let key = format!(
+            "pub:{slug}:page:{}",
+            asked.map_or("default", PrimaryMetric::as_str)
+        );
+        let (built, slug) = (state.clone(), slug.clone());
         let html = state
             .boards
-            .get_or_build(&key, state.now(), || async {
-                let (t, metric) = check().await?;
-                let page = track_page(&state, &t, metric, &user).await?;
+            .get_or_build(&key, state.now(), move || async move {
+                let t = visible_leaderboard(&built, &slug, false).await?;
+                let metric = asked.unwrap_or(t.primary_metric);
+                let page = track_page(&built, &t, metric, &PageUser::default()).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;

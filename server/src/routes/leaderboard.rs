@@ -41,11 +41,12 @@ pub async fn show(
         "{}:{slug}:{format:?}",
         if organiser { "org" } else { "pub" }
     );
+    let built = state.clone();
     let body = state
         .boards
-        .get_or_build(&key, state.now(), || async {
-            let track = visible_leaderboard(&state, &slug, organiser).await?;
-            let (seqs, ranked) = rows(&state, &track).await?;
+        .get_or_build(&key, state.now(), move || async move {
+            let track = visible_leaderboard(&built, &slug, organiser).await?;
+            let (seqs, ranked) = rows(&built, &track).await?;
             tokio::task::spawn_blocking(move || {
                 let text = format.render(&to_json(&track, &seqs, &ranked))?;
                 Ok::<_, ApiError>(bytes::Bytes::from(text))
