@@ -2087,3 +2087,270 @@ async fn on_postgres_a_lock_held_elsewhere_and_killed_connections_give_503_then_
     let r = app.json("POST", "/api/v1/register", None, body).await;
     assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
 }
+
+// ---- every SQL text of server/src/db, prepared on both engines ----
+
+/// The Rust string literal starting at `src[i]` (a `"`), unescaped, and the index after it.
+fn literal_at(src: &str, i: usize) -> (String, usize) {
+    let b = src.as_bytes();
+    let (mut out, mut j) = (String::new(), i + 1);
+    while b[j] != b'"' {
+        if b[j] == b'\\' {
+            match b[j + 1] {
+                b'\n' => {
+                    j += 2;
+                    while b[j].is_ascii_whitespace() {
+                        j += 1;
+                    }
+                    continue;
+                }
+                b'n' => out.push('\n'),
+                other => out.push(other as char),
+            }
+            j += 2;
+        } else {
+            let c = src[j..].chars().next().expect("a char");
+            out.push(c);
+            j += c.len_utf8();
+        }
+    }
+    (out, j + 1)
+}
+
+/// The text inside the brackets that open at `src[i]`, and the index after the closer.
+fn bracketed(src: &str, i: usize) -> (&str, usize) {
+    let b = src.as_bytes();
+    let (mut depth, mut j) = (0, i);
+    loop {
+        match b[j] {
+            b'"' => {
+                j = literal_at(src, j).1;
+                continue;
+            }
+            b'(' | b'{' | b'[' => depth += 1,
+            b')' | b'}' | b']' => {
+                depth -= 1;
+                if depth == 0 {
+                    return (&src[i + 1..j], j + 1);
+                }
+            }
+            _ => {}
+        }
+        j += 1;
+    }
+}
+
+/// Splits at top-level commas.
+fn arguments(s: &str) -> Vec<&str> {
+    let b = s.as_bytes();
+    let (mut parts, mut start, mut depth, mut j) = (Vec::new(), 0, 0, 0);
+    while j < b.len() {
+        match b[j] {
+            b'"' => {
+                j = literal_at(s, j).1;
+                continue;
+            }
+            b'(' | b'{' | b'[' => depth += 1,
+            b')' | b'}' | b']' => depth -= 1,
+            b',' if depth == 0 => {
+                parts.push(s[start..j].trim());
+                start = j + 1;
+            }
+            _ => {}
+        }
+        j += 1;
+    }
+    if !s[start..].trim().is_empty() {
+        parts.push(s[start..].trim());
+    }
+    parts
+}
+
+/// The engines a statement is for: `if pg { A } else { B }` makes A PostgreSQL's and B
+/// SQLite's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum For {
+    Both,
+    Sqlite,
+    Postgres,
+}
+
+/// The SQL texts an expression of a db file can be, with their engines.
+fn tagged_sql_texts(expr: &str, file: &str, before: usize) -> Vec<(For, String)> {
+    if let Some(rest) = expr.trim().strip_prefix("if pg ") {
+        let (a, end) = bracketed(rest, rest.find('{').expect("then"));
+        let rest = &rest[end..];
+        let (b, _) = bracketed(rest, rest.find('{').expect("else"));
+        let mut out: Vec<_> = sql_texts(a, file, before)
+            .into_iter()
+            .map(|t| (For::Postgres, t))
+            .collect();
+        out.extend(
+            sql_texts(b, file, before)
+                .into_iter()
+                .map(|t| (For::Sqlite, t)),
+        );
+        return out;
+    }
+    sql_texts(expr, file, before)
+        .into_iter()
+        .map(|t| (For::Both, t))
+        .collect()
+}
+
+/// The SQL texts an expression of a db file can be: literals, `concat!`, the file's
+/// `macro_rules!` and constants, `if COND { A } else { B }`; dynamic SQL gives none.
+fn sql_texts(expr: &str, file: &str, before: usize) -> Vec<String> {
+    let e = expr.trim();
+    if e.starts_with('"') {
+        return vec![literal_at(e, 0).0];
+    }
+    if let Some(rest) = e.strip_prefix("if ") {
+        let (a, end) = bracketed(rest, rest.find('{').expect("then"));
+        let rest = &rest[end..];
+        let (b, _) = bracketed(rest, rest.find('{').expect("else"));
+        return [a, b]
+            .iter()
+            .flat_map(|x| sql_texts(x, file, before))
+            .collect();
+    }
+    if e.starts_with("AssertSqlSafe") {
+        return Vec::new();
+    }
+    if let Some(bang) = e.find("!(") {
+        let name = &e[..bang];
+        let args = arguments(bracketed(e, bang + 1).0);
+        if name == "concat" {
+            return vec![
+                args.iter()
+                    .map(|a| sql_texts(a, file, before).concat())
+                    .collect(),
+            ];
+        }
+        let def = &file[file
+            .find(&format!("macro_rules! {name} "))
+            .unwrap_or_else(|| panic!("macro {name}"))..];
+        let (rule, _) = bracketed(def, def.find('{').expect("rules"));
+        let open = rule.find('(').expect("matcher");
+        let (matcher, after) = bracketed(rule, open);
+        let (mut body, _) = {
+            let rest = &rule[after..];
+            let at = rest.find('{').expect("body");
+            let (b, e2) = bracketed(rest, at);
+            (b.to_owned(), e2)
+        };
+        let params: Vec<&str> = arguments(matcher)
+            .iter()
+            .map(|p| p.trim_start_matches('$').split(':').next().unwrap_or(""))
+            .collect();
+        for (p, a) in params.iter().zip(&args) {
+            body = body.replace(&format!("${p}"), a);
+        }
+        return sql_texts(&body, file, before);
+    }
+    let ident = e.trim_end_matches(';');
+    // The nearest `let` before the call, or a constant of the file.
+    let local = format!("let {ident} =");
+    let constant = format!("const {ident}: &str =");
+    let found = file[..before]
+        .rfind(&local)
+        .map(|at| at + local.len())
+        .or_else(|| file.find(&constant).map(|at| at + constant.len()));
+    if let Some(at) = found {
+        let rest = &file[at..];
+        return sql_texts(&rest[..rest.find(";\n").expect("end")], file, at);
+    }
+    panic!("cannot read the SQL of `{e}`");
+}
+
+/// Every SQL text of `server/src/db` but the engine-specific plumbing of `mod.rs` and the
+/// generated statements of `copy.rs`.
+fn every_statement() -> Vec<(String, For, String)> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/db");
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).expect("db sources") {
+        let path = entry.expect("entry").path();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("")
+            .to_owned();
+        if name == "mod.rs" || name == "copy.rs" {
+            continue;
+        }
+        let file = std::fs::read_to_string(&path).expect("source");
+        let mut at = 0;
+        while let Some(found) = file[at..].find("sqlx::query") {
+            let start = at + found;
+            let open = start + file[start..].find('(').expect("call");
+            let (arg, end) = bracketed(&file, open);
+            for (engine, sql) in tagged_sql_texts(arg, &file, start) {
+                out.push((
+                    format!("{name}:{}", file[..start].lines().count() + 1),
+                    engine,
+                    sql,
+                ));
+            }
+            at = end;
+        }
+    }
+    out
+}
+
+#[tokio::test]
+async fn every_sql_text_of_the_db_module_prepares_on_both_engines() {
+    use sqlx::{Connection, Executor};
+    let statements = every_statement();
+    assert!(statements.len() > 50, "{} statements", statements.len());
+    let dir = tempfile::tempdir().expect("dir");
+    let path = dir.path().join("s.db");
+    slamboard_server::db::Db::open(&path, Duration::from_secs(5), Duration::from_secs(60))
+        .await
+        .expect("migrated")
+        .close()
+        .await;
+    let mut sqlite = sqlx::SqliteConnection::connect(&format!("sqlite://{}", path.display()))
+        .await
+        .expect("sqlite");
+    let mut failures = Vec::new();
+    for (at, _, sql) in statements.iter().filter(|(_, e, _)| *e != For::Postgres) {
+        if let Err(e) = sqlite
+            .prepare(sqlx::SqlSafeStr::into_sql_str(sqlx::AssertSqlSafe(
+                sql.clone(),
+            )))
+            .await
+        {
+            failures.push(format!("SQLite, {at}: {e}\n  {sql}"));
+        }
+    }
+    if let Some(pg) = common::postgres_url_or_skip(
+        "every_sql_text_of_the_db_module_prepares_on_both_engines (PostgreSQL half)",
+    ) {
+        let url = common::fresh_database(&pg).await;
+        let options = slamboard_server::db::Options {
+            url: Some(url.clone()),
+            path: path.clone(),
+            busy_timeout: Duration::from_secs(5),
+            lifetime: Duration::from_secs(60),
+            max_connections: 1,
+            migrate: true,
+        };
+        slamboard_server::db::Db::connect(&options)
+            .await
+            .expect("migrated")
+            .close()
+            .await;
+        let mut pg = sqlx::PgConnection::connect(&url).await.expect("postgres");
+        for (at, _, sql) in statements.iter().filter(|(_, e, _)| *e != For::Sqlite) {
+            if let Err(e) = pg
+                .prepare(sqlx::SqlSafeStr::into_sql_str(sqlx::AssertSqlSafe(
+                    sql.clone(),
+                )))
+                .await
+            {
+                failures.push(format!("PostgreSQL, {at}: {e}\n  {sql}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
