@@ -1837,6 +1837,20 @@ async fn both_migration_folders_give_the_same_tables_and_columns() {
     );
     assert!(s.len() > 80, "{s:?}");
     assert_eq!(s, p);
+    // sqlx 0.9's `migrate!` reads only the files of `migrations/`, not its `postgres/` folder.
+    let applied = |db: slamboard_server::db::Db| async move {
+        async fn n(db: &slamboard_server::db::Db) -> Result<i64, sqlx::Error> {
+            slamboard_server::dual!(
+                db,
+                sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations"),
+                fetch_one
+            )
+        }
+        n(&db).await.expect("migrations table")
+    };
+    let files = i64::try_from(versions("../migrations").len()).expect("few");
+    assert_eq!(applied(sqlite).await, files);
+    assert_eq!(applied(pg).await, files);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
