@@ -25,7 +25,7 @@ pub struct AppState {
     /// Login, registration and upload rate limits.
     pub limiter: Arc<crate::ratelimit::RateLimiter>,
     /// The slots for password hashing (one per core).
-    pub hashing: Arc<crate::auth::Hashing>,
+    pub hashing: Arc<crate::auth::passwords::Hashing>,
     /// Parsed ground truths, for the worker and the trajectory plots.
     pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
 }
