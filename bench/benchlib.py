@@ -45,3 +45,15 @@ def start_server(binary, data_dir, log=subprocess.DEVNULL, args=()):
         except OSError:
             time.sleep(0.05)
     return server, base
+
+
+def rss_mb(pid):
+    """The resident memory of process `pid`, MB (0 when it has gone)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0

@@ -14,18 +14,11 @@ were closed.
 import os, socket, sys, tempfile, threading, time, urllib.request
 
 sys.path.insert(0, os.path.dirname(__file__))
-from benchlib import start_server  # noqa: E402
+from benchlib import rss_mb, start_server  # noqa: E402
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 3000
 binary = os.path.join(os.path.dirname(__file__), "..", "target", "release", "slamboard")
 
-
-def rss_mb(pid):
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return 0.0
 
 
 def fds(pid):

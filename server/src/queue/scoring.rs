@@ -89,20 +89,21 @@ pub fn score(
                 Err(e) => return failed(e.to_string()),
             };
             match evaluate(&gt, &est.trajectory, params) {
-                Ok(report) if coverage(&report, &gt) < min_coverage => failed_as(
-                    too_little(&f.file_name, &est.trajectory, params, min_coverage),
-                    Some(format!(
-                        "{}: coverage {} is below the track's min_coverage {min_coverage} ({} poses matched)",
-                        f.file_name,
-                        coverage(&report, &gt),
-                        report.matched
-                    )),
-                ),
                 Err(e @ EvalError::TooFewPairs { .. }) => failed_as(
                     too_little(&f.file_name, &est.trajectory, params, min_coverage),
                     Some(format!("{}: {e}", f.file_name)),
                 ),
                 Ok(mut report) => {
+                    let covered = coverage(&report, &gt);
+                    if covered < min_coverage {
+                        return failed_as(
+                            too_little(&f.file_name, &est.trajectory, params, min_coverage),
+                            Some(format!(
+                                "{}: coverage {covered} is below the track's min_coverage {min_coverage} ({} poses matched)",
+                                f.file_name, report.matched
+                            )),
+                        );
+                    }
                     let mut warnings = est.warnings;
                     warnings.append(&mut report.warnings);
                     report.warnings = warnings;
