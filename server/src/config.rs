@@ -88,6 +88,106 @@ impl PublicUrl {
     }
 }
 
+/// Where the files live: `fs` (the data directory) or `s3://BUCKET[/PREFIX]`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum StoreUrl {
+    #[default]
+    Fs,
+    S3 { bucket: String, prefix: String },
+}
+
+impl StoreUrl {
+    /// Parses `fs` or `s3://BUCKET[/PREFIX]`.
+    ///
+    /// # Errors
+    /// A message saying what is expected.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        if text == "fs" {
+            return Ok(Self::Fs);
+        }
+        let bad = || format!("store must be 'fs' or 's3://BUCKET[/PREFIX]' (got '{text}')");
+        let rest = text.strip_prefix("s3://").ok_or_else(bad)?;
+        let (bucket, prefix) = rest.split_once('/').unwrap_or((rest, ""));
+        let bucket_ok = (3..=63).contains(&bucket.len())
+            && bucket
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'.');
+        if !bucket_ok {
+            return Err(bad());
+        }
+        Ok(Self::S3 {
+            bucket: bucket.to_owned(),
+            prefix: prefix.trim_matches('/').to_owned(),
+        })
+    }
+}
+
+/// Where the files live (`serve`, `worker` and the commands that open the data).
+#[derive(Debug, Clone, clap::Args)]
+pub struct StoreArgs {
+    /// File store: `fs` (the data directory) or `s3://BUCKET[/PREFIX]`, credentials from the
+    /// standard `AWS_*` variables.
+    #[arg(long = "store", env = "SLAMBOARD_STORE", default_value = "fs", value_parser = StoreUrl::parse)]
+    pub url: StoreUrl,
+    /// Endpoint of an S3-compatible server (`http://127.0.0.1:3900`); AWS when unset.
+    #[arg(long, env = "SLAMBOARD_S3_ENDPOINT")]
+    pub s3_endpoint: Option<String>,
+    /// Region of the bucket (`AWS_REGION` otherwise).
+    #[arg(long, env = "SLAMBOARD_S3_REGION")]
+    pub s3_region: Option<String>,
+    /// Allow a plain-HTTP S3 endpoint.
+    #[arg(long, env = "SLAMBOARD_S3_ALLOW_HTTP")]
+    pub s3_allow_http: bool,
+    /// Largest size of the local copies of a bucket's files, MiB (least recently used out).
+    #[arg(long, env = "SLAMBOARD_CACHE_LIMIT_MB", default_value_t = 2048)]
+    pub cache_limit_mb: u64,
+}
+
+impl Default for StoreArgs {
+    fn default() -> Self {
+        Self {
+            url: StoreUrl::Fs,
+            s3_endpoint: None,
+            s3_region: None,
+            s3_allow_http: false,
+            cache_limit_mb: 2048,
+        }
+    }
+}
+
+impl StoreArgs {
+    /// Opens the store, with `data_dir` for uploads in progress (and the cache).
+    ///
+    /// # Errors
+    /// A message naming what is wrong (folders, options, a build without S3).
+    pub fn open(&self, data_dir: &std::path::Path) -> Result<crate::store::Store, String> {
+        match &self.url {
+            StoreUrl::Fs => crate::store::Store::open(data_dir)
+                .map_err(|e| format!("data directory {}: {e}", data_dir.display())),
+            #[cfg(feature = "s3")]
+            StoreUrl::S3 { bucket, prefix } => {
+                let blobs = crate::store::s3::S3Blobs::new(crate::store::s3::S3Options {
+                    bucket: bucket.clone(),
+                    prefix: prefix.clone(),
+                    endpoint: self.s3_endpoint.clone(),
+                    region: self.s3_region.clone(),
+                    allow_http: self.s3_allow_http,
+                })?;
+                crate::store::Store::remote(
+                    data_dir,
+                    std::sync::Arc::new(blobs),
+                    self.cache_limit_mb.saturating_mul(1024 * 1024),
+                )
+                .map_err(|e| format!("data directory {}: {e}", data_dir.display()))
+            }
+            #[cfg(not(feature = "s3"))]
+            StoreUrl::S3 { .. } => {
+                Err("this build has no S3 support (built without the `s3` feature)".into())
+            }
+        }
+    }
+}
+
 /// Options of `slamboard serve` (and, for the worker part, `slamboard worker`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeConfig {
@@ -112,6 +212,13 @@ pub struct ServeConfig {
     /// Apply pending database migrations at start-up.
     #[arg(long, env = "SLAMBOARD_MIGRATE", value_enum, default_value = "auto")]
     pub migrate: Migrate,
+    #[command(flatten)]
+    pub store: StoreArgs,
+    /// Take the client address from `X-Forwarded-For` only when the connection comes from one
+    /// of these ranges (`10.0.0.0/8,127.0.0.1/32`): the load balancers. Unset: the header is
+    /// ignored and the socket address is the client.
+    #[arg(long, env = "SLAMBOARD_TRUSTED_PROXIES", value_delimiter = ',', value_parser = parse_cidr)]
+    pub trusted_proxies: Vec<ipnet::IpNet>,
     /// Seed the demo challenge on first start.
     #[arg(long, env = "SLAMBOARD_DEMO")]
     pub demo: bool,
@@ -186,6 +293,8 @@ impl ServeConfig {
             database_url: String::new(),
             db_max_connections: 8,
             migrate: Migrate::Auto,
+            store: StoreArgs::default(),
+            trusted_proxies: Vec::new(),
             demo: false,
             registration: Registration::Open,
             upload_limit_mb: 256,
@@ -255,6 +364,17 @@ impl ServeConfig {
     }
 }
 
+/// Parses `10.0.0.0/8` or a single address (`10.1.2.3`, as `/32` or `/128`).
+///
+/// # Errors
+/// A message saying what is expected.
+pub fn parse_cidr(text: &str) -> Result<ipnet::IpNet, String> {
+    let text = text.trim();
+    text.parse::<ipnet::IpNet>()
+        .or_else(|_| text.parse::<std::net::IpAddr>().map(ipnet::IpNet::from))
+        .map_err(|_| format!("'{text}' is not an address range like 10.0.0.0/8 or an address"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -277,5 +397,25 @@ mod tests {
             let e = PublicUrl::parse(bad).expect_err(bad);
             assert!(e.contains("no path"), "{e}");
         }
+    }
+
+    #[test]
+    fn store_urls_and_proxy_ranges_parse_and_bad_ones_say_what_is_expected() {
+        assert_eq!(StoreUrl::parse("fs"), Ok(StoreUrl::Fs));
+        assert_eq!(
+            StoreUrl::parse("s3://slamboard-data/prod/"),
+            Ok(StoreUrl::S3 {
+                bucket: "slamboard-data".into(),
+                prefix: "prod".into()
+            })
+        );
+        for bad in ["s3://", "s3://A_B", "file:///x", "S3://bucket"] {
+            let e = StoreUrl::parse(bad).expect_err(bad);
+            assert!(e.contains("s3://BUCKET"), "{e}");
+        }
+        assert_eq!(parse_cidr("10.0.0.0/8").expect("range").prefix_len(), 8);
+        assert_eq!(parse_cidr("127.0.0.1").expect("address").prefix_len(), 32);
+        assert!(parse_cidr("::1").expect("v6").contains(&"::1".parse::<std::net::IpAddr>().expect("ip")));
+        assert!(parse_cidr("10.0.0.0/33").expect_err("bad").contains("address range"));
     }
 }

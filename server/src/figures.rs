@@ -124,6 +124,12 @@ pub async fn trajectories(
             continue;
         };
         let (seq, file): (SequenceRow, FileRow) = (seq.clone(), file.clone());
+        let mut needed = crate::ground_truths::files_of(&seq);
+        needed.push((Kind::Upload, file.sha256.as_str()));
+        if let Err(e) = state.store.ensure(&needed).await {
+            tracing::warn!(error = %e, submission.id = %sub.id, "cannot fetch the files of a trajectory plot");
+            continue;
+        }
         let st = state.clone();
         let pts = tokio::task::spawn_blocking(move || {
             trajectory_points(&st, &seq, &file, &report, &params)

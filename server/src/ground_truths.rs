@@ -109,6 +109,15 @@ impl GroundTruths {
     }
 }
 
+/// The stored files of a sequence's ground truth (poses, and times when separate).
+pub fn files_of(seq: &SequenceRow) -> Vec<(Kind, &str)> {
+    let mut files = vec![(Kind::GroundTruth, seq.gt_sha256.as_str())];
+    if let Some(times) = &seq.times_sha256 {
+        files.push((Kind::GroundTruth, times.as_str()));
+    }
+    files
+}
+
 fn parse_ground_truth(
     store: &Store,
     seq: &SequenceRow,
@@ -147,8 +156,9 @@ mod tests {
             category: String::new(),
             description: String::new(),
             gt_format: slamboard_evaluator::formats::Format::Tum,
-            gt_sha256: store
-                .put_bytes(Kind::GroundTruth, &real(file))
+            gt_sha256: tokio::runtime::Runtime::new()
+                .expect("runtime")
+                .block_on(store.put_bytes(Kind::GroundTruth, &real(file)))
                 .expect("stored"),
             times_sha256: None,
             poses: 0,

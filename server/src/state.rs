@@ -28,6 +28,28 @@ pub struct AppState {
     pub hashing: Arc<crate::auth::passwords::Hashing>,
     /// Parsed ground truths, for the worker and the trajectory plots.
     pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
+    /// The exclusive lock on `DATA_DIR/.lock`, held while the process runs (PostgreSQL or a
+    /// bucket: see [`AppState::open`]).
+    pub data_dir_lock: Option<Arc<std::fs::File>>,
+}
+
+/// Takes the exclusive lock on `data_dir/.lock`, or says which directory is in use.
+fn lock_data_dir(data_dir: &std::path::Path) -> Result<std::fs::File, crate::error::ApiError> {
+    let path = data_dir.join(".lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(crate::error::ApiError::internal)?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => Err(crate::error::ApiError::Unavailable(format!(
+            "the data directory {} is in use by another slamboard process; with PostgreSQL or an S3 store each process needs its own --data-dir",
+            data_dir.display()
+        ))),
+        Err(std::fs::TryLockError::Error(e)) => Err(crate::error::ApiError::internal(e)),
+    }
 }
 
 /// Makes `path` readable by its owner only (the data directory 0700, the database 0600): it
@@ -62,8 +84,21 @@ impl AppState {
                 private(&path, 0o600).map_err(crate::error::ApiError::internal)?;
             }
         }
-        let store = Store::open(&config.data_dir).map_err(crate::error::ApiError::internal)?;
+        let store = config
+            .store
+            .open(&config.data_dir)
+            .map_err(crate::error::ApiError::Unavailable)?;
+        // With a shared database or bucket the data directory is this process's scratch
+        // space: another process using it would have its uploads in progress removed by
+        // `clear_tmp`. With SQLite and local files, `serve` and `worker` share it by design.
+        let data_dir_lock = if db.engine() == crate::db::Engine::Postgres || store.is_remote() {
+            Some(Arc::new(lock_data_dir(&config.data_dir)?))
+        } else {
+            None
+        };
+        tracing::info!(store = %store.describe(), "file store opened");
         Ok(Self {
+            data_dir_lock,
             limiter: Arc::new(crate::ratelimit::RateLimiter::new(Arc::clone(&clock))),
             db,
             store,

@@ -133,23 +133,18 @@ pub async fn create(
     idempotency_key: Option<&str>,
     role: Role,
 ) -> ApiResult<String> {
-    let store = state.store.clone();
     // Files first: content-addressed, so a file stored for a transaction that then fails is
     // harmless, while a committed submission always finds its files.
-    let stored = tokio::task::spawn_blocking(move || {
-        files
-            .into_iter()
-            .map(|f| {
-                let sha = f.upload.sha256.clone();
-                store
-                    .persist(Kind::Upload, f.upload)
-                    .map(|_| (f.sequence_id, f.file_name, f.format, sha))
-            })
-            .collect::<std::io::Result<Vec<_>>>()
-    })
-    .await
-    .map_err(ApiError::internal)?
-    .map_err(crate::error::storage_error)?;
+    let mut stored = Vec::with_capacity(files.len());
+    for f in files {
+        let sha = f.upload.sha256.clone();
+        state
+            .store
+            .persist(Kind::Upload, f.upload)
+            .await
+            .map_err(crate::error::storage_error)?;
+        stored.push((f.sequence_id, f.file_name, f.format, sha));
+    }
     let now = state.now();
     let id = random_id();
     let mut tx = state.db.begin_write().await?;

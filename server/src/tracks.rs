@@ -356,17 +356,17 @@ pub async fn add_ground_truth(
         length_m: traj.path_length(),
         created_at: state.now(),
     };
-    let store = state.store.clone();
-    tokio::task::spawn_blocking(move || {
-        store.persist(Kind::GroundTruth, gt_file.upload)?;
-        if let Some(t) = times_file {
-            store.persist(Kind::GroundTruth, t.upload)?;
-        }
-        Ok::<_, std::io::Error>(())
-    })
-    .await
-    .map_err(ApiError::internal)?
-    .map_err(crate::error::storage_error)?;
+    let store = &state.store;
+    store
+        .persist(Kind::GroundTruth, gt_file.upload)
+        .await
+        .map_err(crate::error::storage_error)?;
+    if let Some(t) = times_file {
+        store
+            .persist(Kind::GroundTruth, t.upload)
+            .await
+            .map_err(crate::error::storage_error)?;
+    }
     let mut tx = state.db.begin_write().await?;
     if sequences::of_track(&mut tx, track.id)
         .await?

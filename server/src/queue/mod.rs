@@ -22,6 +22,7 @@ use crate::db::{sequences, submissions, tracks};
 use crate::domain::ResultStatus;
 use crate::error::ApiError;
 use crate::state::AppState;
+use crate::store::Kind;
 
 /// Claims after which a job that keeps losing its worker ends `failed`.
 pub const MAX_ATTEMPTS: i64 = 3;
@@ -173,6 +174,18 @@ impl Worker {
         let files = submissions::files(pool, &sub.id).await?;
         let params = track.params();
         let min_coverage = track.min_coverage;
+        let mut needed: Vec<(Kind, &str)> = seqs.iter().flat_map(crate::ground_truths::files_of).collect();
+        needed.extend(files.iter().map(|f| (Kind::Upload, f.sha256.as_str())));
+        if let Err(e) = self.state.store.ensure(&needed).await {
+            tracing::error!(submission.id = %claim.submission_id, error = %e, "cannot fetch the job's files");
+            return match e.kind() {
+                // A file that is gone or corrupt does not come back by waiting.
+                std::io::ErrorKind::NotFound | std::io::ErrorKind::InvalidData => Ok(Outcome::Failed(
+                    "a stored file of this submission or track cannot be read; the organisers have been told".into(),
+                )),
+                _ => Err(QueueError::Api(ApiError::Unavailable(format!("cannot fetch the job's files: {e}")))),
+            };
+        }
         let (store, gts) = (self.state.store.clone(), self.state.ground_truths.clone());
         let hook = self.hook.clone();
         let id = sub.id.clone();
@@ -334,7 +347,18 @@ impl Worker {
         ticker.tick().await;
         let outcome = loop {
             tokio::select! {
-                outcome = &mut work => break outcome?,
+                outcome = &mut work => match outcome {
+                    Ok(outcome) => break outcome,
+                    // The database or the store is out of reach before scoring began: give the
+                    // job back without using up an attempt, and try again after the poll.
+                    Err(QueueError::Api(ApiError::Unavailable(why))) => {
+                        let mut tx = self.state.db.begin_queue().await?;
+                        lifecycle::release(&mut tx, &claim).await?;
+                        tx.commit().await?;
+                        return Err(QueueError::Api(ApiError::Unavailable(why)));
+                    }
+                    Err(e) => return Err(e),
+                },
                 _ = ticker.tick() => {
                     let now = self.queue_now().await?;
                     if !jobs::heartbeat(&self.state.db, &claim, now, lease_ms).await? {
