@@ -170,6 +170,7 @@ pub async fn serve_state(
         demo::seed_once(&state, &state.config.base_url(addr)).await?;
     }
     let cancel = CancellationToken::new();
+    let notifications = state.spawn_listener(&cancel);
     let worker = state.config.in_process_worker.then(|| {
         let w = Worker::new(state.clone(), format!("serve-{}", std::process::id()));
         tokio::spawn(w.run(cancel.clone()))
@@ -194,6 +195,9 @@ pub async fn serve_state(
     .await;
     if let Some(w) = worker {
         let _ = w.await;
+    }
+    if let Some(l) = notifications {
+        let _ = l.await;
     }
     state.db.close().await;
     tracing::info!("slamboard stopped");

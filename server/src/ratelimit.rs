@@ -1,8 +1,14 @@
-//! Rate limits for login, registration and upload (SPEC 7): a GCRA limiter per key (the
-//! governor crate), in memory, on the app's clock. A limit of N per window allows N at once and
-//! then one every window / N. Over the limit a request gets 429 with `Retry-After`.
-//! Keys are the client address (the socket peer; `X-Forwarded-For` is not trusted) plus,
-//! for login, the username, and the team for uploads.
+//! Rate limits for login, registration and upload (SPEC 7): a GCRA limiter per key on the
+//! app's clock. A limit of N per window allows N at once and then one every window / N. Over
+//! the limit a request gets 429 with `Retry-After`.
+//!
+//! With SQLite (one server process) the limiters are in memory (the governor crate). With
+//! PostgreSQL every replica shares them through the `rate_limits` table, with the same GCRA
+//! rule in one statement per event; should the database fail, the process falls back to its
+//! in-memory limiter for that event.
+//!
+//! Keys are the client address (the socket peer, or the `X-Forwarded-For` address a
+//! `--trusted-proxies` peer reports) plus, for login, the username, and the team for uploads.
 
 use std::collections::HashMap;
 use std::num::NonZeroU32;
@@ -72,15 +78,36 @@ type Keyed = governor::RateLimiter<
 pub struct RateLimiter {
     clock: AppClock,
     limiters: Mutex<HashMap<&'static str, Arc<Keyed>>>,
+    /// The database whose `rate_limits` table holds the shared state (PostgreSQL).
+    shared: Option<crate::db::Db>,
+    /// When expired shared keys were last deleted, milliseconds.
+    swept_at: std::sync::atomic::AtomicI64,
 }
 
+/// How often expired shared keys are deleted.
+const SWEEP_EVERY_MS: i64 = 3_600_000;
+
 impl RateLimiter {
-    /// Limiters on the app's clock.
+    /// In-memory limiters on the app's clock.
     pub fn new(clock: SharedClock) -> Self {
         Self {
             clock: AppClock(clock),
             limiters: Mutex::default(),
+            shared: None,
+            swept_at: std::sync::atomic::AtomicI64::new(0),
         }
+    }
+
+    /// Limiters shared through `db`'s `rate_limits` table, on the app's clock.
+    pub fn shared(clock: SharedClock, db: crate::db::Db) -> Self {
+        Self {
+            shared: Some(db),
+            ..Self::new(clock)
+        }
+    }
+
+    fn period_ms(limit: Limit) -> i64 {
+        (limit.window_ms / i64::from(limit.max.max(1))).max(1)
     }
 
     fn limiter(&self, limit: Limit) -> Arc<Keyed> {
@@ -92,11 +119,7 @@ impl RateLimiter {
             // `max` at once, then one more every window / max: "at most `max` per window"
             // as a steady rate (GCRA) rather than a window that refills all at once.
             let max = NonZeroU32::new(limit.max.max(1)).unwrap_or(NonZeroU32::MIN);
-            let period = Duration::from_millis(
-                u64::try_from(limit.window_ms / i64::from(max.get()))
-                    .unwrap_or(1)
-                    .max(1),
-            );
+            let period = Duration::from_millis(u64::try_from(Self::period_ms(limit)).unwrap_or(1));
             let quota = Quota::with_period(period)
                 .unwrap_or_else(|| Quota::per_second(max))
                 .allow_burst(max);
@@ -112,7 +135,47 @@ impl RateLimiter {
     ///
     /// # Errors
     /// 429 with the whole seconds until the next event is allowed.
-    pub fn check(&self, limit: Limit, key: &str) -> Result<(), ApiError> {
+    pub async fn check(&self, limit: Limit, key: &str) -> Result<(), ApiError> {
+        if let Some(db) = &self.shared {
+            match self.check_shared(db, limit, key).await {
+                Ok(None) => return Ok(()),
+                Ok(Some(wait_ms)) => return Err(Self::refused(limit, wait_ms)),
+                Err(e) => {
+                    tracing::warn!(error = %e, "shared rate limit unavailable; limiting in this process");
+                }
+            }
+        }
+        self.check_local(limit, key)
+    }
+
+    /// `None` when allowed, else the milliseconds to wait.
+    async fn check_shared(
+        &self,
+        db: &crate::db::Db,
+        limit: Limit,
+        key: &str,
+    ) -> Result<Option<i64>, sqlx::Error> {
+        use crate::db::rate_limits;
+        let now = self.clock.0.now_ms();
+        let last = self.swept_at.load(std::sync::atomic::Ordering::Relaxed);
+        if now - last > SWEEP_EVERY_MS
+            && self
+                .swept_at
+                .compare_exchange(last, now, std::sync::atomic::Ordering::Relaxed, std::sync::atomic::Ordering::Relaxed)
+                .is_ok()
+        {
+            rate_limits::forget_before(db, now).await?;
+        }
+        let key = format!("{}|{key}", limit.what);
+        let period = Self::period_ms(limit);
+        if rate_limits::take(db, &key, now, period, limit.window_ms).await? {
+            return Ok(None);
+        }
+        let tat = rate_limits::arrival(db, &key).await?.unwrap_or(now);
+        Ok(Some((tat + period - now - limit.window_ms).max(1)))
+    }
+
+    fn check_local(&self, limit: Limit, key: &str) -> Result<(), ApiError> {
         let keyed = self.limiter(limit);
         if keyed.len() > 100_000 {
             keyed.retain_recent();
@@ -121,32 +184,133 @@ impl RateLimiter {
             return Ok(());
         };
         let wait = not_until.wait_time_from(governor::clock::Clock::now(&self.clock));
-        let retry = wait.as_millis().div_ceil(1000).max(1);
-        Err(ApiError::TooManyRequests {
+        Err(Self::refused(limit, i64::try_from(wait.as_millis()).unwrap_or(i64::MAX)))
+    }
+
+    fn refused(limit: Limit, wait_ms: i64) -> ApiError {
+        let retry = u64::try_from(wait_ms).unwrap_or(0).div_ceil(1000).max(1);
+        ApiError::TooManyRequests {
             message: format!("too many {}; try again in {retry} s", limit.what),
-            retry_after_s: Some(u64::try_from(retry).unwrap_or(1)),
-        })
+            retry_after_s: Some(retry),
+        }
     }
 }
 
-/// The client's address as a key: the socket peer when known.
-pub fn client_key(parts: &axum::http::Extensions) -> String {
-    parts
+/// The client's address as a key: the socket peer, or, when the peer is one of the
+/// `trusted` proxies, the address its `X-Forwarded-For` names: the right-most address of the
+/// header that is not itself a trusted proxy (entries further left were written by the
+/// client and prove nothing). A header from any other peer is ignored.
+pub fn client_key(parts: &axum::http::request::Parts, trusted: &[ipnet::IpNet]) -> String {
+    let Some(peer) = parts
+        .extensions
         .get::<axum::extract::ConnectInfo<std::net::SocketAddr>>()
-        .map_or_else(|| "unknown".to_owned(), |c| c.0.ip().to_string())
+        .map(|c| c.0.ip())
+    else {
+        return "unknown".to_owned();
+    };
+    let is_trusted = |ip: &std::net::IpAddr| trusted.iter().any(|n| n.contains(ip));
+    if !is_trusted(&peer) {
+        return peer.to_string();
+    }
+    let mut client = peer;
+    let hops = parts
+        .headers
+        .get_all("x-forwarded-for")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .map(str::trim)
+        .collect::<Vec<_>>();
+    for hop in hops.iter().rev() {
+        let Ok(ip) = hop.parse::<std::net::IpAddr>() else {
+            // A malformed entry: nothing left of it can be believed.
+            break;
+        };
+        client = ip;
+        if !is_trusted(&ip) {
+            break;
+        }
+    }
+    client.to_string()
 }
 
 /// The client's address (see [`client_key`]), as an extractor that never fails.
 #[derive(Debug, Clone)]
 pub struct ClientAddr(pub String);
 
-impl<S: Send + Sync> axum::extract::FromRequestParts<S> for ClientAddr {
+impl axum::extract::FromRequestParts<crate::state::AppState> for ClientAddr {
     type Rejection = std::convert::Infallible;
 
     async fn from_request_parts(
         parts: &mut axum::http::request::Parts,
-        _: &S,
+        state: &crate::state::AppState,
     ) -> Result<Self, Self::Rejection> {
-        Ok(Self(client_key(&parts.extensions)))
+        Ok(Self(client_key(parts, &state.config.trusted_proxies)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(peer: &str, forwarded: &[&str], trusted: &[&str]) -> String {
+        let mut req = axum::http::Request::builder();
+        for f in forwarded {
+            req = req.header("x-forwarded-for", *f);
+        }
+        let (mut parts, ()) = req.body(()).expect("request").into_parts();
+        parts.extensions.insert(axum::extract::ConnectInfo(
+            format!("{peer}:40000").parse::<std::net::SocketAddr>().expect("addr"),
+        ));
+        let trusted: Vec<_> = trusted
+            .iter()
+            .map(|t| crate::config::parse_cidr(t).expect("cidr"))
+            .collect();
+        client_key(&parts, &trusted)
+    }
+
+    #[test]
+    fn forwarded_addresses_count_only_from_trusted_proxies_and_only_the_hops_they_vouch_for() {
+        // No trusted proxy: the header is anyone's to write.
+        assert_eq!(key("203.0.113.9", &["198.51.100.1"], &[]), "203.0.113.9");
+        // From an untrusted peer, even with proxies configured.
+        assert_eq!(key("203.0.113.9", &["198.51.100.1"], &["10.0.0.0/8"]), "203.0.113.9");
+        // Behind the balancer: the address it saw.
+        assert_eq!(key("10.0.0.2", &["198.51.100.1"], &["10.0.0.0/8"]), "198.51.100.1");
+        // A client that sends its own header gets it prefixed, not believed.
+        assert_eq!(key("10.0.0.2", &["1.2.3.4, 198.51.100.1"], &["10.0.0.0/8"]), "198.51.100.1");
+        // Two proxies of ours: the right-most address that is not one of them.
+        assert_eq!(key("10.0.0.2", &["198.51.100.1", "10.0.0.7"], &["10.0.0.0/8"]), "198.51.100.1");
+        // Garbage stops the walk at the last address vouched for.
+        assert_eq!(key("10.0.0.2", &["nonsense, 10.0.0.7"], &["10.0.0.0/8"]), "10.0.0.7");
+        // No header from a trusted peer: the peer.
+        assert_eq!(key("10.0.0.2", &[], &["10.0.0.0/8"]), "10.0.0.2");
+    }
+
+    #[tokio::test]
+    async fn the_shared_limiter_allows_the_burst_then_one_per_period_like_the_local_one() {
+        let dir = tempfile::tempdir().expect("dir");
+        let db = crate::db::Db::open(&dir.path().join("r.db"), Duration::from_secs(5), Duration::from_secs(60))
+            .await
+            .expect("db");
+        let clock = crate::clock::ManualClock::at(1_000_000);
+        let shared = RateLimiter::shared(clock.clone(), db);
+        let local = RateLimiter::new(clock.clone());
+        let limit = Limit { max: 3, window_ms: 3_000, what: "tries" };
+        for limiter in [&shared, &local] {
+            for _ in 0..3 {
+                limiter.check(limit, "k").await.expect("within the burst");
+            }
+            let Err(ApiError::TooManyRequests { retry_after_s, .. }) = limiter.check(limit, "k").await else {
+                panic!("the 4th is refused");
+            };
+            assert_eq!(retry_after_s, Some(1));
+            limiter.check(limit, "other").await.expect("another key is apart");
+        }
+        clock.advance(1_000);
+        for limiter in [&shared, &local] {
+            limiter.check(limit, "k").await.expect("one more after a period");
+            assert!(limiter.check(limit, "k").await.is_err());
+        }
     }
 }

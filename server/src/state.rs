@@ -31,6 +31,8 @@ pub struct AppState {
     /// The exclusive lock on `DATA_DIR/.lock`, held while the process runs (PostgreSQL or a
     /// bucket: see [`AppState::open`]).
     pub data_dir_lock: Option<Arc<std::fs::File>>,
+    /// Whether this process's notification listener runs.
+    listening: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Takes the exclusive lock on `data_dir/.lock`, or says which directory is in use.
@@ -99,7 +101,12 @@ impl AppState {
         tracing::info!(store = %store.describe(), "file store opened");
         Ok(Self {
             data_dir_lock,
-            limiter: Arc::new(crate::ratelimit::RateLimiter::new(Arc::clone(&clock))),
+            listening: Arc::default(),
+            limiter: Arc::new(if db.engine() == crate::db::Engine::Postgres {
+                crate::ratelimit::RateLimiter::shared(Arc::clone(&clock), db.clone())
+            } else {
+                crate::ratelimit::RateLimiter::new(Arc::clone(&clock))
+            }),
             db,
             store,
             clock,
@@ -110,6 +117,39 @@ impl AppState {
             ground_truths: Arc::default(),
             hashing: Arc::default(),
         })
+    }
+
+    /// After a write that can change a leaderboard (its commit done): this process's
+    /// caches at once, every other process's through PostgreSQL's `NOTIFY` (their 1 s expiry
+    /// is the backstop).
+    pub async fn boards_changed(&self) {
+        self.boards.bump();
+        self.db.notify(crate::db::BOARDS_CHANNEL).await;
+    }
+
+    /// On PostgreSQL, starts this process's one listener (once, however often called): new
+    /// jobs wake the worker, changed leaderboards drop this process's cached tables.
+    pub fn spawn_listener(
+        &self,
+        cancel: &tokio_util::sync::CancellationToken,
+    ) -> Option<tokio::task::JoinHandle<()>> {
+        let pool = self.db.pg_pool()?.clone();
+        if self.listening.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            return None;
+        }
+        let (jobs, boards) = (Arc::clone(&self.jobs_ready), Arc::clone(&self.boards));
+        Some(tokio::spawn(crate::db::listen(
+            pool,
+            &[crate::db::JOBS_CHANNEL, crate::db::BOARDS_CHANNEL],
+            cancel.clone(),
+            move |channel| {
+                if channel == crate::db::BOARDS_CHANNEL {
+                    boards.bump();
+                } else {
+                    jobs.notify_one();
+                }
+            },
+        )))
     }
 
     /// Now, in milliseconds.

@@ -203,7 +203,8 @@ pub async fn admit(state: &AppState, who: &TeamMember, slug: &str) -> ApiResult<
     let track = visible_track(state, slug, who.user.is_organiser).await?;
     state
         .limiter
-        .check(crate::ratelimit::UPLOAD, &format!("team {}", who.team.id))?;
+        .check(crate::ratelimit::UPLOAD, &format!("team {}", who.team.id))
+        .await?;
     check_window(&track, state.now())?;
     check_quota(&state.db, &track, who.team.id, state.now()).await?;
     Ok(track)
@@ -488,7 +489,7 @@ pub async fn cancel_submission(
         )));
     }
     tx.commit().await?;
-    state.boards.bump();
+    state.boards_changed().await;
     Ok(())
 }
 
@@ -508,7 +509,7 @@ pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> 
         }
     }
     tx.commit().await?;
-    state.boards.bump();
+    state.boards_changed().await;
     state.jobs_ready.notify_one();
     Ok(queued)
 }
@@ -537,6 +538,6 @@ pub async fn set_flags(state: &AppState, id: &str, change: FlagChange) -> ApiRes
     sub.flagged = change.flagged.unwrap_or(sub.flagged);
     submissions::set_flags(&mut tx, id, sub.hidden, sub.baseline, sub.flagged).await?;
     tx.commit().await?;
-    state.boards.bump();
+    state.boards_changed().await;
     Ok(sub)
 }

@@ -178,7 +178,7 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
 /// Database errors.
 pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<()> {
     tracks::update(&state.db, t).await?;
-    state.boards.bump();
+    state.boards_changed().await;
     Ok(())
 }
 
@@ -380,6 +380,6 @@ pub async fn add_ground_truth(
     }
     seq.id = sequences::insert(&mut tx, &seq).await?;
     tx.commit().await?;
-    state.boards.bump();
+    state.boards_changed().await;
     Ok(seq)
 }

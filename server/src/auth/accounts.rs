@@ -36,7 +36,7 @@ pub async fn register_user(
     if state.config.registration == Registration::Closed {
         return Err(ApiError::Forbidden("registration is closed".into()));
     }
-    state.limiter.check(ratelimit::REGISTER, client)?;
+    state.limiter.check(ratelimit::REGISTER, client).await?;
     auth::check_username(&req.username)?;
     let team_name = names::team_name(&req.team)?;
     auth::check_password(&req.password, &[&req.username, &team_name])?;
@@ -114,10 +114,11 @@ pub async fn authenticate(
     client: &str,
 ) -> ApiResult<users::UserRow> {
     // Per client across usernames (a guesser who varies the name), then per name.
-    state.limiter.check(ratelimit::LOGIN_CLIENT, client)?;
+    state.limiter.check(ratelimit::LOGIN_CLIENT, client).await?;
     state
         .limiter
-        .check(ratelimit::LOGIN, &format!("{client}:{username}"))?;
+        .check(ratelimit::LOGIN, &format!("{client}:{username}"))
+        .await?;
     let user = users::by_name(&state.db, username).await?;
     let ok = auth::verify_password(
         &state.hashing,

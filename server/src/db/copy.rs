@@ -240,6 +240,12 @@ pub const TABLES: &[Table] = &[
         order: "id_hash",
         identity: None,
     },
+    Table {
+        name: "rate_limits",
+        columns: &[("key", Text), ("tat_ms", Int)],
+        order: "key",
+        identity: None,
+    },
 ];
 
 /// One value on its way between engines.

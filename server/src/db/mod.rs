@@ -55,6 +55,7 @@ macro_rules! dual {
 pub mod copy;
 pub mod jobs;
 pub mod lifecycle;
+pub mod rate_limits;
 pub mod results;
 pub mod sequences;
 pub mod sessions;
@@ -513,6 +514,59 @@ impl Db {
 /// The channel on which PostgreSQL tells workers that a job was queued.
 pub const JOBS_CHANNEL: &str = "slamboard_jobs";
 
+/// The channel on which a process says that leaderboards may have changed.
+pub const BOARDS_CHANNEL: &str = "slamboard_boards";
+
+/// How long a listener waits before connecting again after a failure.
+const LISTEN_RETRY: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Listens on PostgreSQL `channels` until `cancel`, calling `on(channel)` for each
+/// notification. A lost connection is opened again; since notifications sent meanwhile are
+/// lost, `on` is then called once for every channel.
+pub async fn listen(
+    pool: sqlx::PgPool,
+    channels: &[&str],
+    cancel: tokio_util::sync::CancellationToken,
+    on: impl Fn(&str) + Send,
+) {
+    let missed = || channels.iter().for_each(|c| on(c));
+    while !cancel.is_cancelled() {
+        let connected = async {
+            let mut l = sqlx::postgres::PgListener::connect_with(&pool).await?;
+            l.listen_all(channels.iter().copied()).await?;
+            Ok::<_, sqlx::Error>(l)
+        };
+        let mut listener = match connected.await {
+            Ok(l) => l,
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot listen for notifications; polling");
+                tokio::select! {
+                    () = tokio::time::sleep(LISTEN_RETRY) => continue,
+                    () = cancel.cancelled() => return,
+                }
+            }
+        };
+        missed();
+        loop {
+            tokio::select! {
+                got = listener.try_recv() => match got {
+                    Ok(Some(n)) => on(n.channel()),
+                    // The connection was lost; `try_recv` reconnects on the next call.
+                    Ok(None) => {
+                        tracing::warn!("notifications interrupted; listening again");
+                        missed();
+                    }
+                    Err(e) => {
+                        tracing::warn!(error = %e, "notifications failed; listening again");
+                        break;
+                    }
+                },
+                () = cancel.cancelled() => return,
+            }
+        }
+    }
+}
+
 /// On PostgreSQL, tells every listening worker, at commit, that a job is queued (a rolled
 /// back transaction sends nothing). SQLite's workers share one process or poll.
 ///
@@ -526,6 +580,21 @@ pub async fn notify_jobs(tx: &mut Tx) -> Result<(), sqlx::Error> {
             .await?;
     }
     Ok(())
+}
+
+impl Db {
+    /// On PostgreSQL, tells every listening process on `channel` (outside any transaction); a
+    /// failure is logged, since listeners also poll.
+    pub async fn notify(&self, channel: &str) {
+        if let Some(pool) = self.pg_pool()
+            && let Err(e) = sqlx::query("SELECT pg_notify($1, '')")
+                .bind(channel)
+                .execute(pool)
+                .await
+        {
+            tracing::warn!(error = %e, channel, "cannot notify other processes");
+        }
+    }
 }
 
 /// `url` without its password, for messages.

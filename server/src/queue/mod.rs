@@ -11,7 +11,6 @@ pub mod scoring;
 
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::Notify;
 
 use tokio_util::sync::CancellationToken;
 
@@ -143,7 +142,7 @@ impl Worker {
         }
         tx.commit().await?;
         if !expired.is_empty() {
-            self.state.boards.bump();
+            self.state.boards_changed().await;
         }
         Ok(())
     }
@@ -286,7 +285,7 @@ impl Worker {
         for _ in results.iter().filter(|r| r.status == ResultStatus::Failed) {
             self.state.metrics.failure("sequence");
         }
-        self.state.boards.bump();
+        self.state.boards_changed().await;
         Ok(())
     }
 
@@ -390,13 +389,7 @@ impl Worker {
     /// after [`POLL_INTERVAL`]).
     pub async fn run(self, cancel: CancellationToken) {
         tracing::info!(worker = %self.name, "evaluator worker started");
-        let listener = self.state.db.pg_pool().cloned().map(|pool| {
-            tokio::spawn(listen_for_jobs(
-                pool,
-                Arc::clone(&self.state.jobs_ready),
-                cancel.clone(),
-            ))
-        });
+        let listener = self.state.spawn_listener(&cancel);
         while !cancel.is_cancelled() {
             match self.process_next_until(&cancel).await {
                 Ok(Some(_)) => continue,
@@ -413,42 +406,5 @@ impl Worker {
             let _ = l.await;
         }
         tracing::info!(worker = %self.name, "evaluator worker stopped");
-    }
-}
-
-/// Wakes `ready` whenever PostgreSQL says a job was queued (by any process), until `cancel`.
-/// A lost connection is opened again after a pause; notifications sent meanwhile are lost,
-/// which the poll covers.
-async fn listen_for_jobs(pool: sqlx::PgPool, ready: Arc<Notify>, cancel: CancellationToken) {
-    while !cancel.is_cancelled() {
-        let mut listener = match sqlx::postgres::PgListener::connect_with(&pool).await {
-            Ok(l) => l,
-            Err(e) => {
-                tracing::warn!(error = %e, "cannot listen for new jobs; polling");
-                tokio::select! {
-                    () = tokio::time::sleep(POLL_INTERVAL) => continue,
-                    () = cancel.cancelled() => return,
-                }
-            }
-        };
-        if let Err(e) = listener.listen(crate::db::JOBS_CHANNEL).await {
-            tracing::warn!(error = %e, "cannot listen for new jobs; polling");
-            tokio::time::sleep(POLL_INTERVAL).await;
-            continue;
-        }
-        loop {
-            tokio::select! {
-                got = listener.try_recv() => match got {
-                    Ok(Some(_)) => ready.notify_one(),
-                    // The connection was lost; `try_recv` reconnects on the next call.
-                    Ok(None) => tracing::warn!("job notifications interrupted; listening again"),
-                    Err(e) => {
-                        tracing::warn!(error = %e, "job notifications failed; listening again");
-                        break;
-                    }
-                },
-                () = cancel.cancelled() => return,
-            }
-        }
     }
 }
