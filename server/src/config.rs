@@ -93,7 +93,10 @@ impl PublicUrl {
 pub enum StoreUrl {
     #[default]
     Fs,
-    S3 { bucket: String, prefix: String },
+    S3 {
+        bucket: String,
+        prefix: String,
+    },
 }
 
 impl StoreUrl {
@@ -415,7 +418,15 @@ mod tests {
         }
         assert_eq!(parse_cidr("10.0.0.0/8").expect("range").prefix_len(), 8);
         assert_eq!(parse_cidr("127.0.0.1").expect("address").prefix_len(), 32);
-        assert!(parse_cidr("::1").expect("v6").contains(&"::1".parse::<std::net::IpAddr>().expect("ip")));
-        assert!(parse_cidr("10.0.0.0/33").expect_err("bad").contains("address range"));
+        assert!(
+            parse_cidr("::1")
+                .expect("v6")
+                .contains(&"::1".parse::<std::net::IpAddr>().expect("ip"))
+        );
+        assert!(
+            parse_cidr("10.0.0.0/33")
+                .expect_err("bad")
+                .contains("address range")
+        );
     }
 }

@@ -161,7 +161,12 @@ impl RateLimiter {
         if now - last > SWEEP_EVERY_MS
             && self
                 .swept_at
-                .compare_exchange(last, now, std::sync::atomic::Ordering::Relaxed, std::sync::atomic::Ordering::Relaxed)
+                .compare_exchange(
+                    last,
+                    now,
+                    std::sync::atomic::Ordering::Relaxed,
+                    std::sync::atomic::Ordering::Relaxed,
+                )
                 .is_ok()
         {
             rate_limits::forget_before(db, now).await?;
@@ -184,7 +189,10 @@ impl RateLimiter {
             return Ok(());
         };
         let wait = not_until.wait_time_from(governor::clock::Clock::now(&self.clock));
-        Err(Self::refused(limit, i64::try_from(wait.as_millis()).unwrap_or(i64::MAX)))
+        Err(Self::refused(
+            limit,
+            i64::try_from(wait.as_millis()).unwrap_or(i64::MAX),
+        ))
     }
 
     fn refused(limit: Limit, wait_ms: i64) -> ApiError {
@@ -260,7 +268,9 @@ mod tests {
         }
         let (mut parts, ()) = req.body(()).expect("request").into_parts();
         parts.extensions.insert(axum::extract::ConnectInfo(
-            format!("{peer}:40000").parse::<std::net::SocketAddr>().expect("addr"),
+            format!("{peer}:40000")
+                .parse::<std::net::SocketAddr>()
+                .expect("addr"),
         ));
         let trusted: Vec<_> = trusted
             .iter()
@@ -274,15 +284,30 @@ mod tests {
         // No trusted proxy: the header is anyone's to write.
         assert_eq!(key("203.0.113.9", &["198.51.100.1"], &[]), "203.0.113.9");
         // From an untrusted peer, even with proxies configured.
-        assert_eq!(key("203.0.113.9", &["198.51.100.1"], &["10.0.0.0/8"]), "203.0.113.9");
+        assert_eq!(
+            key("203.0.113.9", &["198.51.100.1"], &["10.0.0.0/8"]),
+            "203.0.113.9"
+        );
         // Behind the balancer: the address it saw.
-        assert_eq!(key("10.0.0.2", &["198.51.100.1"], &["10.0.0.0/8"]), "198.51.100.1");
+        assert_eq!(
+            key("10.0.0.2", &["198.51.100.1"], &["10.0.0.0/8"]),
+            "198.51.100.1"
+        );
         // A client that sends its own header gets it prefixed, not believed.
-        assert_eq!(key("10.0.0.2", &["1.2.3.4, 198.51.100.1"], &["10.0.0.0/8"]), "198.51.100.1");
+        assert_eq!(
+            key("10.0.0.2", &["1.2.3.4, 198.51.100.1"], &["10.0.0.0/8"]),
+            "198.51.100.1"
+        );
         // Two proxies of ours: the right-most address that is not one of them.
-        assert_eq!(key("10.0.0.2", &["198.51.100.1", "10.0.0.7"], &["10.0.0.0/8"]), "198.51.100.1");
+        assert_eq!(
+            key("10.0.0.2", &["198.51.100.1", "10.0.0.7"], &["10.0.0.0/8"]),
+            "198.51.100.1"
+        );
         // Garbage stops the walk at the last address vouched for.
-        assert_eq!(key("10.0.0.2", &["nonsense, 10.0.0.7"], &["10.0.0.0/8"]), "10.0.0.7");
+        assert_eq!(
+            key("10.0.0.2", &["nonsense, 10.0.0.7"], &["10.0.0.0/8"]),
+            "10.0.0.7"
+        );
         // No header from a trusted peer: the peer.
         assert_eq!(key("10.0.0.2", &[], &["10.0.0.0/8"]), "10.0.0.2");
     }
@@ -290,26 +315,42 @@ mod tests {
     #[tokio::test]
     async fn the_shared_limiter_allows_the_burst_then_one_per_period_like_the_local_one() {
         let dir = tempfile::tempdir().expect("dir");
-        let db = crate::db::Db::open(&dir.path().join("r.db"), Duration::from_secs(5), Duration::from_secs(60))
-            .await
-            .expect("db");
+        let db = crate::db::Db::open(
+            &dir.path().join("r.db"),
+            Duration::from_secs(5),
+            Duration::from_secs(60),
+        )
+        .await
+        .expect("db");
         let clock = crate::clock::ManualClock::at(1_000_000);
         let shared = RateLimiter::shared(clock.clone(), db);
         let local = RateLimiter::new(clock.clone());
-        let limit = Limit { max: 3, window_ms: 3_000, what: "tries" };
+        let limit = Limit {
+            max: 3,
+            window_ms: 3_000,
+            what: "tries",
+        };
         for limiter in [&shared, &local] {
             for _ in 0..3 {
                 limiter.check(limit, "k").await.expect("within the burst");
             }
-            let Err(ApiError::TooManyRequests { retry_after_s, .. }) = limiter.check(limit, "k").await else {
+            let Err(ApiError::TooManyRequests { retry_after_s, .. }) =
+                limiter.check(limit, "k").await
+            else {
                 panic!("the 4th is refused");
             };
             assert_eq!(retry_after_s, Some(1));
-            limiter.check(limit, "other").await.expect("another key is apart");
+            limiter
+                .check(limit, "other")
+                .await
+                .expect("another key is apart");
         }
         clock.advance(1_000);
         for limiter in [&shared, &local] {
-            limiter.check(limit, "k").await.expect("one more after a period");
+            limiter
+                .check(limit, "k")
+                .await
+                .expect("one more after a period");
             assert!(limiter.check(limit, "k").await.is_err());
         }
     }

@@ -46,10 +46,12 @@ fn lock_data_dir(data_dir: &std::path::Path) -> Result<std::fs::File, crate::err
         .map_err(crate::error::ApiError::internal)?;
     match file.try_lock() {
         Ok(()) => Ok(file),
-        Err(std::fs::TryLockError::WouldBlock) => Err(crate::error::ApiError::Unavailable(format!(
-            "the data directory {} is in use by another slamboard process; with PostgreSQL or an S3 store each process needs its own --data-dir",
-            data_dir.display()
-        ))),
+        Err(std::fs::TryLockError::WouldBlock) => {
+            Err(crate::error::ApiError::Unavailable(format!(
+                "the data directory {} is in use by another slamboard process; with PostgreSQL or an S3 store each process needs its own --data-dir",
+                data_dir.display()
+            )))
+        }
         Err(std::fs::TryLockError::Error(e)) => Err(crate::error::ApiError::internal(e)),
     }
 }
@@ -134,7 +136,10 @@ impl AppState {
         cancel: &tokio_util::sync::CancellationToken,
     ) -> Option<tokio::task::JoinHandle<()>> {
         let pool = self.db.pg_pool()?.clone();
-        if self.listening.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        if self
+            .listening
+            .swap(true, std::sync::atomic::Ordering::SeqCst)
+        {
             return None;
         }
         let (jobs, boards) = (Arc::clone(&self.jobs_ready), Arc::clone(&self.boards));

@@ -155,7 +155,7 @@ pub async fn create(
     }
     check_window(track, now)?;
     check_quota(&mut tx, track, who.team.id, now).await?;
-    submissions::insert(
+    let inserted = submissions::insert(
         &mut tx,
         &id,
         track.id,
@@ -166,7 +166,21 @@ pub async fn create(
         idempotency_key,
         now,
     )
-    .await?;
+    .await;
+    match (inserted, idempotency_key) {
+        (Err(sqlx::Error::Database(e)), Some(key)) if e.is_unique_violation() => {
+            // The same key committed by a request that ran at the same moment (on
+            // PostgreSQL, another replica): that one is the submission.
+            tx.rollback().await?;
+            return submissions::by_idempotency_key(&state.db, who.team.id, key)
+                .await?
+                .map(|prev| prev.id)
+                .ok_or_else(|| {
+                    ApiError::Unavailable("the database is busy; try again in a moment".into())
+                });
+        }
+        (inserted, _) => inserted?,
+    }
     for (sequence_id, name, format, sha) in &stored {
         submissions::insert_file(&mut tx, &id, *sequence_id, name, *format, sha).await?;
     }

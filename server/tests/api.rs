@@ -1922,7 +1922,17 @@ async fn replicas_starting_together_on_postgres_migrate_and_seed_the_demo_once()
         15,
         "five baselines per track, once"
     );
-    assert_eq!(a.count("_sqlx_migrations").await, 3);
+    let files = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../migrations"))
+        .expect("migrations")
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "sql"))
+        })
+        .count();
+    assert_eq!(
+        a.count("_sqlx_migrations").await,
+        i64::try_from(files).expect("count")
+    );
 }
 
 #[tokio::test]

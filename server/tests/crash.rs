@@ -1,13 +1,16 @@
 //! Crash tests with the real binary (SPEC 8): `kill -9` of the server (with its in-process
 //! worker) right after uploads are acknowledged and again while the queue drains, a kill in
 //! the middle of an upload, and a standalone worker killed mid-job. After restarts every
-//! acknowledged submission is `done` exactly once and nothing half-uploaded is stored.
+//! acknowledged submission is `done` exactly once and nothing half-uploaded is stored. And
+//! the scaled setup: two replicas and two workers on PostgreSQL and an S3 server.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
+
+mod common;
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -364,4 +367,654 @@ async fn a_standalone_worker_killed_mid_job_loses_its_lease_and_another_finishes
         sql_count(dir.path(), "SELECT COUNT(*) FROM results").await,
         1
     );
+}
+
+/// The scaled setup of the README: replicas and workers, each with its own data directory, on
+/// one PostgreSQL and one S3 server (moto, started here: `SLAMBOARD_TEST_MOTO` names its
+/// `moto_server`; `.ci/run` installs it).
+mod scaleout {
+    use super::*;
+
+    use super::common;
+
+    const KEY: &str = "testing";
+
+    struct Moto {
+        _proc: Proc,
+        url: String,
+    }
+
+    fn moto_or_skip() -> Option<String> {
+        match std::env::var("SLAMBOARD_TEST_MOTO") {
+            Ok(p) if !p.is_empty() => Some(p),
+            _ if std::env::var_os("CI").is_some() => {
+                panic!("the scale-out test needs SLAMBOARD_TEST_MOTO in CI (.ci/run installs moto)")
+            }
+            _ => {
+                eprintln!(
+                    "SKIPPED the scale-out test: set SLAMBOARD_TEST_MOTO=/path/to/moto_server"
+                );
+                None
+            }
+        }
+    }
+
+    async fn start_moto(bin: &str, port: u16, http: &reqwest::Client) -> Moto {
+        let proc = Proc(
+            Command::new(bin)
+                .args(["-H", "127.0.0.1", "-p", &port.to_string()])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("moto starts"),
+        );
+        let url = format!("http://127.0.0.1:{port}");
+        let started = Instant::now();
+        while http.get(&url).send().await.is_err() {
+            assert!(
+                started.elapsed() < Duration::from_secs(30),
+                "moto did not come up"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        Moto { _proc: proc, url }
+    }
+
+    /// A `slamboard` process on the shared database and bucket; its log in `dir/log`.
+    fn process(args: &[&str], dir: &Path, db: &str, s3: &str, delay_ms: Option<u64>) -> Proc {
+        let log = std::fs::File::create(dir.join("log")).expect("log");
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_slamboard"));
+        cmd.args(args)
+            .args([
+                "--data-dir",
+                dir.to_str().expect("utf-8"),
+                "--database-url",
+                db,
+            ])
+            .args([
+                "--store",
+                "s3://slamboard-test",
+                "--s3-endpoint",
+                s3,
+                "--s3-allow-http",
+                "--s3-region",
+                "us-east-1",
+            ])
+            .env("AWS_ACCESS_KEY_ID", KEY)
+            .env("AWS_SECRET_ACCESS_KEY", KEY)
+            .stdout(log.try_clone().expect("log"))
+            .stderr(log);
+        if let Some(ms) = delay_ms {
+            cmd.env("SLAMBOARD_TEST_EVAL_DELAY_MS", ms.to_string());
+        }
+        Proc(cmd.spawn().expect("the binary starts"))
+    }
+
+    fn replica(dir: &Path, port: u16, db: &str, s3: &str, trust_local_proxy: bool) -> Proc {
+        let bind = format!("127.0.0.1:{port}");
+        let mut args = vec![
+            "serve",
+            "--bind",
+            &bind,
+            "--in-process-worker",
+            "false",
+            "--lease-s",
+            "2",
+        ];
+        if trust_local_proxy {
+            args.extend(["--trusted-proxies", "127.0.0.1/32"]);
+        }
+        process(&args, dir, db, s3, None)
+    }
+
+    /// Sends `req()` until it is answered with something other than 503 (at most 20 times).
+    async fn patiently(req: impl Fn() -> reqwest::RequestBuilder) -> reqwest::Response {
+        for _ in 0..20 {
+            let r = req().send().await.expect("send");
+            if r.status() != 503 {
+                return r;
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        panic!("503 twenty times");
+    }
+
+    fn est_form(method: &str) -> reqwest::multipart::Form {
+        let est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
+        reqwest::multipart::Form::new()
+            .text("method", method.to_owned())
+            .part(
+                "file",
+                reqwest::multipart::Part::bytes(est).file_name("fr1.txt"),
+            )
+    }
+
+    async fn pg(url: &str) -> sqlx::PgPool {
+        sqlx::PgPool::connect(url).await.expect("test connection")
+    }
+
+    async fn scalar(pool: &sqlx::PgPool, sql: &'static str) -> i64 {
+        sqlx::query_scalar(sql).fetch_one(pool).await.expect(sql)
+    }
+
+    async fn token_for(http: &reqwest::Client, base: &str, user: &str, password: &str) -> String {
+        let v = body(
+            patiently(|| {
+                http.post(format!("{base}/api/v1/tokens"))
+                    .json(&json!({"username": user, "password": password}))
+            })
+            .await,
+            201,
+        )
+        .await;
+        v["token"].as_str().expect("token").to_owned()
+    }
+
+    async fn register(http: &reqwest::Client, base: &str, user: &str, team: &str) -> String {
+        body(
+            patiently(|| {
+                http.post(format!("{base}/api/v1/register"))
+                    .json(&json!({"username": user, "password": "a-long-password", "team": team}))
+            })
+            .await,
+            201,
+        )
+        .await;
+        token_for(http, base, user, "a-long-password").await
+    }
+
+    async fn board(http: &reqwest::Client, base: &str) -> Value {
+        body(
+            http.get(format!("{base}/api/v1/tracks/t/leaderboard"))
+                .send()
+                .await
+                .expect("send"),
+            200,
+        )
+        .await
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn replicas_and_workers_on_postgresql_and_s3_lose_nothing_and_share_caches_limits_and_quotas()
+     {
+        let (Some(moto_bin), Some(pg_server)) = (
+            moto_or_skip(),
+            common::postgres_url_or_skip("the scale-out test"),
+        ) else {
+            return;
+        };
+        let http = reqwest::Client::new();
+        let moto_port = free_port();
+        let moto = start_moto(&moto_bin, moto_port, &http).await;
+        assert!(
+            http.put(format!("{}/slamboard-test", moto.url))
+                .send()
+                .await
+                .expect("bucket")
+                .status()
+                .is_success()
+        );
+        let db = common::fresh_database(&pg_server).await;
+        // SLAMBOARD_TEST_KEEP=1 keeps the processes' data directories and logs.
+        let root = tempfile::Builder::new()
+            .disable_cleanup(std::env::var_os("SLAMBOARD_TEST_KEEP").is_some())
+            .tempdir()
+            .expect("dir");
+        eprintln!(
+            "processes' directories and logs in {}",
+            root.path().display()
+        );
+        let dir = |name: &str| {
+            let d = root.path().join(name);
+            std::fs::create_dir_all(&d).expect("dir");
+            d
+        };
+        let admin_dir = dir("admin");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+            .args([
+                "admin",
+                "create-organiser",
+                "--data-dir",
+                admin_dir.to_str().expect("utf-8"),
+                "--database-url",
+                &db,
+                "--username",
+                "org",
+                "--password-stdin",
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("admin");
+        {
+            use std::io::Write;
+            child
+                .stdin
+                .take()
+                .expect("stdin")
+                .write_all(b"organiser-password\n")
+                .expect("write");
+        }
+        assert!(child.wait().expect("admin ends").success());
+
+        let (pa, pb) = (free_port(), free_port());
+        let (a, b) = (
+            format!("http://127.0.0.1:{pa}"),
+            format!("http://127.0.0.1:{pb}"),
+        );
+        let _ra = replica(&dir("a"), pa, &db, &moto.url, true);
+        let mut rb = Some(replica(&dir("b"), pb, &db, &moto.url, false));
+        wait_healthy(&http, &a).await;
+        wait_healthy(&http, &b).await;
+        // A second process on a data directory in use is refused.
+        let clash = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+            .args([
+                "worker",
+                "--data-dir",
+                root.path().join("a").to_str().expect("utf-8"),
+                "--database-url",
+                &db,
+            ])
+            .args([
+                "--store",
+                "s3://slamboard-test",
+                "--s3-endpoint",
+                &moto.url,
+                "--s3-allow-http",
+            ])
+            .env("AWS_ACCESS_KEY_ID", KEY)
+            .env("AWS_SECRET_ACCESS_KEY", KEY)
+            .output()
+            .expect("runs");
+        assert!(!clash.status.success());
+        assert!(
+            String::from_utf8_lossy(&clash.stderr).contains("in use by another slamboard process")
+        );
+
+        // The track (ground truth stored through A) and two teams (registered through B).
+        let org = token_for(&http, &a, "org", "organiser-password").await;
+        body(
+            http.post(format!("{a}/api/v1/tracks")).bearer_auth(&org)
+                .json(&json!({"slug": "t", "name": "T", "diagnostics": "full", "daily_limit": null, "total_limit": null}))
+                .send().await.expect("send"),
+            201,
+        ).await;
+        let gt = std::fs::read(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
+        let form = reqwest::multipart::Form::new().text("slug", "fr1").part(
+            "file",
+            reqwest::multipart::Part::bytes(gt).file_name("gt.txt"),
+        );
+        body(
+            http.post(format!("{a}/api/v1/tracks/t/sequences"))
+                .bearer_auth(&org)
+                .multipart(form)
+                .send()
+                .await
+                .expect("send"),
+            201,
+        )
+        .await;
+        let alpha = register(&http, &b, "alice", "Alpha").await;
+        let beta = register(&http, &b, "bob", "Beta").await;
+
+        // Two workers with empty caches, slow enough to be caught mid-job.
+        let mut w1 = Some(process(
+            &["worker", "--lease-s", "2"],
+            &dir("w1"),
+            &db,
+            &moto.url,
+            Some(1500),
+        ));
+        let _w2 = process(
+            &["worker", "--lease-s", "2"],
+            &dir("w2"),
+            &db,
+            &moto.url,
+            Some(300),
+        );
+
+        // 12 uploads alternating between the replicas; every other one is sent twice at the
+        // same moment, to both replicas, with one Idempotency-Key: one submission each.
+        let mut ids = Vec::new();
+        for i in 0..12 {
+            let (first, second) = if i % 2 == 0 { (&a, &b) } else { (&b, &a) };
+            let key = format!("key-{i}");
+            let send = |base: &String| {
+                let (http, alpha, key, base) =
+                    (http.clone(), alpha.clone(), key.clone(), base.clone());
+                async move {
+                    let r = patiently(|| {
+                        http.post(format!("{base}/api/v1/tracks/t/submissions"))
+                            .bearer_auth(&alpha)
+                            .header("Idempotency-Key", &key)
+                            .multipart(est_form(&format!("m{i}")))
+                    })
+                    .await;
+                    assert!(
+                        r.status() == 202 || r.status() == 200,
+                        "upload: {}",
+                        r.status()
+                    );
+                    r.json::<Value>().await.expect("JSON")["id"]
+                        .as_str()
+                        .expect("id")
+                        .to_owned()
+                }
+            };
+            if i % 2 == 0 {
+                let (x, y) = tokio::join!(send(first), send(second));
+                assert_eq!(x, y, "one key, one submission");
+                ids.push(x);
+            } else {
+                ids.push(send(first).await);
+            }
+            if i == 3 {
+                // Worker 1 holds a job now or soon: kill it mid-job.
+                let pool = pg(&db).await;
+                let name = format!("worker-{}", w1.as_ref().map_or(0, |w| w.0.id()));
+                let started = Instant::now();
+                while sqlx::query_scalar::<_, i64>(
+                    "SELECT COUNT(*) FROM jobs WHERE state = 'running' AND worker = $1",
+                )
+                .bind(&name)
+                .fetch_one(&pool)
+                .await
+                .expect("running jobs")
+                    == 0
+                {
+                    assert!(
+                        started.elapsed() < Duration::from_secs(30),
+                        "no worker claimed a job"
+                    );
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+                if let Some(w) = w1.take() {
+                    w.kill9();
+                }
+                pool.close().await;
+            }
+            if i == 8 {
+                // Replica B dies while the queue drains, and comes back.
+                if let Some(r) = rb.take() {
+                    r.kill9();
+                }
+                rb = Some(replica(&root.path().join("b"), pb, &db, &moto.url, false));
+                wait_healthy(&http, &b).await;
+            }
+        }
+        let pool = pg(&db).await;
+        assert_eq!(
+            scalar(&pool, "SELECT COUNT(*) FROM submissions").await,
+            12,
+            "no submission lost or doubled"
+        );
+        let started = Instant::now();
+        while scalar(
+            &pool,
+            "SELECT COUNT(*) FROM submissions WHERE status = 'done'",
+        )
+        .await
+            < 12
+        {
+            assert!(
+                started.elapsed() < Duration::from_secs(90),
+                "the queue did not drain"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        assert_eq!(
+            scalar(
+                &pool,
+                "SELECT COUNT(*) FROM results r JOIN submissions s ON s.scoring_id = r.scoring_id"
+            )
+            .await,
+            12,
+            "one current result per submission and sequence"
+        );
+        assert_eq!(
+            scalar(&pool, "SELECT COUNT(*) FROM jobs WHERE state = 'done'").await,
+            12
+        );
+        assert_eq!(
+            scalar(&pool, "SELECT COUNT(*) FROM jobs WHERE attempts = 2").await,
+            1,
+            "the job worker 1 held when killed was claimed again; no other twice"
+        );
+
+        // Every object is named by its content; ground truth and uploads are both there.
+        let listing = http
+            .get(format!("{}/slamboard-test?list-type=2", moto.url))
+            .send()
+            .await
+            .expect("list")
+            .text()
+            .await
+            .expect("text");
+        let keys: Vec<&str> = listing
+            .split("<Key>")
+            .skip(1)
+            .filter_map(|k| k.split("</Key>").next())
+            .collect();
+        assert_eq!(
+            keys.len(),
+            2,
+            "one ground truth and one (identical) upload: {keys:?}"
+        );
+        slamboard_server::store::s3::install_tls();
+        let bucket = object_store::aws::AmazonS3Builder::new()
+            .with_endpoint(&moto.url)
+            .with_allow_http(true)
+            .with_region("us-east-1")
+            .with_bucket_name("slamboard-test")
+            .with_access_key_id(KEY)
+            .with_secret_access_key(KEY)
+            .build()
+            .expect("client");
+        for key in keys {
+            // Nothing is readable without the credentials.
+            let anonymous = http
+                .get(format!("{}/slamboard-test/{key}", moto.url))
+                .send()
+                .await
+                .expect("get");
+            assert_eq!(anonymous.status(), 403, "{key} is private");
+            use object_store::ObjectStoreExt;
+            let bytes = bucket
+                .get(&object_store::path::Path::from(key))
+                .await
+                .expect("get")
+                .bytes()
+                .await
+                .expect("bytes");
+            use sha2::Digest;
+            let sha = hex::encode(sha2::Sha256::digest(&bytes));
+            assert!(key.ends_with(&sha), "{key} holds {sha}");
+        }
+        // The workers scored from their own copies, downloaded from the bucket.
+        assert!(
+            std::fs::read_dir(root.path().join("w2/cache/gt"))
+                .expect("worker 2's cache")
+                .count()
+                > 0
+        );
+
+        // A change made through A shows on B within 200 ms (the 1 s expiry alone would not).
+        let before = board(&http, &b).await;
+        let rows = before["rows"].as_array().map_or(0, Vec::len);
+        assert!(rows > 0, "{before}");
+        let shown = before["rows"][0]["submission_id"]
+            .as_str()
+            .expect("id")
+            .to_owned();
+        let hide = |hidden: bool| {
+            http.patch(format!("{a}/api/v1/submissions/{shown}"))
+                .bearer_auth(&org)
+                .json(&json!({"hidden": hidden}))
+                .send()
+        };
+        board(&http, &b).await;
+        assert_eq!(hide(true).await.expect("send").status(), 200);
+        let changed = Instant::now();
+        while board(&http, &b).await["rows"][0]["submission_id"] == shown.as_str() {
+            assert!(
+                changed.elapsed() < Duration::from_millis(200),
+                "B still shows the hidden entry"
+            );
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        // With B's listener cut off, the expiry still bounds the staleness.
+        sqlx::query("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE query LIKE 'LISTEN%' AND datname = current_database()")
+            .execute(&pool).await.expect("terminate listeners");
+        assert_eq!(hide(false).await.expect("send").status(), 200);
+        let changed = Instant::now();
+        while board(&http, &b).await["rows"][0]["submission_id"] != shown.as_str() {
+            assert!(
+                changed.elapsed() < Duration::from_millis(1500),
+                "B stale past the expiry"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+
+        // Login limits are one budget across replicas: the 21st attempt of one client and
+        // name (one nobody has logged in as yet) is refused wherever it lands.
+        let login = |base: &String, forwarded: Option<&str>| {
+            let mut r = http
+                .post(format!("{base}/api/v1/tokens"))
+                .json(&json!({"username": "mallory", "password": "wrong-password"}));
+            if let Some(f) = forwarded {
+                r = r.header("X-Forwarded-For", f);
+            }
+            r.send()
+        };
+        for i in 0..20 {
+            let r = login(if i % 2 == 0 { &a } else { &b }, None)
+                .await
+                .expect("send");
+            assert_eq!(r.status(), 401, "attempt {}", i + 1);
+        }
+        let r = login(&b, None).await.expect("send");
+        assert_eq!(r.status(), 429);
+        assert!(r.headers().contains_key("retry-after"));
+        assert_eq!(login(&a, None).await.expect("send").status(), 429);
+        // A (trusting its local proxy) takes the forwarded address as the client; B, trusting
+        // no proxy, ignores the header: a spoofed address buys nothing.
+        assert_eq!(
+            login(&a, Some("198.51.100.7"))
+                .await
+                .expect("send")
+                .status(),
+            401
+        );
+        assert_eq!(
+            login(&b, Some("198.51.100.7"))
+                .await
+                .expect("send")
+                .status(),
+            429
+        );
+
+        // A quota of 3 holds across replicas: 8 uploads at once, split over A and B.
+        body(
+            http.patch(format!("{a}/api/v1/tracks/t"))
+                .bearer_auth(&org)
+                .json(&json!({"total_limit": 3}))
+                .send()
+                .await
+                .expect("send"),
+            200,
+        )
+        .await;
+        let attempts = (0..8).map(|i| {
+            let (http, beta) = (http.clone(), beta.clone());
+            let base = if i % 2 == 0 { a.clone() } else { b.clone() };
+            async move {
+                patiently(|| {
+                    http.post(format!("{base}/api/v1/tracks/t/submissions"))
+                        .bearer_auth(&beta)
+                        .multipart(est_form(&format!("q{i}")))
+                })
+                .await
+                .status()
+                .as_u16()
+            }
+        });
+        let mut codes = futures_util::future::join_all(attempts).await;
+        codes.sort_unstable();
+        assert_eq!(codes, [202, 202, 202, 429, 429, 429, 429, 429]);
+
+        // A read-only database (a failover's old primary) answers writes with 503, not 500.
+        // (Altered from the server's maintenance database, with everyone reconnected.)
+        let name = db.rsplit('/').next().expect("name").to_owned();
+        let maintenance = pg(&pg_server).await;
+        let read_only = |on: bool| {
+            let (maintenance, name) = (maintenance.clone(), name.clone());
+            async move {
+                let sql = format!(
+                    "ALTER DATABASE {name} SET default_transaction_read_only = {}",
+                    if on { "on" } else { "off" }
+                );
+                sqlx::query(sqlx::AssertSqlSafe(sql))
+                    .execute(&maintenance)
+                    .await
+                    .expect("alter");
+                sqlx::query(
+                    "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = $1",
+                )
+                .bind(&name)
+                .execute(&maintenance)
+                .await
+                .expect("reconnect everyone");
+            }
+        };
+        read_only(true).await;
+        let r = http
+            .post(format!("{b}/api/v1/register"))
+            .json(&json!({"username": "carol", "password": "a-long-password", "team": "Gamma"}))
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(r.status(), 503);
+        assert!(r.headers().contains_key("retry-after"));
+        read_only(false).await;
+        maintenance.close().await;
+        let pool = pg(&db).await;
+        register(&http, &b, "carol", "Gamma").await;
+
+        // The object store down: an upload is refused with 503 and nothing is committed.
+        drop(moto);
+        let gamma = token_for(&http, &a, "carol", "a-long-password").await;
+        let count = scalar(&pool, "SELECT COUNT(*) FROM submissions").await;
+        let r = http
+            .post(format!("{a}/api/v1/tracks/t/submissions"))
+            .bearer_auth(&gamma)
+            .multipart(est_form("down"))
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(r.status(), 503);
+        assert!(r.text().await.expect("text").contains("cannot store files"));
+        assert_eq!(
+            scalar(&pool, "SELECT COUNT(*) FROM submissions").await,
+            count
+        );
+        // Back (moto keeps nothing across a restart: the bucket is made again): uploads work.
+        let moto = start_moto(&moto_bin, moto_port, &http).await;
+        assert!(
+            http.put(format!("{}/slamboard-test", moto.url))
+                .send()
+                .await
+                .expect("bucket")
+                .status()
+                .is_success()
+        );
+        let r = patiently(|| {
+            http.post(format!("{a}/api/v1/tracks/t/submissions"))
+                .bearer_auth(&gamma)
+                .multipart(est_form("back"))
+        })
+        .await;
+        assert_eq!(r.status(), 202);
+        pool.close().await;
+        drop(rb);
+    }
 }

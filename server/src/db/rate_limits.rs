@@ -17,15 +17,15 @@ pub async fn take(
     window_ms: i64,
 ) -> Result<bool, sqlx::Error> {
     let row: Option<(i64,)> = dual!(ex, sqlx::query_as(
-        "INSERT INTO rate_limits (key, tat_ms) VALUES ($1, $2 + $3) \
-         ON CONFLICT (key) DO UPDATE SET tat_ms = CASE WHEN rate_limits.tat_ms > $2 THEN rate_limits.tat_ms ELSE $2 END + $3 \
-         WHERE CASE WHEN rate_limits.tat_ms > $2 THEN rate_limits.tat_ms ELSE $2 END + $3 - $2 <= $4 \
+        "INSERT INTO rate_limits (key, tat_ms) VALUES ($1, CAST($2 AS BIGINT) + CAST($3 AS BIGINT)) \
+         ON CONFLICT (key) DO UPDATE SET tat_ms = CASE WHEN rate_limits.tat_ms > $2 THEN rate_limits.tat_ms ELSE $2 END + CAST($3 AS BIGINT) \
+         WHERE CASE WHEN rate_limits.tat_ms > $2 THEN rate_limits.tat_ms ELSE $2 END + CAST($3 AS BIGINT) <= CAST($4 AS BIGINT) \
          RETURNING tat_ms",
     )
     .bind(key)
     .bind(now)
     .bind(period_ms)
-    .bind(window_ms), fetch_optional)?;
+    .bind(now + window_ms), fetch_optional)?;
     Ok(row.is_some())
 }
 

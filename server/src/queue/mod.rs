@@ -173,7 +173,10 @@ impl Worker {
         let files = submissions::files(pool, &sub.id).await?;
         let params = track.params();
         let min_coverage = track.min_coverage;
-        let mut needed: Vec<(Kind, &str)> = seqs.iter().flat_map(crate::ground_truths::files_of).collect();
+        let mut needed: Vec<(Kind, &str)> = seqs
+            .iter()
+            .flat_map(crate::ground_truths::files_of)
+            .collect();
         needed.extend(files.iter().map(|f| (Kind::Upload, f.sha256.as_str())));
         if let Err(e) = self.state.store.ensure(&needed).await {
             tracing::error!(submission.id = %claim.submission_id, error = %e, "cannot fetch the job's files");

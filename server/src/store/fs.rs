@@ -47,7 +47,11 @@ impl FsBlobs {
 }
 
 impl BlobStore for FsBlobs {
-    fn put<'a>(&'a self, key: &'a str, file: TempPath) -> BoxFuture<'a, io::Result<Option<TempPath>>> {
+    fn put<'a>(
+        &'a self,
+        key: &'a str,
+        file: TempPath,
+    ) -> BoxFuture<'a, io::Result<Option<TempPath>>> {
         let dest = self.root.join(key);
         Box::pin(async move {
             tokio::task::spawn_blocking(move || Self::persist(&dest, file))

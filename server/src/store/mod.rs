@@ -55,9 +55,17 @@ pub trait BlobStore: Send + Sync + std::fmt::Debug {
     /// Stores the temporary file under `key`, durably when it returns `Ok`. Gives the file
     /// back when it is still a local copy (a remote backend), `None` when it was moved into
     /// place.
-    fn put<'a>(&'a self, key: &'a str, file: TempPath) -> BoxFuture<'a, io::Result<Option<TempPath>>>;
+    fn put<'a>(
+        &'a self,
+        key: &'a str,
+        file: TempPath,
+    ) -> BoxFuture<'a, io::Result<Option<TempPath>>>;
     /// Writes the object's bytes into `dest` (an open temporary file); `NotFound` when absent.
-    fn fetch<'a>(&'a self, key: &'a str, dest: &'a mut std::fs::File) -> BoxFuture<'a, io::Result<()>>;
+    fn fetch<'a>(
+        &'a self,
+        key: &'a str,
+        dest: &'a mut std::fs::File,
+    ) -> BoxFuture<'a, io::Result<()>>;
     /// Whether the object exists.
     fn exists<'a>(&'a self, key: &'a str) -> BoxFuture<'a, io::Result<bool>>;
     /// The path of the object when the backend is a local folder (read in place, no cache).
@@ -110,7 +118,11 @@ impl Store {
     ///
     /// # Errors
     /// When the folders cannot be created or read.
-    pub fn remote(data_dir: &Path, blobs: Arc<dyn BlobStore>, cache_limit: u64) -> io::Result<Self> {
+    pub fn remote(
+        data_dir: &Path,
+        blobs: Arc<dyn BlobStore>,
+        cache_limit: u64,
+    ) -> io::Result<Self> {
         std::fs::create_dir_all(data_dir.join("tmp"))?;
         let cache = Cache::open(data_dir.join("cache"), cache_limit)?;
         Ok(Self {
@@ -309,10 +321,7 @@ impl Cache {
                 for entry in std::fs::read_dir(shard.path())?.flatten() {
                     let meta = entry.metadata()?;
                     let name = entry.file_name().to_string_lossy().into_owned();
-                    let key = format!(
-                        "{folder}/{}/{name}",
-                        shard.file_name().to_string_lossy()
-                    );
+                    let key = format!("{folder}/{}/{name}", shard.file_name().to_string_lossy());
                     found.push((meta.modified().ok(), key, meta.len()));
                 }
             }
@@ -401,7 +410,11 @@ mod tests {
     }
 
     impl BlobStore for Memory {
-        fn put<'a>(&'a self, key: &'a str, file: TempPath) -> BoxFuture<'a, io::Result<Option<TempPath>>> {
+        fn put<'a>(
+            &'a self,
+            key: &'a str,
+            file: TempPath,
+        ) -> BoxFuture<'a, io::Result<Option<TempPath>>> {
             Box::pin(async move {
                 let bytes = std::fs::read(&file)?;
                 self.objects
@@ -411,7 +424,11 @@ mod tests {
                 Ok(Some(file))
             })
         }
-        fn fetch<'a>(&'a self, key: &'a str, dest: &'a mut std::fs::File) -> BoxFuture<'a, io::Result<()>> {
+        fn fetch<'a>(
+            &'a self,
+            key: &'a str,
+            dest: &'a mut std::fs::File,
+        ) -> BoxFuture<'a, io::Result<()>> {
             Box::pin(async move {
                 self.fetches
                     .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
@@ -446,12 +463,18 @@ mod tests {
         let blobs = Arc::new(Memory::default());
         // Room for two 100-byte files.
         let store = Store::remote(dir.path(), blobs.clone(), 250).expect("store");
-        let a = store.put_bytes(Kind::Upload, &[b'a'; 100]).await.expect("a");
+        let a = store
+            .put_bytes(Kind::Upload, &[b'a'; 100])
+            .await
+            .expect("a");
         assert!(store.exists(Kind::Upload, &a).await.expect("exists"));
         // The uploading process keeps its copy: no download.
         store.ensure(&[(Kind::Upload, &a)]).await.expect("ensure");
         assert_eq!(fetches(&blobs), 0);
-        assert_eq!(std::fs::read(store.path(Kind::Upload, &a)).expect("read"), [b'a'; 100]);
+        assert_eq!(
+            std::fs::read(store.path(Kind::Upload, &a)).expect("read"),
+            [b'a'; 100]
+        );
 
         // Another process (empty cache) downloads it once.
         let other_dir = tempfile::tempdir().expect("dir");
@@ -461,16 +484,28 @@ mod tests {
         assert_eq!(fetches(&blobs), 1);
 
         // Past the limit, the least recently used copy goes; it comes back on demand.
-        let b = store.put_bytes(Kind::Upload, &[b'b'; 100]).await.expect("b");
+        let b = store
+            .put_bytes(Kind::Upload, &[b'b'; 100])
+            .await
+            .expect("b");
         store.ensure(&[(Kind::Upload, &a)]).await.expect("touch a");
-        let c = store.put_bytes(Kind::GroundTruth, &[b'c'; 100]).await.expect("c");
+        let c = store
+            .put_bytes(Kind::GroundTruth, &[b'c'; 100])
+            .await
+            .expect("c");
         let cache = store.cache.as_ref().expect("cache");
         assert_eq!(cache.bytes(), 200);
-        assert!(!store.path(Kind::Upload, &b).exists(), "b was least recently used");
+        assert!(
+            !store.path(Kind::Upload, &b).exists(),
+            "b was least recently used"
+        );
         assert!(store.path(Kind::Upload, &a).exists());
         assert!(store.path(Kind::GroundTruth, &c).exists());
         store.ensure(&[(Kind::Upload, &b)]).await.expect("b again");
-        assert_eq!(std::fs::read(store.path(Kind::Upload, &b)).expect("read"), [b'b'; 100]);
+        assert_eq!(
+            std::fs::read(store.path(Kind::Upload, &b)).expect("read"),
+            [b'b'; 100]
+        );
 
         // A reopened store finds its copies (and the limit) again.
         drop(store);

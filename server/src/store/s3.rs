@@ -35,6 +35,14 @@ pub struct S3Options {
     pub allow_http: bool,
 }
 
+/// Makes rustls on ring the process's TLS provider (an S3 client needs one); a provider
+/// installed earlier is kept. rustls deprecates ring's provider for lacking post-quantum key
+/// exchange (aws-lc has it); ring is kept for its small build (aws-lc is a large C library).
+pub fn install_tls() {
+    #[allow(deprecated)]
+    let _ = rustls::crypto::ring::default_provider().install_default();
+}
+
 /// Files in an S3 bucket.
 #[derive(Debug)]
 pub struct S3Blobs {
@@ -48,12 +56,7 @@ impl S3Blobs {
     /// # Errors
     /// A message naming what is wrong with the options or the credentials.
     pub fn new(options: S3Options) -> Result<Self, String> {
-        // TLS through rustls on ring; a provider installed earlier in the process is kept.
-        // rustls deprecates ring's provider for lacking post-quantum key exchange (aws-lc has
-        // it); ring is kept for its small build, which matters more for traffic to a bucket
-        // than post-quantum secrecy (see the README's notes on the scaled setup).
-        #[allow(deprecated)]
-        let _ = rustls::crypto::ring::default_provider().install_default();
+        install_tls();
         let mut builder = AmazonS3Builder::from_env()
             .with_bucket_name(&options.bucket)
             .with_allow_http(options.allow_http)
@@ -96,7 +99,8 @@ impl S3Blobs {
     async fn upload(&self, path: &ObjectPath, file: &TempPath) -> io::Result<()> {
         let mut src = tokio::fs::File::open(file).await?;
         // Multipart past 10 MiB, one request below.
-        let mut dest = object_store::buffered::BufWriter::new(Arc::clone(&self.store), path.clone());
+        let mut dest =
+            object_store::buffered::BufWriter::new(Arc::clone(&self.store), path.clone());
         let copied = tokio::io::copy(&mut src, &mut dest).await;
         let done = match copied {
             Ok(_) => dest.shutdown().await,
@@ -110,7 +114,11 @@ impl S3Blobs {
 }
 
 impl BlobStore for S3Blobs {
-    fn put<'a>(&'a self, key: &'a str, file: TempPath) -> BoxFuture<'a, io::Result<Option<TempPath>>> {
+    fn put<'a>(
+        &'a self,
+        key: &'a str,
+        file: TempPath,
+    ) -> BoxFuture<'a, io::Result<Option<TempPath>>> {
         Box::pin(async move {
             let path = self.path(key);
             // Same key, same bytes: an object already there is not sent again.
