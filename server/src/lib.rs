@@ -159,6 +159,7 @@ pub async fn serve_state(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ApiError> {
     let addr = listener.local_addr().map_err(ApiError::internal)?;
+    state.lock_data_dir()?;
     let leftovers = state.store.clear_tmp().map_err(ApiError::internal)?;
     if leftovers > 0 {
         tracing::info!(

@@ -28,9 +28,9 @@ pub struct AppState {
     pub hashing: Arc<crate::auth::passwords::Hashing>,
     /// Parsed ground truths, for the worker and the trajectory plots.
     pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
-    /// The exclusive lock on `DATA_DIR/.lock`, held while the process runs (PostgreSQL or a
-    /// bucket: see [`AppState::open`]).
-    pub data_dir_lock: Option<Arc<std::fs::File>>,
+    /// The exclusive lock on `DATA_DIR/.lock` of a `serve` or `worker` process, held while
+    /// it runs (see [`AppState::lock_data_dir`]).
+    data_dir_lock: Arc<std::sync::OnceLock<std::fs::File>>,
     /// Whether this process's notification listener runs.
     listening: Arc<std::sync::atomic::AtomicBool>,
 }
@@ -92,17 +92,9 @@ impl AppState {
             .store
             .open(&config.data_dir)
             .map_err(crate::error::ApiError::Unavailable)?;
-        // With a shared database or bucket the data directory is this process's scratch
-        // space: another process using it would have its uploads in progress removed by
-        // `clear_tmp`. With SQLite and local files, `serve` and `worker` share it by design.
-        let data_dir_lock = if db.engine() == crate::db::Engine::Postgres || store.is_remote() {
-            Some(Arc::new(lock_data_dir(&config.data_dir)?))
-        } else {
-            None
-        };
         tracing::info!(store = %store.describe(), "file store opened");
         Ok(Self {
-            data_dir_lock,
+            data_dir_lock: Arc::default(),
             listening: Arc::default(),
             limiter: Arc::new(if db.engine() == crate::db::Engine::Postgres {
                 crate::ratelimit::RateLimiter::shared(Arc::clone(&clock), db.clone())
@@ -119,6 +111,22 @@ impl AppState {
             ground_truths: Arc::default(),
             hashing: Arc::default(),
         })
+    }
+
+    /// For `serve` and `worker`, before they touch `tmp/`: with a shared database or bucket
+    /// the data directory is this process's scratch space, and another process using it would
+    /// have its uploads in progress removed by `clear_tmp`; so it is locked, and a second
+    /// process is refused. With SQLite and local files, `serve` and `worker` share it by
+    /// design, and nothing is locked. The `admin`, `backup` and `migrate` commands never lock.
+    ///
+    /// # Errors
+    /// 503 naming the directory when another process holds it.
+    pub fn lock_data_dir(&self) -> Result<(), crate::error::ApiError> {
+        if self.db.engine() == crate::db::Engine::Postgres || self.store.is_remote() {
+            let file = lock_data_dir(&self.config.data_dir)?;
+            let _ = self.data_dir_lock.set(file);
+        }
+        Ok(())
     }
 
     /// After a write that can change a leaderboard (its commit done): this process's

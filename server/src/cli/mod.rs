@@ -199,6 +199,9 @@ pub fn run(cli: Cli) -> ExitCode {
                     Ok(s) => s,
                     Err(e) => return fail(e),
                 };
+                if let Err(e) = state.lock_data_dir() {
+                    return fail(e);
+                }
                 let cancel = tokio_util::sync::CancellationToken::new();
                 let stop = cancel.clone();
                 tokio::spawn(async move {
