@@ -2,10 +2,12 @@
 """Scoring throughput: submissions scored per minute with 1, 2 and 4 `slamboard worker`
 processes (release build) on one 127.0.0.1 server (SQLite, local files: the workers share its
 data directory). Each submission has three real sequences (TUM fr1/xyz, TUM fr2/desk, EuRoC
-V1_02: 3,000 + 2,900 + 1,700 estimated poses against 2,990 to 16,700 GT poses). All are queued
-before the workers start; the time is from their start to the last `done`.
+V1_02: 3,000 + 2,900 + 1,700 estimated poses against 2,990 to 16,700 GT poses) and one
+synthetic sequence of POSES poses (bench/gen_pair.py), which makes a job long enough for the
+workers' number to matter (the real ones alone take ~10 ms a job). All are queued before the
+workers start; the time is from their start to the last `done`.
 
-usage: bench/throughput.py [SUBMISSIONS] [WORKERS...]   (defaults: 40, then 1 2 4)
+usage: bench/throughput.py [SUBMISSIONS] [POSES] [WORKERS...]   (defaults: 40, 200000, 1 2 4)
 
 Standard library only. Scoring is CPU-bound: it scales with workers until the cores run out
 (`nproc`); past that, more workers only share the same cores.
@@ -15,18 +17,25 @@ import json, os, subprocess, sys, tempfile, time
 from benchlib import call, multipart, start_server
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 40
-COUNTS = [int(a) for a in sys.argv[2:]] or [1, 2, 4]
+POSES = int(sys.argv[2]) if len(sys.argv) > 2 else 200_000
+COUNTS = [int(a) for a in sys.argv[3:]] or [1, 2, 4]
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 real = os.path.join(root, "..", "shared", "data", "real")
 subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "slamboard-server"], cwd=root, check=True)
 binary = os.path.join(root, "target", "release", "slamboard")
 SEQS = [("fr1", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt"),
         ("fr2", "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt"),
-        ("v102", "V102_groundtruth.csv", "V102.txt")]
+        ("v102", "V102_groundtruth.csv", "V102.txt"),
+        ("big", None, None)]
+
+
+synthetic = tempfile.mkdtemp()
+subprocess.run([sys.executable, os.path.join(root, "bench", "gen_pair.py"), str(POSES), synthetic], check=True)
 
 
 def read(name):
-    with open(os.path.join(real, name), "rb") as f:
+    path = name if os.path.isabs(name) else os.path.join(real, name)
+    with open(path, "rb") as f:
         return f.read()
 
 
@@ -71,7 +80,8 @@ def run(workers):
         return elapsed
 
 
-print(f"{N} submissions x {len(SEQS)} sequences, {os.cpu_count()} cores")
+SEQS[-1] = ("big", os.path.join(synthetic, "gt.txt"), os.path.join(synthetic, "est.txt"))
+print(f"{N} submissions x {len(SEQS)} sequences ({POSES} synthetic poses), {os.cpu_count()} cores")
 print(f"{'workers':>7} {'seconds':>8} {'per minute':>11} {'speed-up':>9}")
 base_rate = None
 for w in COUNTS:

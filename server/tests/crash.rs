@@ -673,10 +673,10 @@ mod scaleout {
             Some(300),
         );
 
-        // 12 uploads alternating between the replicas; every other one is sent twice at the
+        // 10 uploads alternating between the replicas; every other one is sent twice at the
         // same moment, to both replicas, with one Idempotency-Key: one submission each.
         let mut ids = Vec::new();
-        for i in 0..12 {
+        for i in 0..10 {
             let (first, second) = if i % 2 == 0 { (&a, &b) } else { (&b, &a) };
             let key = format!("key-{i}");
             let send = |base: &String| {
@@ -733,19 +733,50 @@ mod scaleout {
                 }
                 pool.close().await;
             }
-            if i == 8 {
-                // Replica B dies while the queue drains, and comes back.
+            if i == 7 {
+                // Replica B dies in the middle of an upload, while the queue drains, and
+                // comes back: the half-sent upload leaves nothing behind.
+                use tokio::io::AsyncWriteExt;
+                let est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");
+                let head = format!(
+                    "POST /api/v1/tracks/t/submissions HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {beta}\r\n\
+                     Content-Type: multipart/form-data; boundary=XyZ\r\nContent-Length: {}\r\n\r\n\
+                     --XyZ\r\nContent-Disposition: form-data; name=\"file\"; filename=\"fr1.txt\"\r\n\r\n",
+                    est.len() * 2
+                );
+                let mut half = tokio::net::TcpStream::connect(("127.0.0.1", pb))
+                    .await
+                    .expect("connect");
+                half.write_all(head.as_bytes()).await.expect("head");
+                half.write_all(&est[..est.len() / 2])
+                    .await
+                    .expect("half the body");
+                let tmp = root.path().join("b/tmp");
+                let started = Instant::now();
+                while std::fs::read_dir(&tmp).map_or(0, Iterator::count) == 0 {
+                    assert!(
+                        started.elapsed() < Duration::from_secs(10),
+                        "the upload never reached tmp/"
+                    );
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
                 if let Some(r) = rb.take() {
                     r.kill9();
                 }
+                drop(half);
                 rb = Some(replica(&root.path().join("b"), pb, &db, &moto.url, false));
                 wait_healthy(&http, &b).await;
+                assert_eq!(
+                    std::fs::read_dir(&tmp).map_or(0, Iterator::count),
+                    0,
+                    "the half upload was cleared"
+                );
             }
         }
         let pool = pg(&db).await;
         assert_eq!(
             scalar(&pool, "SELECT COUNT(*) FROM submissions").await,
-            12,
+            10,
             "no submission lost or doubled"
         );
         let started = Instant::now();
@@ -754,7 +785,7 @@ mod scaleout {
             "SELECT COUNT(*) FROM submissions WHERE status = 'done'",
         )
         .await
-            < 12
+            < 10
         {
             assert!(
                 started.elapsed() < Duration::from_secs(90),
@@ -768,12 +799,12 @@ mod scaleout {
                 "SELECT COUNT(*) FROM results r JOIN submissions s ON s.scoring_id = r.scoring_id"
             )
             .await,
-            12,
+            10,
             "one current result per submission and sequence"
         );
         assert_eq!(
             scalar(&pool, "SELECT COUNT(*) FROM jobs WHERE state = 'done'").await,
-            12
+            10
         );
         assert_eq!(
             scalar(&pool, "SELECT COUNT(*) FROM jobs WHERE attempts = 2").await,
