@@ -36,7 +36,10 @@ pub struct AppState {
 }
 
 /// Takes the exclusive lock on `data_dir/.lock`, or says which directory is in use.
-fn lock_data_dir(data_dir: &std::path::Path) -> Result<std::fs::File, crate::error::ApiError> {
+///
+/// # Errors
+/// 503 naming the directory when another process holds it.
+pub fn lock_dir(data_dir: &std::path::Path) -> Result<std::fs::File, crate::error::ApiError> {
     let path = data_dir.join(".lock");
     let file = std::fs::OpenOptions::new()
         .create(true)
@@ -123,7 +126,7 @@ impl AppState {
     /// 503 naming the directory when another process holds it.
     pub fn lock_data_dir(&self) -> Result<(), crate::error::ApiError> {
         if self.db.engine() == crate::db::Engine::Postgres || self.store.is_remote() {
-            let file = lock_data_dir(&self.config.data_dir)?;
+            let file = lock_dir(&self.config.data_dir)?;
             let _ = self.data_dir_lock.set(file);
         }
         Ok(())

@@ -1391,17 +1391,27 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
             route.method,
             route.path
         );
-        let ok =
-            &op["responses"][route.status.to_string()]["content"]["application/json"]["schema"];
-        assert!(
-            ok.get("$ref").is_some()
-                || ok.get("items").is_some()
-                || route.path == "/api/openapi.json",
-            "{} {} has a response schema: {ok}",
-            route.method,
-            route.path
-        );
-        assert!(resolves(ok), "{} {}: {ok}", route.method, route.path);
+        let content = &op["responses"][route.status.to_string()]["content"];
+        if route.also.contains(&slamboard_server::routes::BINARY) {
+            assert_eq!(
+                content[slamboard_server::routes::BINARY]["schema"]["format"],
+                "binary",
+                "{} {} is a file",
+                route.method,
+                route.path
+            );
+        } else {
+            let ok = &content["application/json"]["schema"];
+            assert!(
+                ok.get("$ref").is_some()
+                    || ok.get("items").is_some()
+                    || route.path == "/api/openapi.json",
+                "{} {} has a response schema: {ok}",
+                route.method,
+                route.path
+            );
+            assert!(resolves(ok), "{} {}: {ok}", route.method, route.path);
+        }
         let takes_body = !matches!(route.body, slamboard_server::routes::BodyKind::None);
         let request = &op["requestBody"]["content"];
         if takes_body {
@@ -2377,4 +2387,259 @@ async fn every_sql_text_of_the_db_module_prepares_on_both_engines() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+fn sha256_of(name: &str) -> String {
+    use sha2::Digest;
+    hex::encode(sha2::Sha256::digest(
+        std::fs::read(data(name)).expect("file"),
+    ))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_worker_api_serves_only_the_held_job_s_files_and_refuses_stale_completions() {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    app.create_track(&org, json!({"slug": "u", "name": "Other"}))
+        .await;
+    let r = app
+        .add_sequence(&org, "u", "v", "geometric", "V102_groundtruth.csv")
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    let sa = app
+        .submit(&a, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "a")
+        .await
+        .id();
+    app.clock.advance(1);
+    let sb = app
+        .submit(
+            &b,
+            &track,
+            &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")],
+            "b",
+        )
+        .await
+        .id();
+    let worker_token = |name: &'static str| {
+        let (app, org) = (&app, org.clone());
+        async move {
+            let r = app
+                .json(
+                    "POST",
+                    "/api/v1/worker-tokens",
+                    Some(&org),
+                    json!({"name": name}),
+                )
+                .await;
+            assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+            let v = r.json();
+            assert!(v["token"].as_str().expect("token").starts_with("slbw_"));
+            v["token"].as_str().expect("token").to_owned()
+        }
+    };
+    let (w1, w2) = (worker_token("lab-1").await, worker_token("lab-2").await);
+    let listed = app.get("/api/v1/worker-tokens", Some(&org)).await.text();
+    assert!(
+        listed.contains("lab-1") && !listed.contains(&w1),
+        "names listed, secrets never"
+    );
+
+    // W1 claims the older submission and reads exactly its files and its track's GT.
+    let claim = |token: &String| {
+        let (app, token) = (&app, token.clone());
+        async move {
+            app.json("POST", "/api/v1/worker/claim", Some(&token), json!({}))
+                .await
+        }
+    };
+    let c1 = claim(&w1).await.json()["job"].clone();
+    assert_eq!(c1["submission_id"], sa.as_str(), "{c1}");
+    assert_eq!(
+        c1["job"]["files"][0]["sha256"],
+        sha256_of("freiburg1_xyz-rgbdslam.txt")
+    );
+    let file = |token: &str, sha: String| {
+        let path = format!("/api/v1/worker/files/{sha}");
+        let token = token.to_owned();
+        let app = &app;
+        async move { app.get(&path, Some(&token)).await }
+    };
+    let got = file(&w1, sha256_of("freiburg1_xyz-rgbdslam.txt")).await;
+    assert_eq!(got.status, StatusCode::OK);
+    assert_eq!(
+        got.body,
+        std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("file")
+    );
+    let gt = file(&w1, sha256_of("freiburg1_xyz-groundtruth.txt")).await;
+    assert_eq!(gt.status, StatusCode::OK);
+    assert_eq!(
+        gt.body,
+        std::fs::read(data("freiburg1_xyz-groundtruth.txt")).expect("gt")
+    );
+    // Not another job's file, not another track's GT.
+    assert_eq!(
+        file(&w1, sha256_of("freiburg1_xyz-rgbdslam_drift.txt"))
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        file(&w1, sha256_of("V102_groundtruth.csv")).await.status,
+        StatusCode::NOT_FOUND
+    );
+
+    // W2 takes the other job; neither reads the other's submission file.
+    let c2 = claim(&w2).await.json()["job"].clone();
+    assert_eq!(c2["submission_id"], sb.as_str());
+    assert_eq!(
+        file(&w2, sha256_of("freiburg1_xyz-rgbdslam.txt"))
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        file(&w2, sha256_of("freiburg1_xyz-rgbdslam_drift.txt"))
+            .await
+            .status,
+        StatusCode::OK
+    );
+    assert!(
+        claim(&w1).await.json()["job"].is_null(),
+        "nothing else queued"
+    );
+
+    let lease = |c: &serde_json::Value| json!({"submission_id": c["submission_id"], "lease_token": c["lease_token"]});
+    let beat = app
+        .json("POST", "/api/v1/worker/heartbeat", Some(&w1), lease(&c1))
+        .await;
+    assert_eq!(beat.status, StatusCode::OK, "{}", beat.text());
+    // Another worker's claim is not W1's to extend or complete.
+    assert_eq!(
+        app.json("POST", "/api/v1/worker/heartbeat", Some(&w1), lease(&c2))
+            .await
+            .status,
+        StatusCode::CONFLICT
+    );
+    // Results for a sequence the job does not have are refused.
+    let mut bogus = lease(&c1);
+    bogus["outcome"] = json!({"scored": [{"sequence_id": 999_999, "status": "done", "error": null, "error_detail": null, "ate": 1.0, "r_p": null, "r_r": null, "report": null}]});
+    assert_eq!(
+        app.json("POST", "/api/v1/worker/complete", Some(&w1), bogus)
+            .await
+            .status,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+
+    // W1 goes quiet past its lease: W2's next claim takes the job over (attempt 2).
+    app.clock.advance(31_000);
+    let mut done_b = lease(&c2);
+    done_b["outcome"] = json!({"failed": "remote says no"});
+    let r = app
+        .json("POST", "/api/v1/worker/complete", Some(&w2), done_b.clone())
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(r.json()["ok"], true);
+    let again = app
+        .json("POST", "/api/v1/worker/complete", Some(&w2), done_b)
+        .await;
+    assert_eq!(
+        again.status,
+        StatusCode::OK,
+        "a repeated completion is answered, not stored twice"
+    );
+    assert_eq!(again.json()["ok"], false);
+    let c3 = claim(&w2).await.json()["job"].clone();
+    assert_eq!(c3["submission_id"], sa.as_str());
+    assert_eq!(c3["attempts"], 2);
+    // W1's late completion and heartbeat are stale; its file access ended with the lease.
+    let mut late = lease(&c1);
+    late["outcome"] = json!({"failed": "late"});
+    let r = app
+        .json("POST", "/api/v1/worker/complete", Some(&w1), late)
+        .await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "{}", r.text());
+    assert!(r.text().contains("stale lease"), "{}", r.text());
+    assert_eq!(
+        app.json("POST", "/api/v1/worker/heartbeat", Some(&w1), lease(&c1))
+            .await
+            .status,
+        StatusCode::CONFLICT
+    );
+    assert_eq!(
+        file(&w1, sha256_of("freiburg1_xyz-rgbdslam.txt"))
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        file(&w2, sha256_of("freiburg1_xyz-rgbdslam.txt"))
+            .await
+            .status,
+        StatusCode::OK
+    );
+    assert_eq!(app.submission(&sb, &b).await["status"], "failed");
+
+    // A revoked token is refused at once.
+    let id: i64 = app
+        .scalar("SELECT id FROM worker_tokens WHERE name = 'lab-1'")
+        .await;
+    assert_eq!(
+        app.json(
+            "DELETE",
+            &format!("/api/v1/worker-tokens/{id}"),
+            Some(&org),
+            json!({})
+        )
+        .await
+        .status,
+        StatusCode::OK
+    );
+    assert_eq!(claim(&w1).await.status, StatusCode::UNAUTHORIZED);
+
+    // W2 gives its job back; a real remote worker (over TCP, its own cache) then scores it
+    // with the numbers the in-process evaluator gives.
+    let r = app
+        .json("POST", "/api/v1/worker/release", Some(&w2), lease(&c3))
+        .await;
+    assert_eq!(r.json()["ok"], true);
+    let served = app.serve_tcp().await;
+    let cache = tempfile::tempdir().expect("cache");
+    let remote = slamboard_server::queue::remote::RemoteWorker::new(
+        &served.base(),
+        &w2,
+        cache.path(),
+        1 << 30,
+    )
+    .expect("remote worker");
+    let cancel = CancellationToken::new();
+    let running = tokio::spawn(remote.run(cancel.clone()));
+    let started = std::time::Instant::now();
+    while app.submission(&sa, &a).await["status"] != "done" {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the remote worker did not finish"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    cancel.cancel();
+    running.await.expect("joins").expect("runs");
+    let stored: f64 = app
+        .text(&format!(
+            "SELECT CAST(r.ate AS TEXT) FROM results r JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id = '{sa}'"
+        ))
+        .await
+        .parse()
+        .expect("a number");
+    let expected = library_ate("freiburg1_xyz-groundtruth.txt", FR1_EST);
+    assert!(
+        (stored - expected).abs() <= 1e-9 * expected,
+        "{stored} vs {expected}"
+    );
+    assert!(
+        cache.path().join("cache/uploads").exists(),
+        "the files came through the worker's cache"
+    );
 }

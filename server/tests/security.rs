@@ -122,6 +122,41 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         .filter_map(|t| t["id"].as_i64())
         .collect();
     let (tok_api, tok_page) = (ids[0], ids[1]);
+    let worker_token = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            json!({"name": "matrix"}),
+        )
+        .await
+        .json()["token"]
+        .as_str()
+        .expect("worker token")
+        .to_owned();
+    let spare_worker = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            json!({"name": "spare"}),
+        )
+        .await
+        .json()["id"]
+        .as_i64()
+        .expect("id");
+    let spare_page = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            json!({"name": "spare-page"}),
+        )
+        .await
+        .json()["id"]
+        .as_i64()
+        .expect("id");
+    let lease = || json_body(json!({"submission_id": "0".repeat(24), "lease_token": 1}));
     let bearer = [None, Some(b.clone()), Some(a.clone()), Some(org.clone())];
     let cookies = [
         None,
@@ -325,6 +360,74 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             none(),
             [401, 403, 403, 200],
         ),
+        row(
+            "POST",
+            "/api/v1/worker-tokens",
+            "/api/v1/worker-tokens",
+            false,
+            json_body(json!({"name": "w"})),
+            [401, 403, 403, 201],
+        ),
+        row(
+            "GET",
+            "/api/v1/worker-tokens",
+            "/api/v1/worker-tokens",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "DELETE",
+            "/api/v1/worker-tokens/{id}",
+            format!("/api/v1/worker-tokens/{spare_worker}"),
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        // The worker API: worker tokens only (people's tokens are 403; see the worker column
+        // below).
+        row(
+            "POST",
+            "/api/v1/worker/claim",
+            "/api/v1/worker/claim",
+            false,
+            none(),
+            [401, 403, 403, 403],
+        ),
+        row(
+            "POST",
+            "/api/v1/worker/heartbeat",
+            "/api/v1/worker/heartbeat",
+            false,
+            lease(),
+            [401, 403, 403, 403],
+        ),
+        row(
+            "POST",
+            "/api/v1/worker/complete",
+            "/api/v1/worker/complete",
+            false,
+            json_body(
+                json!({"submission_id": "0".repeat(24), "lease_token": 1, "outcome": {"failed": "x"}}),
+            ),
+            [401, 403, 403, 403],
+        ),
+        row(
+            "POST",
+            "/api/v1/worker/release",
+            "/api/v1/worker/release",
+            false,
+            lease(),
+            [401, 403, 403, 403],
+        ),
+        row(
+            "GET",
+            "/api/v1/worker/files/{sha256}",
+            format!("/api/v1/worker/files/{}", "0".repeat(64)),
+            false,
+            none(),
+            [401, 403, 403, 403],
+        ),
         // ---- pages (session cookie; 303 to /login when anonymous) ----
         row("GET", "/", "/", true, none(), [200, 200, 200, 200]),
         row(
@@ -481,6 +584,22 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             [303, 403, 403, 303],
         ),
         row(
+            "POST",
+            "/admin/worker-tokens",
+            "/admin/worker-tokens",
+            true,
+            form(|_| "name=page-worker".into()),
+            [303, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/admin/worker-tokens/{id}/revoke",
+            format!("/admin/worker-tokens/{spare_page}/revoke"),
+            true,
+            none(),
+            [303, 403, 403, 303],
+        ),
+        row(
             "GET",
             "/static/style.css",
             "/static/style.css",
@@ -606,6 +725,36 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
                     wrong.push(format!("{} {} as {role}: no {h} header", r.method, r.path));
                 }
             }
+        }
+    }
+    // The worker column: a worker token opens the worker API and nothing else. Every worker
+    // route accepts it; on every other route it is no credential (401, or what anonymous
+    // callers get; a page, which reads cookies only, answers as to anonymous). Only the
+    // repeatable rows: GETs and the worker routes.
+    let worker_header = [("authorization", format!("Bearer {worker_token}"))];
+    for r in rows
+        .iter()
+        .filter(|r| r.method == "GET" || r.template.starts_with("/api/v1/worker/"))
+    {
+        let (ct, body) = (r.body)("worker");
+        let got = app
+            .with_headers(r.method, &r.path, &worker_header, ct.as_deref(), body)
+            .await
+            .status
+            .as_u16();
+        let anonymous = r.expect[0];
+        let ok = if r.template.starts_with("/api/v1/worker/") {
+            ![401, 403].contains(&got)
+        } else if r.page {
+            got == anonymous
+        } else {
+            got == 401 || got == anonymous
+        };
+        if !ok {
+            wrong.push(format!(
+                "{} {} with a worker token: {got} (anonymous: {anonymous})",
+                r.method, r.path
+            ));
         }
     }
     assert!(

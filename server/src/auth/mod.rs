@@ -5,6 +5,7 @@
 
 pub mod accounts;
 pub mod passwords;
+pub mod workers;
 
 pub use passwords::{Hashing, hash_password, verify_password};
 

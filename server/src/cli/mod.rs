@@ -28,9 +28,11 @@ pub enum Command {
     /// Evaluate one estimate against one ground truth with exactly the server's code.
     Eval(eval::EvalArgs),
     /// Run the web server with an in-process evaluator worker.
-    Serve(ServeConfig),
-    /// Run an evaluator worker only, on the same data directory as a server.
-    Worker(ServeConfig),
+    Serve(Box<ServeConfig>),
+    /// Run an evaluator worker only: on the server's database and files (the same data
+    /// directory with SQLite, or the same PostgreSQL and bucket), or with `--server URL`
+    /// through the worker API only (token in SLAMBOARD_WORKER_TOKEN).
+    Worker(Box<WorkerArgs>),
     /// Administration: organisers and tracks.
     Admin(AdminArgs),
     /// Write a consistent copy of the database while the server runs (SQLite; on
@@ -49,6 +51,18 @@ pub enum Command {
     Status(client::StatusArgs),
     /// Print a track's leaderboard as a table, CSV, JSON or LaTeX.
     Leaderboard(client::LeaderboardArgs),
+}
+
+/// `slamboard worker`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkerArgs {
+    #[command(flatten)]
+    pub config: ServeConfig,
+    /// Work through this server's worker API (`https://board.example.org`) instead of its
+    /// database: the worker then needs only HTTP(S) and a worker token (in
+    /// SLAMBOARD_WORKER_TOKEN); `--data-dir` holds its cache of the jobs' files.
+    #[arg(long = "server", env = "SLAMBOARD_WORKER_SERVER")]
+    pub server: Option<String>,
 }
 
 /// Where the database is: the data directory's SQLite file, or a PostgreSQL URL.
@@ -123,6 +137,13 @@ pub enum AdminCommand {
         #[arg(long, required = true)]
         password_stdin: bool,
     },
+    /// Worker tokens of remote evaluator workers (`slamboard worker --server URL`).
+    WorkerToken {
+        #[command(flatten)]
+        db: DbArgs,
+        #[command(subcommand)]
+        action: WorkerTokenAction,
+    },
     /// Create a track with the SPEC defaults (edit it further through the API).
     CreateTrack {
         #[command(flatten)]
@@ -133,6 +154,23 @@ pub enum AdminCommand {
         name: String,
         #[arg(long, default_value = "")]
         modality: String,
+    },
+}
+
+/// `slamboard admin worker-token ...`.
+#[derive(Debug, Subcommand)]
+pub enum WorkerTokenAction {
+    /// Create a token (printed once) for the worker called NAME.
+    Create {
+        #[arg(long)]
+        name: String,
+    },
+    /// List the tokens (never their secrets).
+    List,
+    /// Revoke a token by its id.
+    Revoke {
+        #[arg(long)]
+        id: i64,
     },
 }
 
@@ -182,18 +220,22 @@ pub fn run(cli: Cli) -> ExitCode {
                     Ok(l) => l,
                     Err(e) => return fail(format!("cannot listen on {}: {e}", config.bind)),
                 };
-                match crate::run(config, listener, crate::shutdown_signal()).await {
+                match crate::run(*config, listener, crate::shutdown_signal()).await {
                     Ok(()) => ExitCode::SUCCESS,
                     Err(e) => fail(e),
                 }
             })
         }
-        Command::Worker(config) => {
+        Command::Worker(args) => {
+            let WorkerArgs { config, server } = *args;
             init_tracing(config.log_format);
             let rt = match runtime() {
                 Ok(rt) => rt,
                 Err(e) => return fail(e),
             };
+            if let Some(server) = server {
+                return rt.block_on(remote_worker(&server, &config));
+            }
             rt.block_on(async move {
                 let state = match AppState::open(config, Arc::new(SystemClock)).await {
                     Ok(s) => s,
@@ -301,6 +343,41 @@ pub fn run(cli: Cli) -> ExitCode {
     }
 }
 
+/// `slamboard worker --server URL`.
+async fn remote_worker(server: &str, config: &ServeConfig) -> ExitCode {
+    let Ok(token) = std::env::var("SLAMBOARD_WORKER_TOKEN") else {
+        return fail(
+            "set SLAMBOARD_WORKER_TOKEN to a worker token (organisers create them: slamboard admin worker-token create, or the admin page)",
+        );
+    };
+    if let Err(e) = std::fs::create_dir_all(&config.data_dir) {
+        return fail(format!("data directory {}: {e}", config.data_dir.display()));
+    }
+    let _lock = match crate::state::lock_dir(&config.data_dir) {
+        Ok(l) => l,
+        Err(e) => return fail(e),
+    };
+    let worker = match crate::queue::remote::RemoteWorker::new(
+        server,
+        token.trim(),
+        &config.data_dir,
+        config.store.cache_limit_mb.saturating_mul(1024 * 1024),
+    ) {
+        Ok(w) => w,
+        Err(e) => return fail(e),
+    };
+    let cancel = tokio_util::sync::CancellationToken::new();
+    let stop = cancel.clone();
+    tokio::spawn(async move {
+        crate::shutdown_signal().await;
+        stop.cancel();
+    });
+    match worker.run(cancel).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
 fn admin(args: AdminArgs) -> ExitCode {
     let rt = match runtime() {
         Ok(rt) => rt,
@@ -308,9 +385,9 @@ fn admin(args: AdminArgs) -> ExitCode {
     };
     rt.block_on(async move {
         let db = match &args.command {
-            AdminCommand::CreateOrganiser { db, .. } | AdminCommand::CreateTrack { db, .. } => {
-                db.config()
-            }
+            AdminCommand::CreateOrganiser { db, .. }
+            | AdminCommand::CreateTrack { db, .. }
+            | AdminCommand::WorkerToken { db, .. } => db.config(),
         };
         let state = match AppState::open(db, Arc::new(SystemClock)).await {
             Ok(s) => s,
@@ -327,6 +404,7 @@ fn admin(args: AdminArgs) -> ExitCode {
                     .await
                     .map(|()| format!("organiser '{username}' ready"))
             }
+            AdminCommand::WorkerToken { action, .. } => worker_token(&state, action).await,
             AdminCommand::CreateTrack {
                 slug,
                 name,
@@ -353,6 +431,54 @@ fn admin(args: AdminArgs) -> ExitCode {
             Err(e) => fail(e.public_message()),
         }
     })
+}
+
+/// `slamboard admin worker-token ...`: what to print.
+async fn worker_token(
+    state: &AppState,
+    action: WorkerTokenAction,
+) -> Result<String, crate::error::ApiError> {
+    use crate::db::worker_tokens;
+    match action {
+        WorkerTokenAction::Create { name } => {
+            let (id, token) = crate::auth::workers::create(state, &name, None).await?;
+            Ok(format!(
+                "worker token {id} for '{}' (shown once): {token}",
+                name.trim()
+            ))
+        }
+        WorkerTokenAction::List => {
+            let rows = worker_tokens::list(&state.db).await?;
+            let mut out = format!(
+                "{:>4}  {:<24} {:<14} {:<24} {}",
+                "id", "name", "prefix", "created", "state"
+            );
+            for t in rows {
+                let state = if t.revoked_at.is_some() {
+                    "revoked"
+                } else {
+                    "live"
+                };
+                out.push_str(&format!(
+                    "\n{:>4}  {:<24} {:<14} {:<24} {state}",
+                    t.id,
+                    t.name,
+                    t.prefix,
+                    crate::clock::rfc3339(t.created_at)
+                ));
+            }
+            Ok(out)
+        }
+        WorkerTokenAction::Revoke { id } => {
+            if worker_tokens::revoke(&state.db, id, state.now()).await? {
+                Ok(format!("worker token {id} revoked"))
+            } else {
+                Err(crate::error::ApiError::NotFound(format!(
+                    "no live worker token {id}"
+                )))
+            }
+        }
+    }
 }
 
 /// Creates an organiser, or gives an existing user the role and this password.

@@ -213,6 +213,21 @@ pub const TABLES: &[Table] = &[
         identity: None,
     },
     Table {
+        name: "worker_tokens",
+        columns: &[
+            ("id", Int),
+            ("name", Text),
+            ("token_hash", Text),
+            ("prefix", Text),
+            ("created_by", Int),
+            ("created_at", Int),
+            ("last_used_at", Int),
+            ("revoked_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
+    },
+    Table {
         name: "jobs",
         columns: &[
             ("submission_id", Text),
@@ -225,6 +240,7 @@ pub const TABLES: &[Table] = &[
             ("enqueued_at", Int),
             ("started_at", Int),
             ("finished_at", Int),
+            ("worker_token_id", Int),
         ],
         order: "rowid",
         identity: None,

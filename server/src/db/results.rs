@@ -7,8 +7,8 @@ use crate::db::{Ex, Tx};
 
 use crate::domain::ResultStatus;
 
-/// A result to store.
-#[derive(Debug, Clone, PartialEq)]
+/// A result to store (also what a remote worker sends back).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct NewResult {
     pub sequence_id: i64,
     pub status: ResultStatus,

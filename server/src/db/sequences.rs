@@ -3,8 +3,10 @@
 use crate::db::Ex;
 use slamboard_evaluator::formats::Format;
 
-/// A row of `sequences`.
-#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+/// A row of `sequences` (also what a remote worker is sent of its job's sequences).
+#[derive(
+    Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 pub struct SequenceRow {
     pub id: i64,
     pub track_id: i64,
@@ -13,6 +15,7 @@ pub struct SequenceRow {
     pub category: String,
     pub description: String,
     #[sqlx(try_from = "String")]
+    #[schema(value_type = String)]
     pub gt_format: Format,
     pub gt_sha256: String,
     pub times_sha256: Option<String>,

@@ -99,12 +99,15 @@ pub async fn insert_file(
 }
 
 /// An uploaded file with its sequence's slug.
-#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+#[derive(
+    Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize, serde::Deserialize, utoipa::ToSchema,
+)]
 pub struct FileRow {
     pub sequence_id: i64,
     pub slug: String,
     pub file_name: String,
     #[sqlx(try_from = "String")]
+    #[schema(value_type = String)]
     pub format: Format,
     pub sha256: String,
 }

@@ -28,6 +28,19 @@ pub async fn use_token(
         .bind(token_hash), fetch_optional)
 }
 
+/// Whether a live API token has this hash (without recording a use).
+pub async fn is_live(ex: impl Into<Ex<'_>>, token_hash: &str) -> Result<bool, sqlx::Error> {
+    let n: i64 = dual!(
+        ex,
+        sqlx::query_scalar(
+            "SELECT COUNT(*) FROM api_tokens WHERE token_hash = $1 AND revoked_at IS NULL"
+        )
+        .bind(token_hash),
+        fetch_one
+    )?;
+    Ok(n > 0)
+}
+
 /// A row of `api_tokens`, without the hash.
 #[derive(Debug, Clone, sqlx::FromRow, serde::Serialize, utoipa::ToSchema)]
 pub struct TokenRow {

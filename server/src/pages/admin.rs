@@ -22,7 +22,7 @@ use crate::upload::multipart;
 /// `GET /admin`: tracks, the create form, the queue.
 pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
     user.require_organiser()?;
-    index_page(&state, &user, None, HashMap::new()).await
+    index_page(&state, &user, None, HashMap::new(), None).await
 }
 
 async fn index_page(
@@ -30,6 +30,7 @@ async fn index_page(
     user: &PageUser,
     error: Option<String>,
     values: HashMap<String, String>,
+    new_worker_token: Option<String>,
 ) -> PageResult {
     let all: Vec<_> = tracks::list(&state.db, true)
         .await?
@@ -50,7 +51,12 @@ async fn index_page(
     } else {
         axum::http::StatusCode::OK
     };
-    let ctx = minijinja::context! { tracks => all, counts => counts, jobs => recent, error => error, values => values };
+    let workers: Vec<_> = crate::db::worker_tokens::list(&state.db)
+        .await?
+        .into_iter()
+        .map(|t| minijinja::context! { id => t.id, name => t.name, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
+        .collect();
+    let ctx = minijinja::context! { tracks => all, counts => counts, jobs => recent, error => error, values => values, workers => workers, new_worker_token => new_worker_token };
     Ok((status, render("admin.html", user, ctx)?).into_response())
 }
 
@@ -136,7 +142,7 @@ pub async fn create_track(
     match result {
         Ok(t) => Ok(see_other(&format!("/admin/tracks/{}", t.slug))),
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
-        Err(e) => index_page(&state, &user, Some(e.public_message()), f).await,
+        Err(e) => index_page(&state, &user, Some(e.public_message()), f, None).await,
     }
 }
 
@@ -266,4 +272,30 @@ pub async fn set_flags(
         crate::submissions::set_flags(&state, &id, change).await?;
     }
     Ok(see_other(&format!("/admin/tracks/{}", sub.track_slug)))
+}
+
+/// `POST /admin/worker-tokens`: a new worker token, shown once on the page that answers.
+pub async fn create_worker_token(
+    State(state): State<AppState>,
+    user: PageUser,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    let org = user.require_organiser()?;
+    let name = text(&f, "name").unwrap_or_default();
+    match crate::auth::workers::create(&state, &name, Some(org.id)).await {
+        Ok((_, token)) => index_page(&state, &user, None, HashMap::new(), Some(token)).await,
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
+        Err(e) => index_page(&state, &user, Some(e.public_message()), f, None).await,
+    }
+}
+
+/// `POST /admin/worker-tokens/{id}/revoke`.
+pub async fn revoke_worker_token(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<i64>,
+) -> PageResult {
+    user.require_organiser()?;
+    crate::db::worker_tokens::revoke(&state.db, id, state.now()).await?;
+    Ok(see_other("/admin"))
 }

@@ -454,6 +454,18 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             false,
             post(admin::set_flags),
         ),
+        (
+            "POST",
+            "/admin/worker-tokens",
+            false,
+            post(admin::create_worker_token),
+        ),
+        (
+            "POST",
+            "/admin/worker-tokens/{id}/revoke",
+            false,
+            post(admin::revoke_worker_token),
+        ),
         ("GET", "/static/style.css", false, get(style)),
         ("GET", "/static/app.js", false, get(script)),
         ("GET", "/static/docs.js", false, get(docs_script)),

@@ -7,6 +7,7 @@
 //! lost its lease cannot overwrite a newer result. An evaluator panic or a job over its time
 //! limit fails that job with a message; the worker carries on with the next.
 
+pub mod remote;
 pub mod scoring;
 
 use std::sync::Arc;
@@ -17,11 +18,14 @@ use tokio_util::sync::CancellationToken;
 use crate::db::jobs;
 use crate::db::lifecycle::{self, Claim, Final};
 use crate::db::results::{self, NewResult, ScoringRow};
+use crate::db::sequences::SequenceRow;
+use crate::db::submissions::FileRow;
 use crate::db::{sequences, submissions, tracks};
 use crate::domain::ResultStatus;
 use crate::error::ApiError;
+use crate::ground_truths::GroundTruths;
 use crate::state::AppState;
-use crate::store::Kind;
+use crate::store::{Kind, Store};
 
 /// Claims after which a job that keeps losing its worker ends `failed`.
 pub const MAX_ATTEMPTS: i64 = 3;
@@ -37,6 +41,16 @@ pub enum QueueError {
     Api(#[from] ApiError),
 }
 
+impl From<QueueError> for ApiError {
+    /// A lost lease is a 409 (the worker API's "stale lease").
+    fn from(e: QueueError) -> Self {
+        match e {
+            QueueError::Api(e) => e,
+            QueueError::StaleLease(_) => Self::Conflict(format!("stale lease: {e}")),
+        }
+    }
+}
+
 impl From<sqlx::Error> for QueueError {
     /// Through [`ApiError`]'s mapping, so a busy or unwritable database is `Unavailable`.
     fn from(e: sqlx::Error) -> Self {
@@ -44,8 +58,10 @@ impl From<sqlx::Error> for QueueError {
     }
 }
 
-/// What an evaluation ended with.
-#[derive(Debug)]
+/// What an evaluation ended with (`{"scored": [...]}` or `{"failed": "..."}` in the worker
+/// API).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
 pub enum Outcome {
     /// Per-sequence results (some may be `failed`).
     Scored(Vec<NewResult>),
@@ -104,7 +120,7 @@ impl Worker {
 
     /// The time leases are measured on: the database's clock when several machines may
     /// share it (PostgreSQL with the real clock), else the app's (an injected one in tests).
-    async fn queue_now(&self) -> Result<i64, QueueError> {
+    pub async fn queue_now(&self) -> Result<i64, QueueError> {
         if self.state.db.engine() == crate::db::Engine::Postgres && self.state.clock.is_system() {
             Ok(self.state.db.now_ms().await?)
         } else {
@@ -112,7 +128,7 @@ impl Worker {
         }
     }
 
-    fn lease_ms(&self) -> i64 {
+    pub fn lease_ms(&self) -> i64 {
         i64::try_from(self.state.config.lease_s.saturating_mul(1000)).unwrap_or(i64::MAX / 4)
     }
 
@@ -160,8 +176,32 @@ impl Worker {
         Ok(claim)
     }
 
-    /// Scores a claimed job on a blocking thread with the time limit.
-    pub async fn evaluate(&self, claim: &Claim) -> Result<Outcome, QueueError> {
+    /// Extends the lease of `claim`; false when it is no longer the job's current claim.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn heartbeat(&self, claim: &Claim) -> Result<bool, QueueError> {
+        let now = self.queue_now().await?;
+        Ok(jobs::heartbeat(&self.state.db, claim, now, self.lease_ms()).await?)
+    }
+
+    /// Gives the job of `claim` back to the queue without using up its attempt (a worker
+    /// that stops); false when the claim had been superseded.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn release(&self, claim: &Claim) -> Result<bool, QueueError> {
+        let mut tx = self.state.db.begin_queue().await?;
+        let released = lifecycle::release(&mut tx, claim).await?;
+        tx.commit().await?;
+        Ok(released)
+    }
+
+    /// What scoring a claimed job needs, read from the database.
+    ///
+    /// # Errors
+    /// Database errors; 404 when the submission or its track is gone.
+    pub async fn job(&self, claim: &Claim) -> Result<Job, QueueError> {
         let pool = &self.state.db;
         let sub = submissions::by_id(pool, &claim.submission_id)
             .await?
@@ -169,60 +209,27 @@ impl Worker {
         let track = tracks::by_id(pool, sub.track_id)
             .await?
             .ok_or_else(|| ApiError::not_found("track"))?;
-        let seqs = sequences::of_track(pool, track.id).await?;
-        let files = submissions::files(pool, &sub.id).await?;
-        let params = track.params();
-        let min_coverage = track.min_coverage;
-        let mut needed: Vec<(Kind, &str)> = seqs
-            .iter()
-            .flat_map(crate::ground_truths::files_of)
-            .collect();
-        needed.extend(files.iter().map(|f| (Kind::Upload, f.sha256.as_str())));
-        if let Err(e) = self.state.store.ensure(&needed).await {
-            tracing::error!(submission.id = %claim.submission_id, error = %e, "cannot fetch the job's files");
-            return match e.kind() {
-                // A file that is gone or corrupt does not come back by waiting.
-                std::io::ErrorKind::NotFound | std::io::ErrorKind::InvalidData => Ok(Outcome::Failed(
-                    "a stored file of this submission or track cannot be read; the organisers have been told".into(),
-                )),
-                _ => Err(QueueError::Api(ApiError::Unavailable(format!("cannot fetch the job's files: {e}")))),
-            };
-        }
-        let (store, gts) = (self.state.store.clone(), self.state.ground_truths.clone());
-        let hook = self.hook.clone();
-        let id = sub.id.clone();
-        let task = tokio::task::spawn_blocking(move || {
-            if let Some(hook) = hook {
-                hook(&id);
-            }
-            scoring::score(&store, &gts, &seqs, &files, &params, min_coverage)
-        });
-        let limit = Duration::from_secs(self.state.config.job_timeout_s);
-        Ok(match tokio::time::timeout(limit, task).await {
-            Ok(Ok(results)) => Outcome::Scored(results),
-            Ok(Err(join)) if join.is_panic() => {
-                let payload = join.into_panic();
-                let msg = payload
-                    .downcast_ref::<&str>()
-                    .map(|s| (*s).to_owned())
-                    .or_else(|| payload.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "unknown".to_owned());
-                tracing::error!(submission.id = %claim.submission_id, panic = %msg, "evaluator panicked");
-                self.state.metrics.failure("panic");
-                Outcome::Failed(
-                    "the evaluator crashed on this submission; the organisers have been told"
-                        .into(),
-                )
-            }
-            Ok(Err(join)) => Outcome::Failed(format!("evaluation was interrupted: {join}")),
-            Err(_) => {
-                self.state.metrics.failure("timeout");
-                Outcome::Failed(format!(
-                    "evaluation exceeded the time limit of {} s",
-                    limit.as_secs()
-                ))
-            }
+        Ok(Job {
+            sequences: sequences::of_track(pool, track.id).await?,
+            files: submissions::files(pool, &sub.id).await?,
+            params: track.params(),
+            min_coverage: track.min_coverage,
+            submission_id: sub.id,
         })
+    }
+
+    /// Scores a claimed job on a blocking thread with the time limit.
+    pub async fn evaluate(&self, claim: &Claim) -> Result<Outcome, QueueError> {
+        let job = self.job(claim).await?;
+        score_job(
+            &self.state.store,
+            &self.state.ground_truths,
+            job,
+            self.hook.clone(),
+            Duration::from_secs(self.state.config.job_timeout_s),
+            &self.state.metrics,
+        )
+        .await
     }
 
     /// Stores an outcome if `claim` is still the job's current claim: the fenced transition
@@ -410,4 +417,87 @@ impl Worker {
         }
         tracing::info!(worker = %self.name, "evaluator worker stopped");
     }
+}
+
+/// What a worker needs to score one job: the submission's files and its track's sequences
+/// and settings. The worker API sends it to remote workers with their claim.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct Job {
+    pub submission_id: String,
+    pub sequences: Vec<SequenceRow>,
+    pub files: Vec<FileRow>,
+    /// The track's evaluation parameters (SPEC 3).
+    #[schema(value_type = Object)]
+    pub params: slamboard_evaluator::Params,
+    pub min_coverage: f64,
+}
+
+/// Scores `job` (its files fetched into `store`'s reach first) on a blocking thread, within
+/// `limit`; a panic or the time limit is a failed outcome. The in-process worker, the
+/// `slamboard worker` command and remote workers all score through here.
+///
+/// # Errors
+/// `Unavailable` when the files cannot be fetched now (the job should be given back).
+pub async fn score_job(
+    store: &Store,
+    ground_truths: &Arc<GroundTruths>,
+    job: Job,
+    hook: Option<EvalHook>,
+    limit: Duration,
+    metrics: &crate::metrics::Metrics,
+) -> Result<Outcome, QueueError> {
+    let Job {
+        submission_id: id,
+        sequences: seqs,
+        files,
+        params,
+        min_coverage,
+    } = job;
+    let mut needed: Vec<(Kind, &str)> = seqs
+        .iter()
+        .flat_map(crate::ground_truths::files_of)
+        .collect();
+    needed.extend(files.iter().map(|f| (Kind::Upload, f.sha256.as_str())));
+    if let Err(e) = store.ensure(&needed).await {
+        tracing::error!(submission.id = %id, error = %e, "cannot fetch the job's files");
+        return match e.kind() {
+            // A file that is gone or corrupt does not come back by waiting.
+            std::io::ErrorKind::NotFound | std::io::ErrorKind::InvalidData => Ok(Outcome::Failed(
+                "a stored file of this submission or track cannot be read; the organisers have been told".into(),
+            )),
+            _ => Err(QueueError::Api(ApiError::Unavailable(format!("cannot fetch the job's files: {e}")))),
+        };
+    }
+    let (store, gts) = (store.clone(), Arc::clone(ground_truths));
+    let hook_id = id.clone();
+    let task = tokio::task::spawn_blocking(move || {
+        if let Some(hook) = hook {
+            hook(&hook_id);
+        }
+        scoring::score(&store, &gts, &seqs, &files, &params, min_coverage)
+    });
+    Ok(match tokio::time::timeout(limit, task).await {
+        Ok(Ok(results)) => Outcome::Scored(results),
+        Ok(Err(join)) if join.is_panic() => {
+            let payload = join.into_panic();
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".to_owned());
+            tracing::error!(submission.id = %id, panic = %msg, "evaluator panicked");
+            metrics.failure("panic");
+            Outcome::Failed(
+                "the evaluator crashed on this submission; the organisers have been told".into(),
+            )
+        }
+        Ok(Err(join)) => Outcome::Failed(format!("evaluation was interrupted: {join}")),
+        Err(_) => {
+            metrics.failure("timeout");
+            Outcome::Failed(format!(
+                "evaluation exceeded the time limit of {} s",
+                limit.as_secs()
+            ))
+        }
+    })
 }

@@ -141,3 +141,66 @@ pub async fn track_submissions(
             .collect(),
     ))
 }
+
+/// `POST /api/v1/worker-tokens`: what to call the worker.
+#[derive(Debug, Clone, serde::Deserialize, utoipa::ToSchema)]
+pub struct NewWorkerToken {
+    /// Where the worker runs (shown in the queue and the token list).
+    pub name: String,
+}
+
+/// A new worker token; `token` is shown once.
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+pub struct WorkerTokenCreated {
+    pub id: i64,
+    pub name: String,
+    /// `slbw_...`: give it to the worker as `SLAMBOARD_WORKER_TOKEN`.
+    pub token: String,
+}
+
+/// `POST /api/v1/worker-tokens` (organiser).
+pub async fn create_worker_token(
+    State(state): State<AppState>,
+    org: Organiser,
+    crate::routes::JsonBody(req): crate::routes::JsonBody<NewWorkerToken>,
+) -> ApiResult<(axum::http::StatusCode, Json<WorkerTokenCreated>)> {
+    let (id, token) = crate::auth::workers::create(&state, &req.name, Some(org.user.id)).await?;
+    Ok((
+        axum::http::StatusCode::CREATED,
+        Json(WorkerTokenCreated {
+            id,
+            name: req.name.trim().to_owned(),
+            token,
+        }),
+    ))
+}
+
+/// `GET /api/v1/worker-tokens` (organiser): every worker token, never the secrets.
+pub async fn list_worker_tokens(
+    State(state): State<AppState>,
+    _: Organiser,
+) -> ApiResult<Json<Vec<crate::db::worker_tokens::WorkerTokenRow>>> {
+    Ok(Json(crate::db::worker_tokens::list(&state.db).await?))
+}
+
+/// Whether a revocation changed anything.
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+pub struct WorkerTokenRevoked {
+    pub revoked: bool,
+}
+
+/// `DELETE /api/v1/worker-tokens/{id}` (organiser): the worker's next request is refused; a
+/// job it holds is claimed again when its lease expires.
+pub async fn revoke_worker_token(
+    State(state): State<AppState>,
+    _: Organiser,
+    axum::extract::Path(id): axum::extract::Path<i64>,
+) -> ApiResult<Json<WorkerTokenRevoked>> {
+    if crate::db::worker_tokens::revoke(&state.db, id, state.now()).await? {
+        Ok(Json(WorkerTokenRevoked { revoked: true }))
+    } else {
+        Err(crate::error::ApiError::NotFound(format!(
+            "no live worker token {id}"
+        )))
+    }
+}

@@ -6,6 +6,7 @@ pub mod leaderboard;
 pub mod metrics;
 pub mod submissions;
 pub mod tracks;
+pub mod worker;
 
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::StatusCode;
@@ -25,6 +26,10 @@ use crate::state::AppState;
 use crate::submissions::{FlagChange, SubmissionResponse};
 use crate::tracks::TrackSettings;
 use tracks::TrackResponse;
+
+/// The content type of a route whose success body is a file (listed in its `also`): the
+/// document then describes no JSON body for it.
+pub const BINARY: &str = "application/octet-stream";
 
 /// Body limit of every route that does not take an upload.
 pub const SMALL_BODY_LIMIT: usize = 64 * 1024;
@@ -57,6 +62,8 @@ fn object(_: &mut Components) -> RefOr<Schema> {
 pub enum BodyKind {
     None,
     Json(SchemaFn),
+    /// JSON up to the upload limit (a remote worker's results, with their reports).
+    LargeJson(SchemaFn),
     Multipart(SchemaFn),
 }
 
@@ -68,6 +75,8 @@ pub enum Who {
     User,
     TeamMember,
     Organiser,
+    /// An evaluator worker (worker token).
+    Worker,
 }
 
 impl Who {
@@ -78,6 +87,7 @@ impl Who {
             Self::User => "user",
             Self::TeamMember => "team member",
             Self::Organiser => "organiser",
+            Self::Worker => "worker",
         }
     }
 }
@@ -124,7 +134,7 @@ macro_rules! route {
 
 /// Every API route with its handler.
 pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
-    use BodyKind::{Json as J, Multipart as M, None as N};
+    use BodyKind::{Json as J, LargeJson as LJ, Multipart as M, None as N};
     vec![
         route!(GET "/healthz" => healthz, "service", Anyone, N, 200 => named::<Health>, "Health: 200 when the database answers"),
         route!(GET "/api/v1/tracks" => tracks::list, "tracks", Anyone, N, 200 => list::<TrackResponse>, "Published tracks with their sequences (all tracks for organisers)"),
@@ -146,6 +156,14 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(PATCH "/api/v1/submissions/{id}" => admin::set_flags, "organisers", Organiser, J(named::<FlagChange>), 200 => named::<admin::Flags>, "Set the hidden, baseline and flagged flags"),
         route!(POST "/api/v1/submissions/{id}/cancel" => submissions::cancel, "submissions", TeamMember, N, 200 => named::<submissions::StatusResponse>, "Cancel a queued submission"),
         route!(GET "/api/v1/queue" => admin::queue, "organisers", Organiser, N, 200 => named::<admin::QueueResponse>, "Jobs by state and the most recent jobs"),
+        route!(POST "/api/v1/worker-tokens" => admin::create_worker_token, "organisers", Organiser, J(named::<admin::NewWorkerToken>), 201 => named::<admin::WorkerTokenCreated>, "Create a worker token (shown once) for a remote evaluator worker"),
+        route!(GET "/api/v1/worker-tokens" => admin::list_worker_tokens, "organisers", Organiser, N, 200 => list::<crate::db::worker_tokens::WorkerTokenRow>, "Every worker token (names, prefixes, times; never the secrets)"),
+        route!(DELETE "/api/v1/worker-tokens/{id}" => admin::revoke_worker_token, "organisers", Organiser, N, 200 => named::<admin::WorkerTokenRevoked>, "Revoke a worker token"),
+        route!(POST "/api/v1/worker/claim" => worker::claim, "workers", Worker, N, 200 => named::<worker::ClaimResponse>, "Claim the next queued job (job: null when none)"),
+        route!(POST "/api/v1/worker/heartbeat" => worker::heartbeat, "workers", Worker, J(named::<worker::LeaseRef>), 200 => named::<worker::LeaseAnswer>, "Extend the lease of a held job; 409 when the lease is stale"),
+        route!(POST "/api/v1/worker/complete" => worker::complete, "workers", Worker, LJ(named::<worker::Completion>), 200 => named::<worker::LeaseAnswer>, "Store the outcome of a held job (once; a repeat is ok: false); 409 when the lease is stale"),
+        route!(POST "/api/v1/worker/release" => worker::release, "workers", Worker, J(named::<worker::LeaseRef>), 200 => named::<worker::LeaseAnswer>, "Give a held job back to the queue without using up its attempt"),
+        route!(GET "/api/v1/worker/files/{sha256}" => worker::file, "workers", Worker, N, 200 => object, "A file (upload or ground truth) of the job this worker holds, while it holds it", also &[BINARY]),
         route!(GET "/api/openapi.json" => openapi_json, "service", Anyone, N, 200 => object, "This document"),
     ]
 }
@@ -200,7 +218,7 @@ pub fn api(state: &AppState) -> Router<AppState> {
     catalog()
         .into_iter()
         .fold(Router::new(), |router, (d, handler)| {
-            let limit = if matches!(d.body, BodyKind::Multipart(_)) {
+            let limit = if matches!(d.body, BodyKind::Multipart(_) | BodyKind::LargeJson(_)) {
                 upload_limit
             } else {
                 SMALL_BODY_LIMIT
@@ -229,15 +247,23 @@ pub fn openapi() -> serde_json::Value {
             .map(|name| serde_json::json!({"name": name, "in": "path", "required": true, "schema": {"type": "string"}}))
             .collect();
         let mut content = serde_json::Map::new();
-        content.insert(
-            "application/json".into(),
-            serde_json::json!({"schema": to_json(&(d.response)(&mut components))}),
-        );
-        for other in d.also {
+        if d.also.contains(&BINARY) {
+            // A file, never JSON.
             content.insert(
-                (*other).into(),
-                serde_json::json!({"schema": {"type": "string"}}),
+                BINARY.into(),
+                serde_json::json!({"schema": {"type": "string", "format": "binary"}}),
             );
+        } else {
+            content.insert(
+                "application/json".into(),
+                serde_json::json!({"schema": to_json(&(d.response)(&mut components))}),
+            );
+            for other in d.also {
+                content.insert(
+                    (*other).into(),
+                    serde_json::json!({"schema": {"type": "string"}}),
+                );
+            }
         }
         let mut op = serde_json::json!({
             "summary": d.summary,
@@ -251,7 +277,7 @@ pub fn openapi() -> serde_json::Value {
             op["security"] = serde_json::json!([{"bearer": []}]);
         }
         let body = match d.body {
-            BodyKind::Json(f) => Some(("application/json", f)),
+            BodyKind::Json(f) | BodyKind::LargeJson(f) => Some(("application/json", f)),
             BodyKind::Multipart(f) => Some(("multipart/form-data", f)),
             BodyKind::None => None,
         };

@@ -1,0 +1,239 @@
+//! The worker API (`/api/v1/worker/...`): evaluator workers that reach the server over HTTP
+//! only claim jobs, download the files of the job they hold, heartbeat and complete. The
+//! leases, fencing and attempts are the queue's own (`crate::queue::Worker`); a worker token
+//! opens these routes and nothing else, and `files` is the one route that serves ground
+//! truth: only the files of the job the token holds, while it holds it (SPEC 7 amendment in
+//! the README).
+
+use axum::Json;
+use axum::body::Body;
+use axum::extract::{Path, State};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::auth::workers::WorkerCaller;
+use crate::db::lifecycle::Claim;
+use crate::db::worker_tokens;
+use crate::error::{ApiError, ApiResult};
+use crate::queue::{Job, Outcome, QueueError, Worker};
+use crate::routes::JsonBody;
+use crate::state::AppState;
+
+/// A claimed job: the fencing token of the claim and what scoring it needs.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ClaimedJob {
+    pub submission_id: String,
+    /// Send it back with every heartbeat and the completion: a later claim of the same job
+    /// (after this lease expired) makes it stale.
+    pub lease_token: i64,
+    pub attempts: i64,
+    /// Heartbeat well within this (a third of it, say).
+    pub lease_ms: i64,
+    /// The time limit of one evaluation, seconds.
+    pub job_timeout_s: u64,
+    pub job: Job,
+}
+
+/// The answer of `claim`: a job, or none queued.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ClaimResponse {
+    pub job: Option<ClaimedJob>,
+}
+
+/// Which claim a heartbeat, completion or release is about.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct LeaseRef {
+    pub submission_id: String,
+    pub lease_token: i64,
+}
+
+/// A finished evaluation.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Completion {
+    pub submission_id: String,
+    pub lease_token: i64,
+    pub outcome: Outcome,
+}
+
+/// The answer of heartbeat, complete and release.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct LeaseAnswer {
+    /// True when the request changed the job (false: it had already been done, e.g. a
+    /// repeated completion, or a release of a superseded claim).
+    pub ok: bool,
+}
+
+fn worker(state: &AppState, caller: &WorkerCaller) -> Worker {
+    Worker::new(state.clone(), format!("remote:{}", caller.name))
+}
+
+/// The claim, if this token made it and it is the job's current one; else 409.
+async fn own_claim(state: &AppState, caller: &WorkerCaller, r: &LeaseRef) -> ApiResult<Claim> {
+    match worker_tokens::claim_state(&state.db, caller.token_id, &r.submission_id, r.lease_token)
+        .await?
+    {
+        Some(s) if s == "running" => Ok(Claim {
+            submission_id: r.submission_id.clone(),
+            lease_token: r.lease_token,
+            attempts: 0,
+        }),
+        _ => Err(ApiError::Conflict(format!(
+            "stale lease: job {} is not held by this worker under lease {} (it expired and was claimed again, or finished)",
+            r.submission_id, r.lease_token
+        ))),
+    }
+}
+
+/// `POST /api/v1/worker/claim`: the next queued job, claimed for this worker.
+pub async fn claim(
+    State(state): State<AppState>,
+    caller: WorkerCaller,
+) -> ApiResult<Json<ClaimResponse>> {
+    let w = worker(&state, &caller);
+    let Some(claim) = w.claim().await? else {
+        return Ok(Json(ClaimResponse { job: None }));
+    };
+    worker_tokens::assign(&state.db, &claim, caller.token_id).await?;
+    let job = match w.job(&claim).await {
+        Ok(job) => job,
+        Err(e) => {
+            // Give it back rather than hold a job this worker was never told about.
+            let _ = w.release(&claim).await;
+            return Err(e.into());
+        }
+    };
+    tracing::info!(submission.id = %claim.submission_id, worker = %caller.name, "job claimed by a remote worker");
+    Ok(Json(ClaimResponse {
+        job: Some(ClaimedJob {
+            submission_id: claim.submission_id,
+            lease_token: claim.lease_token,
+            attempts: claim.attempts,
+            lease_ms: w.lease_ms(),
+            job_timeout_s: state.config.job_timeout_s,
+            job,
+        }),
+    }))
+}
+
+/// `POST /api/v1/worker/heartbeat`: extends the lease; 409 once it is stale.
+pub async fn heartbeat(
+    State(state): State<AppState>,
+    caller: WorkerCaller,
+    JsonBody(r): JsonBody<LeaseRef>,
+) -> ApiResult<Json<LeaseAnswer>> {
+    let claim = own_claim(&state, &caller, &r).await?;
+    if !worker(&state, &caller).heartbeat(&claim).await? {
+        return Err(QueueError::StaleLease(r.submission_id).into());
+    }
+    Ok(Json(LeaseAnswer { ok: true }))
+}
+
+/// `POST /api/v1/worker/release`: gives the job back to the queue (a worker that stops).
+pub async fn release(
+    State(state): State<AppState>,
+    caller: WorkerCaller,
+    JsonBody(r): JsonBody<LeaseRef>,
+) -> ApiResult<Json<LeaseAnswer>> {
+    let claim = own_claim(&state, &caller, &r).await?;
+    let ok = worker(&state, &caller).release(&claim).await?;
+    Ok(Json(LeaseAnswer { ok }))
+}
+
+/// Refuses results that do not fit the job: one per file at most, for the job's sequences,
+/// scores present and finite exactly when done.
+fn check_outcome(job: &Job, outcome: &Outcome) -> ApiResult<()> {
+    let Outcome::Scored(results) = outcome else {
+        return Ok(());
+    };
+    let mut seen = std::collections::HashSet::new();
+    for r in results {
+        if !job.files.iter().any(|f| f.sequence_id == r.sequence_id) || !seen.insert(r.sequence_id)
+        {
+            return Err(ApiError::Unprocessable(format!(
+                "result for sequence {} is not one of this job's files, or repeated",
+                r.sequence_id
+            )));
+        }
+        let done = r.status == crate::domain::ResultStatus::Done;
+        let finite = |v: Option<f64>| v.is_some_and(f64::is_finite);
+        if done && !finite(r.ate) {
+            return Err(ApiError::Unprocessable(format!(
+                "a done result needs a finite ate (sequence {})",
+                r.sequence_id
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `POST /api/v1/worker/complete`: stores the outcome, once. A repeat of a completion that
+/// was stored is answered `ok: false`; a completion of a superseded claim is a 409.
+pub async fn complete(
+    State(state): State<AppState>,
+    caller: WorkerCaller,
+    JsonBody(c): JsonBody<Completion>,
+) -> ApiResult<Json<LeaseAnswer>> {
+    let r = LeaseRef {
+        submission_id: c.submission_id.clone(),
+        lease_token: c.lease_token,
+    };
+    match worker_tokens::claim_state(&state.db, caller.token_id, &r.submission_id, r.lease_token)
+        .await?
+    {
+        Some(s) if s == "done" || s == "failed" => return Ok(Json(LeaseAnswer { ok: false })),
+        _ => {}
+    }
+    let claim = own_claim(&state, &caller, &r).await?;
+    let w = worker(&state, &caller);
+    check_outcome(&w.job(&claim).await?, &c.outcome)?;
+    w.complete(&claim, &c.outcome).await?;
+    tracing::info!(submission.id = %c.submission_id, worker = %caller.name, "job completed by a remote worker");
+    Ok(Json(LeaseAnswer { ok: true }))
+}
+
+/// `GET /api/v1/worker/files/{sha256}`: a file of the job this token holds now, streamed;
+/// 404 for every other file (another job's, a finished job's, or after the lease was lost).
+pub async fn file(
+    State(state): State<AppState>,
+    caller: WorkerCaller,
+    Path(sha256): Path<String>,
+) -> ApiResult<Response> {
+    let not_found =
+        || ApiError::NotFound("no such file among the files of the job this worker holds".into());
+    if sha256.len() != 64
+        || !sha256
+            .bytes()
+            .all(|b| b.is_ascii_hexdigit() && !b.is_ascii_uppercase())
+    {
+        return Err(not_found());
+    }
+    let now = worker(&state, &caller).queue_now().await?;
+    let kind = worker_tokens::file_of_held_job(&state.db, caller.token_id, &sha256, now)
+        .await?
+        .ok_or_else(not_found)?;
+    state
+        .store
+        .ensure(&[(kind, sha256.as_str())])
+        .await
+        .map_err(crate::error::storage_error)?;
+    let file = tokio::fs::File::open(state.store.path(kind, &sha256))
+        .await
+        .map_err(crate::error::storage_error)?;
+    let len = file
+        .metadata()
+        .await
+        .map_err(crate::error::storage_error)?
+        .len();
+    let body = Body::from_stream(tokio_util::io::ReaderStream::new(file));
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_owned()),
+            (header::CONTENT_LENGTH, len.to_string()),
+            (header::CACHE_CONTROL, "no-store".to_owned()),
+        ],
+        body,
+    )
+        .into_response())
+}
