@@ -369,6 +369,180 @@ async fn a_standalone_worker_killed_mid_job_loses_its_lease_and_another_finishes
     );
 }
 
+/// A worker token, made through the API by the organiser of [`setup`].
+async fn worker_token(http: &reqwest::Client, base: &str) -> String {
+    let org = body(
+        http.post(format!("{base}/api/v1/tokens"))
+            .json(&json!({"username": "org", "password": "organiser-password"}))
+            .send()
+            .await
+            .expect("send"),
+        201,
+    )
+    .await;
+    let v = body(
+        http.post(format!("{base}/api/v1/worker-tokens"))
+            .bearer_auth(org["token"].as_str().expect("token"))
+            .json(&json!({"name": "remote"}))
+            .send()
+            .await
+            .expect("send"),
+        201,
+    )
+    .await;
+    v["token"].as_str().expect("token").to_owned()
+}
+
+/// `slamboard worker --server BASE` with its own cache directory.
+fn remote_worker(base: &str, token: &str, cache: &Path, delay_ms: Option<u64>) -> Proc {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_slamboard"));
+    cmd.args([
+        "worker",
+        "--server",
+        base,
+        "--data-dir",
+        cache.to_str().expect("utf-8"),
+    ])
+    .env("SLAMBOARD_WORKER_TOKEN", token)
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
+    if let Some(ms) = delay_ms {
+        cmd.env("SLAMBOARD_TEST_EVAL_DELAY_MS", ms.to_string());
+    }
+    Proc(cmd.spawn().expect("the binary starts"))
+}
+
+async fn wait_status(
+    http: &reqwest::Client,
+    base: &str,
+    token: &str,
+    id: &str,
+    want: &str,
+    within: Duration,
+) {
+    let started = Instant::now();
+    loop {
+        let s = statuses(http, base, token, &[id.to_owned()]).await;
+        if s[0] == want {
+            return;
+        }
+        assert!(started.elapsed() < within, "{id} is {s:?}, not {want}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_remote_worker_killed_mid_job_loses_its_lease_and_another_finishes() {
+    let dir = tempfile::tempdir().expect("dir");
+    organiser(dir.path());
+    let http = reqwest::Client::new();
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let _server = serve(dir.path(), port, None, false);
+    wait_healthy(&http, &base).await;
+    let token = setup(dir.path(), &http, &base).await;
+    let wt = worker_token(&http, &base).await;
+    let (c1, c2) = (
+        tempfile::tempdir().expect("cache"),
+        tempfile::tempdir().expect("cache"),
+    );
+    let slow = remote_worker(&base, &wt, c1.path(), Some(20_000));
+    let id = upload(&http, &base, &token, "one").await;
+    wait_status(
+        &http,
+        &base,
+        &token,
+        &id,
+        "running",
+        Duration::from_secs(20),
+    )
+    .await;
+    slow.kill9();
+    let _fast = remote_worker(&base, &wt, c2.path(), None);
+    wait_status(&http, &base, &token, &id, "done", Duration::from_secs(30)).await;
+    assert_eq!(
+        sql_count(dir.path(), "SELECT attempts FROM jobs").await,
+        2,
+        "the dead worker's lease expired"
+    );
+    assert_eq!(
+        sql_count(dir.path(), "SELECT COUNT(*) FROM results").await,
+        1
+    );
+    assert!(
+        c2.path().join("cache/gt").exists(),
+        "the second worker fetched the ground truth itself"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_remote_worker_keeps_its_outcome_while_the_server_restarts() {
+    let dir = tempfile::tempdir().expect("dir");
+    organiser(dir.path());
+    let http = reqwest::Client::new();
+    let port = free_port();
+    let base = format!("http://127.0.0.1:{port}");
+    let d = dir.path().to_str().expect("utf-8").to_owned();
+    let bind = format!("127.0.0.1:{port}");
+    // Leases of 20 s: the restart fits in one, so the job is not claimed again.
+    let start = || {
+        slamboard(
+            &[
+                "serve",
+                "--data-dir",
+                &d,
+                "--bind",
+                &bind,
+                "--lease-s",
+                "20",
+                "--in-process-worker",
+                "false",
+            ],
+            None,
+        )
+    };
+    let server = start();
+    wait_healthy(&http, &base).await;
+    let token = setup(dir.path(), &http, &base).await;
+    let wt = worker_token(&http, &base).await;
+    let cache = tempfile::tempdir().expect("cache");
+    let _worker = remote_worker(&base, &wt, cache.path(), Some(3_000));
+    let id = upload(&http, &base, &token, "one").await;
+    wait_status(
+        &http,
+        &base,
+        &token,
+        &id,
+        "running",
+        Duration::from_secs(20),
+    )
+    .await;
+    // The worker has its claim once it has downloaded the job's files.
+    let started = Instant::now();
+    while !cache.path().join("cache/uploads").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the worker never fetched the files"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // The server dies while the worker scores, and is down when the outcome is ready.
+    server.kill9();
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let _server = start();
+    wait_healthy(&http, &base).await;
+    wait_status(&http, &base, &token, &id, "done", Duration::from_secs(40)).await;
+    assert_eq!(
+        sql_count(dir.path(), "SELECT attempts FROM jobs").await,
+        1,
+        "scored once, by the same claim"
+    );
+    assert_eq!(
+        sql_count(dir.path(), "SELECT COUNT(*) FROM results").await,
+        1
+    );
+}
+
 /// The scaled setup of the README: replicas and workers, each with its own data directory, on
 /// one PostgreSQL and one S3 server (moto, started here: `SLAMBOARD_TEST_MOTO` names its
 /// `moto_server`; `.ci/run` installs it).
