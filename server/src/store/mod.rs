@@ -1,5 +1,6 @@
 //! Content-addressed file store: submitted trajectories (`uploads/`) and ground truth (`gt/`,
-//! never served by any route), named by their SHA-256; user file names never reach a path.
+//! served by no route but the worker API's, to the worker holding the job), named by their
+//! SHA-256; user file names never reach a path.
 //!
 //! Where the files live is a [`BlobStore`]: the data directory ([`fs::FsBlobs`], the default)
 //! or an S3 bucket (`s3::S3Blobs`, `--store s3://BUCKET[/PREFIX]`), with the same keys
