@@ -67,6 +67,21 @@ pub fn rfc3339(ms: i64) -> String {
     )
 }
 
+/// Milliseconds as people read a deadline: `2026-03-01 12:00 UTC` (seconds only when not
+/// zero).
+pub fn human_utc(ms: i64) -> String {
+    chrono::DateTime::from_timestamp_millis(ms).map_or_else(
+        || ms.to_string(),
+        |t| {
+            if chrono::Timelike::second(&t) == 0 {
+                t.format("%Y-%m-%d %H:%M UTC").to_string()
+            } else {
+                t.format("%Y-%m-%d %H:%M:%S UTC").to_string()
+            }
+        },
+    )
+}
+
 /// Parses RFC 3339 (with any offset) to milliseconds.
 ///
 /// # Errors
@@ -80,4 +95,15 @@ pub fn parse_rfc3339(s: &str) -> Result<i64, String> {
 /// The start (00:00 UTC) of the day containing `ms`.
 pub fn utc_day_start(ms: i64) -> i64 {
     ms.div_euclid(86_400_000) * 86_400_000
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn deadlines_read_as_utc_dates_and_times() {
+        assert_eq!(human_utc(1_772_366_400_000), "2026-03-01 12:00 UTC");
+        assert_eq!(human_utc(1_772_366_405_000), "2026-03-01 12:00:05 UTC");
+    }
 }

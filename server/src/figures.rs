@@ -11,16 +11,45 @@ use crate::state::AppState;
 use crate::store::Kind;
 use crate::upload::parse_named;
 
-/// Plot points (x, y) in metres.
+/// Plot points (horizontal, vertical) in metres.
 pub type Points = Vec<(f64, f64)>;
 
-/// A sequence's trajectories for the plot: ground truth and aligned estimate.
+/// A sequence's trajectories for the plot: ground truth and aligned estimate, in the plane
+/// `axes` (their names, horizontal then vertical).
 #[derive(Debug, Clone)]
 pub struct TrajectoryPlot {
     pub slug: String,
     pub gt: Points,
     pub est: Points,
+    pub axes: (&'static str, &'static str),
 }
+
+/// The plane to draw a trajectory in: its two axes of largest extent, in axis order. TUM and
+/// EuRoC ground truth moves mostly in x-y; KITTI's camera frame has y pointing down, so its
+/// ground plane is x-z.
+pub fn plot_plane(positions: &[[f64; 3]]) -> (usize, usize) {
+    let extent = |axis: usize| {
+        let (lo, hi) = positions
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(p[axis]), hi.max(p[axis]))
+            });
+        if hi >= lo { hi - lo } else { 0.0 }
+    };
+    let e = [extent(0), extent(1), extent(2)];
+    // Leave out the axis of least extent (the first of equals, so a flat x-y path stays x-y).
+    let smallest = (0..3)
+        .rev()
+        .min_by(|&a, &b| e[a].total_cmp(&e[b]))
+        .unwrap_or(2);
+    match smallest {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
+}
+
+const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 
 /// Decimals of the F1 curves drawn for readers who may not see full precision (SPEC 7): at
 /// finer steps a figure's coordinates would carry more of the hidden ground truth than the
@@ -66,14 +95,15 @@ pub async fn curves(
     Ok((v.iter().map(shown).collect(), w.iter().map(shown).collect()))
 }
 
-/// Aligned estimate and GT positions (x, y) of one sequence, for the plot on `full` tracks.
+/// Aligned estimate and GT positions of one sequence in the GT's [`plot_plane`], with the
+/// plane's axis names, for the plot on `full` tracks.
 pub fn trajectory_points(
     state: &AppState,
     gt_seq: &SequenceRow,
     file: &FileRow,
     report: &slamboard_evaluator::Report,
     params: &slamboard_evaluator::Params,
-) -> Option<(Points, Points)> {
+) -> Option<(Points, Points, (&'static str, &'static str))> {
     let gt = state
         .ground_truths
         .load(&state.store, gt_seq, params)
@@ -85,17 +115,19 @@ pub fn trajectory_points(
         params.max_poses,
     )
     .ok()?;
-    let gt_xy = gt.positions().iter().map(|p| (p[0], p[1])).collect();
-    let est_xy = est
+    let gt_points: Vec<[f64; 3]> = gt.positions().iter().map(|p| [p[0], p[1], p[2]]).collect();
+    let (a, b) = plot_plane(&gt_points);
+    let gt_2d = gt_points.iter().map(|p| (p[a], p[b])).collect();
+    let est_2d = est
         .trajectory
         .positions()
         .iter()
         .map(|p| {
-            let [x, y, _] = report.alignment.position([p[0], p[1], p[2]]);
-            (x, y)
+            let q = report.alignment.position([p[0], p[1], p[2]]);
+            (q[a], q[b])
         })
         .collect();
-    Some((gt_xy, est_xy))
+    Some((gt_2d, est_2d, (AXIS_NAMES[a], AXIS_NAMES[b])))
 }
 
 /// The trajectory plots of a scored submission, one per sequence with a report. Only for
@@ -136,9 +168,46 @@ pub async fn trajectories(
         })
         .await
         .map_err(ApiError::internal)?;
-        if let Some((gt, est)) = pts {
-            out.push(TrajectoryPlot { slug, gt, est });
+        if let Some((gt, est, axes)) = pts {
+            out.push(TrajectoryPlot {
+                slug,
+                gt,
+                est,
+                axes,
+            });
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::plot_plane;
+
+    #[test]
+    fn the_plot_plane_is_the_ground_plane_of_each_dataset() {
+        // TUM / EuRoC: moves in x-y, little in z.
+        let indoor: Vec<[f64; 3]> = (0..100)
+            .map(|i| {
+                [
+                    f64::from(i) * 0.1,
+                    (f64::from(i) * 0.1).sin(),
+                    0.01 * f64::from(i % 3),
+                ]
+            })
+            .collect();
+        assert_eq!(plot_plane(&indoor), (0, 1));
+        // KITTI: the camera frame's y points down; the car drives in x-z.
+        let kitti: Vec<[f64; 3]> = (0..100)
+            .map(|i| {
+                [
+                    f64::from(i).cos() * 50.0,
+                    0.2 * f64::from(i % 2),
+                    f64::from(i) * 4.0,
+                ]
+            })
+            .collect();
+        assert_eq!(plot_plane(&kitti), (0, 2));
+        assert_eq!(plot_plane(&[]), (0, 1));
+    }
 }

@@ -70,6 +70,10 @@ pub fn router(state: AppState) -> Router {
             routes::metrics::track,
         ))
         .fallback(pages::not_found)
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            pages::with_caller_nav,
+        ))
         .layer(SetResponseHeaderLayer::overriding(
             header::CONTENT_SECURITY_POLICY,
             HeaderValue::from_static(CSP),

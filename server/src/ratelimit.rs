@@ -242,21 +242,6 @@ pub fn client_key(parts: &axum::http::request::Parts, trusted: &[ipnet::IpNet]) 
     client.to_string()
 }
 
-/// The client's address (see [`client_key`]), as an extractor that never fails.
-#[derive(Debug, Clone)]
-pub struct ClientAddr(pub String);
-
-impl axum::extract::FromRequestParts<crate::state::AppState> for ClientAddr {
-    type Rejection = std::convert::Infallible;
-
-    async fn from_request_parts(
-        parts: &mut axum::http::request::Parts,
-        state: &crate::state::AppState,
-    ) -> Result<Self, Self::Rejection> {
-        Ok(Self(client_key(parts, &state.config.trusted_proxies)))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

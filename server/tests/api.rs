@@ -2643,3 +2643,229 @@ async fn the_worker_api_serves_only_the_held_job_s_files_and_refuses_stale_compl
         "the files came through the worker's cache"
     );
 }
+
+// ---- the pages, part 1: what was seen broken ----
+
+const FORM: Option<&str> = Some("application/x-www-form-urlencoded");
+
+#[tokio::test]
+async fn deadlines_read_utc_and_a_hidden_leaderboard_still_shows_its_track() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(
+        &org,
+        json!({"closes_at": "2026-04-01T12:00:00Z", "opens_at": "2026-02-01T00:00:00Z", "leaderboard_visibility": "hidden", "description": "Drive the tunnel."}),
+    )
+    .await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    app.submit(&a, "t", &[("fr1", FR1_EST)], "secret-method")
+        .await;
+    app.drain().await;
+    let page = app.get("/tracks/t", None).await;
+    assert_eq!(
+        page.status,
+        StatusCode::OK,
+        "the track page of a hidden leaderboard is a page"
+    );
+    let html = page.text();
+    assert!(
+        html.contains("closes 2026-04-01 12:00 UTC") && html.contains("opens 2026-02-01 00:00 UTC"),
+        "{html}"
+    );
+    assert!(!html.contains("U C"));
+    assert!(
+        html.contains("Drive the tunnel.")
+            && html.contains("hidden until the organisers publish it")
+    );
+    assert!(
+        html.contains("<td>fr1</td>") && html.contains("<td>fr2</td>"),
+        "its sequences are listed"
+    );
+    assert!(
+        !html.contains("secret-method") && !html.contains("Alpha"),
+        "and no entry of the hidden table"
+    );
+    let home = app.get("/", None).await.text();
+    assert!(
+        home.contains("Leaderboard hidden until the organisers publish it"),
+        "{home}"
+    );
+    assert!(home.contains("Closes 2026-04-01 12:00 UTC."));
+    assert!(!home.contains("No ranked entry yet"));
+    // The table itself stays hidden everywhere.
+    assert_eq!(
+        app.get("/api/v1/tracks/t/leaderboard", None).await.status,
+        StatusCode::NOT_FOUND
+    );
+    // Organisers see the table.
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    assert!(
+        app.get_with_cookie("/tracks/t", &cookie)
+            .await
+            .text()
+            .contains("secret-method")
+    );
+}
+
+#[tokio::test]
+async fn error_pages_keep_the_signed_in_navigation() {
+    let app = TestApp::new().await;
+    app.team("alice", "Alpha").await;
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    for path in ["/no-such-page", "/tracks/nope", "/admin"] {
+        let r = app.get_with_cookie(path, &cookie).await;
+        assert!(
+            r.status == StatusCode::NOT_FOUND || r.status == StatusCode::FORBIDDEN,
+            "{path}: {}",
+            r.status
+        );
+        let html = r.text();
+        assert!(
+            html.contains("alice") && html.contains("/logout"),
+            "{path} shows the signed-in navigation: {html}"
+        );
+        assert!(
+            !html.contains("href=\"/login\""),
+            "{path} offers no login to a signed-in user"
+        );
+    }
+    let anonymous = app.get("/no-such-page", None).await.text();
+    assert!(anonymous.contains("href=\"/login\""));
+}
+
+#[tokio::test]
+async fn a_new_token_page_is_reached_by_redirect_and_shown_once() {
+    let app = TestApp::new().await;
+    app.team("alice", "Alpha").await;
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let before = app.count("api_tokens").await;
+    let post = app
+        .with_headers(
+            "POST",
+            "/team/tokens",
+            &[("cookie", cookie.clone())],
+            FORM,
+            Vec::new(),
+        )
+        .await;
+    assert_eq!(post.status, StatusCode::SEE_OTHER);
+    assert_eq!(
+        post.headers.get("location").and_then(|v| v.to_str().ok()),
+        Some("/team")
+    );
+    let first = app.get_with_cookie("/team", &cookie).await.text();
+    let token = first
+        .split("slb_")
+        .nth(1)
+        .map(|t| t.chars().take(64).collect::<String>())
+        .expect("the new token is shown");
+    let again = app.get_with_cookie("/team", &cookie).await.text();
+    assert!(!again.contains(&token), "reloading shows it no more");
+    assert_eq!(
+        app.count("api_tokens").await,
+        before + 1,
+        "and creates no other token"
+    );
+}
+
+#[tokio::test]
+async fn an_invitation_code_decides_the_team_and_a_different_team_name_is_explained() {
+    let app = TestApp::new().await;
+    let reg = |body: serde_json::Value| app.json("POST", "/api/v1/register", None, body);
+    let r = reg(json!({"username": "alice", "password": "a-long-password", "team": "Alpha"})).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let code = r.json()["invite"].as_str().expect("code").to_owned();
+    // The code alone joins its team.
+    let r = reg(json!({"username": "bob", "password": "a-long-password", "invite": code})).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    assert_eq!(r.json()["team"], "Alpha");
+    // A code with another team's name is a mistake the user is told about.
+    let r = reg(json!({"username": "carol", "password": "a-long-password", "team": "Gamma", "invite": code})).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let msg = r.error().1;
+    assert!(
+        msg.contains("for team 'Alpha', not 'Gamma'") && msg.contains("leave the team name empty"),
+        "{msg}"
+    );
+    assert_eq!(app.count("teams").await, 1, "Gamma was not created");
+    // The code with its own team's name (any case) joins too.
+    let r = reg(
+        json!({"username": "dave", "password": "a-long-password", "team": "alpha", "invite": code}),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let r = reg(json!({"username": "erin", "password": "a-long-password", "invite": "inv_wrong"}))
+        .await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN);
+    let r = reg(json!({"username": "frank", "password": "a-long-password"})).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(r.error().1.contains("team name") && r.error().1.contains("invitation code"));
+}
+
+#[tokio::test]
+async fn a_kitti_ground_truth_without_times_names_the_form_field_and_a_running_page_refreshes_without_script()
+ {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let gt = std::fs::read(data("KITTI_00_gt.txt")).expect("gt");
+    let form = Multipart::default()
+        .text("slug", "k00")
+        .text("format", "kitti")
+        .file("file", "KITTI_00_gt.txt", &gt);
+    let r = app
+        .with_headers(
+            "POST",
+            "/admin/tracks/t/sequences",
+            &[("cookie", cookie.clone())],
+            Some(&format!(
+                "multipart/form-data; boundary={}",
+                common::BOUNDARY
+            )),
+            form.finish(),
+        )
+        .await;
+    let html = r.text();
+    assert!(
+        html.contains("&#x27;KITTI times.txt&#x27;") || html.contains("'KITTI times.txt'"),
+        "{html}"
+    );
+    assert!(!html.contains("field &#x27;times&#x27;") && !html.contains("field 'times'"));
+    assert!(
+        html.contains("required for a KITTI ground truth"),
+        "the label says so"
+    );
+    // A queued submission's page refreshes itself with no script.
+    let (a, _) = app.team("alice", "Alpha").await;
+    let id = app.submit(&a, "t", &[("fr1", FR1_EST)], "m").await.id();
+    let alice = app.login_cookie("alice", "a-long-password").await;
+    let page = app
+        .get_with_cookie(&format!("/submissions/{id}"), &alice)
+        .await
+        .text();
+    assert!(
+        page.contains(r#"<meta http-equiv="refresh" content="2">"#),
+        "{page}"
+    );
+    app.drain().await;
+    let done = app
+        .get_with_cookie(&format!("/submissions/{id}"), &alice)
+        .await
+        .text();
+    assert!(
+        !done.contains("http-equiv=\"refresh\""),
+        "a finished one does not"
+    );
+    // Every page names an icon, and the icon is there.
+    assert!(done.contains(r#"<link rel="icon" href="/favicon.ico""#));
+    let icon = app.get("/favicon.ico", None).await;
+    assert_eq!(icon.status, StatusCode::OK);
+    assert_eq!(
+        icon.headers
+            .get("content-type")
+            .and_then(|v| v.to_str().ok()),
+        Some("image/x-icon")
+    );
+    assert_eq!(&icon.body[..4], &[0, 0, 1, 0], "an ICO file");
+}

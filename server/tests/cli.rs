@@ -97,6 +97,69 @@ fn eval_table_shows_the_headline_numbers() {
     );
 }
 
+#[test]
+fn admin_worker_token_creates_lists_and_revokes_and_a_worker_needs_one() {
+    let dir = tempfile::tempdir().expect("dir");
+    let d = dir.path().to_str().expect("utf-8");
+    let created = slamboard(&[
+        "admin",
+        "worker-token",
+        "--data-dir",
+        d,
+        "create",
+        "--name",
+        "lab-gpu-1",
+    ]);
+    let text = String::from_utf8_lossy(&created.stdout).into_owned();
+    assert!(created.status.success(), "{text}");
+    let secret = text
+        .split_whitespace()
+        .find(|w| w.starts_with("slbw_"))
+        .expect("the token, once");
+    assert_eq!(secret.len(), "slbw_".len() + 64);
+    let listed = slamboard(&["admin", "worker-token", "--data-dir", d, "list"]);
+    let listed = String::from_utf8_lossy(&listed.stdout).into_owned();
+    assert!(
+        listed.contains("lab-gpu-1") && listed.contains("live"),
+        "{listed}"
+    );
+    assert!(!listed.contains(secret), "the secret is never listed");
+    let revoked = slamboard(&[
+        "admin",
+        "worker-token",
+        "--data-dir",
+        d,
+        "revoke",
+        "--id",
+        "1",
+    ]);
+    assert!(revoked.status.success());
+    assert!(
+        String::from_utf8_lossy(
+            &slamboard(&["admin", "worker-token", "--data-dir", d, "list"]).stdout
+        )
+        .contains("revoked")
+    );
+    let again = slamboard(&[
+        "admin",
+        "worker-token",
+        "--data-dir",
+        d,
+        "revoke",
+        "--id",
+        "1",
+    ]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("no live worker token 1"));
+    let worker = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+        .args(["worker", "--server", "http://127.0.0.1:9", "--data-dir", d])
+        .env_remove("SLAMBOARD_WORKER_TOKEN")
+        .output()
+        .expect("runs");
+    assert!(!worker.status.success());
+    assert!(String::from_utf8_lossy(&worker.stderr).contains("SLAMBOARD_WORKER_TOKEN"));
+}
+
 // ---- client subcommands against the app on a random port ----
 
 mod common;

@@ -192,16 +192,26 @@ async fn statuses(http: &reqwest::Client, base: &str, token: &str, ids: &[String
 }
 
 fn organiser(dir: &Path) {
+    organiser_on(dir, None);
+}
+
+/// `slamboard admin create-organiser` for `org`, on the data directory's SQLite file or on
+/// `database_url`.
+fn organiser_on(dir: &Path, database_url: Option<&str>) {
+    let mut args = vec![
+        "admin",
+        "create-organiser",
+        "--data-dir",
+        dir.to_str().expect("utf-8"),
+        "--username",
+        "org",
+        "--password-stdin",
+    ];
+    if let Some(url) = database_url {
+        args.extend(["--database-url", url]);
+    }
     let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
-        .args([
-            "admin",
-            "create-organiser",
-            "--data-dir",
-            dir.to_str().expect("utf-8"),
-            "--username",
-            "org",
-            "--password-stdin",
-        ])
+        .args(args)
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .spawn()
@@ -743,33 +753,7 @@ mod scaleout {
             std::fs::create_dir_all(&d).expect("dir");
             d
         };
-        let admin_dir = dir("admin");
-        let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
-            .args([
-                "admin",
-                "create-organiser",
-                "--data-dir",
-                admin_dir.to_str().expect("utf-8"),
-                "--database-url",
-                &db,
-                "--username",
-                "org",
-                "--password-stdin",
-            ])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("admin");
-        {
-            use std::io::Write;
-            child
-                .stdin
-                .take()
-                .expect("stdin")
-                .write_all(b"organiser-password\n")
-                .expect("write");
-        }
-        assert!(child.wait().expect("admin ends").success());
+        organiser_on(&dir("admin"), Some(&db));
 
         let (pa, pb) = (free_port(), free_port());
         let (a, b) = (

@@ -493,7 +493,7 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             "/team/tokens",
             true,
             none(),
-            [303, 200, 200, 200],
+            [303, 303, 303, 303],
         ),
         row(
             "POST",
@@ -589,7 +589,7 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             "/admin/worker-tokens",
             true,
             form(|_| "name=page-worker".into()),
-            [303, 403, 403, 200],
+            [303, 403, 403, 303],
         ),
         row(
             "POST",
@@ -598,6 +598,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [303, 403, 403, 303],
+        ),
+        row(
+            "GET",
+            "/favicon.ico",
+            "/favicon.ico",
+            true,
+            none(),
+            [200, 200, 200, 200],
         ),
         row(
             "GET",
@@ -1914,14 +1922,17 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
                 let path = paths[k % paths.len()];
                 k += 1;
                 let before = epoch.load(Ordering::SeqCst);
-                let status = app.get(path, None).await.status;
+                let reply = app.get(path, None).await;
                 let after = epoch.load(Ordering::SeqCst);
+                // The track page of a hidden leaderboard is still a page, without the table.
+                let table = reply.status == StatusCode::OK
+                    && (path != "/tracks/t" || reply.text().contains("id=\"leaderboard\""));
                 if before == after && before % 2 == 1 {
                     hidden_reads += 1;
-                    if status == StatusCode::OK {
+                    if table {
                         leaks.push(format!("{path} in epoch {before}"));
                     }
-                } else if before == after && status == StatusCode::OK {
+                } else if before == after && table {
                     served += 1;
                 }
                 // A cached answer never waits: let the organiser's task run.

@@ -1,12 +1,8 @@
-// slamboard's only script: sortable tables and the live refresh of a running submission.
-// Every page works without it.
+// slamboard's only script: sortable tables. Every page works without it (a running
+// submission's page refreshes itself through <meta http-equiv="refresh">).
 "use strict";
 
 document.addEventListener("DOMContentLoaded", () => {
-  const refresh = document.body.dataset.refresh;
-  if (refresh) {
-    setTimeout(() => window.location.reload(), Number(refresh) * 1000);
-  }
   for (const table of document.querySelectorAll("table.sortable")) {
     const body = table.tBodies[0];
     const heads = Array.from(table.querySelectorAll("th[data-sort][data-col]"));

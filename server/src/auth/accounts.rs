@@ -17,7 +17,10 @@ use crate::state::AppState;
 pub struct RegisterRequest {
     pub username: String,
     pub password: String,
-    pub team: String,
+    /// A new team's name, or the name of the team `invite` opens (then it may be left out).
+    #[serde(default)]
+    pub team: Option<String>,
+    /// An invitation code: joins its team.
     #[serde(default)]
     pub invite: Option<String>,
 }
@@ -38,7 +41,21 @@ pub async fn register_user(
     }
     state.limiter.check(ratelimit::REGISTER, client).await?;
     auth::check_username(&req.username)?;
-    let team_name = names::team_name(&req.team)?;
+    let invite = req
+        .invite
+        .as_deref()
+        .map(str::trim)
+        .filter(|c| !c.is_empty());
+    let asked = req.team.as_deref().map(str::trim).filter(|t| !t.is_empty());
+    let team_name = match (asked, invite) {
+        (Some(t), _) => names::team_name(t)?,
+        (None, Some(_)) => String::new(),
+        (None, None) => {
+            return Err(ApiError::Unprocessable(
+                "give a team name to create a team, or an invitation code to join one".into(),
+            ));
+        }
+    };
     auth::check_password(&req.password, &[&req.username, &team_name])?;
     let team_name = team_name.as_str();
     let hash = auth::hash_password(&state.hashing, req.password.clone()).await?;
@@ -58,7 +75,29 @@ pub async fn register_user(
             req.username
         )));
     }
-    let (team_id, name, invite) = match teams::by_name(&mut tx, team_name).await? {
+    // An invitation code decides the team; a team name that is not the code's is a mistake
+    // to point out, not to ignore.
+    let by_code = match invite {
+        Some(code) => Some(teams::by_invite(&mut tx, code).await?.ok_or_else(|| {
+            ApiError::Forbidden(
+                "this invitation code is not valid; ask your team for its current code".into(),
+            )
+        })?),
+        None => None,
+    };
+    if let (Some(team), Some(asked)) = (&by_code, asked)
+        && names::team_name(asked)?.to_lowercase() != team.name.to_lowercase()
+    {
+        return Err(ApiError::Unprocessable(format!(
+            "the invitation code is for team '{}', not '{asked}': leave the team name empty (or write '{}') to join it, or leave the code empty to create '{asked}'",
+            team.name, team.name
+        )));
+    }
+    let existing = match by_code {
+        Some(team) => Some(team),
+        None => teams::by_name(&mut tx, team_name).await?,
+    };
+    let (team_id, name, invite) = match existing {
         Some(team) => {
             let given = req.invite.as_deref().unwrap_or_default();
             if given.is_empty() || !constant_time_eq(given.as_bytes(), team.invite_code.as_bytes())

@@ -186,3 +186,22 @@ impl FromRequestParts<AppState> for Organiser {
         Ok(Self { user })
     }
 }
+
+/// The client's address (see [`crate::ratelimit::client_key`]: the socket peer, or what a
+/// trusted proxy says), as an extractor that never fails.
+#[derive(Debug, Clone)]
+pub struct ClientAddr(pub String);
+
+impl FromRequestParts<AppState> for ClientAddr {
+    type Rejection = std::convert::Infallible;
+
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
+        Ok(Self(crate::ratelimit::client_key(
+            parts,
+            &state.config.trusted_proxies,
+        )))
+    }
+}

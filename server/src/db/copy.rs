@@ -252,6 +252,8 @@ pub const TABLES: &[Table] = &[
             ("user_id", Int),
             ("created_at", Int),
             ("last_seen_at", Int),
+            ("flash", Text),
+            ("flash_at", Int),
         ],
         order: "id_hash",
         identity: None,

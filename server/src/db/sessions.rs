@@ -44,3 +44,45 @@ pub async fn delete(ex: impl Into<Ex<'_>>, id_hash: &str) -> Result<(), sqlx::Er
     )?;
     Ok(())
 }
+
+/// Leaves a one-time message for the session's next page.
+pub async fn set_flash(
+    ex: impl Into<Ex<'_>>,
+    id_hash: &str,
+    flash: &str,
+    now: i64,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE sessions SET flash = $1, flash_at = $2 WHERE id_hash = $3")
+            .bind(flash)
+            .bind(now)
+            .bind(id_hash),
+        execute
+    )?;
+    Ok(())
+}
+
+/// The session's one-time message if it was left after `since`, removing it (whatever its
+/// age).
+pub async fn take_flash(
+    db: &crate::db::Db,
+    id_hash: &str,
+    since: i64,
+) -> Result<Option<String>, sqlx::Error> {
+    let found: Option<(Option<String>, Option<i64>)> = dual!(
+        db,
+        sqlx::query_as("SELECT flash, flash_at FROM sessions WHERE id_hash = $1").bind(id_hash),
+        fetch_optional
+    )?;
+    let Some((Some(flash), at)) = found else {
+        return Ok(None);
+    };
+    dual!(
+        db,
+        sqlx::query("UPDATE sessions SET flash = NULL, flash_at = NULL WHERE id_hash = $1")
+            .bind(id_hash),
+        execute
+    )?;
+    Ok(at.is_some_and(|t| t >= since).then_some(flash))
+}

@@ -23,6 +23,18 @@ pub async fn by_name(ex: impl Into<Ex<'_>>, name: &str) -> Result<Option<TeamRow
     )
 }
 
+/// The team whose invitation code is `code`.
+pub async fn by_invite(ex: impl Into<Ex<'_>>, code: &str) -> Result<Option<TeamRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT id, name, invite_code, created_at FROM teams WHERE invite_code = $1"
+        )
+        .bind(code),
+        fetch_optional
+    )
+}
+
 /// Creates a team.
 pub async fn insert(
     ex: impl Into<Ex<'_>>,

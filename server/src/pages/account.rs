@@ -7,10 +7,10 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use super::{PageResult, PageUser, end_session, render, see_other, start_session};
+use crate::auth::ClientAddr;
 use crate::auth::accounts::{RegisterRequest, authenticate, issue_token, register_user};
 use crate::clock::rfc3339;
 use crate::db::{teams, tokens};
-use crate::ratelimit::ClientAddr;
 use crate::state::AppState;
 
 /// `GET /register`.
@@ -28,6 +28,7 @@ pub async fn register_form(user: PageUser) -> PageResult {
 pub struct RegisterForm {
     pub username: String,
     pub password: String,
+    #[serde(default)]
     pub team: String,
     #[serde(default)]
     pub invite: String,
@@ -47,7 +48,7 @@ pub async fn register(
     let req = RegisterRequest {
         username: f.username.clone(),
         password: f.password,
-        team: f.team.clone(),
+        team: Some(f.team.clone()),
         invite: Some(f.invite.clone()).filter(|s| !s.is_empty()),
     };
     match register_user(&state, &req, &client).await {
@@ -128,16 +129,18 @@ async fn team_page(state: &AppState, user: &PageUser, new_token: Option<String>)
     Ok(render("team.html", user, ctx)?.into_response())
 }
 
-/// `GET /team`.
+/// `GET /team`, with a new token if the post that led here made one.
 pub async fn team(State(state): State<AppState>, user: PageUser) -> PageResult {
-    team_page(&state, &user, None).await
+    let new_token = user.take_stash(&state, "api_token").await?;
+    team_page(&state, &user, new_token).await
 }
 
-/// `POST /team/tokens`: a new API token, shown once on the page that follows.
+/// `POST /team/tokens`: a new API token, shown once on the page it redirects to.
 pub async fn create_token(State(state): State<AppState>, user: PageUser) -> PageResult {
     let u = user.require()?;
     let token = issue_token(&state, u.id).await?;
-    team_page(&state, &user, Some(token)).await
+    user.stash(&state, "api_token", &token).await?;
+    Ok(see_other("/team"))
 }
 
 /// `POST /team/tokens/{id}/revoke`.

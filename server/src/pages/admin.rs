@@ -22,7 +22,8 @@ use crate::upload::multipart;
 /// `GET /admin`: tracks, the create form, the queue.
 pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
     user.require_organiser()?;
-    index_page(&state, &user, None, HashMap::new(), None).await
+    let new_worker_token = user.take_stash(&state, "worker_token").await?;
+    index_page(&state, &user, None, HashMap::new(), new_worker_token).await
 }
 
 async fn index_page(
@@ -229,8 +230,24 @@ pub async fn add_sequence(
     match async { add_ground_truth(&state, &t, NewSequence::from_form(form)?).await }.await {
         Ok(_) => Ok(see_other(&format!("/admin/tracks/{slug}"))),
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
-        Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,
+        Err(e) => {
+            track_page(
+                &state,
+                &user,
+                &slug,
+                Some(in_form_words(&e.public_message())),
+            )
+            .await
+        }
     }
+}
+
+/// A message of the ground-truth service in the words of the form: its labels rather than
+/// the API's field names.
+fn in_form_words(message: &str) -> String {
+    message
+        .replace("the field 'times'", "'KITTI times.txt'")
+        .replace("the field 'file'", "'Ground-truth file'")
 }
 
 /// `POST /admin/tracks/{track}/rescore`.
@@ -283,7 +300,10 @@ pub async fn create_worker_token(
     let org = user.require_organiser()?;
     let name = text(&f, "name").unwrap_or_default();
     match crate::auth::workers::create(&state, &name, Some(org.id)).await {
-        Ok((_, token)) => index_page(&state, &user, None, HashMap::new(), Some(token)).await,
+        Ok((_, token)) => {
+            user.stash(&state, "worker_token", &token).await?;
+            Ok(see_other("/admin"))
+        }
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => index_page(&state, &user, Some(e.public_message()), f, None).await,
     }

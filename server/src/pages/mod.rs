@@ -154,12 +154,67 @@ impl IntoResponse for PageError {
             s if s.is_server_error() => "Something went wrong",
             _ => "That did not work",
         };
-        let body = templates()
-            .get_template("error.html")
-            .and_then(|t| t.render(minijinja::context! { nav => minijinja::context! {}, status => status.as_u16(), title => title, message => self.0.public_message() }))
-            .unwrap_or_else(|_| format!("{} {title}", status.as_u16()));
-        (status, Html(body)).into_response()
+        let page = ErrorPage {
+            status: status.as_u16(),
+            title,
+            message: self.0.public_message(),
+        };
+        let mut response = (status, page.render(&PageUser::default())).into_response();
+        // [`with_caller_nav`] renders it again for a signed-in caller.
+        response.extensions_mut().insert(page);
+        response
     }
+}
+
+/// An error page's content, kept with its response so that it can be drawn again with the
+/// caller's navigation.
+#[derive(Debug, Clone)]
+struct ErrorPage {
+    status: u16,
+    title: &'static str,
+    message: String,
+}
+
+impl ErrorPage {
+    fn render(&self, user: &PageUser) -> Html<String> {
+        render(
+            "error.html",
+            user,
+            minijinja::context! { status => self.status, title => self.title, message => self.message },
+        )
+        .unwrap_or_else(|_| Html(format!("{} {}", self.status, self.title)))
+    }
+}
+
+/// Middleware: an error page answered to a request with a session cookie is drawn with that
+/// user's navigation (a signed-in user who opens a missing page is still signed in). Error
+/// pages are built where the caller is not always known (the fallback, extractors); this
+/// looks the session up only for them.
+pub async fn with_caller_nav(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let headers = session_cookie(req.headers())
+        .is_some()
+        .then(|| req.headers().clone());
+    let mut response = next.run(req).await;
+    let (Some(headers), Some(page)) = (headers, response.extensions_mut().remove::<ErrorPage>())
+    else {
+        return response;
+    };
+    let (mut parts, ()) = axum::http::Request::new(()).into_parts();
+    parts.headers = headers;
+    let Ok(user) = PageUser::from_request_parts(&mut parts, &state).await else {
+        return response;
+    };
+    if user.user.is_none() {
+        return response;
+    }
+    let status = response.status();
+    let mut again = (status, page.render(&user)).into_response();
+    for (name, value) in response.headers() {
+        if name != header::CONTENT_LENGTH && name != header::CONTENT_TYPE {
+            again.headers_mut().insert(name.clone(), value.clone());
+        }
+    }
+    again
 }
 
 /// Result of a page handler.
@@ -170,6 +225,42 @@ pub type PageResult<T = Response> = Result<T, PageError>;
 pub struct PageUser {
     pub user: Option<UserRow>,
     pub team: Option<TeamRow>,
+    /// The SHA-256 of the session's cookie, for a signed-in user.
+    pub session: Option<String>,
+}
+
+/// How long a one-time message waits for its page, milliseconds.
+const FLASH_MS: i64 = 5 * 60_000;
+
+impl PageUser {
+    /// Leaves `value` (a token shown once, say) for the page a form post redirects to
+    /// (post-redirect-get: reloading that page shows it no more and creates nothing).
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn stash(&self, state: &AppState, kind: &str, value: &str) -> Result<(), PageError> {
+        if let Some(session) = &self.session {
+            sessions::set_flash(&state.db, session, &format!("{kind}:{value}"), state.now())
+                .await?;
+        }
+        Ok(())
+    }
+
+    /// The value stashed as `kind` for this page, once; anything else stashed is dropped.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn take_stash(
+        &self,
+        state: &AppState,
+        kind: &str,
+    ) -> Result<Option<String>, PageError> {
+        let Some(session) = &self.session else {
+            return Ok(None);
+        };
+        let flash = sessions::take_flash(&state.db, session, state.now() - FLASH_MS).await?;
+        Ok(flash.and_then(|f| f.strip_prefix(&format!("{kind}:")).map(str::to_owned)))
+    }
 }
 
 impl PageUser {
@@ -237,9 +328,10 @@ impl FromRequestParts<AppState> for PageUser {
             return Ok(Self::default());
         };
         let now = state.now();
+        let session = hash_secret(&secret);
         let Some(user_id) = sessions::touch(
             &state.db,
-            &hash_secret(&secret),
+            &session,
             now - SESSION_IDLE_MS,
             now - state.config.session_lifetime_ms(),
             now,
@@ -253,7 +345,11 @@ impl FromRequestParts<AppState> for PageUser {
             Some(u) => teams::of_user(&state.db, u.id).await?,
             None => None,
         };
-        Ok(Self { user, team })
+        Ok(Self {
+            user,
+            team,
+            session: Some(session),
+        })
     }
 }
 
@@ -374,6 +470,17 @@ async fn script() -> impl IntoResponse {
     )
 }
 
+/// The site's icon: a trajectory and its estimate (32 x 32, PNG inside an ICO).
+async fn favicon() -> impl IntoResponse {
+    (
+        [
+            (header::CONTENT_TYPE, "image/x-icon"),
+            (header::CACHE_CONTROL, "public, max-age=86400"),
+        ],
+        include_bytes!("../../../web/static/favicon.ico").as_slice(),
+    )
+}
+
 fn static_file(content_type: &'static str, body: &'static str) -> impl IntoResponse {
     (
         [
@@ -466,6 +573,7 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             false,
             post(admin::revoke_worker_token),
         ),
+        ("GET", "/favicon.ico", false, get(favicon)),
         ("GET", "/static/style.css", false, get(style)),
         ("GET", "/static/app.js", false, get(script)),
         ("GET", "/static/docs.js", false, get(docs_script)),

@@ -108,9 +108,15 @@ pub fn f1_figure(id: &str, title: &str, unit: &str, series: &[(String, Vec<f64>)
     svg
 }
 
-/// A top-down (x-y) plot of the aligned estimate over the ground truth, both thinned to at
-/// most 2,000 points.
-pub fn trajectory_figure(id: &str, gt: &[(f64, f64)], est: &[(f64, f64)]) -> String {
+/// A plot of the aligned estimate over the ground truth in the plane `axes` (horizontal,
+/// vertical: the ground truth's two axes of largest extent), both thinned to at most 2,000
+/// points, with the axes named.
+pub fn trajectory_figure(
+    id: &str,
+    gt: &[(f64, f64)],
+    est: &[(f64, f64)],
+    axes: (&str, &str),
+) -> String {
     let all = gt.iter().chain(est);
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
@@ -137,9 +143,24 @@ pub fn trajectory_figure(id: &str, gt: &[(f64, f64)], est: &[(f64, f64)]) -> Str
             .join(" ")
     };
     format!(
-        r##"<svg id="{id}" class="figure" viewBox="0 0 380 420" role="img" aria-label="Top-down view: ground truth in grey, aligned estimate in blue" xmlns="http://www.w3.org/2000/svg"><polyline fill="none" stroke="#888" stroke-width="2" points="{}"/><polyline fill="none" stroke="#1f77b4" stroke-width="1.5" points="{}"/><text x="10" y="400" font-size="12">grey: ground truth, blue: aligned estimate; {:.1} m across</text></svg>"##,
+        r##"<svg id="{id}" class="figure" viewBox="0 0 400 440" role="img" aria-label="The {h}-{v} plane: ground truth in grey, aligned estimate in blue" xmlns="http://www.w3.org/2000/svg"><g transform="translate(20 0)"><polyline fill="none" stroke="#888" stroke-width="2" points="{}"/><polyline fill="none" stroke="#1f77b4" stroke-width="1.5" points="{}"/></g><text class="axis" x="200" y="392" font-size="12" text-anchor="middle">{h} (m) →</text><text class="axis" x="12" y="190" font-size="12" text-anchor="middle" transform="rotate(-90 12 190)">{v} (m) →</text><text x="20" y="420" font-size="12">grey: ground truth, blue: aligned estimate; {:.1} m across</text></svg>"##,
         line(gt),
         line(est),
-        span
+        span,
+        h = axes.0,
+        v = axes.1,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::trajectory_figure;
+
+    #[test]
+    fn a_trajectory_figure_names_its_plane_and_axes() {
+        let gt = [(0.0, 0.0), (10.0, 40.0)];
+        let svg = trajectory_figure("t", &gt, &gt, ("x", "z"));
+        assert!(svg.contains("x (m)") && svg.contains("z (m)"), "{svg}");
+        assert!(svg.contains("The x-z plane"), "{svg}");
+    }
 }

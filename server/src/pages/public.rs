@@ -7,15 +7,15 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 
 use super::{PageError, PageResult, PageUser, plots, render};
-use crate::clock::rfc3339;
 use crate::db::sequences::SequenceRow;
 use crate::db::tracks::TrackRow;
 use crate::db::{settings, tracks};
 use crate::domain::PrimaryMetric;
 use crate::error::ApiError;
-use crate::leaderboard::{rows, shown, shows_leaderboard, visible_leaderboard};
+use crate::leaderboard::{rows, shown, shows_leaderboard};
 use crate::ranking::Row;
 use crate::state::AppState;
+use crate::tracks::visible_track;
 
 /// How many entries the home page shows per track, and the figures draw.
 pub const TOP: usize = 5;
@@ -25,7 +25,7 @@ fn fmt(v: Option<f64>) -> String {
 }
 
 fn when(ms: Option<i64>) -> Option<String> {
-    ms.map(|m| rfc3339(m).replace(".000Z", " UTC").replace('T', " "))
+    ms.map(crate::clock::human_utc)
 }
 
 #[derive(Serialize)]
@@ -48,6 +48,8 @@ struct TrackCard {
     closes_at: Option<String>,
     sequences: usize,
     top: Vec<Entry>,
+    /// The leaderboard is not public yet (the track is).
+    leaderboard_hidden: bool,
 }
 
 /// `GET /`: the challenge, its tracks with deadlines and top entries.
@@ -57,8 +59,16 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
         .unwrap_or_else(|| "slamboard SLAM challenge".into());
     let mut cards = Vec::new();
     for t in tracks::list(&state.db, user.is_organiser()).await? {
-        let (seqs, ranked) = rows(&state, &t).await?;
         let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
+        // A hidden leaderboard is not ranked at all for those who may not see it.
+        let (seqs, ranked) = if leaderboard_public {
+            rows(&state, &t).await?
+        } else {
+            (
+                crate::db::sequences::of_track(&state.db, t.id).await?,
+                Vec::new(),
+            )
+        };
         let top = if leaderboard_public {
             ranked
                 .iter()
@@ -84,6 +94,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
             closes_at: when(t.closes_at),
             sequences: seqs.len(),
             top,
+            leaderboard_hidden: !leaderboard_public,
         });
     }
     Ok(render(
@@ -232,7 +243,7 @@ pub async fn track(
     let organiser = user.is_organiser();
     let asked: Option<PrimaryMetric> = q.metric.as_deref().and_then(|m| m.parse().ok());
     let check = async || {
-        let t = visible_leaderboard(&state, &slug, organiser).await?;
+        let t = visible_track(&state, &slug, organiser).await?;
         // An unknown `?metric=` shows the track's own order, like no choice at all.
         let metric = asked.unwrap_or(t.primary_metric);
         Ok::<_, PageError>((t, metric))
@@ -248,7 +259,7 @@ pub async fn track(
         let html = state
             .boards
             .get_or_build(&key, state.now(), move || async move {
-                let t = visible_leaderboard(&built, &slug, false).await?;
+                let t = visible_track(&built, &slug, false).await?;
                 let metric = asked.unwrap_or(t.primary_metric);
                 let page = track_page(&built, &t, metric, &PageUser::default()).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
@@ -270,7 +281,20 @@ async fn track_page(
     metric: PrimaryMetric,
     user: &PageUser,
 ) -> Result<axum::response::Html<String>, PageError> {
-    let (seqs, ranked) = rows(state, t).await?;
+    // A hidden leaderboard: the track's description, dates and sequences, no ranking.
+    let hidden = !shows_leaderboard(t, user.is_organiser());
+    let (seqs, ranked) = if hidden {
+        (
+            crate::db::sequences::of_track(&state.db, t.id).await?,
+            Vec::new(),
+        )
+    } else {
+        rows(state, t).await?
+    };
+    let sequence_list: Vec<_> = seqs
+        .iter()
+        .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, length => format!("{:.0}", s.length_m) })
+        .collect();
     let (order, groups) = grouped(&seqs);
     let columns: Vec<HashMap<&str, String>> = order
         .iter()
@@ -319,6 +343,8 @@ async fn track_page(
             averaging => t.averaging, diagnostics => t.diagnostics,
         },
         metric => metric,
+        leaderboard_hidden => hidden,
+        sequence_list => sequence_list,
         groups => groups.into_iter().map(|(category, span)| Group { category, span }).collect::<Vec<_>>(),
         columns => columns,
         rows => table,

@@ -166,8 +166,12 @@ pub async fn submission(
         ));
         if track.full_diagnostics() {
             for p in figures::trajectories(&state, &track, &seqs, &sub).await? {
-                let svg =
-                    plots::trajectory_figure(&format!("trajectory-{}", p.slug), &p.gt, &p.est);
+                let svg = plots::trajectory_figure(
+                    &format!("trajectory-{}", p.slug),
+                    &p.gt,
+                    &p.est,
+                    p.axes,
+                );
                 plots_xy.push(minijinja::context! { slug => p.slug, svg => svg });
             }
         }

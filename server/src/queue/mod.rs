@@ -7,6 +7,7 @@
 //! lost its lease cannot overwrite a newer result. An evaluator panic or a job over its time
 //! limit fails that job with a message; the worker carries on with the next.
 
+pub mod protocol;
 pub mod remote;
 pub mod scoring;
 

@@ -19,10 +19,10 @@ use futures_util::future::BoxFuture;
 use tempfile::TempPath;
 use tokio_util::sync::CancellationToken;
 
+use super::protocol::{ClaimResponse, ClaimedJob, Completion, LeaseRef};
 use super::{EvalHook, Outcome, POLL_INTERVAL, QueueError, score_job};
 use crate::error::ApiError;
 use crate::ground_truths::GroundTruths;
-use crate::routes::worker::{ClaimResponse, ClaimedJob, Completion, LeaseRef};
 use crate::store::{BlobStore, Store};
 
 /// Longest wait between retries.

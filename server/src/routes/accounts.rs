@@ -5,13 +5,13 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use serde::Serialize;
 
+use crate::auth::ClientAddr;
 use crate::auth::TeamMember;
 use crate::auth::accounts::{
     RegisterRequest, TokenRequest, authenticate, issue_token, register_user,
 };
 use crate::db::{teams, tokens};
 use crate::error::{ApiError, ApiResult};
-use crate::ratelimit::ClientAddr;
 use crate::routes::JsonBody;
 use crate::state::AppState;
 

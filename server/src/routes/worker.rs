@@ -10,60 +10,15 @@ use axum::body::Body;
 use axum::extract::{Path, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use crate::auth::workers::WorkerCaller;
 use crate::db::lifecycle::Claim;
 use crate::db::worker_tokens;
 use crate::error::{ApiError, ApiResult};
+use crate::queue::protocol::{ClaimResponse, ClaimedJob, Completion, LeaseAnswer, LeaseRef};
 use crate::queue::{Job, Outcome, QueueError, Worker};
 use crate::routes::JsonBody;
 use crate::state::AppState;
-
-/// A claimed job: the fencing token of the claim and what scoring it needs.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct ClaimedJob {
-    pub submission_id: String,
-    /// Send it back with every heartbeat and the completion: a later claim of the same job
-    /// (after this lease expired) makes it stale.
-    pub lease_token: i64,
-    pub attempts: i64,
-    /// Heartbeat well within this (a third of it, say).
-    pub lease_ms: i64,
-    /// The time limit of one evaluation, seconds.
-    pub job_timeout_s: u64,
-    pub job: Job,
-}
-
-/// The answer of `claim`: a job, or none queued.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct ClaimResponse {
-    pub job: Option<ClaimedJob>,
-}
-
-/// Which claim a heartbeat, completion or release is about.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct LeaseRef {
-    pub submission_id: String,
-    pub lease_token: i64,
-}
-
-/// A finished evaluation.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct Completion {
-    pub submission_id: String,
-    pub lease_token: i64,
-    pub outcome: Outcome,
-}
-
-/// The answer of heartbeat, complete and release.
-#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
-pub struct LeaseAnswer {
-    /// True when the request changed the job (false: it had already been done, e.g. a
-    /// repeated completion, or a release of a superseded claim).
-    pub ok: bool,
-}
 
 fn worker(state: &AppState, caller: &WorkerCaller) -> Worker {
     Worker::new(state.clone(), format!("remote:{}", caller.name))
