@@ -401,12 +401,15 @@ async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() 
         b.type_into("#seq-file", &bad.display().to_string()).await?;
         b.click("#upload-gt").await?;
         b.wait_for_text(
-            "#form-error",
+            "#sequence-error",
             "bad_gt.txt:2: field 4 (tz) is not finite",
             Duration::from_secs(10),
         )
         .await?;
-        b.type_into("#seq-slug", "cave-1").await?;
+        ensure(
+            b.value_of("#seq-slug").await? == "cave-1",
+            "the refused form keeps what was typed",
+        )?;
         b.type_into("#seq-category", "geometric").await?;
         let gt = real_data("fr2_desk_groundtruth.txt")
             .canonicalize()
@@ -479,6 +482,78 @@ async fn another_team_s_submission_url_is_a_404_page() {
         ensure(b.text_of("h1").await? == "404 · Not found", "another team's submission is a 404 page")?;
         b.goto(&format!("{base}/admin")).await?;
         ensure(b.text_of("h1").await? == "403 · Not allowed", "organiser pages are 403 for a team member")
+    })
+    .await;
+}
+
+/// Whether the page at `path` fits a phone's width: nothing wider than the viewport (wide
+/// tables scroll inside their own box). With `SLAMBOARD_SCREENSHOTS=1` the page is also saved
+/// to `docs/screenshots/phone-NAME.png`.
+async fn fits_a_phone(b: &Browser, base: &str, path: &str, name: &str) -> Result<(), String> {
+    b.goto(&format!("{base}{path}")).await?;
+    let viewport = b
+        .number("return document.documentElement.clientWidth;")
+        .await?;
+    let page = b
+        .number("return Math.max(document.documentElement.scrollWidth, document.body.scrollWidth);")
+        .await?;
+    if std::env::var_os("SLAMBOARD_SCREENSHOTS").is_some() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/screenshots");
+        b.screenshot(&dir.join(format!("phone-{name}.png"))).await?;
+    }
+    ensure(
+        page <= viewport,
+        format!("{path} is {page} px wide on a {viewport} px phone"),
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_page_fits_a_phone_and_wide_tables_scroll_in_their_own_box() {
+    run("phone", true, async |b, app| {
+        track_with_ground_truth(app).await;
+        b.set_size(390, 844).await?;
+        let base = &app.base;
+        for (path, name) in [("/", "home"), ("/tracks/lidar", "leaderboard"), ("/tracks/t", "track"), ("/login", "login"), ("/register", "register")] {
+            fits_a_phone(b, base, path, name).await?;
+        }
+        ensure(b.number("return window.innerWidth;").await? <= 400.0, "the viewport is a phone's")?;
+        // A team with a scored submission.
+        register(b, base, "phone-user", "Pocket").await?;
+        b.click("form[action='/team/tokens'] button").await?;
+        b.wait_for_text("#new-token", "slb_", Duration::from_secs(10)).await?;
+        fits_a_phone(b, base, "/team", "team").await?;
+        b.goto(&format!("{base}/tracks/t/submit")).await?;
+        fits_a_phone(b, base, "/tracks/t/submit", "submit").await?;
+        let est = real_data("freiburg1_xyz-rgbdslam.txt");
+        let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+        let file = dir.path().join("fr1.txt");
+        std::fs::copy(&est, &file).map_err(|e| e.to_string())?;
+        b.type_into("#file", &file.display().to_string()).await?;
+        b.type_into("#method", "A-method-with-a-rather-long-name-that-must-wrap-on-phones").await?;
+        b.click("#submit-button").await?;
+        b.wait_for_text("#status", "done", Duration::from_secs(60)).await?;
+        let submission = b.url().await?;
+        let path = submission.trim_start_matches(base.as_str()).to_owned();
+        fits_a_phone(b, base, &path, "submission").await?;
+        fits_a_phone(b, base, "/submissions", "submissions").await?;
+        fits_a_phone(b, base, "/no-such-page", "not-found").await?;
+        // The organiser's pages.
+        login(b, base, "org", "organiser-password").await?;
+        fits_a_phone(b, base, "/admin", "admin").await?;
+        fits_a_phone(b, base, "/admin/tracks/t", "admin-track").await?;
+        // A wide table (the demo leaderboard's sequence columns) scrolls inside its box,
+        // which says so.
+        b.goto(&format!("{base}/tracks/lidar")).await?;
+        let inner = b
+            .number("const w = document.querySelector('#leaderboard').closest('.table-wrap'); return w.scrollWidth - w.clientWidth;")
+            .await?;
+        let hint = b
+            .number("const w = document.querySelector('#leaderboard').closest('.table-wrap'); return getComputedStyle(w, '::before').content.length;")
+            .await?;
+        ensure(
+            inner > 0.0 && hint > 2.0,
+            format!("the leaderboard scrolls in its box ({inner} px more) with a hint"),
+        )
     })
     .await;
 }

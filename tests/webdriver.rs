@@ -174,6 +174,25 @@ impl Browser {
         }
     }
 
+    /// Resizes the window (headless: the viewport) to `width` x `height` CSS pixels.
+    pub async fn set_size(&self, width: u32, height: u32) -> Result<(), String> {
+        self.client
+            .set_window_size(width, height)
+            .await
+            .map_err(text_error("window size"))
+    }
+
+    /// Runs `script` (a function body that returns a number) in the page.
+    pub async fn number(&self, script: &str) -> Result<f64, String> {
+        let v = self
+            .client
+            .execute(script, Vec::new())
+            .await
+            .map_err(text_error(script))?;
+        v.as_f64()
+            .ok_or_else(|| format!("{script} returned {v}, not a number"))
+    }
+
     /// Saves a PNG screenshot of the page to `path`.
     pub async fn screenshot(&self, path: &Path) -> Result<(), String> {
         let png = self

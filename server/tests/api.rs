@@ -2869,3 +2869,60 @@ async fn a_kitti_ground_truth_without_times_names_the_form_field_and_a_running_p
     );
     assert_eq!(&icon.body[..4], &[0, 0, 1, 0], "an ICO file");
 }
+
+#[tokio::test]
+async fn a_refused_organiser_form_keeps_what_was_typed_and_shows_the_error_at_its_field() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let post = |path: &'static str, body: &'static str| {
+        let (app, cookie) = (&app, cookie.clone());
+        async move {
+            app.with_headers(
+                "POST",
+                path,
+                &[("cookie", cookie)],
+                FORM,
+                body.as_bytes().to_vec(),
+            )
+            .await
+        }
+    };
+    let r = post("/admin/tracks/t", "name=Renamed+track&max_diff=abc&dt=0.2").await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let html = r.text();
+    assert!(
+        html.contains(r#"value="Renamed track""#) && html.contains(r#"value="abc""#),
+        "typed values kept: {html}"
+    );
+    let field = html.find(r#"id="max_diff""#).expect("the field");
+    let error = html
+        .find(r#"id="settings-max_diff-error""#)
+        .expect("an error at the field");
+    let next = html.find(r#"id="gap_max""#).expect("the next field");
+    assert!(
+        field < error && error < next,
+        "the message stands right after its field"
+    );
+    assert!(html.contains(r#"aria-describedby="settings-max_diff-error""#));
+    assert_eq!(
+        app.text("SELECT name FROM tracks WHERE slug = 't'").await,
+        "Test track",
+        "nothing saved"
+    );
+    // The new-track form.
+    let r = post(
+        "/admin/tracks",
+        "slug=Bad+Slug%21&name=Neat+name&visibility=public",
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let html = r.text();
+    assert!(
+        html.contains(r#"value="Bad Slug!""#) && html.contains(r#"value="Neat name""#),
+        "{html}"
+    );
+    assert!(html.contains(r#"id="track-slug-error""#), "{html}");
+    assert!(html.contains(r#"<option value="public" selected>"#));
+}

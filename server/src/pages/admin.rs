@@ -23,14 +23,13 @@ use crate::upload::multipart;
 pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
     user.require_organiser()?;
     let new_worker_token = user.take_stash(&state, "worker_token").await?;
-    index_page(&state, &user, None, HashMap::new(), new_worker_token).await
+    index_page(&state, &user, None, new_worker_token).await
 }
 
 async fn index_page(
     state: &AppState,
     user: &PageUser,
-    error: Option<String>,
-    values: HashMap<String, String>,
+    refused: Option<Refusal>,
     new_worker_token: Option<String>,
 ) -> PageResult {
     let all: Vec<_> = tracks::list(&state.db, true)
@@ -47,7 +46,7 @@ async fn index_page(
             minijinja::context! { id => j.submission_id, state => j.state, attempts => j.attempts, worker => j.worker, error => j.last_error, enqueued_at => rfc3339(j.enqueued_at), duration => duration }
         })
         .collect();
-    let status = if error.is_some() {
+    let status = if refused.is_some() {
         axum::http::StatusCode::UNPROCESSABLE_ENTITY
     } else {
         axum::http::StatusCode::OK
@@ -57,7 +56,15 @@ async fn index_page(
         .into_iter()
         .map(|t| minijinja::context! { id => t.id, name => t.name, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
         .collect();
-    let ctx = minijinja::context! { tracks => all, counts => counts, jobs => recent, error => error, values => values, workers => workers, new_worker_token => new_worker_token };
+    let form = refused.as_ref().map(|r| r.form);
+    let ctx = minijinja::context! {
+        tracks => all, counts => counts, jobs => recent, workers => workers, new_worker_token => new_worker_token,
+        error => refused.as_ref().map(|r| r.message.clone()),
+        error_form => form,
+        error_field => refused.as_ref().and_then(|r| r.field.clone()),
+        values => refused.as_ref().filter(|r| r.form == "track").map(|r| r.typed.clone()).unwrap_or_default(),
+        worker_name => refused.as_ref().filter(|r| r.form == "worker").and_then(|r| r.typed.get("name").cloned()),
+    };
     Ok((status, render("admin.html", user, ctx)?).into_response())
 }
 
@@ -143,15 +150,81 @@ pub async fn create_track(
     match result {
         Ok(t) => Ok(see_other(&format!("/admin/tracks/{}", t.slug))),
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
-        Err(e) => index_page(&state, &user, Some(e.public_message()), f, None).await,
+        Err(e) => {
+            let refusal = Refusal::new("track", &e, &["slug", "name", "modality", "visibility"], f);
+            index_page(&state, &user, Some(refusal), None).await
+        }
     }
 }
+
+/// A refused organiser form: which form, the message, the field it is about (when the message
+/// names one of the form's fields), and what was typed, shown again.
+#[derive(Debug, Default)]
+struct Refusal {
+    form: &'static str,
+    message: String,
+    field: Option<String>,
+    typed: HashMap<String, String>,
+}
+
+impl Refusal {
+    /// `e` for `form`, whose fields are `fields`: the field is the one the message starts
+    /// with (`max_diff must be ...`, `visibility: ...`), quotes, or says must be something
+    /// (`track slug must be ...`).
+    fn new(
+        form: &'static str,
+        e: &ApiError,
+        fields: &[&str],
+        typed: HashMap<String, String>,
+    ) -> Self {
+        let message = e.public_message();
+        let field = fields
+            .iter()
+            .find(|f| {
+                message
+                    .strip_prefix(**f)
+                    .is_some_and(|rest| rest.starts_with(' ') || rest.starts_with(':'))
+                    || message.contains(&format!("'{f}'"))
+                    || message.contains(&format!(" {f} must"))
+            })
+            .map(|f| (*f).to_owned());
+        Self {
+            form,
+            message,
+            field,
+            typed,
+        }
+    }
+}
+
+/// The fields of the track settings form.
+const SETTINGS_FIELDS: &[&str] = &[
+    "name",
+    "modality",
+    "description",
+    "visibility",
+    "leaderboard_visibility",
+    "diagnostics",
+    "primary_metric",
+    "counted_entry",
+    "averaging",
+    "align",
+    "max_diff",
+    "dt",
+    "gap_max",
+    "max_poses",
+    "min_coverage",
+    "daily_limit",
+    "total_limit",
+    "opens_at",
+    "closes_at",
+];
 
 async fn track_page(
     state: &AppState,
     user: &PageUser,
     slug: &str,
-    error: Option<String>,
+    refused: Option<Refusal>,
 ) -> PageResult {
     let t = visible_track(state, slug, true).await?;
     let seqs: Vec<_> = sequences::of_track(&state.db, t.id)
@@ -165,19 +238,31 @@ async fn track_page(
         .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
         .collect();
     let fmt_time = |ms: Option<i64>| ms.map(rfc3339).unwrap_or_default();
+    let mut track = serde_json::json!({
+        "slug": t.slug, "name": t.name, "description": t.description, "modality": t.modality,
+        "visibility": t.visibility, "leaderboard_visibility": t.leaderboard_visibility, "diagnostics": t.diagnostics,
+        "averaging": t.averaging, "align": t.align, "max_diff": t.max_diff, "dt": t.dt, "gap_max": t.gap_max,
+        "max_poses": t.max_poses, "min_coverage": t.min_coverage, "primary_metric": t.primary_metric, "counted_entry": t.counted_entry,
+        "daily_limit": t.daily_limit, "total_limit": t.total_limit, "opens_at": fmt_time(t.opens_at), "closes_at": fmt_time(t.closes_at),
+    });
+    // A refused settings form shows what was typed, not what is stored.
+    if let Some(r) = refused.as_ref().filter(|r| r.form == "settings") {
+        for f in SETTINGS_FIELDS {
+            if let Some(v) = r.typed.get(*f) {
+                track[*f] = serde_json::Value::String(v.clone());
+            }
+        }
+    }
     let ctx = minijinja::context! {
-        track => minijinja::context! {
-            slug => t.slug, name => t.name, description => t.description, modality => t.modality,
-            visibility => t.visibility, leaderboard_visibility => t.leaderboard_visibility, diagnostics => t.diagnostics,
-            averaging => t.averaging, align => t.align, max_diff => t.max_diff, dt => t.dt, gap_max => t.gap_max,
-            max_poses => t.max_poses, min_coverage => t.min_coverage, primary_metric => t.primary_metric, counted_entry => t.counted_entry,
-            daily_limit => t.daily_limit, total_limit => t.total_limit, opens_at => fmt_time(t.opens_at), closes_at => fmt_time(t.closes_at),
-        },
+        track => track,
         sequences => seqs,
         submissions => subs,
-        error => error.clone(),
+        error => refused.as_ref().map(|r| r.message.clone()),
+        error_form => refused.as_ref().map(|r| r.form),
+        error_field => refused.as_ref().and_then(|r| r.field.clone()),
+        typed => refused.as_ref().filter(|r| r.form == "sequence").map(|r| r.typed.clone()).unwrap_or_default(),
     };
-    let status = if error.is_some() {
+    let status = if refused.is_some() {
         axum::http::StatusCode::UNPROCESSABLE_ENTITY
     } else {
         axum::http::StatusCode::OK
@@ -213,7 +298,10 @@ pub async fn update_track(
             crate::tracks::save_track(&state, &t).await?;
             Ok(see_other(&format!("/admin/tracks/{slug}")))
         }
-        Err(e) => track_page(&state, &user, &slug, Some(e.public_message())).await,
+        Err(e) => {
+            let refusal = Refusal::new("settings", &e, SETTINGS_FIELDS, f);
+            track_page(&state, &user, &slug, Some(refusal)).await
+        }
     }
 }
 
@@ -227,17 +315,17 @@ pub async fn add_sequence(
     user.require_organiser()?;
     let t = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
+    let typed: HashMap<String, String> = ["slug", "name", "category", "format"]
+        .into_iter()
+        .map(|k| (k.to_owned(), form.text(k)))
+        .collect();
     match async { add_ground_truth(&state, &t, NewSequence::from_form(form)?).await }.await {
         Ok(_) => Ok(see_other(&format!("/admin/tracks/{slug}"))),
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => {
-            track_page(
-                &state,
-                &user,
-                &slug,
-                Some(in_form_words(&e.public_message())),
-            )
-            .await
+            let mut refusal = Refusal::new("sequence", &e, &[], typed);
+            refusal.message = in_form_words(&refusal.message);
+            track_page(&state, &user, &slug, Some(refusal)).await
         }
     }
 }
@@ -305,7 +393,10 @@ pub async fn create_worker_token(
             Ok(see_other("/admin"))
         }
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
-        Err(e) => index_page(&state, &user, Some(e.public_message()), f, None).await,
+        Err(e) => {
+            let refusal = Refusal::new("worker", &e, &["name"], f);
+            index_page(&state, &user, Some(refusal), None).await
+        }
     }
 }
 
