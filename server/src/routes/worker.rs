@@ -50,11 +50,14 @@ pub async fn claim(
     let Some(claim) = w.claim().await? else {
         return Ok(Json(ClaimResponse { job: None }));
     };
-    worker_tokens::assign(&state.db, &claim, caller.token_id).await?;
+    // Give the job back rather than hold one this worker is never told about.
+    if let Err(e) = worker_tokens::assign(&state.db, &claim, caller.token_id).await {
+        let _ = w.release(&claim).await;
+        return Err(e.into());
+    }
     let job = match w.job(&claim).await {
         Ok(job) => job,
         Err(e) => {
-            // Give it back rather than hold a job this worker was never told about.
             let _ = w.release(&claim).await;
             return Err(e.into());
         }
