@@ -568,6 +568,19 @@ mod scaleout {
         url: String,
     }
 
+    /// Stops or starts the test PostgreSQL through the script `SLAMBOARD_TEST_PG_CTL`
+    /// (`.ci/run` writes it; the outage part of the scale-out test needs it).
+    fn pg_ctl(action: &str) {
+        let script = std::env::var("SLAMBOARD_TEST_PG_CTL")
+            .expect("SLAMBOARD_TEST_PG_CTL names a script that stops and starts the test PostgreSQL (.ci/run writes one)");
+        let done = Command::new(&script)
+            .arg(action)
+            .stdout(Stdio::null())
+            .status()
+            .expect("the script runs");
+        assert!(done.success(), "{script} {action} failed");
+    }
+
     fn moto_or_skip() -> Option<String> {
         match std::env::var("SLAMBOARD_TEST_MOTO") {
             Ok(p) if !p.is_empty() => Some(p),
@@ -1166,6 +1179,22 @@ mod scaleout {
         assert!(r.headers().contains_key("retry-after"));
         read_only(false).await;
         maintenance.close().await;
+        // PostgreSQL stopped: writes and health checks are 503 with Retry-After, and the
+        // replicas recover by themselves once it is back.
+        pg_ctl("stop");
+        let r = http
+            .post(format!("{b}/api/v1/register"))
+            .json(&json!({"username": "dora", "password": "a-long-password", "team": "Delta"}))
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(r.status(), 503);
+        assert!(r.headers().contains_key("retry-after"));
+        let health = http.get(format!("{a}/healthz")).send().await.expect("send");
+        assert_eq!(health.status(), 503);
+        pg_ctl("start");
+        wait_healthy(&http, &a).await;
+        wait_healthy(&http, &b).await;
         let pool = pg(&db).await;
         register(&http, &b, "carol", "Gamma").await;
 
