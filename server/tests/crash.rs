@@ -94,22 +94,17 @@ async fn body(resp: reqwest::Response, status: u16) -> Value {
     serde_json::from_str(&text).expect("JSON")
 }
 
-/// Organiser, track `t` with the fr1 GT, and a team token; returns the team token.
-async fn setup(dir: &Path, http: &reqwest::Client, base: &str) -> String {
-    let org = body(
-        http.post(format!("{base}/api/v1/tokens"))
-            .json(&json!({"username": "org", "password": "organiser-password"}))
-            .send()
-            .await
-            .expect("send"),
-        201,
-    )
-    .await;
-    let org = org["token"].as_str().expect("token").to_owned();
+/// Track `t` (with `settings` besides its slug, name and no limits) and its fr1 ground truth,
+/// created by the organiser token `org`.
+async fn track_with_fr1(http: &reqwest::Client, base: &str, org: &str, settings: Value) {
+    let mut track = json!({"slug": "t", "name": "T", "daily_limit": null, "total_limit": null});
+    if let (Some(t), Some(extra)) = (track.as_object_mut(), settings.as_object()) {
+        t.extend(extra.clone());
+    }
     body(
         http.post(format!("{base}/api/v1/tracks"))
-            .bearer_auth(&org)
-            .json(&json!({"slug": "t", "name": "T", "daily_limit": null, "total_limit": null}))
+            .bearer_auth(org)
+            .json(&track)
             .send()
             .await
             .expect("send"),
@@ -123,7 +118,7 @@ async fn setup(dir: &Path, http: &reqwest::Client, base: &str) -> String {
     );
     body(
         http.post(format!("{base}/api/v1/tracks/t/sequences"))
-            .bearer_auth(&org)
+            .bearer_auth(org)
             .multipart(form)
             .send()
             .await
@@ -131,6 +126,21 @@ async fn setup(dir: &Path, http: &reqwest::Client, base: &str) -> String {
         201,
     )
     .await;
+}
+
+/// Organiser, track `t` with the fr1 GT, and a team token; returns the team token.
+async fn setup(dir: &Path, http: &reqwest::Client, base: &str) -> String {
+    let org = body(
+        http.post(format!("{base}/api/v1/tokens"))
+            .json(&json!({"username": "org", "password": "organiser-password"}))
+            .send()
+            .await
+            .expect("send"),
+        201,
+    )
+    .await;
+    let org = org["token"].as_str().expect("token").to_owned();
+    track_with_fr1(http, base, &org, json!({})).await;
     body(
         http.post(format!("{base}/api/v1/register"))
             .json(&json!({"username": "alice", "password": "a-long-password", "team": "Alpha"}))
@@ -804,27 +814,7 @@ mod scaleout {
 
         // The track (ground truth stored through A) and two teams (registered through B).
         let org = token_for(&http, &a, "org", "organiser-password").await;
-        body(
-            http.post(format!("{a}/api/v1/tracks")).bearer_auth(&org)
-                .json(&json!({"slug": "t", "name": "T", "diagnostics": "full", "daily_limit": null, "total_limit": null}))
-                .send().await.expect("send"),
-            201,
-        ).await;
-        let gt = std::fs::read(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
-        let form = reqwest::multipart::Form::new().text("slug", "fr1").part(
-            "file",
-            reqwest::multipart::Part::bytes(gt).file_name("gt.txt"),
-        );
-        body(
-            http.post(format!("{a}/api/v1/tracks/t/sequences"))
-                .bearer_auth(&org)
-                .multipart(form)
-                .send()
-                .await
-                .expect("send"),
-            201,
-        )
-        .await;
+        track_with_fr1(&http, &a, &org, json!({"diagnostics": "full"})).await;
         let alpha = register(&http, &b, "alice", "Alpha").await;
         let beta = register(&http, &b, "bob", "Beta").await;
 

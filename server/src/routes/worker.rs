@@ -13,10 +13,11 @@ use axum::response::{IntoResponse, Response};
 
 use crate::auth::workers::WorkerCaller;
 use crate::db::lifecycle::Claim;
+use crate::db::submissions::{self, FileRow};
 use crate::db::worker_tokens;
 use crate::error::{ApiError, ApiResult};
 use crate::queue::protocol::{ClaimResponse, ClaimedJob, Completion, LeaseAnswer, LeaseRef};
-use crate::queue::{Job, Outcome, QueueError, Worker};
+use crate::queue::{Outcome, QueueError, Worker};
 use crate::routes::JsonBody;
 use crate::state::AppState;
 
@@ -24,12 +25,22 @@ fn worker(state: &AppState, caller: &WorkerCaller) -> Worker {
     Worker::new(state.clone(), format!("remote:{}", caller.name))
 }
 
-/// The claim, if this token made it and it is the job's current one; else 409.
-async fn own_claim(state: &AppState, caller: &WorkerCaller, r: &LeaseRef) -> ApiResult<Claim> {
-    match worker_tokens::claim_state(&state.db, caller.token_id, &r.submission_id, r.lease_token)
-        .await?
-    {
-        Some(s) if s == "running" => Ok(Claim {
+/// The state of the job under the claim `r` if this token made that claim.
+async fn claim_state(
+    state: &AppState,
+    caller: &WorkerCaller,
+    r: &LeaseRef,
+) -> ApiResult<Option<String>> {
+    Ok(
+        worker_tokens::claim_state(&state.db, caller.token_id, &r.submission_id, r.lease_token)
+            .await?,
+    )
+}
+
+/// The claim `r` if its job (in `job_state`) is still running under it; else 409.
+fn current(r: &LeaseRef, job_state: Option<&str>) -> ApiResult<Claim> {
+    match job_state {
+        Some("running") => Ok(Claim {
             submission_id: r.submission_id.clone(),
             lease_token: r.lease_token,
             attempts: 0,
@@ -39,6 +50,11 @@ async fn own_claim(state: &AppState, caller: &WorkerCaller, r: &LeaseRef) -> Api
             r.submission_id, r.lease_token
         ))),
     }
+}
+
+/// The claim, if this token made it and it is the job's current one; else 409.
+async fn own_claim(state: &AppState, caller: &WorkerCaller, r: &LeaseRef) -> ApiResult<Claim> {
+    current(r, claim_state(state, caller, r).await?.as_deref())
 }
 
 /// `POST /api/v1/worker/claim`: the next queued job, claimed for this worker.
@@ -101,14 +117,13 @@ pub async fn release(
 
 /// Refuses results that do not fit the job: one per file at most, for the job's sequences,
 /// scores present and finite exactly when done.
-fn check_outcome(job: &Job, outcome: &Outcome) -> ApiResult<()> {
+fn check_outcome(files: &[FileRow], outcome: &Outcome) -> ApiResult<()> {
     let Outcome::Scored(results) = outcome else {
         return Ok(());
     };
     let mut seen = std::collections::HashSet::new();
     for r in results {
-        if !job.files.iter().any(|f| f.sequence_id == r.sequence_id) || !seen.insert(r.sequence_id)
-        {
+        if !files.iter().any(|f| f.sequence_id == r.sequence_id) || !seen.insert(r.sequence_id) {
             return Err(ApiError::Unprocessable(format!(
                 "result for sequence {} is not one of this job's files, or repeated",
                 r.sequence_id
@@ -137,15 +152,14 @@ pub async fn complete(
         submission_id: c.submission_id.clone(),
         lease_token: c.lease_token,
     };
-    match worker_tokens::claim_state(&state.db, caller.token_id, &r.submission_id, r.lease_token)
-        .await?
-    {
-        Some(s) if s == "done" || s == "failed" => return Ok(Json(LeaseAnswer { ok: false })),
-        _ => {}
+    let job_state = claim_state(&state, &caller, &r).await?;
+    if matches!(job_state.as_deref(), Some("done" | "failed")) {
+        return Ok(Json(LeaseAnswer { ok: false }));
     }
-    let claim = own_claim(&state, &caller, &r).await?;
+    let claim = current(&r, job_state.as_deref())?;
+    let files = submissions::files(&state.db, &claim.submission_id).await?;
+    check_outcome(&files, &c.outcome)?;
     let w = worker(&state, &caller);
-    check_outcome(&w.job(&claim).await?, &c.outcome)?;
     w.complete(&claim, &c.outcome).await?;
     tracing::info!(submission.id = %c.submission_id, worker = %caller.name, "job completed by a remote worker");
     Ok(Json(LeaseAnswer { ok: true }))
