@@ -45,6 +45,10 @@ pub enum ParseErrorKind {
     TimesCount { expected: usize, found: usize },
     #[error("more than {limit} poses (the limit for this track)")]
     TooManyPoses { limit: usize },
+    /// The official reader of a robustness compatibility mode would read the file
+    /// differently from SPEC 3.1, or cannot read it.
+    #[error("robustness mode {mode}: {reason}")]
+    Compat { mode: &'static str, reason: String },
 }
 
 /// A file that cannot be read as a trajectory: names the file, the 1-based line where there

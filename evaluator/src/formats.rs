@@ -202,6 +202,20 @@ pub fn attach_times(
 /// comment). Enforces [`MAX_LINE`], strips a BOM, refuses UTF-16.
 fn for_each_line<R: Read>(
     name: &str,
+    reader: R,
+    mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+) -> Result<(), ParseError> {
+    let mut first = true;
+    for_each_raw_line(name, reader, |line_no, line| {
+        handle_line(name, line_no, line, &mut first, &mut f)
+    })
+}
+
+/// Calls `f` with each line of `reader` (1-based number, bytes without the `\n`), in 64 KiB
+/// chunks, refusing lines longer than [`MAX_LINE`]. The compatibility readers apply their own
+/// rules to these raw lines.
+pub(crate) fn for_each_raw_line<R: Read>(
+    name: &str,
     mut reader: R,
     mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<(), ParseError> {
@@ -214,12 +228,10 @@ fn for_each_line<R: Read>(
     let (mut start, mut end) = (0usize, 0usize);
     let mut line_no = 0usize;
     let mut eof = false;
-    let mut first = true;
     loop {
         if let Some(pos) = find_newline(&buf[start..end]) {
             line_no += 1;
-            let line = &buf[start..start + pos];
-            handle_line(name, line_no, line, &mut first, &mut f)?;
+            f(line_no, &buf[start..start + pos])?;
             start += pos + 1;
             continue;
         }
@@ -233,8 +245,7 @@ fn for_each_line<R: Read>(
         if eof {
             if start < end {
                 line_no += 1;
-                let line = &buf[start..end];
-                handle_line(name, line_no, line, &mut first, &mut f)?;
+                f(line_no, &buf[start..end])?;
             }
             return Ok(());
         }
@@ -342,7 +353,11 @@ fn trim(mut s: &[u8]) -> &[u8] {
 
 /// Parses one field as a decimal number, correctly rounded (the value `str::parse` gives),
 /// with the fast-float2 crate (Lemire's algorithm, SIMD-free and allocation-free).
-fn parse_field(text: &[u8], field: usize, names: &[&'static str]) -> Result<f64, ParseErrorKind> {
+pub(crate) fn parse_field(
+    text: &[u8],
+    field: usize,
+    names: &[&'static str],
+) -> Result<f64, ParseErrorKind> {
     let name = names.get(field - 1).copied().unwrap_or("value");
     let shown = || String::from_utf8_lossy(&text[..text.len().min(40)]).into_owned();
     // It reads exactly Rust's float grammar (signs, "5.", ".5", exponents, "inf", "nan"),

@@ -11,6 +11,7 @@
 pub mod alignment;
 pub mod association;
 pub mod ate;
+pub mod compat;
 pub mod error;
 pub mod formats;
 pub mod params;
@@ -25,6 +26,7 @@ pub mod trajectory;
 mod proptests;
 
 pub use alignment::{AlignMode, Alignment};
+pub use compat::Mode as RobustnessMode;
 pub use error::{EvalError, ParseError, ParseErrorKind};
 pub use formats::{Format, Parsed};
 pub use params::Params;

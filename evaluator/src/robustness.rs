@@ -32,6 +32,11 @@ pub fn weight(j: usize) -> f64 {
     (-10.0 * (t - 0.05)).exp() - (-10.0 * (t + 0.05)).exp()
 }
 
+/// What a perfect estimate scores: the sum of the weights, `1 - e^-10`.
+pub fn max_score() -> f64 {
+    (0..THRESHOLDS).map(weight).sum()
+}
+
 /// R_p, R_r and what they are made of.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Robustness {
