@@ -92,4 +92,7 @@ pub enum EvalError {
     GtWithoutStamps,
     #[error("alignment is not possible: {0}")]
     DegenerateAlignment(&'static str),
+    /// The track's robustness compatibility mode cannot score the pair.
+    #[error(transparent)]
+    Compat(#[from] crate::compat::CompatError),
 }

@@ -30,7 +30,9 @@ pub use compat::Mode as RobustnessMode;
 pub use error::{EvalError, ParseError, ParseErrorKind};
 pub use formats::{Format, Parsed};
 pub use params::Params;
-pub use report::{Report, evaluate, ground_truth_velocity_samples};
+pub use report::{
+    CompatInputs, Report, RobustnessReport, evaluate, evaluate_with, ground_truth_velocity_samples,
+};
 pub use trajectory::Trajectory;
 
 /// The evaluator's version, recorded with every result it produces.

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::alignment::AlignMode;
+use crate::compat::Mode;
 
 /// Parameters that change a score. Results record them next to the evaluator version.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -17,6 +18,10 @@ pub struct Params {
     pub gap_max: f64,
     /// Most poses accepted in one file.
     pub max_poses: usize,
+    /// SPEC 3.6 (`spec`) or one of the official scripts' modes (COMPAT.md). Parameters
+    /// recorded before modes existed read as `spec`.
+    #[serde(default)]
+    pub robustness_mode: Mode,
 }
 
 impl Default for Params {
@@ -27,6 +32,7 @@ impl Default for Params {
             dt: 0.2,
             gap_max: 1.0,
             max_poses: 2_000_000,
+            robustness_mode: Mode::Spec,
         }
     }
 }

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::alignment::{self, AlignMode, Alignment};
 use crate::association::{self, Pairs};
+use crate::compat::{self, CompatRobustness};
 use crate::ate::ate;
 use crate::error::EvalError;
 use crate::params::Params;
@@ -47,8 +48,67 @@ pub struct Report {
     /// RPE rotation, degrees.
     pub rpe_rot_deg: Stats,
     /// R_p / R_r, or `null` when the ground truth has no stamps or no velocity sample.
-    pub robustness: Option<Robustness>,
+    pub robustness: Option<RobustnessReport>,
     pub warnings: Vec<String>,
+}
+
+/// The `robustness` object of a report: SPEC 3.6's, or a compatibility mode's (which has a
+/// `mode` field).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum RobustnessReport {
+    Compat(CompatRobustness),
+    Spec(Robustness),
+}
+
+impl RobustnessReport {
+    pub fn r_p(&self) -> f64 {
+        match self {
+            Self::Compat(r) => r.r_p,
+            Self::Spec(r) => r.r_p,
+        }
+    }
+
+    pub fn r_r(&self) -> f64 {
+        match self {
+            Self::Compat(r) => r.r_r,
+            Self::Spec(r) => r.r_r,
+        }
+    }
+
+    /// SPEC 3.6's coverage `|S_E| / |S_G|` (carried by a compatibility report too).
+    pub fn coverage(&self) -> f64 {
+        match self {
+            Self::Compat(r) => r.coverage,
+            Self::Spec(r) => r.coverage,
+        }
+    }
+
+    /// The F1 curves, translational then rotational, one value per threshold of the mode.
+    pub fn curves(&self) -> (&[f64], &[f64]) {
+        match self {
+            Self::Compat(r) => (&r.f1_v, &r.f1_w),
+            Self::Spec(r) => (&r.f1_v, &r.f1_w),
+        }
+    }
+
+    /// The mode that produced the numbers.
+    pub fn mode(&self) -> compat::Mode {
+        match self {
+            Self::Compat(r) => r.mode,
+            Self::Spec(_) => compat::Mode::Spec,
+        }
+    }
+}
+
+/// What a compatibility mode reads instead of the SPEC 3.1 trajectories, where its own reader
+/// reads a file differently: `rm-head`'s `.csv` files ([`compat::reader::read_csv`]). `None`
+/// uses the SPEC 3.1 trajectory (TUM files, which the upload checks read alike, and the EuRoC
+/// ground truths that `rm-dec2024` and `rm-superloc` take converted to TUM).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CompatInputs<'a> {
+    pub gt: Option<&'a Trajectory>,
+    pub est: Option<&'a Trajectory>,
 }
 
 struct Source<'a> {
@@ -126,6 +186,22 @@ pub fn ground_truth_velocity_samples(
 /// [`EvalError`] when fewer than 3 poses associate, a KITTI estimate's pose count differs
 /// from the ground truth's, or the alignment is degenerate. Messages never hold GT values.
 pub fn evaluate(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Report, EvalError> {
+    evaluate_with(gt, est, params, CompatInputs::default())
+}
+
+/// [`evaluate`], with what a compatibility mode reads instead of `gt` and `est`
+/// ([`CompatInputs`]). In a compatibility mode the report's robustness is the mode's, with
+/// SPEC 3.6's coverage beside it.
+///
+/// # Errors
+/// As [`evaluate`], and [`EvalError::Compat`] when the mode cannot score the pair (fewer than
+/// 2 matched pairs, no stamps).
+pub fn evaluate_with(
+    gt: &Trajectory,
+    est: &Trajectory,
+    params: &Params,
+    inputs: CompatInputs<'_>,
+) -> Result<Report, EvalError> {
     let mut warnings = Vec::new();
     let pairs = match (gt.stamps(), est.stamps()) {
         (Some(gs), Some(es)) => association::associate(gs, es, params.max_diff),
@@ -157,7 +233,22 @@ pub fn evaluate(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Re
         let second = s.spawn(|| {
             let rpe_t = rpe(gt, est, &pairs, &a, Part::Translation, &mut Vec::new());
             let mut warnings = Vec::new();
-            let robustness = robustness_of(gt, est, &a, params, &mut warnings);
+            let spec = robustness_of(gt, est, &a, params, &mut warnings);
+            let robustness = if params.robustness_mode.is_compat() {
+                let coverage = spec.as_ref().map_or_else(
+                    || pairs.len() as f64 / gt.len().max(1) as f64,
+                    |r| r.coverage,
+                );
+                compat::score(
+                    inputs.gt.unwrap_or(gt),
+                    inputs.est.unwrap_or(est),
+                    params.robustness_mode,
+                    coverage,
+                )
+                .map(|r| Some(RobustnessReport::Compat(r)))
+            } else {
+                Ok(spec.map(RobustnessReport::Spec))
+            };
             (rpe_t, (robustness, warnings))
         });
         let mut buf = Vec::with_capacity(pairs.len());
@@ -170,6 +261,7 @@ pub fn evaluate(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Re
         warnings.append(&mut more);
         (ate_stats, rpe_r, (rpe_t, robustness))
     });
+    let robustness = robustness?;
     Ok(Report {
         matched: pairs.len(),
         alignment: AlignmentReport {

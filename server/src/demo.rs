@@ -383,9 +383,9 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 let est = estimate(gt, *quality, seed * 100 + ti as u64);
                 files.push(temp_file(&state.store, &format!("{slug}.txt"), &tum(&est))?);
             }
-            let (max_poses, expected) = (track.params().max_poses, expected.clone());
+            let (rules, expected) = (upload::FileRules::from(&track.params()), expected.clone());
             let accepted = tokio::task::spawn_blocking(move || {
-                upload::validate_submission(&expected, files, max_poses)
+                upload::validate_submission(&expected, files, rules)
             })
             .await
             .map_err(ApiError::internal)??;

@@ -66,20 +66,27 @@ pub async fn curves(
     submission_id: &str,
     n_sequences: usize,
     full: bool,
+    mode: slamboard_evaluator::RobustnessMode,
 ) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
-    let mut v = [0.0; 10];
-    let mut w = [0.0; 10];
+    let points = mode
+        .grid()
+        .map_or(slamboard_evaluator::robustness::THRESHOLDS, |g| g.len());
+    let mut v = vec![0.0; points];
+    let mut w = vec![0.0; points];
     for (_, report) in results::reports_of(&state.db, submission_id).await? {
+        // Curves of another mode (a stale scoring) are not added to this mode's.
         let Some(rb) = report
             .as_deref()
             .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
             .and_then(|r| r.robustness)
+            .filter(|rb| rb.mode() == mode)
         else {
             continue;
         };
-        for j in 0..10 {
-            v[j] += rb.f1_v.get(j).copied().unwrap_or(0.0);
-            w[j] += rb.f1_w.get(j).copied().unwrap_or(0.0);
+        let (fv, fw) = rb.curves();
+        for j in 0..points {
+            v[j] += fv.get(j).copied().unwrap_or(0.0);
+            w[j] += fw.get(j).copied().unwrap_or(0.0);
         }
     }
     let n = n_sequences.max(1) as f64;

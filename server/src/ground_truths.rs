@@ -14,10 +14,11 @@ use crate::upload::parse_named;
 /// parsed each time and not kept.
 pub const GT_CACHE_POSES: usize = 2_000_000;
 
-/// What identifies a parsed ground truth: the GT file's and the times file's hashes, and the
-/// pose limit it was parsed under. Files are content-addressed and never change, so an entry
-/// never goes stale.
-type GtKey = (String, Option<String>, usize);
+/// What identifies a parsed ground truth: the GT file's and the times file's hashes, the
+/// pose limit it was parsed under, and whether it is SPEC 3.1's reading or `rm-head`'s own
+/// CSV reading (COMPAT.md). Files are content-addressed and never change, so an entry never
+/// goes stale.
+type GtKey = (String, Option<String>, usize, bool);
 
 /// Parsed ground truths, shared by the worker and the pages of one process: a sequence's GT
 /// is parsed once, not once per scored file or page view. The least recently used entries
@@ -72,16 +73,52 @@ impl GroundTruths {
         seq: &SequenceRow,
         params: &Params,
     ) -> Result<Arc<Trajectory>, String> {
+        self.load_as(seq, params, false, || parse_ground_truth(store, seq, params))
+    }
+
+    /// The ground truth as the track's robustness mode reads it where that differs from
+    /// [`Self::load`]: a EuRoC ground truth read by `rm-head`'s CSV reader; `None` elsewhere.
+    ///
+    /// # Errors
+    /// As [`Self::load`].
+    pub fn load_compat(
+        &self,
+        store: &Store,
+        seq: &SequenceRow,
+        params: &Params,
+    ) -> Result<Option<Arc<Trajectory>>, String> {
+        let mode = params.robustness_mode;
+        if !(mode.reads_csv() && seq.gt_format == formats::Format::Euroc) {
+            return Ok(None);
+        }
+        self.load_as(seq, params, true, || {
+            let path = store.path(Kind::GroundTruth, &seq.gt_sha256);
+            let name = format!("{}.csv", seq.slug);
+            let file = std::fs::File::open(&path).map_err(|e| format!("ground truth of '{}': {e}", seq.slug))?;
+            slamboard_evaluator::compat::reader::read_csv(mode, &name, file, params.max_poses)
+                .map_err(|e| format!("ground truth of '{}': {e}", seq.slug))
+        })
+        .map(Some)
+    }
+
+    fn load_as(
+        &self,
+        seq: &SequenceRow,
+        params: &Params,
+        compat: bool,
+        parse: impl FnOnce() -> Result<Trajectory, String>,
+    ) -> Result<Arc<Trajectory>, String> {
         let key = (
             seq.gt_sha256.clone(),
             seq.times_sha256.clone(),
             params.max_poses,
+            compat,
         );
         if let Some(hit) = self.lock().lru.get(&key) {
             return Ok(Arc::clone(hit));
         }
         // Parsed without the lock: two loads of one new GT may both parse it, once.
-        let gt = Arc::new(parse_ground_truth(store, seq, params)?);
+        let gt = Arc::new(parse()?);
         if gt.len() <= self.budget {
             let mut held = self.lock();
             if let Some(old) = held.lru.put(key, Arc::clone(&gt)) {

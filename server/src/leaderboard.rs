@@ -13,6 +13,7 @@ use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::TrackRow;
 use crate::db::{results, submissions};
 use crate::domain::PrimaryMetric;
+use slamboard_evaluator::RobustnessMode;
 use crate::error::{ApiError, ApiResult};
 use crate::ranking::{self, Row};
 use crate::state::AppState;
@@ -44,19 +45,57 @@ pub async fn visible_leaderboard(
     }
 }
 
+/// A track's ranked table and the entries left out of it.
+#[derive(Debug, Clone)]
+pub struct Board {
+    pub seqs: Vec<SequenceRow>,
+    pub rows: Vec<Row>,
+    /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
+    /// ranked with the others; they are queued again and return once rescored.
+    pub stale: Vec<StaleJson>,
+}
+
+/// A submission left out of the table because its numbers come from another robustness mode.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+pub struct StaleJson {
+    pub team: String,
+    pub method: String,
+    pub submission_id: String,
+    /// The mode its current results were computed in.
+    #[schema(value_type = String)]
+    pub robustness_mode: RobustnessMode,
+}
+
 /// Loads a track's candidates and ranks them.
 ///
 /// # Errors
 /// Database errors.
-pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<(Vec<SequenceRow>, Vec<Row>)> {
+pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<Board> {
     let seqs = sequences::of_track(&state.db, track.id).await?;
-    let subs = submissions::ranked_candidates(&state.db, track.id).await?;
+    let mut subs = submissions::ranked_candidates(&state.db, track.id).await?;
     let res = results::of_ranked_candidates(&state.db, track.id).await?;
+    let stale_ids =
+        results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
+    let mut stale = Vec::new();
+    if !stale_ids.is_empty() {
+        subs.retain(|s| match stale_ids.iter().find(|(id, _)| *id == s.id) {
+            None => true,
+            Some((_, mode)) => {
+                stale.push(StaleJson {
+                    team: s.team_name.clone(),
+                    method: s.metadata.method.clone(),
+                    submission_id: s.id.clone(),
+                    robustness_mode: mode.parse().unwrap_or_default(),
+                });
+                false
+            }
+        });
+    }
     // Ranking a large table is CPU work: off the async executor.
     let t = track.clone();
     tokio::task::spawn_blocking(move || {
         let rows = ranking::leaderboard(&t, &seqs, subs, &res);
-        (seqs, rows)
+        Board { seqs, rows, stale }
     })
     .await
     .map_err(ApiError::internal)
@@ -105,16 +144,27 @@ pub struct RowJson {
 pub struct LeaderboardJson {
     pub track: String,
     pub primary_metric: PrimaryMetric,
+    /// The mode of every R_p / R_r in the table: `spec` (SPEC 3.6) or an official script's.
+    #[schema(value_type = String)]
+    pub robustness_mode: RobustnessMode,
+    /// What a perfect estimate scores in that mode.
+    pub robustness_max: f64,
     pub sequences: Vec<String>,
     pub rows: Vec<RowJson>,
+    /// Entries scored under another robustness mode, awaiting their rescore (not ranked).
+    pub stale: Vec<StaleJson>,
 }
 
-/// Converts ranked rows to the JSON form.
-pub fn to_json(track: &TrackRow, seqs: &[SequenceRow], rows: &[Row]) -> LeaderboardJson {
+/// Converts a ranked board to the JSON form.
+pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
     let r = |v: f64| shown(track, v);
+    let (seqs, rows) = (&board.seqs, &board.rows);
     LeaderboardJson {
         track: track.slug.clone(),
         primary_metric: track.primary_metric,
+        robustness_mode: track.robustness_mode,
+        robustness_max: track.robustness_mode.max_score(),
+        stale: board.stale.clone(),
         sequences: seqs.iter().map(|s| s.slug.clone()).collect(),
         rows: rows
             .iter()
@@ -177,7 +227,7 @@ pub fn to_csv(lb: &LeaderboardJson) -> String {
     for s in &lb.sequences {
         let _ = write!(out, ",{s}_ate,{s}_r_p,{s}_r_r");
     }
-    out.push('\n');
+    out.push_str(",robustness_mode,robustness_max\n");
     for row in &lb.rows {
         let _ = write!(
             out,
@@ -205,7 +255,7 @@ pub fn to_csv(lb: &LeaderboardJson) -> String {
                 num(c.as_ref().map(|c| c.r_r))
             );
         }
-        out.push('\n');
+        let _ = writeln!(out, ",{},{}", lb.robustness_mode, lb.robustness_max);
     }
     out
 }
@@ -266,6 +316,13 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
         let _ = writeln!(out, "{} \\\\", cells.join(" & "));
     }
     out.push_str("\\hline\n\\end{tabular}\n");
+    let _ = writeln!(
+        out,
+        "% R_p / R_r: robustness mode {}{}, perfect score {:.4}",
+        lb.robustness_mode,
+        if lb.robustness_mode.is_compat() { " (the official Robustness_Metric script's numbers)" } else { " (SPEC 3.6)" },
+        lb.robustness_max
+    );
     out
 }
 

@@ -243,14 +243,14 @@ pub async fn submit_form(
     crate::names::check_link("code_url", &metadata.code_url)?;
     let files = form.take_files("file");
     let expected = expected(state, track.id).await?;
-    let (store, limit, max_poses) = (
+    let (store, limit, rules) = (
         state.store.clone(),
         state.config.unzip_limit(),
-        track.params().max_poses,
+        upload::FileRules::from(&track.params()),
     );
     let accepted = tokio::task::spawn_blocking(move || {
         let files = upload::expand(&store, files, limit)?;
-        upload::validate_submission(&expected, files, max_poses)
+        upload::validate_submission(&expected, files, rules)
     })
     .await
     .map_err(ApiError::internal)??;

@@ -5,7 +5,7 @@
 //! arrives as a [`NewSequence`]).
 
 use serde::Deserialize;
-use slamboard_evaluator::AlignMode;
+use slamboard_evaluator::{AlignMode, RobustnessMode};
 use slamboard_evaluator::formats::{self, Format};
 
 use crate::clock::parse_rfc3339;
@@ -16,7 +16,7 @@ use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 use crate::store::Kind;
 use crate::upload::multipart::Form;
-use crate::upload::{IncomingFile, parse_named};
+use crate::upload::{IncomingFile, Role, compat_read, parse_named};
 
 /// The track `slug` if the caller may see it (hidden tracks: organisers only; others 404).
 ///
@@ -53,6 +53,10 @@ pub struct TrackSettings {
     /// Least coverage (0-1, SPEC 3.6) at which a sequence is scored; below it the sequence
     /// fails without a number.
     pub min_coverage: Option<f64>,
+    /// `spec` (SPEC 3.6), `rm-head`, `rm-dec2024` or `rm-superloc` (the official scripts'
+    /// numbers, COMPAT.md). A change queues a rescore of the track.
+    #[schema(value_type = Option<String>)]
+    pub robustness_mode: Option<RobustnessMode>,
     pub primary_metric: Option<PrimaryMetric>,
     pub counted_entry: Option<CountedEntry>,
     #[serde(default, with = "double_option")]
@@ -124,6 +128,7 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
     t.dt = s.dt.unwrap_or(t.dt);
     t.gap_max = s.gap_max.unwrap_or(t.gap_max);
     t.max_poses = s.max_poses.unwrap_or(t.max_poses);
+    t.robustness_mode = s.robustness_mode.unwrap_or(t.robustness_mode);
     if t.max_poses > 20_000_000 {
         return Err(ApiError::Unprocessable(
             "max_poses must be at most 20000000".into(),
@@ -172,13 +177,68 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
     Ok(())
 }
 
-/// Writes a track's settings (the leaderboards follow at once).
+/// Writes a track's settings (the leaderboards follow at once). A new robustness mode is
+/// checked against every sequence's ground truth first ([`check_mode`]) and, once saved,
+/// queues a rescore of the track: rows of different modes are never ranked together, and
+/// until its rescore a row shows that it is stale. Returns how many submissions were queued.
 ///
 /// # Errors
-/// Database errors.
-pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<()> {
+/// 422 when a ground truth cannot be scored in the new mode; database errors.
+pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<usize> {
+    let before = tracks::by_slug(&state.db, &t.slug)
+        .await?
+        .map(|b| b.robustness_mode);
+    let mode_changed = before.is_some_and(|b| b != t.robustness_mode);
+    if mode_changed {
+        check_mode(state, t).await?;
+    }
     tracks::update(&state.db, t).await?;
     state.boards_changed().await;
+    if mode_changed {
+        return crate::submissions::rescore_track(state, t.id).await;
+    }
+    Ok(0)
+}
+
+/// Checks that the track's robustness mode can score each of its sequences: the official
+/// scripts read no KITTI ground truth, and `rm-head` reads a EuRoC one with its own CSV
+/// reader (COMPAT.md).
+///
+/// # Errors
+/// 422 naming the first sequence that cannot be scored.
+pub async fn check_mode(state: &AppState, t: &TrackRow) -> ApiResult<()> {
+    let mode = t.robustness_mode;
+    if !mode.is_compat() {
+        return Ok(());
+    }
+    let params = t.params();
+    for seq in sequences::of_track(&state.db, t.id).await? {
+        let refuse = |why: String| {
+            ApiError::Unprocessable(format!(
+                "robustness_mode {mode} cannot score sequence '{}': {why}",
+                seq.slug
+            ))
+        };
+        if seq.gt_format == Format::Kitti {
+            return Err(refuse(
+                "its ground truth is KITTI, which the official scripts cannot read".into(),
+            ));
+        }
+        state
+            .store
+            .ensure(&[(Kind::GroundTruth, seq.gt_sha256.as_str())])
+            .await
+            .map_err(ApiError::internal)?;
+        let path = state.store.path(Kind::GroundTruth, &seq.gt_sha256);
+        let ext = if seq.gt_format == Format::Euroc { "csv" } else { "txt" };
+        let (name, format) = (format!("{}.{ext}", seq.slug), seq.gt_format);
+        tokio::task::spawn_blocking(move || {
+            compat_read(mode, &path, &name, format, Role::GroundTruth, params.max_poses)
+        })
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(refuse)?;
+    }
     Ok(())
 }
 
@@ -215,6 +275,7 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         gap_max: p.gap_max,
         max_poses: i64::try_from(p.max_poses).unwrap_or(2_000_000),
         min_coverage: DEFAULT_MIN_COVERAGE,
+        robustness_mode: p.robustness_mode,
         created_at: now,
     }
 }
@@ -323,6 +384,14 @@ pub async fn add_ground_truth(
         }
         let samples =
             slamboard_evaluator::ground_truth_velocity_samples(&parsed.trajectory, &params);
+        compat_read(
+            params.robustness_mode,
+            gt_file.upload.path(),
+            &gt_file.name,
+            parsed.format,
+            Role::GroundTruth,
+            params.max_poses,
+        )?;
         Ok::<_, String>((gt_file, times_file, parsed, samples))
     })
     .await

@@ -11,7 +11,7 @@ use futures_util::StreamExt;
 use serde_json::Value;
 
 use crate::store::Store;
-use crate::upload::{self, ExpectedSequence, IncomingFile};
+use crate::upload::{self, ExpectedSequence, FileRules, IncomingFile};
 
 /// Where the server is.
 #[derive(Debug, Clone, clap::Args)]
@@ -40,6 +40,10 @@ pub struct ValidateArgs {
     /// Most poses accepted per file.
     #[arg(long, default_value_t = 2_000_000)]
     pub max_poses: usize,
+    /// The track's robustness mode (spec, rm-head, rm-dec2024, rm-superloc), whose official
+    /// reader must read the files too; with --server, the track's own.
+    #[arg(long, default_value = "spec", conflicts_with = "track")]
+    pub robustness_mode: slamboard_evaluator::RobustnessMode,
     /// Trajectory files, or one zip.
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
@@ -170,7 +174,7 @@ async fn fetch_sequences(
     http: &reqwest::Client,
     server: &str,
     track: &str,
-) -> CliResult<(Vec<ExpectedSequence>, usize)> {
+) -> CliResult<(Vec<ExpectedSequence>, FileRules)> {
     let t = get_json(
         http,
         &format!("{}/api/v1/tracks/{track}", server.trim_end_matches('/')),
@@ -196,7 +200,17 @@ async fn fetch_sequences(
         .as_u64()
         .and_then(|n| usize::try_from(n).ok())
         .unwrap_or(2_000_000);
-    Ok((seqs, max_poses))
+    let robustness_mode = t["robustness_mode"]
+        .as_str()
+        .and_then(|m| m.parse().ok())
+        .unwrap_or_default();
+    Ok((
+        seqs,
+        FileRules {
+            max_poses,
+            robustness_mode,
+        },
+    ))
 }
 
 /// Validates files as the server would (without the GT pose count of KITTI files, which
@@ -204,7 +218,7 @@ async fn fetch_sequences(
 fn validate_files(
     expected: &[ExpectedSequence],
     files: &[PathBuf],
-    max_poses: usize,
+    rules: FileRules,
 ) -> CliResult<Vec<String>> {
     let dir = tempfile::tempdir().map_err(|e| runtime_error(e.to_string()))?;
     let store = Store::open(dir.path()).map_err(|e| runtime_error(e.to_string()))?;
@@ -223,7 +237,7 @@ fn validate_files(
     }
     let expanded = upload::expand(&store, incoming, 4 * 1024 * 1024 * 1024)
         .map_err(|e| usage(e.public_message()))?;
-    let accepted = upload::validate_submission(expected, expanded, max_poses)
+    let accepted = upload::validate_submission(expected, expanded, rules)
         .map_err(|e| usage(e.public_message()))?;
     let names: Vec<&str> = expected.iter().map(|s| s.slug.as_str()).collect();
     let mut lines: Vec<String> = accepted
@@ -252,7 +266,7 @@ fn validate_files(
 /// `slamboard validate`.
 pub fn validate(args: ValidateArgs) -> ExitCode {
     block_on(async move {
-        let (expected, max_poses) = match (&args.server, &args.track) {
+        let (expected, rules) = match (&args.server, &args.track) {
             (Some(server), Some(track)) => {
                 fetch_sequences(&reqwest::Client::new(), server, track).await?
             }
@@ -266,7 +280,10 @@ pub fn validate(args: ValidateArgs) -> ExitCode {
                         gt_poses: None,
                     })
                     .collect(),
-                args.max_poses,
+                FileRules {
+                    max_poses: args.max_poses,
+                    robustness_mode: args.robustness_mode,
+                },
             ),
             _ => {
                 return Err(usage(
@@ -276,7 +293,7 @@ pub fn validate(args: ValidateArgs) -> ExitCode {
         };
         let files = args.files.clone();
         let lines =
-            tokio::task::spawn_blocking(move || validate_files(&expected, &files, max_poses))
+            tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
                 .await
                 .map_err(|e| runtime_error(e.to_string()))??;
         for l in lines {
@@ -383,10 +400,10 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
         let token = token()?;
         let server = args.server.server.trim_end_matches('/').to_owned();
         let http = reqwest::Client::new();
-        let (expected, max_poses) = fetch_sequences(&http, &server, &args.track).await?;
+        let (expected, rules) = fetch_sequences(&http, &server, &args.track).await?;
         let files = args.files.clone();
         let lines =
-            tokio::task::spawn_blocking(move || validate_files(&expected, &files, max_poses))
+            tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
                 .await
                 .map_err(|e| runtime_error(e.to_string()))??;
         for l in &lines {

@@ -4,7 +4,12 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use slamboard_evaluator::{AlignMode, Format, Params, ParseError, Parsed, Report, formats};
+use slamboard_evaluator::{
+    AlignMode, CompatInputs, Format, Params, ParseError, Parsed, Report, RobustnessMode,
+    RobustnessReport, formats,
+};
+
+use crate::upload::{Role, compat_read};
 
 /// Options of `slamboard eval`.
 #[derive(Debug, clap::Args)]
@@ -36,6 +41,10 @@ pub struct EvalArgs {
     /// Largest gap bridged by robustness resampling, seconds.
     #[arg(long, default_value_t = 1.0)]
     pub gap_max: f64,
+    /// Robustness: spec (SPEC 3.6) or the official Robustness_Metric scripts' numbers
+    /// (rm-head, rm-dec2024, rm-superloc; COMPAT.md).
+    #[arg(long, default_value = "spec")]
+    pub robustness_mode: RobustnessMode,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -49,6 +58,7 @@ pub fn run(args: &EvalArgs) -> ExitCode {
         max_diff: args.max_diff,
         dt: args.dt,
         gap_max: args.gap_max,
+        robustness_mode: args.robustness_mode,
         ..Params::default()
     };
     if let Err(e) = params.validate() {
@@ -64,8 +74,31 @@ pub fn run(args: &EvalArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // The files as the robustness mode's own readers see them, checked as at upload.
+    let compat = |path: &std::path::Path, format: Format, role: Role| {
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        compat_read(params.robustness_mode, path, &name, format, role, params.max_poses)
+    };
+    let (gt_compat, est_compat) = match (
+        compat(&args.gt, gt.format, Role::GroundTruth),
+        compat(&args.est, est.format, Role::Estimate),
+    ) {
+        (Ok(g), Ok(e)) => (g, e),
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("{e}");
+            return ExitCode::from(2);
+        }
+    };
     let parsed = started.elapsed();
-    let result = slamboard_evaluator::evaluate(&gt.trajectory, &est.trajectory, &params);
+    let inputs = CompatInputs {
+        gt: gt_compat.as_ref(),
+        est: est_compat.as_ref(),
+    };
+    let result =
+        slamboard_evaluator::evaluate_with(&gt.trajectory, &est.trajectory, &params, inputs);
     if timing {
         eprintln!(
             "eval.parse_ms={} eval.score_ms={}",
@@ -151,11 +184,18 @@ fn table(r: &Report) -> String {
         );
     }
     match &r.robustness {
-        Some(rb) => {
+        Some(RobustnessReport::Spec(rb)) => {
             let _ = writeln!(
                 out,
                 "R_p {:.4}   R_r {:.4}   coverage {:.4} ({} of {} velocity samples)",
                 rb.r_p, rb.r_r, rb.coverage, rb.est_samples, rb.gt_samples
+            );
+        }
+        Some(RobustnessReport::Compat(rb)) => {
+            let _ = writeln!(
+                out,
+                "R_p {}   R_r {}   of at most {:.4} in mode {} ({} GT rows, {} matched, {} errors)",
+                rb.r_p, rb.r_r, rb.max_score, rb.mode, rb.n_gt, rb.matched, rb.n
             );
         }
         None => {

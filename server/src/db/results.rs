@@ -58,6 +58,9 @@ pub struct ScoringRow {
     pub params: String,
     pub evaluator_version: String,
     pub created_at: i64,
+    /// The robustness mode the results were computed in (COMPAT.md).
+    #[sqlx(try_from = "String")]
+    pub robustness_mode: slamboard_evaluator::RobustnessMode,
 }
 
 /// Records a scoring of `submission_id` with its results and makes it the current one.
@@ -72,15 +75,16 @@ pub async fn record_scoring(
     results: &[NewResult],
 ) -> Result<i64, sqlx::Error> {
     let id: i64 = dual!(&mut *tx, sqlx::query_scalar(
-        "INSERT INTO scorings (submission_id, status, error, params, evaluator_version, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6) RETURNING id",
+        "INSERT INTO scorings (submission_id, status, error, params, evaluator_version, created_at, robustness_mode) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id",
     )
     .bind(submission_id)
     .bind(scoring.status)
     .bind(&scoring.error)
     .bind(&scoring.params)
     .bind(&scoring.evaluator_version)
-    .bind(scoring.created_at), fetch_one)?;
+    .bind(scoring.created_at)
+    .bind(scoring.robustness_mode.name()), fetch_one)?;
     for r in results {
         dual!(&mut *tx, sqlx::query(
             "INSERT INTO results (scoring_id, submission_id, sequence_id, status, error, error_detail, ate, r_p, r_r, report) \
@@ -188,12 +192,30 @@ pub async fn scorings_of(
     dual!(
         ex,
         sqlx::query_as(
-            "SELECT id, status, error, params, evaluator_version, created_at FROM scorings \
+            "SELECT id, status, error, params, evaluator_version, created_at, robustness_mode FROM scorings \
          WHERE submission_id = $1 ORDER BY id DESC",
         )
         .bind(submission_id),
         fetch_all
     )
+}
+
+/// Ids of a track's ranked candidates whose current scoring was computed in another
+/// robustness mode than `mode` (stale until rescored: never ranked with the others).
+///
+/// # Errors
+/// Database errors.
+pub async fn stale_candidates(
+    ex: impl Into<Ex<'_>>,
+    track_id: i64,
+    mode: slamboard_evaluator::RobustnessMode,
+) -> Result<Vec<(String, String)>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
+        "SELECT s.id, g.robustness_mode FROM submissions s JOIN scorings g ON g.id = s.scoring_id \
+         WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE AND g.robustness_mode <> $2",
+    )
+    .bind(track_id)
+    .bind(mode.name()), fetch_all)
 }
 
 /// The current robustness curves (`f1_v`, `f1_w` in the reports) of a submission.

@@ -1,7 +1,7 @@
 //! Tracks and their settings (SPEC 2, 3.8).
 
 use crate::db::{Ex, Tx};
-use slamboard_evaluator::{AlignMode, Params};
+use slamboard_evaluator::{AlignMode, Params, RobustnessMode};
 
 use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibility};
 
@@ -31,6 +31,9 @@ pub struct TrackRow {
     pub max_poses: i64,
     /// Least coverage (SPEC 3.6, 0-1) at which a sequence is scored.
     pub min_coverage: f64,
+    /// SPEC 3.6's robustness or an official script's (COMPAT.md).
+    #[sqlx(try_from = "String")]
+    pub robustness_mode: RobustnessMode,
     pub created_at: i64,
 }
 
@@ -43,6 +46,7 @@ impl TrackRow {
             dt: self.dt,
             gap_max: self.gap_max,
             max_poses: usize::try_from(self.max_poses).unwrap_or(usize::MAX),
+            robustness_mode: self.robustness_mode,
         }
     }
 
@@ -66,7 +70,7 @@ impl TrackRow {
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, created_at", " FROM tracks ", $tail)
     };
 }
 
@@ -93,7 +97,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     dual!(ex, sqlx::query(
         "UPDATE tracks SET name = $1, description = $2, modality = $3, opens_at = $4, closes_at = $5, visibility = $6, \
          leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
-         averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19 WHERE id = $20",
+         averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20 WHERE id = $21",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -114,6 +118,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     .bind(t.gap_max)
     .bind(t.max_poses)
     .bind(t.min_coverage)
+    .bind(t.robustness_mode.name())
     .bind(t.id), execute)?;
     Ok(())
 }

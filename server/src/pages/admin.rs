@@ -127,6 +127,7 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         gap_max: number(f, "gap_max")?,
         max_poses: number(f, "max_poses")?,
         min_coverage: number(f, "min_coverage")?,
+        robustness_mode: choice(f, "robustness_mode")?,
         primary_metric: choice(f, "primary_metric")?,
         counted_entry: choice(f, "counted_entry")?,
         daily_limit: clearable_int("daily_limit")?,
@@ -214,6 +215,7 @@ const SETTINGS_FIELDS: &[&str] = &[
     "gap_max",
     "max_poses",
     "min_coverage",
+    "robustness_mode",
     "daily_limit",
     "total_limit",
     "opens_at",
@@ -242,7 +244,8 @@ async fn track_page(
         "slug": t.slug, "name": t.name, "description": t.description, "modality": t.modality,
         "visibility": t.visibility, "leaderboard_visibility": t.leaderboard_visibility, "diagnostics": t.diagnostics,
         "averaging": t.averaging, "align": t.align, "max_diff": t.max_diff, "dt": t.dt, "gap_max": t.gap_max,
-        "max_poses": t.max_poses, "min_coverage": t.min_coverage, "primary_metric": t.primary_metric, "counted_entry": t.counted_entry,
+        "max_poses": t.max_poses, "min_coverage": t.min_coverage, "robustness_mode": t.robustness_mode,
+        "robustness_max": format!("{:.4}", t.robustness_mode.max_score()), "primary_metric": t.primary_metric, "counted_entry": t.counted_entry,
         "daily_limit": t.daily_limit, "total_limit": t.total_limit, "opens_at": fmt_time(t.opens_at), "closes_at": fmt_time(t.closes_at),
     });
     // A refused settings form shows what was typed, not what is stored.

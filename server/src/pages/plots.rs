@@ -3,6 +3,7 @@
 
 use std::fmt::Write;
 
+use slamboard_evaluator::RobustnessMode;
 use slamboard_evaluator::robustness::{THRESHOLDS, threshold};
 
 const COLOURS: [&str; 8] = [
@@ -32,11 +33,76 @@ fn short(label: &str) -> String {
     s
 }
 
-/// An F1-versus-threshold figure: one polyline per `(label, f1)` series (10 values each).
-pub fn f1_figure(id: &str, title: &str, unit: &str, series: &[(String, Vec<f64>)]) -> String {
+/// The x axis of a robustness mode's F1 curves: one value per grid point, and its label.
+/// SPEC 3.6 draws F1 against the threshold itself (velocity error); the official modes
+/// against their grid variable `s`, whose threshold is `e^(-10 s)` (a pose-pair error).
+#[derive(Debug, Clone)]
+pub struct CurveAxis {
+    xs: Vec<f64>,
+    label: String,
+}
+
+impl CurveAxis {
+    /// The axis of `mode` for the translational (`rotational` false) or rotational curve.
+    pub fn of(mode: RobustnessMode, rotational: bool) -> Self {
+        match mode.grid() {
+            None => Self {
+                xs: (0..THRESHOLDS).map(threshold).collect(),
+                label: format!(
+                    "threshold ({})",
+                    if rotational { "rad/s" } else { "m/s" }
+                ),
+            },
+            Some(g) => Self {
+                xs: g.s_values(),
+                label: format!(
+                    "s (threshold e^(-10 s) {}, {mode})",
+                    if rotational { "rad" } else { "m" }
+                ),
+            },
+        }
+    }
+}
+
+/// The two F1 figures of a robustness mode (translation, rotation) for `(label, curve)`
+/// series.
+pub fn f1_figures(
+    mode: RobustnessMode,
+    pos: &[(String, Vec<f64>)],
+    rot: &[(String, Vec<f64>)],
+) -> (String, String) {
+    let (what_t, what_r) = if mode.is_compat() {
+        ("relative translation error", "relative rotation error")
+    } else {
+        ("linear velocity", "angular velocity")
+    };
+    (
+        f1_figure(
+            "f1-position",
+            &format!("F1 of {what_t} against threshold"),
+            &CurveAxis::of(mode, false),
+            pos,
+        ),
+        f1_figure(
+            "f1-rotation",
+            &format!("F1 of {what_r} against threshold"),
+            &CurveAxis::of(mode, true),
+            rot,
+        ),
+    )
+}
+
+/// An F1-versus-threshold figure: one polyline per `(label, f1)` series (one value per point
+/// of `axis`).
+pub fn f1_figure(id: &str, title: &str, axis: &CurveAxis, series: &[(String, Vec<f64>)]) -> String {
     let (pw, ph) = (W - LEFT - RIGHT, H - TOP - BOTTOM);
-    let (t0, t1) = (threshold(0), threshold(THRESHOLDS - 1));
-    let x = |t: f64| LEFT + (t - t0) / (t1 - t0) * pw;
+    let xs = &axis.xs;
+    let (t0, t1) = (
+        xs.first().copied().unwrap_or(0.0),
+        xs.last().copied().unwrap_or(1.0),
+    );
+    let span = if t1 > t0 { t1 - t0 } else { 1.0 };
+    let x = |t: f64| LEFT + (t - t0) / span * pw;
     let y = |f: f64| TOP + (1.0 - f.clamp(0.0, 1.0)) * ph;
     let mut svg = String::new();
     let _ = write!(
@@ -59,8 +125,8 @@ pub fn f1_figure(id: &str, title: &str, unit: &str, series: &[(String, Vec<f64>)
             y = y(f)
         );
     }
-    for j in (0..THRESHOLDS).step_by(2) {
-        let t = threshold(j);
+    // About five labelled ticks, on grid points.
+    for &t in xs.iter().step_by(xs.len().div_ceil(5).max(1)) {
         let _ = write!(
             svg,
             r#"<text x="{:.1}" y="{}" font-size="11" text-anchor="middle">{t:.2}</text>"#,
@@ -70,9 +136,10 @@ pub fn f1_figure(id: &str, title: &str, unit: &str, series: &[(String, Vec<f64>)
     }
     let _ = write!(
         svg,
-        r#"<text x="{}" y="{}" font-size="12" text-anchor="middle">threshold ({unit})</text>"#,
+        r#"<text x="{}" y="{}" font-size="12" text-anchor="middle">{}</text>"#,
         LEFT + pw / 2.0,
-        H - 6.0
+        H - 6.0,
+        esc(&axis.label)
     );
     let _ = write!(
         svg,
@@ -85,7 +152,7 @@ pub fn f1_figure(id: &str, title: &str, unit: &str, series: &[(String, Vec<f64>)
         let points: Vec<String> = f1
             .iter()
             .enumerate()
-            .map(|(j, f)| format!("{:.1},{:.1}", x(threshold(j)), y(*f)))
+            .filter_map(|(j, f)| Some(format!("{:.1},{:.1}", x(*xs.get(j)?), y(*f))))
             .collect();
         let _ = write!(
             svg,

@@ -12,7 +12,7 @@ use crate::db::tracks::TrackRow;
 use crate::db::{settings, tracks};
 use crate::domain::PrimaryMetric;
 use crate::error::ApiError;
-use crate::leaderboard::{rows, shown, shows_leaderboard};
+use crate::leaderboard::{Board, rows, shown, shows_leaderboard};
 use crate::ranking::Row;
 use crate::state::AppState;
 use crate::tracks::visible_track;
@@ -62,7 +62,8 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
         let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
         // A hidden leaderboard is not ranked at all for those who may not see it.
         let (seqs, ranked) = if leaderboard_public {
-            rows(&state, &t).await?
+            let b = rows(&state, &t).await?;
+            (b.seqs, b.rows)
         } else {
             (
                 crate::db::sequences::of_track(&state.db, t.id).await?,
@@ -283,11 +284,16 @@ async fn track_page(
 ) -> Result<axum::response::Html<String>, PageError> {
     // A hidden leaderboard: the track's description, dates and sequences, no ranking.
     let hidden = !shows_leaderboard(t, user.is_organiser());
-    let (seqs, ranked) = if hidden {
-        (
-            crate::db::sequences::of_track(&state.db, t.id).await?,
-            Vec::new(),
-        )
+    let Board {
+        seqs,
+        rows: ranked,
+        stale,
+    } = if hidden {
+        Board {
+            seqs: crate::db::sequences::of_track(&state.db, t.id).await?,
+            rows: Vec::new(),
+            stale: Vec::new(),
+        }
     } else {
         rows(state, t).await?
     };
@@ -311,7 +317,7 @@ async fn track_page(
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
         let (v, w) =
-            crate::figures::curves(state, &r.submission.id, seqs.len(), t.full_diagnostics())
+            crate::figures::curves(state, &r.submission.id, seqs.len(), t.full_diagnostics(), t.robustness_mode)
                 .await?;
         let label = format!(
             "{} ({})",
@@ -320,28 +326,16 @@ async fn track_page(
         pos.push((label.clone(), v));
         rot.push((label, w));
     }
-    let figures = (!ranked.is_empty()).then(|| {
-        (
-            plots::f1_figure(
-                "f1-position",
-                "F1 of linear velocity against threshold",
-                "m/s",
-                &pos,
-            ),
-            plots::f1_figure(
-                "f1-rotation",
-                "F1 of angular velocity against threshold",
-                "rad/s",
-                &rot,
-            ),
-        )
-    });
+    let figures = (!ranked.is_empty()).then(|| plots::f1_figures(t.robustness_mode, &pos, &rot));
     let ctx = minijinja::context! {
         track => minijinja::context! {
             slug => t.slug, name => t.name, description => t.description, modality => t.modality,
             opens_at => when(t.opens_at), closes_at => when(t.closes_at), primary_metric => t.primary_metric,
             averaging => t.averaging, diagnostics => t.diagnostics,
+            robustness_mode => t.robustness_mode, robustness_compat => t.robustness_mode.is_compat(),
+            robustness_max => format!("{:.4}", t.robustness_mode.max_score()),
         },
+        stale => stale,
         metric => metric,
         leaderboard_hidden => hidden,
         sequence_list => sequence_list,

@@ -150,20 +150,11 @@ pub async fn submission(
     let mut plots_xy = Vec::new();
     if sub.status == SubmissionStatus::Done {
         let full = u.is_organiser || track.full_diagnostics();
-        let (v, w) = figures::curves(&state, &sub.id, seqs.len(), full).await?;
+        let mode = track.robustness_mode;
+        let (v, w) = figures::curves(&state, &sub.id, seqs.len(), full, mode).await?;
         let label = format!("{} ({})", sub.metadata.method, sub.team_name);
-        figures.push(plots::f1_figure(
-            "f1-position",
-            "F1 of linear velocity against threshold",
-            "m/s",
-            &[(label.clone(), v)],
-        ));
-        figures.push(plots::f1_figure(
-            "f1-rotation",
-            "F1 of angular velocity against threshold",
-            "rad/s",
-            &[(label, w)],
-        ));
+        let (fp, fr) = plots::f1_figures(mode, &[(label.clone(), v)], &[(label, w)]);
+        figures.extend([fp, fr]);
         if track.full_diagnostics() {
             for p in figures::trajectories(&state, &track, &seqs, &sub).await? {
                 let svg = plots::trajectory_figure(
@@ -194,8 +185,20 @@ pub async fn submission(
         figures => figures,
         trajectories => plots_xy,
         full => track.full_diagnostics() || u.is_organiser,
+        robustness => robustness_note(track.robustness_mode),
     };
     Ok(render("submission.html", &user, ctx)?.into_response())
+}
+
+/// What the pages say next to R_p / R_r of a compatibility mode: its name and what a perfect
+/// estimate scores there (nothing for `spec`, whose maximum is SPEC 3.6's `1 - e^-10`).
+pub fn robustness_note(mode: slamboard_evaluator::RobustnessMode) -> Option<String> {
+    mode.is_compat().then(|| {
+        format!(
+            "R_p / R_r in mode {mode}, the official Robustness_Metric script's numbers: at most {:.4}, not SPEC 3.6 values",
+            mode.max_score()
+        )
+    })
 }
 
 /// `POST /submissions/{id}/cancel`.

@@ -70,6 +70,25 @@ pub enum Outcome {
     Failed(String),
 }
 
+/// The robustness mode that the results were computed in, read from their reports (`None`
+/// when no report carries robustness).
+fn scored_mode(results: &[NewResult]) -> Option<slamboard_evaluator::RobustnessMode> {
+    #[derive(serde::Deserialize)]
+    struct Probe {
+        robustness: Option<ProbeMode>,
+    }
+    #[derive(serde::Deserialize)]
+    struct ProbeMode {
+        #[serde(default)]
+        mode: slamboard_evaluator::RobustnessMode,
+    }
+    results
+        .iter()
+        .filter_map(|r| r.report.as_deref())
+        .filter_map(|r| serde_json::from_str::<Probe>(r).ok())
+        .find_map(|p| p.robustness.map(|m| m.mode))
+}
+
 /// Test hook: a function run inside the evaluation thread before scoring (to inject panics
 /// and delays); `None` in production.
 pub type EvalHook = Arc<dyn Fn(&str) + Send + Sync>;
@@ -290,8 +309,14 @@ impl Worker {
             params: serde_json::to_string(&track.params()).map_err(ApiError::internal)?,
             evaluator_version: version.to_owned(),
             created_at: now,
+            robustness_mode: scored_mode(results).unwrap_or(track.robustness_mode),
         };
         results::record_scoring(&mut tx, id, &scoring, results).await?;
+        // Scored under a mode the track has since left (it changed during the evaluation):
+        // kept in the history and queued again at once, so that modes never meet in a table.
+        if scoring.robustness_mode != track.robustness_mode {
+            lifecycle::requeue_scored(&mut tx, id, now).await?;
+        }
         tx.commit().await?;
         for _ in results.iter().filter(|r| r.status == ResultStatus::Failed) {
             self.state.metrics.failure("sequence");

@@ -10,7 +10,8 @@
 //! cannot be used to locate it; the full diagnosis (`error_detail`) is kept for organisers
 //! and `full` tracks.
 
-use slamboard_evaluator::{EvalError, Params, Report, Trajectory, evaluate};
+use slamboard_evaluator::compat::CompatError;
+use slamboard_evaluator::{CompatInputs, EvalError, Params, Report, Trajectory, evaluate_with};
 
 use crate::db::results::NewResult;
 use crate::db::sequences::SequenceRow;
@@ -18,12 +19,12 @@ use crate::db::submissions::FileRow;
 use crate::domain::ResultStatus;
 use crate::ground_truths::GroundTruths;
 use crate::store::{Kind, Store};
-use crate::upload::parse_named;
+use crate::upload::{Role, compat_read, parse_named};
 
 /// The coverage of an evaluated estimate (module doc).
 pub fn coverage(report: &Report, gt: &Trajectory) -> f64 {
     match &report.robustness {
-        Some(r) => r.coverage,
+        Some(r) => r.coverage(),
         None => report.matched as f64 / gt.len().max(1) as f64,
     }
 }
@@ -84,12 +85,28 @@ pub fn score(
                     return failed(format!("{}: the ground truth of '{}' could not be read; the organisers have been told", f.file_name, seq.slug));
                 }
             };
-            let est = match parse_named(&store.path(Kind::Upload, &f.sha256), &f.file_name, f.format, params.max_poses) {
+            let gt_compat = match ground_truths.load_compat(store, seq, params) {
+                Ok(gt) => gt,
+                Err(e) => {
+                    tracing::error!(error = %e, "ground truth unreadable in the track's robustness mode");
+                    return failed(format!("{}: the ground truth of '{}' could not be read; the organisers have been told", f.file_name, seq.slug));
+                }
+            };
+            let path = store.path(Kind::Upload, &f.sha256);
+            let est = match parse_named(&path, &f.file_name, f.format, params.max_poses) {
                 Ok(p) => p,
                 Err(e) => return failed(e.to_string()),
             };
-            match evaluate(&gt, &est.trajectory, params) {
-                Err(e @ EvalError::TooFewPairs { .. }) => failed_as(
+            let est_compat = match compat_read(params.robustness_mode, &path, &f.file_name, est.format, Role::Estimate, params.max_poses) {
+                Ok(t) => t,
+                Err(e) => return failed(e),
+            };
+            let inputs = CompatInputs {
+                gt: gt_compat.as_deref(),
+                est: est_compat.as_ref(),
+            };
+            match evaluate_with(&gt, &est.trajectory, params, inputs) {
+                Err(e @ (EvalError::TooFewPairs { .. } | EvalError::Compat(CompatError::TooFewPairs { .. }))) => failed_as(
                     too_little(&f.file_name, &est.trajectory, params, min_coverage),
                     Some(format!("{}: {e}", f.file_name)),
                 ),
@@ -107,7 +124,7 @@ pub fn score(
                     let mut warnings = est.warnings;
                     warnings.append(&mut report.warnings);
                     report.warnings = warnings;
-                    let (r_p, r_r) = report.robustness.as_ref().map_or((None, None), |r| (Some(r.r_p), Some(r.r_r)));
+                    let (r_p, r_r) = report.robustness.as_ref().map_or((None, None), |r| (Some(r.r_p()), Some(r.r_r())));
                     NewResult {
                         sequence_id: f.sequence_id,
                         status: ResultStatus::Done,

@@ -46,9 +46,9 @@ pub async fn show(
         .boards
         .get_or_build(&key, state.now(), move || async move {
             let track = visible_leaderboard(&built, &slug, organiser).await?;
-            let (seqs, ranked) = rows(&built, &track).await?;
+            let board = rows(&built, &track).await?;
             tokio::task::spawn_blocking(move || {
-                let text = format.render(&to_json(&track, &seqs, &ranked))?;
+                let text = format.render(&to_json(&track, &board))?;
                 Ok::<_, ApiError>(bytes::Bytes::from(text))
             })
             .await

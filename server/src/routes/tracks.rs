@@ -5,7 +5,7 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-use slamboard_evaluator::AlignMode;
+use slamboard_evaluator::{AlignMode, RobustnessMode};
 use slamboard_evaluator::formats::Format;
 
 use crate::auth::{MaybeUser, Organiser};
@@ -73,6 +73,12 @@ pub struct TrackResponse {
     pub gap_max: f64,
     pub max_poses: i64,
     pub min_coverage: f64,
+    /// `spec` (SPEC 3.6) or the official script whose numbers R_p / R_r reproduce.
+    #[schema(value_type = String)]
+    pub robustness_mode: RobustnessMode,
+    /// What a perfect estimate scores in that mode (the weights of the official modes do not
+    /// sum to 1).
+    pub robustness_max: f64,
     pub daily_limit: Option<i64>,
     pub total_limit: Option<i64>,
     pub sequences: Vec<SequenceResponse>,
@@ -100,6 +106,8 @@ impl TrackResponse {
             gap_max: t.gap_max,
             max_poses: t.max_poses,
             min_coverage: t.min_coverage,
+            robustness_mode: t.robustness_mode,
+            robustness_max: t.robustness_mode.max_score(),
             daily_limit: t.daily_limit,
             total_limit: t.total_limit,
             sequences: seqs

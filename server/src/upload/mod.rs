@@ -11,8 +11,9 @@ pub mod multipart;
 use std::io::Read;
 use std::path::Path;
 
+use slamboard_evaluator::compat::reader;
 use slamboard_evaluator::formats::{self, Format, Parsed};
-use slamboard_evaluator::{ParseError, Trajectory};
+use slamboard_evaluator::{ParseError, RobustnessMode, Trajectory};
 
 use crate::error::ApiError;
 use crate::store::{Store, TempUpload};
@@ -201,8 +202,87 @@ pub fn max_file_bytes(max_poses: usize) -> u64 {
         .saturating_add(FILE_SLACK)
 }
 
+/// What a track asks of each file: its pose limit and, through its robustness mode, which
+/// readers must agree on the file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FileRules {
+    pub max_poses: usize,
+    pub robustness_mode: RobustnessMode,
+}
+
+impl From<&slamboard_evaluator::Params> for FileRules {
+    fn from(p: &slamboard_evaluator::Params) -> Self {
+        Self {
+            max_poses: p.max_poses,
+            robustness_mode: p.robustness_mode,
+        }
+    }
+}
+
+/// Whose file a robustness mode checks: an estimate, or a ground truth (which `rm-dec2024`
+/// and `rm-superloc` take in EuRoC form, converted to TUM as COMPAT.md says).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Estimate,
+    GroundTruth,
+}
+
+fn is_csv_name(name: &str) -> bool {
+    name.to_ascii_lowercase().ends_with(".csv")
+}
+
+/// What a compatibility mode (COMPAT.md) asks of a file that SPEC 3.1 read as `format`: the
+/// official reader of the mode must read it, and read the same values, or the file is
+/// refused here, at upload, rather than scored differently later. Returns the trajectory the
+/// mode reads instead of SPEC 3.1's where it has a reader of its own (`rm-head`'s `.csv`).
+///
+/// # Errors
+/// A message naming the file (and the line where there is one).
+pub fn compat_read(
+    mode: RobustnessMode,
+    path: &Path,
+    name: &str,
+    format: Format,
+    role: Role,
+    max_poses: usize,
+) -> Result<Option<Trajectory>, String> {
+    let open = || std::fs::File::open(path).map_err(|e| format!("{name}: {e}"));
+    match format {
+        _ if !mode.is_compat() => Ok(None),
+        Format::Kitti | Format::Auto => Err(format!(
+            "{name}: robustness mode {mode} cannot score KITTI files (the official scripts read only TUM files{}); send a TUM file with timestamps",
+            if mode.reads_csv() { " and .csv" } else { "" }
+        )),
+        Format::Euroc if mode.reads_csv() => {
+            if role == Role::Estimate && !is_csv_name(name) {
+                return Err(format!(
+                    "{name}: comma-separated, but robustness mode {mode}'s official reader reads a file not named .csv as TUM; name it .csv or send TUM"
+                ));
+            }
+            reader::read_csv(mode, name, open()?, max_poses)
+                .map(Some)
+                .map_err(|e| e.to_string())
+        }
+        Format::Euroc if role == Role::GroundTruth => Ok(None),
+        Format::Euroc => Err(format!(
+            "{name}: robustness mode {mode} reads TUM files only (its official script has no CSV reader); send the estimate as TUM (timestamp tx ty tz qx qy qz qw)"
+        )),
+        Format::Tum => {
+            if mode.reads_csv() && is_csv_name(name) {
+                return Err(format!(
+                    "{name}: TUM text named .csv, which robustness mode {mode}'s official reader reads as CSV; name it .txt"
+                ));
+            }
+            reader::check_tum(mode, name, open()?)
+                .map(|()| None)
+                .map_err(|e| e.to_string())
+        }
+    }
+}
+
 /// Checks one estimate file against its sequence: it is not larger than
-/// [`max_file_bytes`], it parses, and a KITTI estimate has exactly the GT's pose count.
+/// [`max_file_bytes`], it parses, a KITTI estimate has exactly the GT's pose count, and the
+/// track's robustness mode can read it ([`compat_read`]).
 ///
 /// # Errors
 /// A message naming the file and, for format errors, the line.
@@ -210,8 +290,9 @@ pub fn check_estimate(
     path: &Path,
     name: &str,
     expected: &ExpectedSequence,
-    max_poses: usize,
+    rules: FileRules,
 ) -> Result<(Format, Trajectory), String> {
+    let max_poses = rules.max_poses;
     let size = std::fs::metadata(path)
         .map_err(|e| format!("{name}: {e}"))?
         .len();
@@ -232,6 +313,14 @@ pub fn check_estimate(
             parsed.trajectory.len()
         ));
     }
+    compat_read(
+        rules.robustness_mode,
+        path,
+        name,
+        parsed.format,
+        Role::Estimate,
+        max_poses,
+    )?;
     Ok((parsed.format, parsed.trajectory))
 }
 
@@ -243,7 +332,7 @@ pub fn check_estimate(
 pub fn validate_submission(
     sequences: &[ExpectedSequence],
     files: Vec<IncomingFile>,
-    max_poses: usize,
+    rules: FileRules,
 ) -> Result<Vec<AcceptedFile>, ApiError> {
     if files.is_empty() {
         return Err(ApiError::Unprocessable(
@@ -273,7 +362,7 @@ pub fn validate_submission(
             ));
             continue;
         }
-        match check_estimate(file.upload.path(), &file.name, seq, max_poses) {
+        match check_estimate(file.upload.path(), &file.name, seq, rules) {
             Ok((format, traj)) => accepted.push(AcceptedFile {
                 sequence_id: seq.id,
                 slug,
