@@ -712,6 +712,8 @@ fn kitti_with_times_keeps_evo_numbers_and_gains_robustness() {
     assert_stats("kitti_orb_se3", "rpe_rot_deg", &r.rpe_rot_deg);
     let rb = r
         .robustness
+        .as_ref()
+        .and_then(|r| r.spec())
         .expect("GT stamps from times.txt give robustness");
     // KITTI 00 lasts about 470 s: a 0.2 s grid has about 2,350 velocity samples.
     assert!(rb.gt_samples > 2000, "{rb:?}");
@@ -732,7 +734,11 @@ fn real_estimates_have_plausible_robustness_with_full_reports() {
         AlignMode::Se3,
         None,
     );
-    let rb = r.robustness.as_ref().expect("TUM GT has stamps");
+    let rb = r
+        .robustness
+        .as_ref()
+        .and_then(|r| r.spec())
+        .expect("TUM GT has stamps");
     assert_eq!(rb.f1_v.len(), 10);
     assert_eq!(rb.f1_w.len(), 10);
     assert!(rb.coverage > 0.9 && rb.coverage <= 1.0, "{rb:?}");

@@ -65,8 +65,8 @@ proptest! {
                 }
             }
             if let Some(rb) = r.robustness {
-                prop_assert!(rb.r_p.is_finite() && rb.r_r.is_finite());
-                prop_assert!((0.0..=1.0).contains(&rb.r_p) && (0.0..=1.0).contains(&rb.r_r));
+                prop_assert!(rb.r_p().is_finite() && rb.r_r().is_finite());
+                prop_assert!((0.0..=1.0).contains(&rb.r_p()) && (0.0..=1.0).contains(&rb.r_r()));
             }
         }
     }

@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::alignment::{self, AlignMode, Alignment};
 use crate::association::{self, Pairs};
-use crate::compat::{self, CompatRobustness};
 use crate::ate::ate;
+use crate::compat::{self, CompatRobustness};
 use crate::error::EvalError;
 use crate::params::Params;
 use crate::robustness::{self, PoseSource, Robustness, Unscorable};
@@ -89,6 +89,14 @@ impl RobustnessReport {
         match self {
             Self::Compat(r) => (&r.f1_v, &r.f1_w),
             Self::Spec(r) => (&r.f1_v, &r.f1_w),
+        }
+    }
+
+    /// SPEC 3.6's robustness, when that is what this is.
+    pub fn spec(&self) -> Option<&Robustness> {
+        match self {
+            Self::Spec(r) => Some(r),
+            Self::Compat(_) => None,
         }
     }
 

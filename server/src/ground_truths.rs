@@ -73,7 +73,9 @@ impl GroundTruths {
         seq: &SequenceRow,
         params: &Params,
     ) -> Result<Arc<Trajectory>, String> {
-        self.load_as(seq, params, false, || parse_ground_truth(store, seq, params))
+        self.load_as(seq, params, false, || {
+            parse_ground_truth(store, seq, params)
+        })
     }
 
     /// The ground truth as the track's robustness mode reads it where that differs from
@@ -94,7 +96,8 @@ impl GroundTruths {
         self.load_as(seq, params, true, || {
             let path = store.path(Kind::GroundTruth, &seq.gt_sha256);
             let name = format!("{}.csv", seq.slug);
-            let file = std::fs::File::open(&path).map_err(|e| format!("ground truth of '{}': {e}", seq.slug))?;
+            let file = std::fs::File::open(&path)
+                .map_err(|e| format!("ground truth of '{}': {e}", seq.slug))?;
             slamboard_evaluator::compat::reader::read_csv(mode, &name, file, params.max_poses)
                 .map_err(|e| format!("ground truth of '{}': {e}", seq.slug))
         })

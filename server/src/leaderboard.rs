@@ -13,11 +13,11 @@ use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::TrackRow;
 use crate::db::{results, submissions};
 use crate::domain::PrimaryMetric;
-use slamboard_evaluator::RobustnessMode;
 use crate::error::{ApiError, ApiResult};
 use crate::ranking::{self, Row};
 use crate::state::AppState;
 use crate::tracks::visible_track;
+use slamboard_evaluator::RobustnessMode;
 
 /// True when the caller may see the leaderboard of a track it may see: a public leaderboard,
 /// or an organiser.
@@ -74,8 +74,7 @@ pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<Board> {
     let seqs = sequences::of_track(&state.db, track.id).await?;
     let mut subs = submissions::ranked_candidates(&state.db, track.id).await?;
     let res = results::of_ranked_candidates(&state.db, track.id).await?;
-    let stale_ids =
-        results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
+    let stale_ids = results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
     let mut stale = Vec::new();
     if !stale_ids.is_empty() {
         subs.retain(|s| match stale_ids.iter().find(|(id, _)| *id == s.id) {
@@ -320,7 +319,11 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
         out,
         "% R_p / R_r: robustness mode {}{}, perfect score {:.4}",
         lb.robustness_mode,
-        if lb.robustness_mode.is_compat() { " (the official Robustness_Metric script's numbers)" } else { " (SPEC 3.6)" },
+        if lb.robustness_mode.is_compat() {
+            " (the official Robustness_Metric script's numbers)"
+        } else {
+            " (SPEC 3.6)"
+        },
         lb.robustness_max
     );
     out

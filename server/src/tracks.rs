@@ -5,8 +5,8 @@
 //! arrives as a [`NewSequence`]).
 
 use serde::Deserialize;
-use slamboard_evaluator::{AlignMode, RobustnessMode};
 use slamboard_evaluator::formats::{self, Format};
+use slamboard_evaluator::{AlignMode, RobustnessMode};
 
 use crate::clock::parse_rfc3339;
 use crate::db::sequences::{self, SequenceRow};
@@ -230,10 +230,21 @@ pub async fn check_mode(state: &AppState, t: &TrackRow) -> ApiResult<()> {
             .await
             .map_err(ApiError::internal)?;
         let path = state.store.path(Kind::GroundTruth, &seq.gt_sha256);
-        let ext = if seq.gt_format == Format::Euroc { "csv" } else { "txt" };
+        let ext = if seq.gt_format == Format::Euroc {
+            "csv"
+        } else {
+            "txt"
+        };
         let (name, format) = (format!("{}.{ext}", seq.slug), seq.gt_format);
         tokio::task::spawn_blocking(move || {
-            compat_read(mode, &path, &name, format, Role::GroundTruth, params.max_poses)
+            compat_read(
+                mode,
+                &path,
+                &name,
+                format,
+                Role::GroundTruth,
+                params.max_poses,
+            )
         })
         .await
         .map_err(ApiError::internal)?

@@ -2929,7 +2929,8 @@ async fn a_refused_organiser_form_keeps_what_was_typed_and_shows_the_error_at_it
 
 /// The official outputs (`../shared/data/official/`) of one mode, by case name.
 fn official(mode: &str, case: &str) -> serde_json::Value {
-    let text = std::fs::read_to_string(data(&format!("../official/{mode}.json"))).expect("official outputs");
+    let text = std::fs::read_to_string(data(&format!("../official/{mode}.json")))
+        .expect("official outputs");
     let all: serde_json::Value = serde_json::from_str(&text).expect("json");
     all.as_array()
         .and_then(|a| a.iter().find(|c| c["case"] == case))
@@ -2941,7 +2942,9 @@ fn official(mode: &str, case: &str) -> serde_json::Value {
 async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_keeping_the_history() {
     let app = TestApp::new().await;
     let org = app.organiser().await;
-    let track = app.standard_track(&org, json!({"diagnostics": "full"})).await;
+    let track = app
+        .standard_track(&org, json!({"diagnostics": "full"}))
+        .await;
     let (alice, _) = app.team("alice", "Alpha").await;
     let id = app
         .submit(&alice, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "a")
@@ -2951,15 +2954,24 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
     let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
     assert_eq!(lb["robustness_mode"], "spec");
     let spec_r_p = lb["rows"][0]["r_p"].as_f64().expect("r_p");
+    let spec_fr1 = app.submission(&id, &org).await["sequences"]["fr1"]["r_p"].as_f64();
     assert!((lb["robustness_max"].as_f64().expect("max") - (1.0 - (-10f64).exp())).abs() < 1e-12);
 
     app.clock.advance(60_000);
     let r = app
-        .json("PATCH", "/api/v1/tracks/t", Some(&org), json!({"robustness_mode": "rm-head"}))
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"robustness_mode": "rm-head"}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     assert_eq!(r.json()["robustness_mode"], "rm-head");
-    assert_eq!(format!("{:.4}", r.json()["robustness_max"].as_f64().expect("max")), "0.7787");
+    assert_eq!(
+        format!("{:.4}", r.json()["robustness_max"].as_f64().expect("max")),
+        "0.7787"
+    );
     // The change queued the track's rescore by itself.
     assert_eq!(app.submission(&id, &org).await["status"], "queued");
     assert_eq!(app.drain().await, 1);
@@ -2972,7 +2984,10 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
         assert_eq!(seq["r_r"].as_f64(), want["R_r"].as_f64(), "{slug}");
         let rb = &seq["report"]["robustness"];
         assert_eq!(rb["mode"], "rm-head");
-        assert_eq!((&rb["n_gt"], &rb["matched"], &rb["n"]), (&want["n_gt"], &want["matched"], &want["n"]));
+        assert_eq!(
+            (&rb["n_gt"], &rb["matched"], &rb["n"]),
+            (&want["n_gt"], &want["matched"], &want["n"])
+        );
         assert_eq!(rb["f1_v"], want["f1_trans"]);
         assert_eq!(rb["f1_w"], want["f1_rot"]);
         assert_eq!(rb["thresholds"].as_array().map(Vec::len), Some(19));
@@ -2983,7 +2998,8 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
     assert_eq!(history.as_array().map(Vec::len), Some(2), "{history}");
     assert_eq!(history[0]["params"]["robustness_mode"], "rm-head");
     assert_eq!(history[1]["params"]["robustness_mode"], "spec");
-    assert_eq!(history[1]["sequences"]["fr1"]["r_p"].as_f64().is_some(), true);
+    assert_eq!(history[1]["sequences"]["fr1"]["r_p"].as_f64(), spec_fr1);
+    assert_ne!(spec_fr1, official("rm-head", "R1")["R_p"].as_f64());
 
     let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
     assert_eq!(lb["robustness_mode"], "rm-head");
@@ -2992,19 +3008,43 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
         / 2.0;
     assert_eq!(lb["rows"][0]["r_p"].as_f64(), Some(mean));
     assert_ne!(lb["rows"][0]["r_p"].as_f64(), Some(spec_r_p));
-    let csv = app.get("/api/v1/tracks/t/leaderboard?format=csv", None).await.text();
+    let csv = app
+        .get("/api/v1/tracks/t/leaderboard?format=csv", None)
+        .await
+        .text();
     let header = csv.lines().next().unwrap_or("");
-    assert!(header.ends_with(",robustness_mode,robustness_max"), "{header}");
-    assert!(csv.lines().nth(1).unwrap_or("").contains(",rm-head,0.778"), "{csv}");
-    let tex = app.get("/api/v1/tracks/t/leaderboard?format=latex", None).await.text();
+    assert!(
+        header.ends_with(",robustness_mode,robustness_max"),
+        "{header}"
+    );
+    assert!(
+        csv.lines().nth(1).unwrap_or("").contains(",rm-head,0.778"),
+        "{csv}"
+    );
+    let tex = app
+        .get("/api/v1/tracks/t/leaderboard?format=latex", None)
+        .await
+        .text();
     assert!(tex.contains("% R_p / R_r: robustness mode rm-head (the official Robustness_Metric script's numbers), perfect score 0.7787"), "{tex}");
     let page = app.get("/tracks/t", None).await.text();
-    assert!(page.contains("in mode rm-head (the official Robustness_Metric script"), "the table says its mode");
+    assert!(
+        page.contains("in mode rm-head (the official Robustness_Metric script"),
+        "the table says its mode"
+    );
     assert!(page.contains("at most 0.7787"), "and its perfect score");
-    assert!(page.contains("s (threshold e^(-10 s) m, rm-head)"), "the F1 figure draws the mode's axis");
+    assert!(
+        page.contains("s (threshold e^(-10 s) m, rm-head)"),
+        "the F1 figure draws the mode's axis"
+    );
     let cookie = app.login_cookie("alice", "a-long-password").await;
-    let sub_page = app.get_with_cookie(&format!("/submissions/{id}"), &cookie).await.text();
-    assert!(sub_page.contains("in mode rm-head, the official Robustness_Metric script"), "the submission page says its mode");
+    let sub_page = app
+        .get_with_cookie(&format!("/submissions/{id}"), &cookie)
+        .await
+        .text();
+    assert!(
+        sub_page.contains("in mode rm-head, the official Robustness_Metric script"),
+        "the submission page says its mode"
+    );
     assert!(sub_page.contains("at most 0.7787"), "and its perfect score");
 }
 
@@ -3012,66 +3052,127 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
 async fn files_a_robustness_mode_cannot_read_are_refused_at_upload_naming_the_file() {
     let app = TestApp::new().await;
     let org = app.organiser().await;
-    app.standard_track(&org, json!({"robustness_mode": "rm-dec2024"})).await;
+    app.standard_track(&org, json!({"robustness_mode": "rm-dec2024"}))
+        .await;
     let (alice, _) = app.team("alice", "Alpha").await;
     let upload = |name: &'static str, body: Vec<u8>| {
-        let form = Multipart::default().text("method", "m").file("file", name, &body);
+        let form = Multipart::default()
+            .text("method", "m")
+            .file("file", name, &body);
         app.multipart("/api/v1/tracks/t/submissions", Some(&alice), form, &[])
     };
     let tum = std::fs::read(data(FR1_EST)).expect("estimate");
-    let tabs: Vec<u8> = String::from_utf8_lossy(&tum).replace(' ', "\t").into_bytes();
+    let tabs: Vec<u8> = String::from_utf8_lossy(&tum)
+        .replace(' ', "\t")
+        .into_bytes();
     let r = upload("fr1.txt", tabs).await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
     let msg = r.error().1;
-    assert!(msg.starts_with("fr1.txt:") && msg.contains("robustness mode rm-dec2024: fields are separated by a tab"), "{msg}");
+    assert!(
+        msg.starts_with("fr1.txt:")
+            && msg.contains("robustness mode rm-dec2024: fields are separated by a tab"),
+        "{msg}"
+    );
     let euroc = b"#t,x,y,z,qw,qx,qy,qz\n1305031102175304000,0,0,0,1,0,0,0\n1305031102275304000,0,0,0,1,0,0,0\n1305031102375304000,0,0,0,1,0,0,0\n".to_vec();
     let r = upload("fr1.csv", euroc).await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
-    assert!(r.error().1.contains("fr1.csv: robustness mode rm-dec2024 reads TUM files only"), "{}", r.text());
+    assert!(
+        r.error()
+            .1
+            .contains("fr1.csv: robustness mode rm-dec2024 reads TUM files only"),
+        "{}",
+        r.text()
+    );
     // A KITTI estimate with as many poses as the ground truth (3000), which SPEC 3.1 takes.
     let kitti = "1 0 0 0 0 1 0 0 0 0 1 0\n".repeat(3000).into_bytes();
     let r = upload("fr1.txt", kitti).await;
-    assert!(r.error().1.contains("cannot score KITTI files"), "{}", r.text());
+    assert!(
+        r.error().1.contains("cannot score KITTI files"),
+        "{}",
+        r.text()
+    );
     assert_eq!(app.count("submissions").await, 0, "nothing was stored");
     // The official single-space file is accepted.
     let r = upload("fr1.txt", tum).await;
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
 
     // A track with a KITTI sequence cannot switch to a compatibility mode.
-    let r = app.create_track(&org, json!({"slug": "k", "name": "KITTI"})).await;
+    let r = app
+        .create_track(&org, json!({"slug": "k", "name": "KITTI"}))
+        .await;
     assert_eq!(r.status, StatusCode::CREATED);
     let form = Multipart::default()
         .text("slug", "kitti00")
-        .file("file", "KITTI_00_gt.txt", &std::fs::read(data("KITTI_00_gt.txt")).expect("gt"))
-        .file("times", "times.txt", &std::fs::read(data("KITTI_00_gt_times.txt")).expect("times"));
-    let r = app.multipart("/api/v1/tracks/k/sequences", Some(&org), form, &[]).await;
+        .file(
+            "file",
+            "KITTI_00_gt.txt",
+            &std::fs::read(data("KITTI_00_gt.txt")).expect("gt"),
+        )
+        .file(
+            "times",
+            "times.txt",
+            &std::fs::read(data("KITTI_00_gt_times.txt")).expect("times"),
+        );
+    let r = app
+        .multipart("/api/v1/tracks/k/sequences", Some(&org), form, &[])
+        .await;
     assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
     let r = app
-        .json("PATCH", "/api/v1/tracks/k", Some(&org), json!({"robustness_mode": "rm-superloc"}))
+        .json(
+            "PATCH",
+            "/api/v1/tracks/k",
+            Some(&org),
+            json!({"robustness_mode": "rm-superloc"}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
-    assert!(r.error().1.contains("robustness_mode rm-superloc cannot score sequence 'kitti00'"), "{}", r.text());
+    assert!(
+        r.error()
+            .1
+            .contains("robustness_mode rm-superloc cannot score sequence 'kitti00'"),
+        "{}",
+        r.text()
+    );
     let r = app.get("/api/v1/tracks/k", Some(&org)).await.json();
-    assert_eq!(r["robustness_mode"], "spec", "the refused change was not saved");
+    assert_eq!(
+        r["robustness_mode"], "spec",
+        "the refused change was not saved"
+    );
     let r = app
-        .json("PATCH", "/api/v1/tracks/k", Some(&org), json!({"robustness_mode": "rm-latest"}))
+        .json(
+            "PATCH",
+            "/api/v1/tracks/k",
+            Some(&org),
+            json!({"robustness_mode": "rm-latest"}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
 }
 
 #[tokio::test]
-async fn a_result_scored_in_a_robustness_mode_the_track_has_left_is_never_ranked_and_is_queued_again() {
+async fn a_result_scored_in_a_robustness_mode_the_track_has_left_is_never_ranked_and_is_queued_again()
+ {
     let app = TestApp::new().await;
     let org = app.organiser().await;
-    let track = app.standard_track(&org, json!({"diagnostics": "full"})).await;
+    let track = app
+        .standard_track(&org, json!({"diagnostics": "full"}))
+        .await;
     let (alice, _) = app.team("alice", "Alpha").await;
-    let id = app.submit(&alice, &track, &[("fr1", FR1_EST)], "a").await.id();
+    let id = app
+        .submit(&alice, &track, &[("fr1", FR1_EST)], "a")
+        .await
+        .id();
     let w = app.worker();
     let claim = w.claim().await.expect("claims").expect("a job");
     let outcome = w.evaluate(&claim).await.expect("scores in spec mode");
     // The mode changes while the job is being scored; its spec-mode results come back after.
     let r = app
-        .json("PATCH", "/api/v1/tracks/t", Some(&org), json!({"robustness_mode": "rm-superloc"}))
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"robustness_mode": "rm-superloc"}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     w.complete(&claim, &outcome).await.expect("stored");
@@ -3079,24 +3180,43 @@ async fn a_result_scored_in_a_robustness_mode_the_track_has_left_is_never_ranked
     assert_eq!(v["status"], "queued", "queued again at once: {v}");
     assert_eq!(v["history"][0]["params"]["robustness_mode"], "rm-superloc");
     assert_eq!(
-        app.text("SELECT robustness_mode FROM scorings ORDER BY id DESC LIMIT 1").await,
+        app.text("SELECT robustness_mode FROM scorings ORDER BY id DESC LIMIT 1")
+            .await,
         "spec",
         "the scoring records the mode its results were computed in"
     );
     // Were it left done, the leaderboard would list it apart, not ranked.
-    app.exec(&format!("UPDATE submissions SET status = 'done' WHERE id = '{id}'")).await;
+    app.exec(&format!(
+        "UPDATE submissions SET status = 'done' WHERE id = '{id}'"
+    ))
+    .await;
     app.exec("UPDATE jobs SET state = 'done'").await;
-    app.json("PATCH", "/api/v1/tracks/t", Some(&org), json!({"name": "Test track 2"})).await;
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"name": "Test track 2"}),
+    )
+    .await;
     let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
     assert_eq!(lb["rows"].as_array().map(Vec::len), Some(0), "{lb}");
     assert_eq!(lb["stale"][0]["submission_id"], id.as_str());
     assert_eq!(lb["stale"][0]["robustness_mode"], "spec");
     let page = app.get("/tracks/t", None).await.text();
-    assert!(page.contains("Awaiting a rescore in mode rm-superloc"), "the page says why it is not ranked");
+    assert!(
+        page.contains("Awaiting a rescore in mode rm-superloc"),
+        "the page says why it is not ranked"
+    );
     // Its rescore brings it back, ranked, in the track's mode.
-    app.json("POST", "/api/v1/tracks/t/rescore", Some(&org), json!({})).await;
+    app.json("POST", "/api/v1/tracks/t/rescore", Some(&org), json!({}))
+        .await;
     app.drain().await;
     let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
     assert_eq!(lb["stale"].as_array().map(Vec::len), Some(0), "{lb}");
-    assert_eq!(lb["rows"][0]["r_p"].as_f64(), official("rm-superloc", "R1")["R_p"].as_f64().map(|v| v / 2.0));
+    assert_eq!(
+        lb["rows"][0]["r_p"].as_f64(),
+        official("rm-superloc", "R1")["R_p"]
+            .as_f64()
+            .map(|v| v / 2.0)
+    );
 }

@@ -888,7 +888,7 @@ proptest! {
         let file_name = if zip_it { "up.zip".to_owned() } else { name };
         let files = vec![slamboard_server::upload::IncomingFile { name: file_name, upload }];
         let expected = vec![slamboard_server::upload::ExpectedSequence { id: 1, slug: "abc".into(), gt_poses: Some(10) }];
-        let result = slamboard_server::upload::expand(&store, files, 1 << 20).and_then(|f| slamboard_server::upload::validate_submission(&expected, f, 1000));
+        let result = slamboard_server::upload::expand(&store, files, 1 << 20).and_then(|f| slamboard_server::upload::validate_submission(&expected, f, slamboard_server::upload::FileRules { max_poses: 1000, robustness_mode: Default::default() }));
         if let Err(e) = result {
             let (status, _) = e.status_and_code();
             prop_assert!(status.is_client_error(), "{e:?}");

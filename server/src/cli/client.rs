@@ -292,10 +292,9 @@ pub fn validate(args: ValidateArgs) -> ExitCode {
             }
         };
         let files = args.files.clone();
-        let lines =
-            tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
-                .await
-                .map_err(|e| runtime_error(e.to_string()))??;
+        let lines = tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
+            .await
+            .map_err(|e| runtime_error(e.to_string()))??;
         for l in lines {
             println!("{l}");
         }
@@ -402,10 +401,9 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
         let http = reqwest::Client::new();
         let (expected, rules) = fetch_sequences(&http, &server, &args.track).await?;
         let files = args.files.clone();
-        let lines =
-            tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
-                .await
-                .map_err(|e| runtime_error(e.to_string()))??;
+        let lines = tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
+            .await
+            .map_err(|e| runtime_error(e.to_string()))??;
         for l in &lines {
             eprintln!("{l}");
         }

@@ -80,7 +80,14 @@ pub fn run(args: &EvalArgs) -> ExitCode {
             || path.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
         );
-        compat_read(params.robustness_mode, path, &name, format, role, params.max_poses)
+        compat_read(
+            params.robustness_mode,
+            path,
+            &name,
+            format,
+            role,
+            params.max_poses,
+        )
     };
     let (gt_compat, est_compat) = match (
         compat(&args.gt, gt.format, Role::GroundTruth),

@@ -48,10 +48,7 @@ impl CurveAxis {
         match mode.grid() {
             None => Self {
                 xs: (0..THRESHOLDS).map(threshold).collect(),
-                label: format!(
-                    "threshold ({})",
-                    if rotational { "rad/s" } else { "m/s" }
-                ),
+                label: format!("threshold ({})", if rotational { "rad/s" } else { "m/s" }),
             },
             Some(g) => Self {
                 xs: g.s_values(),

@@ -316,9 +316,14 @@ async fn track_page(
     let mut pos = Vec::new();
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
-        let (v, w) =
-            crate::figures::curves(state, &r.submission.id, seqs.len(), t.full_diagnostics(), t.robustness_mode)
-                .await?;
+        let (v, w) = crate::figures::curves(
+            state,
+            &r.submission.id,
+            seqs.len(),
+            t.full_diagnostics(),
+            t.robustness_mode,
+        )
+        .await?;
         let label = format!(
             "{} ({})",
             r.submission.metadata.method, r.submission.team_name

@@ -5,8 +5,8 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-use slamboard_evaluator::{AlignMode, RobustnessMode};
 use slamboard_evaluator::formats::Format;
+use slamboard_evaluator::{AlignMode, RobustnessMode};
 
 use crate::auth::{MaybeUser, Organiser};
 use crate::clock::rfc3339;
