@@ -109,6 +109,12 @@ pub fn shown(track: &TrackRow, v: f64) -> f64 {
     }
 }
 
+/// A mode's perfect score as the pages write it: 4 decimals, or the 3 of an `aggregate` track
+/// (whose `robustness_max` is already rounded so).
+pub fn max_shown(max: f64) -> String {
+    ((max * 1e4).round() / 1e4).to_string()
+}
+
 /// Headline numbers of a sequence cell.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct CellJson {
@@ -162,7 +168,7 @@ pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
         track: track.slug.clone(),
         primary_metric: track.primary_metric,
         robustness_mode: track.robustness_mode,
-        robustness_max: track.robustness_mode.max_score(),
+        robustness_max: r(track.robustness_mode.max_score()),
         stale: board.stale.clone(),
         sequences: seqs.iter().map(|s| s.slug.clone()).collect(),
         rows: rows
@@ -317,14 +323,14 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
     out.push_str("\\hline\n\\end{tabular}\n");
     let _ = writeln!(
         out,
-        "% R_p / R_r: robustness mode {}{}, perfect score {:.4}",
+        "% R_p / R_r: robustness mode {}{}, perfect score {}",
         lb.robustness_mode,
         if lb.robustness_mode.is_compat() {
             " (the official Robustness_Metric script's numbers)"
         } else {
             " (SPEC 3.6)"
         },
-        lb.robustness_max
+        max_shown(lb.robustness_max)
     );
     out
 }

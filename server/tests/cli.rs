@@ -50,6 +50,89 @@ fn eval_json_prints_the_spec_report_with_evo_s_ate() {
 }
 
 #[test]
+fn eval_in_a_robustness_mode_prints_the_official_numbers_and_refuses_what_its_reader_misreads() {
+    let (gt, est) = (
+        data("freiburg1_xyz-groundtruth.txt"),
+        data("freiburg1_xyz-rgbdslam.txt"),
+    );
+    let official: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data("../official/rm-superloc.json")).expect("official outputs"),
+    )
+    .expect("json");
+    let out = slamboard(&[
+        "eval",
+        "--robustness-mode",
+        "rm-superloc",
+        "--gt",
+        gt.to_str().expect("utf-8"),
+        "--est",
+        est.to_str().expect("utf-8"),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let rb = &v["robustness"];
+    assert_eq!(rb["mode"], "rm-superloc");
+    assert_eq!(rb["r_p"], official[0]["R_p"]);
+    assert_eq!(rb["r_r"], official[0]["R_r"]);
+    assert_eq!(rb["f1_v"].as_array().map(Vec::len), Some(100));
+    // The table names the mode and its maximum.
+    let out = slamboard(&[
+        "eval",
+        "--robustness-mode",
+        "rm-superloc",
+        "--gt",
+        gt.to_str().expect("utf-8"),
+        "--est",
+        est.to_str().expect("utf-8"),
+    ]);
+    let table = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        table.contains("of at most 0.9512 in mode rm-superloc"),
+        "{table}"
+    );
+    // A tab-separated estimate, which SPEC 3.1 reads, is refused in the mode: exit 2.
+    let dir = std::env::temp_dir().join(format!("slamboard-cli-mode-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let tabs = dir.join("tabs.txt");
+    let text = std::fs::read_to_string(&est).expect("estimate");
+    std::fs::write(&tabs, text.replace(' ', "\t")).expect("write");
+    let out = slamboard(&[
+        "eval",
+        "--robustness-mode",
+        "rm-head",
+        "--gt",
+        gt.to_str().expect("utf-8"),
+        "--est",
+        tabs.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("tabs.txt:")
+            && stderr.contains("robustness mode rm-head: fields are separated by a tab"),
+        "{stderr}"
+    );
+    let out = slamboard(&[
+        "eval",
+        "--gt",
+        gt.to_str().expect("utf-8"),
+        "--est",
+        tabs.to_str().expect("utf-8"),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "spec mode reads it: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
 fn eval_of_a_bad_file_exits_2_naming_file_and_line() {
     let dir = std::env::temp_dir().join(format!("slamboard-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");

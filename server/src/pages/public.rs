@@ -338,7 +338,7 @@ async fn track_page(
             opens_at => when(t.opens_at), closes_at => when(t.closes_at), primary_metric => t.primary_metric,
             averaging => t.averaging, diagnostics => t.diagnostics,
             robustness_mode => t.robustness_mode, robustness_compat => t.robustness_mode.is_compat(),
-            robustness_max => format!("{:.4}", t.robustness_mode.max_score()),
+            robustness_max => crate::leaderboard::max_shown(shown(t, t.robustness_mode.max_score())),
         },
         stale => stale,
         metric => metric,

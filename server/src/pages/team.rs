@@ -185,18 +185,20 @@ pub async fn submission(
         figures => figures,
         trajectories => plots_xy,
         full => track.full_diagnostics() || u.is_organiser,
-        robustness => robustness_note(track.robustness_mode),
+        robustness => robustness_note(&track),
     };
     Ok(render("submission.html", &user, ctx)?.into_response())
 }
 
 /// What the pages say next to R_p / R_r of a compatibility mode: its name and what a perfect
 /// estimate scores there (nothing for `spec`, whose maximum is SPEC 3.6's `1 - e^-10`).
-pub fn robustness_note(mode: slamboard_evaluator::RobustnessMode) -> Option<String> {
+pub fn robustness_note(track: &crate::db::tracks::TrackRow) -> Option<String> {
+    let mode = track.robustness_mode;
     mode.is_compat().then(|| {
+        let max = crate::leaderboard::shown(track, mode.max_score());
         format!(
-            "R_p / R_r in mode {mode}, the official Robustness_Metric script's numbers: at most {:.4}, not SPEC 3.6 values",
-            mode.max_score()
+            "R_p / R_r in mode {mode}, the official Robustness_Metric script's numbers: at most {}, not SPEC 3.6 values",
+            crate::leaderboard::max_shown(max)
         )
     })
 }

@@ -84,6 +84,11 @@ pub struct TrackResponse {
     pub sequences: Vec<SequenceResponse>,
 }
 
+/// Whether the reader sees numbers at full precision (organisers, `full` tracks).
+fn full_numbers(t: &TrackRow, organiser: bool) -> bool {
+    organiser || t.full_diagnostics()
+}
+
 impl TrackResponse {
     /// Builds the response of a track and its sequences for a reader (`organiser` or not).
     pub fn new(t: &TrackRow, seqs: &[SequenceRow], organiser: bool) -> Self {
@@ -107,7 +112,11 @@ impl TrackResponse {
             max_poses: t.max_poses,
             min_coverage: t.min_coverage,
             robustness_mode: t.robustness_mode,
-            robustness_max: t.robustness_mode.max_score(),
+            robustness_max: if full_numbers(t, organiser) {
+                t.robustness_mode.max_score()
+            } else {
+                crate::leaderboard::shown(t, t.robustness_mode.max_score())
+            },
             daily_limit: t.daily_limit,
             total_limit: t.total_limit,
             sequences: seqs
