@@ -237,39 +237,40 @@ pub fn evaluate_with(
     // Two threads (the two cores a machine has at least): the RPE translation and robustness
     // on the second, ATE and the RPE rotation on this one. Each thread needs one scratch
     // buffer of one f64 per pair, for the medians.
-    let ((ate_t, ate_r), rpe_r, (rpe_t, robustness)) = std::thread::scope(|s| {
+    // A compatibility mode's own score runs on this thread after ATE and the RPE rotation,
+    // which balances the two; it takes SPEC 3.6's coverage from the second thread at the end.
+    let mode = params.robustness_mode;
+    let ((ate_t, ate_r), rpe_r, (rpe_t, spec, compat)) = std::thread::scope(|s| {
         let second = s.spawn(|| {
             let rpe_t = rpe(gt, est, &pairs, &a, Part::Translation, &mut Vec::new());
             let mut warnings = Vec::new();
             let spec = robustness_of(gt, est, &a, params, &mut warnings);
-            let robustness = if params.robustness_mode.is_compat() {
-                let coverage = spec.as_ref().map_or_else(
-                    || pairs.len() as f64 / gt.len().max(1) as f64,
-                    |r| r.coverage,
-                );
-                compat::score(
-                    inputs.gt.unwrap_or(gt),
-                    inputs.est.unwrap_or(est),
-                    params.robustness_mode,
-                    coverage,
-                )
-                .map(|r| Some(RobustnessReport::Compat(r)))
-            } else {
-                Ok(spec.map(RobustnessReport::Spec))
-            };
-            (rpe_t, (robustness, warnings))
+            (rpe_t, (spec, warnings))
         });
         let mut buf = Vec::with_capacity(pairs.len());
         let ate_stats = ate(gt, est, &pairs, &a, &mut buf);
         let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
         drop(buf);
-        let (rpe_t, (robustness, mut more)) = second
+        let compat = mode
+            .is_compat()
+            .then(|| compat::score(inputs.gt.unwrap_or(gt), inputs.est.unwrap_or(est), mode));
+        let (rpe_t, (spec, mut more)) = second
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         warnings.append(&mut more);
-        (ate_stats, rpe_r, (rpe_t, robustness))
+        (ate_stats, rpe_r, (rpe_t, spec, compat))
     });
-    let robustness = robustness?;
+    let robustness = match compat {
+        None => spec.map(RobustnessReport::Spec),
+        Some(result) => {
+            let mut r = result?;
+            r.coverage = spec.as_ref().map_or_else(
+                || pairs.len() as f64 / gt.len().max(1) as f64,
+                |s| s.coverage,
+            );
+            Some(RobustnessReport::Compat(r))
+        }
+    };
     Ok(Report {
         matched: pairs.len(),
         alignment: AlignmentReport {

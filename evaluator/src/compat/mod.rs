@@ -247,44 +247,89 @@ fn first_minimum_matches(
     max_diff: f64,
 ) -> Vec<(usize, usize)> {
     let d = |j: usize, s: f64| (long[j] + shift) - s;
-    let sorted = long.windows(2).all(|w| w[0] <= w[1]);
+    let sorted = |v: &[f64]| v.windows(2).all(|w| w[0] <= w[1]);
     let mut out = Vec::with_capacity(short.len());
-    for (i, &s) in short.iter().enumerate() {
-        let best = if sorted && !long.is_empty() {
-            // `d(j)` is non-decreasing in `j` (rounding is monotonic), so `|d|` falls then
-            // rises: the minimum is at the last negative value or the first non-negative one;
-            // of a run of equal values the first index wins, and so does the left on a tie.
-            let p = long.partition_point(|&x| (x + shift) - s < 0.0);
-            let right = (p < long.len()).then(|| (p, d(p, s)));
-            let left = (p > 0).then(|| {
-                let v = d(p - 1, s);
-                (long.partition_point(|&x| (x + shift) - s < v), -v)
-            });
-            match (left, right) {
-                (Some(l), Some(r)) => Some(if l.1 <= r.1 { l } else { r }),
-                (l, r) => l.or(r),
-            }
-        } else {
-            let mut best: Option<(usize, f64)> = None;
-            for j in 0..long.len() {
+    if long.is_empty() {
+        return out;
+    }
+    if !(sorted(long) && sorted(short)) {
+        // The official scan, for inputs out of order (never from the readers, which refuse them).
+        for (i, &s) in short.iter().enumerate() {
+            let mut best = (0, d(0, s).abs());
+            for j in 1..long.len() {
                 let v = d(j, s).abs();
-                if best.is_none_or(|(_, b)| v < b) {
-                    best = Some((j, v));
+                if v < best.1 {
+                    best = (j, v);
                 }
             }
-            best
+            if best.1 <= max_diff {
+                out.push((i, best.0));
+            }
+        }
+        return out;
+    }
+    // `d(j, s)` is non-decreasing in `j` and non-increasing in `s` (rounding is monotonic), so
+    // `|d|` falls then rises along `long`: its minimum is at the last negative value or at the
+    // first non-negative one `p`, which only moves forward as `s` grows. Of a run of equal
+    // values the first index wins, and so does the left one on a tie.
+    let mut p = 0;
+    for (i, &s) in short.iter().enumerate() {
+        while p < long.len() && d(p, s) < 0.0 {
+            p += 1;
+        }
+        let right = (p < long.len()).then(|| (p, d(p, s)));
+        let left = (p > 0).then(|| {
+            let v = d(p - 1, s);
+            (first_equal(p - 1, |j| d(j, s) < v), -v)
+        });
+        let best = match (left, right) {
+            (Some(l), Some(r)) => {
+                if l.1 <= r.1 {
+                    l
+                } else {
+                    r
+                }
+            }
+            (l, r) => l.or(r).unwrap_or((0, f64::INFINITY)),
         };
-        if let Some((j, dist)) = best
-            && dist <= max_diff
-        {
-            out.push((i, j));
+        if best.1 <= max_diff {
+            out.push((i, best.0));
         }
     }
     out
 }
 
-/// Scores `est` against `gt` in a compatibility mode. `coverage` is SPEC 3.6's coverage of the
-/// same pair, carried into the result for the server's floor.
+/// The first index `<= last` of the run that ends at `last`, where `before(j)` is true for
+/// the indices before the run (a prefix): exponential search back, then bisection, so a long
+/// run of duplicate stamps costs its logarithm.
+fn first_equal(last: usize, before: impl Fn(usize) -> bool) -> usize {
+    let (mut hi, mut step) = (last, 1);
+    let lo = loop {
+        if hi == 0 {
+            return 0;
+        }
+        let probe = hi.saturating_sub(step);
+        if before(probe) {
+            break probe;
+        }
+        hi = probe;
+        step *= 2;
+    };
+    // before(lo) is true, before(hi) is false.
+    let (mut lo, mut hi) = (lo, hi);
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if before(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
+}
+
+/// Scores `est` against `gt` in a compatibility mode. The result's `coverage` is 0 here;
+/// [`crate::evaluate_with`] sets it to SPEC 3.6's coverage of the same pair.
 ///
 /// # Errors
 /// [`CompatError`] without stamps, with fewer than 2 matched pairs, or for `spec`.
@@ -292,7 +337,6 @@ pub fn score(
     gt: &Trajectory,
     est: &Trajectory,
     mode: Mode,
-    coverage: f64,
 ) -> Result<CompatRobustness, CompatError> {
     let grid = mode.grid().ok_or(CompatError::NotCompat)?;
     let (Some(gs), Some(es)) = (gt.stamps(), est.stamps()) else {
@@ -321,13 +365,21 @@ pub fn score(
     let n = e_t.len();
     let m = n.min(n_gt);
     let thresholds: Vec<f32> = grid.thresholds().collect();
+    // Inliers at each point, by a histogram: each error counts at every threshold it does
+    // not exceed, i.e. at the points up to the last whose threshold is `>= e` (the
+    // thresholds fall along the grid).
     let f1 = |errors: &mut Vec<f32>| -> (Vec<usize>, Vec<f64>) {
         errors.truncate(m);
-        errors.sort_unstable_by(f32::total_cmp);
-        let inliers: Vec<usize> = thresholds
-            .iter()
-            .map(|&t| errors.partition_point(|&e| e <= t))
-            .collect();
+        let mut bins = vec![0usize; thresholds.len() + 1];
+        for &e in errors.iter() {
+            bins[thresholds.partition_point(|&t| e <= t)] += 1;
+        }
+        let mut inliers = vec![0usize; thresholds.len()];
+        let mut above = 0;
+        for k in (0..thresholds.len()).rev() {
+            above += bins[k + 1];
+            inliers[k] = above;
+        }
         let curve = inliers
             .iter()
             .map(|&k| {
@@ -357,7 +409,7 @@ pub fn score(
         f1_w,
         inliers_v,
         inliers_w,
-        coverage,
+        coverage: 0.0,
     })
 }
 

@@ -73,21 +73,33 @@ pub fn check_tum<R: Read>(mode: Mode, name: &str, reader: R) -> Result<(), Parse
         if line.is_empty() || line[0] == b'#' {
             return Ok(());
         }
-        if line.contains(&b'\t') {
-            return bad(
-                "fields are separated by a tab; the official reader splits on single spaces only",
-            );
+        // One pass over the bytes: no tab, no empty field, 8 fields.
+        let (mut spaces, mut previous) = (0usize, b' ');
+        for &b in line {
+            if b == b'\t' {
+                return bad(
+                    "fields are separated by a tab; the official reader splits on single spaces only",
+                );
+            }
+            if b == b' ' {
+                if previous == b' ' {
+                    return bad(
+                        "the line has a run of spaces or a space at its start or end; the official reader splits on single spaces only",
+                    );
+                }
+                spaces += 1;
+            }
+            previous = b;
         }
-        let fields = line.split(|&b| b == b' ');
-        if fields.clone().any(<[u8]>::is_empty) {
+        if previous == b' ' {
             return bad(
                 "the line has a run of spaces or a space at its start or end; the official reader splits on single spaces only",
             );
         }
-        let n = fields.count();
-        if n != 8 {
+        if spaces != 7 {
             return bad(&format!(
-                "expected 8 fields separated by single spaces, found {n}"
+                "expected 8 fields separated by single spaces, found {}",
+                spaces + 1
             ));
         }
         Ok(())

@@ -79,7 +79,7 @@ fn every_official_output_is_reproduced_with_equal_bits() {
             let est = parse_path(&est_path, Format::Auto, 2_000_000)
                 .expect("est")
                 .trajectory;
-            let r = score(&gt, &est, mode, 1.0).expect(&label);
+            let r = score(&gt, &est, mode).expect(&label);
             assert_eq!(
                 (r.r_p as f32).to_bits(),
                 hex32(&case["R_p_f32_hex"]),
@@ -228,13 +228,7 @@ fn an_estimate_that_starts_late_is_shifted_onto_the_first_ground_truth_stamp() {
     // estimate that starts 5 s late is matched 5 s too early, so it is scored against the
     // wrong poses and loses; one that starts at the GT's first stamp is perfect.
     let gt = tum(&tum_text(100.0, 10.0, 300, 0.0));
-    let same = score(
-        &gt,
-        &tum(&tum_text(100.0, 10.0, 300, 0.0)),
-        Mode::RmHead,
-        1.0,
-    )
-    .expect("scores");
+    let same = score(&gt, &tum(&tum_text(100.0, 10.0, 300, 0.0)), Mode::RmHead).expect("scores");
     assert_eq!(
         same.inliers_v,
         vec![299; 19],
@@ -244,7 +238,6 @@ fn an_estimate_that_starts_late_is_shifted_onto_the_first_ground_truth_stamp() {
         &gt,
         &tum(&tum_text_from(100.0, 105.0, 10.0, 250, 0.0)),
         Mode::RmHead,
-        1.0,
     )
     .expect("scores");
     assert_eq!(late.matched, 250);
@@ -270,7 +263,7 @@ fn duplicate_stamps_in_either_file_are_kept_and_matched_to_the_first_minimum() {
     let mut est_lines: Vec<&str> = base.lines().collect();
     est_lines.insert(20, est_lines[20]);
     let est = tum(&est_lines.join("\n"));
-    let r = score(&gt, &est, Mode::RmDec2024, 1.0).expect("scores");
+    let r = score(&gt, &est, Mode::RmDec2024).expect("scores");
     // 51 GT rows as read; the estimate (51 rows, the driver at equal counts) matches each of
     // its rows, its duplicate too, and a duplicated GT stamp matches its first copy.
     assert_eq!((r.n_gt, r.matched, r.n), (51, 51, 50));
@@ -354,17 +347,16 @@ fn stamps_in_nanoseconds_are_read_as_seconds() {
         })
         .collect();
     let gt = tum(&text);
-    let r = score(&gt, &tum(&ns), Mode::RmSuperloc, 1.0).expect("scores");
+    let r = score(&gt, &tum(&ns), Mode::RmSuperloc).expect("scores");
     assert_eq!((r.matched, r.n), (200, 199));
-    assert_eq!(r, score(&gt, &gt, Mode::RmSuperloc, 1.0).expect("scores"));
+    assert_eq!(r, score(&gt, &gt, Mode::RmSuperloc).expect("scores"));
 }
 
 #[test]
 fn fewer_than_two_matched_pairs_fail_with_a_message() {
     let gt = tum(&tum_text(0.0, 10.0, 100, 0.0));
     // One estimate pose only.
-    let e =
-        score(&gt, &tum(&tum_text(3.0, 10.0, 1, 0.0)), Mode::RmHead, 1.0).expect_err("one pair");
+    let e = score(&gt, &tum(&tum_text(3.0, 10.0, 1, 0.0)), Mode::RmHead).expect_err("one pair");
     assert_eq!(
         e.to_string(),
         "1 pose pair(s) matched within 0.2 s after the first-stamp shift; rm-head needs at least 2"
@@ -375,13 +367,10 @@ fn fewer_than_two_matched_pairs_fail_with_a_message() {
         Rotations::Matrices(vec![nalgebra::Matrix3::identity(); 3]),
     );
     assert_eq!(
-        score(&gt, &kitti, Mode::RmHead, 1.0),
+        score(&gt, &kitti, Mode::RmHead),
         Err(CompatError::NoStamps { mode: Mode::RmHead })
     );
-    assert_eq!(
-        score(&gt, &gt, Mode::Spec, 1.0),
-        Err(CompatError::NotCompat)
-    );
+    assert_eq!(score(&gt, &gt, Mode::Spec), Err(CompatError::NotCompat));
 }
 
 fn csv_of(text: &str, wxyz_columns: bool, header: &str) -> String {
@@ -412,14 +401,14 @@ fn csv_of(text: &str, wxyz_columns: bool, header: &str) -> String {
 fn a_csv_ground_truth_is_read_in_either_quaternion_order_by_the_first_row_guess() {
     let text = tum_text(100.0, 20.0, 200, 0.0);
     let est = tum(&text);
-    let perfect = score(&est, &est, Mode::RmHead, 1.0).expect("scores");
+    let perfect = score(&est, &est, Mode::RmHead).expect("scores");
     let euroc_header = "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z []";
     // The trajectory's first orientation has w near 1, so both orders are guessed right.
     for (wxyz, header) in [(true, euroc_header), (false, "t,x,y,z,qx,qy,qz,qw")] {
         let csv = csv_of(&text, wxyz, header);
         let gt = read_csv(Mode::RmHead, "gt.csv", csv.as_bytes(), 2_000_000).expect("reads");
         assert_eq!(gt.len(), 200);
-        let r = score(&gt, &est, Mode::RmHead, 1.0).expect("scores");
+        let r = score(&gt, &est, Mode::RmHead).expect("scores");
         assert_eq!(r, perfect, "{header}");
     }
     // Named columns in another order are found by name.
@@ -432,7 +421,7 @@ fn a_csv_ground_truth_is_read_in_either_quaternion_order_by_the_first_row_guess(
         ));
     }
     let gt = read_csv(Mode::RmHead, "gt.csv", shuffled.as_bytes(), 2_000_000).expect("reads");
-    assert_eq!(score(&gt, &est, Mode::RmHead, 1.0), Ok(perfect));
+    assert_eq!(score(&gt, &est, Mode::RmHead), Ok(perfect));
 }
 
 #[test]
@@ -466,7 +455,7 @@ fn the_quaternion_guess_misreads_a_w_first_file_whose_first_z_is_larger_than_w()
             .angle_to(&right.unit_quaternion(0))
             > 0.5
     );
-    let r = score(&misread, &right, Mode::RmHead, 1.0).expect("scores");
+    let r = score(&misread, &right, Mode::RmHead).expect("scores");
     assert!(
         r.r_r < Mode::RmHead.max_score(),
         "the misreading shows in R_r: {}",

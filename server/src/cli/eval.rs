@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use slamboard_evaluator::{
     AlignMode, CompatInputs, Format, Params, ParseError, Parsed, Report, RobustnessMode,
-    RobustnessReport, formats,
+    RobustnessReport, Trajectory, formats,
 };
 
 use crate::upload::{Role, compat_read};
@@ -67,34 +67,9 @@ pub fn run(args: &EvalArgs) -> ExitCode {
     }
     let started = std::time::Instant::now();
     let timing = std::env::var_os("SLAMBOARD_EVAL_TIMING").is_some();
-    let (gt, est) = match read_pair(args, params.max_poses) {
+    let ((gt, gt_compat), (est, est_compat)) = match read_pair(args, &params) {
         Ok(pair) => pair,
         Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(2);
-        }
-    };
-    // The files as the robustness mode's own readers see them, checked as at upload.
-    let compat = |path: &std::path::Path, format: Format, role: Role| {
-        let name = path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        compat_read(
-            params.robustness_mode,
-            path,
-            &name,
-            format,
-            role,
-            params.max_poses,
-        )
-    };
-    let (gt_compat, est_compat) = match (
-        compat(&args.gt, gt.format, Role::GroundTruth),
-        compat(&args.est, est.format, Role::Estimate),
-    ) {
-        (Ok(g), Ok(e)) => (g, e),
-        (Err(e), _) | (_, Err(e)) => {
             eprintln!("{e}");
             return ExitCode::from(2);
         }
@@ -139,28 +114,53 @@ pub fn run(args: &EvalArgs) -> ExitCode {
     }
 }
 
-fn read_pair(args: &EvalArgs, max_poses: usize) -> Result<(Parsed, Parsed), ParseError> {
+/// A file as SPEC 3.1 parsed it, and as the robustness mode reads it where that differs.
+type Read = (Parsed, Option<Trajectory>);
+
+/// Reads both files at once, each with the checks of the track's robustness mode that the
+/// server makes at upload ([`compat_read`]); messages name the file (and line).
+fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
+    let max_poses = params.max_poses;
+    let compat = |path: &std::path::Path, parsed: &Parsed, role: Role| {
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        compat_read(
+            params.robustness_mode,
+            path,
+            &name,
+            parsed.format,
+            role,
+            max_poses,
+        )
+    };
     std::thread::scope(|s| {
         let gt_thread = s.spawn(|| {
-            let mut gt = formats::parse_path(&args.gt, args.gt_format, max_poses)?;
+            let mut gt = formats::parse_path(&args.gt, args.gt_format, max_poses)
+                .map_err(|e| e.to_string())?;
             if let Some(times) = &args.gt_times {
-                let stamps = formats::parse_times_path(times, max_poses)?;
+                let stamps =
+                    formats::parse_times_path(times, max_poses).map_err(|e| e.to_string())?;
                 slamboard_evaluator::formats::attach_times(
                     &mut gt,
                     stamps,
                     &times.display().to_string(),
-                )?;
+                )
+                .map_err(|e: ParseError| e.to_string())?;
             }
-            Ok::<_, ParseError>(gt)
+            let c = compat(&args.gt, &gt, Role::GroundTruth)?;
+            Ok::<_, String>((gt, c))
         });
-        let est = formats::parse_path(&args.est, args.est_format, max_poses);
-        let gt = gt_thread.join().unwrap_or_else(|_| {
-            Err(ParseError {
-                file: args.gt.display().to_string(),
-                line: None,
-                kind: slamboard_evaluator::ParseErrorKind::Io("the reader thread failed".into()),
-            })
-        });
+        let est = formats::parse_path(&args.est, args.est_format, max_poses)
+            .map_err(|e| e.to_string())
+            .and_then(|est| {
+                let c = compat(&args.est, &est, Role::Estimate)?;
+                Ok((est, c))
+            });
+        let gt = gt_thread
+            .join()
+            .unwrap_or_else(|_| Err(format!("{}: the reader thread failed", args.gt.display())));
         Ok((gt?, est?))
     })
 }

@@ -19,7 +19,7 @@ use crate::db::submissions::FileRow;
 use crate::domain::ResultStatus;
 use crate::ground_truths::GroundTruths;
 use crate::store::{Kind, Store};
-use crate::upload::{Role, compat_read, parse_named};
+use crate::upload::{compat_input, parse_named};
 
 /// The coverage of an evaluated estimate (module doc).
 pub fn coverage(report: &Report, gt: &Trajectory) -> f64 {
@@ -97,7 +97,7 @@ pub fn score(
                 Ok(p) => p,
                 Err(e) => return failed(e.to_string()),
             };
-            let est_compat = match compat_read(params.robustness_mode, &path, &f.file_name, est.format, Role::Estimate, params.max_poses) {
+            let est_compat = match compat_input(params.robustness_mode, &path, &f.file_name, est.format, params.max_poses) {
                 Ok(t) => t,
                 Err(e) => return failed(e),
             };

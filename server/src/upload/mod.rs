@@ -280,6 +280,25 @@ pub fn compat_read(
     }
 }
 
+/// What a compatibility mode reads of an already validated file at scoring time: `rm-head`'s
+/// own reading of a `.csv` ([`compat_read`] without repeating the upload checks), else `None`.
+///
+/// # Errors
+/// A message naming the file.
+pub fn compat_input(
+    mode: RobustnessMode,
+    path: &Path,
+    name: &str,
+    format: Format,
+    max_poses: usize,
+) -> Result<Option<Trajectory>, String> {
+    if mode.reads_csv() && format == Format::Euroc {
+        compat_read(mode, path, name, format, Role::GroundTruth, max_poses)
+    } else {
+        Ok(None)
+    }
+}
+
 /// Checks one estimate file against its sequence: it is not larger than
 /// [`max_file_bytes`], it parses, a KITTI estimate has exactly the GT's pose count, and the
 /// track's robustness mode can read it ([`compat_read`]).
