@@ -6,7 +6,9 @@ use std::sync::LazyLock;
 
 use libfuzzer_sys::fuzz_target;
 use slamboard_server::store::Store;
-use slamboard_server::upload::{ExpectedSequence, IncomingFile, expand, validate_submission};
+use slamboard_server::upload::{
+    ExpectedSequence, FileRules, IncomingFile, expand, validate_submission,
+};
 
 static STORE: LazyLock<(tempfile::TempDir, Store)> = LazyLock::new(|| {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -30,7 +32,7 @@ fuzz_target!(|data: &[u8]| {
         name: "results.zip".to_owned(),
         upload,
     }];
-    let checked = expand(store, files, 4 << 20).and_then(|f| validate_submission(&sequences, f, 10_000));
+    let checked = expand(store, files, 4 << 20).and_then(|f| validate_submission(&sequences, f, FileRules { max_poses: 10_000, robustness_mode: Default::default() }));
     if let Err(e) = checked {
         let status = e.status_and_code().0;
         assert!(status.is_client_error(), "{status}: {e}");

@@ -331,9 +331,121 @@ pub struct SubmissionResponse {
     pub baseline: bool,
     pub flagged: bool,
     pub evaluator_version: Option<String>,
+    /// Where it stands on the track's leaderboard.
+    pub standing: Standing,
     /// Every scoring, newest first: organisers only (absent for teams).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<ScoringView>>,
+}
+
+/// What became of a submission on its track's leaderboard, for a reader who may see that
+/// leaderboard (all `false` / `null` otherwise): whether it is its team's counted entry
+/// (SPEC 3.7) and the row's rank, or which submission of the team counts instead. A hidden
+/// submission is never counted (`hidden` says why).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+pub struct Standing {
+    pub counted: bool,
+    /// The rank of the team's row, when this submission is the counted one.
+    pub rank: Option<usize>,
+    /// The team's counted submission on this track, when it is another one.
+    pub counted_submission: Option<String>,
+}
+
+/// A team's row on `track` as `(rank, counted submission)`, when the reader may see the
+/// leaderboard and the team has an entry.
+///
+/// # Errors
+/// Database errors.
+pub async fn team_row(
+    state: &AppState,
+    track: &TrackRow,
+    team_id: i64,
+    organiser: bool,
+) -> ApiResult<Option<(usize, String)>> {
+    if !crate::leaderboard::shows_leaderboard(track, organiser) {
+        return Ok(None);
+    }
+    let board = crate::leaderboard::rows(state, track).await?;
+    Ok(board
+        .rows
+        .iter()
+        .find(|r| r.submission.team_id == team_id)
+        .map(|r| (r.rank, r.submission.id.clone())))
+}
+
+fn standing(sub: &SubmissionRow, row: Option<&(usize, String)>) -> Standing {
+    match row {
+        Some((rank, id)) if *id == sub.id => Standing {
+            counted: true,
+            rank: Some(*rank),
+            counted_submission: None,
+        },
+        Some((_, id)) => Standing {
+            counted: false,
+            rank: None,
+            counted_submission: Some(id.clone()),
+        },
+        None => Standing::default(),
+    }
+}
+
+/// One submission in the team's list (API and page): its headline numbers at the reader's
+/// precision and where it stands.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct SubmissionListItem {
+    pub id: String,
+    pub track: String,
+    pub method: String,
+    pub status: SubmissionStatus,
+    pub created_at: String,
+    pub finished_at: Option<String>,
+    pub complete: Option<bool>,
+    pub summary: Option<Headline>,
+    pub hidden: bool,
+    pub flagged: bool,
+    pub standing: Standing,
+}
+
+/// A team's submissions, newest first, with their scores and standings (one leaderboard
+/// ranking per track, not per submission).
+///
+/// # Errors
+/// Database errors.
+pub async fn team_list(
+    state: &AppState,
+    team_id: i64,
+    organiser: bool,
+) -> ApiResult<Vec<SubmissionListItem>> {
+    let subs = submissions::of_team(&state.db, team_id).await?;
+    let mut rows: std::collections::HashMap<i64, Option<(usize, String)>> = Default::default();
+    let mut out = Vec::with_capacity(subs.len());
+    for sub in &subs {
+        let row = match rows.entry(sub.track_id) {
+            std::collections::hash_map::Entry::Occupied(e) => e.get().clone(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let track = tracks::by_id(&state.db, sub.track_id)
+                    .await?
+                    .ok_or_else(|| ApiError::not_found("track"))?;
+                e.insert(team_row(state, &track, team_id, organiser).await?)
+                    .clone()
+            }
+        };
+        let view = describe_as(state, sub, organiser, Some(row)).await?;
+        out.push(SubmissionListItem {
+            id: view.id,
+            track: view.track,
+            method: view.metadata.method,
+            status: view.status,
+            created_at: view.created_at,
+            finished_at: view.finished_at,
+            complete: view.complete,
+            summary: view.summary,
+            hidden: view.hidden,
+            flagged: view.flagged,
+            standing: view.standing,
+        });
+    }
+    Ok(out)
 }
 
 /// The per-sequence view of `results` for every sequence of the track; `round` applies the
@@ -415,9 +527,27 @@ pub async fn describe(
     sub: &SubmissionRow,
     organiser: bool,
 ) -> ApiResult<SubmissionResponse> {
+    describe_as(state, sub, organiser, None).await
+}
+
+/// [`describe`], with the team's row on the track when the caller already has it (`None`:
+/// looked up here, for a finished submission).
+async fn describe_as(
+    state: &AppState,
+    sub: &SubmissionRow,
+    organiser: bool,
+    team_row_known: Option<Option<(usize, String)>>,
+) -> ApiResult<SubmissionResponse> {
     let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
+    let row = match team_row_known {
+        Some(row) => row,
+        None if sub.status == SubmissionStatus::Done => {
+            team_row(state, &track, sub.team_id, organiser).await?
+        }
+        None => None,
+    };
     let seqs = sequences::of_track(&state.db, track.id).await?;
     let res = results::of_submission(&state.db, &sub.id).await?;
     let full = organiser || track.full_diagnostics();
@@ -454,6 +584,7 @@ pub async fn describe(
         baseline: sub.baseline,
         flagged: sub.flagged,
         evaluator_version: sub.evaluator_version.clone(),
+        standing: standing(sub, row.as_ref()),
         history,
     })
 }

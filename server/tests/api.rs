@@ -3220,3 +3220,117 @@ async fn a_result_scored_in_a_robustness_mode_the_track_has_left_is_never_ranked
             .map(|v| v / 2.0)
     );
 }
+
+#[tokio::test]
+async fn a_team_sees_its_scores_its_counted_entry_with_its_rank_and_what_organisers_did() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let (bob, _) = app.team("bob", "Bravo").await;
+    let partial = app
+        .submit(&alice, &track, &[("fr2", FR2_EST)], "partial")
+        .await
+        .id();
+    app.clock.advance(1_000);
+    let full = app
+        .submit(
+            &alice,
+            &track,
+            &[("fr1", FR1_EST), ("fr2", FR2_EST)],
+            "full",
+        )
+        .await
+        .id();
+    app.clock.advance(1_000);
+    app.submit(&bob, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "b")
+        .await;
+    app.drain().await;
+    let list = app.get("/api/v1/submissions", Some(&alice)).await.json();
+    assert_eq!(list[0]["id"], full.as_str(), "newest first: {list}");
+    // The complete entry counts (best); its rank is the table's; both show their scores.
+    assert_eq!(
+        list[0]["standing"],
+        json!({"counted": true, "rank": 1, "counted_submission": null})
+    );
+    assert_eq!(
+        list[1]["standing"],
+        json!({"counted": false, "rank": null, "counted_submission": full})
+    );
+    assert_eq!(list[0]["complete"], true);
+    assert_eq!(list[1]["complete"], false);
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(
+        list[0]["summary"]["ate"], lb["rows"][0]["ate"],
+        "the list's numbers are the table's"
+    );
+    assert!(list[1]["summary"]["r_p"].as_f64().is_some());
+
+    // An organiser hides the counted one and flags the other: the team sees both.
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{full}"),
+            Some(&org),
+            json!({"hidden": true}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    app.json(
+        "PATCH",
+        &format!("/api/v1/submissions/{partial}"),
+        Some(&org),
+        json!({"flagged": true}),
+    )
+    .await;
+    let list = app.get("/api/v1/submissions", Some(&alice)).await.json();
+    assert_eq!(
+        (&list[0]["hidden"], &list[0]["standing"]["counted"]),
+        (&json!(true), &json!(false))
+    );
+    assert_eq!(list[0]["standing"]["counted_submission"], partial.as_str());
+    assert_eq!(
+        list[1]["standing"],
+        json!({"counted": true, "rank": 2, "counted_submission": null}),
+        "incomplete: after bob"
+    );
+    assert_eq!(list[1]["flagged"], true);
+    let one = app.submission(&partial, &alice).await;
+    assert_eq!(one["standing"]["rank"], 2);
+
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let page = app.get_with_cookie("/submissions", &cookie).await.text();
+    assert!(
+        page.contains(&format!(
+            "href=\"/tracks/t#entry-{partial}\">counted, rank 2</a>"
+        )),
+        "{page}"
+    );
+    assert!(page.contains("hidden by an organiser") && page.contains("flagged by an organiser"));
+    let table = app.get("/tracks/t", None).await.text();
+    assert!(
+        table.contains(&format!("id=\"entry-{partial}\"")),
+        "the link's target is the row"
+    );
+    let hidden_page = app
+        .get_with_cookie(&format!("/submissions/{full}"), &cookie)
+        .await
+        .text();
+    assert!(
+        hidden_page.contains("id=\"standing\"") && hidden_page.contains("hidden by an organiser")
+    );
+
+    // A hidden leaderboard tells the team no rank.
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"leaderboard_visibility": "hidden"}),
+    )
+    .await;
+    let list = app.get("/api/v1/submissions", Some(&alice)).await.json();
+    assert_eq!(
+        list[1]["standing"],
+        json!({"counted": false, "rank": null, "counted_submission": null})
+    );
+}

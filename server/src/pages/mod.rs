@@ -77,6 +77,10 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/submissions.html"),
             ),
             (
+                "standing.html",
+                include_str!("../../../web/templates/standing.html"),
+            ),
+            (
                 "submission.html",
                 include_str!("../../../web/templates/submission.html"),
             ),

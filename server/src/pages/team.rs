@@ -6,7 +6,7 @@ use axum::response::IntoResponse;
 use serde_json::json;
 
 use super::{PageResult, PageUser, plots, render, see_other};
-use crate::clock::{rfc3339, utc_day_start};
+use crate::clock::utc_day_start;
 use crate::db::submissions::Metadata;
 use crate::db::{sequences, submissions, tracks};
 use crate::domain::SubmissionStatus;
@@ -119,11 +119,7 @@ pub async fn submit(
 /// `GET /submissions`: the team's submissions.
 pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageResult {
     let who = user.require_team()?;
-    let subs: Vec<_> = submissions::of_team(&state.db, who.team.id)
-        .await?
-        .into_iter()
-        .map(|s| minijinja::context! { id => s.id, track => s.track_slug, method => s.metadata.method, status => s.status, created_at => rfc3339(s.created_at) })
-        .collect();
+    let subs = crate::submissions::team_list(&state, who.team.id, false).await?;
     Ok(render(
         "submissions.html",
         &user,

@@ -7,13 +7,12 @@ use axum::http::{HeaderMap, StatusCode};
 use serde::Serialize;
 
 use crate::auth::{CurrentUser, TeamMember};
-use crate::clock::rfc3339;
-use crate::db::submissions;
 use crate::domain::SubmissionStatus;
 use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
+pub use crate::submissions::SubmissionListItem;
 use crate::submissions::{
-    SubmissionResponse, admit, cancel_submission, describe, existing, submit_form,
+    SubmissionResponse, admit, cancel_submission, describe, existing, submit_form, team_list,
     visible_submission,
 };
 use crate::upload::multipart::{self, Upload};
@@ -65,35 +64,13 @@ pub async fn show(
     Ok(Json(describe(&state, &sub, user.is_organiser).await?))
 }
 
-/// One submission in the team's list.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
-pub struct SubmissionListItem {
-    pub id: String,
-    pub track: String,
-    pub method: String,
-    pub status: SubmissionStatus,
-    pub created_at: String,
-    pub finished_at: Option<String>,
-}
-
-/// `GET /api/v1/submissions`: the caller's team's submissions, newest first.
+/// `GET /api/v1/submissions`: the caller's team's submissions, newest first, with their
+/// scores and where they stand on the leaderboards.
 pub async fn list(
     State(state): State<AppState>,
     who: TeamMember,
 ) -> ApiResult<Json<Vec<SubmissionListItem>>> {
-    let subs = submissions::of_team(&state.db, who.team.id).await?;
-    Ok(Json(
-        subs.into_iter()
-            .map(|s| SubmissionListItem {
-                id: s.id,
-                track: s.track_slug,
-                method: s.metadata.method,
-                status: s.status,
-                created_at: rfc3339(s.created_at),
-                finished_at: s.finished_at.map(rfc3339),
-            })
-            .collect(),
-    ))
+    Ok(Json(team_list(&state, who.team.id, false).await?))
 }
 
 /// `POST /api/v1/submissions/{id}/cancel`.
