@@ -638,27 +638,6 @@ pub async fn cancel_submission(
     Ok(())
 }
 
-/// Queues every finished submission of a track again, to be scored with the current evaluator
-/// and the track's current parameters; returns how many.
-///
-/// # Errors
-/// Database errors.
-pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> {
-    let now = state.now();
-    let mut tx = state.db.begin_write().await?;
-    let ids = submissions::rescorable(&mut tx, track_id).await?;
-    let mut queued = 0;
-    for id in &ids {
-        if lifecycle::requeue_scored(&mut tx, id, now).await? {
-            queued += 1;
-        }
-    }
-    tx.commit().await?;
-    state.boards_changed().await;
-    state.jobs_ready.notify_one();
-    Ok(queued)
-}
-
 /// A change of a submission's organiser flags; absent fields keep their value.
 #[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]

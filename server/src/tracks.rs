@@ -195,9 +195,30 @@ pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<usize> {
     tracks::update(&state.db, t).await?;
     state.boards_changed().await;
     if mode_changed {
-        return crate::submissions::rescore_track(state, t.id).await;
+        return rescore_track(state, t.id).await;
     }
     Ok(0)
+}
+
+/// Queues every finished submission of a track again, to be scored with the current evaluator
+/// and the track's current parameters; returns how many.
+///
+/// # Errors
+/// Database errors.
+pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> {
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    let ids = crate::db::submissions::rescorable(&mut tx, track_id).await?;
+    let mut queued = 0;
+    for id in &ids {
+        if crate::db::lifecycle::requeue_scored(&mut tx, id, now).await? {
+            queued += 1;
+        }
+    }
+    tx.commit().await?;
+    state.boards_changed().await;
+    state.jobs_ready.notify_one();
+    Ok(queued)
 }
 
 /// Checks that the track's robustness mode can score each of its sequences: the official

@@ -12,7 +12,7 @@ use crate::clock::rfc3339;
 use crate::db::{jobs, sequences, submissions, tracks};
 use crate::error::ApiError;
 use crate::state::AppState;
-use crate::submissions::rescore_track;
+use crate::tracks::rescore_track;
 use crate::tracks::{
     NewSequence, TrackSettings, add_ground_truth, apply, create_track as create_track_service,
     visible_track,
