@@ -187,6 +187,52 @@ pub fn ground_truth_velocity_samples(
     robustness::gt_velocity_samples(&src, params.dt, params.gap_max)
 }
 
+/// The pose pairs of an evaluation: association by stamps (SPEC 3.2), or pose `i` with pose
+/// `i` for an estimate without stamps (KITTI).
+fn pairs_of(gt: &Trajectory, est: &Trajectory, params: &Params) -> Result<Pairs, EvalError> {
+    match (gt.stamps(), est.stamps()) {
+        (Some(gs), Some(es)) => Ok(association::associate(gs, es, params.max_diff)),
+        (_, None) => {
+            if est.len() != gt.len() {
+                return Err(EvalError::KittiCount {
+                    expected: gt.len(),
+                    found: est.len(),
+                });
+            }
+            Ok(Pairs::by_index(gt.len()))
+        }
+        (None, Some(_)) => Err(EvalError::GtWithoutStamps),
+    }
+}
+
+/// The translation error of each pose pair over time, as `(t, |p'_est - p_gt|)`: `t` in
+/// seconds since the ground truth's first stamp (the pose index for files without stamps),
+/// with the alignment of `report` (the same pairs and errors as its ATE).
+///
+/// # Errors
+/// As the association of [`evaluate`].
+pub fn position_errors(
+    gt: &Trajectory,
+    est: &Trajectory,
+    params: &Params,
+    report: &Report,
+) -> Result<Vec<(f64, f64)>, EvalError> {
+    let pairs = pairs_of(gt, est, params)?;
+    let t0 = gt.stamps().and_then(|s| s.first().copied());
+    Ok(pairs
+        .iter()
+        .map(|(e, g)| {
+            let t = match (gt.stamps(), t0) {
+                (Some(s), Some(t0)) => s[g] - t0,
+                _ => g as f64,
+            };
+            let p = est.positions()[e];
+            let q = report.alignment.position([p[0], p[1], p[2]]);
+            (t, (Vector3::from(q) - gt.positions()[g]).norm())
+        })
+        .collect())
+}
+
 /// Scores `est` against `gt` with `params`: association (or index pairing for an estimate
 /// without stamps), alignment, ATE, RPE and robustness.
 ///
@@ -211,19 +257,7 @@ pub fn evaluate_with(
     inputs: CompatInputs<'_>,
 ) -> Result<Report, EvalError> {
     let mut warnings = Vec::new();
-    let pairs = match (gt.stamps(), est.stamps()) {
-        (Some(gs), Some(es)) => association::associate(gs, es, params.max_diff),
-        (_, None) => {
-            if est.len() != gt.len() {
-                return Err(EvalError::KittiCount {
-                    expected: gt.len(),
-                    found: est.len(),
-                });
-            }
-            Pairs::by_index(gt.len())
-        }
-        (None, Some(_)) => return Err(EvalError::GtWithoutStamps),
-    };
+    let pairs = pairs_of(gt, est, params)?;
     if pairs.len() < 3 {
         let (est_start, est_end) = est.time_span().unwrap_or((f64::NAN, f64::NAN));
         return Err(EvalError::TooFewPairs {
@@ -317,5 +351,36 @@ mod tests {
             let p = r.alignment.position([e.x, e.y, e.z]);
             assert!((Vector3::from(p) - g).norm() < 1e-9);
         }
+    }
+
+    #[test]
+    fn the_errors_over_time_are_the_ate_s_errors() {
+        let stamps: Vec<f64> = (0..60).map(|i| 100.0 + f64::from(i) * 0.1).collect();
+        let gt: Vec<Vector3<f64>> = stamps
+            .iter()
+            .map(|t| Vector3::new(t.sin() * 3.0, t * 0.7, (t * 2.0).cos()))
+            .collect();
+        let est: Vec<Vector3<f64>> = gt
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p + Vector3::new(0.01 * (i % 7) as f64, -0.02 * (i % 3) as f64, 0.0))
+            .collect();
+        let q = || Rotations::Quaternions(std::iter::repeat_n([1.0, 0.0, 0.0, 0.0], 60).collect());
+        let (g, e) = (
+            Trajectory::new(Some(stamps.clone()), gt, q()),
+            Trajectory::new(Some(stamps), est, q()),
+        );
+        let r = evaluate(&g, &e, &Params::default()).expect("scores");
+        let errors = position_errors(&g, &e, &Params::default(), &r).expect("pairs");
+        assert_eq!(errors.len(), r.matched);
+        assert!(errors[0].0.abs() < 1e-12 && (errors[59].0 - 5.9).abs() < 1e-9);
+        let rmse = (errors.iter().map(|(_, v)| v * v).sum::<f64>() / errors.len() as f64).sqrt();
+        assert!(
+            (rmse - r.ate.rmse).abs() < 1e-12,
+            "{rmse} vs {}",
+            r.ate.rmse
+        );
+        let max = errors.iter().map(|(_, v)| *v).fold(0.0, f64::max);
+        assert!((max - r.ate.max).abs() < 1e-12);
     }
 }

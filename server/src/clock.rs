@@ -82,6 +82,43 @@ pub fn human_utc(ms: i64) -> String {
     )
 }
 
+/// How far `ms` is from `now`, as people say it: `in 3 days`, `5 minutes ago`, `in 2 hours`
+/// (whole units, rounded down; under a minute: `in less than a minute` / `just now`).
+pub fn relative(ms: i64, now: i64) -> String {
+    let d = ms - now;
+    let a = d.unsigned_abs() / 1000;
+    let (n, unit) = match a {
+        0..60 => {
+            return if d > 0 {
+                "in less than a minute".to_owned()
+            } else {
+                "just now".to_owned()
+            };
+        }
+        60..3600 => (a / 60, "minute"),
+        3600..172_800 => (a / 3600, "hour"),
+        _ => (a / 86_400, "day"),
+    };
+    let s = if n == 1 { "" } else { "s" };
+    if d > 0 {
+        format!("in {n} {unit}{s}")
+    } else {
+        format!("{n} {unit}{s} ago")
+    }
+}
+
+/// A countdown of `ms` milliseconds: `3 d 04:05:06` (days only when there are any). The
+/// track page's script keeps it running in the same form.
+pub fn countdown(ms: i64) -> String {
+    let s = ms.max(0) / 1000;
+    let (d, h, m, sec) = (s / 86_400, s / 3600 % 24, s / 60 % 60, s % 60);
+    if d > 0 {
+        format!("{d} d {h:02}:{m:02}:{sec:02}")
+    } else {
+        format!("{h:02}:{m:02}:{sec:02}")
+    }
+}
+
 /// Parses RFC 3339 (with any offset) to milliseconds.
 ///
 /// # Errors
@@ -99,6 +136,26 @@ pub fn utc_day_start(ms: i64) -> i64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn relative_times_read_as_people_say_them() {
+        use super::relative;
+        let now = 1_000_000_000_000;
+        let (min, hour, day) = (60_000, 3_600_000, 86_400_000);
+        assert_eq!(relative(now + 3 * day + 5 * hour, now), "in 3 days");
+        assert_eq!(relative(now - day - hour, now), "25 hours ago");
+        assert_eq!(relative(now + min, now), "in 1 minute");
+        assert_eq!(relative(now - 59 * min, now), "59 minutes ago");
+        assert_eq!(relative(now + 30_000, now), "in less than a minute");
+        assert_eq!(relative(now - 30_000, now), "just now");
+        assert_eq!(relative(now + 2 * day, now), "in 2 days");
+        assert_eq!(
+            super::countdown(3 * day + 4 * hour + 5 * min + 6_999),
+            "3 d 04:05:06"
+        );
+        assert_eq!(super::countdown(59_000), "00:00:59");
+        assert_eq!(super::countdown(-5), "00:00:00");
+    }
+
     use super::*;
 
     #[test]

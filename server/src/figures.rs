@@ -22,7 +22,14 @@ pub struct TrajectoryPlot {
     pub gt: Points,
     pub est: Points,
     pub axes: (&'static str, &'static str),
+    /// The translation error of each pose pair over time: `(seconds since the GT's first
+    /// stamp, or the pose index without stamps; metres)`.
+    pub errors: Points,
 }
+
+/// What [`trajectory_points`] gives: GT and estimate in the plot plane, the plane's axis
+/// names, and the errors over time.
+pub type PlotData = (Points, Points, (&'static str, &'static str), Points);
 
 /// The plane to draw a trajectory in: its two axes of largest extent, in axis order. TUM and
 /// EuRoC ground truth moves mostly in x-y; KITTI's camera frame has y pointing down, so its
@@ -103,14 +110,14 @@ pub async fn curves(
 }
 
 /// Aligned estimate and GT positions of one sequence in the GT's [`plot_plane`], with the
-/// plane's axis names, for the plot on `full` tracks.
+/// plane's axis names and the errors over time, for the plots on `full` tracks.
 pub fn trajectory_points(
     state: &AppState,
     gt_seq: &SequenceRow,
     file: &FileRow,
     report: &slamboard_evaluator::Report,
     params: &slamboard_evaluator::Params,
-) -> Option<(Points, Points, (&'static str, &'static str))> {
+) -> Option<PlotData> {
     let gt = state
         .ground_truths
         .load(&state.store, gt_seq, params)
@@ -134,7 +141,9 @@ pub fn trajectory_points(
             (q[a], q[b])
         })
         .collect();
-    Some((gt_2d, est_2d, (AXIS_NAMES[a], AXIS_NAMES[b])))
+    let errors =
+        slamboard_evaluator::report::position_errors(&gt, &est.trajectory, params, report).ok()?;
+    Some((gt_2d, est_2d, (AXIS_NAMES[a], AXIS_NAMES[b]), errors))
 }
 
 /// The trajectory plots of a scored submission, one per sequence with a report. Only for
@@ -175,12 +184,13 @@ pub async fn trajectories(
         })
         .await
         .map_err(ApiError::internal)?;
-        if let Some((gt, est, axes)) = pts {
+        if let Some((gt, est, axes, errors)) = pts {
             out.push(TrajectoryPlot {
                 slug,
                 gt,
                 est,
                 axes,
+                errors,
             });
         }
     }

@@ -100,6 +100,36 @@ pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<Board> {
     .map_err(ApiError::internal)
 }
 
+/// Sequences grouped by category (first appearance order): the column order of the table.
+pub fn grouped(seqs: &[SequenceRow]) -> (Vec<usize>, Vec<(String, usize)>) {
+    let mut categories: Vec<String> = Vec::new();
+    for s in seqs {
+        if !categories.contains(&s.category) {
+            categories.push(s.category.clone());
+        }
+    }
+    let mut order = Vec::new();
+    let mut groups = Vec::new();
+    for c in &categories {
+        let members: Vec<usize> = seqs
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| &s.category == c)
+            .map(|(i, _)| i)
+            .collect();
+        groups.push((
+            if c.is_empty() {
+                "uncategorised".to_owned()
+            } else {
+                c.clone()
+            },
+            members.len(),
+        ));
+        order.extend(members);
+    }
+    (order, groups)
+}
+
 /// Rounds to 3 decimals where the track hides diagnostics (SPEC 7).
 pub fn shown(track: &TrackRow, v: f64) -> f64 {
     if track.full_diagnostics() {
@@ -144,6 +174,13 @@ pub struct RowJson {
     pub metadata: crate::db::submissions::Metadata,
 }
 
+/// A category of sequences (the group header of the paper's tables).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+pub struct CategoryJson {
+    pub category: String,
+    pub sequences: Vec<String>,
+}
+
 /// The JSON leaderboard.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct LeaderboardJson {
@@ -155,6 +192,8 @@ pub struct LeaderboardJson {
     /// What a perfect estimate scores in that mode.
     pub robustness_max: f64,
     pub sequences: Vec<String>,
+    /// The sequences by category, in the order of the paper-style table's columns.
+    pub categories: Vec<CategoryJson>,
     pub rows: Vec<RowJson>,
     /// Entries scored under another robustness mode, awaiting their rescore (not ranked).
     pub stale: Vec<StaleJson>,
@@ -171,6 +210,24 @@ pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
         robustness_max: r(track.robustness_mode.max_score()),
         stale: board.stale.clone(),
         sequences: seqs.iter().map(|s| s.slug.clone()).collect(),
+        categories: {
+            let (order, groups) = grouped(seqs);
+            let mut at = 0;
+            groups
+                .into_iter()
+                .map(|(category, n)| {
+                    let members = order[at..at + n]
+                        .iter()
+                        .map(|&i| seqs[i].slug.clone())
+                        .collect();
+                    at += n;
+                    CategoryJson {
+                        category,
+                        sequences: members,
+                    }
+                })
+                .collect()
+        },
         rows: rows
             .iter()
             .map(|row| RowJson {
@@ -282,18 +339,67 @@ fn latex_escape(s: &str) -> String {
     out
 }
 
-/// The LaTeX form: a tabular like the paper's tables (ATE per sequence in metres, the
-/// average, R_p / R_r and both ranks; `*` marks incomplete entries).
+/// The LaTeX form: a tabular like the paper's tables: a header row of categories over the
+/// sequence columns (ATE per sequence in metres), the average, R_p / R_r and both ranks; the
+/// best value of each number column in bold; `*` marks incomplete entries.
 pub fn to_latex(lb: &LeaderboardJson) -> String {
+    let columns: Vec<&String> = lb.categories.iter().flat_map(|c| &c.sequences).collect();
     let mut out = String::new();
-    let cols = "l".to_owned() + &"r".repeat(lb.sequences.len() + 5);
-    let _ = writeln!(out, "\\begin{{tabular}}{{{cols}}}");
+    let groups: Vec<String> = lb
+        .categories
+        .iter()
+        .map(|c| "r".repeat(c.sequences.len()))
+        .collect();
+    let _ = writeln!(out, "\\begin{{tabular}}{{l|{}|rrrrr}}", groups.join("|"));
     out.push_str("\\hline\n");
+    let mut head = vec![String::new()];
+    head.extend(lb.categories.iter().map(|c| {
+        format!(
+            "\\multicolumn{{{}}}{{c|}}{{{}}}",
+            c.sequences.len(),
+            latex_escape(&c.category)
+        )
+    }));
+    head.extend(std::iter::repeat_n(String::new(), 5));
+    let _ = writeln!(out, "{} \\\\", head.join(" & "));
     let mut head = vec!["Method".to_owned()];
-    head.extend(lb.sequences.iter().map(|s| latex_escape(s)));
+    head.extend(columns.iter().map(|s| latex_escape(s)));
     head.extend(["Avg ATE (m)", "$R_p$", "$R_r$", "ATE rank", "Rob. rank"].map(str::to_owned));
     let _ = writeln!(out, "{} \\\\", head.join(" & "));
     out.push_str("\\hline\n");
+    // Best values as written (3 decimals): the lowest ATE, the highest R_p / R_r.
+    let cell = |row: &RowJson, s: &str| row.sequences.get(s).cloned().flatten().map(|c| c.ate);
+    let best = |values: Vec<Option<f64>>, lowest: bool| {
+        values
+            .into_iter()
+            .flatten()
+            .map(|v| format!("{v:.3}"))
+            .min_by(|a, b| {
+                let (x, y) = (
+                    a.parse::<f64>().unwrap_or(0.0),
+                    b.parse::<f64>().unwrap_or(0.0),
+                );
+                if lowest {
+                    x.total_cmp(&y)
+                } else {
+                    y.total_cmp(&x)
+                }
+            })
+    };
+    let best_cells: Vec<Option<String>> = columns
+        .iter()
+        .map(|s| best(lb.rows.iter().map(|r| cell(r, s)).collect(), true))
+        .collect();
+    let best_ate = best(lb.rows.iter().map(|r| r.ate).collect(), true);
+    let best_rp = best(lb.rows.iter().map(|r| Some(r.r_p)).collect(), false);
+    let best_rr = best(lb.rows.iter().map(|r| Some(r.r_r)).collect(), false);
+    let bold = |text: String, best: &Option<String>, suffix: &str| {
+        if best.as_deref() == Some(text.as_str()) {
+            format!("\\textbf{{{text}}}{suffix}")
+        } else {
+            format!("{text}{suffix}")
+        }
+    };
     for row in &lb.rows {
         let star = if row.complete { "" } else { "*" };
         let mut cells = vec![format!(
@@ -301,21 +407,17 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
             latex_escape(&row.method),
             latex_escape(&row.team)
         )];
-        for s in &lb.sequences {
+        for (s, b) in columns.iter().zip(&best_cells) {
             cells.push(
-                row.sequences
-                    .get(s)
-                    .cloned()
-                    .flatten()
-                    .map_or_else(|| "--".to_owned(), |c| format!("{:.3}", c.ate)),
+                cell(row, s).map_or_else(|| "--".to_owned(), |v| bold(format!("{v:.3}"), b, "")),
             );
         }
-        cells.push(
-            row.ate
-                .map_or_else(|| "--".to_owned(), |a| format!("{a:.3}{star}")),
-        );
-        cells.push(format!("{:.3}", row.r_p));
-        cells.push(format!("{:.3}", row.r_r));
+        cells.push(row.ate.map_or_else(
+            || "--".to_owned(),
+            |a| bold(format!("{a:.3}"), &best_ate, star),
+        ));
+        cells.push(bold(format!("{:.3}", row.r_p), &best_rp, ""));
+        cells.push(bold(format!("{:.3}", row.r_r), &best_rr, ""));
         cells.push(row.ate_rank.to_string());
         cells.push(row.robustness_rank.to_string());
         let _ = writeln!(out, "{} \\\\", cells.join(" & "));
@@ -345,6 +447,27 @@ pub enum Export {
 }
 
 impl Export {
+    /// The file name extension of the format.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Json => "json",
+            Self::Csv => "csv",
+            Self::Latex => "tex",
+        }
+    }
+
+    /// The `Content-Disposition` of a download of track `slug`'s leaderboard on the UTC day of
+    /// `now`: `attachment; filename="{slug}-leaderboard-{YYYY-MM-DD}.{ext}"` (slugs are
+    /// lowercase letters, digits and dashes, so the name needs no quoting).
+    pub fn disposition(self, slug: &str, now: i64) -> String {
+        let day = chrono::DateTime::from_timestamp_millis(now)
+            .map_or_else(String::new, |t| t.format("%Y-%m-%d").to_string());
+        format!(
+            "attachment; filename=\"{slug}-leaderboard-{day}.{}\"",
+            self.extension()
+        )
+    }
+
     /// The `Content-Type` of the format.
     pub fn content_type(self) -> &'static str {
         match self {

@@ -43,6 +43,8 @@ pub struct Row {
     /// In the track's sequence order; `None` for a missing or failed sequence.
     pub sequences: Vec<Option<SequenceScore>>,
     pub submission: SubmissionRow,
+    /// How many of the team's submissions were candidates (scored, not hidden) on the track.
+    pub entries: usize,
 }
 
 struct Entry {
@@ -206,9 +208,11 @@ pub fn leaderboard(
     let cmp = primary(track);
     // The counted entry of each team.
     let mut best: HashMap<i64, Entry> = HashMap::new();
+    let mut counts: HashMap<i64, usize> = HashMap::new();
     for sub in candidates {
         let e = entry(track, seqs, sub, &by_key);
         let team = e.submission.team_id;
+        *counts.entry(team).or_default() += 1;
         let replace = match (best.get(&team), track.counted_entry) {
             (None, _) => true,
             (Some(cur), CountedEntry::Latest) => {
@@ -246,6 +250,7 @@ pub fn leaderboard(
             r_p: e.r_p,
             r_r: e.r_r,
             sequences: e.sequences,
+            entries: counts.get(&e.submission.team_id).copied().unwrap_or(1),
             submission: e.submission,
         })
         .collect()

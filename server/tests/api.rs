@@ -2669,7 +2669,11 @@ async fn deadlines_read_utc_and_a_hidden_leaderboard_still_shows_its_track() {
     );
     let html = page.text();
     assert!(
-        html.contains("closes 2026-04-01 12:00 UTC") && html.contains("opens 2026-02-01 00:00 UTC"),
+        html.contains(
+            r#"closes <time datetime="2026-04-01T12:00:00.000Z">2026-04-01 12:00 UTC</time>"#
+        ) && html.contains(
+            r#"opens <time datetime="2026-02-01T00:00:00.000Z">2026-02-01 00:00 UTC</time>"#
+        ),
         "{html}"
     );
     assert!(!html.contains("U C"));
@@ -2690,7 +2694,7 @@ async fn deadlines_read_utc_and_a_hidden_leaderboard_still_shows_its_track() {
         home.contains("Leaderboard hidden until the organisers publish it"),
         "{home}"
     );
-    assert!(home.contains("Closes 2026-04-01 12:00 UTC."));
+    assert!(home.contains(">2026-04-01 12:00 UTC</time>"), "{home}");
     assert!(!home.contains("No ranked entry yet"));
     // The table itself stays hidden everywhere.
     assert_eq!(

@@ -446,6 +446,15 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             none(),
             [404, 404, 404, 200],
         ),
+        // A queued submission is no entry yet (api.rs shows a ranked one to everybody).
+        row(
+            "GET",
+            "/tracks/{track}/entries/{id}",
+            format!("/tracks/t/entries/{sa}"),
+            true,
+            none(),
+            [404, 404, 404, 404],
+        ),
         row(
             "GET",
             "/tracks/{track}/submit",

@@ -1,8 +1,10 @@
-// slamboard's only script: sortable tables. Every page works without it (a running
-// submission's page refreshes itself through <meta http-equiv="refresh">).
+// slamboard's only script: sortable tables (best first on the first click), the deadline
+// countdown, and upload progress on the submit form.
+// Every page works without it (a running submission's page refreshes itself through
+// <meta http-equiv="refresh">; a form without the script posts as any form does).
 "use strict";
 
-document.addEventListener("DOMContentLoaded", () => {
+function sortableTables() {
   for (const table of document.querySelectorAll("table.sortable")) {
     const body = table.tBodies[0];
     const heads = Array.from(table.querySelectorAll("th[data-sort][data-col]"));
@@ -10,9 +12,13 @@ document.addEventListener("DOMContentLoaded", () => {
       const index = Number(th.dataset.col);
       th.tabIndex = 0;
       const sort = () => {
-        const ascending = th.getAttribute("aria-sort") !== "ascending";
+        // The first click puts the better values first (data-better), the next reverses.
+        const current = th.getAttribute("aria-sort");
+        const better = th.dataset.better === "desc" ? "descending" : "ascending";
+        const next = current === better ? (better === "ascending" ? "descending" : "ascending") : better;
+        const ascending = next === "ascending";
         heads.forEach((other) => other.removeAttribute("aria-sort"));
-        th.setAttribute("aria-sort", ascending ? "ascending" : "descending");
+        th.setAttribute("aria-sort", next);
         const key = (row) => (row.cells[index] ? row.cells[index].dataset.value : "");
         const rows = Array.from(body.rows);
         rows.sort((a, b) => {
@@ -39,4 +45,67 @@ document.addEventListener("DOMContentLoaded", () => {
       });
     }
   }
+}
+
+function countdowns() {
+  const clocks = Array.from(document.querySelectorAll("[data-countdown]"));
+  if (!clocks.length) return;
+  const pad = (n) => String(n).padStart(2, "0");
+  const tick = () => {
+    for (const el of clocks) {
+      const s = Math.max(0, Math.floor((Date.parse(el.dataset.countdown) - Date.now()) / 1000));
+      const d = Math.floor(s / 86400);
+      const hms = `${pad(Math.floor(s / 3600) % 24)}:${pad(Math.floor(s / 60) % 60)}:${pad(s % 60)}`;
+      el.textContent = d > 0 ? `${d} d ${hms}` : hms;
+    }
+  };
+  tick();
+  setInterval(tick, 1000);
+}
+
+// A form with data-progress posts through XMLHttpRequest to show the upload's progress, then
+// shows the page the server answers with (the submission's page, or the form with its error).
+function uploadProgress() {
+  for (const form of document.querySelectorAll("form[data-progress]")) {
+    const bar = document.getElementById(form.dataset.progress);
+    form.addEventListener("submit", (e) => {
+      if (!window.FormData || !bar) return;
+      e.preventDefault();
+      const xhr = new XMLHttpRequest();
+      xhr.open("POST", form.action);
+      bar.hidden = false;
+      const label = bar.querySelector("span");
+      const meter = bar.querySelector("progress");
+      xhr.upload.addEventListener("progress", (p) => {
+        if (p.lengthComputable) {
+          meter.max = p.total;
+          meter.value = p.loaded;
+          label.textContent = `Uploading: ${Math.round((100 * p.loaded) / p.total)}%`;
+        }
+      });
+      xhr.upload.addEventListener("load", () => {
+        label.textContent = "Uploaded; checking the files…";
+      });
+      xhr.addEventListener("load", () => {
+        if (xhr.responseURL && xhr.responseURL !== form.action) {
+          window.location.assign(xhr.responseURL);
+        } else {
+          document.open();
+          document.write(xhr.responseText);
+          document.close();
+        }
+      });
+      xhr.addEventListener("error", () => {
+        label.textContent = "The upload failed (connection lost); try again.";
+      });
+      for (const b of form.querySelectorAll("button")) b.disabled = true;
+      xhr.send(new FormData(form));
+    });
+  }
+}
+
+document.addEventListener("DOMContentLoaded", () => {
+  sortableTables();
+  countdowns();
+  uploadProgress();
 });

@@ -109,7 +109,12 @@ pub async fn logout(State(state): State<AppState>, headers: HeaderMap) -> PageRe
     Ok(([(header::SET_COOKIE, cookie)], see_other("/")).into_response())
 }
 
-async fn team_page(state: &AppState, user: &PageUser, new_token: Option<String>) -> PageResult {
+async fn team_page(
+    state: &AppState,
+    user: &PageUser,
+    new_token: Option<String>,
+    notice: Option<String>,
+) -> PageResult {
     let u = user.require()?;
     let members = match &user.team {
         Some(t) => teams::member_names(&state.db, t.id).await?,
@@ -125,14 +130,19 @@ async fn team_page(state: &AppState, user: &PageUser, new_token: Option<String>)
         members => members,
         tokens => toks,
         new_token => new_token,
+        notice => notice,
     };
     Ok(render("team.html", user, ctx)?.into_response())
 }
 
 /// `GET /team`, with a new token if the post that led here made one.
 pub async fn team(State(state): State<AppState>, user: PageUser) -> PageResult {
-    let new_token = user.take_stash(&state, "api_token").await?;
-    team_page(&state, &user, new_token).await
+    let (new_token, notice) = match user.take_any_stash(&state).await? {
+        Some((k, v)) if k == "api_token" => (Some(v), None),
+        Some((k, v)) if k == "notice" => (None, Some(v)),
+        _ => (None, None),
+    };
+    team_page(&state, &user, new_token, notice).await
 }
 
 /// `POST /team/tokens`: a new API token, shown once on the page it redirects to.
@@ -153,5 +163,6 @@ pub async fn revoke_token(
     if !tokens::revoke(&state.db, u.id, id, state.now()).await? {
         return Err(crate::error::ApiError::not_found("token").into());
     }
+    user.stash(&state, "notice", "Token revoked.").await?;
     Ok(see_other("/team"))
 }

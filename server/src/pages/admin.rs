@@ -22,8 +22,12 @@ use crate::upload::multipart;
 /// `GET /admin`: tracks, the create form, the queue.
 pub async fn index(State(state): State<AppState>, user: PageUser) -> PageResult {
     user.require_organiser()?;
-    let new_worker_token = user.take_stash(&state, "worker_token").await?;
-    index_page(&state, &user, None, new_worker_token).await
+    let (new_worker_token, notice) = match user.take_any_stash(&state).await? {
+        Some((k, v)) if k == "worker_token" => (Some(v), None),
+        Some((k, v)) if k == "notice" => (None, Some(v)),
+        _ => (None, None),
+    };
+    index_page(&state, &user, None, new_worker_token, notice).await
 }
 
 async fn index_page(
@@ -31,6 +35,7 @@ async fn index_page(
     user: &PageUser,
     refused: Option<Refusal>,
     new_worker_token: Option<String>,
+    notice: Option<String>,
 ) -> PageResult {
     let all: Vec<_> = tracks::list(&state.db, true)
         .await?
@@ -58,7 +63,7 @@ async fn index_page(
         .collect();
     let form = refused.as_ref().map(|r| r.form);
     let ctx = minijinja::context! {
-        tracks => all, counts => counts, jobs => recent, workers => workers, new_worker_token => new_worker_token,
+        tracks => all, counts => counts, jobs => recent, workers => workers, new_worker_token => new_worker_token, notice => notice,
         error => refused.as_ref().map(|r| r.message.clone()),
         error_form => form,
         error_field => refused.as_ref().and_then(|r| r.field.clone()),
@@ -153,7 +158,7 @@ pub async fn create_track(
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => {
             let refusal = Refusal::new("track", &e, &["slug", "name", "modality", "visibility"], f);
-            index_page(&state, &user, Some(refusal), None).await
+            index_page(&state, &user, Some(refusal), None, None).await
         }
     }
 }
@@ -222,11 +227,17 @@ const SETTINGS_FIELDS: &[&str] = &[
     "closes_at",
 ];
 
+/// `1 submission`, `3 submissions`.
+fn submissions_n(n: usize) -> String {
+    format!("{n} submission{}", if n == 1 { "" } else { "s" })
+}
+
 async fn track_page(
     state: &AppState,
     user: &PageUser,
     slug: &str,
     refused: Option<Refusal>,
+    notice: Option<String>,
 ) -> PageResult {
     let t = visible_track(state, slug, true).await?;
     let seqs: Vec<_> = sequences::of_track(&state.db, t.id)
@@ -234,8 +245,17 @@ async fn track_page(
         .into_iter()
         .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some() })
         .collect();
-    let subs: Vec<_> = submissions::of_track(&state.db, t.id)
-        .await?
+    let all = submissions::of_track(&state.db, t.id).await?;
+    let rescorable = all
+        .iter()
+        .filter(|s| {
+            matches!(
+                s.status,
+                crate::domain::SubmissionStatus::Done | crate::domain::SubmissionStatus::Failed
+            )
+        })
+        .count();
+    let subs: Vec<_> = all
         .into_iter()
         .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
         .collect();
@@ -258,6 +278,8 @@ async fn track_page(
     }
     let ctx = minijinja::context! {
         track => track,
+        notice => notice,
+        rescorable => rescorable,
         sequences => seqs,
         submissions => subs,
         error => refused.as_ref().map(|r| r.message.clone()),
@@ -280,7 +302,8 @@ pub async fn track(
     Path(slug): Path<String>,
 ) -> PageResult {
     user.require_organiser()?;
-    track_page(&state, &user, &slug, None).await
+    let notice = user.take_stash(&state, "notice").await?;
+    track_page(&state, &user, &slug, None, notice).await
 }
 
 /// `POST /admin/tracks/{track}`: edit settings.
@@ -298,12 +321,21 @@ pub async fn update_track(
     });
     match result {
         Ok(()) => {
-            crate::tracks::save_track(&state, &t).await?;
+            let queued = crate::tracks::save_track(&state, &t).await?;
+            let notice = if queued > 0 {
+                format!(
+                    "Saved. The robustness mode changed: rescore queued ({}).",
+                    submissions_n(queued)
+                )
+            } else {
+                "Saved.".to_owned()
+            };
+            user.stash(&state, "notice", &notice).await?;
             Ok(see_other(&format!("/admin/tracks/{slug}")))
         }
         Err(e) => {
             let refusal = Refusal::new("settings", &e, SETTINGS_FIELDS, f);
-            track_page(&state, &user, &slug, Some(refusal)).await
+            track_page(&state, &user, &slug, Some(refusal), None).await
         }
     }
 }
@@ -323,12 +355,19 @@ pub async fn add_sequence(
         .map(|k| (k.to_owned(), form.text(k)))
         .collect();
     match async { add_ground_truth(&state, &t, NewSequence::from_form(form)?).await }.await {
-        Ok(_) => Ok(see_other(&format!("/admin/tracks/{slug}"))),
+        Ok(added) => {
+            let notice = format!(
+                "Ground truth of sequence {} saved ({} poses).",
+                added.slug, added.poses
+            );
+            user.stash(&state, "notice", &notice).await?;
+            Ok(see_other(&format!("/admin/tracks/{slug}")))
+        }
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => {
             let mut refusal = Refusal::new("sequence", &e, &[], typed);
             refusal.message = in_form_words(&refusal.message);
-            track_page(&state, &user, &slug, Some(refusal)).await
+            track_page(&state, &user, &slug, Some(refusal), None).await
         }
     }
 }
@@ -349,7 +388,9 @@ pub async fn rescore(
 ) -> PageResult {
     user.require_organiser()?;
     let t = visible_track(&state, &slug, true).await?;
-    rescore_track(&state, t.id).await?;
+    let queued = rescore_track(&state, t.id).await?;
+    let notice = format!("Rescore queued ({}).", submissions_n(queued));
+    user.stash(&state, "notice", &notice).await?;
     Ok(see_other(&format!("/admin/tracks/{slug}")))
 }
 
@@ -365,8 +406,9 @@ pub async fn set_flags(
     let sub = submissions::by_id(&state.db, &id)
         .await?
         .ok_or_else(|| ApiError::not_found("submission"))?;
-    if f.contains_key("cancel") {
+    let notice = if f.contains_key("cancel") {
         crate::submissions::cancel_submission(&state, organiser, &id).await?;
+        format!("Submission {id} cancelled.")
     } else {
         let on = |k: &str| {
             f.get(k)
@@ -378,7 +420,9 @@ pub async fn set_flags(
             flagged: Some(on("flagged")),
         };
         crate::submissions::set_flags(&state, &id, change).await?;
-    }
+        format!("Flags of submission {id} saved.")
+    };
+    user.stash(&state, "notice", &notice).await?;
     Ok(see_other(&format!("/admin/tracks/{}", sub.track_slug)))
 }
 
@@ -398,7 +442,7 @@ pub async fn create_worker_token(
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => {
             let refusal = Refusal::new("worker", &e, &["name"], f);
-            index_page(&state, &user, Some(refusal), None).await
+            index_page(&state, &user, Some(refusal), None, None).await
         }
     }
 }
@@ -411,5 +455,7 @@ pub async fn revoke_worker_token(
 ) -> PageResult {
     user.require_organiser()?;
     crate::db::worker_tokens::revoke(&state.db, id, state.now()).await?;
+    user.stash(&state, "notice", "Worker token revoked.")
+        .await?;
     Ok(see_other("/admin"))
 }

@@ -57,6 +57,10 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/track.html"),
             ),
             (
+                "entry.html",
+                include_str!("../../../web/templates/entry.html"),
+            ),
+            (
                 "login.html",
                 include_str!("../../../web/templates/login.html"),
             ),
@@ -104,8 +108,35 @@ fn templates() -> &'static Environment<'static> {
             env.add_template(name, source)
                 .unwrap_or_else(|e| panic!("template {name} is valid: {e}"));
         }
+        env.add_filter("when", when);
         env
     })
+}
+
+/// The template filter `when`: a time (milliseconds or RFC 3339) in the one form the pages
+/// use, `2026-12-31 23:59 UTC`, in a `<time>` element, followed by how far it is from the
+/// page's `now_ms` (`(in 3 days)`). Anything else is shown as it is.
+fn when(state: &minijinja::State, value: minijinja::Value) -> minijinja::Value {
+    let ms = value.as_i64().or_else(|| {
+        value
+            .as_str()
+            .and_then(|s| crate::clock::parse_rfc3339(s).ok())
+    });
+    let Some(ms) = ms else {
+        return value;
+    };
+    let now = state.lookup("now_ms").and_then(|v| v.as_i64());
+    let rel = now.map_or_else(String::new, |now| {
+        format!(
+            " <span class=\"rel\">({})</span>",
+            crate::clock::relative(ms, now)
+        )
+    });
+    minijinja::Value::from_safe_string(format!(
+        "<time datetime=\"{}\">{}</time>{rel}",
+        crate::clock::rfc3339(ms),
+        crate::clock::human_utc(ms)
+    ))
 }
 
 /// Renders a template with `ctx` (plus the caller, for the navigation bar).
@@ -122,7 +153,7 @@ pub fn render(name: &str, user: &PageUser, ctx: impl Serialize) -> Result<Html<S
         team => user.team.as_ref().map(|t| t.name.clone()),
     };
     let html = tpl
-        .render(minijinja::context! { nav => nav, ..minijinja::Value::from_serialize(&ctx) })
+        .render(minijinja::context! { nav => nav, now_ms => user.now, ..minijinja::Value::from_serialize(&ctx) })
         .map_err(|e| PageError(ApiError::internal(e)))?;
     Ok(Html(html))
 }
@@ -231,6 +262,8 @@ pub struct PageUser {
     pub team: Option<TeamRow>,
     /// The SHA-256 of the session's cookie, for a signed-in user.
     pub session: Option<String>,
+    /// The time of the request (ms), for relative times on the page.
+    pub now: i64,
 }
 
 /// How long a one-time message waits for its page, milliseconds.
@@ -259,15 +292,37 @@ impl PageUser {
         state: &AppState,
         kind: &str,
     ) -> Result<Option<String>, PageError> {
+        Ok(self
+            .take_any_stash(state)
+            .await?
+            .and_then(|(k, v)| (k == kind).then_some(v)))
+    }
+
+    /// Whatever was stashed for this page, once, as `(kind, value)`.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn take_any_stash(
+        &self,
+        state: &AppState,
+    ) -> Result<Option<(String, String)>, PageError> {
         let Some(session) = &self.session else {
             return Ok(None);
         };
         let flash = sessions::take_flash(&state.db, session, state.now() - FLASH_MS).await?;
-        Ok(flash.and_then(|f| f.strip_prefix(&format!("{kind}:")).map(str::to_owned)))
+        Ok(flash.and_then(|f| f.split_once(':').map(|(k, v)| (k.to_owned(), v.to_owned()))))
     }
 }
 
 impl PageUser {
+    /// A visitor without a session, at `now`.
+    pub fn anonymous(now: i64) -> Self {
+        Self {
+            now,
+            ..Self::default()
+        }
+    }
+
     /// True for organisers.
     pub fn is_organiser(&self) -> bool {
         self.user.as_ref().is_some_and(|u| u.is_organiser)
@@ -328,10 +383,10 @@ impl FromRequestParts<AppState> for PageUser {
     type Rejection = PageError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, PageError> {
-        let Some(secret) = session_cookie(&parts.headers) else {
-            return Ok(Self::default());
-        };
         let now = state.now();
+        let Some(secret) = session_cookie(&parts.headers) else {
+            return Ok(Self::anonymous(now));
+        };
         let session = hash_secret(&secret);
         let Some(user_id) = sessions::touch(
             &state.db,
@@ -342,7 +397,7 @@ impl FromRequestParts<AppState> for PageUser {
         )
         .await?
         else {
-            return Ok(Self::default());
+            return Ok(Self::anonymous(now));
         };
         let user = users::by_id(&state.db, user_id).await?;
         let team = match &user {
@@ -353,6 +408,7 @@ impl FromRequestParts<AppState> for PageUser {
             user,
             team,
             session: Some(session),
+            now,
         })
     }
 }
@@ -510,6 +566,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
     vec![
         ("GET", "/", false, get(public::home)),
         ("GET", "/tracks/{track}", false, get(public::track)),
+        (
+            "GET",
+            "/tracks/{track}/entries/{id}",
+            false,
+            get(public::entry),
+        ),
         (
             "GET",
             "/tracks/{track}/submit",

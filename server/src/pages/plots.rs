@@ -9,10 +9,16 @@ use slamboard_evaluator::robustness::{THRESHOLDS, threshold};
 const COLOURS: [&str; 8] = [
     "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2",
 ];
+/// Dash patterns, one per series with its colour, so that curves differ without colour too.
+const DASHES: [&str; 8] = [
+    "", "8 4", "2 3", "10 3 2 3", "5 5", "1 2", "12 2", "4 2 1 2",
+];
+/// Text size in view-box units: 11 CSS px or more at the figure's minimum width (style.css).
+const FONT: f64 = 13.0;
 const W: f64 = 520.0;
 const H: f64 = 300.0;
 const LEFT: f64 = 48.0;
-const RIGHT: f64 = 160.0;
+const RIGHT: f64 = 170.0;
 const TOP: f64 = 20.0;
 const BOTTOM: f64 = 40.0;
 
@@ -23,11 +29,62 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// The legend text: the label up to its first " (", at most 20 characters.
+/// The marker shapes, one per series (with its colour and dash pattern).
+const MARKERS: [&str; 6] = ["circle", "square", "triangle", "diamond", "cross", "plus"];
+
+/// Series `i`'s marker centred at `(x, y)`.
+fn marker(i: usize, x: f64, y: f64, colour: &str) -> String {
+    let r = 3.5;
+    match MARKERS[i % MARKERS.len()] {
+        "circle" => format!(r#"<circle cx="{x:.1}" cy="{y:.1}" r="{r}" fill="{colour}"/>"#),
+        "square" => format!(
+            r#"<rect x="{:.1}" y="{:.1}" width="{}" height="{}" fill="{colour}"/>"#,
+            x - r,
+            y - r,
+            2.0 * r,
+            2.0 * r
+        ),
+        "triangle" => format!(
+            r#"<path d="M{x:.1} {:.1}L{:.1} {:.1}L{:.1} {:.1}Z" fill="{colour}"/>"#,
+            y - r - 0.5,
+            x + r,
+            y + r,
+            x - r,
+            y + r
+        ),
+        "diamond" => format!(
+            r#"<path d="M{x:.1} {:.1}L{:.1} {y:.1}L{x:.1} {:.1}L{:.1} {y:.1}Z" fill="{colour}"/>"#,
+            y - r - 0.5,
+            x + r + 0.5,
+            y + r + 0.5,
+            x - r - 0.5
+        ),
+        "cross" => format!(
+            r#"<path d="M{:.1} {:.1}L{:.1} {:.1}M{:.1} {:.1}L{:.1} {:.1}" stroke="{colour}" stroke-width="2"/>"#,
+            x - r,
+            y - r,
+            x + r,
+            y + r,
+            x - r,
+            y + r,
+            x + r,
+            y - r
+        ),
+        _ => format!(
+            r#"<path d="M{:.1} {y:.1}L{:.1} {y:.1}M{x:.1} {:.1}L{x:.1} {:.1}" stroke="{colour}" stroke-width="2"/>"#,
+            x - r - 0.5,
+            x + r + 0.5,
+            y - r - 0.5,
+            y + r + 0.5
+        ),
+    }
+}
+
+/// The legend text: the label up to its first " (", at most 18 characters.
 fn short(label: &str) -> String {
     let head = label.split(" (").next().unwrap_or(label);
-    let mut s: String = head.chars().take(20).collect();
-    if head.chars().count() > 20 {
+    let mut s: String = head.chars().take(18).collect();
+    if head.chars().count() > 18 {
         s.push('…');
     }
     s
@@ -104,7 +161,7 @@ pub fn f1_figure(id: &str, title: &str, axis: &CurveAxis, series: &[(String, Vec
     let mut svg = String::new();
     let _ = write!(
         svg,
-        r#"<svg id="{id}" class="figure" viewBox="0 0 {W} {H}" role="img" aria-labelledby="{id}-title" xmlns="http://www.w3.org/2000/svg"><title id="{id}-title">{}</title>"#,
+        r#"<svg id="{id}" class="figure f1" viewBox="0 0 {W} {H}" role="img" aria-labelledby="{id}-title" xmlns="http://www.w3.org/2000/svg"><title id="{id}-title">{}</title>"#,
         esc(title)
     );
     let _ = write!(
@@ -115,7 +172,7 @@ pub fn f1_figure(id: &str, title: &str, axis: &CurveAxis, series: &[(String, Vec
         let f = f64::from(k) / 4.0;
         let _ = write!(
             svg,
-            r##"<line x1="{LEFT}" x2="{}" y1="{y}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" font-size="11" text-anchor="end">{f:.2}</text>"##,
+            r##"<line x1="{LEFT}" x2="{}" y1="{y}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" font-size="{FONT}" text-anchor="end">{f:.2}</text>"##,
             LEFT + pw,
             LEFT - 6.0,
             y(f) + 4.0,
@@ -126,45 +183,56 @@ pub fn f1_figure(id: &str, title: &str, axis: &CurveAxis, series: &[(String, Vec
     for &t in xs.iter().step_by(xs.len().div_ceil(5).max(1)) {
         let _ = write!(
             svg,
-            r#"<text x="{:.1}" y="{}" font-size="11" text-anchor="middle">{t:.2}</text>"#,
+            r#"<text x="{:.1}" y="{}" font-size="{FONT}" text-anchor="middle">{t:.2}</text>"#,
             x(t),
             TOP + ph + 16.0
         );
     }
     let _ = write!(
         svg,
-        r#"<text x="{}" y="{}" font-size="12" text-anchor="middle">{}</text>"#,
+        r#"<text x="{}" y="{}" font-size="{FONT}" text-anchor="middle">{}</text>"#,
         LEFT + pw / 2.0,
         H - 6.0,
         esc(&axis.label)
     );
     let _ = write!(
         svg,
-        r#"<text x="14" y="{}" font-size="12" text-anchor="middle" transform="rotate(-90 14 {})">F1</text>"#,
+        r#"<text x="14" y="{}" font-size="{FONT}" text-anchor="middle" transform="rotate(-90 14 {})">F1</text>"#,
         TOP + ph / 2.0,
         TOP + ph / 2.0
     );
     for (i, (label, f1)) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        let points: Vec<String> = f1
+        let dash = match DASHES[i % DASHES.len()] {
+            "" => String::new(),
+            d => format!(r#" stroke-dasharray="{d}""#),
+        };
+        let pts: Vec<(f64, f64)> = f1
             .iter()
             .enumerate()
-            .filter_map(|(j, f)| Some(format!("{:.1},{:.1}", x(*xs.get(j)?), y(*f))))
+            .filter_map(|(j, f)| Some((x(*xs.get(j)?), y(*f))))
             .collect();
+        let points: Vec<String> = pts.iter().map(|(a, b)| format!("{a:.1},{b:.1}")).collect();
         let _ = write!(
             svg,
-            r#"<polyline class="curve" fill="none" stroke="{colour}" stroke-width="2" points="{}"><title>{}</title></polyline>"#,
+            r#"<g class="series" data-marker="{}"><polyline class="curve" fill="none" stroke="{colour}" stroke-width="2"{dash} points="{}"><title>{}</title></polyline>"#,
+            MARKERS[i % MARKERS.len()],
             points.join(" "),
             esc(label)
         );
-        let ly = TOP + 14.0 + 18.0 * i as f64;
-        let lx = LEFT + pw + 12.0;
+        // A marker on about ten points of the curve (every point of SPEC 3.6's ten).
+        for &(a, b) in pts.iter().step_by(pts.len().div_ceil(10).max(1)) {
+            svg.push_str(&marker(i, a, b, colour));
+        }
+        let ly = TOP + 14.0 + 20.0 * i as f64;
+        let lx = LEFT + pw + 10.0;
         let _ = write!(
             svg,
-            r#"<line x1="{lx}" x2="{}" y1="{ly}" y2="{ly}" stroke="{colour}" stroke-width="3"/><text x="{}" y="{}" font-size="11">{}</text>"#,
-            lx + 18.0,
-            lx + 24.0,
-            ly + 4.0,
+            r#"<line x1="{lx}" x2="{}" y1="{ly}" y2="{ly}" stroke="{colour}" stroke-width="3"{dash}/>{}<text x="{}" y="{}" font-size="{FONT}">{}</text></g>"#,
+            lx + 22.0,
+            marker(i, lx + 11.0, ly, colour),
+            lx + 28.0,
+            ly + 4.5,
             esc(&short(label))
         );
     }
@@ -216,9 +284,133 @@ pub fn trajectory_figure(
     )
 }
 
+/// The translation error of each pose pair against time (`(t, metres)`, `t` in seconds or,
+/// with `indexed`, the pose index), thinned to at most 1,000 columns that keep each column's
+/// largest error (so that spikes stay visible), with the ATE RMSE as a dashed line.
+pub fn error_figure(id: &str, errors: &[(f64, f64)], rmse: f64, indexed: bool) -> String {
+    let (w, h, left, right, top, bottom) = (520.0, 240.0, 56.0, 12.0, 16.0, 40.0);
+    let (pw, ph) = (w - left - right, h - top - bottom);
+    let t0 = errors.first().map_or(0.0, |e| e.0);
+    let t1 = errors.last().map_or(1.0, |e| e.0);
+    let span = if t1 > t0 { t1 - t0 } else { 1.0 };
+    let top_err = errors.iter().map(|e| e.1).fold(rmse, f64::max).max(1e-9);
+    let x = |t: f64| left + (t - t0) / span * pw;
+    let y = |e: f64| top + (1.0 - e / top_err) * ph;
+    let columns = 1000usize;
+    let mut thinned: Vec<(f64, f64)> = Vec::new();
+    let per = errors.len().div_ceil(columns).max(1);
+    for chunk in errors.chunks(per) {
+        if let Some(&(t, e)) = chunk.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
+            thinned.push((t, e));
+        }
+    }
+    let points: Vec<String> = thinned
+        .iter()
+        .map(|&(t, e)| format!("{:.1},{:.1}", x(t), y(e)))
+        .collect();
+    let mut svg = format!(
+        r##"<svg id="{id}" class="figure errors" viewBox="0 0 {w} {h}" role="img" aria-label="Translation error of each matched pose against time; ATE RMSE {rmse:.3} m" xmlns="http://www.w3.org/2000/svg"><rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#999"/>"##
+    );
+    for k in 0..=4 {
+        let e = top_err * f64::from(k) / 4.0;
+        let _ = write!(
+            svg,
+            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{e:.3}</text>"##,
+            left + pw,
+            left - 6.0,
+            y(e) + 4.0,
+            yy = y(e)
+        );
+    }
+    for k in 0..=4 {
+        let t = t0 + span * f64::from(k) / 4.0;
+        let _ = write!(
+            svg,
+            r#"<text x="{:.1}" y="{}" font-size="{FONT}" text-anchor="middle">{t:.0}</text>"#,
+            x(t),
+            top + ph + 16.0
+        );
+    }
+    let _ = write!(
+        svg,
+        r##"<polyline class="error-curve" fill="none" stroke="#1f77b4" stroke-width="1.5" points="{}"/><line class="rmse" x1="{left}" x2="{}" y1="{r:.1}" y2="{r:.1}" stroke="#d62728" stroke-dasharray="6 4"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end" fill="#a40e26">RMSE {rmse:.3} m</text><text x="{}" y="{}" font-size="{FONT}" text-anchor="middle">{}</text><text x="14" y="{}" font-size="{FONT}" text-anchor="middle" transform="rotate(-90 14 {})">error (m)</text></svg>"##,
+        points.join(" "),
+        left + pw,
+        left + pw - 4.0,
+        y(rmse) - 4.0,
+        left + pw / 2.0,
+        h - 6.0,
+        if indexed {
+            "pose index"
+        } else {
+            "time since the first ground-truth pose (s)"
+        },
+        top + ph / 2.0,
+        top + ph / 2.0,
+        r = y(rmse),
+    );
+    svg
+}
+
 #[cfg(test)]
 mod tests {
-    use super::trajectory_figure;
+    use super::{f1_figure, trajectory_figure};
+    use slamboard_evaluator::RobustnessMode;
+
+    #[test]
+    fn the_error_figure_keeps_each_column_s_largest_error() {
+        let errors: Vec<(f64, f64)> = (0..10_000)
+            .map(|i| (f64::from(i) * 0.01, if i == 4321 { 2.0 } else { 0.1 }))
+            .collect();
+        let svg = super::error_figure("e", &errors, 0.1, false);
+        let points = svg
+            .split(r#"class="error-curve""#)
+            .nth(1)
+            .and_then(|s| s.split("points=\"").nth(1))
+            .and_then(|s| s.split('"').next())
+            .unwrap_or("");
+        assert_eq!(points.split(' ').count(), 1000);
+        // The spike (the top of the plot, y = 16) survives the thinning.
+        assert!(points.split(' ').any(|p| p.ends_with(",16.0")), "{points}");
+        assert!(svg.contains("RMSE 0.100 m"));
+    }
+
+    #[test]
+    fn each_f1_curve_differs_by_dash_and_marker_as_well_as_colour() {
+        let series: Vec<(String, Vec<f64>)> = (0..4)
+            .map(|i| (format!("m{i} (team)"), vec![0.5; 10]))
+            .collect();
+        let svg = f1_figure(
+            "f",
+            "t",
+            &super::CurveAxis::of(RobustnessMode::Spec, false),
+            &series,
+        );
+        let groups: Vec<&str> = svg.split(r#"<g class="series""#).skip(1).collect();
+        assert_eq!(groups.len(), 4);
+        let dashes: Vec<Option<&str>> = groups
+            .iter()
+            .map(|g| {
+                g.split("stroke-dasharray=\"")
+                    .nth(1)
+                    .and_then(|d| d.split('"').next())
+            })
+            .collect();
+        let mut distinct = dashes.clone();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 4, "{dashes:?}");
+        let markers: Vec<&str> = groups
+            .iter()
+            .map(|g| g.split('"').nth(1).unwrap_or(""))
+            .collect();
+        assert_eq!(markers, ["circle", "square", "triangle", "diamond"]);
+        // Ten markers on the curve and one in the legend.
+        assert_eq!(groups[0].matches("<circle").count(), 11);
+        assert!(
+            !svg.contains("font-size=\"11\""),
+            "text of 13 units, not 11"
+        );
+    }
 
     #[test]
     fn a_trajectory_figure_names_its_plane_and_axes() {

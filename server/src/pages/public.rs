@@ -7,12 +7,11 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 
 use super::{PageError, PageResult, PageUser, plots, render};
-use crate::db::sequences::SequenceRow;
 use crate::db::tracks::TrackRow;
 use crate::db::{settings, tracks};
 use crate::domain::PrimaryMetric;
 use crate::error::ApiError;
-use crate::leaderboard::{Board, rows, shown, shows_leaderboard};
+use crate::leaderboard::{Board, grouped, rows, shown, shows_leaderboard};
 use crate::ranking::Row;
 use crate::state::AppState;
 use crate::tracks::visible_track;
@@ -22,10 +21,6 @@ pub const TOP: usize = 5;
 
 fn fmt(v: Option<f64>) -> String {
     v.map_or_else(|| "—".to_owned(), |v| format!("{v:.3}"))
-}
-
-fn when(ms: Option<i64>) -> Option<String> {
-    ms.map(crate::clock::human_utc)
 }
 
 #[derive(Serialize)]
@@ -44,8 +39,8 @@ struct TrackCard {
     name: String,
     modality: String,
     description: String,
-    opens_at: Option<String>,
-    closes_at: Option<String>,
+    opens_at: Option<i64>,
+    closes_at: Option<i64>,
     sequences: usize,
     top: Vec<Entry>,
     /// The leaderboard is not public yet (the track is).
@@ -91,8 +86,8 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
             name: t.name.clone(),
             modality: t.modality.clone(),
             description: t.description.clone(),
-            opens_at: when(t.opens_at),
-            closes_at: when(t.closes_at),
+            opens_at: t.opens_at,
+            closes_at: t.closes_at,
             sequences: seqs.len(),
             top,
             leaderboard_hidden: !leaderboard_public,
@@ -122,6 +117,18 @@ struct Group {
 struct Cell {
     text: String,
     sort: f64,
+    /// The column's best value (bold on the page).
+    best: bool,
+}
+
+impl Cell {
+    fn missing() -> Self {
+        Self {
+            text: "—".into(),
+            sort: f64::NAN,
+            best: false,
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -137,36 +144,41 @@ struct TableRow {
     cells: Vec<Cell>,
     average: Cell,
     meta: crate::db::submissions::Metadata,
+    /// The reader's own team.
+    mine: bool,
+    submitted_at: i64,
+    /// The team's scored submissions on the track.
+    entries: usize,
 }
 
-/// Sequences grouped by category (first appearance order): the column order of the table.
-pub fn grouped(seqs: &[SequenceRow]) -> (Vec<usize>, Vec<(String, usize)>) {
-    let mut categories: Vec<String> = Vec::new();
-    for s in seqs {
-        if !categories.contains(&s.category) {
-            categories.push(s.category.clone());
+/// Marks the best shown value of each column bold: the lowest ATE, the highest R_p / R_r.
+fn mark_best(rows: &mut [TableRow], metric: PrimaryMetric) {
+    let better = |a: f64, b: f64| match metric {
+        PrimaryMetric::Ate => a < b,
+        PrimaryMetric::RP | PrimaryMetric::RR => a > b,
+    };
+    let columns = rows.first().map_or(0, |r| r.cells.len());
+    let best_of = |values: Vec<f64>| {
+        values
+            .into_iter()
+            .filter(|v| v.is_finite())
+            .fold(None, |best: Option<f64>, v| match best {
+                Some(b) if !better(v, b) => Some(b),
+                _ => Some(v),
+            })
+    };
+    for c in 0..columns {
+        if let Some(b) = best_of(rows.iter().map(|r| r.cells[c].sort).collect()) {
+            for r in rows.iter_mut() {
+                r.cells[c].best = r.cells[c].sort == b;
+            }
         }
     }
-    let mut order = Vec::new();
-    let mut groups = Vec::new();
-    for c in &categories {
-        let members: Vec<usize> = seqs
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| &s.category == c)
-            .map(|(i, _)| i)
-            .collect();
-        groups.push((
-            if c.is_empty() {
-                "uncategorised".to_owned()
-            } else {
-                c.clone()
-            },
-            members.len(),
-        ));
-        order.extend(members);
+    if let Some(b) = best_of(rows.iter().map(|r| r.average.sort).collect()) {
+        for r in rows.iter_mut() {
+            r.average.best = r.average.sort == b;
+        }
     }
-    (order, groups)
 }
 
 fn table_rows(
@@ -174,6 +186,7 @@ fn table_rows(
     order: &[usize],
     ranked: &[Row],
     metric: PrimaryMetric,
+    team_id: Option<i64>,
 ) -> Vec<TableRow> {
     let value = |s: &crate::ranking::SequenceScore| match metric {
         PrimaryMetric::Ate => s.ate,
@@ -191,11 +204,9 @@ fn table_rows(
                     Some(s) => Cell {
                         text: format!("{:.3}", shown(track, value(s))),
                         sort: shown(track, value(s)),
+                        best: false,
                     },
-                    None => Cell {
-                        text: "—".into(),
-                        sort: f64::NAN,
-                    },
+                    None => Cell::missing(),
                 })
                 .collect();
             let avg = match metric {
@@ -217,8 +228,12 @@ fn table_rows(
                 average: Cell {
                     text: format!("{}{star}", fmt(avg.map(|v| shown(track, v)))),
                     sort: avg.map_or(f64::NAN, |v| shown(track, v)),
+                    best: false,
                 },
                 meta: r.submission.metadata.clone(),
+                mine: team_id == Some(r.submission.team_id),
+                submitted_at: r.submission.created_at,
+                entries: r.entries,
             };
             (row, r.r_r)
         })
@@ -231,7 +246,9 @@ fn table_rows(
             out.sort_by(|(a, ra), (b, rb)| b.complete.cmp(&a.complete).then(rb.total_cmp(ra)))
         }
     }
-    out.into_iter().map(|(row, _)| row).collect()
+    let mut rows: Vec<TableRow> = out.into_iter().map(|(row, _)| row).collect();
+    mark_best(&mut rows, metric);
+    rows
 }
 
 /// `GET /tracks/{track}`: the paper-style table, a metric switch and Figure 5's curves.
@@ -262,7 +279,8 @@ pub async fn track(
             .get_or_build(&key, state.now(), move || async move {
                 let t = visible_track(&built, &slug, false).await?;
                 let metric = asked.unwrap_or(t.primary_metric);
-                let page = track_page(&built, &t, metric, &PageUser::default()).await?;
+                let page =
+                    track_page(&built, &t, metric, &PageUser::anonymous(built.now())).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;
@@ -312,7 +330,21 @@ async fn track_page(
             ])
         })
         .collect();
-    let table = table_rows(t, &order, &ranked, metric);
+    let table = table_rows(
+        t,
+        &order,
+        &ranked,
+        metric,
+        user.team.as_ref().map(|team| team.id),
+    );
+    let last_updated = ranked.iter().filter_map(|r| r.submission.finished_at).max();
+    let now = user.now;
+    // The next date a visitor waits for: the opening, else the close.
+    let deadline = match (t.opens_at, t.closes_at) {
+        (Some(o), _) if o > now => Some(("Submissions open", o)),
+        (_, Some(c)) if c > now => Some(("Submissions close", c)),
+        _ => None,
+    };
     let mut pos = Vec::new();
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
@@ -335,13 +367,15 @@ async fn track_page(
     let ctx = minijinja::context! {
         track => minijinja::context! {
             slug => t.slug, name => t.name, description => t.description, modality => t.modality,
-            opens_at => when(t.opens_at), closes_at => when(t.closes_at), primary_metric => t.primary_metric,
+            opens_at => t.opens_at, closes_at => t.closes_at, primary_metric => t.primary_metric,
             averaging => t.averaging, diagnostics => t.diagnostics,
             robustness_mode => t.robustness_mode, robustness_compat => t.robustness_mode.is_compat(),
             robustness_max => crate::leaderboard::max_shown(shown(t, t.robustness_mode.max_score())),
         },
         stale => stale,
         metric => metric,
+        last_updated => last_updated,
+        deadline => deadline.map(|(what, at)| minijinja::context! { what => what, at => at, iso => crate::clock::rfc3339(at), left => crate::clock::countdown(at - now) }),
         leaderboard_hidden => hidden,
         sequence_list => sequence_list,
         groups => groups.into_iter().map(|(category, span)| Group { category, span }).collect::<Vec<_>>(),
@@ -354,4 +388,63 @@ async fn track_page(
     tokio::task::spawn_blocking(move || render("track.html", &user, ctx))
         .await
         .map_err(|e| PageError(ApiError::internal(e)))?
+}
+
+/// `GET /tracks/{track}/entries/{id}`: a method's public page, for a submission that is a
+/// row of a leaderboard the caller may see (anything else is a 404): its description, links
+/// and Table-2 metadata, the per-sequence numbers of its row at the row's precision, and its
+/// F1 curves at the precision the track's figures use.
+pub async fn entry(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path((slug, id)): Path<(String, String)>,
+) -> PageResult {
+    let organiser = user.is_organiser();
+    let t = crate::leaderboard::visible_leaderboard(&state, &slug, organiser).await?;
+    let board = rows(&state, &t).await?;
+    let Some(row) = board.rows.iter().find(|r| r.submission.id == id) else {
+        return Err(ApiError::not_found("entry").into());
+    };
+    let (order, _) = grouped(&board.seqs);
+    let f = |v: f64| format!("{:.3}", shown(&t, v));
+    let sequences: Vec<_> = order
+        .iter()
+        .map(|&i| {
+            let q = &board.seqs[i];
+            let c = row.sequences[i];
+            minijinja::context! {
+                slug => q.slug, name => q.name, category => q.category,
+                ate => c.map(|c| f(c.ate)), r_p => c.map(|c| f(c.r_p)), r_r => c.map(|c| f(c.r_r)),
+            }
+        })
+        .collect();
+    let (v, w) = crate::figures::curves(
+        &state,
+        &row.submission.id,
+        board.seqs.len(),
+        t.full_diagnostics(),
+        t.robustness_mode,
+    )
+    .await?;
+    let label = format!(
+        "{} ({})",
+        row.submission.metadata.method, row.submission.team_name
+    );
+    let (fp, fr) = plots::f1_figures(t.robustness_mode, &[(label.clone(), v)], &[(label, w)]);
+    let ctx = minijinja::context! {
+        track => minijinja::context! { slug => t.slug, name => t.name },
+        entry => minijinja::context! {
+            rank => row.rank, ate_rank => row.ate_rank, robustness_rank => row.robustness_rank,
+            team => row.submission.team_name, complete => row.complete, baseline => row.submission.baseline,
+            submitted_at => row.submission.created_at, entries => row.entries,
+            ate => row.ate.map(f), r_p => f(row.r_p), r_r => f(row.r_r),
+            meta => row.submission.metadata,
+            mine => user.team.as_ref().is_some_and(|team| team.id == row.submission.team_id),
+            id => row.submission.id,
+        },
+        sequences => sequences,
+        figures => [fp, fr],
+        robustness => crate::pages::team::robustness_note(&t),
+    };
+    Ok(render("entry.html", &user, ctx)?.into_response())
 }

@@ -19,6 +19,91 @@ use crate::submissions::{
 use crate::tracks::visible_track;
 use crate::upload::multipart::{self, Upload};
 
+/// The odometry types of the SubT-MRS paper's Table 2, offered as choices on the submit form
+/// (with "other" and free text). The API takes any text.
+const ODOMETRY_TYPES: [&str; 7] = [
+    "LiDAR",
+    "LiDAR-inertial",
+    "Visual",
+    "Visual-inertial",
+    "Thermal-inertial",
+    "LiDAR-visual-inertial",
+    "Wheel-inertial",
+];
+
+/// The sensors offered as check boxes (field `sensor_<index>`), with free text for others.
+const SENSORS: [&str; 8] = [
+    "LiDAR",
+    "IMU",
+    "RGB camera",
+    "Stereo camera",
+    "Depth camera",
+    "Thermal camera",
+    "Wheel odometry",
+    "GNSS",
+];
+
+/// The form's choice fields as the metadata's free text: `odometry_type` is the choice, or
+/// `odometry_type_other` for "other"; `sensors` is the checked boxes and the other text,
+/// joined by ", ".
+fn fold_choices(form: &mut multipart::Form) {
+    if form.text("odometry_type") == "other" {
+        let other = form.text("odometry_type_other");
+        form.text.insert("odometry_type".into(), other);
+    }
+    if !form.text.contains_key("sensors") {
+        let mut sensors: Vec<String> = SENSORS
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !form.text(&format!("sensor_{i}")).is_empty())
+            .map(|(_, s)| (*s).to_owned())
+            .collect();
+        let other = form.text("sensors_other");
+        if !other.is_empty() {
+            sensors.push(other);
+        }
+        form.text.insert("sensors".into(), sensors.join(", "));
+    }
+}
+
+/// The choice fields for the form, from what was typed (`values`): the odometry choice (or
+/// "other" and its text), and each sensor box checked or not, with the rest as other text.
+fn choices(values: &serde_json::Value) -> minijinja::Value {
+    let text = |k: &str| {
+        values
+            .get(k)
+            .and_then(|v| v.as_str())
+            .unwrap_or("")
+            .trim()
+            .to_owned()
+    };
+    let odometry = text("odometry_type");
+    let known = ODOMETRY_TYPES.contains(&odometry.as_str());
+    let typed: Vec<String> = text("sensors")
+        .split(',')
+        .map(|s| s.trim().to_owned())
+        .filter(|s| !s.is_empty())
+        .collect();
+    let sensors: Vec<_> = SENSORS
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            minijinja::context! { field => format!("sensor_{i}"), label => s, checked => typed.iter().any(|t| t.eq_ignore_ascii_case(s)) }
+        })
+        .collect();
+    let other_sensors: Vec<&String> = typed
+        .iter()
+        .filter(|t| !SENSORS.iter().any(|s| t.eq_ignore_ascii_case(s)))
+        .collect();
+    minijinja::context! {
+        odometry_types => ODOMETRY_TYPES,
+        odometry => if known || odometry.is_empty() { odometry.clone() } else { "other".to_owned() },
+        odometry_other => if known { String::new() } else { odometry },
+        sensors => sensors,
+        sensors_other => other_sensors.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
+    }
+}
+
 async fn form_page(
     state: &AppState,
     user: &PageUser,
@@ -42,11 +127,28 @@ async fn form_page(
     let closed = crate::submissions::check_window(&t, now)
         .err()
         .map(|e| e.public_message());
+    let daily_left = t.daily_limit.map(|l| (l - today).max(0));
+    let total_left = t.total_limit.map(|l| (l - total).max(0));
+    let used_up = if total_left == Some(0) {
+        Some("This team has used all its submissions to this track.".to_owned())
+    } else if daily_left == Some(0) {
+        Some(format!(
+            "This team has used today's submissions to this track; the next is possible at {} (midnight UTC).",
+            crate::clock::human_utc(utc_day_start(now) + 86_400_000)
+        ))
+    } else {
+        None
+    };
+    let disabled = closed.is_some() || used_up.is_some();
     let ctx = minijinja::context! {
         track => minijinja::context! { slug => t.slug, name => t.name },
         sequences => seqs.iter().map(|s| s.slug.clone()).collect::<Vec<_>>(),
-        daily_left => t.daily_limit.map(|l| (l - today).max(0)),
-        total_left => t.total_limit.map(|l| (l - total).max(0)),
+        daily_left => daily_left,
+        total_left => total_left,
+        used_up => used_up,
+        disabled => disabled,
+        closes_at => t.closes_at.filter(|&c| c > now),
+        choices => choices(&values),
         failed_count => failed_count,
         min_coverage => (t.min_coverage > 0.0).then(|| format!("{}", (t.min_coverage * 1000.0).round() / 10.0)),
         closed => closed,
@@ -88,7 +190,8 @@ pub async fn submit(
             return Ok((status, page.await?).into_response());
         }
     };
-    let form = multipart::read(&state.store, body).await?;
+    let mut form = multipart::read(&state.store, body).await?;
+    fold_choices(&mut form);
     let values: serde_json::Map<String, serde_json::Value> = Metadata::names()
         .iter()
         .map(|k| ((*k).to_owned(), form.text(k).into()))
@@ -159,7 +262,18 @@ pub async fn submission(
                     &p.est,
                     p.axes,
                 );
-                plots_xy.push(minijinja::context! { slug => p.slug, svg => svg });
+                let rmse = view
+                    .sequences
+                    .get(&p.slug)
+                    .and_then(|r| r.ate)
+                    .unwrap_or(0.0);
+                let indexed = seqs
+                    .iter()
+                    .find(|q| q.slug == p.slug)
+                    .is_some_and(|q| q.duration_s.is_none());
+                let errors =
+                    plots::error_figure(&format!("errors-{}", p.slug), &p.errors, rmse, indexed);
+                plots_xy.push(minijinja::context! { slug => p.slug, svg => svg, errors => errors });
             }
         }
     }
@@ -168,6 +282,15 @@ pub async fn submission(
         .sequences
         .iter()
         .map(|(slug, r)| minijinja::context! { slug => slug, status => r.status, ate => f(r.ate), r_p => f(r.r_p), r_r => f(r.r_r), error => r.error })
+        .collect();
+    let details: Vec<_> = view
+        .sequences
+        .iter()
+        .filter_map(|(slug, r)| {
+            let report: slamboard_evaluator::Report =
+                serde_json::from_value(r.report.clone()?).ok()?;
+            Some(report_details(slug, &report))
+        })
         .collect();
     let summary = view.summary.as_ref().map(|s| {
         minijinja::context! { ate => f(s.ate), r_p => f(Some(s.r_p)), r_r => f(Some(s.r_r)) }
@@ -180,10 +303,35 @@ pub async fn submission(
         live => live,
         figures => figures,
         trajectories => plots_xy,
+        details => details,
         full => track.full_diagnostics() || u.is_organiser,
         robustness => robustness_note(&track),
     };
     Ok(render("submission.html", &user, ctx)?.into_response())
+}
+
+/// Every number of one sequence's report, as the submission page's details table shows it
+/// (organisers and `full` tracks only: the caller gives no report otherwise).
+fn report_details(slug: &str, r: &slamboard_evaluator::Report) -> minijinja::Value {
+    let stats = |s: &slamboard_evaluator::stats::Stats| {
+        minijinja::context! {
+            rmse => format!("{:.4}", s.rmse), mean => format!("{:.4}", s.mean),
+            median => format!("{:.4}", s.median), std => format!("{:.4}", s.std),
+            max => format!("{:.4}", s.max),
+        }
+    };
+    minijinja::context! {
+        slug => slug,
+        matched => r.matched,
+        coverage => r.robustness.as_ref().map(|rb| format!("{:.1}%", rb.coverage() * 100.0)),
+        ate => stats(&r.ate),
+        ate_rot => stats(&r.ate_rot_deg),
+        rpe_trans => stats(&r.rpe_trans),
+        rpe_rot => stats(&r.rpe_rot_deg),
+        align => r.alignment.mode,
+        scale => format!("{:.6}", r.alignment.scale),
+        warnings => r.warnings,
+    }
 }
 
 /// What the pages say next to R_p / R_r of a compatibility mode: its name and what a perfect

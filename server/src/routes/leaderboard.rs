@@ -42,6 +42,7 @@ pub async fn show(
         if organiser { "org" } else { "pub" }
     );
     let built = state.clone();
+    let disposition = format.disposition(&slug, state.now());
     let body = state
         .boards
         .get_or_build(&key, state.now(), move || async move {
@@ -55,5 +56,12 @@ pub async fn show(
             .map_err(ApiError::internal)?
         })
         .await?;
-    Ok(([(header::CONTENT_TYPE, format.content_type())], body).into_response())
+    Ok((
+        [
+            (header::CONTENT_TYPE, format.content_type().to_owned()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        body,
+    )
+        .into_response())
 }
