@@ -23,6 +23,10 @@ pub enum ParseErrorKind {
         "cannot detect the format: expected 8 fields (tum), 12 (kitti) or 8+ comma-separated (euroc), found {found}"
     )]
     UnknownFormat { found: usize },
+    #[error(
+        "this line has 8 space-separated fields, as a TUM file has, but the file is named .csv, which is read as EuRoC CSV: rename it to .txt"
+    )]
+    TumNamedCsv,
     #[error("field {field} ({name}) is not a number: '{text}'")]
     NotANumber {
         field: usize,

@@ -602,13 +602,17 @@ impl<'a> PoseSink<'a> {
 
 fn detect(name: &str, line: &[u8]) -> Result<Format, ParseErrorKind> {
     let is_csv = name.to_ascii_lowercase().ends_with(".csv");
-    if is_csv || line.contains(&b',') {
-        return Ok(Format::Euroc);
-    }
+    let has_comma = line.contains(&b',');
     let found = line
         .split(|&b| is_blank(b))
         .filter(|t| !t.is_empty())
         .count();
+    if is_csv && !has_comma && found == 8 {
+        return Err(ParseErrorKind::TumNamedCsv);
+    }
+    if is_csv || has_comma {
+        return Ok(Format::Euroc);
+    }
     match found {
         8 => Ok(Format::Tum),
         12 => Ok(Format::Kitti),
@@ -622,6 +626,15 @@ mod tests {
 
     fn parse(text: &str, format: Format) -> Result<Parsed, ParseError> {
         parse_reader("est.txt", text.as_bytes(), format, 100)
+    }
+
+    #[test]
+    fn a_tum_file_named_csv_is_told_to_be_renamed() {
+        let text = "# comment\n1.0 0 0 0 0 0 0 1\n2.0 0 0 0 0 0 0 1\n";
+        let e = parse_reader("h1.csv", text.as_bytes(), Format::Auto, 10).expect_err("tum as csv");
+        assert_eq!(e.line, Some(2));
+        assert!(e.to_string().contains("rename it to .txt"), "{e}");
+        parse_reader("h1.txt", text.as_bytes(), Format::Auto, 10).expect("the same file as .txt");
     }
 
     #[test]

@@ -1,7 +1,11 @@
 //! The demo challenge of `serve --demo` (SPEC 4): three tracks (LiDAR, visual, fusion) with
-//! thirteen synthetic sequences in the paper's categories, and five baseline teams of clearly
-//! different quality (one incomplete), generated deterministically here and submitted through
-//! the same validation, queue and evaluator as any upload. Seeded once per data directory.
+//! thirteen synthetic sequences in the paper's categories, three participant teams and two
+//! organisers' baselines of clearly different quality (one incomplete), generated
+//! deterministically here and submitted through the same validation, queue and evaluator as
+//! any upload. Each category is harder for some sensors than for others, as in the paper:
+//! geometric degeneracy (corridors, caves) for LiDAR methods, visual degradation (darkness,
+//! smoke) for camera methods; mixed sequences are harder for all, simulation easier. Each track
+//! also gets a sample submission that scores. Seeded once per data directory.
 
 use std::fmt::Write;
 
@@ -210,7 +214,44 @@ const TRACKS: [DemoTrack; 3] = [
     },
 ];
 
-const TEAMS: [(&str, &str, &str, Quality); 5] = [
+/// How much harder (noise and drift multiplied) a sequence of `category` is for a method with
+/// `sensors`.
+fn difficulty(category: &str, sensors: &str) -> f64 {
+    let lidar = sensors.contains("LiDAR");
+    let camera = sensors.contains("camera");
+    match category {
+        "geometric" if lidar && !camera => 3.0,
+        "geometric" => 1.5,
+        "visual" if camera && !lidar => 4.0,
+        "visual" => 1.3,
+        "mixed" => 2.0,
+        "simulation" => 0.6,
+        _ => 1.0,
+    }
+}
+
+impl Quality {
+    fn harder(self, factor: f64) -> Self {
+        Self {
+            noise: self.noise * factor,
+            drift: self.drift * factor,
+            rot_noise: self.rot_noise * factor,
+            coverage: self.coverage,
+        }
+    }
+}
+
+/// The quality of the tracks' sample submissions: a middling method.
+const SAMPLE: Quality = Quality {
+    noise: 0.05,
+    drift: 0.004,
+    rot_noise: 0.015,
+    coverage: 1.0,
+};
+
+/// The demo's teams: name, method, sensors, quality, and whether the organisers submit it as a
+/// baseline (the others are participants' entries).
+const TEAMS: [(&str, &str, &str, Quality, bool); 5] = [
     (
         "Team Tartan",
         "SuperOdom",
@@ -221,6 +262,7 @@ const TEAMS: [(&str, &str, &str, Quality); 5] = [
             rot_noise: 0.003,
             coverage: 1.0,
         },
+        false,
     ),
     (
         "Team Kestrel",
@@ -232,6 +274,7 @@ const TEAMS: [(&str, &str, &str, Quality); 5] = [
             rot_noise: 0.01,
             coverage: 1.0,
         },
+        false,
     ),
     (
         "Team Lumen",
@@ -243,6 +286,7 @@ const TEAMS: [(&str, &str, &str, Quality); 5] = [
             rot_noise: 0.02,
             coverage: 1.0,
         },
+        false,
     ),
     (
         "Team Drift",
@@ -254,6 +298,7 @@ const TEAMS: [(&str, &str, &str, Quality); 5] = [
             rot_noise: 0.06,
             coverage: 1.0,
         },
+        true,
     ),
     (
         "Team Partial",
@@ -265,6 +310,7 @@ const TEAMS: [(&str, &str, &str, Quality); 5] = [
             rot_noise: 0.01,
             coverage: 0.7,
         },
+        true,
     ),
 ];
 
@@ -354,6 +400,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             None => create_track(state, settings).await?,
         };
         let mut gts = Vec::new();
+        let mut categories = Vec::new();
         for (slug, name, category) in dt.sequences {
             let gt = ground_truth(seed);
             seed += 1;
@@ -368,9 +415,10 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             };
             add_ground_truth(state, &track, new).await?;
             gts.push((slug, gt));
+            categories.push(*category);
         }
         let expected = crate::submissions::expected(state, track.id).await?;
-        for (ti, (who, (_, method, sensors, quality))) in
+        for (ti, (who, (_, method, sensors, quality, baseline))) in
             members.iter().zip(TEAMS.iter()).enumerate()
         {
             let mut files = Vec::new();
@@ -380,7 +428,8 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 if quality.coverage < 1.0 && si + 1 == gts.len() {
                     continue;
                 }
-                let est = estimate(gt, *quality, seed * 100 + ti as u64);
+                let q = quality.harder(difficulty(categories[si], sensors));
+                let est = estimate(gt, q, seed * 100 + ti as u64);
                 files.push(temp_file(&state.store, &format!("{slug}.txt"), &tum(&est))?);
             }
             let (rules, expected) = (upload::FileRules::from(&track.params()), expected.clone());
@@ -391,13 +440,22 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             .map_err(ApiError::internal)??;
             let metadata = Metadata {
                 method: (*method).into(),
-                description: format!("Demo baseline of {}", who.team.name),
-                sensors: (*sensors).into(),
-                odometry_type: if sensors.contains("LiDAR") {
-                    "LiDAR-based".into()
+                description: if *baseline {
+                    format!("The organisers' baseline: {method} with {sensors}.")
                 } else {
-                    "visual".into()
+                    format!(
+                        "{method}: {sensors} odometry by {} (demo entry).",
+                        who.team.name
+                    )
                 },
+                sensors: (*sensors).into(),
+                odometry_type: match (sensors.contains("LiDAR"), sensors.contains("camera")) {
+                    (true, true) => "LiDAR-visual-inertial",
+                    (true, false) if sensors.contains("IMU") => "LiDAR-inertial",
+                    (true, false) => "LiDAR",
+                    (false, _) => "Visual-inertial",
+                }
+                .into(),
                 hardware: "Intel i7-12700, RTX 3080".into(),
                 runtime_ms: format!("{}", 20 + 15 * ti),
                 cpu_gpu: format!("{}% / {}%", 120 + 40 * ti, 10 * ti),
@@ -411,15 +469,36 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 &metadata,
                 accepted,
                 None,
-                Role::Baseline,
+                if *baseline {
+                    Role::Baseline
+                } else {
+                    Role::Entry
+                },
             )
             .await?;
         }
+        let track_seqs = crate::db::sequences::of_track(&state.db, track.id).await?;
+        let sample: Vec<(String, String)> = gts
+            .iter()
+            .zip(&categories)
+            .enumerate()
+            .map(|(si, ((slug, gt), category))| {
+                let est = estimate(
+                    gt,
+                    SAMPLE.harder(difficulty(category, "")),
+                    7_000 + seed * 10 + si as u64,
+                );
+                let text = crate::sample::header(&track, &track_seqs, slug, true) + &tum(&est)[..];
+                (format!("{slug}.txt"), text)
+            })
+            .collect();
+        crate::sample::store(state, &track.slug, &crate::sample::zip_of(&sample)?).await?;
     }
     tracing::info!(
-        "demo seeded: {} tracks, {} baseline teams",
+        "demo seeded: {} tracks, {} teams ({} baselines)",
         TRACKS.len(),
-        TEAMS.len()
+        TEAMS.len(),
+        TEAMS.iter().filter(|t| t.4).count()
     );
     Ok(password)
 }

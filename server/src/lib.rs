@@ -24,6 +24,7 @@ pub mod queue;
 pub mod ranking;
 pub mod ratelimit;
 pub mod routes;
+pub mod sample;
 pub mod state;
 pub mod store;
 pub mod submissions;
@@ -47,6 +48,32 @@ use crate::state::AppState;
 
 /// The content security policy of every response: no inline script, nothing from elsewhere.
 pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
+
+/// gzip or brotli, as the client accepts, for text answers (pages, JSON, CSV, LaTeX, SVG,
+/// scripts, styles) of 1 KiB or more, at the fastest level: the leaderboard JSON of 1,000 rows
+/// (600 KB) compresses in a few milliseconds and to about a tenth. Files (zips, uploads sent
+/// to workers) are sent as they are. Session cookies are `SameSite=Lax`, so another site
+/// cannot make a browser fetch a signed-in page to measure its compressed size (BREACH).
+fn compression()
+-> tower_http::compression::CompressionLayer<impl tower_http::compression::Predicate + Clone> {
+    use tower_http::compression::predicate::{Predicate, SizeAbove};
+    let textual = |_: axum::http::StatusCode,
+                   _: axum::http::Version,
+                   headers: &axum::http::HeaderMap,
+                   _: &axum::http::Extensions| {
+        headers
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|t| {
+                t.starts_with("text/")
+                    || t.starts_with("application/json")
+                    || t.starts_with("image/svg+xml")
+            })
+    };
+    tower_http::compression::CompressionLayer::new()
+        .quality(tower_http::CompressionLevel::Fastest)
+        .compress_when(SizeAbove::new(1024).and(textual))
+}
 
 /// The whole app for `state`.
 pub fn router(state: AppState) -> Router {
@@ -74,6 +101,7 @@ pub fn router(state: AppState) -> Router {
             state.clone(),
             pages::with_caller_nav,
         ))
+        .layer(compression())
         .layer(SetResponseHeaderLayer::overriding(
             header::CONTENT_SECURITY_POLICY,
             HeaderValue::from_static(CSP),

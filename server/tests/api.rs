@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::http::StatusCode;
-use common::{Multipart, T0, TestApp, data};
+use common::{Multipart, T0, TestApp, data, zip_with};
 use serde_json::json;
 use slamboard_evaluator::formats::{Format, parse_path};
 use slamboard_evaluator::{Params, evaluate};
@@ -607,9 +607,30 @@ async fn a_zip_of_sequence_files_is_accepted_with_folders_ignored() {
         )
         .await;
     assert!(
-        r.error().1.contains("broken.zip: not a readable zip"),
+        r.error().1.contains("broken.zip: not a valid zip file"),
         "{}",
         r.text()
+    );
+    // A zip of what a Mac adds beside the files, without the files: named, with what it held.
+    let empty_zip = zip_with(
+        &[("__MACOSX/._fr1.txt", b"x"), (".DS_Store", b"x")],
+        zip::CompressionMethod::Stored,
+    );
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            Multipart::default().file("file", "results.zip", &empty_zip),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let message = r.error().1;
+    assert!(
+        message.contains(
+            "results.zip: holds no trajectory file (it holds only __MACOSX/._fr1.txt, .DS_Store)"
+        ),
+        "{message}"
     );
 }
 
@@ -649,8 +670,13 @@ async fn limits_count_per_utc_day_and_failed_submissions_only_on_aggregate_track
     let seen = app.submission(&id, &org).await;
     let detail = seen["sequences"]["fr1"]["error"].as_str().expect("error");
     assert!(
-        detail.contains("only 0 poses matched"),
-        "organisers see the diagnosis: {detail}"
+        detail.contains("only 0 poses matched")
+            && detail.contains("the ground truth spans 1305031"),
+        "organisers see the diagnosis, with the GT's span: {detail}"
+    );
+    assert!(
+        !err.contains("ground truth spans") && !err.contains("1305031"),
+        "on an aggregate track a team never sees the GT's span: {err}"
     );
     // On this `aggregate` track the failure used the day's one submission.
     let over = app.submit(&token, &track, &[("fr1", FR1_EST)], "one").await;
@@ -670,6 +696,12 @@ async fn limits_count_per_utc_day_and_failed_submissions_only_on_aggregate_track
         )
         .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    let full = app.submission(&id, &token).await;
+    let hint = full["sequences"]["fr1"]["error"].as_str().expect("error");
+    assert!(
+        hint.contains("1000 .. 1002") && hint.contains("the ground truth spans 1305031"),
+        "on a full track the team sees both spans: {hint}"
+    );
     assert_eq!(
         app.submit(&token, &track, &[("fr1", FR1_EST)], "one")
             .await
@@ -1455,11 +1487,22 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
     }
     let viewer = app.get("/api/docs", None).await;
     assert_eq!(viewer.status, StatusCode::OK);
-    assert!(viewer.text().contains("/static/docs.js"));
-    assert_eq!(
-        app.get("/static/docs.js", None).await.status,
-        StatusCode::OK
+    let docs_js = slamboard_server::pages::asset_url("docs.js");
+    assert!(
+        docs_js.starts_with("/static/docs.") && docs_js.ends_with(".js") && docs_js.len() == 26,
+        "a content-hashed name: {docs_js}"
     );
+    assert!(viewer.text().contains(&docs_js));
+    let hashed = app.get(&docs_js, None).await;
+    assert_eq!(hashed.status, StatusCode::OK);
+    assert_eq!(
+        hashed.headers["cache-control"],
+        "public, max-age=31536000, immutable"
+    );
+    let plain = app.get("/static/docs.js", None).await;
+    assert_eq!(plain.status, StatusCode::OK);
+    assert_eq!(plain.headers["cache-control"], "public, max-age=3600");
+    assert_eq!(plain.text(), hashed.text());
 }
 
 /// Parses Prometheus text: every sample line is `name{labels} value`; returns them.
@@ -3337,4 +3380,330 @@ async fn a_team_sees_its_scores_its_counted_entry_with_its_rank_and_what_organis
         list[1]["standing"],
         json!({"counted": false, "rank": null, "counted_submission": null})
     );
+}
+
+/// Visible text of a page: tags dropped, entities of the shown numbers left as they are.
+fn visible(html: &str) -> String {
+    let mut out = String::with_capacity(html.len());
+    let mut in_tag = false;
+    for c in html.chars() {
+        match c {
+            '<' => in_tag = true,
+            '>' => {
+                in_tag = false;
+                out.push(' ');
+            }
+            c if !in_tag => out.push(c),
+            _ => {}
+        }
+    }
+    out.replace("&#x2f;", "/")
+        .replace("&#x27;", "'")
+        .replace("&quot;", "\"")
+        .replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&amp;", "&")
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[tokio::test]
+async fn an_entry_page_shows_a_ranked_method_at_its_row_s_precision_and_nothing_else() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let form = Multipart::default()
+        .text("method", "DeepLIO")
+        .text(
+            "description",
+            "Learned LiDAR-inertial odometry with loop closure.",
+        )
+        .text("paper_url", "https://arxiv.org/abs/2301.00001")
+        .text("odometry_type", "LiDAR-inertial")
+        .file(
+            "file",
+            "fr1.txt",
+            &std::fs::read(data(FR1_EST)).expect("estimate"),
+        );
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&a),
+            form,
+            &[],
+        )
+        .await;
+    let id = r.id();
+    let hidden = app
+        .submit(&a, &track, &[("fr1", FR1_EST)], "hidden")
+        .await
+        .id();
+    app.drain().await;
+    app.json(
+        "PATCH",
+        &format!("/api/v1/submissions/{hidden}"),
+        Some(&org),
+        json!({"hidden": true}),
+    )
+    .await;
+    let page = app
+        .get(&format!("/tracks/{track}/entries/{id}"), None)
+        .await;
+    assert_eq!(page.status, StatusCode::OK, "{}", page.text());
+    let html = page.text();
+    let text = visible(&html);
+    assert!(
+        text.contains("DeepLIO") && text.contains("by Alpha"),
+        "{text}"
+    );
+    assert!(text.contains("Learned LiDAR-inertial odometry with loop closure."));
+    assert!(
+        text.contains("Paper https://arxiv.org/abs/2301.00001"),
+        "{text}"
+    );
+    assert!(html.contains(r#"href="https:&#x2f;&#x2f;arxiv.org&#x2f;abs&#x2f;2301.00001""#));
+    assert!(text.contains("Odometry LiDAR-inertial"), "{text}");
+    assert!(text.contains("Rank 1"), "{text}");
+    // The row's numbers, rounded as on this aggregate track; never the full precision.
+    let row = &app.get("/api/v1/tracks/t/leaderboard", None).await.json()["rows"][0];
+    let ate = row["sequences"]["fr1"]["ate"].as_f64().expect("ate");
+    assert!(text.contains(&format!("fr1 geometric {ate:.3}")), "{text}");
+    assert!(
+        text.contains("fr2 visual — — —"),
+        "a missing sequence: {text}"
+    );
+    let full = app.submission(&id, &org).await["sequences"]["fr1"]["ate"]
+        .as_f64()
+        .expect("full ate");
+    assert!(
+        !html.contains(&format!("{full:.6}")),
+        "no full-precision ATE"
+    );
+    assert!(html.contains(r#"id="f1-position""#) && html.contains(r#"id="f1-rotation""#));
+    // Its row links here.
+    let board = app.get(&format!("/tracks/{track}"), None).await.text();
+    assert!(board.contains(&format!(r#"href="/tracks/{track}/entries/{id}""#)));
+    // A hidden submission, an unknown id or another track's path: the 404 page.
+    for path in [
+        format!("/tracks/{track}/entries/{hidden}"),
+        format!("/tracks/{track}/entries/{}", "0".repeat(24)),
+        format!("/tracks/nope/entries/{id}"),
+    ] {
+        assert_eq!(
+            app.get(&path, None).await.status,
+            StatusCode::NOT_FOUND,
+            "{path}"
+        );
+    }
+    // A hidden leaderboard hides its entry pages from all but organisers.
+    app.json(
+        "PATCH",
+        &format!("/api/v1/tracks/{track}"),
+        Some(&org),
+        json!({"leaderboard_visibility": "hidden"}),
+    )
+    .await;
+    let path = format!("/tracks/{track}/entries/{id}");
+    assert_eq!(app.get(&path, None).await.status, StatusCode::NOT_FOUND);
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    assert_eq!(
+        app.get_with_cookie(&path, &cookie).await.status,
+        StatusCode::OK
+    );
+}
+
+#[tokio::test]
+async fn a_full_track_s_submission_page_shows_every_number_of_the_report_and_an_aggregate_one_does_not()
+ {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app
+        .standard_track(&org, json!({"diagnostics": "full", "align": "sim3"}))
+        .await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let id = app.submit(&a, &track, &[("fr1", FR1_EST)], "m").await.id();
+    app.drain().await;
+    let report = app.submission(&id, &a).await["sequences"]["fr1"]["report"].clone();
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let html = app
+        .get_with_cookie(&format!("/submissions/{id}"), &cookie)
+        .await
+        .text();
+    assert!(html.contains(r#"id="details""#), "{html}");
+    let text = visible(&html);
+    let n = |k: &str, s: &str| format!("{:.4}", report[k][s].as_f64().expect("number"));
+    let expected = format!(
+        "fr1 {} {:.1}% {} {} {} {} {} {} {} {} sim3, scale {:.6}",
+        report["matched"],
+        report["robustness"]["coverage"].as_f64().expect("coverage") * 100.0,
+        n("ate", "rmse"),
+        n("ate", "mean"),
+        n("ate", "median"),
+        n("ate", "std"),
+        n("ate", "max"),
+        n("ate_rot_deg", "rmse"),
+        n("rpe_trans", "rmse"),
+        n("rpe_rot_deg", "rmse"),
+        report["alignment"]["scale"].as_f64().expect("scale"),
+    );
+    assert!(text.contains(&expected), "{expected}\n{text}");
+    assert!(
+        html.contains(r#"id="errors-fr1""#),
+        "the error-over-time plot"
+    );
+    assert!(html.contains(r#"id="trajectory-fr1""#));
+    // On an aggregate track: the rounded headline numbers, no report, no plot of the GT.
+    app.json(
+        "PATCH",
+        &format!("/api/v1/tracks/{track}"),
+        Some(&org),
+        json!({"diagnostics": "aggregate"}),
+    )
+    .await;
+    let html = app
+        .get_with_cookie(&format!("/submissions/{id}"), &cookie)
+        .await
+        .text();
+    assert!(!html.contains(r#"id="details""#) && !html.contains("errors-fr1"));
+    assert!(!html.contains(&n("ate", "rmse")), "no 4-decimal ATE");
+    let ate = report["ate"]["rmse"].as_f64().expect("ate");
+    assert!(visible(&html).contains(&format!("fr1 done {ate:.3}")));
+}
+
+#[tokio::test]
+async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    app.submit(&a, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "both")
+        .await;
+    app.submit(&b, &track, &[("fr1", FR1_EST)], "one").await;
+    app.drain().await;
+    let day = chrono::DateTime::from_timestamp_millis(T0)
+        .expect("T0")
+        .format("%Y-%m-%d")
+        .to_string();
+    for (q, ext) in [
+        ("", "json"),
+        ("?format=csv", "csv"),
+        ("?format=latex", "tex"),
+    ] {
+        let r = app
+            .get(&format!("/api/v1/tracks/{track}/leaderboard{q}"), None)
+            .await;
+        assert_eq!(
+            r.headers["content-disposition"],
+            format!("attachment; filename=\"t-leaderboard-{day}.{ext}\"").as_str()
+        );
+    }
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(
+        lb["categories"],
+        json!([{"category": "geometric", "sequences": ["fr1"]}, {"category": "visual", "sequences": ["fr2"]}])
+    );
+    let tex = app
+        .get("/api/v1/tracks/t/leaderboard?format=latex", None)
+        .await
+        .text();
+    assert!(
+        tex.contains(r"\multicolumn{1}{c|}{geometric} & \multicolumn{1}{c|}{visual}"),
+        "{tex}"
+    );
+    // Both teams have fr1: the better of the two (equal files, equal numbers) is bold in both
+    // rows; fr2 and the R_p of the complete entry are bold once.
+    let rows: Vec<&str> = tex
+        .lines()
+        .filter(|l| l.contains("(Alpha)") || l.contains("(Beta)"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{tex}");
+    let fr1 = format!(
+        "{:.3}",
+        lb["rows"][0]["sequences"]["fr1"]["ate"]
+            .as_f64()
+            .expect("fr1")
+    );
+    assert!(
+        rows.iter()
+            .all(|r| r.contains(&format!(r"\textbf{{{fr1}}}"))),
+        "{tex}"
+    );
+    let best_rp = format!("{:.3}", lb["rows"][0]["r_p"].as_f64().expect("r_p"));
+    assert!(rows[0].contains(&format!(r"\textbf{{{best_rp}}}")), "{tex}");
+    assert!(
+        rows[1].matches(r"\textbf").count() == 1,
+        "only its fr1: {}",
+        rows[1]
+    );
+    // Compression: brotli or gzip as asked, for pages, JSON and CSV; none when not asked.
+    for (path, enc) in [
+        ("/tracks/t", "br"),
+        ("/api/v1/tracks/t/leaderboard", "gzip"),
+        ("/api/openapi.json", "br"),
+        ("/static/style.css", "gzip"),
+    ] {
+        let r = app
+            .with_headers(
+                "GET",
+                path,
+                &[("accept-encoding", enc.to_owned())],
+                None,
+                Vec::new(),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{path}");
+        assert_eq!(
+            r.headers
+                .get("content-encoding")
+                .map(|v| v.to_str().unwrap_or("")),
+            Some(enc),
+            "{path}: {:?}",
+            r.headers
+        );
+        let plain = app.get(path, None).await;
+        assert!(plain.headers.get("content-encoding").is_none());
+        let decoded: Vec<u8> = match enc {
+            "gzip" => {
+                let mut out = Vec::new();
+                std::io::Read::read_to_end(
+                    &mut flate2::read::GzDecoder::new(&r.body[..]),
+                    &mut out,
+                )
+                .expect("gzip");
+                out
+            }
+            _ => {
+                let mut out = Vec::new();
+                brotli::BrotliDecompress(&mut &r.body[..], &mut out).expect("brotli");
+                out
+            }
+        };
+        assert!(
+            r.body.len() < plain.body.len(),
+            "{path} is smaller compressed"
+        );
+        if path != "/tracks/t" {
+            assert_eq!(decoded, plain.body, "{path} decodes to the same bytes");
+        }
+    }
+    // Under 1 KiB (this CSV), and files (the sample zip), go as they are.
+    for path in [
+        "/api/v1/tracks/t/leaderboard?format=csv",
+        "/tracks/t/sample.zip",
+    ] {
+        let r = app
+            .with_headers(
+                "GET",
+                path,
+                &[("accept-encoding", "gzip, br".to_owned())],
+                None,
+                Vec::new(),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{path}");
+        assert!(r.headers.get("content-encoding").is_none(), "{path}");
+    }
 }

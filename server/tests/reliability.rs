@@ -244,7 +244,7 @@ async fn every_malformed_upload_gets_its_status_and_message_and_changes_nothing(
             "bad zip",
             vec![("up.zip".into(), b"PK\x03\x04garbage".to_vec())],
             422,
-            "up.zip: not a readable zip archive",
+            "up.zip: not a valid zip file",
         ),
         (
             "zip with a bad file",

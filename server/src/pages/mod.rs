@@ -109,6 +109,10 @@ fn templates() -> &'static Environment<'static> {
                 .unwrap_or_else(|e| panic!("template {name} is valid: {e}"));
         }
         env.add_filter("when", when);
+        // Asset URLs are built from our own names and hex digits: nothing to escape.
+        env.add_function("asset", |name: &str| {
+            minijinja::Value::from_safe_string(asset_url(name))
+        });
         env
     })
 }
@@ -490,44 +494,98 @@ async fn same_origin_only(State(state): State<AppState>, req: Request, next: Nex
     next.run(req).await
 }
 
-async fn docs_script() -> impl IntoResponse {
-    static_file(
-        "text/javascript; charset=utf-8",
-        include_str!("../../../web/static/docs.js"),
-    )
+/// A file under `/static/`, compiled into the binary: its plain name and its content type.
+struct Asset {
+    name: &'static str,
+    content_type: &'static str,
+    body: &'static str,
 }
 
-/// Swagger UI's bundle, vendored from npm (`web/static/swagger-ui/VERSION`).
-async fn swagger_script() -> impl IntoResponse {
-    static_file(
-        "text/javascript; charset=utf-8",
-        include_str!("../../../web/static/swagger-ui/swagger-ui-bundle.js"),
-    )
+/// Every static file. Pages link them by content-hashed name ([`asset_url`]), served with a
+/// year's `immutable` cache lifetime; the plain names stay served with an hour's.
+const ASSETS: [Asset; 5] = [
+    Asset {
+        name: "style.css",
+        content_type: "text/css; charset=utf-8",
+        body: include_str!("../../../web/static/style.css"),
+    },
+    Asset {
+        name: "app.js",
+        content_type: "text/javascript; charset=utf-8",
+        body: include_str!("../../../web/static/app.js"),
+    },
+    Asset {
+        name: "docs.js",
+        content_type: "text/javascript; charset=utf-8",
+        body: include_str!("../../../web/static/docs.js"),
+    },
+    // Swagger UI's bundle and style, vendored from npm (`web/static/swagger-ui/VERSION`).
+    Asset {
+        name: "swagger-ui/swagger-ui-bundle.js",
+        content_type: "text/javascript; charset=utf-8",
+        body: include_str!("../../../web/static/swagger-ui/swagger-ui-bundle.js"),
+    },
+    Asset {
+        name: "swagger-ui/swagger-ui.css",
+        content_type: "text/css; charset=utf-8",
+        body: include_str!("../../../web/static/swagger-ui/swagger-ui.css"),
+    },
+];
+
+/// `style.css` -> `style.0123456789.css`: the first 10 hex digits of the SHA-256 of the body
+/// before the extension.
+fn hashed_name(a: &Asset) -> String {
+    use sha2::Digest;
+    let digest = hex::encode(sha2::Sha256::digest(a.body.as_bytes()));
+    match a.name.rsplit_once('.') {
+        Some((stem, ext)) => format!("{stem}.{}.{ext}", &digest[..10]),
+        None => format!("{}.{}", a.name, &digest[..10]),
+    }
 }
 
-async fn swagger_style() -> impl IntoResponse {
-    static_file(
-        "text/css; charset=utf-8",
-        include_str!("../../../web/static/swagger-ui/swagger-ui.css"),
-    )
+/// Hashed name to asset, computed once.
+fn hashed_assets() -> &'static std::collections::HashMap<String, &'static Asset> {
+    static HASHED: OnceLock<std::collections::HashMap<String, &'static Asset>> = OnceLock::new();
+    HASHED.get_or_init(|| ASSETS.iter().map(|a| (hashed_name(a), a)).collect())
+}
+
+/// The URL pages use for static file `name` (its content-hashed name), for the template
+/// function `asset`.
+pub fn asset_url(name: &str) -> String {
+    hashed_assets()
+        .iter()
+        .find(|(_, a)| a.name == name)
+        .map_or_else(
+            || format!("/static/{name}"),
+            |(h, _)| format!("/static/{h}"),
+        )
+}
+
+/// `GET /static/{*path}`: a static file by hashed name (cached for a year, `immutable`: a new
+/// body has a new name) or plain name (cached for an hour).
+async fn static_asset(axum::extract::Path(path): axum::extract::Path<String>) -> Response {
+    let (asset, lifetime) = match hashed_assets().get(&path) {
+        Some(a) => (Some(*a), "public, max-age=31536000, immutable"),
+        None => (
+            ASSETS.iter().find(|a| a.name == path),
+            "public, max-age=3600",
+        ),
+    };
+    match asset {
+        Some(a) => (
+            [
+                (header::CONTENT_TYPE, a.content_type),
+                (header::CACHE_CONTROL, lifetime),
+            ],
+            a.body,
+        )
+            .into_response(),
+        None => not_found(axum::http::Uri::from_static("/static/")).await,
+    }
 }
 
 async fn api_docs(user: PageUser) -> PageResult {
     Ok(render("docs.html", &user, minijinja::context! {})?.into_response())
-}
-
-async fn style() -> impl IntoResponse {
-    static_file(
-        "text/css; charset=utf-8",
-        include_str!("../../../web/static/style.css"),
-    )
-}
-
-async fn script() -> impl IntoResponse {
-    static_file(
-        "text/javascript; charset=utf-8",
-        include_str!("../../../web/static/app.js"),
-    )
 }
 
 /// The site's icon: a trajectory and its estimate (32 x 32, PNG inside an ICO).
@@ -538,16 +596,6 @@ async fn favicon() -> impl IntoResponse {
             (header::CACHE_CONTROL, "public, max-age=86400"),
         ],
         include_bytes!("../../../web/static/favicon.ico").as_slice(),
-    )
-}
-
-fn static_file(content_type: &'static str, body: &'static str) -> impl IntoResponse {
-    (
-        [
-            (header::CONTENT_TYPE, content_type),
-            (header::CACHE_CONTROL, "public, max-age=3600"),
-        ],
-        body,
     )
 }
 
@@ -571,6 +619,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             "/tracks/{track}/entries/{id}",
             false,
             get(public::entry),
+        ),
+        (
+            "GET",
+            "/tracks/{track}/sample.zip",
+            false,
+            get(public::sample),
         ),
         (
             "GET",
@@ -640,21 +694,7 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             post(admin::revoke_worker_token),
         ),
         ("GET", "/favicon.ico", false, get(favicon)),
-        ("GET", "/static/style.css", false, get(style)),
-        ("GET", "/static/app.js", false, get(script)),
-        ("GET", "/static/docs.js", false, get(docs_script)),
-        (
-            "GET",
-            "/static/swagger-ui/swagger-ui-bundle.js",
-            false,
-            get(swagger_script),
-        ),
-        (
-            "GET",
-            "/static/swagger-ui/swagger-ui.css",
-            false,
-            get(swagger_style),
-        ),
+        ("GET", "/static/{*path}", false, get(static_asset)),
         ("GET", "/api/docs", false, get(api_docs)),
     ]
 }

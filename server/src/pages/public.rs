@@ -448,3 +448,28 @@ pub async fn entry(
     };
     Ok(render("entry.html", &user, ctx)?.into_response())
 }
+
+/// `GET /tracks/{track}/sample.zip`: the track's sample submission ([`crate::sample`]), for
+/// anyone who may see the track.
+pub async fn sample(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(slug): Path<String>,
+) -> PageResult {
+    let t = visible_track(&state, &slug, user.is_organiser()).await?;
+    let bytes = crate::sample::for_track(&state, &t).await?;
+    Ok((
+        [
+            (
+                axum::http::header::CONTENT_TYPE,
+                "application/zip".to_owned(),
+            ),
+            (
+                axum::http::header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{}-sample.zip\"", t.slug),
+            ),
+        ],
+        bytes,
+    )
+        .into_response())
+}

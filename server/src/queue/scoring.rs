@@ -108,7 +108,13 @@ pub fn score(
             match evaluate_with(&gt, &est.trajectory, params, inputs) {
                 Err(e @ (EvalError::TooFewPairs { .. } | EvalError::Compat(CompatError::TooFewPairs { .. }))) => failed_as(
                     too_little(&f.file_name, &est.trajectory, params, min_coverage),
-                    Some(format!("{}: {e}", f.file_name)),
+                    // The ground truth's span: for organisers and `full` tracks only (SPEC 7).
+                    Some(format!(
+                        "{}: {e}; the ground truth spans {}",
+                        f.file_name,
+                        gt.time_span()
+                            .map_or_else(|| "no timestamps".to_owned(), |(a, b)| format!("{a} .. {b} s"))
+                    )),
                 ),
                 Ok(mut report) => {
                     let covered = coverage(&report, &gt);

@@ -91,10 +91,7 @@ pub fn expand(
         return Ok(Vec::new());
     };
     let bad = |e: &dyn std::fmt::Display| {
-        ApiError::Unprocessable(format!(
-            "{}: not a readable zip archive ({e})",
-            zip_file.name
-        ))
+        ApiError::Unprocessable(format!("{}: not a valid zip file ({e})", zip_file.name))
     };
     let reader = std::fs::File::open(zip_file.upload.path()).map_err(ApiError::internal)?;
     let mut archive = zip::ZipArchive::new(reader).map_err(|e| bad(&e))?;
@@ -129,10 +126,15 @@ pub fn expand(
     }
     let mut out = Vec::new();
     let mut unpacked = 0u64;
+    // What the zip held besides trajectory files, for the message when it holds none.
+    let mut held: Vec<String> = Vec::new();
     for i in 0..archive.len() {
         let entry = archive.by_index(i).map_err(|e| bad(&e))?;
         let name = entry.name().to_owned();
         if entry.is_dir() || name.starts_with("__MACOSX/") || stem(&name).is_empty() {
+            if held.len() < 10 {
+                held.push(name);
+            }
             continue;
         }
         if entry.is_symlink() {
@@ -165,6 +167,22 @@ pub fn expand(
         unpacked += upload.size;
         let base = name.rsplit('/').next().unwrap_or(&name).to_owned();
         out.push(IncomingFile { name: base, upload });
+    }
+    if out.is_empty() {
+        let what = if held.is_empty() {
+            "it is empty".to_owned()
+        } else {
+            let more = if archive.len() > held.len() {
+                ", …"
+            } else {
+                ""
+            };
+            format!("it holds only {}{more}", held.join(", "))
+        };
+        return Err(ApiError::Unprocessable(format!(
+            "{}: holds no trajectory file ({what}); put files named <sequence>.txt (or .csv) in the zip",
+            zip_file.name
+        )));
     }
     Ok(out)
 }
