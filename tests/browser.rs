@@ -80,13 +80,18 @@ async fn app(demo: bool) -> App {
 
 /// A track `t` ("Test track", public) with the real fr1/xyz and fr2/desk ground truths.
 async fn track_with_ground_truth(app: &App) {
+    track_with_settings(app, slamboard_server::tracks::TrackSettings::default()).await;
+}
+
+/// [`track_with_ground_truth`], with `settings` for everything but its slug and name.
+async fn track_with_settings(app: &App, settings: slamboard_server::tracks::TrackSettings) {
     use slamboard_server::tracks::{NewSequence, TrackSettings, add_ground_truth, create_track};
     let t = create_track(
         &app.state,
         TrackSettings {
             slug: Some("t".into()),
             name: Some("Test track".into()),
-            ..TrackSettings::default()
+            ..settings
         },
     )
     .await
@@ -254,9 +259,8 @@ async fn the_demo_shows_ranked_rows_and_both_curve_figures() {
             b.url().await?.ends_with("metric=r_p"),
             "the switch shows R_p",
         )?;
-        // Sorting by a column (the script) puts the worst ATE rank first when clicked twice.
+        // The table comes sorted by rank (marked); a click on the rank reverses it.
         b.goto(&format!("{}/tracks/lidar", app.base)).await?;
-        b.click("th[data-col='0']").await?;
         b.click("th[data-col='0']").await?;
         let top = b.text_of("#leaderboard tbody tr").await?;
         ensure(
@@ -318,7 +322,7 @@ async fn a_new_team_registers_uploads_a_zip_and_sees_its_row_ranked() {
         b.type_into("#file", &zip_path.display().to_string())
             .await?;
         b.type_into("#method", "Browser-SLAM").await?;
-        b.type_into("#sensors", "RGB-D camera").await?;
+        b.type_into("#sensors_other", "RGB-D camera").await?;
         b.click("#submit-button").await?;
         let status = b
             .wait_for_text("#status", "done", Duration::from_secs(60))
@@ -486,6 +490,15 @@ async fn another_team_s_submission_url_is_a_404_page() {
     .await;
 }
 
+/// With `SLAMBOARD_SCREENSHOTS=1`, saves the page as `docs/screenshots/NAME.png`.
+async fn keep_screenshot(b: &Browser, name: &str) -> Result<(), String> {
+    if std::env::var_os("SLAMBOARD_SCREENSHOTS").is_some() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/screenshots");
+        b.screenshot(&dir.join(format!("{name}.png"))).await?;
+    }
+    Ok(())
+}
+
 /// Whether the page at `path` fits a phone's width: nothing wider than the viewport (wide
 /// tables scroll inside their own box). With `SLAMBOARD_SCREENSHOTS=1` the page is also saved
 /// to `docs/screenshots/phone-NAME.png`.
@@ -497,10 +510,7 @@ async fn fits_a_phone(b: &Browser, base: &str, path: &str, name: &str) -> Result
     let page = b
         .number("return Math.max(document.documentElement.scrollWidth, document.body.scrollWidth);")
         .await?;
-    if std::env::var_os("SLAMBOARD_SCREENSHOTS").is_some() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/screenshots");
-        b.screenshot(&dir.join(format!("phone-{name}.png"))).await?;
-    }
+    keep_screenshot(b, &format!("phone-{name}")).await?;
     ensure(
         page <= viewport,
         format!("{path} is {page} px wide on a {viewport} px phone"),
@@ -554,6 +564,189 @@ async fn every_page_fits_a_phone_and_wide_tables_scroll_in_their_own_box() {
             inner > 0.0 && hint > 2.0,
             format!("the leaderboard scrolls in its box ({inner} px more) with a hint"),
         )
+    })
+    .await;
+}
+
+/// The F1 figures' text size in CSS px as drawn (13 view-box units scaled to the figure).
+const F1_TEXT_PX: &str = "const s = document.querySelector('#f1-position'); return s.getBoundingClientRect().width / 520 * 13;";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_leaderboard_marks_the_best_sorts_best_first_and_links_entry_pages_and_exports() {
+    run("leaderboard_details", true, async |b, app| {
+        let base = &app.base;
+        let started = Instant::now();
+        loop {
+            b.goto(&format!("{base}/tracks/lidar")).await?;
+            if b.find_all("#leaderboard tbody tr").await?.len() == 5 {
+                break;
+            }
+            ensure(started.elapsed() < Duration::from_secs(60), "the demo was not ranked within 60 s")?;
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+        keep_screenshot(b, "leaderboard").await?;
+        // Every sequence column and the average have their best value in bold.
+        let columns = b.find_all("#leaderboard thead tr:nth-child(2) th").await?.len();
+        let bold = b.number("return new Set(Array.from(document.querySelectorAll('#leaderboard td.best strong')).map(s => s.closest('td').cellIndex)).size;").await?;
+        ensure(bold as usize == columns + 1, format!("{bold} columns with a bold best value, {columns} sequences"))?;
+        let weight = b.number("return parseInt(getComputedStyle(document.querySelector('#leaderboard td.best strong')).fontWeight);").await?;
+        ensure(weight >= 700.0, format!("bold is bold: {weight}"))?;
+        let caption = b.text_of("#leaderboard caption").await?;
+        let averaging = b.text_of("#averaging").await?;
+        ensure(
+            caption.contains("lower is better") && averaging.contains("counts that sequence as 0 in Rp and Rr and leaves it out of the ATE average"),
+            format!("the table explains its order and the averaging: {caption} / {averaging}"),
+        )?;
+        ensure(b.text_of("#last-updated").await?.starts_with("Last updated 20"), "last updated")?;
+        let first = b.text_of("#leaderboard tbody tr td.submitted").await?;
+        ensure(
+            first.starts_with("20") && first.len() >= 10 && first.contains("1 entry"),
+            format!("date and entry count: {first}"),
+        )?;
+        // Sorting an ATE column puts the lowest first on the first click, with its arrow.
+        b.click("#leaderboard thead tr:nth-child(2) th[data-col='3']").await?;
+        let sorted = b.number("const v = Array.from(document.querySelectorAll('#leaderboard tbody tr')).map(r => parseFloat(r.cells[3].dataset.value)).filter(x => !isNaN(x)); return v.every((x, i) => i == 0 || v[i - 1] <= x) ? 1 : 0;").await?;
+        ensure(sorted == 1.0, "lowest ATE first")?;
+        let arrow = b.number("return getComputedStyle(document.querySelector('#leaderboard th[aria-sort=ascending]'), '::after').content.includes('▲') ? 1 : 0;").await?;
+        ensure(arrow == 1.0, "the sorted column shows its arrow")?;
+        // On the R_p view the highest comes first.
+        b.goto(&format!("{base}/tracks/lidar?metric=r_p")).await?;
+        b.click("#leaderboard thead tr:nth-child(2) th[data-col='2']").await?;
+        let desc = b.number("const v = Array.from(document.querySelectorAll('#leaderboard tbody tr')).map(r => parseFloat(r.cells[2].dataset.value)).filter(x => !isNaN(x)); return v.every((x, i) => i == 0 || v[i - 1] >= x) ? 1 : 0;").await?;
+        ensure(desc == 1.0, "highest R_p first")?;
+        // The exports are dated attachments named after the track.
+        b.goto(&format!("{base}/tracks/lidar")).await?;
+        let http = reqwest::Client::new();
+        for (text, ext) in [("CSV", "csv"), ("JSON", "json"), ("LaTeX", "tex")] {
+            let link = b.find(&format!("nav.switch a[href*='leaderboard']:nth-of-type({})", match ext { "csv" => 4, "json" => 5, _ => 6 })).await?;
+            let label = link.text().await.map_err(|e| e.to_string())?;
+            ensure(label == text, format!("the {ext} link: {label}"))?;
+            let href = link.prop("href").await.map_err(|e| e.to_string())?.unwrap_or_default();
+            let r = http.get(&href).send().await.map_err(|e| e.to_string())?;
+            let disposition = r.headers().get("content-disposition").and_then(|v| v.to_str().ok()).unwrap_or("").to_owned();
+            ensure(
+                disposition.starts_with("attachment; filename=\"lidar-leaderboard-20") && disposition.ends_with(&format!(".{ext}\"")),
+                format!("{href}: {disposition}"),
+            )?;
+            let body = r.text().await.map_err(|e| e.to_string())?;
+            ensure(body.contains("SuperOdom"), format!("{ext} holds the rows"))?;
+            if ext == "tex" {
+                ensure(body.contains(r"\multicolumn{2}{c|}{geometric}") && body.contains(r"\textbf{"), format!("category row and bold best: {body}"))?;
+            }
+        }
+        // The row's entry page.
+        b.click("#leaderboard tbody tr:first-child summary").await?;
+        b.click("#leaderboard tbody tr:first-child a.entry-link").await?;
+        b.wait_for_text("h1", "SuperOdom", Duration::from_secs(10)).await?;
+        ensure(b.text_of("#entry-rank").await?.starts_with("Rank 1"), "the entry page gives the rank")?;
+        let table = b.text_of("#entry-sequences").await?;
+        ensure(table.contains("long-corridor") && table.contains("geometric"), format!("per-sequence numbers: {table}"))?;
+        ensure(b.text_of("#method").await?.contains("LiDAR-visual-inertial"), "Table-2 metadata")?;
+        ensure(b.find_all("#f1-position g.series").await?.len() == 1, "its F1 curves")?;
+        keep_screenshot(b, "entry").await?;
+        let entry = b.url().await?;
+        // On a phone: the F1 figures' text stays at least 11 px and the method column readable.
+        b.set_size(390, 844).await?;
+        b.goto(&format!("{base}/tracks/lidar")).await?;
+        let px = b.number(F1_TEXT_PX).await?;
+        ensure(px >= 11.0, format!("F1 figure text is {px:.1} px on a phone"))?;
+        let method = b.number("return document.querySelector('#leaderboard td.method').getBoundingClientRect().width;").await?;
+        ensure(method >= 140.0, format!("the method column is {method} px wide"))?;
+        let sticky = b.number("return getComputedStyle(document.querySelector('#leaderboard td.method')).position == 'sticky' ? 1 : 0;").await?;
+        ensure(sticky == 1.0, "the method column stays in view while the table scrolls")?;
+        fits_a_phone(b, base, "/tracks/lidar", "leaderboard").await?;
+        fits_a_phone(b, base, entry.trim_start_matches(base.as_str()), "entry").await
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices_and_confirm_steps()
+{
+    run("team_flow", false, async |b, app| {
+        use slamboard_server::tracks::TrackSettings;
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_err(|e| e.to_string())?
+            .as_millis() as i64;
+        let closes = slamboard_server::clock::rfc3339(now + 3 * 86_400_000 + 3_600_000);
+        track_with_settings(
+            app,
+            TrackSettings {
+                diagnostics: Some(slamboard_server::domain::Diagnostics::Full),
+                daily_limit: Some(Some(1)),
+                closes_at: Some(Some(closes)),
+                ..TrackSettings::default()
+            },
+        )
+        .await;
+        let base = &app.base;
+        register(b, base, "carol", "Gamma").await?;
+        b.goto(&format!("{base}/tracks/t/submit")).await?;
+        let deadline = b.text_of("#deadline").await?;
+        ensure(deadline.contains("UTC (in 3 days)"), format!("deadline with relative time: {deadline}"))?;
+        ensure(b.text_of("#quota").await?.contains("Submissions left today (UTC): 1."), "quota")?;
+        ensure(b.text_of("label[for=hardware]").await?.contains("(optional; e.g."), "optional fields are marked, with examples")?;
+        let choices = b.find_all("#odometry_type option").await?.len();
+        ensure(choices >= 8, format!("odometry type is a choice ({choices} options)"))?;
+        ensure(b.find_all("#upload-progress progress").await?.len() == 1, "a progress bar waits for the upload")?;
+        b.click("#odometry_type option[value='Visual-inertial']").await?;
+        b.click("#sensors input[name=sensor_2]").await?;
+        b.type_into("#sensors_other", "UWB").await?;
+        b.type_into("#description", "Stereo VIO with a learned front end.").await?;
+        let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+        let file = dir.path().join("fr1.txt");
+        std::fs::copy(real_data("freiburg1_xyz-rgbdslam.txt"), &file).map_err(|e| e.to_string())?;
+        b.type_into("#file", &file.display().to_string()).await?;
+        b.type_into("#method", "GammaVIO").await?;
+        b.click("#submit-button").await?;
+        b.wait_for_text("#status", "done", Duration::from_secs(60)).await?;
+        // Every number of the report (a full track), the plots, the method.
+        let details = b.text_of("#details").await?;
+        ensure(details.contains("fr1") && details.contains("se3") && details.contains("0.013470"), format!("details: {details}"))?;
+        let matched = b.text_of("#details td.matched").await?;
+        ensure(matched.parse::<usize>().is_ok_and(|n| n > 500), format!("matched poses: {matched}"))?;
+        ensure(b.find_all("#errors-fr1 polyline.error-curve").await?.len() == 1, "the error-over-time plot")?;
+        keep_screenshot(b, "submission").await?;
+        let method = b.text_of("#method").await?;
+        ensure(method.contains("Stereo VIO with a learned front end.") && method.contains("Visual-inertial") && method.contains("RGB camera, UWB"), format!("method: {method}"))?;
+        // The quota is used up: the form says so and is disabled before anything is typed.
+        b.goto(&format!("{base}/tracks/t/submit")).await?;
+        ensure(b.text_of("#used-up").await?.contains("used today's submissions"), "the form says the quota is used")?;
+        let disabled = b.number("return document.querySelector('#submit-fields').disabled ? 1 : 0;").await?;
+        ensure(disabled == 1.0, "and is disabled")?;
+        // The track page: its own row highlighted, a running countdown.
+        b.goto(&format!("{base}/tracks/t")).await?;
+        let mine = b.text_of("#leaderboard tr.mine").await?;
+        ensure(mine.contains("GammaVIO") && mine.contains("your team"), format!("own row: {mine}"))?;
+        let bg = b.number("const c = getComputedStyle(document.querySelector('#leaderboard tr.mine')).backgroundColor; return c == 'rgba(0, 0, 0, 0)' ? 0 : 1;").await?;
+        ensure(bg == 1.0, "the own row has a background")?;
+        let before = b.text_of("#countdown strong").await?;
+        ensure(before.starts_with("3 d 0"), format!("countdown: {before}"))?;
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let after = b.text_of("#countdown strong").await?;
+        ensure(after != before, format!("the countdown runs: {before} then {after}"))?;
+        // Revoking a token asks first, then says so.
+        b.goto(&format!("{base}/team")).await?;
+        b.click("form[action='/team/tokens'] button").await?;
+        b.wait_for_text("#new-token", "slb_", Duration::from_secs(10)).await?;
+        let hidden_yes = b.number("const d = document.querySelector('details.confirm'); return d.open ? 1 : 0;").await?;
+        ensure(hidden_yes == 0.0, "the revoke button is behind a confirm step")?;
+        b.click("details.confirm summary").await?;
+        b.click("details.confirm button.danger").await?;
+        b.wait_for_text("#notice", "Token revoked.", Duration::from_secs(10)).await?;
+        // An organiser: "saved", and a rescore that asks and then counts.
+        login(b, base, "org", "organiser-password").await?;
+        b.goto(&format!("{base}/admin/tracks/t")).await?;
+        b.click("#settings-form button[type=submit]").await?;
+        b.wait_for_text("#notice", "Saved.", Duration::from_secs(10)).await?;
+        b.click("#rescore summary").await?;
+        let yes = b.text_of("#rescore-confirm").await?;
+        ensure(yes == "Yes, rescore 1 submission", format!("the confirm button counts: {yes}"))?;
+        let primary = b.number("return document.querySelector('#rescore-confirm').classList.contains('danger') ? 1 : 0;").await?;
+        ensure(primary == 1.0, "the destructive button is marked")?;
+        b.click("#rescore-confirm").await?;
+        b.wait_for_text("#notice", "Rescore queued (1 submission).", Duration::from_secs(10)).await.map(|_| ())
     })
     .await;
 }

@@ -1973,7 +1973,7 @@ async fn replicas_starting_together_on_postgres_migrate_and_seed_the_demo_once()
     assert_eq!(
         b.count("submissions").await,
         15,
-        "five baselines per track, once"
+        "five teams per track, once"
     );
     let files = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../migrations"))
         .expect("migrations")
@@ -3533,7 +3533,7 @@ async fn a_full_track_s_submission_page_shows_every_number_of_the_report_and_an_
         .text();
     assert!(html.contains(r#"id="details""#), "{html}");
     let text = visible(&html);
-    let n = |k: &str, s: &str| format!("{:.4}", report[k][s].as_f64().expect("number"));
+    let n = |k: &str, s: &str| format!("{:.6}", report[k][s].as_f64().expect("number"));
     let expected = format!(
         "fr1 {} {:.1}% {} {} {} {} {} {} {} {} sim3, scale {:.6}",
         report["matched"],
@@ -3567,7 +3567,7 @@ async fn a_full_track_s_submission_page_shows_every_number_of_the_report_and_an_
         .await
         .text();
     assert!(!html.contains(r#"id="details""#) && !html.contains("errors-fr1"));
-    assert!(!html.contains(&n("ate", "rmse")), "no 4-decimal ATE");
+    assert!(!html.contains(&n("ate", "rmse")), "no 6-decimal ATE");
     let ate = report["ate"]["rmse"].as_f64().expect("ate");
     assert!(visible(&html).contains(&format!("fr1 done {ate:.3}")));
 }
@@ -3706,4 +3706,102 @@ async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
         assert_eq!(r.status, StatusCode::OK, "{path}");
         assert!(r.headers.get("content-encoding").is_none(), "{path}");
     }
+}
+
+#[tokio::test]
+async fn the_demo_has_participants_and_baselines_categories_that_differ_and_a_sample_that_scores() {
+    let app = TestApp::new().await;
+    slamboard_server::demo::seed_once(&app.state, "http://demo")
+        .await
+        .expect("seeded");
+    app.drain().await;
+    let lb = app
+        .get("/api/v1/tracks/lidar/leaderboard", None)
+        .await
+        .json();
+    let rows = lb["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 5);
+    let baselines: Vec<&str> = rows
+        .iter()
+        .filter(|r| r["baseline"] == true)
+        .filter_map(|r| r["method"].as_str())
+        .collect();
+    assert_eq!(
+        baselines.len(),
+        2,
+        "two baselines, three participants: {baselines:?}"
+    );
+    // A LiDAR-only method does worse where geometry degenerates than in simulation; a camera
+    // method worse in the dark than a LiDAR one there.
+    let ate = |method: &str, seq: &str| {
+        rows.iter()
+            .find(|r| r["method"] == method)
+            .and_then(|r| r["sequences"][seq]["ate"].as_f64())
+            .expect("a number")
+    };
+    assert!(ate("KestrelLIO", "cave-01") > 2.0 * ate("KestrelLIO", "sim-tunnel"));
+    let vis = app
+        .get("/api/v1/tracks/visual/leaderboard", None)
+        .await
+        .json();
+    let vrows = vis["rows"].as_array().expect("rows");
+    let vate = |method: &str, seq: &str| {
+        vrows
+            .iter()
+            .find(|r| r["method"] == method)
+            .and_then(|r| r["sequences"][seq]["ate"].as_f64())
+            .expect("a number")
+    };
+    assert!(vate("LumenVIO", "smoke") > 2.0 * vate("LumenVIO", "sim-office"));
+    // The sample zip holds one file per sequence and scores as a complete entry.
+    let sample = app.get("/tracks/lidar/sample.zip", None).await;
+    assert_eq!(sample.status, StatusCode::OK);
+    assert_eq!(
+        sample.headers["content-disposition"],
+        "attachment; filename=\"lidar-sample.zip\""
+    );
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(sample.body.clone())).expect("zip");
+    let mut names: Vec<String> = (0..zip.len())
+        .map(|i| zip.by_index(i).expect("entry").name().to_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "cave-01.txt",
+            "long-corridor.txt",
+            "multi-floor.txt",
+            "sim-tunnel.txt",
+            "urban-night.txt"
+        ]
+    );
+    let (token, _) = app.team("newcomer", "Newcomers").await;
+    let r = app
+        .multipart(
+            "/api/v1/tracks/lidar/submissions",
+            Some(&token),
+            Multipart::default().file("file", "lidar-sample.zip", &sample.body),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+    let id = r.id();
+    app.drain().await;
+    let done = app.submission(&id, &token).await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["complete"], true);
+    // A track of real data gets a layout sample, built from its slugs alone.
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let layout = app.get("/tracks/t/sample.zip", None).await;
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(layout.body)).expect("zip");
+    assert_eq!(zip.len(), 2);
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut zip.by_name("fr1.txt").expect("fr1"), &mut text)
+        .expect("text");
+    assert!(
+        text.contains("placeholder") && text.ends_with("0.2 0.2 0.0 0.0 0.0 0.0 0.0 1.0\n"),
+        "{text}"
+    );
+    assert!(!text.contains("1305031"), "nothing of the ground truth");
 }

@@ -1823,6 +1823,7 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         "/submissions",
         &format!("/submissions/{id}"),
         &format!("/submissions/{bad_id}"),
+        &format!("/tracks/t/entries/{id}"),
     ] {
         let r = app.get_with_cookie(page, &cookie).await;
         assert_eq!(r.status, StatusCode::OK, "{page}");
@@ -1847,7 +1848,11 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         );
     }
     // The F1 curves are drawn at 2 decimals, on the leaderboard and the team's own page.
-    for page in ["/tracks/t", &format!("/submissions/{id}")] {
+    for page in [
+        "/tracks/t",
+        &format!("/submissions/{id}"),
+        &format!("/tracks/t/entries/{id}"),
+    ] {
         let drawn = drawn_f1(&app.get_with_cookie(page, &cookie).await.text());
         assert!(drawn.len() >= 10, "{page}: curves are drawn");
         for f in drawn {

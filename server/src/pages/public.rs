@@ -147,6 +147,10 @@ struct TableRow {
     /// The reader's own team.
     mine: bool,
     submitted_at: i64,
+    /// The submission's day (`2026-12-31`), its time as the pages write it, and RFC 3339.
+    submitted_day: String,
+    submitted_human: String,
+    submitted_iso: String,
     /// The team's scored submissions on the track.
     entries: usize,
 }
@@ -233,6 +237,12 @@ fn table_rows(
                 meta: r.submission.metadata.clone(),
                 mine: team_id == Some(r.submission.team_id),
                 submitted_at: r.submission.created_at,
+                submitted_day: crate::clock::human_utc(r.submission.created_at)
+                    .chars()
+                    .take(10)
+                    .collect(),
+                submitted_human: crate::clock::human_utc(r.submission.created_at),
+                submitted_iso: crate::clock::rfc3339(r.submission.created_at),
                 entries: r.entries,
             };
             (row, r.r_r)

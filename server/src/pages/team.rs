@@ -311,13 +311,14 @@ pub async fn submission(
 }
 
 /// Every number of one sequence's report, as the submission page's details table shows it
-/// (organisers and `full` tracks only: the caller gives no report otherwise).
+/// (organisers and `full` tracks only: the caller gives no report otherwise), with the 6
+/// decimals evo_ape and evo_rpe print.
 fn report_details(slug: &str, r: &slamboard_evaluator::Report) -> minijinja::Value {
     let stats = |s: &slamboard_evaluator::stats::Stats| {
         minijinja::context! {
-            rmse => format!("{:.4}", s.rmse), mean => format!("{:.4}", s.mean),
-            median => format!("{:.4}", s.median), std => format!("{:.4}", s.std),
-            max => format!("{:.4}", s.max),
+            rmse => format!("{:.6}", s.rmse), mean => format!("{:.6}", s.mean),
+            median => format!("{:.6}", s.median), std => format!("{:.6}", s.std),
+            max => format!("{:.6}", s.max),
         }
     };
     minijinja::context! {
