@@ -55,7 +55,7 @@ pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; 
 /// to workers) are sent as they are. Session cookies are `SameSite=Lax`, so another site
 /// cannot make a browser fetch a signed-in page to measure its compressed size (BREACH).
 fn compression()
--> tower_http::compression::CompressionLayer<impl tower_http::compression::Predicate + Clone> {
+-> tower_http::compression::CompressionLayer<impl tower_http::compression::Predicate> {
     use tower_http::compression::predicate::{Predicate, SizeAbove};
     let textual = |_: axum::http::StatusCode,
                    _: axum::http::Version,
