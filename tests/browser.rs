@@ -710,6 +710,11 @@ async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices
         keep_screenshot(b, "submission").await?;
         let method = b.text_of("#method").await?;
         ensure(method.contains("Stereo VIO with a learned front end.") && method.contains("Visual-inertial") && method.contains("RGB camera, UWB"), format!("method: {method}"))?;
+        let standing = b.text_of("#standing").await?;
+        ensure(standing.contains("counted, rank 1"), format!("what became of the entry: {standing}"))?;
+        b.goto(&format!("{base}/submissions")).await?;
+        let listed = b.text_of("main table").await?;
+        ensure(listed.contains("GammaVIO") && listed.contains("0.013"), format!("/submissions lists the scores: {listed}"))?;
         // The quota is used up: the form says so and is disabled before anything is typed.
         b.goto(&format!("{base}/tracks/t/submit")).await?;
         ensure(b.text_of("#used-up").await?.contains("used today's submissions"), "the form says the quota is used")?;

@@ -109,6 +109,21 @@ pub async fn curves(
     Ok((v.iter().map(shown).collect(), w.iter().map(shown).collect()))
 }
 
+/// [`curves`] of submission `sub` with its figure label, `method (team)`.
+///
+/// # Errors
+/// Database errors.
+pub async fn labelled_curves(
+    state: &AppState,
+    sub: &SubmissionRow,
+    n_sequences: usize,
+    full: bool,
+    mode: slamboard_evaluator::RobustnessMode,
+) -> Result<(String, Vec<f64>, Vec<f64>), ApiError> {
+    let (v, w) = curves(state, &sub.id, n_sequences, full, mode).await?;
+    Ok((format!("{} ({})", sub.metadata.method, sub.team_name), v, w))
+}
+
 /// Aligned estimate and GT positions of one sequence in the GT's [`plot_plane`], with the
 /// plane's axis names and the errors over time, for the plots on `full` tracks.
 pub fn trajectory_points(

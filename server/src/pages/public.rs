@@ -358,18 +358,14 @@ async fn track_page(
     let mut pos = Vec::new();
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
-        let (v, w) = crate::figures::curves(
+        let (label, v, w) = crate::figures::labelled_curves(
             state,
-            &r.submission.id,
+            &r.submission,
             seqs.len(),
             t.full_diagnostics(),
             t.robustness_mode,
         )
         .await?;
-        let label = format!(
-            "{} ({})",
-            r.submission.metadata.method, r.submission.team_name
-        );
         pos.push((label.clone(), v));
         rot.push((label, w));
     }
@@ -428,18 +424,14 @@ pub async fn entry(
             }
         })
         .collect();
-    let (v, w) = crate::figures::curves(
+    let (label, v, w) = crate::figures::labelled_curves(
         &state,
-        &row.submission.id,
+        &row.submission,
         board.seqs.len(),
         t.full_diagnostics(),
         t.robustness_mode,
     )
     .await?;
-    let label = format!(
-        "{} ({})",
-        row.submission.metadata.method, row.submission.team_name
-    );
     let (fp, fr) = plots::f1_figures(t.robustness_mode, &[(label.clone(), v)], &[(label, w)]);
     let ctx = minijinja::context! {
         track => minijinja::context! { slug => t.slug, name => t.name },

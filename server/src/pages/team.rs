@@ -250,8 +250,7 @@ pub async fn submission(
     if sub.status == SubmissionStatus::Done {
         let full = u.is_organiser || track.full_diagnostics();
         let mode = track.robustness_mode;
-        let (v, w) = figures::curves(&state, &sub.id, seqs.len(), full, mode).await?;
-        let label = format!("{} ({})", sub.metadata.method, sub.team_name);
+        let (label, v, w) = figures::labelled_curves(&state, &sub, seqs.len(), full, mode).await?;
         let (fp, fr) = plots::f1_figures(mode, &[(label.clone(), v)], &[(label, w)]);
         figures.extend([fp, fr]);
         if track.full_diagnostics() {
