@@ -6,6 +6,7 @@
 
 pub mod auth;
 pub mod cache;
+pub mod challenge;
 pub mod cli;
 pub mod clock;
 pub mod config;
@@ -17,6 +18,7 @@ pub mod figures;
 pub mod ground_truths;
 pub mod http;
 pub mod leaderboard;
+pub mod markdown;
 pub mod metrics;
 pub mod names;
 pub mod pages;
@@ -67,6 +69,7 @@ fn compression()
             .is_some_and(|t| {
                 t.starts_with("text/")
                     || t.starts_with("application/json")
+                    || t.starts_with("application/atom+xml")
                     || t.starts_with("image/svg+xml")
             })
     };

@@ -212,7 +212,8 @@ pub async fn expected(state: &AppState, track_id: i64) -> ApiResult<Vec<Expected
 /// the track.
 ///
 /// # Errors
-/// 404 track, 429 too many uploads or over the quota, 409 outside the window.
+/// 404 track, 429 too many uploads or over the quota, 409 outside the window, 403 rules not
+/// accepted.
 pub async fn admit(state: &AppState, who: &TeamMember, slug: &str) -> ApiResult<TrackRow> {
     let track = visible_track(state, slug, who.user.is_organiser).await?;
     state
@@ -220,6 +221,7 @@ pub async fn admit(state: &AppState, who: &TeamMember, slug: &str) -> ApiResult<
         .check(crate::ratelimit::UPLOAD, &format!("team {}", who.team.id))
         .await?;
     check_window(&track, state.now())?;
+    crate::challenge::check_rules(state, who, &track).await?;
     check_quota(&state.db, &track, who.team.id, state.now()).await?;
     Ok(track)
 }

@@ -59,6 +59,14 @@ pub struct TrackSettings {
     pub robustness_mode: Option<RobustnessMode>,
     pub primary_metric: Option<PrimaryMetric>,
     pub counted_entry: Option<CountedEntry>,
+    /// Markdown texts of the track (rendered and sanitised on the pages): its overview (above
+    /// the table), rules, how it is evaluated, and how to submit.
+    pub overview: Option<String>,
+    pub rules: Option<String>,
+    pub evaluation: Option<String>,
+    pub submission: Option<String>,
+    /// Teams must accept the track's rules once before an upload (403 `rules_not_accepted`).
+    pub require_rules: Option<bool>,
     #[serde(default, with = "double_option")]
     pub daily_limit: Option<Option<i64>>,
     #[serde(default, with = "double_option")]
@@ -117,6 +125,18 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
     if let Some(v) = s.modality {
         t.modality = v;
     }
+    for (field, value, slot) in [
+        ("overview", s.overview, &mut t.overview),
+        ("rules", s.rules, &mut t.rules),
+        ("evaluation", s.evaluation, &mut t.evaluation),
+        ("submission", s.submission, &mut t.submission_text),
+    ] {
+        if let Some(v) = value {
+            crate::markdown::check_length(field, &v)?;
+            *slot = v;
+        }
+    }
+    t.require_rules = s.require_rules.unwrap_or(t.require_rules);
     t.visibility = s.visibility.unwrap_or(t.visibility);
     t.leaderboard_visibility = s.leaderboard_visibility.unwrap_or(t.leaderboard_visibility);
     t.diagnostics = s.diagnostics.unwrap_or(t.diagnostics);
@@ -308,6 +328,11 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         max_poses: i64::try_from(p.max_poses).unwrap_or(2_000_000),
         min_coverage: DEFAULT_MIN_COVERAGE,
         robustness_mode: p.robustness_mode,
+        overview: String::new(),
+        rules: String::new(),
+        evaluation: String::new(),
+        submission_text: String::new(),
+        require_rules: false,
         created_at: now,
     }
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 use common::{Multipart, T0, TestApp, data, zip_with};
-use serde_json::json;
+use serde_json::{Value, json};
 use slamboard_evaluator::formats::{Format, parse_path};
 use slamboard_evaluator::{Params, evaluate};
 use slamboard_server::queue::{Outcome, QueueError};
@@ -3804,4 +3804,329 @@ async fn the_demo_has_participants_and_baselines_categories_that_differ_and_a_sa
         "{text}"
     );
     assert!(!text.contains("1305031"), "nothing of the ground truth");
+}
+
+#[tokio::test]
+async fn the_challenge_s_texts_render_sanitised_and_its_timeline_is_checked_and_sorted() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let attack = "**bold** <script>alert(1)</script> [x](javascript:alert(1)) <img src=x onerror=alert(1)> <a href=\"https://e.example\" onclick=\"alert(1)\">e</a>";
+    let day = 86_400_000;
+    let r = app
+        .json(
+            "PATCH",
+            "/api/v1/challenge",
+            Some(&org),
+            json!({
+                "name": "SubT-MRS SLAM Challenge",
+                "overview": format!("# Welcome\n\n{attack}"),
+                "rules": "1. One account per team.\n2. No ground truth.",
+                "evaluation": "ATE after **SE(3)** alignment.",
+                "submission": "Zip of `<sequence>.txt` files.",
+                "timeline": [
+                    {"at": slamboard_server::clock::rfc3339(T0 + 10 * day), "title": "Submissions close"},
+                    {"at": "2026-03-02T02:00:00+02:00", "title": "Submissions open"},
+                ],
+            }),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    let c = r.json();
+    assert_eq!(
+        c["timeline"][0]["title"], "Submissions open",
+        "sorted by time"
+    );
+    assert_eq!(c["timeline"][0]["at"], "2026-03-02T00:00:00.000Z", "in UTC");
+    assert_eq!(app.get("/api/v1/challenge", None).await.json(), c);
+    let home = app.get("/", None).await.text();
+    assert!(home.contains("<h1>SubT-MRS SLAM Challenge</h1>"), "{home}");
+    assert!(home.contains("<strong>bold</strong>") && home.contains("<h1>Welcome</h1>"));
+    let lower = home.to_ascii_lowercase();
+    for bad in ["<script>alert", "javascript:", "onerror", "onclick", "<img"] {
+        assert!(!lower.contains(bad), "{bad} in the home page");
+    }
+    assert!(home.contains(r#"rel="nofollow noopener noreferrer""#));
+    let text = visible(&home);
+    assert!(
+        text.contains("Next: Submissions open, 2026-03-02 00:00 UTC (in 12 hours)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("Timeline 2026-03-02 00:00 UTC (in 12 hours) Submissions open"),
+        "{text}"
+    );
+    let rules = visible(&app.get("/rules", None).await.text());
+    assert!(
+        rules.contains("One account per team.") && rules.contains("No ground truth."),
+        "{rules}"
+    );
+    let evaluation = app.get("/evaluation", None).await.text();
+    assert!(
+        evaluation.contains("<strong>SE(3)</strong>")
+            && evaluation.contains("<code>&lt;sequence&gt;.txt</code>"),
+        "{evaluation}"
+    );
+    // Bad input: a line-exact message, nothing saved.
+    for (body, needle) in [
+        (
+            json!({"timeline": [{"at": "next friday", "title": "x"}]}),
+            "timeline[0].at",
+        ),
+        (
+            json!({"timeline": [{"at": "2026-03-02T00:00:00Z", "title": ""}]}),
+            "timeline[0].title must be 1 to 200",
+        ),
+        (json!({"name": "x".repeat(201)}), "name must be 1 to 200"),
+        (
+            json!({"rules": "x".repeat(50_001)}),
+            "rules must be at most 50000",
+        ),
+    ] {
+        let r = app
+            .json("PATCH", "/api/v1/challenge", Some(&org), body)
+            .await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+        assert!(r.error().1.contains(needle), "{}", r.text());
+    }
+    let r = app
+        .json(
+            "PATCH",
+            "/api/v1/challenge",
+            Some(&org),
+            json!({"banner": "x"}),
+        )
+        .await;
+    assert!(r.status.is_client_error(), "unknown fields are refused");
+    assert_eq!(
+        app.get("/api/v1/challenge", None).await.json(),
+        c,
+        "unchanged"
+    );
+    // A track's texts: above its table, sanitised the same way.
+    let r = app
+        .json(
+            "PATCH",
+            "/api/v1/tracks/t",
+            Some(&org),
+            json!({"overview": format!("Tunnels. {attack}"), "rules": "Track rule **A**."}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(r.json()["rules"], "Track rule **A**.");
+    let page = app.get("/tracks/t", None).await.text();
+    assert!(page.contains(r#"id="track-overview""#) && page.contains("<strong>bold</strong>"));
+    assert!(!page.to_ascii_lowercase().contains("<script>alert"));
+    assert!(visible(&app.get("/rules", None).await.text()).contains("Track rule A"));
+}
+
+#[tokio::test]
+async fn rules_must_be_accepted_once_per_team_before_an_upload_where_a_track_requires_it() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app
+        .standard_track(&org, json!({"require_rules": true}))
+        .await;
+    let (a, invite) = app.team("alice", "Alpha").await;
+    let r = app.submit(&a, &track, &[("fr1", FR1_EST)], "early").await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN, "{}", r.text());
+    let (code, message) = r.error();
+    assert_eq!(code, "rules_not_accepted");
+    assert!(
+        message.contains("/api/v1/tracks/t/accept-rules"),
+        "{message}"
+    );
+    assert_eq!(app.count("submissions").await, 0);
+    let r = app
+        .json("POST", "/api/v1/tracks/t/accept-rules", Some(&a), json!({}))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(r.json()["accepted_by"], "alice");
+    assert_eq!(
+        app.submit(&a, &track, &[("fr1", FR1_EST)], "after")
+            .await
+            .status,
+        StatusCode::ACCEPTED
+    );
+    // A second member of the team: already accepted, by alice.
+    let r = app
+        .json(
+            "POST",
+            "/api/v1/register",
+            None,
+            json!({"username": "amy", "password": "a-long-password", "team": "Alpha", "invite": invite}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let amy = app.token("amy", "a-long-password").await;
+    let again = app
+        .json(
+            "POST",
+            "/api/v1/tracks/t/accept-rules",
+            Some(&amy),
+            json!({}),
+        )
+        .await
+        .json();
+    assert_eq!(again["accepted_by"], "alice", "the first acceptance counts");
+    // Organisers see who accepted when; a team does not.
+    let list = app
+        .get("/api/v1/tracks/t/rules-acceptances", Some(&org))
+        .await
+        .json();
+    assert_eq!(list.as_array().map(Vec::len), Some(1), "{list}");
+    assert_eq!(list[0]["team"], "Alpha");
+    assert_eq!(
+        app.get("/api/v1/tracks/t/rules-acceptances", Some(&a))
+            .await
+            .status,
+        StatusCode::FORBIDDEN
+    );
+    // Another team in the browser: the form asks first and is disabled until then.
+    app.team("bob", "Beta").await;
+    let cookie = app.login_cookie("bob", "a-long-password").await;
+    let form = app
+        .get_with_cookie("/tracks/t/submit", &cookie)
+        .await
+        .text();
+    assert!(
+        form.contains(r#"id="accept-rules""#)
+            && form.contains(r#"<fieldset disabled id="submit-fields">"#),
+        "{form}"
+    );
+    let r = app
+        .with_headers(
+            "POST",
+            "/tracks/t/accept-rules",
+            &[("cookie", cookie.clone())],
+            Some("application/x-www-form-urlencoded"),
+            b"accept=yes".to_vec(),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER);
+    let form = app
+        .get_with_cookie("/tracks/t/submit", &cookie)
+        .await
+        .text();
+    assert!(
+        form.contains("Rules accepted for your team.") && form.contains(r#"id="rules-accepted""#)
+    );
+    assert!(!form.contains("<fieldset disabled"), "the form is open now");
+    let admin = app
+        .get_with_cookie(
+            "/admin/tracks/t",
+            &app.login_cookie("org", "organiser-password").await,
+        )
+        .await
+        .text();
+    assert!(
+        visible(&admin).contains("Rules accepted Team Accepted by When Alpha alice"),
+        "{}",
+        visible(&admin)
+    );
+}
+
+#[tokio::test]
+async fn announcements_are_listed_where_they_belong_and_served_as_an_atom_feed() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    app.create_track(
+        &org,
+        json!({"slug": "h", "name": "Hidden", "visibility": "hidden"}),
+    )
+    .await;
+    let post = async |body: Value| {
+        app.json("POST", "/api/v1/announcements", Some(&org), body)
+            .await
+    };
+    let all =
+        post(json!({"title": "Welcome", "body": "Read the **rules**. <script>x()</script>"})).await;
+    assert_eq!(all.status, StatusCode::CREATED, "{}", all.text());
+    let t = post(json!({"title": "fr2 fixed", "body": "New GT for fr2.", "track": "t"})).await;
+    assert_eq!(t.json()["track"], "t");
+    post(json!({"title": "Secret track news", "body": "x", "track": "h"})).await;
+    assert_eq!(
+        post(json!({"title": "", "body": "x"})).await.status,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    assert_eq!(
+        post(json!({"title": "x", "body": "x", "track": "nope"}))
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    let titles = |v: Value| -> Vec<String> {
+        v.as_array()
+            .expect("list")
+            .iter()
+            .filter_map(|a| a["title"].as_str().map(str::to_owned))
+            .collect()
+    };
+    assert_eq!(
+        titles(app.get("/api/v1/announcements", None).await.json()),
+        ["fr2 fixed", "Welcome"],
+        "newest first; nothing of a hidden track"
+    );
+    assert_eq!(
+        titles(app.get("/api/v1/announcements", Some(&org)).await.json()).len(),
+        3
+    );
+    assert_eq!(
+        titles(app.get("/api/v1/announcements?track=t", None).await.json()),
+        ["fr2 fixed", "Welcome"]
+    );
+    let home = app.get("/", None).await.text();
+    assert!(
+        home.contains("Welcome")
+            && home.contains("<strong>rules</strong>")
+            && !home.contains("<script>x()")
+    );
+    assert!(
+        app.get("/tracks/t", None)
+            .await
+            .text()
+            .contains("New GT for fr2.")
+    );
+    // The feed: Atom that a reader parses, with the public announcements only.
+    let r = app.get("/announcements.atom", None).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert!(
+        r.headers["content-type"]
+            .to_str()
+            .unwrap_or("")
+            .starts_with("application/atom+xml")
+    );
+    let feed = atom_syndication::Feed::read_from(&r.body[..]).expect("an Atom feed");
+    let entries: Vec<&str> = feed.entries().iter().map(|e| e.title().as_str()).collect();
+    assert_eq!(entries, ["fr2 fixed", "Welcome"]);
+    let welcome = &feed.entries()[1];
+    assert!(
+        welcome.id().starts_with("http://")
+            && welcome
+                .id()
+                .ends_with(&format!("/announcements/{}", all.json()["id"]))
+    );
+    let html = welcome.content().and_then(|c| c.value()).unwrap_or("");
+    assert!(
+        html.contains("<strong>rules</strong>") && !html.contains("<script"),
+        "{html}"
+    );
+    assert!(feed.links().iter().any(|l| l.rel() == "self"));
+    // Deleted: gone from the list and the feed.
+    let id = all.json()["id"].as_i64().expect("id");
+    let r = app
+        .raw(
+            "DELETE",
+            &format!("/api/v1/announcements/{id}"),
+            Some(&org),
+            "application/json",
+            Vec::new(),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(
+        titles(app.get("/api/v1/announcements", None).await.json()),
+        ["fr2 fixed"]
+    );
 }

@@ -156,6 +156,19 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         .json()["id"]
         .as_i64()
         .expect("id");
+    let announcement = async || {
+        app.json(
+            "POST",
+            "/api/v1/announcements",
+            Some(&org),
+            json!({"title": "t", "body": "b"}),
+        )
+        .await
+        .json()["id"]
+            .as_i64()
+            .expect("announcement id")
+    };
+    let (api_news, page_news) = (announcement().await, announcement().await);
     let lease = || json_body(json!({"submission_id": "0".repeat(24), "lease_token": 1}));
     let bearer = [None, Some(b.clone()), Some(a.clone()), Some(org.clone())];
     let cookies = [
@@ -377,6 +390,70 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             [401, 403, 403, 200],
         ),
         row(
+            "GET",
+            "/api/v1/challenge",
+            "/api/v1/challenge",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "PATCH",
+            "/api/v1/challenge",
+            "/api/v1/challenge",
+            false,
+            json_body(json!({"name": "Matrix challenge"})),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/announcements",
+            "/api/v1/announcements",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/announcements",
+            "/api/v1/announcements",
+            false,
+            json_body(json!({"title": "News", "body": "*text*"})),
+            [401, 403, 403, 201],
+        ),
+        row(
+            "DELETE",
+            "/api/v1/announcements/{id}",
+            format!("/api/v1/announcements/{api_news}"),
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/accept-rules",
+            "/api/v1/tracks/t/accept-rules",
+            false,
+            none(),
+            [401, 200, 200, 403],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/accept-rules",
+            "/api/v1/tracks/h/accept-rules",
+            false,
+            none(),
+            [401, 404, 404, 403],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/rules-acceptances",
+            "/api/v1/tracks/t/rules-acceptances",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
             "DELETE",
             "/api/v1/worker-tokens/{id}",
             format!("/api/v1/worker-tokens/{spare_worker}"),
@@ -559,6 +636,62 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [303, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/rules",
+            "/rules",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/evaluation",
+            "/evaluation",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/announcements.atom",
+            "/announcements.atom",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/tracks/{track}/accept-rules",
+            "/tracks/t/accept-rules",
+            true,
+            form(|_| "accept=yes".to_owned()),
+            [303, 303, 303, 403],
+        ),
+        row(
+            "POST",
+            "/admin/challenge",
+            "/admin/challenge",
+            true,
+            form(|r| format!("name=Page+{r}")),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/announcements",
+            "/admin/announcements",
+            true,
+            form(|r| format!("title=From+{r}&body=x")),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/announcements/{id}/delete",
+            format!("/admin/announcements/{page_news}/delete"),
+            true,
+            none(),
+            [303, 403, 403, 303],
         ),
         row(
             "POST",

@@ -114,6 +114,11 @@ pub const TABLES: &[Table] = &[
             ("created_at", Int),
             ("min_coverage", Real),
             ("robustness_mode", Text),
+            ("overview", Text),
+            ("rules", Text),
+            ("evaluation", Text),
+            ("submission_text", Text),
+            ("require_rules", Bool),
         ],
         order: "id",
         identity: Some("id"),
@@ -265,6 +270,30 @@ pub const TABLES: &[Table] = &[
         columns: &[("key", Text), ("tat_ms", Int)],
         order: "key",
         identity: None,
+    },
+    Table {
+        name: "rules_acceptances",
+        columns: &[
+            ("team_id", Int),
+            ("track_id", Int),
+            ("user_id", Int),
+            ("accepted_at", Int),
+        ],
+        order: "team_id, track_id",
+        identity: None,
+    },
+    Table {
+        name: "announcements",
+        columns: &[
+            ("id", Int),
+            ("track_id", Int),
+            ("title", Text),
+            ("body", Text),
+            ("created_by", Int),
+            ("created_at", Int),
+        ],
+        order: "id",
+        identity: Some("id"),
     },
 ];
 

@@ -52,11 +52,13 @@ macro_rules! dual {
     };
 }
 
+pub mod announcements;
 pub mod copy;
 pub mod jobs;
 pub mod lifecycle;
 pub mod rate_limits;
 pub mod results;
+pub mod rules;
 pub mod sequences;
 pub mod sessions;
 pub mod settings;

@@ -34,6 +34,14 @@ pub struct TrackRow {
     /// SPEC 3.6's robustness or an official script's (COMPAT.md).
     #[sqlx(try_from = "String")]
     pub robustness_mode: RobustnessMode,
+    /// Markdown shown on the track page, `/rules` and `/evaluation`.
+    pub overview: String,
+    pub rules: String,
+    pub evaluation: String,
+    /// How to submit (API field `submission`).
+    pub submission_text: String,
+    /// Teams must accept the rules before an upload.
+    pub require_rules: bool,
     pub created_at: i64,
 }
 
@@ -70,7 +78,7 @@ impl TrackRow {
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, created_at", " FROM tracks ", $tail)
     };
 }
 
@@ -97,7 +105,8 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     dual!(ex, sqlx::query(
         "UPDATE tracks SET name = $1, description = $2, modality = $3, opens_at = $4, closes_at = $5, visibility = $6, \
          leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
-         averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20 WHERE id = $21",
+         averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20, \
+         overview = $21, rules = $22, evaluation = $23, submission_text = $24, require_rules = $25 WHERE id = $26",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -119,6 +128,11 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     .bind(t.max_poses)
     .bind(t.min_coverage)
     .bind(t.robustness_mode.name())
+    .bind(&t.overview)
+    .bind(&t.rules)
+    .bind(&t.evaluation)
+    .bind(&t.submission_text)
+    .bind(t.require_rules)
     .bind(t.id), execute)?;
     Ok(())
 }

@@ -62,7 +62,37 @@ async fn index_page(
         .map(|t| minijinja::context! { id => t.id, name => t.name, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
         .collect();
     let form = refused.as_ref().map(|r| r.form);
+    let mut challenge = crate::challenge::get(state).await?;
+    let mut timeline_text = challenge
+        .timeline
+        .iter()
+        .map(|e| format!("{} {}", e.at, e.title))
+        .collect::<Vec<_>>()
+        .join("\n");
+    if let Some(r) = refused.as_ref().filter(|r| r.form == "challenge") {
+        for (k, slot) in [
+            ("name", &mut challenge.name),
+            ("overview", &mut challenge.overview),
+            ("rules", &mut challenge.rules),
+            ("evaluation", &mut challenge.evaluation),
+            ("submission", &mut challenge.submission),
+            ("timeline", &mut timeline_text),
+        ] {
+            if let Some(v) = r.typed.get(k) {
+                slot.clone_from(v);
+            }
+        }
+    }
+    let news: Vec<_> = crate::db::announcements::list(&state.db, None, true, 50)
+        .await?
+        .into_iter()
+        .map(|a| minijinja::context! { id => a.id, title => a.title, track => a.track_slug, at => a.created_at })
+        .collect();
     let ctx = minijinja::context! {
+        challenge => challenge,
+        timeline_text => timeline_text,
+        announcements => news,
+        announcement => refused.as_ref().filter(|r| r.form == "announcement").map(|r| r.typed.clone()).unwrap_or_default(),
         tracks => all, counts => counts, jobs => recent, workers => workers, new_worker_token => new_worker_token, notice => notice,
         error => refused.as_ref().map(|r| r.message.clone()),
         error_form => form,
@@ -139,6 +169,11 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         total_limit: clearable_int("total_limit")?,
         opens_at: clearable_text("opens_at"),
         closes_at: clearable_text("closes_at"),
+        overview: f.get("overview").cloned(),
+        rules: f.get("rules").cloned(),
+        evaluation: f.get("evaluation").cloned(),
+        submission: f.get("submission").cloned(),
+        require_rules: choice(f, "require_rules")?,
     })
 }
 
@@ -225,6 +260,11 @@ const SETTINGS_FIELDS: &[&str] = &[
     "total_limit",
     "opens_at",
     "closes_at",
+    "overview",
+    "rules",
+    "evaluation",
+    "submission",
+    "require_rules",
 ];
 
 /// `1 submission`, `3 submissions`.
@@ -267,7 +307,14 @@ async fn track_page(
         "max_poses": t.max_poses, "min_coverage": t.min_coverage, "robustness_mode": t.robustness_mode,
         "robustness_max": format!("{:.4}", t.robustness_mode.max_score()), "primary_metric": t.primary_metric, "counted_entry": t.counted_entry,
         "daily_limit": t.daily_limit, "total_limit": t.total_limit, "opens_at": fmt_time(t.opens_at), "closes_at": fmt_time(t.closes_at),
+        "overview": t.overview, "rules": t.rules, "evaluation": t.evaluation, "submission": t.submission_text,
+        "require_rules": t.require_rules.to_string(),
     });
+    let acceptances: Vec<_> = crate::db::rules::of_track(&state.db, t.id)
+        .await?
+        .into_iter()
+        .map(|a| minijinja::context! { team => a.team, by => a.username, at => a.accepted_at })
+        .collect();
     // A refused settings form shows what was typed, not what is stored.
     if let Some(r) = refused.as_ref().filter(|r| r.form == "settings") {
         for f in SETTINGS_FIELDS {
@@ -280,6 +327,7 @@ async fn track_page(
         track => track,
         notice => notice,
         rescorable => rescorable,
+        acceptances => acceptances,
         sequences => seqs,
         submissions => subs,
         error => refused.as_ref().map(|r| r.message.clone()),
@@ -456,6 +504,112 @@ pub async fn revoke_worker_token(
     user.require_organiser()?;
     crate::db::worker_tokens::revoke(&state.db, id, state.now()).await?;
     user.stash(&state, "notice", "Worker token revoked.")
+        .await?;
+    Ok(see_other("/admin"))
+}
+
+/// The timeline box of the challenge form: one event a line, `<RFC 3339 time> <title>`.
+///
+/// # Errors
+/// 422 naming the line.
+fn timeline_from(text: &str) -> Result<Vec<crate::challenge::TimelineEvent>, ApiError> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, line)| {
+            let (at, title) = line.trim().split_once(char::is_whitespace).ok_or_else(|| {
+                ApiError::Unprocessable(format!(
+                    "timeline line {}: write '<time> <title>', e.g. '2026-12-31T23:59:00Z Submissions close'",
+                    i + 1
+                ))
+            })?;
+            Ok(crate::challenge::TimelineEvent {
+                at: at.to_owned(),
+                title: title.trim().to_owned(),
+            })
+        })
+        .collect()
+}
+
+const CHALLENGE_FIELDS: &[&str] = &[
+    "name",
+    "overview",
+    "rules",
+    "evaluation",
+    "submission",
+    "timeline",
+];
+
+/// `POST /admin/challenge`: the challenge's name, texts and timeline.
+pub async fn update_challenge(
+    State(state): State<AppState>,
+    user: PageUser,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    user.require_organiser()?;
+    let result = async {
+        let patch = crate::challenge::ChallengePatch {
+            name: text(&f, "name"),
+            overview: f.get("overview").cloned(),
+            rules: f.get("rules").cloned(),
+            evaluation: f.get("evaluation").cloned(),
+            submission: f.get("submission").cloned(),
+            timeline: f.get("timeline").map(|t| timeline_from(t)).transpose()?,
+        };
+        crate::challenge::update(&state, patch).await
+    }
+    .await;
+    match result {
+        Ok(_) => {
+            user.stash(&state, "notice", "Challenge saved.").await?;
+            Ok(see_other("/admin"))
+        }
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
+        Err(e) => {
+            let refusal = Refusal::new("challenge", &e, CHALLENGE_FIELDS, f);
+            index_page(&state, &user, Some(refusal), None, None).await
+        }
+    }
+}
+
+/// `POST /admin/announcements`.
+pub async fn announce(
+    State(state): State<AppState>,
+    user: PageUser,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    let org = user.require_organiser()?;
+    let new = crate::challenge::NewAnnouncement {
+        title: text(&f, "title").unwrap_or_default(),
+        body: f.get("body").cloned().unwrap_or_default(),
+        track: text(&f, "track").filter(|t| !t.is_empty()),
+    };
+    match crate::challenge::announce(&state, org.id, new).await {
+        Ok(a) => {
+            let notice = format!("Announcement \"{}\" posted.", a.title);
+            user.stash(&state, "notice", &notice).await?;
+            Ok(see_other("/admin"))
+        }
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
+        Err(e) => {
+            let refusal = Refusal::new("announcement", &e, &["title", "body", "track"], f);
+            index_page(&state, &user, Some(refusal), None, None).await
+        }
+    }
+}
+
+/// `POST /admin/announcements/{id}/delete`.
+pub async fn delete_announcement(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<i64>,
+) -> PageResult {
+    user.require_organiser()?;
+    if !crate::db::announcements::delete(&state.db, id).await? {
+        return Err(ApiError::not_found("announcement").into());
+    }
+    state.boards.bump();
+    user.stash(&state, "notice", "Announcement deleted.")
         .await?;
     Ok(see_other("/admin"))
 }

@@ -9,6 +9,7 @@
 
 pub mod account;
 pub mod admin;
+pub mod challenge;
 pub mod plots;
 pub mod public;
 pub mod team;
@@ -51,6 +52,10 @@ fn templates() -> &'static Environment<'static> {
             (
                 "home.html",
                 include_str!("../../../web/templates/home.html"),
+            ),
+            (
+                "text.html",
+                include_str!("../../../web/templates/text.html"),
             ),
             (
                 "track.html",
@@ -614,6 +619,15 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
     vec![
         ("GET", "/", false, get(public::home)),
         ("GET", "/tracks/{track}", false, get(public::track)),
+        ("GET", "/rules", false, get(challenge::rules)),
+        ("GET", "/evaluation", false, get(challenge::evaluation)),
+        ("GET", "/announcements.atom", false, get(challenge::feed)),
+        (
+            "POST",
+            "/tracks/{track}/accept-rules",
+            false,
+            post(challenge::accept),
+        ),
         (
             "GET",
             "/tracks/{track}/entries/{id}",
@@ -656,6 +670,19 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/admin", false, get(admin::index)),
         ("POST", "/admin/tracks", false, post(admin::create_track)),
+        (
+            "POST",
+            "/admin/challenge",
+            false,
+            post(admin::update_challenge),
+        ),
+        ("POST", "/admin/announcements", false, post(admin::announce)),
+        (
+            "POST",
+            "/admin/announcements/{id}/delete",
+            false,
+            post(admin::delete_announcement),
+        ),
         ("GET", "/admin/tracks/{track}", false, get(admin::track)),
         (
             "POST",

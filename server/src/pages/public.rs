@@ -7,8 +7,8 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 
 use super::{PageError, PageResult, PageUser, plots, render};
+use crate::db::tracks;
 use crate::db::tracks::TrackRow;
-use crate::db::{settings, tracks};
 use crate::domain::PrimaryMetric;
 use crate::error::ApiError;
 use crate::leaderboard::{Board, grouped, rows, shown, shows_leaderboard};
@@ -49,9 +49,8 @@ struct TrackCard {
 
 /// `GET /`: the challenge, its tracks with deadlines and top entries.
 pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
-    let title = settings::get(&state.db, "challenge_name")
-        .await?
-        .unwrap_or_else(|| "slamboard SLAM challenge".into());
+    let challenge = crate::challenge::get(&state).await?;
+    let title = challenge.name.clone();
     let mut cards = Vec::new();
     for t in tracks::list(&state.db, user.is_organiser()).await? {
         let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
@@ -93,10 +92,26 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
             leaderboard_hidden: !leaderboard_public,
         });
     }
+    let now = user.now;
+    let next = crate::challenge::next_event(&challenge.timeline, now).map(|(at, e)| {
+        minijinja::context! { title => e.title, at => at, iso => crate::clock::rfc3339(at), left => crate::clock::countdown(at - now) }
+    });
+    let timeline: Vec<_> = challenge
+        .timeline
+        .iter()
+        .map(|e| {
+            let at = crate::clock::parse_rfc3339(&e.at).unwrap_or_default();
+            minijinja::context! { title => e.title, at => at, past => at <= now }
+        })
+        .collect();
+    let news = crate::pages::challenge::for_page(&state, None, user.is_organiser(), 5).await?;
     Ok(render(
         "home.html",
         &user,
-        minijinja::context! { title => title, tracks => cards },
+        minijinja::context! {
+            title => title, tracks => cards, timeline => timeline, next => next, announcements => news,
+            overview => minijinja::Value::from_safe_string(crate::markdown::render(&challenge.overview)),
+        },
     )?
     .into_response())
 }
@@ -370,7 +385,18 @@ async fn track_page(
         rot.push((label, w));
     }
     let figures = (!ranked.is_empty()).then(|| plots::f1_figures(t.robustness_mode, &pos, &rot));
+    let md = |text: &str| {
+        (!text.trim().is_empty())
+            .then(|| minijinja::Value::from_safe_string(crate::markdown::render(text)))
+    };
+    let texts = minijinja::context! {
+        overview => md(&t.overview), rules => md(&t.rules), evaluation => md(&t.evaluation),
+        submission => md(&t.submission_text), require_rules => t.require_rules,
+    };
+    let news = crate::pages::challenge::for_page(state, Some(t.id), user.is_organiser(), 5).await?;
     let ctx = minijinja::context! {
+        texts => texts,
+        announcements => news,
         track => minijinja::context! {
             slug => t.slug, name => t.name, description => t.description, modality => t.modality,
             opens_at => t.opens_at, closes_at => t.closes_at, primary_metric => t.primary_metric,

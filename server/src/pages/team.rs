@@ -110,6 +110,7 @@ async fn form_page(
     slug: &str,
     error: Option<String>,
     values: serde_json::Value,
+    notice: Option<String>,
 ) -> PageResult<axum::response::Html<String>> {
     let who = user.require_team()?;
     let t = visible_track(state, slug, who.user.is_organiser).await?;
@@ -139,7 +140,13 @@ async fn form_page(
     } else {
         None
     };
-    let disabled = closed.is_some() || used_up.is_some();
+    let accepted = if t.require_rules {
+        crate::db::rules::of_team(&state.db, who.team.id, t.id).await?
+    } else {
+        None
+    };
+    let rules_needed = t.require_rules && accepted.is_none();
+    let disabled = closed.is_some() || used_up.is_some() || rules_needed;
     let ctx = minijinja::context! {
         track => minijinja::context! { slug => t.slug, name => t.name },
         sequences => seqs.iter().map(|s| s.slug.clone()).collect::<Vec<_>>(),
@@ -147,6 +154,9 @@ async fn form_page(
         total_left => total_left,
         used_up => used_up,
         disabled => disabled,
+        rules_needed => rules_needed,
+        accepted => accepted.map(|a| minijinja::context! { by => a.username, at => a.accepted_at }),
+        notice => notice,
         closes_at => t.closes_at.filter(|&c| c > now),
         choices => choices(&values),
         failed_count => failed_count,
@@ -164,9 +174,12 @@ pub async fn submit_form(
     user: PageUser,
     Path(slug): Path<String>,
 ) -> PageResult {
-    Ok(form_page(&state, &user, &slug, None, serde_json::json!({}))
-        .await?
-        .into_response())
+    let notice = user.take_stash(&state, "notice").await?;
+    Ok(
+        form_page(&state, &user, &slug, None, serde_json::json!({}), notice)
+            .await?
+            .into_response(),
+    )
 }
 
 /// `POST /tracks/{track}/submit` (multipart): on success to the submission's page; on error
@@ -186,7 +199,14 @@ pub async fn submit(
         }
         Err(e) => {
             let (status, _) = e.status_and_code();
-            let page = form_page(&state, &user, &slug, Some(e.public_message()), json!({}));
+            let page = form_page(
+                &state,
+                &user,
+                &slug,
+                Some(e.public_message()),
+                json!({}),
+                None,
+            );
             return Ok((status, page.await?).into_response());
         }
     };
@@ -211,6 +231,7 @@ pub async fn submit(
                     &slug,
                     Some(e.public_message()),
                     values.into(),
+                    None,
                 )
                 .await?,
             )

@@ -2,6 +2,7 @@
 
 pub mod accounts;
 pub mod admin;
+pub mod challenge;
 pub mod leaderboard;
 pub mod metrics;
 pub mod submissions;
@@ -164,6 +165,13 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(POST "/api/v1/worker/complete" => worker::complete, "workers", Worker, LJ(named::<crate::queue::protocol::Completion>), 200 => named::<crate::queue::protocol::LeaseAnswer>, "Store the outcome of a held job (once; a repeat is ok: false); 409 when the lease is stale"),
         route!(POST "/api/v1/worker/release" => worker::release, "workers", Worker, J(named::<crate::queue::protocol::LeaseRef>), 200 => named::<crate::queue::protocol::LeaseAnswer>, "Give a held job back to the queue without using up its attempt"),
         route!(GET "/api/v1/worker/files/{sha256}" => worker::file, "workers", Worker, N, 200 => object, "A file (upload or ground truth) of the job this worker holds, while it holds it", also &[BINARY]),
+        route!(GET "/api/v1/challenge" => challenge::show, "challenge", Anyone, N, 200 => named::<crate::challenge::Challenge>, "The challenge: name, Markdown texts (overview, rules, evaluation, submission) and timeline"),
+        route!(PATCH "/api/v1/challenge" => challenge::update, "organisers", Organiser, J(named::<crate::challenge::ChallengePatch>), 200 => named::<crate::challenge::Challenge>, "Edit the challenge's name, texts or timeline"),
+        route!(GET "/api/v1/announcements" => challenge::list, "challenge", Anyone, N, 200 => list::<crate::challenge::Announcement>, "Announcements, newest first; ?track= for one track's and the challenge's"),
+        route!(POST "/api/v1/announcements" => challenge::create, "organisers", Organiser, J(named::<crate::challenge::NewAnnouncement>), 201 => named::<crate::challenge::Announcement>, "Post an announcement (Markdown; optionally for one track)"),
+        route!(DELETE "/api/v1/announcements/{id}" => challenge::delete, "organisers", Organiser, N, 200 => named::<challenge::Deleted>, "Delete an announcement"),
+        route!(POST "/api/v1/tracks/{track}/accept-rules" => challenge::accept, "submissions", TeamMember, N, 200 => named::<challenge::RulesAccepted>, "Accept the track's rules for the caller's team (once; needed where the track requires it)"),
+        route!(GET "/api/v1/tracks/{track}/rules-acceptances" => challenge::acceptances, "organisers", Organiser, N, 200 => list::<challenge::RulesAccepted>, "Who accepted the track's rules for which team, when"),
         route!(GET "/api/openapi.json" => openapi_json, "service", Anyone, N, 200 => object, "This document"),
     ]
 }

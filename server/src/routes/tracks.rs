@@ -81,6 +81,12 @@ pub struct TrackResponse {
     pub robustness_max: f64,
     pub daily_limit: Option<i64>,
     pub total_limit: Option<i64>,
+    /// The track's Markdown texts, as written.
+    pub overview: String,
+    pub rules: String,
+    pub evaluation: String,
+    pub submission: String,
+    pub require_rules: bool,
     pub sequences: Vec<SequenceResponse>,
 }
 
@@ -119,6 +125,11 @@ impl TrackResponse {
             },
             daily_limit: t.daily_limit,
             total_limit: t.total_limit,
+            overview: t.overview.clone(),
+            rules: t.rules.clone(),
+            evaluation: t.evaluation.clone(),
+            submission: t.submission_text.clone(),
+            require_rules: t.require_rules,
             sequences: seqs
                 .iter()
                 .map(|s| SequenceResponse::new(s, t, organiser))
