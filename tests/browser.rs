@@ -755,3 +755,96 @@ async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices
     })
     .await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_challenge_pages_show_overview_timeline_rules_evaluation_and_announcements() {
+    run("challenge", true, async |b, app| {
+        let base = &app.base;
+        b.goto(base).await?;
+        ensure(
+            b.text_of("h1")
+                .await?
+                .contains("SubT-MRS-style SLAM challenge"),
+            "the challenge's name",
+        )?;
+        let overview = b.text_of("#overview").await?;
+        ensure(
+            overview.contains("Multi-modal fusion") && b.find_all("#overview li").await?.len() == 3,
+            format!("the overview, rendered: {overview}"),
+        )?;
+        let events = b.find_all("#timeline li").await?.len();
+        ensure(events == 4, format!("{events} timeline events"))?;
+        ensure(
+            b.find_all("#timeline li.past").await?.len() == 2,
+            "two of them past",
+        )?;
+        let next = b.text_of("#countdown").await?;
+        ensure(
+            next.starts_with("Next: Final submissions") && next.contains("(in 2"),
+            format!("countdown: {next}"),
+        )?;
+        ensure(
+            b.text_of("#announcements")
+                .await?
+                .contains("The demo challenge is open"),
+            "the announcement",
+        )?;
+        keep_screenshot(b, "home").await?;
+        b.click("header nav a[href='/rules']").await?;
+        b.wait_for_text("h1", "Rules", Duration::from_secs(10))
+            .await?;
+        ensure(
+            b.text_of("#challenge-text")
+                .await?
+                .contains("One account per person"),
+            "the rules",
+        )?;
+        b.click("header nav a[href='/evaluation']").await?;
+        b.wait_for_text("h1", "Evaluation", Duration::from_secs(10))
+            .await?;
+        let evaluation = b.text_of("#challenge-text").await?;
+        ensure(
+            evaluation.contains("R_p and R_r")
+                && evaluation.contains("How to submit")
+                && evaluation.contains("slamboard submit"),
+            format!("evaluation and how to submit: {evaluation}"),
+        )?;
+        // An organiser posts an announcement for one track; it shows there and on the home page.
+        login(b, base, "org", "organiser-password").await?;
+        b.goto(&format!("{base}/admin")).await?;
+        b.type_into("#announcement-title", "Cave 01 replaced")
+            .await?;
+        b.type_into(
+            "#announcement-body",
+            "The ground truth of **cave-01** was fixed.",
+        )
+        .await?;
+        b.click("#announcement-track option[value='lidar']").await?;
+        b.click("#post-announcement").await?;
+        b.wait_for_text("#notice", "posted", Duration::from_secs(10))
+            .await?;
+        b.goto(&format!("{base}/tracks/lidar")).await?;
+        let news = b.text_of("#announcements").await?;
+        ensure(
+            news.contains("Cave 01 replaced")
+                && news.contains("The ground truth of cave-01 was fixed."),
+            format!("track news: {news}"),
+        )?;
+        b.goto(&format!("{base}/tracks/visual")).await?;
+        ensure(
+            !b.text_of("main").await?.contains("Cave 01 replaced"),
+            "another track's page does not show it",
+        )?;
+        // On a phone: every challenge page fits.
+        b.set_size(390, 844).await?;
+        for (path, name) in [
+            ("/", "home"),
+            ("/rules", "rules"),
+            ("/evaluation", "evaluation"),
+        ] {
+            fits_a_phone(b, base, path, name).await?;
+        }
+        Ok(())
+    })
+    .await;
+}

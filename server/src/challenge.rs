@@ -209,11 +209,15 @@ pub struct NewAnnouncement {
     pub track: Option<String>,
 }
 
-/// Posts an announcement.
+/// Posts an announcement (`by`: the organiser; `None` from the command line).
 ///
 /// # Errors
 /// 422 for a bad title or body, 404 for an unknown track.
-pub async fn announce(state: &AppState, by: i64, new: NewAnnouncement) -> ApiResult<Announcement> {
+pub async fn announce(
+    state: &AppState,
+    by: Option<i64>,
+    new: NewAnnouncement,
+) -> ApiResult<Announcement> {
     check_title("title", &new.title)?;
     if new.body.chars().count() > MAX_ANNOUNCEMENT {
         return Err(ApiError::Unprocessable(format!(

@@ -552,3 +552,82 @@ async fn submit_wait_exits_non_zero_when_the_submission_fails() {
     );
     assert_eq!(r.app.count("submissions").await, 1);
 }
+
+#[test]
+fn admin_challenge_sets_the_texts_and_timeline_shows_them_and_announces() {
+    let dir = tempfile::tempdir().expect("dir");
+    let d = dir.path().to_str().expect("utf-8");
+    let rules = dir.path().join("rules.md");
+    std::fs::write(&rules, "# Rules\n\nOne account per team.\n").expect("rules");
+    let timeline = dir.path().join("timeline.json");
+    std::fs::write(
+        &timeline,
+        r#"[{"at": "2026-12-31T23:59:00Z", "title": "Submissions close"}, {"at": "2026-11-01T00:00:00+01:00", "title": "Open"}]"#,
+    )
+    .expect("timeline");
+    let set = slamboard(&[
+        "admin",
+        "challenge",
+        "--data-dir",
+        d,
+        "set",
+        "--name",
+        "Cave Challenge",
+        "--rules-file",
+        rules.to_str().expect("utf-8"),
+        "--timeline-file",
+        timeline.to_str().expect("utf-8"),
+    ]);
+    let text = String::from_utf8_lossy(&set.stdout).into_owned();
+    assert!(
+        set.status.success(),
+        "{text} {}",
+        String::from_utf8_lossy(&set.stderr)
+    );
+    assert!(
+        text.contains("challenge 'Cave Challenge' saved (2 timeline events)"),
+        "{text}"
+    );
+    let shown = slamboard(&["admin", "challenge", "--data-dir", d, "show"]);
+    let c: serde_json::Value = serde_json::from_slice(&shown.stdout).expect("JSON");
+    assert_eq!(c["name"], "Cave Challenge");
+    assert_eq!(c["rules"], "# Rules\n\nOne account per team.\n");
+    assert_eq!(
+        c["timeline"][0]["at"], "2026-10-31T23:00:00.000Z",
+        "sorted, in UTC"
+    );
+    // A bad timeline: exit 1 with the reason, nothing changed.
+    std::fs::write(&timeline, r#"[{"at": "soon", "title": "x"}]"#).expect("timeline");
+    let bad = slamboard(&[
+        "admin",
+        "challenge",
+        "--data-dir",
+        d,
+        "set",
+        "--timeline-file",
+        timeline.to_str().expect("utf-8"),
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("timeline[0].at"));
+    let body = dir.path().join("news.md");
+    std::fs::write(&body, "The **GT** of fr2 was replaced.").expect("body");
+    let posted = slamboard(&[
+        "admin",
+        "challenge",
+        "--data-dir",
+        d,
+        "announce",
+        "--title",
+        "fr2 replaced",
+        "--body-file",
+        body.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        posted.status.success(),
+        "{}",
+        String::from_utf8_lossy(&posted.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&posted.stdout).contains("announcement 1 posted: fr2 replaced")
+    );
+}

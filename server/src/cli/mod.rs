@@ -144,6 +144,13 @@ pub enum AdminCommand {
         #[command(subcommand)]
         action: WorkerTokenAction,
     },
+    /// The challenge's name, texts and timeline, and its announcements.
+    Challenge {
+        #[command(flatten)]
+        db: DbArgs,
+        #[command(subcommand)]
+        action: ChallengeAction,
+    },
     /// Create a track with the SPEC defaults (edit it further through the API).
     CreateTrack {
         #[command(flatten)]
@@ -154,6 +161,39 @@ pub enum AdminCommand {
         name: String,
         #[arg(long, default_value = "")]
         modality: String,
+    },
+}
+
+/// `slamboard admin challenge ...`.
+#[derive(Debug, Subcommand)]
+pub enum ChallengeAction {
+    /// Print the challenge (name, Markdown texts, timeline) as JSON.
+    Show,
+    /// Change the name, texts (Markdown files) or timeline (a JSON file of
+    /// `[{"at": "2026-12-31T23:59:00Z", "title": "..."}]`); what is not given is kept.
+    Set {
+        #[arg(long)]
+        name: Option<String>,
+        #[arg(long)]
+        overview_file: Option<PathBuf>,
+        #[arg(long)]
+        rules_file: Option<PathBuf>,
+        #[arg(long)]
+        evaluation_file: Option<PathBuf>,
+        #[arg(long)]
+        submission_file: Option<PathBuf>,
+        #[arg(long)]
+        timeline_file: Option<PathBuf>,
+    },
+    /// Post an announcement (its text, Markdown, from a file).
+    Announce {
+        #[arg(long)]
+        title: String,
+        #[arg(long)]
+        body_file: PathBuf,
+        /// For one track only.
+        #[arg(long)]
+        track: Option<String>,
     },
 }
 
@@ -387,7 +427,8 @@ fn admin(args: AdminArgs) -> ExitCode {
         let db = match &args.command {
             AdminCommand::CreateOrganiser { db, .. }
             | AdminCommand::CreateTrack { db, .. }
-            | AdminCommand::WorkerToken { db, .. } => db.config(),
+            | AdminCommand::WorkerToken { db, .. }
+            | AdminCommand::Challenge { db, .. } => db.config(),
         };
         let state = match AppState::open(db, Arc::new(SystemClock)).await {
             Ok(s) => s,
@@ -405,6 +446,7 @@ fn admin(args: AdminArgs) -> ExitCode {
                     .map(|()| format!("organiser '{username}' ready"))
             }
             AdminCommand::WorkerToken { action, .. } => worker_token(&state, action).await,
+            AdminCommand::Challenge { action, .. } => challenge(&state, action).await,
             AdminCommand::CreateTrack {
                 slug,
                 name,
@@ -431,6 +473,66 @@ fn admin(args: AdminArgs) -> ExitCode {
             Err(e) => fail(e.public_message()),
         }
     })
+}
+
+/// `slamboard admin challenge ...`: what to print.
+async fn challenge(
+    state: &AppState,
+    action: ChallengeAction,
+) -> Result<String, crate::error::ApiError> {
+    use crate::error::ApiError;
+    let read = |path: Option<PathBuf>| {
+        path.map(|p| {
+            std::fs::read_to_string(&p)
+                .map_err(|e| ApiError::BadRequest(format!("{}: {e}", p.display())))
+        })
+        .transpose()
+    };
+    match action {
+        ChallengeAction::Show => {
+            let c = crate::challenge::get(state).await?;
+            serde_json::to_string_pretty(&c).map_err(ApiError::internal)
+        }
+        ChallengeAction::Set {
+            name,
+            overview_file,
+            rules_file,
+            evaluation_file,
+            submission_file,
+            timeline_file,
+        } => {
+            let timeline = read(timeline_file)?
+                .map(|t| {
+                    serde_json::from_str(&t)
+                        .map_err(|e| ApiError::Unprocessable(format!("timeline file: {e}")))
+                })
+                .transpose()?;
+            let patch = crate::challenge::ChallengePatch {
+                name,
+                overview: read(overview_file)?,
+                rules: read(rules_file)?,
+                evaluation: read(evaluation_file)?,
+                submission: read(submission_file)?,
+                timeline,
+            };
+            let c = crate::challenge::update(state, patch).await?;
+            Ok(format!(
+                "challenge '{}' saved ({} timeline events)",
+                c.name,
+                c.timeline.len()
+            ))
+        }
+        ChallengeAction::Announce {
+            title,
+            body_file,
+            track,
+        } => {
+            let body = read(Some(body_file))?.unwrap_or_default();
+            let new = crate::challenge::NewAnnouncement { title, body, track };
+            let a = crate::challenge::announce(state, None, new).await?;
+            Ok(format!("announcement {} posted: {}", a.id, a.title))
+        }
+    }
 }
 
 /// `slamboard admin worker-token ...`: what to print.

@@ -19,7 +19,7 @@ pub async fn insert(
     track_id: Option<i64>,
     title: &str,
     body: &str,
-    created_by: i64,
+    created_by: Option<i64>,
     now: i64,
 ) -> Result<i64, sqlx::Error> {
     dual!(ex, sqlx::query_scalar("INSERT INTO announcements (track_id, title, body, created_by, created_at) VALUES ($1, $2, $3, $4, $5) RETURNING id")

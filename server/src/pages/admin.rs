@@ -584,7 +584,7 @@ pub async fn announce(
         body: f.get("body").cloned().unwrap_or_default(),
         track: text(&f, "track").filter(|t| !t.is_empty()),
     };
-    match crate::challenge::announce(&state, org.id, new).await {
+    match crate::challenge::announce(&state, Some(org.id), new).await {
         Ok(a) => {
             let notice = format!("Announcement \"{}\" posted.", a.title);
             user.stash(&state, "notice", &notice).await?;

@@ -56,7 +56,7 @@ pub async fn create(
     org: Organiser,
     JsonBody(new): JsonBody<NewAnnouncement>,
 ) -> ApiResult<(StatusCode, Json<Announcement>)> {
-    let a = challenge::announce(&state, org.user.id, new).await?;
+    let a = challenge::announce(&state, Some(org.user.id), new).await?;
     Ok((StatusCode::CREATED, Json(a)))
 }
 
