@@ -119,6 +119,7 @@ async fn track_with_settings(app: &App, settings: slamboard_server::tracks::Trac
                 upload,
             },
             times: None,
+            split: slamboard_server::domain::Split::Public,
         };
         add_ground_truth(&app.state, &t, new)
             .await

@@ -496,6 +496,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 format: Format::Tum,
                 gt: temp_file(&state.store, &format!("{slug}_gt.txt"), &tum(&gt))?,
                 times: None,
+                split: crate::domain::Split::Public,
             };
             add_ground_truth(state, &track, new).await?;
             gts.push((slug, gt));

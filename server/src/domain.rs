@@ -185,6 +185,34 @@ closed_set! {
     }
 }
 
+closed_set! {
+    /// Which part of a track's test data a sequence belongs to (Kaggle's public / private
+    /// leaderboard): private sequences are shown and ranked only after the reveal.
+    Split {
+        Public = "public",
+        Private = "private",
+    }
+}
+
+closed_set! {
+    /// What the final leaderboard (after the reveal) ranks on.
+    FinalRanking {
+        /// Every sequence, public and private.
+        All = "all",
+        /// The private sequences only.
+        Private = "private",
+    }
+}
+
+closed_set! {
+    /// A leaderboard's phase: `public` ranks on the public sequences only (before the reveal,
+    /// and kept afterwards); `final` on what the track's `final_ranking` says, after the reveal.
+    Phase {
+        Public = "public",
+        Final = "final",
+    }
+}
+
 /// The metadata a team gives with a submission (the columns of the paper's Table 2). This
 /// struct is the one definition of the fields: the row flattens it, the API and the pages
 /// read forms with [`Metadata::from_fields`], and `slamboard submit` takes the same fields as

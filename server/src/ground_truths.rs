@@ -205,6 +205,7 @@ mod tests {
             duration_s: None,
             length_m: 0.0,
             created_at: 0,
+            split: crate::domain::Split::Public,
         }
     }
 

@@ -285,6 +285,7 @@ mod tests {
                 duration_s: None,
                 length_m: if i == 1 { 100.0 } else { 300.0 },
                 created_at: 0,
+                split: crate::domain::Split::Public,
             })
             .collect()
     }

@@ -67,6 +67,12 @@ pub struct TrackSettings {
     pub submission: Option<String>,
     /// Teams must accept the track's rules once before an upload (403 `rules_not_accepted`).
     pub require_rules: Option<bool>,
+    /// When the private sequences are revealed and the final leaderboard opens (RFC 3339;
+    /// `null`: at `closes_at`).
+    #[serde(default, with = "double_option")]
+    pub reveal_at: Option<Option<String>>,
+    /// What the final leaderboard ranks on: `all` sequences (default) or the `private` ones.
+    pub final_ranking: Option<crate::domain::FinalRanking>,
     #[serde(default, with = "double_option")]
     pub daily_limit: Option<Option<i64>>,
     #[serde(default, with = "double_option")]
@@ -176,9 +182,11 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
             *slot = v;
         }
     }
+    t.final_ranking = s.final_ranking.unwrap_or(t.final_ranking);
     for (value, slot) in [
         (s.opens_at, &mut t.opens_at),
         (s.closes_at, &mut t.closes_at),
+        (s.reveal_at, &mut t.reveal_at),
     ] {
         if let Some(v) = value {
             *slot = v
@@ -333,6 +341,8 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         evaluation: String::new(),
         submission_text: String::new(),
         require_rules: false,
+        reveal_at: None,
+        final_ranking: crate::domain::FinalRanking::All,
         created_at: now,
     }
 }
@@ -373,6 +383,8 @@ pub struct NewSequence {
     pub gt: IncomingFile,
     /// KITTI ground truth only: its `times.txt`.
     pub times: Option<IncomingFile>,
+    /// `public` (default) or `private`.
+    pub split: crate::domain::Split,
 }
 
 impl NewSequence {
@@ -385,6 +397,14 @@ impl NewSequence {
         let format = match form.text("format").as_str() {
             "" => Format::Auto,
             other => other.parse().map_err(ApiError::Unprocessable)?,
+        };
+        let split = match form.text("split").as_str() {
+            "" => crate::domain::Split::Public,
+            other => other
+                .parse()
+                .map_err(|e: crate::domain::UnknownValue| {
+                    ApiError::Unprocessable(format!("split: {e}"))
+                })?,
         };
         let mut gt_files = form.take_files("file");
         if gt_files.len() != 1 {
@@ -400,6 +420,7 @@ impl NewSequence {
             format,
             gt: gt_files.remove(0),
             times: form.take_files("times").into_iter().next(),
+            split,
         })
     }
 }
@@ -422,6 +443,7 @@ pub async fn add_ground_truth(
         format,
         gt: gt_file,
         times: times_file,
+        split,
     } = new;
     let name = if name.is_empty() { slug.clone() } else { name };
     let params = track.params();
@@ -481,6 +503,7 @@ pub async fn add_ground_truth(
         duration_s: traj.time_span().map(|(a, b)| b - a),
         length_m: traj.path_length(),
         created_at: state.now(),
+        split,
     };
     let store = &state.store;
     store

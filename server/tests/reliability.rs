@@ -265,7 +265,7 @@ async fn every_malformed_upload_gets_its_status_and_message_and_changes_nothing(
             "empty zip",
             vec![("up.zip".into(), zip_of(&[]))],
             422,
-            "no trajectory files",
+            "up.zip: holds no trajectory file (it is empty)",
         ),
     ];
     let before = counts(&app).await;

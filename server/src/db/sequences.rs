@@ -23,20 +23,27 @@ pub struct SequenceRow {
     pub duration_s: Option<f64>,
     pub length_m: f64,
     pub created_at: i64,
+    /// `public` or `private` (shown and ranked only after the track's reveal).
+    #[serde(default = "public_split")]
+    pub split: crate::domain::Split,
+}
+
+fn public_split() -> crate::domain::Split {
+    crate::domain::Split::Public
 }
 
 /// `SELECT <columns> FROM sequences ` followed by the given SQL, as one static string.
 macro_rules! select_sequences {
     ($tail:literal) => {
-        concat!("SELECT ", "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at", " FROM sequences ", $tail)
+        concat!("SELECT ", "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at, split", " FROM sequences ", $tail)
     };
 }
 
 /// Inserts a sequence (its `id` is ignored).
 pub async fn insert(ex: impl Into<Ex<'_>>, s: &SequenceRow) -> Result<i64, sqlx::Error> {
     dual!(ex, sqlx::query_scalar(
-        "INSERT INTO sequences (track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12) RETURNING id",
+        "INSERT INTO sequences (track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at, split) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13) RETURNING id",
     )
     .bind(s.track_id)
     .bind(&s.slug)
@@ -49,7 +56,8 @@ pub async fn insert(ex: impl Into<Ex<'_>>, s: &SequenceRow) -> Result<i64, sqlx:
     .bind(s.poses)
     .bind(s.duration_s)
     .bind(s.length_m)
-    .bind(s.created_at), fetch_one)
+    .bind(s.created_at)
+    .bind(s.split), fetch_one)
 }
 
 /// The sequences of a track in creation order (the column order of its tables).

@@ -42,6 +42,10 @@ pub struct TrackRow {
     pub submission_text: String,
     /// Teams must accept the rules before an upload.
     pub require_rules: bool,
+    /// When private sequences are shown and the final leaderboard opens (`None`: at
+    /// `closes_at`; with neither, never).
+    pub reveal_at: Option<i64>,
+    pub final_ranking: crate::domain::FinalRanking,
     pub created_at: i64,
 }
 
@@ -72,13 +76,70 @@ impl TrackRow {
     pub fn full_diagnostics(&self) -> bool {
         self.diagnostics == Diagnostics::Full
     }
+
+    /// When the private sequences are revealed: `reveal_at`, else `closes_at`.
+    pub fn reveal_time(&self) -> Option<i64> {
+        self.reveal_at.or(self.closes_at)
+    }
+
+    /// True once the private sequences are revealed (at [`Self::reveal_time`]).
+    pub fn revealed(&self, now: i64) -> bool {
+        self.reveal_time().is_some_and(|t| now >= t)
+    }
+
+    /// True when the track has private sequences among `seqs`.
+    pub fn has_private(seqs: &[crate::db::sequences::SequenceRow]) -> bool {
+        seqs.iter().any(|s| s.split == crate::domain::Split::Private)
+    }
+
+    /// The phase a leaderboard shows without `?phase=`: `final` once revealed.
+    pub fn default_phase(&self, now: i64) -> crate::domain::Phase {
+        if self.revealed(now) {
+            crate::domain::Phase::Final
+        } else {
+            crate::domain::Phase::Public
+        }
+    }
+
+    /// The sequences a leaderboard of `phase` ranks on: the public ones, or (final) all of
+    /// them or the private ones as `final_ranking` says.
+    pub fn phase_sequences(
+        &self,
+        seqs: &[crate::db::sequences::SequenceRow],
+        phase: crate::domain::Phase,
+    ) -> Vec<crate::db::sequences::SequenceRow> {
+        use crate::domain::{FinalRanking, Phase, Split};
+        seqs.iter()
+            .filter(|s| match (phase, self.final_ranking) {
+                (Phase::Public, _) => s.split == Split::Public,
+                (Phase::Final, FinalRanking::All) => true,
+                (Phase::Final, FinalRanking::Private) => s.split == Split::Private,
+            })
+            .cloned()
+            .collect()
+    }
+
+    /// The sequences a reader may see results of: all for organisers and once revealed,
+    /// else the public ones.
+    pub fn visible_sequences(
+        &self,
+        seqs: &[crate::db::sequences::SequenceRow],
+        organiser: bool,
+        now: i64,
+    ) -> Vec<crate::db::sequences::SequenceRow> {
+        if organiser || self.revealed(now) {
+            seqs.to_vec()
+        } else {
+            self.phase_sequences(seqs, crate::domain::Phase::Public)
+        }
+    }
 }
 
 /// `SELECT <every column> FROM tracks ` followed by the given SQL, as one static string.
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, created_at", " FROM tracks ", $tail)
     };
 }
 
@@ -106,7 +167,8 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
         "UPDATE tracks SET name = $1, description = $2, modality = $3, opens_at = $4, closes_at = $5, visibility = $6, \
          leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
          averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20, \
-         overview = $21, rules = $22, evaluation = $23, submission_text = $24, require_rules = $25 WHERE id = $26",
+         overview = $21, rules = $22, evaluation = $23, submission_text = $24, require_rules = $25, \
+         reveal_at = $26, final_ranking = $27 WHERE id = $28",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -133,6 +195,8 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     .bind(&t.evaluation)
     .bind(&t.submission_text)
     .bind(t.require_rules)
+    .bind(t.reveal_at)
+    .bind(t.final_ranking)
     .bind(t.id), execute)?;
     Ok(())
 }

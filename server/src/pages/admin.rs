@@ -174,6 +174,8 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         evaluation: f.get("evaluation").cloned(),
         submission: f.get("submission").cloned(),
         require_rules: choice(f, "require_rules")?,
+        reveal_at: clearable_text("reveal_at"),
+        final_ranking: choice(f, "final_ranking")?,
     })
 }
 
@@ -265,6 +267,8 @@ const SETTINGS_FIELDS: &[&str] = &[
     "evaluation",
     "submission",
     "require_rules",
+    "reveal_at",
+    "final_ranking",
 ];
 
 /// `1 submission`, `3 submissions`.
@@ -283,7 +287,7 @@ async fn track_page(
     let seqs: Vec<_> = sequences::of_track(&state.db, t.id)
         .await?
         .into_iter()
-        .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some() })
+        .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some(), split => s.split })
         .collect();
     let all = submissions::of_track(&state.db, t.id).await?;
     let rescorable = all
@@ -309,6 +313,7 @@ async fn track_page(
         "daily_limit": t.daily_limit, "total_limit": t.total_limit, "opens_at": fmt_time(t.opens_at), "closes_at": fmt_time(t.closes_at),
         "overview": t.overview, "rules": t.rules, "evaluation": t.evaluation, "submission": t.submission_text,
         "require_rules": t.require_rules.to_string(),
+        "reveal_at": fmt_time(t.reveal_at), "final_ranking": t.final_ranking,
     });
     let acceptances: Vec<_> = crate::db::rules::of_track(&state.db, t.id)
         .await?
@@ -398,7 +403,7 @@ pub async fn add_sequence(
     user.require_organiser()?;
     let t = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
-    let typed: HashMap<String, String> = ["slug", "name", "category", "format"]
+    let typed: HashMap<String, String> = ["slug", "name", "category", "format", "split"]
         .into_iter()
         .map(|k| (k.to_owned(), form.text(k)))
         .collect();
