@@ -10,7 +10,7 @@
 
 use std::collections::HashSet;
 use std::num::NonZeroUsize;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use bytes::Bytes;
@@ -26,6 +26,9 @@ type Entries = lru::LruCache<String, (u64, i64, Bytes)>;
 #[derive(Debug)]
 pub struct BoardCache {
     generation: AtomicU64,
+    /// The next time at which what a table shows changes without a write (a track's reveal):
+    /// the first request at or after it bumps the generation.
+    change_at: AtomicI64,
     entries: Mutex<Entries>,
     building: tokio::sync::Mutex<()>,
     /// Keys whose successor a background task is building.
@@ -36,6 +39,7 @@ impl Default for BoardCache {
     fn default() -> Self {
         Self {
             generation: AtomicU64::default(),
+            change_at: AtomicI64::new(i64::MAX),
             entries: Mutex::new(lru::LruCache::new(MAX_ENTRIES)),
             building: tokio::sync::Mutex::default(),
             refreshing: Mutex::default(),
@@ -47,6 +51,25 @@ impl BoardCache {
     /// Invalidates every entry (call after any write that can change a leaderboard).
     pub fn bump(&self) {
         self.generation.fetch_add(1, Ordering::SeqCst);
+    }
+
+    /// Says that what an entry being built shows changes at `at` with no write (a reveal):
+    /// no entry is served from `at` on that was built before it.
+    pub fn changes_at(&self, at: i64) {
+        self.change_at.fetch_min(at, Ordering::SeqCst);
+    }
+
+    /// Bumps the generation once `now` has reached the next time of [`Self::changes_at`].
+    fn pass_time(&self, now: i64) {
+        let at = self.change_at.load(Ordering::SeqCst);
+        if now >= at
+            && self
+                .change_at
+                .compare_exchange(at, i64::MAX, Ordering::SeqCst, Ordering::SeqCst)
+                .is_ok()
+        {
+            self.bump();
+        }
     }
 
     /// The entry for `key`, or `build()`'s result, stored for the next caller.
@@ -71,6 +94,7 @@ impl BoardCache {
         F: std::future::Future<Output = Result<Bytes, E>> + Send + 'static,
         E: Send + 'static,
     {
+        self.pass_time(now);
         let generation = self.generation.load(Ordering::SeqCst);
         let found = self
             .lock()
@@ -141,6 +165,37 @@ impl BoardCache {
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Entries> {
         self.entries.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+#[cfg(test)]
+mod reveal_tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn an_entry_is_not_served_past_a_time_its_builder_said_it_changes() {
+        let cache = Arc::new(BoardCache::default());
+        let v1 = cache
+            .get_or_build("k", 0, || async { Ok::<_, ()>(Bytes::from("before")) })
+            .await;
+        cache.changes_at(500);
+        assert_eq!(v1, Ok(Bytes::from("before")));
+        let early = cache
+            .get_or_build("k", 499, || async { Ok::<_, ()>(Bytes::from("after")) })
+            .await;
+        assert_eq!(
+            early,
+            Ok(Bytes::from("before")),
+            "still fresh before the change"
+        );
+        let at = cache
+            .get_or_build("k", 500, || async { Ok::<_, ()>(Bytes::from("after")) })
+            .await;
+        assert_eq!(
+            at,
+            Ok(Bytes::from("after")),
+            "built again at the change, not served stale"
+        );
     }
 }
 

@@ -63,24 +63,29 @@ const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 /// rounded headline numbers do.
 pub const CURVE_DECIMALS: i32 = 2;
 
-/// The mean F1 curves (over all sequences; missing ones count as 0) of a submission, at
-/// full precision when `full`, else at [`CURVE_DECIMALS`].
+/// The mean F1 curves over `seqs` (missing ones count as 0; other sequences' reports are
+/// left out) of a submission, at full precision when `full`, else at [`CURVE_DECIMALS`].
 ///
 /// # Errors
 /// Database errors.
 pub async fn curves(
     state: &AppState,
     submission_id: &str,
-    n_sequences: usize,
+    seqs: &[SequenceRow],
     full: bool,
     mode: slamboard_evaluator::RobustnessMode,
 ) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
+    let n_sequences = seqs.len();
     let points = mode
         .grid()
         .map_or(slamboard_evaluator::robustness::THRESHOLDS, |g| g.len());
     let mut v = vec![0.0; points];
     let mut w = vec![0.0; points];
-    for (_, report) in results::reports_of(&state.db, submission_id).await? {
+    for (slug, report) in results::reports_of(&state.db, submission_id).await? {
+        // Only the sequences the figure is of (a phase's, or those the reader may see).
+        if !seqs.iter().any(|q| q.slug == slug) {
+            continue;
+        }
         // Curves of another mode (a stale scoring) are not added to this mode's.
         let Some(rb) = report
             .as_deref()
@@ -116,11 +121,11 @@ pub async fn curves(
 pub async fn labelled_curves(
     state: &AppState,
     sub: &SubmissionRow,
-    n_sequences: usize,
+    seqs: &[SequenceRow],
     full: bool,
     mode: slamboard_evaluator::RobustnessMode,
 ) -> Result<(String, Vec<f64>, Vec<f64>), ApiError> {
-    let (v, w) = curves(state, &sub.id, n_sequences, full, mode).await?;
+    let (v, w) = curves(state, &sub.id, seqs, full, mode).await?;
     Ok((format!("{} ({})", sub.metadata.method, sub.team_name), v, w))
 }
 

@@ -12,7 +12,7 @@ use crate::clock::rfc3339;
 use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::TrackRow;
 use crate::db::{results, submissions};
-use crate::domain::PrimaryMetric;
+use crate::domain::{Phase, PrimaryMetric};
 use crate::error::{ApiError, ApiResult};
 use crate::ranking::{self, Row};
 use crate::state::AppState;
@@ -45,9 +45,54 @@ pub async fn visible_leaderboard(
     }
 }
 
+/// The phase a reader gets for `asked` (`None`: the track's default, `final` once revealed):
+/// the final leaderboard exists for others than organisers only after the reveal.
+///
+/// # Errors
+/// 403 for `final` before the reveal.
+pub fn phase_for(
+    track: &TrackRow,
+    asked: Option<Phase>,
+    organiser: bool,
+    now: i64,
+) -> ApiResult<Phase> {
+    match asked {
+        None => Ok(track.default_phase(now)),
+        Some(Phase::Final) if !organiser && !track.revealed(now) => {
+            Err(ApiError::Forbidden(match track.reveal_time() {
+                Some(t) => format!(
+                    "the final leaderboard of track '{}' opens at {}",
+                    track.slug,
+                    crate::clock::human_utc(t)
+                ),
+                None => format!(
+                    "track '{}' has no reveal time yet: only its public leaderboard is shown",
+                    track.slug
+                ),
+            }))
+        }
+        Some(p) => Ok(p),
+    }
+}
+
+/// Parses `?phase=`.
+///
+/// # Errors
+/// 400 for another value.
+pub fn parse_phase(text: Option<&str>) -> ApiResult<Option<Phase>> {
+    text.filter(|t| !t.is_empty())
+        .map(|t| {
+            t.parse()
+                .map_err(|e| ApiError::BadRequest(format!("phase: {e}")))
+        })
+        .transpose()
+}
+
 /// A track's ranked table and the entries left out of it.
 #[derive(Debug, Clone)]
 pub struct Board {
+    /// The phase it ranks, and the sequences of that phase (its columns).
+    pub phase: Phase,
     pub seqs: Vec<SequenceRow>,
     pub rows: Vec<Row>,
     /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
@@ -66,12 +111,17 @@ pub struct StaleJson {
     pub robustness_mode: RobustnessMode,
 }
 
-/// Loads a track's candidates and ranks them.
+/// Loads a track's candidates and ranks them on the sequences of `phase` (the others' results
+/// are left out: they neither count nor show).
 ///
 /// # Errors
 /// Database errors.
-pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<Board> {
-    let seqs = sequences::of_track(&state.db, track.id).await?;
+pub async fn rows(state: &AppState, track: &TrackRow, phase: Phase) -> ApiResult<Board> {
+    // Whatever is built from this table changes at the reveal, with no write to tell.
+    if let Some(t) = track.reveal_time().filter(|&t| t > state.now()) {
+        state.boards.changes_at(t);
+    }
+    let seqs = track.phase_sequences(&sequences::of_track(&state.db, track.id).await?, phase);
     let mut subs = submissions::ranked_candidates(&state.db, track.id).await?;
     let res = results::of_ranked_candidates(&state.db, track.id).await?;
     let stale_ids = results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
@@ -94,7 +144,12 @@ pub async fn rows(state: &AppState, track: &TrackRow) -> ApiResult<Board> {
     let t = track.clone();
     tokio::task::spawn_blocking(move || {
         let rows = ranking::leaderboard(&t, &seqs, subs, &res);
-        Board { seqs, rows, stale }
+        Board {
+            phase,
+            seqs,
+            rows,
+            stale,
+        }
     })
     .await
     .map_err(ApiError::internal)
@@ -185,6 +240,8 @@ pub struct CategoryJson {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
 pub struct LeaderboardJson {
     pub track: String,
+    /// `public` (the public sequences only) or `final` (after the reveal).
+    pub phase: Phase,
     pub primary_metric: PrimaryMetric,
     /// The mode of every R_p / R_r in the table: `spec` (SPEC 3.6) or an official script's.
     #[schema(value_type = String)]
@@ -205,6 +262,7 @@ pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
     let (seqs, rows) = (&board.seqs, &board.rows);
     LeaderboardJson {
         track: track.slug.clone(),
+        phase: board.phase,
         primary_metric: track.primary_metric,
         robustness_mode: track.robustness_mode,
         robustness_max: r(track.robustness_mode.max_score()),
@@ -289,7 +347,7 @@ pub fn to_csv(lb: &LeaderboardJson) -> String {
     for s in &lb.sequences {
         let _ = write!(out, ",{s}_ate,{s}_r_p,{s}_r_r");
     }
-    out.push_str(",robustness_mode,robustness_max\n");
+    out.push_str(",robustness_mode,robustness_max,phase\n");
     for row in &lb.rows {
         let _ = write!(
             out,
@@ -317,7 +375,11 @@ pub fn to_csv(lb: &LeaderboardJson) -> String {
                 num(c.as_ref().map(|c| c.r_r))
             );
         }
-        let _ = writeln!(out, ",{},{}", lb.robustness_mode, lb.robustness_max);
+        let _ = writeln!(
+            out,
+            ",{},{},{}",
+            lb.robustness_mode, lb.robustness_max, lb.phase
+        );
     }
     out
 }
@@ -423,6 +485,15 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
         let _ = writeln!(out, "{} \\\\", cells.join(" & "));
     }
     out.push_str("\\hline\n\\end{tabular}\n");
+    let _ = writeln!(
+        out,
+        "% phase: {} ({})",
+        lb.phase,
+        match lb.phase {
+            Phase::Public => "ranked on the public sequences",
+            Phase::Final => "the final leaderboard",
+        }
+    );
     let _ = writeln!(
         out,
         "% R_p / R_r: robustness mode {}{}, perfect score {}",

@@ -367,7 +367,7 @@ pub async fn team_row(
     if !crate::leaderboard::shows_leaderboard(track, organiser) {
         return Ok(None);
     }
-    let board = crate::leaderboard::rows(state, track).await?;
+    let board = crate::leaderboard::rows(state, track, track.default_phase(state.now())).await?;
     Ok(board
         .rows
         .iter()
@@ -550,8 +550,27 @@ async fn describe_as(
         }
         None => None,
     };
-    let seqs = sequences::of_track(&state.db, track.id).await?;
-    let res = results::of_submission(&state.db, &sub.id).await?;
+    let all_seqs = sequences::of_track(&state.db, track.id).await?;
+    // Before the reveal a team sees its results on the public sequences only; what became of
+    // a private one (scored, failed, its numbers) stays hidden, also in the status.
+    let seqs = track.visible_sequences(&all_seqs, organiser, state.now());
+    let withheld = seqs.len() < all_seqs.len();
+    let res: Vec<ResultRow> = results::of_submission(&state.db, &sub.id)
+        .await?
+        .into_iter()
+        .filter(|r| seqs.iter().any(|q| q.id == r.sequence_id))
+        .collect();
+    let (status, error) = if withheld && sub.status.is_scored() {
+        let uploaded = res.len();
+        let done = res.iter().any(|r| r.status == ResultStatus::Done);
+        if uploaded > 0 && !done {
+            (SubmissionStatus::Failed, None)
+        } else {
+            (SubmissionStatus::Done, None)
+        }
+    } else {
+        (sub.status, sub.error.clone())
+    };
     let full = organiser || track.full_diagnostics();
     let r = |v: f64| if full { v } else { shown(&track, v) };
     let sequences = if sub.status.is_scored() {
@@ -559,8 +578,8 @@ async fn describe_as(
     } else {
         BTreeMap::new()
     };
-    let summary = (sub.status == SubmissionStatus::Done)
-        .then(|| ranking::summarize(&track, &seqs, sub, &res));
+    let summary =
+        (status == SubmissionStatus::Done).then(|| ranking::summarize(&track, &seqs, sub, &res));
     let history = if organiser {
         Some(history(state, sub, &seqs).await?)
     } else {
@@ -570,8 +589,8 @@ async fn describe_as(
         id: sub.id.clone(),
         track: sub.track_slug.clone(),
         team: sub.team_name.clone(),
-        status: sub.status,
-        error: sub.error.clone(),
+        status,
+        error,
         created_at: rfc3339(sub.created_at),
         finished_at: sub.finished_at.map(rfc3339),
         complete: summary.as_ref().map(|s| s.complete),

@@ -400,11 +400,9 @@ impl NewSequence {
         };
         let split = match form.text("split").as_str() {
             "" => crate::domain::Split::Public,
-            other => other
-                .parse()
-                .map_err(|e: crate::domain::UnknownValue| {
-                    ApiError::Unprocessable(format!("split: {e}"))
-                })?,
+            other => other.parse().map_err(|e: crate::domain::UnknownValue| {
+                ApiError::Unprocessable(format!("split: {e}"))
+            })?,
         };
         let mut gt_files = form.take_files("file");
         if gt_files.len() != 1 {

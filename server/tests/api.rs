@@ -3061,11 +3061,12 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
         .text();
     let header = csv.lines().next().unwrap_or("");
     assert!(
-        header.ends_with(",robustness_mode,robustness_max"),
+        header.ends_with(",robustness_mode,robustness_max,phase"),
         "{header}"
     );
     assert!(
-        csv.lines().nth(1).unwrap_or("").contains(",rm-head,0.778"),
+        csv.lines().nth(1).unwrap_or("").contains(",rm-head,0.778")
+            && csv.lines().nth(1).unwrap_or("").ends_with(",public"),
         "{csv}"
     );
     let tex = app
@@ -4128,5 +4129,207 @@ async fn announcements_are_listed_where_they_belong_and_served_as_an_atom_feed()
     assert_eq!(
         titles(app.get("/api/v1/announcements", None).await.json()),
         ["fr2 fixed"]
+    );
+}
+
+#[tokio::test]
+async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visitor() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let day = 86_400_000;
+    let closes = slamboard_server::clock::rfc3339(T0 + 10 * day);
+    let r = app
+        .create_track(
+            &org,
+            json!({"slug": "t", "name": "Split", "closes_at": closes, "diagnostics": "full"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    app.add_sequence(
+        &org,
+        "t",
+        "fr1",
+        "geometric",
+        "freiburg1_xyz-groundtruth.txt",
+    )
+    .await;
+    let form = Multipart::default()
+        .text("slug", "fr2")
+        .text("category", "visual")
+        .text("split", "private")
+        .file(
+            "file",
+            "gt.txt",
+            &std::fs::read(data("fr2_desk_groundtruth.txt")).expect("gt"),
+        );
+    let r = app
+        .multipart("/api/v1/tracks/t/sequences", Some(&org), form, &[])
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    let sa = app
+        .submit(&a, "t", &[("fr1", FR1_EST), ("fr2", FR2_EST)], "both")
+        .await
+        .id();
+    // Beta uploads only the private sequence, far from its stamps: it fails to evaluate.
+    let far = "1000.0 0 0 0 0 0 0 1\n1001.0 1 0 0 0 0 0 1\n1002.0 2 1 0 0 0 0 1\n";
+    let sb = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&b),
+            Multipart::default().file("file", "fr2.txt", far.as_bytes()),
+            &[],
+        )
+        .await
+        .id();
+    app.drain().await;
+    // What organisers know: the private numbers and failure.
+    let org_view = app.submission(&sa, &org).await;
+    let private_ate = org_view["sequences"]["fr2"]["ate"]
+        .as_f64()
+        .expect("fr2 scored");
+    let private_rp = org_view["sequences"]["fr2"]["r_p"]
+        .as_f64()
+        .expect("fr2 R_p");
+    assert_eq!(app.submission(&sb, &org).await["status"], "failed");
+    // Every sequence is listed with its split: teams upload them all.
+    let listed = app.get("/api/v1/tracks/t", Some(&a)).await.json();
+    assert_eq!(listed["sequences"][1]["split"], "private");
+    assert_eq!(listed["reveal_at"], closes.as_str());
+    // The leaderboard in every form: the public sequences only, and says so.
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["phase"], "public");
+    assert_eq!(lb["sequences"], json!(["fr1"]));
+    assert!(
+        lb["rows"]
+            .as_array()
+            .expect("rows")
+            .iter()
+            .all(|r| r["sequences"].get("fr2").is_none())
+    );
+    assert_eq!(
+        lb["rows"][0]["complete"], true,
+        "complete on the public sequences"
+    );
+    let csv = app
+        .get("/api/v1/tracks/t/leaderboard?format=csv", None)
+        .await
+        .text();
+    assert!(!csv.contains("fr2") && csv.lines().next().expect("header").ends_with(",phase"));
+    let tex = app
+        .get("/api/v1/tracks/t/leaderboard?format=latex", None)
+        .await
+        .text();
+    assert!(!tex.contains("fr2") && tex.contains("% phase: public"));
+    let r = app
+        .get("/api/v1/tracks/t/leaderboard?phase=final", None)
+        .await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN);
+    assert!(
+        r.error().1.contains("opens at 2026-03-11 12:00 UTC"),
+        "{}",
+        r.text()
+    );
+    let a_cookie = app.login_cookie("alice", "a-long-password").await;
+    let b_cookie = app.login_cookie("bob", "a-long-password").await;
+    let mut seen = vec![
+        serde_json::to_string(&lb).expect("json"),
+        csv,
+        tex,
+        app.get("/tracks/t", None).await.text(),
+        app.get_with_cookie("/tracks/t", &a_cookie).await.text(),
+        app.get_with_cookie(&format!("/tracks/t/entries/{sa}"), &a_cookie)
+            .await
+            .text(),
+        app.get_with_cookie(&format!("/submissions/{sa}"), &a_cookie)
+            .await
+            .text(),
+        app.get_with_cookie(&format!("/submissions/{sb}"), &b_cookie)
+            .await
+            .text(),
+        app.get_with_cookie("/submissions", &a_cookie).await.text(),
+        app.get("/api/v1/submissions", Some(&a)).await.text(),
+        app.get("/", None).await.text(),
+    ];
+    // The team's own submission: public sequences only, the private failure withheld.
+    let mine = app.submission(&sa, &a).await;
+    assert_eq!(
+        mine["sequences"]
+            .as_object()
+            .map(|o| o.keys().cloned().collect::<Vec<_>>()),
+        Some(vec!["fr1".to_owned()])
+    );
+    let theirs = app.submission(&sb, &b).await;
+    assert_eq!(
+        theirs["status"], "done",
+        "a private sequence's failure is not told: {theirs}"
+    );
+    assert_eq!(theirs["error"], Value::Null);
+    assert!(theirs["sequences"].get("fr2").is_none());
+    seen.push(mine.to_string());
+    seen.push(theirs.to_string());
+    for text in &seen {
+        assert!(
+            !text.contains("fr2 done") && !text.contains(r#""fr2":{"#),
+            "fr2 results in {}",
+            &text[..text.len().min(300)]
+        );
+        for n in [
+            format!("{private_ate:.3}"),
+            format!("{private_rp:.3}"),
+            format!("{private_ate}"),
+        ] {
+            assert!(
+                !text.contains(&n),
+                "the private number {n} in {}",
+                &text[..text.len().min(300)]
+            );
+        }
+    }
+    assert!(seen[4].contains(r#"id="phase-note""#) && seen[4].contains("final from"));
+    // Organisers see the final leaderboard at any time.
+    let final_org = app
+        .get("/api/v1/tracks/t/leaderboard?phase=final", Some(&org))
+        .await
+        .json();
+    assert_eq!(final_org["sequences"], json!(["fr1", "fr2"]));
+    // After the reveal: the final leaderboard by default, the public one on request.
+    app.clock.set(T0 + 10 * day + 1);
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["phase"], "final");
+    assert_eq!(lb["sequences"], json!(["fr1", "fr2"]));
+    let fr2 = lb["rows"][0]["sequences"]["fr2"]["ate"]
+        .as_f64()
+        .expect("fr2 shown");
+    assert!(
+        (fr2 - private_ate).abs() < 1e-12,
+        "full track: full precision"
+    );
+    let public = app
+        .get("/api/v1/tracks/t/leaderboard?phase=public", None)
+        .await
+        .json();
+    assert_eq!(public["sequences"], json!(["fr1"]));
+    assert_eq!(
+        app.submission(&sb, &b).await["status"],
+        "failed",
+        "now told"
+    );
+    assert!(app.submission(&sa, &a).await["sequences"]["fr2"]["ate"].is_number());
+    // A final ranking on the private sequences only.
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"final_ranking": "private"}),
+    )
+    .await;
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["sequences"], json!(["fr2"]));
+    let page = app.get("/tracks/t", None).await.text();
+    assert!(
+        page.contains("ranked on the private sequences"),
+        "the page says what it ranks"
     );
 }

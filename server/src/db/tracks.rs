@@ -89,7 +89,8 @@ impl TrackRow {
 
     /// True when the track has private sequences among `seqs`.
     pub fn has_private(seqs: &[crate::db::sequences::SequenceRow]) -> bool {
-        seqs.iter().any(|s| s.split == crate::domain::Split::Private)
+        seqs.iter()
+            .any(|s| s.split == crate::domain::Split::Private)
     }
 
     /// The phase a leaderboard shows without `?phase=`: `final` once revealed.

@@ -56,7 +56,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
         let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
         // A hidden leaderboard is not ranked at all for those who may not see it.
         let (seqs, ranked) = if leaderboard_public {
-            let b = rows(&state, &t).await?;
+            let b = rows(&state, &t, t.default_phase(user.now)).await?;
             (b.seqs, b.rows)
         } else {
             (
@@ -120,6 +120,8 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
 #[derive(Debug, Deserialize)]
 pub struct TrackQuery {
     pub metric: Option<String>,
+    /// `public` or `final`.
+    pub phase: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -285,18 +287,21 @@ pub async fn track(
 ) -> PageResult {
     let organiser = user.is_organiser();
     let asked: Option<PrimaryMetric> = q.metric.as_deref().and_then(|m| m.parse().ok());
+    let phase = crate::leaderboard::parse_phase(q.phase.as_deref())?;
     let check = async || {
         let t = visible_track(&state, &slug, organiser).await?;
         // An unknown `?metric=` shows the track's own order, like no choice at all.
         let metric = asked.unwrap_or(t.primary_metric);
-        Ok::<_, PageError>((t, metric))
+        let phase = crate::leaderboard::phase_for(&t, phase, organiser, state.now())?;
+        Ok::<_, PageError>((t, metric, phase))
     };
     if user.user.is_none() {
         // Anonymous visitors all see the same page: serve it from the cache, keyed by what
         // they asked for, so that a hit needs no query at all.
         let key = format!(
-            "pub:{slug}:page:{}",
-            asked.map_or("default", PrimaryMetric::as_str)
+            "pub:{slug}:page:{}:{}",
+            asked.map_or("default", PrimaryMetric::as_str),
+            phase.map_or("default", crate::domain::Phase::as_str)
         );
         let (built, slug) = (state.clone(), slug.clone());
         let html = state
@@ -304,8 +309,9 @@ pub async fn track(
             .get_or_build(&key, state.now(), move || async move {
                 let t = visible_track(&built, &slug, false).await?;
                 let metric = asked.unwrap_or(t.primary_metric);
-                let page =
-                    track_page(&built, &t, metric, &PageUser::anonymous(built.now())).await?;
+                let phase = crate::leaderboard::phase_for(&t, phase, false, built.now())?;
+                let visitor = PageUser::anonymous(built.now());
+                let page = track_page(&built, &t, metric, phase, &visitor).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;
@@ -315,31 +321,48 @@ pub async fn track(
         )
             .into_response());
     }
-    let (t, metric) = check().await?;
-    Ok(track_page(&state, &t, metric, &user).await?.into_response())
+    let (t, metric, phase) = check().await?;
+    Ok(track_page(&state, &t, metric, phase, &user)
+        .await?
+        .into_response())
 }
 
 async fn track_page(
     state: &AppState,
     t: &TrackRow,
     metric: PrimaryMetric,
+    phase: crate::domain::Phase,
     user: &PageUser,
 ) -> Result<axum::response::Html<String>, PageError> {
     // A hidden leaderboard: the track's description, dates and sequences, no ranking.
     let hidden = !shows_leaderboard(t, user.is_organiser());
+    let all_seqs = crate::db::sequences::of_track(&state.db, t.id).await?;
     let Board {
         seqs,
         rows: ranked,
         stale,
+        ..
     } = if hidden {
         Board {
-            seqs: crate::db::sequences::of_track(&state.db, t.id).await?,
+            phase,
+            // A hidden leaderboard lists the sequences a visitor may know of.
+            seqs: all_seqs.clone(),
             rows: Vec::new(),
             stale: Vec::new(),
         }
     } else {
-        rows(state, t).await?
+        rows(state, t, phase).await?
     };
+    let private = TrackRow::has_private(&all_seqs);
+    let phases = private.then(|| {
+        minijinja::context! {
+            current => phase,
+            revealed => t.revealed(user.now) || user.is_organiser(),
+            reveal_at => t.reveal_time(),
+            final_ranking => t.final_ranking,
+            private => all_seqs.iter().filter(|s| s.split == crate::domain::Split::Private).count(),
+        }
+    });
     let sequence_list: Vec<_> = seqs
         .iter()
         .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, length => format!("{:.0}", s.length_m) })
@@ -376,7 +399,7 @@ async fn track_page(
         let (label, v, w) = crate::figures::labelled_curves(
             state,
             &r.submission,
-            seqs.len(),
+            &seqs,
             t.full_diagnostics(),
             t.robustness_mode,
         )
@@ -406,6 +429,7 @@ async fn track_page(
         },
         stale => stale,
         metric => metric,
+        phases => phases,
         last_updated => last_updated,
         deadline => deadline.map(|(what, at)| minijinja::context! { what => what, at => at, iso => crate::clock::rfc3339(at), left => crate::clock::countdown(at - now) }),
         leaderboard_hidden => hidden,
@@ -433,7 +457,7 @@ pub async fn entry(
 ) -> PageResult {
     let organiser = user.is_organiser();
     let t = crate::leaderboard::visible_leaderboard(&state, &slug, organiser).await?;
-    let board = rows(&state, &t).await?;
+    let board = rows(&state, &t, t.default_phase(user.now)).await?;
     let Some(row) = board.rows.iter().find(|r| r.submission.id == id) else {
         return Err(ApiError::not_found("entry").into());
     };
@@ -453,7 +477,7 @@ pub async fn entry(
     let (label, v, w) = crate::figures::labelled_curves(
         &state,
         &row.submission,
-        board.seqs.len(),
+        &board.seqs,
         t.full_diagnostics(),
         t.robustness_mode,
     )

@@ -264,14 +264,18 @@ pub async fn submission(
     let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
-    let seqs = sequences::of_track(&state.db, track.id).await?;
+    let seqs = track.visible_sequences(
+        &sequences::of_track(&state.db, track.id).await?,
+        u.is_organiser,
+        state.now(),
+    );
     let live = sub.status.is_pending();
     let mut figures = Vec::new();
     let mut plots_xy = Vec::new();
-    if sub.status == SubmissionStatus::Done {
+    if view.status == SubmissionStatus::Done {
         let full = u.is_organiser || track.full_diagnostics();
         let mode = track.robustness_mode;
-        let (label, v, w) = figures::labelled_curves(&state, &sub, seqs.len(), full, mode).await?;
+        let (label, v, w) = figures::labelled_curves(&state, &sub, &seqs, full, mode).await?;
         let (fp, fr) = plots::f1_figures(mode, &[(label.clone(), v)], &[(label, w)]);
         figures.extend([fp, fr]);
         if track.full_diagnostics() {

@@ -15,6 +15,8 @@ use crate::state::AppState;
 #[derive(Debug, Deserialize)]
 pub struct LeaderboardQuery {
     pub format: Option<String>,
+    /// `public` or `final` (default: `final` once the track's private sequences are revealed).
+    pub phase: Option<String>,
 }
 
 /// `GET /api/v1/tracks/{track}/leaderboard`.
@@ -35,11 +37,14 @@ pub async fn show(
             )));
         }
     };
-    // Keyed by what the caller may see, so that a cached answer needs no query at all; the
-    // visibility rules run when the entry is built (refusals are never cached).
+    let asked = crate::leaderboard::parse_phase(q.phase.as_deref())?;
+    // Keyed by what the caller may see and asked for, so that a cached answer needs no query
+    // at all; the visibility rules (and the reveal) run when the entry is built (refusals are
+    // never cached).
     let key = format!(
-        "{}:{slug}:{format:?}",
-        if organiser { "org" } else { "pub" }
+        "{}:{slug}:{format:?}:{}",
+        if organiser { "org" } else { "pub" },
+        asked.map_or("default", crate::domain::Phase::as_str)
     );
     let built = state.clone();
     let disposition = format.disposition(&slug, state.now());
@@ -47,7 +52,8 @@ pub async fn show(
         .boards
         .get_or_build(&key, state.now(), move || async move {
             let track = visible_leaderboard(&built, &slug, organiser).await?;
-            let board = rows(&built, &track).await?;
+            let phase = crate::leaderboard::phase_for(&track, asked, organiser, built.now())?;
+            let board = rows(&built, &track, phase).await?;
             tokio::task::spawn_blocking(move || {
                 let text = format.render(&to_json(&track, &board))?;
                 Ok::<_, ApiError>(bytes::Bytes::from(text))

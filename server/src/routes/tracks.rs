@@ -34,6 +34,9 @@ pub struct SequenceResponse {
     /// The ground truth's pose count: KITTI sequences only (`null` otherwise, except for
     /// organisers).
     pub poses: Option<i64>,
+    /// `public` or `private` (scored from the start, shown and ranked after the reveal).
+    /// Teams upload every sequence either way.
+    pub split: crate::domain::Split,
 }
 
 impl SequenceResponse {
@@ -46,6 +49,7 @@ impl SequenceResponse {
             description: s.description.clone(),
             length_m: if full { s.length_m } else { s.length_m.round() },
             poses: (full || s.gt_format == Format::Kitti).then_some(s.poses),
+            split: s.split,
         }
     }
 }
@@ -59,6 +63,10 @@ pub struct TrackResponse {
     pub modality: String,
     pub opens_at: Option<String>,
     pub closes_at: Option<String>,
+    /// When the private sequences are revealed (`reveal_at`, else `closes_at`).
+    pub reveal_at: Option<String>,
+    /// What the final leaderboard ranks on: `all` or `private`.
+    pub final_ranking: crate::domain::FinalRanking,
     pub visibility: Visibility,
     pub leaderboard_visibility: Visibility,
     pub diagnostics: Diagnostics,
@@ -105,6 +113,8 @@ impl TrackResponse {
             modality: t.modality.clone(),
             opens_at: t.opens_at.map(rfc3339),
             closes_at: t.closes_at.map(rfc3339),
+            reveal_at: t.reveal_time().map(rfc3339),
+            final_ranking: t.final_ranking,
             visibility: t.visibility,
             leaderboard_visibility: t.leaderboard_visibility,
             diagnostics: t.diagnostics,
