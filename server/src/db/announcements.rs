@@ -41,7 +41,7 @@ pub async fn list(
     dual!(ex, sqlx::query_as(
         "SELECT a.id, a.track_id, t.slug AS track_slug, a.title, a.body, a.created_at FROM announcements a \
          LEFT JOIN tracks t ON t.id = a.track_id \
-         WHERE (a.track_id IS NULL OR t.visibility = 'public' OR $1) AND ($2 IS NULL OR a.track_id IS NULL OR a.track_id = $2) \
+         WHERE (a.track_id IS NULL OR t.visibility = 'public' OR $1) AND (CAST($2 AS BIGINT) IS NULL OR a.track_id IS NULL OR a.track_id = $2) \
          ORDER BY a.created_at DESC, a.id DESC LIMIT $3",
     )
     .bind(organiser)
