@@ -463,13 +463,57 @@ async fn submit_wait_prints_the_results_and_the_leaderboard_has_the_row() {
     )
     .await;
     assert!(
-        out(&table).contains("CLI-SLAM")
+        out(&table).starts_with("public leaderboard of track t\n")
+            && out(&table).contains("CLI-SLAM")
             && out(&table)
                 .lines()
-                .nth(1)
+                .nth(2)
                 .is_some_and(|l| l.starts_with("1 ")),
         "{}",
         out(&table)
+    );
+    // The final leaderboard before the reveal: refused with the server's reason.
+    let early = cli(
+        s(&[
+            "leaderboard",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--phase",
+            "final",
+            "--format",
+            "json",
+        ]),
+        None,
+    )
+    .await;
+    assert!(!early.status.success());
+    assert!(
+        String::from_utf8_lossy(&early.stderr).contains("has no reveal time yet"),
+        "{}",
+        String::from_utf8_lossy(&early.stderr)
+    );
+    let public = cli(
+        s(&[
+            "leaderboard",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--phase",
+            "public",
+            "--format",
+            "csv",
+        ]),
+        None,
+    )
+    .await;
+    assert!(
+        String::from_utf8_lossy(&public.stdout)
+            .lines()
+            .nth(1)
+            .is_some_and(|l| l.ends_with(",public"))
     );
     let csv = cli(
         s(&[

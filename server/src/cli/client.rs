@@ -98,6 +98,10 @@ pub struct LeaderboardArgs {
     pub track: String,
     #[arg(long, value_enum, default_value = "table")]
     pub format: LeaderboardFormat,
+    /// `public` (the public sequences) or `final` (after the reveal); the server's default
+    /// when not given (`final` once the track's private sequences are revealed).
+    #[arg(long, value_parser = ["public", "final"])]
+    pub phase: Option<String>,
 }
 
 /// A failure of a client command: the message and the exit code.
@@ -508,11 +512,20 @@ pub fn status(args: StatusArgs) -> ExitCode {
 /// `slamboard leaderboard`.
 pub fn leaderboard(args: LeaderboardArgs) -> ExitCode {
     block_on(async move {
+        let phase = args
+            .phase
+            .as_deref()
+            .map_or_else(String::new, |p| format!("phase={p}"));
         let base = format!(
             "{}/api/v1/tracks/{}/leaderboard",
             args.server.server.trim_end_matches('/'),
             args.track
         );
+        let json_url = if phase.is_empty() {
+            base.clone()
+        } else {
+            format!("{base}?{phase}")
+        };
         let http = reqwest::Client::new();
         match args.format {
             LeaderboardFormat::Csv | LeaderboardFormat::Latex => {
@@ -521,8 +534,9 @@ pub fn leaderboard(args: LeaderboardArgs) -> ExitCode {
                 } else {
                     "latex"
                 };
+                let and = if phase.is_empty() { "" } else { "&" };
                 let resp = http
-                    .get(format!("{base}?format={fmt}"))
+                    .get(format!("{base}?format={fmt}{and}{phase}"))
                     .send()
                     .await
                     .map_err(|e| runtime_error(e.to_string()))?;
@@ -536,9 +550,14 @@ pub fn leaderboard(args: LeaderboardArgs) -> ExitCode {
                         .map_err(|e| runtime_error(e.to_string()))?
                 );
             }
-            LeaderboardFormat::Json => println!("{}", get_json(&http, &base, None).await?),
+            LeaderboardFormat::Json => println!("{}", get_json(&http, &json_url, None).await?),
             LeaderboardFormat::Table => {
-                let lb = get_json(&http, &base, None).await?;
+                let lb = get_json(&http, &json_url, None).await?;
+                println!(
+                    "{} leaderboard of track {}",
+                    lb["phase"].as_str().unwrap_or("public"),
+                    lb["track"].as_str().unwrap_or("")
+                );
                 let num = |x: &Value| {
                     x.as_f64()
                         .map_or_else(|| "-".to_owned(), |f| format!("{f:.3}"))
