@@ -173,6 +173,9 @@ closed_set! {
         Best = "best",
         /// The newest `done` one.
         Latest = "latest",
+        /// The best of the ones the team selected (at most `max_selected`, until the close);
+        /// with none selected, the one that ranks best on the public sequences.
+        Selected = "selected",
     }
 }
 

@@ -94,6 +94,10 @@ pub struct Board {
     /// The phase it ranks, and the sequences of that phase (its columns).
     pub phase: Phase,
     pub seqs: Vec<SequenceRow>,
+    /// Submissions after the close of a `post_challenge` track, ranked among themselves.
+    pub post_challenge: Vec<Row>,
+    /// The table stopped changing for the freeze (what the reader sees of it).
+    pub frozen: bool,
     pub rows: Vec<Row>,
     /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
     /// ranked with the others; they are queued again and return once rescored.
@@ -112,17 +116,38 @@ pub struct StaleJson {
 }
 
 /// Loads a track's candidates and ranks them on the sequences of `phase` (the others' results
-/// are left out: they neither count nor show).
+/// are left out: they neither count nor show). Submissions made after the close of a
+/// `post_challenge` track are ranked apart ([`Board::post_challenge`]); during a freeze the
+/// table for others than organisers holds only what was submitted before it began.
 ///
 /// # Errors
 /// Database errors.
-pub async fn rows(state: &AppState, track: &TrackRow, phase: Phase) -> ApiResult<Board> {
-    // Whatever is built from this table changes at the reveal, with no write to tell.
-    if let Some(t) = track.reveal_time().filter(|&t| t > state.now()) {
+pub async fn rows(
+    state: &AppState,
+    track: &TrackRow,
+    phase: Phase,
+    organiser: bool,
+) -> ApiResult<Board> {
+    let now = state.now();
+    // Whatever is built from this table changes at the reveal and at the freeze's start and
+    // end, with no write to tell.
+    for t in [track.reveal_time(), track.freeze_start(), track.closes_at]
+        .into_iter()
+        .flatten()
+        .filter(|&t| t > now)
+    {
         state.boards.changes_at(t);
     }
-    let seqs = track.phase_sequences(&sequences::of_track(&state.db, track.id).await?, phase);
+    let all_seqs = sequences::of_track(&state.db, track.id).await?;
+    let seqs = track.phase_sequences(&all_seqs, phase);
+    let choose = track.phase_sequences(&all_seqs, Phase::Public);
     let mut subs = submissions::ranked_candidates(&state.db, track.id).await?;
+    if !organiser
+        && track.frozen(now)
+        && let Some(start) = track.freeze_start()
+    {
+        subs.retain(|s| s.created_at < start);
+    }
     let res = results::of_ranked_candidates(&state.db, track.id).await?;
     let stale_ids = results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
     let mut stale = Vec::new();
@@ -140,15 +165,19 @@ pub async fn rows(state: &AppState, track: &TrackRow, phase: Phase) -> ApiResult
             }
         });
     }
+    let (after, subs): (Vec<_>, Vec<_>) = subs.into_iter().partition(|s| s.post_challenge);
     // Ranking a large table is CPU work: off the async executor.
     let t = track.clone();
     tokio::task::spawn_blocking(move || {
-        let rows = ranking::leaderboard(&t, &seqs, subs, &res);
+        let rows = ranking::leaderboard(&t, &seqs, &choose, subs, &res);
+        let post_challenge = ranking::leaderboard(&t, &seqs, &choose, after, &res);
         Board {
             phase,
             seqs,
             rows,
+            post_challenge,
             stale,
+            frozen: !organiser && t.frozen(now),
         }
     })
     .await
@@ -254,12 +283,46 @@ pub struct LeaderboardJson {
     pub rows: Vec<RowJson>,
     /// Entries scored under another robustness mode, awaiting their rescore (not ranked).
     pub stale: Vec<StaleJson>,
+    /// Submissions after the close of a `post_challenge` track, ranked among themselves and
+    /// never in `rows` (not in the CSV and LaTeX exports, which are the official table).
+    pub post_challenge: Vec<RowJson>,
+    /// The table is frozen: nothing submitted since the freeze began is in it yet.
+    pub frozen: bool,
 }
 
 /// Converts a ranked board to the JSON form.
 pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
     let r = |v: f64| shown(track, v);
     let (seqs, rows) = (&board.seqs, &board.rows);
+    let row_json = |row: &Row| RowJson {
+        rank: row.rank,
+        ate_rank: row.ate_rank,
+        robustness_rank: row.robustness_rank,
+        team: row.submission.team_name.clone(),
+        method: row.submission.metadata.method.clone(),
+        complete: row.complete,
+        baseline: row.submission.baseline,
+        submission_id: row.submission.id.clone(),
+        submitted_at: rfc3339(row.submission.created_at),
+        ate: row.ate.map(r),
+        r_p: r(row.r_p),
+        r_r: r(row.r_r),
+        sequences: seqs
+            .iter()
+            .zip(&row.sequences)
+            .map(|(q, c)| {
+                (
+                    q.slug.clone(),
+                    c.map(|c| CellJson {
+                        ate: r(c.ate),
+                        r_p: r(c.r_p),
+                        r_r: r(c.r_r),
+                    }),
+                )
+            })
+            .collect(),
+        metadata: row.submission.metadata.clone(),
+    };
     LeaderboardJson {
         track: track.slug.clone(),
         phase: board.phase,
@@ -286,38 +349,9 @@ pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
                 })
                 .collect()
         },
-        rows: rows
-            .iter()
-            .map(|row| RowJson {
-                rank: row.rank,
-                ate_rank: row.ate_rank,
-                robustness_rank: row.robustness_rank,
-                team: row.submission.team_name.clone(),
-                method: row.submission.metadata.method.clone(),
-                complete: row.complete,
-                baseline: row.submission.baseline,
-                submission_id: row.submission.id.clone(),
-                submitted_at: rfc3339(row.submission.created_at),
-                ate: row.ate.map(r),
-                r_p: r(row.r_p),
-                r_r: r(row.r_r),
-                sequences: seqs
-                    .iter()
-                    .zip(&row.sequences)
-                    .map(|(q, c)| {
-                        (
-                            q.slug.clone(),
-                            c.map(|c| CellJson {
-                                ate: r(c.ate),
-                                r_p: r(c.r_p),
-                                r_r: r(c.r_r),
-                            }),
-                        )
-                    })
-                    .collect(),
-                metadata: row.submission.metadata.clone(),
-            })
-            .collect(),
+        rows: rows.iter().map(row_json).collect(),
+        post_challenge: board.post_challenge.iter().map(row_json).collect(),
+        frozen: board.frozen,
     }
 }
 

@@ -194,10 +194,12 @@ fn ranks(entries: &[Entry], cmp: fn(&Entry, &Entry) -> Ordering) -> Vec<usize> {
 }
 
 /// The ranked table of a track from its candidates (`done`, not hidden submissions, any
-/// order) and their results.
+/// order) and their results, on `seqs`. `choose` are the sequences that pick the entry of a
+/// team that selected none where `counted_entry` is `selected` (the public ones).
 pub fn leaderboard(
     track: &TrackRow,
     seqs: &[SequenceRow],
+    choose: &[SequenceRow],
     candidates: Vec<SubmissionRow>,
     results: &[ResultRow],
 ) -> Vec<Row> {
@@ -221,6 +223,20 @@ pub fn leaderboard(
             }
             (Some(cur), CountedEntry::Best) => {
                 cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less
+            }
+            (Some(cur), CountedEntry::Selected) => {
+                match (e.submission.selected, cur.submission.selected) {
+                    (true, false) => true,
+                    (false, true) => false,
+                    (true, true) => cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less,
+                    (false, false) => {
+                        let (a, b) = (
+                            entry(track, choose, e.submission.clone(), &by_key),
+                            entry(track, choose, cur.submission.clone(), &by_key),
+                        );
+                        cmp(&a, &b).then_with(|| earlier(&a, &b)) == Ordering::Less
+                    }
+                }
             }
         };
         if replace {
@@ -311,6 +327,8 @@ mod tests {
             started_at: None,
             finished_at: None,
             evaluator_version: None,
+            selected: false,
+            post_challenge: false,
         }
     }
 
@@ -338,7 +356,13 @@ mod tests {
             res("a", 2, 0.5, 0.5),
             res("b", 1, 0.01, 0.99),
         ];
-        let rows = leaderboard(&track("ate", "best", "mean"), &seqs(), subs, &results);
+        let rows = leaderboard(
+            &track("ate", "best", "mean"),
+            &seqs(),
+            &seqs(),
+            subs,
+            &results,
+        );
         assert_eq!(rows[0].submission.id, "a");
         assert_eq!(
             (rows[1].complete, rows[1].ate, rows[1].r_p),
@@ -362,7 +386,13 @@ mod tests {
             res("worse", 1, 0.2, 0.8),
             res("worse", 2, 0.2, 0.8),
         ];
-        let rows = leaderboard(&track("ate", "best", "mean"), &seqs(), subs, &results);
+        let rows = leaderboard(
+            &track("ate", "best", "mean"),
+            &seqs(),
+            &seqs(),
+            subs,
+            &results,
+        );
         let ids: Vec<_> = rows
             .iter()
             .map(|r| (r.submission.id.as_str(), r.rank))
@@ -382,13 +412,40 @@ mod tests {
         let best = leaderboard(
             &track("ate", "best", "mean"),
             &seqs(),
+            &seqs(),
             subs.clone(),
             &results,
         );
         assert_eq!(best.len(), 1);
         assert_eq!(best[0].submission.id, "good");
-        let latest = leaderboard(&track("ate", "latest", "mean"), &seqs(), subs, &results);
+        let latest = leaderboard(
+            &track("ate", "latest", "mean"),
+            &seqs(),
+            &seqs(),
+            subs.clone(),
+            &results,
+        );
         assert_eq!(latest[0].submission.id, "newer");
+        // Selected: the selected one counts even when it is worse; with none selected, the
+        // best on the `choose` sequences (here the second only, where "newer" is better).
+        let mut picked = subs.clone();
+        picked[1].selected = true;
+        let selected = leaderboard(
+            &track("ate", "selected", "mean"),
+            &seqs(),
+            &seqs(),
+            picked,
+            &results,
+        );
+        assert_eq!(selected[0].submission.id, "newer");
+        let none = leaderboard(
+            &track("ate", "selected", "mean"),
+            &seqs(),
+            &seqs(),
+            subs,
+            &results,
+        );
+        assert_eq!(none[0].submission.id, "good", "none selected: the best");
     }
 
     #[test]
@@ -402,6 +459,7 @@ mod tests {
         ];
         let rows = leaderboard(
             &track("r_p", "best", "length_weighted"),
+            &seqs(),
             &seqs(),
             subs,
             &results,

@@ -33,7 +33,8 @@ pub enum Role {
     Baseline,
 }
 
-/// Refuses a submission outside the track's open window (409).
+/// Refuses a submission outside the track's open window (409); after the close a
+/// `post_challenge` track still accepts them (marked `post_challenge`).
 ///
 /// # Errors
 /// [`ApiError::Conflict`] naming the window.
@@ -49,6 +50,7 @@ pub fn check_window(track: &TrackRow, now: i64) -> ApiResult<()> {
     }
     if let Some(closes) = track.closes_at
         && now >= closes
+        && !track.post_challenge
     {
         return Err(ApiError::Conflict(format!(
             "track '{}' closed at {}",
@@ -163,6 +165,7 @@ pub async fn create(
         who.user.id,
         metadata,
         role == Role::Baseline,
+        track.closes_at.is_some_and(|c| now >= c),
         idempotency_key,
         now,
     )
@@ -333,6 +336,10 @@ pub struct SubmissionResponse {
     pub baseline: bool,
     pub flagged: bool,
     pub evaluator_version: Option<String>,
+    /// Selected by its team for the final ranking (tracks whose counted entry is `selected`).
+    pub selected: bool,
+    /// Made after the track's close: shown apart, never ranked in the official table.
+    pub post_challenge: bool,
     /// Where it stands on the track's leaderboard.
     pub standing: Standing,
     /// Every scoring, newest first: organisers only (absent for teams).
@@ -367,7 +374,8 @@ pub async fn team_row(
     if !crate::leaderboard::shows_leaderboard(track, organiser) {
         return Ok(None);
     }
-    let board = crate::leaderboard::rows(state, track, track.default_phase(state.now())).await?;
+    let phase = track.default_phase(state.now());
+    let board = crate::leaderboard::rows(state, track, phase, organiser).await?;
     Ok(board
         .rows
         .iter()
@@ -405,6 +413,8 @@ pub struct SubmissionListItem {
     pub summary: Option<Headline>,
     pub hidden: bool,
     pub flagged: bool,
+    pub selected: bool,
+    pub post_challenge: bool,
     pub standing: Standing,
 }
 
@@ -444,6 +454,8 @@ pub async fn team_list(
             summary: view.summary,
             hidden: view.hidden,
             flagged: view.flagged,
+            selected: view.selected,
+            post_challenge: view.post_challenge,
             standing: view.standing,
         });
     }
@@ -605,6 +617,8 @@ async fn describe_as(
         baseline: sub.baseline,
         flagged: sub.flagged,
         evaluator_version: sub.evaluator_version.clone(),
+        selected: sub.selected,
+        post_challenge: sub.post_challenge,
         standing: standing(sub, row.as_ref()),
         history,
     })
@@ -659,13 +673,80 @@ pub async fn cancel_submission(
     Ok(())
 }
 
-/// A change of a submission's organiser flags; absent fields keep their value.
+/// A change of a submission's organiser flags, or (by its team) its selection; absent
+/// fields keep their value.
 #[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FlagChange {
     pub hidden: Option<bool>,
     pub baseline: Option<bool>,
     pub flagged: Option<bool>,
+    /// Its team's choice for the final ranking (`counted_entry = selected`): a team member,
+    /// until the close, at most `max_selected`, only `done` submissions.
+    pub selected: Option<bool>,
+}
+
+impl FlagChange {
+    /// True when an organiser's flag is part of the change.
+    pub fn has_flags(&self) -> bool {
+        self.hidden.is_some() || self.baseline.is_some() || self.flagged.is_some()
+    }
+}
+
+/// Selects (or unselects) a submission for the final ranking, for a member of its team.
+///
+/// # Errors
+/// 404 another team's, 409 after the close, not `done`, over `max_selected`, or on a track
+/// whose counted entry is not `selected`.
+pub async fn select(
+    state: &AppState,
+    who: &TeamMember,
+    id: &str,
+    selected: bool,
+) -> ApiResult<SubmissionRow> {
+    let sub = visible_submission(state, &who.user, id).await?;
+    if sub.team_id != who.team.id {
+        return Err(ApiError::not_found("submission"));
+    }
+    let track = tracks::by_id(&state.db, sub.track_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("track"))?;
+    let now = state.now();
+    if track.counted_entry != crate::domain::CountedEntry::Selected {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' counts each team's {} submission: there is nothing to select",
+            track.slug, track.counted_entry
+        )));
+    }
+    if let Some(c) = track.closes_at
+        && now >= c
+    {
+        return Err(ApiError::Conflict(format!(
+            "the selection of track '{}' closed at {}",
+            track.slug,
+            crate::clock::human_utc(c)
+        )));
+    }
+    if selected && sub.status != SubmissionStatus::Done {
+        return Err(ApiError::Conflict(format!(
+            "submission {} is {}: only a scored (done) submission can be selected",
+            sub.id, sub.status
+        )));
+    }
+    let mut tx = state.db.begin_write().await?;
+    if selected && !sub.selected {
+        let n = submissions::selected_count(&mut tx, who.team.id, track.id).await?;
+        if n >= track.max_selected {
+            return Err(ApiError::Conflict(format!(
+                "the team has selected {n} of at most {} submissions on track '{}': unselect one first",
+                track.max_selected, track.slug
+            )));
+        }
+    }
+    submissions::set_selected(&mut tx, &sub.id, selected).await?;
+    tx.commit().await?;
+    state.boards_changed().await;
+    Ok(SubmissionRow { selected, ..sub })
 }
 
 /// Changes a submission's organiser flags (the leaderboards follow at once); returns the

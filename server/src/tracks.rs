@@ -73,6 +73,15 @@ pub struct TrackSettings {
     pub reveal_at: Option<Option<String>>,
     /// What the final leaderboard ranks on: `all` sequences (default) or the `private` ones.
     pub final_ranking: Option<crate::domain::FinalRanking>,
+    /// How many submissions a team may select where `counted_entry` is `selected` (1 to 10,
+    /// default 2).
+    pub max_selected: Option<i64>,
+    /// Accept submissions after `closes_at`: scored, marked `post_challenge`, shown in a
+    /// table of their own and never ranked in the official one.
+    pub post_challenge: Option<bool>,
+    /// During the last this many hours before `closes_at` the public table stops changing
+    /// (0 to 720; teams still see their own results).
+    pub freeze_hours: Option<f64>,
     #[serde(default, with = "double_option")]
     pub daily_limit: Option<Option<i64>>,
     #[serde(default, with = "double_option")]
@@ -183,6 +192,23 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
         }
     }
     t.final_ranking = s.final_ranking.unwrap_or(t.final_ranking);
+    t.post_challenge = s.post_challenge.unwrap_or(t.post_challenge);
+    if let Some(n) = s.max_selected {
+        if !(1..=10).contains(&n) {
+            return Err(ApiError::Unprocessable(
+                "max_selected must be 1 to 10".into(),
+            ));
+        }
+        t.max_selected = n;
+    }
+    if let Some(h) = s.freeze_hours {
+        if !(0.0..=720.0).contains(&h) {
+            return Err(ApiError::Unprocessable(
+                "freeze_hours must be 0 to 720".into(),
+            ));
+        }
+        t.freeze_hours = h;
+    }
     for (value, slot) in [
         (s.opens_at, &mut t.opens_at),
         (s.closes_at, &mut t.closes_at),
@@ -343,6 +369,9 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         require_rules: false,
         reveal_at: None,
         final_ranking: crate::domain::FinalRanking::All,
+        max_selected: 2,
+        post_challenge: false,
+        freeze_hours: 0.0,
         created_at: now,
     }
 }

@@ -4333,3 +4333,204 @@ async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visit
         "the page says what it ranks"
     );
 }
+
+#[tokio::test]
+async fn teams_select_their_final_entries_up_to_max_selected_until_the_close() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let day = 86_400_000;
+    let closes = slamboard_server::clock::rfc3339(T0 + 5 * day);
+    let track = app
+        .standard_track(
+            &org,
+            json!({"counted_entry": "selected", "max_selected": 2, "closes_at": closes, "daily_limit": null}),
+        )
+        .await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    // Three of Alpha's: the best one (both sequences), a worse one (fr1 only) and another.
+    let best = app
+        .submit(&a, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "best")
+        .await
+        .id();
+    let worse = app
+        .submit(&a, &track, &[("fr1", FR1_EST)], "worse")
+        .await
+        .id();
+    let third = app
+        .submit(&a, &track, &[("fr1", FR1_EST)], "third")
+        .await
+        .id();
+    app.drain().await;
+    let counted = || async {
+        app.get("/api/v1/tracks/t/leaderboard", None).await.json()["rows"][0]["submission_id"]
+            .as_str()
+            .map(str::to_owned)
+    };
+    assert_eq!(
+        counted().await.as_deref(),
+        Some(best.as_str()),
+        "none selected: the best"
+    );
+    let select = |id: String, on: bool| {
+        let a = a.clone();
+        let app = &app;
+        async move {
+            app.json(
+                "PATCH",
+                &format!("/api/v1/submissions/{id}"),
+                Some(&a),
+                json!({"selected": on}),
+            )
+            .await
+        }
+    };
+    let r = select(worse.clone(), true).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(r.json()["selected"], true);
+    assert_eq!(
+        counted().await.as_deref(),
+        Some(worse.as_str()),
+        "the selected one counts, though worse"
+    );
+    assert_eq!(app.submission(&worse, &a).await["selected"], true);
+    assert_eq!(select(third.clone(), true).await.status, StatusCode::OK);
+    let over = select(best.clone(), true).await;
+    assert_eq!(over.status, StatusCode::CONFLICT);
+    assert!(
+        over.error().1.contains("selected 2 of at most 2"),
+        "{}",
+        over.text()
+    );
+    assert_eq!(select(third.clone(), false).await.status, StatusCode::OK);
+    assert_eq!(select(best.clone(), true).await.status, StatusCode::OK);
+    assert_eq!(
+        counted().await.as_deref(),
+        Some(best.as_str()),
+        "the best of the selected"
+    );
+    // The organiser's flags and a team's selection do not mix, and are each one's own.
+    let mixed = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{best}"),
+            Some(&org),
+            json!({"selected": true}),
+        )
+        .await;
+    assert_eq!(
+        mixed.status,
+        StatusCode::FORBIDDEN,
+        "an organiser has no team to select for"
+    );
+    let flag = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{best}"),
+            Some(&a),
+            json!({"flagged": true}),
+        )
+        .await;
+    assert_eq!(flag.status, StatusCode::FORBIDDEN);
+    // The page says what is selected and until when.
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let page = visible(&app.get_with_cookie("/submissions", &cookie).await.text());
+    assert!(page.contains("Final selection on t : 2 of at most 2 selected; it can change until 2026-03-06 12:00 UTC (in 5 days)"), "{page}");
+    // After the close the selection is fixed.
+    app.clock.set(T0 + 5 * day);
+    let late = select(worse.clone(), false).await;
+    assert_eq!(late.status, StatusCode::CONFLICT);
+    assert!(
+        late.error().1.contains("closed at 2026-03-06 12:00 UTC"),
+        "{}",
+        late.text()
+    );
+}
+
+#[tokio::test]
+async fn post_challenge_submissions_are_ranked_apart_and_a_freeze_holds_the_public_table() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let hour = 3_600_000;
+    let closes = slamboard_server::clock::rfc3339(T0 + 48 * hour);
+    let track = app
+        .standard_track(
+            &org,
+            json!({"closes_at": closes, "post_challenge": true, "freeze_hours": 24, "daily_limit": null}),
+        )
+        .await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    app.submit(&a, &track, &[("fr1", FR1_EST)], "early").await;
+    app.drain().await;
+    // In the last 24 hours: Beta's entry is scored and Beta sees it, the public table does not.
+    app.clock.set(T0 + 30 * hour);
+    let late = app
+        .submit(&b, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "late")
+        .await
+        .id();
+    app.drain().await;
+    assert_eq!(app.submission(&late, &b).await["status"], "done");
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["frozen"], true);
+    assert_eq!(lb["rows"].as_array().map(Vec::len), Some(1), "frozen: {lb}");
+    let page = app.get("/tracks/t", None).await.text();
+    assert!(page.contains(r#"id="frozen""#), "the page says so");
+    let org_lb = app
+        .get("/api/v1/tracks/t/leaderboard", Some(&org))
+        .await
+        .json();
+    assert_eq!(
+        org_lb["rows"].as_array().map(Vec::len),
+        Some(2),
+        "organisers see it all"
+    );
+    // After the close: the table has both; a new submission is accepted and ranked apart.
+    app.clock.set(T0 + 48 * hour);
+    let after = app
+        .submit(&a, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "after")
+        .await;
+    assert_eq!(after.status, StatusCode::ACCEPTED, "{}", after.text());
+    let after = after.id();
+    app.drain().await;
+    let mine = app.submission(&after, &a).await;
+    assert_eq!(mine["post_challenge"], true);
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["frozen"], false);
+    let official: Vec<&str> = lb["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .filter_map(|r| r["method"].as_str())
+        .collect();
+    assert_eq!(
+        official,
+        ["late", "early"],
+        "the post-challenge entry is not in the official table"
+    );
+    assert_eq!(lb["post_challenge"][0]["method"], "after");
+    assert!(
+        !app.get("/api/v1/tracks/t/leaderboard?format=csv", None)
+            .await
+            .text()
+            .contains(",after,")
+    );
+    let page = visible(&app.get("/tracks/t", None).await.text());
+    assert!(
+        page.contains("After the deadline") && page.contains("after"),
+        "{page}"
+    );
+    // Without post_challenge, a late upload is refused as before.
+    app.json(
+        "PATCH",
+        "/api/v1/tracks/t",
+        Some(&org),
+        json!({"post_challenge": false}),
+    )
+    .await;
+    assert_eq!(
+        app.submit(&a, &track, &[("fr1", FR1_EST)], "refused")
+            .await
+            .status,
+        StatusCode::CONFLICT
+    );
+}

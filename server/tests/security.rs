@@ -358,6 +358,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             [401, 403, 403, 200],
         ),
         row(
+            "PATCH",
+            "/api/v1/submissions/{id}",
+            format!("/api/v1/submissions/{sa}"),
+            false,
+            json_body(json!({"selected": true})),
+            [401, 404, 409, 403],
+        ),
+        row(
             "POST",
             "/api/v1/submissions/{id}/cancel",
             format!("/api/v1/submissions/{sa}/cancel"),
@@ -660,6 +668,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [200, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/submissions/{id}/select",
+            format!("/submissions/{sa}/select"),
+            true,
+            form(|_| "selected=true".to_owned()),
+            [303, 404, 409, 403],
         ),
         row(
             "POST",

@@ -157,15 +157,23 @@ pub struct TeamMember {
     pub team: TeamRow,
 }
 
+/// `user` with their team, for a route that finds out late that it needs one.
+///
+/// # Errors
+/// 403 when the user is not in a team.
+pub async fn team_member(state: &AppState, user: UserRow) -> Result<TeamMember, ApiError> {
+    let team = teams::of_user(&state.db, user.id)
+        .await?
+        .ok_or_else(|| ApiError::Forbidden("you are not in a team".into()))?;
+    Ok(TeamMember { user, team })
+}
+
 impl FromRequestParts<AppState> for TeamMember {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
         let CurrentUser { user } = CurrentUser::from_request_parts(parts, state).await?;
-        let team = teams::of_user(&state.db, user.id)
-            .await?
-            .ok_or_else(|| ApiError::Forbidden("you are not in a team".into()))?;
-        Ok(Self { user, team })
+        team_member(state, user).await
     }
 }
 

@@ -27,6 +27,10 @@ pub struct SubmissionRow {
     pub started_at: Option<i64>,
     pub finished_at: Option<i64>,
     pub evaluator_version: Option<String>,
+    /// Selected by its team for the final ranking (`counted_entry = selected`).
+    pub selected: bool,
+    /// Made after the track's close (a `post_challenge` track): never ranked officially.
+    pub post_challenge: bool,
 }
 
 /// The shared `SELECT ... FROM ... JOIN ...` followed by the given SQL, as one static string.
@@ -34,7 +38,7 @@ macro_rules! select_submissions {
     ($tail:literal) => {
         concat!("SELECT s.id, s.track_id, tr.slug AS track_slug, s.team_id, t.name AS team_name, s.user_id, s.method, \
     s.description, s.paper_url, s.code_url, s.odometry_type, s.sensors, s.hardware, s.runtime_ms, s.cpu_gpu, s.ram, s.status, \
-    s.error, s.hidden, s.baseline, s.flagged, s.created_at, s.started_at, s.finished_at, s.evaluator_version \
+    s.error, s.hidden, s.baseline, s.flagged, s.created_at, s.started_at, s.finished_at, s.evaluator_version, s.selected, s.post_challenge \
     FROM submissions s JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id", " ", $tail)
     };
 }
@@ -52,13 +56,14 @@ pub async fn insert(
     user_id: i64,
     m: &Metadata,
     baseline: bool,
+    post_challenge: bool,
     idempotency_key: Option<&str>,
     now: i64,
 ) -> Result<(), sqlx::Error> {
     dual!(ex, sqlx::query(
         "INSERT INTO submissions (id, track_id, team_id, user_id, method, description, paper_url, code_url, odometry_type, sensors, \
-         hardware, runtime_ms, cpu_gpu, ram, status, baseline, idempotency_key, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, 'queued', $15, $16, $17)",
+         hardware, runtime_ms, cpu_gpu, ram, status, baseline, idempotency_key, created_at, post_challenge) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, 'queued', $15, $16, $17, $18)",
     )
     .bind(id)
     .bind(track_id)
@@ -76,7 +81,8 @@ pub async fn insert(
     .bind(&m.ram)
     .bind(baseline)
     .bind(idempotency_key)
-    .bind(now), execute)?;
+    .bind(now)
+    .bind(post_challenge), execute)?;
     Ok(())
 }
 
@@ -212,6 +218,35 @@ pub async fn quota_use(
     .bind(team_id)
     .bind(track_id)
     .bind(failed_count), fetch_one)
+}
+
+/// Sets or clears a submission's selection.
+pub async fn set_selected(
+    ex: impl Into<Ex<'_>>,
+    id: &str,
+    selected: bool,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE submissions SET selected = $1 WHERE id = $2")
+            .bind(selected)
+            .bind(id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// How many submissions a team has selected on a track.
+pub async fn selected_count(
+    ex: impl Into<Ex<'_>>,
+    team_id: i64,
+    track_id: i64,
+) -> Result<i64, sqlx::Error> {
+    dual!(ex, sqlx::query_scalar(
+        "SELECT COUNT(*) FROM submissions WHERE team_id = $1 AND track_id = $2 AND selected = TRUE",
+    )
+    .bind(team_id)
+    .bind(track_id), fetch_one)
 }
 
 /// Sets the organiser flags.

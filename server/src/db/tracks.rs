@@ -46,6 +46,12 @@ pub struct TrackRow {
     /// `closes_at`; with neither, never).
     pub reveal_at: Option<i64>,
     pub final_ranking: crate::domain::FinalRanking,
+    /// How many submissions a team may select (`counted_entry = selected`).
+    pub max_selected: i64,
+    /// Submissions after `closes_at` are accepted, marked and ranked apart.
+    pub post_challenge: bool,
+    /// The public table stops changing this many hours before `closes_at`.
+    pub freeze_hours: f64,
     pub created_at: i64,
 }
 
@@ -75,6 +81,21 @@ impl TrackRow {
     /// True when participants get the full report (GT is public for this track).
     pub fn full_diagnostics(&self) -> bool {
         self.diagnostics == Diagnostics::Full
+    }
+
+    /// The start of the freeze (`freeze_hours` before `closes_at`), when there is one.
+    pub fn freeze_start(&self) -> Option<i64> {
+        self.closes_at
+            .filter(|_| self.freeze_hours > 0.0)
+            .map(|c| c - (self.freeze_hours * 3_600_000.0) as i64)
+    }
+
+    /// True while the public table is frozen: from [`Self::freeze_start`] to `closes_at`.
+    pub fn frozen(&self, now: i64) -> bool {
+        match (self.freeze_start(), self.closes_at) {
+            (Some(f), Some(c)) => now >= f && now < c,
+            _ => false,
+        }
     }
 
     /// When the private sequences are revealed: `reveal_at`, else `closes_at`.
@@ -140,7 +161,7 @@ impl TrackRow {
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, max_selected, post_challenge, freeze_hours, created_at", " FROM tracks ", $tail)
     };
 }
 
@@ -169,7 +190,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
          leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
          averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20, \
          overview = $21, rules = $22, evaluation = $23, submission_text = $24, require_rules = $25, \
-         reveal_at = $26, final_ranking = $27 WHERE id = $28",
+         reveal_at = $26, final_ranking = $27, max_selected = $28, post_challenge = $29, freeze_hours = $30 WHERE id = $31",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -198,6 +219,9 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     .bind(t.require_rules)
     .bind(t.reveal_at)
     .bind(t.final_ranking)
+    .bind(t.max_selected)
+    .bind(t.post_challenge)
+    .bind(t.freeze_hours)
     .bind(t.id), execute)?;
     Ok(())
 }

@@ -176,6 +176,9 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         require_rules: choice(f, "require_rules")?,
         reveal_at: clearable_text("reveal_at"),
         final_ranking: choice(f, "final_ranking")?,
+        max_selected: number(f, "max_selected")?,
+        post_challenge: choice(f, "post_challenge")?,
+        freeze_hours: number(f, "freeze_hours")?,
     })
 }
 
@@ -269,6 +272,9 @@ const SETTINGS_FIELDS: &[&str] = &[
     "require_rules",
     "reveal_at",
     "final_ranking",
+    "max_selected",
+    "post_challenge",
+    "freeze_hours",
 ];
 
 /// `1 submission`, `3 submissions`.
@@ -314,6 +320,7 @@ async fn track_page(
         "overview": t.overview, "rules": t.rules, "evaluation": t.evaluation, "submission": t.submission_text,
         "require_rules": t.require_rules.to_string(),
         "reveal_at": fmt_time(t.reveal_at), "final_ranking": t.final_ranking,
+        "max_selected": t.max_selected, "post_challenge": t.post_challenge.to_string(), "freeze_hours": t.freeze_hours,
     });
     let acceptances: Vec<_> = crate::db::rules::of_track(&state.db, t.id)
         .await?
@@ -471,6 +478,7 @@ pub async fn set_flags(
             hidden: Some(on("hidden")),
             baseline: Some(on("baseline")),
             flagged: Some(on("flagged")),
+            selected: None,
         };
         crate::submissions::set_flags(&state, &id, change).await?;
         format!("Flags of submission {id} saved.")

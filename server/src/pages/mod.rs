@@ -668,6 +668,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             false,
             post(team::cancel),
         ),
+        (
+            "POST",
+            "/submissions/{id}/select",
+            false,
+            post(team::select),
+        ),
         ("GET", "/admin", false, get(admin::index)),
         ("POST", "/admin/tracks", false, post(admin::create_track)),
         (

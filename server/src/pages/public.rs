@@ -56,7 +56,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
         let leaderboard_public = shows_leaderboard(&t, user.is_organiser());
         // A hidden leaderboard is not ranked at all for those who may not see it.
         let (seqs, ranked) = if leaderboard_public {
-            let b = rows(&state, &t, t.default_phase(user.now)).await?;
+            let b = rows(&state, &t, t.default_phase(user.now), user.is_organiser()).await?;
             (b.seqs, b.rows)
         } else {
             (
@@ -341,6 +341,8 @@ async fn track_page(
         seqs,
         rows: ranked,
         stale,
+        post_challenge,
+        frozen,
         ..
     } = if hidden {
         Board {
@@ -348,10 +350,12 @@ async fn track_page(
             // A hidden leaderboard lists the sequences a visitor may know of.
             seqs: all_seqs.clone(),
             rows: Vec::new(),
+            post_challenge: Vec::new(),
             stale: Vec::new(),
+            frozen: false,
         }
     } else {
-        rows(state, t, phase).await?
+        rows(state, t, phase, user.is_organiser()).await?
     };
     let private = TrackRow::has_private(&all_seqs);
     let phases = private.then(|| {
@@ -382,6 +386,13 @@ async fn track_page(
         t,
         &order,
         &ranked,
+        metric,
+        user.team.as_ref().map(|team| team.id),
+    );
+    let post_rows = table_rows(
+        t,
+        &order,
+        &post_challenge,
         metric,
         user.team.as_ref().map(|team| team.id),
     );
@@ -430,6 +441,8 @@ async fn track_page(
         stale => stale,
         metric => metric,
         phases => phases,
+        post_rows => post_rows,
+        frozen => frozen.then(|| minijinja::context! { since => t.freeze_start(), until => t.closes_at }),
         last_updated => last_updated,
         deadline => deadline.map(|(what, at)| minijinja::context! { what => what, at => at, iso => crate::clock::rfc3339(at), left => crate::clock::countdown(at - now) }),
         leaderboard_hidden => hidden,
@@ -457,7 +470,7 @@ pub async fn entry(
 ) -> PageResult {
     let organiser = user.is_organiser();
     let t = crate::leaderboard::visible_leaderboard(&state, &slug, organiser).await?;
-    let board = rows(&state, &t, t.default_phase(user.now)).await?;
+    let board = rows(&state, &t, t.default_phase(user.now), organiser).await?;
     let Some(row) = board.rows.iter().find(|r| r.submission.id == id) else {
         return Err(ApiError::not_found("entry").into());
     };

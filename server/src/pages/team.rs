@@ -244,12 +244,60 @@ pub async fn submit(
 pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageResult {
     let who = user.require_team()?;
     let subs = crate::submissions::team_list(&state, who.team.id, false).await?;
+    let now = state.now();
+    // The tracks whose final ranking counts the team's selected submissions.
+    let mut selections = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for s in &subs {
+        if !seen.insert(s.track.clone()) {
+            continue;
+        }
+        let Some(t) = tracks::by_slug(&state.db, &s.track).await? else {
+            continue;
+        };
+        if t.counted_entry == crate::domain::CountedEntry::Selected {
+            let n = subs
+                .iter()
+                .filter(|x| x.track == t.slug && x.selected)
+                .count();
+            selections.push(minijinja::context! {
+                track => t.slug, max => t.max_selected, selected => n,
+                until => t.closes_at, open => t.closes_at.is_none_or(|c| now < c),
+            });
+        }
+    }
+    let open: Vec<String> = selections
+        .iter()
+        .filter(|s| s.get_attr("open").is_ok_and(|v| v.is_true()))
+        .filter_map(|s| s.get_attr("track").ok().map(|v| v.to_string()))
+        .collect();
+    let notice = user.take_stash(&state, "notice").await?;
     Ok(render(
         "submissions.html",
         &user,
-        minijinja::context! { submissions => subs },
+        minijinja::context! { submissions => subs, selections => selections, open_tracks => open, notice => notice },
     )?
     .into_response())
+}
+
+/// `POST /submissions/{id}/select`: `selected=true` or `false`, the team's choice for the
+/// final ranking.
+pub async fn select(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<String>,
+    axum::Form(f): axum::Form<std::collections::HashMap<String, String>>,
+) -> PageResult {
+    let who = user.require_team()?;
+    let selected = f.get("selected").is_some_and(|v| v == "true");
+    crate::submissions::select(&state, &who, &id, selected).await?;
+    let notice = if selected {
+        format!("Submission {id} selected for the final ranking.")
+    } else {
+        format!("Submission {id} no longer selected.")
+    };
+    user.stash(&state, "notice", &notice).await?;
+    Ok(see_other("/submissions"))
 }
 
 /// `GET /submissions/{id}`: its team and organisers; others get the 404 page.

@@ -8,7 +8,7 @@ use crate::auth::Organiser;
 use crate::clock::rfc3339;
 use crate::db::{jobs, submissions};
 use crate::domain::{JobState, SubmissionStatus};
-use crate::error::ApiResult;
+use crate::error::{ApiError, ApiResult};
 use crate::routes::JsonBody;
 use crate::state::AppState;
 use crate::submissions::FlagChange;
@@ -40,28 +40,50 @@ pub struct Rescored {
     pub queued: usize,
 }
 
-/// A submission's organiser flags.
+/// A submission's organiser flags and its team's selection.
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct Flags {
     pub id: String,
     pub hidden: bool,
     pub baseline: bool,
     pub flagged: bool,
+    pub selected: bool,
 }
 
-/// `PATCH /api/v1/submissions/{id}` (organiser): hide, flag, mark as baseline.
+/// `PATCH /api/v1/submissions/{id}`: organisers hide, flag, mark as baseline; a member of
+/// its team selects it for the final ranking (`{"selected": true|false}`). One change may
+/// not mix the two.
 pub async fn set_flags(
     State(state): State<AppState>,
-    _: Organiser,
+    who: crate::auth::CurrentUser,
     Path(id): Path<String>,
     JsonBody(change): JsonBody<FlagChange>,
 ) -> ApiResult<Json<Flags>> {
-    let sub = crate::submissions::set_flags(&state, &id, change).await?;
+    let sub = match (change.has_flags(), change.selected) {
+        (true, Some(_)) => {
+            return Err(ApiError::Unprocessable(
+                "send the organiser flags and the selection in separate requests".into(),
+            ));
+        }
+        (true, None) | (false, None) => {
+            if !who.user.is_organiser {
+                return Err(ApiError::Forbidden(
+                    "the hidden, baseline and flagged flags are for organisers".into(),
+                ));
+            }
+            crate::submissions::set_flags(&state, &id, change).await?
+        }
+        (false, Some(selected)) => {
+            let member = crate::auth::team_member(&state, who.user).await?;
+            crate::submissions::select(&state, &member, &id, selected).await?
+        }
+    };
     Ok(Json(Flags {
         id,
         hidden: sub.hidden,
         baseline: sub.baseline,
         flagged: sub.flagged,
+        selected: sub.selected,
     }))
 }
 

@@ -53,7 +53,7 @@ pub async fn show(
         .get_or_build(&key, state.now(), move || async move {
             let track = visible_leaderboard(&built, &slug, organiser).await?;
             let phase = crate::leaderboard::phase_for(&track, asked, organiser, built.now())?;
-            let board = rows(&built, &track, phase).await?;
+            let board = rows(&built, &track, phase, organiser).await?;
             tokio::task::spawn_blocking(move || {
                 let text = format.render(&to_json(&track, &board))?;
                 Ok::<_, ApiError>(bytes::Bytes::from(text))

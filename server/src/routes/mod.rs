@@ -154,7 +154,7 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(GET "/api/v1/team" => accounts::team, "accounts", TeamMember, N, 200 => named::<accounts::TeamResponse>, "The caller's team: name, members, invitation code"),
         route!(GET "/api/v1/submissions" => submissions::list, "submissions", TeamMember, N, 200 => list::<submissions::SubmissionListItem>, "The caller's team's submissions"),
         route!(GET "/api/v1/submissions/{id}" => submissions::show, "submissions", TeamMember, N, 200 => named::<SubmissionResponse>, "A submission's status and per-sequence results (its team and organisers; others get 404)"),
-        route!(PATCH "/api/v1/submissions/{id}" => admin::set_flags, "organisers", Organiser, J(named::<FlagChange>), 200 => named::<admin::Flags>, "Set the hidden, baseline and flagged flags"),
+        route!(PATCH "/api/v1/submissions/{id}" => admin::set_flags, "submissions", User, J(named::<FlagChange>), 200 => named::<admin::Flags>, "Organisers: set the hidden, baseline and flagged flags; its team: select it for the final ranking ({\"selected\": true|false})"),
         route!(POST "/api/v1/submissions/{id}/cancel" => submissions::cancel, "submissions", TeamMember, N, 200 => named::<submissions::StatusResponse>, "Cancel a queued submission"),
         route!(GET "/api/v1/queue" => admin::queue, "organisers", Organiser, N, 200 => named::<admin::QueueResponse>, "Jobs by state and the most recent jobs"),
         route!(POST "/api/v1/worker-tokens" => admin::create_worker_token, "organisers", Organiser, J(named::<admin::NewWorkerToken>), 201 => named::<admin::WorkerTokenCreated>, "Create a worker token (shown once) for a remote evaluator worker"),

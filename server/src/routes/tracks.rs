@@ -67,6 +67,12 @@ pub struct TrackResponse {
     pub reveal_at: Option<String>,
     /// What the final leaderboard ranks on: `all` or `private`.
     pub final_ranking: crate::domain::FinalRanking,
+    /// Selections per team where `counted_entry` is `selected`.
+    pub max_selected: i64,
+    /// Submissions after the close are accepted and ranked apart.
+    pub post_challenge: bool,
+    /// The public table stops changing this many hours before the close.
+    pub freeze_hours: f64,
     pub visibility: Visibility,
     pub leaderboard_visibility: Visibility,
     pub diagnostics: Diagnostics,
@@ -115,6 +121,9 @@ impl TrackResponse {
             closes_at: t.closes_at.map(rfc3339),
             reveal_at: t.reveal_time().map(rfc3339),
             final_ranking: t.final_ranking,
+            max_selected: t.max_selected,
+            post_challenge: t.post_challenge,
+            freeze_hours: t.freeze_hours,
             visibility: t.visibility,
             leaderboard_visibility: t.leaderboard_visibility,
             diagnostics: t.diagnostics,
