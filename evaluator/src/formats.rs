@@ -87,7 +87,30 @@ pub fn parse_path(path: &Path, format: Format, max_poses: usize) -> Result<Parse
         line: None,
         kind: ParseErrorKind::Io(e.to_string()),
     })?;
-    parse_reader(&name, file, format, max_poses)
+    parse_file(&name, file, format, max_poses)
+}
+
+/// Parses an open trajectory file; `name` is the file name used in messages.
+///
+/// # Errors
+/// As [`parse_reader`].
+pub fn parse_file(
+    name: &str,
+    file: std::fs::File,
+    format: Format,
+    max_poses: usize,
+) -> Result<Parsed, ParseError> {
+    // Room for as many poses as the file can hold (a pose line has at least 16 bytes), so
+    // that the columns never grow by copying: a reserved page that is never written takes no
+    // memory, while each doubling of a million-pose column briefly held both copies (peak
+    // RSS 204 MB against 140 MB on the benchmark's 6dec pair).
+    let cap = file
+        .metadata()
+        .map_or(0, |m| usize::try_from(m.len() / 16).unwrap_or(usize::MAX))
+        .min(max_poses.saturating_add(1));
+    let mut sink = PoseSink::new(name, format, max_poses, cap);
+    for_each_line(name, file, |line_no, line| sink.line(line_no, line))?;
+    sink.finish()
 }
 
 /// Parses a KITTI `times.txt` from disk.
@@ -122,7 +145,7 @@ pub fn parse_reader<R: Read>(
     format: Format,
     max_poses: usize,
 ) -> Result<Parsed, ParseError> {
-    let mut sink = PoseSink::new(name, format, max_poses);
+    let mut sink = PoseSink::new(name, format, max_poses, 0);
     for_each_line(name, reader, |line_no, line| sink.line(line_no, line))?;
     sink.finish()
 }
@@ -434,14 +457,15 @@ struct PoseSink<'a> {
 }
 
 impl<'a> PoseSink<'a> {
-    fn new(name: &'a str, format: Format, max_poses: usize) -> Self {
+    /// A sink with room for `cap` poses (stamps, positions, quaternions).
+    fn new(name: &'a str, format: Format, max_poses: usize, cap: usize) -> Self {
         Self {
             name,
             format,
             max_poses,
-            stamps: Vec::new(),
-            positions: Vec::new(),
-            quats: PackedQuaternions::default(),
+            stamps: Vec::with_capacity(cap),
+            positions: Vec::with_capacity(cap),
+            quats: PackedQuaternions::with_capacity(cap),
             mats: Vec::new(),
             duplicates: 0,
             first_duplicate: 0,

@@ -25,6 +25,14 @@ pub struct PackedQuaternions {
 }
 
 impl PackedQuaternions {
+    /// Room for `n` quaternions without growing.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            rest: Vec::with_capacity(n),
+            largest: Vec::with_capacity(n),
+        }
+    }
+
     /// Appends `[w, x, y, z]` (any non-zero norm; normalised here).
     pub fn push(&mut self, q: [f64; 4]) {
         let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();

@@ -202,7 +202,7 @@ pub fn parse_named(
         line: None,
         kind: slamboard_evaluator::ParseErrorKind::Io(e.to_string()),
     })?;
-    formats::parse_reader(name, file, format, max_poses)
+    formats::parse_file(name, file, format, max_poses)
 }
 
 /// Bytes a trajectory file may have per pose it may hold (`max_poses`), comment and blank lines
