@@ -45,6 +45,13 @@ pub async fn visible_leaderboard(
     }
 }
 
+/// How many of `seqs` are private.
+pub fn private_count(seqs: &[SequenceRow]) -> usize {
+    seqs.iter()
+        .filter(|s| s.split == crate::domain::Split::Private)
+        .count()
+}
+
 /// The phase a reader gets for `asked` (`None`: the track's default, `final` once revealed):
 /// the final leaderboard exists for others than organisers only after the reveal.
 ///
@@ -98,6 +105,8 @@ pub struct Board {
     pub post_challenge: Vec<Row>,
     /// The table stopped changing for the freeze (what the reader sees of it).
     pub frozen: bool,
+    /// How many of the track's sequences are private (in the columns or not).
+    pub private: usize,
     pub rows: Vec<Row>,
     /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
     /// ranked with the others; they are queued again and return once rescored.
@@ -141,6 +150,7 @@ pub async fn rows(
     let all_seqs = sequences::of_track(&state.db, track.id).await?;
     let seqs = track.phase_sequences(&all_seqs, phase);
     let choose = track.phase_sequences(&all_seqs, Phase::Public);
+    let private = private_count(&all_seqs);
     let mut subs = submissions::ranked_candidates(&state.db, track.id).await?;
     if !organiser
         && track.frozen(now)
@@ -178,6 +188,7 @@ pub async fn rows(
             post_challenge,
             stale,
             frozen: !organiser && t.frozen(now),
+            private,
         }
     })
     .await

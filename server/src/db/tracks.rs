@@ -108,12 +108,6 @@ impl TrackRow {
         self.reveal_time().is_some_and(|t| now >= t)
     }
 
-    /// True when the track has private sequences among `seqs`.
-    pub fn has_private(seqs: &[crate::db::sequences::SequenceRow]) -> bool {
-        seqs.iter()
-            .any(|s| s.split == crate::domain::Split::Private)
-    }
-
     /// The phase a leaderboard shows without `?phase=`: `final` once revealed.
     pub fn default_phase(&self, now: i64) -> crate::domain::Phase {
         if self.revealed(now) {

@@ -336,19 +336,21 @@ async fn track_page(
 ) -> Result<axum::response::Html<String>, PageError> {
     // A hidden leaderboard: the track's description, dates and sequences, no ranking.
     let hidden = !shows_leaderboard(t, user.is_organiser());
-    let all_seqs = crate::db::sequences::of_track(&state.db, t.id).await?;
     let Board {
         seqs,
         rows: ranked,
         stale,
         post_challenge,
         frozen,
+        private,
         ..
     } = if hidden {
+        // A hidden leaderboard lists the sequences a visitor may know of.
+        let all_seqs = crate::db::sequences::of_track(&state.db, t.id).await?;
         Board {
             phase,
-            // A hidden leaderboard lists the sequences a visitor may know of.
-            seqs: all_seqs.clone(),
+            private: crate::leaderboard::private_count(&all_seqs),
+            seqs: all_seqs,
             rows: Vec::new(),
             post_challenge: Vec::new(),
             stale: Vec::new(),
@@ -357,14 +359,13 @@ async fn track_page(
     } else {
         rows(state, t, phase, user.is_organiser()).await?
     };
-    let private = TrackRow::has_private(&all_seqs);
-    let phases = private.then(|| {
+    let phases = (private > 0).then(|| {
         minijinja::context! {
             current => phase,
             revealed => t.revealed(user.now) || user.is_organiser(),
             reveal_at => t.reveal_time(),
             final_ranking => t.final_ranking,
-            private => all_seqs.iter().filter(|s| s.split == crate::domain::Split::Private).count(),
+            private => private,
         }
     });
     let sequence_list: Vec<_> = seqs
