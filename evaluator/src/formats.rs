@@ -17,6 +17,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ParseError, ParseErrorKind};
 use crate::trajectory::{PackedQuaternions, Rotations, Trajectory};
 
+#[cfg(unix)]
+mod parallel;
+
 /// Longest accepted line, in bytes, without its line end.
 pub const MAX_LINE: usize = 4096;
 const CHUNK: usize = 1 << 16;
@@ -100,17 +103,60 @@ pub fn parse_file(
     format: Format,
     max_poses: usize,
 ) -> Result<Parsed, ParseError> {
-    // Room for as many poses as the file can hold (a pose line has at least 16 bytes), so
-    // that the columns never grow by copying: a reserved page that is never written takes no
-    // memory, while each doubling of a million-pose column briefly held both copies (peak
-    // RSS 204 MB against 140 MB on the benchmark's 6dec pair).
-    let cap = file
-        .metadata()
-        .map_or(0, |m| usize::try_from(m.len() / 16).unwrap_or(usize::MAX))
-        .min(max_poses.saturating_add(1));
-    let mut sink = PoseSink::new(name, format, max_poses, cap);
+    let mut results = parse_files(&[(name, &file, format)], max_poses);
+    results
+        .pop()
+        .unwrap_or_else(|| unreachable!("one result per file"))
+}
+
+/// Parses open files at once, on every core: the files' bytes are shared out between the
+/// threads, a large file beside a small one being cut at a line (SPEC 9's speed on a GT
+/// with three times the estimate's poses). One result per `(name, file, format)`, in order,
+/// each the same as [`parse_reader`] gives.
+pub fn parse_files(
+    files: &[(&str, &std::fs::File, Format)],
+    max_poses: usize,
+) -> Vec<Result<Parsed, ParseError>> {
+    #[cfg(unix)]
+    {
+        let threads = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        let inputs: Vec<parallel::Input<'_>> = files
+            .iter()
+            .map(|&(name, file, format)| parallel::Input { name, file, format })
+            .collect();
+        parallel::parse_all(&inputs, max_poses, threads, parallel::MIN_PART)
+    }
+    #[cfg(not(unix))]
+    files
+        .iter()
+        .map(|&(name, mut file, format)| {
+            let len = file.metadata().map_or(0, |m| m.len());
+            parse_sequential(name, &mut file, len, format, max_poses)
+        })
+        .collect()
+}
+
+/// [`parse_file`] on one thread, from the reader's current position.
+fn parse_sequential<R: Read>(
+    name: &str,
+    file: R,
+    len: u64,
+    format: Format,
+    max_poses: usize,
+) -> Result<Parsed, ParseError> {
+    let mut sink = PoseSink::new(name, format, max_poses, capacity_for(len, max_poses));
     for_each_line(name, file, |line_no, line| sink.line(line_no, line))?;
     sink.finish()
+}
+
+/// Room for as many poses as a file of `len` bytes can hold (a pose line has at least 16
+/// bytes), so that the columns never grow by copying: a reserved page that is never written
+/// takes no memory, while each doubling of a million-pose column briefly held both copies
+/// (peak RSS 204 MB against 140 MB on the benchmark's 6dec pair).
+fn capacity_for(len: u64, max_poses: usize) -> usize {
+    usize::try_from(len / 16)
+        .unwrap_or(usize::MAX)
+        .min(max_poses.saturating_add(1))
 }
 
 /// Parses a KITTI `times.txt` from disk.
@@ -145,9 +191,7 @@ pub fn parse_reader<R: Read>(
     format: Format,
     max_poses: usize,
 ) -> Result<Parsed, ParseError> {
-    let mut sink = PoseSink::new(name, format, max_poses, 0);
-    for_each_line(name, reader, |line_no, line| sink.line(line_no, line))?;
-    sink.finish()
+    parse_sequential(name, reader, 0, format, max_poses)
 }
 
 /// Parses a KITTI `times.txt`: one stamp (seconds) a line, non-decreasing.
@@ -226,10 +270,22 @@ pub fn attach_times(
 fn for_each_line<R: Read>(
     name: &str,
     reader: R,
-    mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+    f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<(), ParseError> {
-    let mut first = true;
-    for_each_raw_line(name, reader, |line_no, line| {
+    for_each_line_until(name, reader, true, u64::MAX, f).map(|_| ())
+}
+
+/// [`for_each_line`] over the lines that start less than `limit` bytes into `reader`;
+/// `first` says whether the reader starts at the file's start (where a BOM may be). Returns
+/// the number of lines read.
+fn for_each_line_until<R: Read>(
+    name: &str,
+    reader: R,
+    mut first: bool,
+    limit: u64,
+    mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+) -> Result<usize, ParseError> {
+    for_each_raw_line_until(name, reader, limit, |line_no, line| {
         handle_line(name, line_no, line, &mut first, &mut f)
     })
 }
@@ -239,9 +295,20 @@ fn for_each_line<R: Read>(
 /// rules to these raw lines.
 pub(crate) fn for_each_raw_line<R: Read>(
     name: &str,
-    mut reader: R,
-    mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+    reader: R,
+    f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<(), ParseError> {
+    for_each_raw_line_until(name, reader, u64::MAX, f).map(|_| ())
+}
+
+/// [`for_each_raw_line`], stopping before the first line that starts `limit` or more bytes
+/// into `reader`; returns the number of lines read.
+fn for_each_raw_line_until<R: Read>(
+    name: &str,
+    mut reader: R,
+    limit: u64,
+    mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
+) -> Result<usize, ParseError> {
     let io_err = |e: std::io::Error| ParseError {
         file: name.to_owned(),
         line: None,
@@ -249,9 +316,14 @@ pub(crate) fn for_each_raw_line<R: Read>(
     };
     let mut buf = vec![0u8; CHUNK];
     let (mut start, mut end) = (0usize, 0usize);
+    // Offset of `buf[0]` from the reader's start.
+    let mut base = 0u64;
     let mut line_no = 0usize;
     let mut eof = false;
     loop {
+        if base + start as u64 >= limit {
+            return Ok(line_no);
+        }
         if let Some(pos) = find_newline(&buf[start..end]) {
             line_no += 1;
             f(line_no, &buf[start..start + pos])?;
@@ -270,9 +342,10 @@ pub(crate) fn for_each_raw_line<R: Read>(
                 line_no += 1;
                 f(line_no, &buf[start..end])?;
             }
-            return Ok(());
+            return Ok(line_no);
         }
         buf.copy_within(start..end, 0);
+        base += start as u64;
         end -= start;
         start = 0;
         loop {
@@ -404,15 +477,46 @@ pub(crate) fn parse_field(
 }
 
 /// Splits on runs of blanks, parsing up to `out.len()` fields; returns the field count.
+///
+/// Each field is parsed where it starts (`fast_float2::parse_partial`), which finds its end
+/// while reading it, instead of first cutting the line into fields and then parsing each: a
+/// field is taken when the number ends at a blank or at the end of the line, and anything
+/// else goes through [`parse_field`] for its message. The same fields are accepted as before
+/// (`the_number_parser_agrees_with_str_parse`); one pass over the bytes instead of two made
+/// the parse of a 1,000,000-pose TUM file about 10 % faster (`bench/eval_vs_evo.sh`).
 fn split_whitespace_into(
     line: &[u8],
     out: &mut [f64],
     names: &[&'static str],
 ) -> Result<usize, ParseErrorKind> {
     let mut count = 0;
-    for text in line.split(|&b| is_blank(b)).filter(|t| !t.is_empty()) {
+    let mut i = 0;
+    while i < line.len() {
+        if is_blank(line[i]) {
+            i += 1;
+            continue;
+        }
+        let start = i;
         if count < out.len() {
-            out[count] = parse_field(text, count + 1, names)?;
+            if let Ok((value, used)) = fast_float2::parse_partial::<f64, _>(&line[start..]) {
+                let end = start + used;
+                if value.is_finite() && line.get(end).is_none_or(|&b| is_blank(b)) {
+                    out[count] = value;
+                    count += 1;
+                    i = end;
+                    continue;
+                }
+            }
+            let end = line[start..]
+                .iter()
+                .position(|&b| is_blank(b))
+                .map_or(line.len(), |p| start + p);
+            out[count] = parse_field(&line[start..end], count + 1, names)?;
+            i = end;
+        } else {
+            while i < line.len() && !is_blank(line[i]) {
+                i += 1;
+            }
         }
         count += 1;
     }
@@ -450,6 +554,8 @@ struct PoseSink<'a> {
     positions: Vec<Vector3<f64>>,
     quats: PackedQuaternions,
     mats: Vec<Matrix3<f64>>,
+    /// Line of the first pose (0 before it).
+    first_line: usize,
     duplicates: usize,
     first_duplicate: usize,
     non_unit: usize,
@@ -467,6 +573,7 @@ impl<'a> PoseSink<'a> {
             positions: Vec::with_capacity(cap),
             quats: PackedQuaternions::with_capacity(cap),
             mats: Vec::new(),
+            first_line: 0,
             duplicates: 0,
             first_duplicate: 0,
             non_unit: 0,
@@ -556,6 +663,9 @@ impl<'a> PoseSink<'a> {
             line: Some(line_no),
             kind,
         };
+        if self.stamps.is_empty() {
+            self.first_line = line_no;
+        }
         if let Some(&prev) = self.stamps.last() {
             if stamp < prev {
                 return Err(err(ParseErrorKind::TimestampDecreasing {
@@ -583,7 +693,58 @@ impl<'a> PoseSink<'a> {
         }
         self.stamps.push(stamp);
         self.positions.push(Vector3::from(p));
-        self.quats.push(q);
+        self.quats.push_with_norm(q, norm);
+        Ok(())
+    }
+
+    /// Appends the poses of `next`, a sink that read the lines after this one's (numbered
+    /// from 1 after `lines_before` lines), with the checks that span the two: the order and
+    /// repetition of the stamps where they meet, and the pose limit.
+    fn append(&mut self, next: Self, lines_before: usize) -> Result<(), ParseError> {
+        if let (Some(&previous), Some(&stamp)) = (self.stamps.last(), next.stamps.first()) {
+            let line = lines_before + next.first_line;
+            if stamp < previous {
+                return Err(ParseError {
+                    file: self.name.to_owned(),
+                    line: Some(line),
+                    kind: ParseErrorKind::TimestampDecreasing { stamp, previous },
+                });
+            }
+            if stamp == previous {
+                if self.duplicates == 0 {
+                    self.first_duplicate = line;
+                }
+                self.duplicates += 1;
+            }
+        }
+        if next.duplicates > 0 {
+            if self.duplicates == 0 {
+                self.first_duplicate = lines_before + next.first_duplicate;
+            }
+            self.duplicates += next.duplicates;
+        }
+        if next.non_unit > 0 {
+            if self.non_unit == 0 {
+                self.first_non_unit = (lines_before + next.first_non_unit.0, next.first_non_unit.1);
+            }
+            self.non_unit += next.non_unit;
+        }
+        if self.positions.len() + next.positions.len() > self.max_poses {
+            return Err(ParseError {
+                file: self.name.to_owned(),
+                line: None,
+                kind: ParseErrorKind::TooManyPoses {
+                    limit: self.max_poses,
+                },
+            });
+        }
+        if self.positions.is_empty() {
+            self.first_line = lines_before + next.first_line;
+        }
+        self.stamps.extend_from_slice(&next.stamps);
+        self.positions.extend_from_slice(&next.positions);
+        self.quats.extend(&next.quats);
+        self.mats.extend_from_slice(&next.mats);
         Ok(())
     }
 

@@ -36,6 +36,11 @@ impl PackedQuaternions {
     /// Appends `[w, x, y, z]` (any non-zero norm; normalised here).
     pub fn push(&mut self, q: [f64; 4]) {
         let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+        self.push_with_norm(q, norm);
+    }
+
+    /// [`push`](Self::push) for a caller that has computed the norm already.
+    pub fn push_with_norm(&mut self, q: [f64; 4], norm: f64) {
         let mut m = 0;
         for i in 1..4 {
             if q[i].abs() > q[m].abs() {
@@ -54,6 +59,12 @@ impl PackedQuaternions {
         }
         self.rest.push(rest);
         self.largest.push(m as u8);
+    }
+
+    /// Appends all of `other`.
+    pub fn extend(&mut self, other: &Self) {
+        self.rest.extend_from_slice(&other.rest);
+        self.largest.extend_from_slice(&other.largest);
     }
 
     /// Quaternion `i` as `[w, x, y, z]`, unit norm.
@@ -213,6 +224,8 @@ mod tests {
             [0.5, -0.5, 0.5, -0.5],
             [0.1, 0.2, -0.9, 0.3],
             [2.0, 0.0, 0.0, 2.0],
+            [0.1, -0.7, 0.3, -0.9],
+            [-0.6, -0.6, 0.5, 0.1],
         ];
         for q in inputs {
             let p: PackedQuaternions = std::iter::once(q).collect();

@@ -1,5 +1,5 @@
 //! `slamboard eval`: one estimate against one ground truth, printed as a table or as the
-//! report JSON of SPEC 4. Both files are read concurrently.
+//! report JSON of SPEC 4. Both files are read at once ([`formats::parse_files`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -117,52 +117,67 @@ pub fn run(args: &EvalArgs) -> ExitCode {
 /// A file as SPEC 3.1 parsed it, and as the robustness mode reads it where that differs.
 type Read = (Parsed, Option<Trajectory>);
 
-/// Reads both files at once, each with the checks of the track's robustness mode that the
+/// Reads both files at once, then each with the checks of the track's robustness mode that the
 /// server makes at upload ([`compat_read`]); messages name the file (and line).
 fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
     let max_poses = params.max_poses;
     let compat = |path: &std::path::Path, parsed: &Parsed, role: Role| {
-        let name = path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
         compat_read(
             params.robustness_mode,
             path,
-            &name,
+            &file_name(path),
             parsed.format,
             role,
             max_poses,
         )
     };
-    std::thread::scope(|s| {
-        let gt_thread = s.spawn(|| {
-            let mut gt = formats::parse_path(&args.gt, args.gt_format, max_poses)
-                .map_err(|e| e.to_string())?;
-            if let Some(times) = &args.gt_times {
-                let stamps =
-                    formats::parse_times_path(times, max_poses).map_err(|e| e.to_string())?;
-                slamboard_evaluator::formats::attach_times(
-                    &mut gt,
-                    stamps,
-                    &times.display().to_string(),
-                )
-                .map_err(|e: ParseError| e.to_string())?;
+    let open = |path: &std::path::Path| {
+        std::fs::File::open(path).map_err(|e| {
+            ParseError {
+                file: file_name(path),
+                line: None,
+                kind: slamboard_evaluator::ParseErrorKind::Io(e.to_string()),
             }
-            let c = compat(&args.gt, &gt, Role::GroundTruth)?;
-            Ok::<_, String>((gt, c))
-        });
-        let est = formats::parse_path(&args.est, args.est_format, max_poses)
-            .map_err(|e| e.to_string())
-            .and_then(|est| {
-                let c = compat(&args.est, &est, Role::Estimate)?;
-                Ok((est, c))
-            });
-        let gt = gt_thread
+            .to_string()
+        })
+    };
+    let (gt_file, est_file) = (open(&args.gt)?, open(&args.est)?);
+    let (gt_name, est_name) = (file_name(&args.gt), file_name(&args.est));
+    let mut parsed = formats::parse_files(
+        &[
+            (gt_name.as_str(), &gt_file, args.gt_format),
+            (est_name.as_str(), &est_file, args.est_format),
+        ],
+        max_poses,
+    )
+    .into_iter();
+    let (Some(gt), Some(est)) = (parsed.next(), parsed.next()) else {
+        unreachable!("one result per file");
+    };
+    let mut gt = gt.map_err(|e| e.to_string())?;
+    let est = est.map_err(|e| e.to_string())?;
+    if let Some(times) = &args.gt_times {
+        let stamps = formats::parse_times_path(times, max_poses).map_err(|e| e.to_string())?;
+        formats::attach_times(&mut gt, stamps, &times.display().to_string())
+            .map_err(|e: ParseError| e.to_string())?;
+    }
+    let (gt_compat, est_compat) = std::thread::scope(|s| {
+        let gt_compat = s.spawn(|| compat(&args.gt, &gt, Role::GroundTruth));
+        let est_compat = compat(&args.est, &est, Role::Estimate);
+        let gt_compat = gt_compat
             .join()
             .unwrap_or_else(|_| Err(format!("{}: the reader thread failed", args.gt.display())));
-        Ok((gt?, est?))
-    })
+        (gt_compat, est_compat)
+    });
+    Ok(((gt, gt_compat?), (est, est_compat?)))
+}
+
+/// The file name of `path`, as messages name it.
+fn file_name(path: &std::path::Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 fn table(r: &Report) -> String {

@@ -1,0 +1,583 @@
+//! Large trajectory files parsed on every core. The files' bytes, end to end, are cut into
+//! one share per thread; a share may end inside a file (at a byte offset), so that a pair
+//! of a 1,000,000-line GT and a 333,334-line estimate keeps both cores busy, while two files
+//! of the same size are read whole, one on each core, as before. Each part of a file is
+//! parsed on its own (positional reads, so no shared file cursor) and the parts are appended
+//! in file order afterwards. Line numbers, warnings and errors are those of a parse on one
+//! thread (the tests compare the two on many cuts): the first error in the file wins, a
+//! part's line numbers are shifted by the lines before it, and the checks that span two
+//! parts (stamp order, repeated stamps, the pose limit) are made where they meet
+//! ([`PoseSink::append`]).
+
+use std::fs::File;
+use std::io::Read;
+use std::os::unix::fs::FileExt;
+
+use super::{Format, PoseSink, capacity_for, detect, for_each_line_until, parse_sequential};
+use crate::error::{ParseError, ParseErrorKind};
+use crate::formats::Parsed;
+
+/// A file is cut only where each part has at least this many bytes.
+pub(super) const MIN_PART: u64 = 4 << 20;
+/// The bytes read to learn the format of a file that is cut (its first data line).
+const HEAD: u64 = 64 << 10;
+
+/// One file to parse: the name used in messages, the open file, its format.
+pub struct Input<'a> {
+    pub name: &'a str,
+    pub file: &'a File,
+    pub format: Format,
+}
+
+/// A part of a file: `file`'s bytes `start..end`, the lines that start there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Part {
+    file: usize,
+    start: u64,
+    end: u64,
+}
+
+/// Cuts files of `lens` bytes into parts for `threads` threads (each thread's parts in
+/// order); `whole[i]` files are never cut. Parts are at least [`MIN_PART`] bytes where a
+/// file is cut.
+fn plan(lens: &[u64], whole: &[bool], threads: usize, min_part: u64) -> Vec<Vec<Part>> {
+    let threads = threads.max(1);
+    let share = lens.iter().sum::<u64>().div_ceil(threads as u64);
+    let mut out = vec![Vec::new(); threads];
+    let (mut t, mut budget) = (0, share);
+    for (file, (&len, &whole)) in lens.iter().zip(whole).enumerate() {
+        if len == 0 {
+            out[t].push(Part {
+                file,
+                start: 0,
+                end: 0,
+            });
+            continue;
+        }
+        let mut start = 0;
+        while start < len {
+            let last = t + 1 == threads;
+            let mut end = if last || whole {
+                len
+            } else {
+                (start + budget).min(len)
+            };
+            if len - end < min_part {
+                end = len;
+            }
+            if end < len && end - start < min_part {
+                // Too little room left in this share to start a part: the next thread.
+                t += 1;
+                budget = share;
+                continue;
+            }
+            out[t].push(Part { file, start, end });
+            budget = budget.saturating_sub(end - start);
+            start = end;
+            if budget < min_part && !last {
+                t += 1;
+                budget = share;
+            }
+        }
+    }
+    out
+}
+
+/// Reads a file from a byte offset with positional reads.
+struct At<'a> {
+    file: &'a File,
+    pos: u64,
+}
+
+impl Read for At<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.file.read_at(buf, self.pos)?;
+        self.pos += n as u64;
+        Ok(n)
+    }
+}
+
+/// One part's result: its sink, the number of lines it read, and the error it stopped at.
+struct Parsedpart<'a> {
+    sink: PoseSink<'a>,
+    lines: usize,
+    error: Option<ParseError>,
+}
+
+/// Parses `inputs` on `threads` threads; one result per input, in order.
+pub(super) fn parse_all(
+    inputs: &[Input<'_>],
+    max_poses: usize,
+    threads: usize,
+    min_part: u64,
+) -> Vec<Result<Parsed, ParseError>> {
+    let lens: Vec<u64> = inputs
+        .iter()
+        .map(|i| i.file.metadata().map_or(0, |m| m.len()))
+        .collect();
+    // A file that may be cut needs its format before its later parts are read.
+    let formats: Vec<Option<Format>> = inputs
+        .iter()
+        .zip(&lens)
+        .map(|(i, &len)| (len >= 2 * min_part).then(|| known_format(i)).flatten())
+        .collect();
+    let whole: Vec<bool> = formats.iter().map(Option::is_none).collect();
+    let parts = plan(&lens, &whole, threads, min_part);
+    run(inputs, max_poses, &lens, &formats, &parts)
+}
+
+/// Reads `parts` (one list per thread) of `inputs` (`lens` bytes, `formats` where known)
+/// and assembles each file.
+fn run(
+    inputs: &[Input<'_>],
+    max_poses: usize,
+    lens: &[u64],
+    formats: &[Option<Format>],
+    parts: &[Vec<Part>],
+) -> Vec<Result<Parsed, ParseError>> {
+    let read = |part: Part| {
+        let input = &inputs[part.file];
+        let format = formats[part.file].unwrap_or(input.format);
+        read_part(
+            input.name,
+            input.file,
+            part,
+            lens[part.file],
+            format,
+            max_poses,
+        )
+    };
+    let mut done: Vec<(Part, Parsedpart<'_>)> = std::thread::scope(|s| {
+        let handles: Vec<_> = parts[1..]
+            .iter()
+            .map(|mine| s.spawn(|| mine.iter().map(|&p| (p, read(p))).collect::<Vec<_>>()))
+            .collect();
+        let mut done: Vec<_> = parts[0].iter().map(|&p| (p, read(p))).collect();
+        for h in handles {
+            done.extend(
+                h.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+            );
+        }
+        done
+    });
+    done.sort_by_key(|(p, _)| (p.file, p.start));
+    let mut done = done.into_iter().peekable();
+    let mut results = Vec::with_capacity(inputs.len());
+    for (f, input) in inputs.iter().enumerate() {
+        let mut own = Vec::new();
+        while let Some((_, part)) = done.next_if(|(p, _)| p.file == f) {
+            own.push(part);
+        }
+        results.push(assemble(own).or_else(|e| {
+            if matches!(e.kind, ParseErrorKind::TooManyPoses { .. }) {
+                // The limit's message names the line of the first pose over it.
+                let from_start = At {
+                    file: input.file,
+                    pos: 0,
+                };
+                parse_sequential(input.name, from_start, lens[f], input.format, max_poses)
+            } else {
+                Err(e)
+            }
+        }));
+    }
+    results
+}
+
+/// The format of `input`'s data lines, from its first data line within [`HEAD`] bytes;
+/// `None` when there is none or it fits no format (the file is then read on one thread,
+/// which reports it).
+fn known_format(input: &Input<'_>) -> Option<Format> {
+    if input.format != Format::Auto {
+        return Some(input.format);
+    }
+    let mut found = None;
+    let from_start = At {
+        file: input.file,
+        pos: 0,
+    };
+    // Stops at the first data line (the error only ends the reading).
+    let _ = for_each_line_until(input.name, from_start, true, HEAD, |_, line| {
+        found = Some(detect(input.name, line));
+        Err(ParseError {
+            file: String::new(),
+            line: None,
+            kind: ParseErrorKind::Empty,
+        })
+    });
+    found.and_then(Result::ok)
+}
+
+/// Appends a file's parts in order: the first error in the file, or the whole file.
+fn assemble(parts: Vec<Parsedpart<'_>>) -> Result<Parsed, ParseError> {
+    let mut parts = parts.into_iter();
+    let Some(first) = parts.next() else {
+        unreachable!("every file has a part");
+    };
+    if let Some(e) = first.error {
+        return Err(e);
+    }
+    let (mut head, mut lines) = (first.sink, first.lines);
+    for part in parts {
+        head.append(part.sink, lines)?;
+        if let Some(mut e) = part.error {
+            e.line = e.line.map(|l| l + lines);
+            return Err(e);
+        }
+        lines += part.lines;
+    }
+    head.finish()
+}
+
+/// Reads the lines that start in `part` (after the first, its first line is the one after
+/// the first `\n` at or after `start - 1`).
+fn read_part<'a>(
+    name: &'a str,
+    file: &File,
+    part: Part,
+    len: u64,
+    format: Format,
+    max_poses: usize,
+) -> Parsedpart<'a> {
+    // The first part has room for the whole file's poses: the others are appended to it.
+    let room = if part.start == 0 {
+        len
+    } else {
+        part.end - part.start
+    };
+    let mut sink = PoseSink::new(name, format, max_poses, capacity_for(room, max_poses));
+    let io = |e: std::io::Error| ParseError {
+        file: name.to_owned(),
+        line: None,
+        kind: ParseErrorKind::Io(e.to_string()),
+    };
+    let begin = if part.start == 0 {
+        Ok(0)
+    } else {
+        line_start(file, part.start).map_err(io)
+    };
+    let result = begin.and_then(|begin| {
+        let limit = part.end.saturating_sub(begin);
+        for_each_line_until(
+            name,
+            At { file, pos: begin },
+            part.start == 0,
+            limit,
+            |n, l| sink.line(n, l),
+        )
+    });
+    match result {
+        Ok(lines) => Parsedpart {
+            sink,
+            lines,
+            error: None,
+        },
+        Err(e) => Parsedpart {
+            sink,
+            lines: 0,
+            error: Some(e),
+        },
+    }
+}
+
+/// The offset of the first line that starts at or after `start` (> 0): just after the first
+/// `\n` at or after `start - 1`, or the file's end.
+fn line_start(file: &File, start: u64) -> std::io::Result<u64> {
+    let mut buf = [0u8; 4096];
+    let mut pos = start - 1;
+    loop {
+        let n = file.read_at(&mut buf, pos)?;
+        if n == 0 {
+            return Ok(pos);
+        }
+        if let Some(i) = buf[..n].iter().position(|&b| b == b'\n') {
+            return Ok(pos + i as u64 + 1);
+        }
+        pos += n as u64;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formats::parse_reader;
+
+    /// Parses `text` (written to a file named `name`) on `threads` threads in parts of at
+    /// least `min_part` bytes, and on one thread: the two must agree in everything.
+    fn agree(
+        name: &str,
+        text: &[u8],
+        format: Format,
+        max_poses: usize,
+        threads: usize,
+        min_part: u64,
+    ) {
+        let dir = std::env::temp_dir().join(format!(
+            "slamboard-parallel-{}-{threads}-{min_part}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("write");
+        let file = File::open(&path).expect("open");
+        let input = Input {
+            name,
+            file: &file,
+            format,
+        };
+        let mut got = if threads == 0 {
+            // `min_part` is then a step: the file is cut every `min_part` bytes, the parts
+            // dealt to 4 threads, so that every line in turn starts a part.
+            let len = text.len() as u64;
+            let starts: Vec<u64> = (0..len.max(1))
+                .step_by(usize::try_from(min_part).unwrap_or(1).max(1))
+                .collect();
+            let mut parts: Vec<Vec<Part>> = vec![Vec::new(); 4];
+            for (i, &start) in starts.iter().enumerate() {
+                let end = starts.get(i + 1).copied().unwrap_or(len);
+                parts[i % 4].push(Part {
+                    file: 0,
+                    start,
+                    end,
+                });
+            }
+            let formats = [known_format(&input)];
+            if formats[0].is_none() {
+                return;
+            }
+            run(&[input], max_poses, &[len], &formats, &parts)
+        } else {
+            parse_all(&[input], max_poses, threads, min_part)
+        };
+        let want = parse_reader(name, text, format, max_poses);
+        let got = got.pop().expect("one result");
+        match (got, want) {
+            (Ok(g), Ok(w)) => {
+                assert_eq!(
+                    g.trajectory, w.trajectory,
+                    "{name} on {threads} in {min_part}"
+                );
+                assert_eq!(g.format, w.format);
+                assert_eq!(g.warnings, w.warnings, "{name} on {threads} in {min_part}");
+            }
+            (Err(g), Err(w)) => assert_eq!(g, w, "{name} on {threads} in {min_part}"),
+            (g, w) => panic!(
+                "{name} on {threads} in {min_part}: {:?} against {:?}",
+                g.err(),
+                w.err()
+            ),
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    fn real(name: &str) -> Vec<u8> {
+        let dir =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real");
+        std::fs::read(dir.join(name)).expect("the real test data beside the repository")
+    }
+
+    #[test]
+    fn real_files_cut_anywhere_parse_as_on_one_thread() {
+        for name in [
+            "fr2_desk_groundtruth.txt",
+            "V102_groundtruth.csv",
+            "KITTI_00_gt.txt",
+        ] {
+            let text = real(name);
+            let len = text.len() as u64;
+            for (threads, min_part) in [(2, len / 2), (3, len / 7), (4, 1000), (2, 61)] {
+                agree(name, &text, Format::Auto, 2_000_000, threads, min_part);
+            }
+        }
+    }
+
+    #[test]
+    fn what_spans_two_parts_is_found_as_on_one_thread() {
+        let pose = |t: f64| format!("{t:.6} 1.0 2.0 3.0 0.0 0.0 0.0 1.0\n");
+        let mut lines: Vec<String> = (0..400).map(|i| pose(f64::from(i) * 0.1)).collect();
+        let base = lines.concat();
+        let mut cases: Vec<(&str, String)> = vec![("plain", base.clone())];
+        // comments, blank lines, CRLF, a BOM, no final line end
+        let mut mixed = String::from("\u{feff}# header\n\n");
+        for (i, l) in lines.iter().enumerate() {
+            if i % 37 == 0 {
+                mixed.push_str("   # a comment\r\n\r\n");
+            }
+            mixed.push_str(&l.replace('\n', "\r\n"));
+        }
+        mixed.pop();
+        mixed.pop();
+        cases.push(("mixed", mixed));
+        // a repeated stamp, a non-unit quaternion, a decreasing stamp, a bad number
+        lines[201] = pose(20.0);
+        lines[202] = lines[202].replace("1.0\n", "1.5\n");
+        cases.push(("repeat", lines.concat()));
+        let mut decreasing = lines.clone();
+        decreasing[300] = pose(1.0);
+        cases.push(("decreasing", decreasing.concat()));
+        let mut bad = lines.clone();
+        bad[350] = "35.0 1.0 2.x 3.0 0.0 0.0 0.0 1.0\n".to_owned();
+        cases.push(("bad", bad.concat()));
+        let mut long = lines.clone();
+        long[120] = format!("12.0 {}\n", "1".repeat(5000));
+        cases.push(("long", long.concat()));
+        for (what, text) in &cases {
+            let len = text.len() as u64;
+            for threads in [2, 3, 5] {
+                for min_part in [40, 97, 1024, len / 3, len] {
+                    agree(
+                        &format!("{what}.txt"),
+                        text.as_bytes(),
+                        Format::Auto,
+                        2_000_000,
+                        threads,
+                        min_part,
+                    );
+                    agree(
+                        &format!("{what}.txt"),
+                        text.as_bytes(),
+                        Format::Tum,
+                        2_000_000,
+                        threads,
+                        min_part,
+                    );
+                }
+                // the pose limit, reached in a later part
+                agree(
+                    &format!("{what}.txt"),
+                    text.as_bytes(),
+                    Format::Tum,
+                    250,
+                    threads,
+                    97,
+                );
+            }
+            // cut every 7 or 45 bytes (about a line): every line starts a part in turn
+            for step in [7, 45, 46] {
+                agree(
+                    &format!("{what}.txt"),
+                    text.as_bytes(),
+                    Format::Auto,
+                    2_000_000,
+                    0,
+                    step,
+                );
+                agree(
+                    &format!("{what}.txt"),
+                    text.as_bytes(),
+                    Format::Tum,
+                    250,
+                    0,
+                    step,
+                );
+            }
+        }
+        agree("empty.txt", b"", Format::Auto, 100, 2, 10);
+        agree(
+            "comments.txt",
+            "# nothing\n".repeat(50).as_bytes(),
+            Format::Auto,
+            100,
+            2,
+            40,
+        );
+    }
+
+    #[test]
+    fn a_pair_of_equal_files_is_read_whole_one_on_each_thread() {
+        let parts = plan(&[100, 100], &[false, false], 2, 10);
+        assert_eq!(
+            parts[0],
+            [Part {
+                file: 0,
+                start: 0,
+                end: 100
+            }]
+        );
+        assert_eq!(
+            parts[1],
+            [Part {
+                file: 1,
+                start: 0,
+                end: 100
+            }]
+        );
+    }
+
+    #[test]
+    fn a_large_file_beside_a_small_one_is_shared_between_the_threads() {
+        let parts = plan(&[300, 100], &[false, false], 2, 10);
+        assert_eq!(
+            parts[0],
+            [Part {
+                file: 0,
+                start: 0,
+                end: 200
+            }]
+        );
+        assert_eq!(
+            parts[1],
+            [
+                Part {
+                    file: 0,
+                    start: 200,
+                    end: 300
+                },
+                Part {
+                    file: 1,
+                    start: 0,
+                    end: 100
+                }
+            ]
+        );
+        // Never cut: read whole by the first thread.
+        let parts = plan(&[300, 100], &[true, false], 2, 10);
+        assert_eq!(
+            parts[0],
+            [Part {
+                file: 0,
+                start: 0,
+                end: 300
+            }]
+        );
+        assert_eq!(
+            parts[1],
+            [Part {
+                file: 1,
+                start: 0,
+                end: 100
+            }]
+        );
+    }
+
+    #[test]
+    fn every_byte_of_every_file_is_in_exactly_one_part() {
+        for threads in 1..5 {
+            for lens in [
+                vec![1, 2, 3],
+                vec![1000, 7],
+                vec![7, 1000, 55],
+                vec![0, 64, 0],
+            ] {
+                let parts = plan(&lens, &vec![false; lens.len()], threads, 8);
+                for (f, &len) in lens.iter().enumerate() {
+                    let mut mine: Vec<Part> = parts
+                        .iter()
+                        .flatten()
+                        .filter(|p| p.file == f)
+                        .copied()
+                        .collect();
+                    mine.sort_by_key(|p| p.start);
+                    let mut pos = 0;
+                    for p in &mine {
+                        assert_eq!(p.start, pos, "{lens:?} on {threads}: {parts:?}");
+                        assert!(p.end > p.start || len == 0);
+                        pos = p.end;
+                    }
+                    assert_eq!(pos, len, "{lens:?} on {threads}: {parts:?}");
+                }
+            }
+        }
+    }
+}
