@@ -6,22 +6,24 @@ use crate::so3;
 use crate::stats::Stats;
 use crate::trajectory::{Rotations, Trajectory};
 
-/// Translation errors `|p'_est - p_gt|` (metres) and rotation errors, the angle of
-/// `R'_est^T R_gt` (degrees), over the pairs. `buf` is reused scratch space.
-pub fn ate(
+/// Translation errors `|p'_est - p_gt|` (metres) over the pairs, computed as they are
+/// needed ([`Stats::of_fn`]: no buffer; the error is one transform and a norm).
+pub fn ate_translation(gt: &Trajectory, est: &Trajectory, pairs: &Pairs, a: &Alignment) -> Stats {
+    Stats::of_fn(pairs.len(), |k| {
+        let (e, g) = (pairs.est.get(k), pairs.gt.get(k));
+        (a.position(&est.positions()[e]) - gt.positions()[g]).norm()
+    })
+}
+
+/// Rotation errors, the angle of `R'_est^T R_gt` (degrees), over the pairs. `buf` is reused
+/// scratch space.
+pub fn ate_rotation(
     gt: &Trajectory,
     est: &Trajectory,
     pairs: &Pairs,
     a: &Alignment,
     buf: &mut Vec<f64>,
-) -> (Stats, Stats) {
-    buf.clear();
-    buf.extend(
-        pairs
-            .iter()
-            .map(|(e, g)| (a.position(&est.positions()[e]) - gt.positions()[g]).norm()),
-    );
-    let trans = Stats::of(buf);
+) -> Stats {
     buf.clear();
     if let (Rotations::Quaternions(_), Rotations::Quaternions(_)) =
         (gt.rotations(), est.rotations())
@@ -37,5 +39,5 @@ pub fn ate(
             so3::rad2deg(so3::rotation_angle(&delta))
         }));
     }
-    (trans, Stats::of(buf))
+    Stats::of(buf)
 }

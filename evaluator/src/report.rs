@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::alignment::{self, AlignMode, Alignment};
 use crate::association::{self, Pairs};
-use crate::ate::ate;
+use crate::ate::{ate_rotation, ate_translation};
 use crate::compat::{self, CompatRobustness};
 use crate::error::EvalError;
 use crate::params::Params;
@@ -268,31 +268,34 @@ pub fn evaluate_with(
         });
     }
     let a = alignment::align(gt, est, &pairs, params.align)?;
-    // Two threads (the two cores a machine has at least): the RPE translation and robustness
-    // on the second, ATE and the RPE rotation on this one. Each thread needs one scratch
-    // buffer of one f64 per pair, for the medians.
-    // A compatibility mode's own score runs on this thread after ATE and the RPE rotation,
-    // which balances the two; it takes SPEC 3.6's coverage from the second thread at the end.
+    // Two threads (the two cores a machine has at least): the ATE translation and robustness
+    // on the second, the rotation ATE and both RPEs on this one, which holds the one scratch
+    // buffer (one f64 per pair, for the medians): the ATE translation is computed on the fly
+    // ([`Stats::of_fn`]), which keeps a 1,000,000-pose pair 8 MB smaller at no cost in time
+    // (the second thread's part was the shorter one).
+    // A compatibility mode's own score runs on this thread after the RPEs; it takes SPEC
+    // 3.6's coverage from the second thread at the end.
     let mode = params.robustness_mode;
-    let ((ate_t, ate_r), rpe_r, (rpe_t, spec, compat)) = std::thread::scope(|s| {
+    let (ate_t, ate_r, rpe_t, rpe_r, spec, compat) = std::thread::scope(|s| {
         let second = s.spawn(|| {
-            let rpe_t = rpe(gt, est, &pairs, &a, Part::Translation, &mut Vec::new());
+            let ate_t = ate_translation(gt, est, &pairs, &a);
             let mut warnings = Vec::new();
             let spec = robustness_of(gt, est, &a, params, &mut warnings);
-            (rpe_t, (spec, warnings))
+            (ate_t, (spec, warnings))
         });
         let mut buf = Vec::with_capacity(pairs.len());
-        let ate_stats = ate(gt, est, &pairs, &a, &mut buf);
+        let ate_r = ate_rotation(gt, est, &pairs, &a, &mut buf);
+        let rpe_t = rpe(gt, est, &pairs, &a, Part::Translation, &mut buf);
         let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
         drop(buf);
         let compat = mode
             .is_compat()
             .then(|| compat::score(inputs.gt.unwrap_or(gt), inputs.est.unwrap_or(est), mode));
-        let (rpe_t, (spec, mut more)) = second
+        let (ate_t, (spec, mut more)) = second
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         warnings.append(&mut more);
-        (ate_stats, rpe_r, (rpe_t, spec, compat))
+        (ate_t, ate_r, rpe_t, rpe_r, spec, compat)
     });
     let robustness = match compat {
         None => spec.map(RobustnessReport::Spec),

@@ -112,7 +112,8 @@ impl FromIterator<[f64; 4]> for PackedQuaternions {
 /// non-decreasing (checked when parsing), or absent for KITTI files without times.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
-    stamps: Option<Vec<f64>>,
+    /// Shared with another trajectory after [`Trajectory::share_stamps`].
+    stamps: Option<std::sync::Arc<Vec<f64>>>,
     positions: Vec<Vector3<f64>>,
     rotations: Rotations,
 }
@@ -138,7 +139,7 @@ impl Trajectory {
             assert_eq!(s.len(), n, "a trajectory has one stamp per position");
         }
         Self {
-            stamps,
+            stamps: stamps.map(std::sync::Arc::new),
             positions,
             rotations,
         }
@@ -156,7 +157,19 @@ impl Trajectory {
 
     /// Stamps in seconds, if the file had them.
     pub fn stamps(&self) -> Option<&[f64]> {
-        self.stamps.as_deref()
+        self.stamps.as_deref().map(Vec::as_slice)
+    }
+
+    /// Takes `other`'s stamps when they are the same as this trajectory's, so that the two
+    /// hold one column: an estimate written at the ground truth's stamps (the benchmark's
+    /// 1,000,000-pose pairs, and many real ones) then costs 8 bytes a pose less while it is
+    /// scored. Returns whether they were shared.
+    pub fn share_stamps(&mut self, other: &Self) -> bool {
+        let same = matches!((&self.stamps, &other.stamps), (Some(a), Some(b)) if a == b);
+        if same {
+            self.stamps.clone_from(&other.stamps);
+        }
+        same
     }
 
     /// Replaces the stamps (KITTI times, or the GT stamps a KITTI estimate takes).
@@ -165,7 +178,7 @@ impl Trajectory {
     /// When the count differs from the number of poses.
     pub fn set_stamps(&mut self, stamps: Vec<f64>) {
         assert_eq!(stamps.len(), self.len(), "one stamp per pose");
-        self.stamps = Some(stamps);
+        self.stamps = Some(std::sync::Arc::new(stamps));
     }
 
     /// Positions in metres.
@@ -215,6 +228,29 @@ impl Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_estimate_at_the_ground_truth_s_stamps_shares_its_stamp_column() {
+        let make = |stamps: Vec<f64>| {
+            let n = stamps.len();
+            Trajectory::new(
+                Some(stamps),
+                vec![Vector3::zeros(); n],
+                Rotations::Quaternions(std::iter::repeat_n([1.0, 0.0, 0.0, 0.0], n).collect()),
+            )
+        };
+        let gt = make(vec![0.0, 0.1, 0.2]);
+        let mut same = make(vec![0.0, 0.1, 0.2]);
+        assert!(same.share_stamps(&gt));
+        assert!(std::ptr::eq(
+            same.stamps().expect("stamps"),
+            gt.stamps().expect("stamps")
+        ));
+        assert_eq!(same, make(vec![0.0, 0.1, 0.2]));
+        let mut other = make(vec![0.0, 0.1, 0.25]);
+        assert!(!other.share_stamps(&gt));
+        assert_eq!(other.stamps(), Some(&[0.0, 0.1, 0.25][..]));
+    }
 
     #[test]
     fn packed_quaternions_come_back_within_a_few_ulp() {

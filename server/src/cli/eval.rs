@@ -155,12 +155,13 @@ fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
         unreachable!("one result per file");
     };
     let mut gt = gt.map_err(|e| e.to_string())?;
-    let est = est.map_err(|e| e.to_string())?;
+    let mut est = est.map_err(|e| e.to_string())?;
     if let Some(times) = &args.gt_times {
         let stamps = formats::parse_times_path(times, max_poses).map_err(|e| e.to_string())?;
         formats::attach_times(&mut gt, stamps, &times.display().to_string())
             .map_err(|e: ParseError| e.to_string())?;
     }
+    est.trajectory.share_stamps(&gt.trajectory);
     let (gt_compat, est_compat) = std::thread::scope(|s| {
         let gt_compat = s.spawn(|| compat(&args.gt, &gt, Role::GroundTruth));
         let est_compat = compat(&args.est, &est, Role::Estimate);

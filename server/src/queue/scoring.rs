@@ -93,10 +93,11 @@ pub fn score(
                 }
             };
             let path = store.path(Kind::Upload, &f.sha256);
-            let est = match parse_named(&path, &f.file_name, f.format, params.max_poses) {
+            let mut est = match parse_named(&path, &f.file_name, f.format, params.max_poses) {
                 Ok(p) => p,
                 Err(e) => return failed(e.to_string()),
             };
+            est.trajectory.share_stamps(&gt);
             let est_compat = match compat_input(params.robustness_mode, &path, &f.file_name, est.format, params.max_poses) {
                 Ok(t) => t,
                 Err(e) => return failed(e),
