@@ -2,6 +2,8 @@
 //!
 //! The parser streams: it reads the file in 64 KiB chunks, splits lines in place and parses
 //! fields without allocating per line, so a 1,000,000-pose file costs only the poses it yields.
+//! Files of 8 MB and more are shared out between the cores ([`parse_files`], the `parallel`
+//! module), with the same results as one thread.
 //!
 //! Rules: fields are separated by runs of spaces or tabs (commas for `euroc`, with spaces
 //! around them allowed); blank lines and lines whose first non-blank character is `#` are
