@@ -484,71 +484,29 @@ mod tests {
         );
     }
 
+    fn part(file: usize, start: u64, end: u64) -> Part {
+        Part { file, start, end }
+    }
+
     #[test]
     fn a_pair_of_equal_files_is_read_whole_one_on_each_thread() {
         let parts = plan(&[100, 100], &[false, false], 2, 10);
-        assert_eq!(
-            parts[0],
-            [Part {
-                file: 0,
-                start: 0,
-                end: 100
-            }]
-        );
-        assert_eq!(
-            parts[1],
-            [Part {
-                file: 1,
-                start: 0,
-                end: 100
-            }]
-        );
+        assert_eq!(parts, [vec![part(0, 0, 100)], vec![part(1, 0, 100)]]);
     }
 
     #[test]
     fn a_large_file_beside_a_small_one_is_shared_between_the_threads() {
         let parts = plan(&[300, 100], &[false, false], 2, 10);
         assert_eq!(
-            parts[0],
-            [Part {
-                file: 0,
-                start: 0,
-                end: 200
-            }]
-        );
-        assert_eq!(
-            parts[1],
+            parts,
             [
-                Part {
-                    file: 0,
-                    start: 200,
-                    end: 300
-                },
-                Part {
-                    file: 1,
-                    start: 0,
-                    end: 100
-                }
+                vec![part(0, 0, 200)],
+                vec![part(0, 200, 300), part(1, 0, 100)]
             ]
         );
         // Never cut: read whole by the first thread.
         let parts = plan(&[300, 100], &[true, false], 2, 10);
-        assert_eq!(
-            parts[0],
-            [Part {
-                file: 0,
-                start: 0,
-                end: 300
-            }]
-        );
-        assert_eq!(
-            parts[1],
-            [Part {
-                file: 1,
-                start: 0,
-                end: 100
-            }]
-        );
+        assert_eq!(parts, [vec![part(0, 0, 300)], vec![part(1, 0, 100)]]);
     }
 
     #[test]
