@@ -148,8 +148,10 @@ fn run(
         )
     };
     let mut done: Vec<(Part, Parsedpart<'_>)> = std::thread::scope(|s| {
+        // A thread only for a share with parts: small files are read whole on this one.
         let handles: Vec<_> = parts[1..]
             .iter()
+            .filter(|mine| !mine.is_empty())
             .map(|mine| s.spawn(|| mine.iter().map(|&p| (p, read(p))).collect::<Vec<_>>()))
             .collect();
         let mut done: Vec<_> = parts[0].iter().map(|&p| (p, read(p))).collect();
