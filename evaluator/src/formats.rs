@@ -175,7 +175,8 @@ pub fn parse_times_path(path: &Path, max_poses: usize) -> Result<Vec<f64>, Parse
     parse_times_reader(&name, file, max_poses)
 }
 
-fn display_name(path: &Path) -> String {
+/// The name messages give a file: its file name, or the whole path when it has none.
+pub fn display_name(path: &Path) -> String {
     path.file_name().map_or_else(
         || path.display().to_string(),
         |n| n.to_string_lossy().into_owned(),

@@ -98,7 +98,7 @@ impl Read for At<'_> {
 }
 
 /// One part's result: its sink, the number of lines it read, and the error it stopped at.
-struct Parsedpart<'a> {
+struct PartResult<'a> {
     sink: PoseSink<'a>,
     lines: usize,
     error: Option<ParseError>,
@@ -147,7 +147,7 @@ fn run(
             max_poses,
         )
     };
-    let mut done: Vec<(Part, Parsedpart<'_>)> = std::thread::scope(|s| {
+    let mut done: Vec<(Part, PartResult<'_>)> = std::thread::scope(|s| {
         // A thread only for a share with parts: small files are read whole on this one.
         let handles: Vec<_> = parts[1..]
             .iter()
@@ -171,9 +171,11 @@ fn run(
         while let Some((_, part)) = done.next_if(|(p, _)| p.file == f) {
             own.push(part);
         }
+        let cut = own.len() > 1;
         results.push(assemble(own).or_else(|e| {
-            if matches!(e.kind, ParseErrorKind::TooManyPoses { .. }) {
-                // The limit's message names the line of the first pose over it.
+            if cut && matches!(e.kind, ParseErrorKind::TooManyPoses { .. }) {
+                // The limit's message names the line of the first pose over it, which only
+                // a file read whole knows.
                 let from_start = At {
                     file: input.file,
                     pos: 0,
@@ -212,7 +214,7 @@ fn known_format(input: &Input<'_>) -> Option<Format> {
 }
 
 /// Appends a file's parts in order: the first error in the file, or the whole file.
-fn assemble(parts: Vec<Parsedpart<'_>>) -> Result<Parsed, ParseError> {
+fn assemble(parts: Vec<PartResult<'_>>) -> Result<Parsed, ParseError> {
     let mut parts = parts.into_iter();
     let Some(first) = parts.next() else {
         unreachable!("every file has a part");
@@ -241,7 +243,7 @@ fn read_part<'a>(
     len: u64,
     format: Format,
     max_poses: usize,
-) -> Parsedpart<'a> {
+) -> PartResult<'a> {
     // The first part has room for the whole file's poses: the others are appended to it.
     let room = if part.start == 0 {
         len
@@ -270,12 +272,12 @@ fn read_part<'a>(
         )
     });
     match result {
-        Ok(lines) => Parsedpart {
+        Ok(lines) => PartResult {
             sink,
             lines,
             error: None,
         },
-        Err(e) => Parsedpart {
+        Err(e) => PartResult {
             sink,
             lines: 0,
             error: Some(e),

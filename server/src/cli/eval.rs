@@ -125,7 +125,7 @@ fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
         compat_read(
             params.robustness_mode,
             path,
-            &file_name(path),
+            &formats::display_name(path),
             parsed.format,
             role,
             max_poses,
@@ -134,7 +134,7 @@ fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
     let open = |path: &std::path::Path| {
         std::fs::File::open(path).map_err(|e| {
             ParseError {
-                file: file_name(path),
+                file: formats::display_name(path),
                 line: None,
                 kind: slamboard_evaluator::ParseErrorKind::Io(e.to_string()),
             }
@@ -142,7 +142,10 @@ fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
         })
     };
     let (gt_file, est_file) = (open(&args.gt)?, open(&args.est)?);
-    let (gt_name, est_name) = (file_name(&args.gt), file_name(&args.est));
+    let (gt_name, est_name) = (
+        formats::display_name(&args.gt),
+        formats::display_name(&args.est),
+    );
     let mut parsed = formats::parse_files(
         &[
             (gt_name.as_str(), &gt_file, args.gt_format),
@@ -171,14 +174,6 @@ fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
         (gt_compat, est_compat)
     });
     Ok(((gt, gt_compat?), (est, est_compat?)))
-}
-
-/// The file name of `path`, as messages name it.
-fn file_name(path: &std::path::Path) -> String {
-    path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
 }
 
 fn table(r: &Report) -> String {
