@@ -4,9 +4,19 @@
 //! An entry is valid while the app's generation is unchanged (every write in this process
 //! that can change a table bumps it, after its commit) and for at most [`TTL_MS`], which
 //! bounds how stale a table can be when a separate `slamboard worker` process writes results.
-//! An expired entry of the current generation is served while a background task builds its
-//! successor; once a write has bumped the generation (a track hidden, say), no older entry is
-//! served again. A build that fails (the track is now hidden: 404) removes its key.
+//! An expired entry of the current generation is served while a background task renews it:
+//! when the database says that nothing was committed since the entry was built
+//! ([`Db::data_version`], SQLite), the entry is kept for another [`TTL_MS`] without a build,
+//! up to [`MAX_KEPT_MS`] after its build (what a page draws from the clock, "in 3 minutes"
+//! or "Time left", which the page's script counts down, is at most a minute old; the opening,
+//! reveal, freeze and close rebuild at once through [`BoardCache::changes_at`]); otherwise its
+//! successor is built. Once a write has
+//! bumped the generation (a track hidden, say), no older entry is served again. A build that
+//! fails (the track is now hidden: 404) removes its key.
+//!
+//! The check matters under load: a 1,000-entry table takes tens of milliseconds (the page
+//! about 80 ms) to rank and render, and rebuilding it every second on one of two cores was
+//! the slow tail of every other request (SPEC 9's p99.9).
 
 use std::collections::HashSet;
 use std::num::NonZeroUsize;
@@ -15,12 +25,28 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use bytes::Bytes;
 
-/// Longest life of an entry, milliseconds.
+use crate::db::Db;
+
+/// Longest life of an entry without asking whether the database changed, milliseconds.
 pub const TTL_MS: i64 = 1000;
+/// Longest life of an entry whose data has not changed, milliseconds.
+pub const MAX_KEPT_MS: i64 = 60_000;
 /// Most entries held; the least recently used leaves first.
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
-type Entries = lru::LruCache<String, (u64, i64, Bytes)>;
+/// One rendered table.
+#[derive(Debug, Clone)]
+struct Entry {
+    generation: u64,
+    built_at: i64,
+    /// Until when it is served without a question.
+    checked_at: i64,
+    /// [`Db::data_version`] read before the build.
+    version: Option<i64>,
+    bytes: Bytes,
+}
+
+type Entries = lru::LruCache<String, Entry>;
 
 /// The cache.
 #[derive(Debug)]
@@ -33,21 +59,29 @@ pub struct BoardCache {
     building: tokio::sync::Mutex<()>,
     /// Keys whose successor a background task is building.
     refreshing: Mutex<HashSet<String>>,
+    /// Asked whether anything was committed since an entry was built (`None`: always rebuild).
+    db: Option<Db>,
 }
 
 impl Default for BoardCache {
     fn default() -> Self {
+        Self::new(None)
+    }
+}
+
+impl BoardCache {
+    /// A cache that asks `db` whether an expired entry's data changed before rebuilding it.
+    pub fn new(db: Option<Db>) -> Self {
         Self {
             generation: AtomicU64::default(),
             change_at: AtomicI64::new(i64::MAX),
             entries: Mutex::new(lru::LruCache::new(MAX_ENTRIES)),
             building: tokio::sync::Mutex::default(),
             refreshing: Mutex::default(),
+            db,
         }
     }
-}
 
-impl BoardCache {
     /// Invalidates every entry (call after any write that can change a leaderboard).
     pub fn bump(&self) {
         self.generation.fetch_add(1, Ordering::SeqCst);
@@ -75,11 +109,10 @@ impl BoardCache {
     /// The entry for `key`, or `build()`'s result, stored for the next caller.
     ///
     /// An entry of the current generation that has only outlived [`TTL_MS`] is served at
-    /// once while one background task builds its successor, so no request waits for a
-    /// rebuild that only refreshes the cross-process bound (a 1,000-entry table takes tens
-    /// of milliseconds to rank and render: that wait was the leaderboard's slow tail). A
-    /// request finds no usable entry only after a write bumped the generation, or the first
-    /// time; it then builds (one build at a time) and waits for it.
+    /// once while one background task renews it (see the module), so no request waits for
+    /// a rebuild that only refreshes the cross-process bound. A request finds no usable
+    /// entry only after a write bumped the generation, or the first time; it then builds
+    /// (one build at a time) and waits for it.
     ///
     /// # Errors
     /// `build`'s error (nothing is stored then, and the key is removed).
@@ -99,8 +132,8 @@ impl BoardCache {
         let found = self
             .lock()
             .get(key)
-            .filter(|(g, _, _)| *g == generation)
-            .map(|(_, at, bytes)| (now - *at < TTL_MS, bytes.clone()));
+            .filter(|e| e.generation == generation)
+            .map(|e| (now < e.checked_at, e.bytes.clone()));
         match found {
             Some((true, bytes)) => return Ok(bytes),
             Some((false, stale)) => {
@@ -112,7 +145,9 @@ impl BoardCache {
                 {
                     let (cache, key) = (Arc::clone(self), key.to_owned());
                     tokio::spawn(async move {
-                        let _ = cache.build_and_store(&key, now, build).await;
+                        if !cache.keep_unchanged(&key, now).await {
+                            let _ = cache.build_and_store(&key, now, build).await;
+                        }
                         cache
                             .refreshing
                             .lock()
@@ -127,8 +162,33 @@ impl BoardCache {
         self.build_and_store(key, now, build).await
     }
 
+    /// Keeps the expired entry `key` for another [`TTL_MS`] when the database has had no
+    /// commit since it was built and it is younger than [`MAX_KEPT_MS`]; false otherwise.
+    async fn keep_unchanged(&self, key: &str, now: i64) -> bool {
+        let Some(db) = &self.db else {
+            return false;
+        };
+        let Some(version) = db.data_version().await else {
+            return false;
+        };
+        let generation = self.generation.load(Ordering::SeqCst);
+        let mut entries = self.lock();
+        match entries.peek_mut(key) {
+            Some(e)
+                if e.generation == generation
+                    && e.version == Some(version)
+                    && now - e.built_at < MAX_KEPT_MS =>
+            {
+                e.checked_at = now + TTL_MS;
+                true
+            }
+            _ => false,
+        }
+    }
+
     /// Builds `key` (one build at a time; a build that another caller finished meanwhile is
-    /// not repeated) and stores it under the generation read before building.
+    /// not repeated) and stores it under the generation and data version read before
+    /// building.
     async fn build_and_store<E, F: std::future::Future<Output = Result<Bytes, E>>>(
         &self,
         key: &str,
@@ -137,12 +197,16 @@ impl BoardCache {
     ) -> Result<Bytes, E> {
         let building = self.building.lock().await;
         let generation = self.generation.load(Ordering::SeqCst);
-        if let Some((g, at, bytes)) = self.lock().get(key)
-            && *g == generation
-            && now - *at < TTL_MS
+        if let Some(e) = self.lock().get(key)
+            && e.generation == generation
+            && now < e.checked_at
         {
-            return Ok(bytes.clone());
+            return Ok(e.bytes.clone());
         }
+        let version = match &self.db {
+            Some(db) => db.data_version().await,
+            None => None,
+        };
         let started = std::time::Instant::now();
         let bytes = match build().await {
             Ok(bytes) => bytes,
@@ -158,8 +222,14 @@ impl BoardCache {
             cache.bytes = bytes.len(),
             "leaderboard built"
         );
-        self.lock()
-            .put(key.to_owned(), (generation, now, bytes.clone()));
+        let entry = Entry {
+            generation,
+            built_at: now,
+            checked_at: now + TTL_MS,
+            version,
+            bytes: bytes.clone(),
+        };
+        self.lock().put(key.to_owned(), entry);
         Ok(bytes)
     }
 
@@ -257,5 +327,77 @@ mod tests {
             .await;
         assert_eq!(failed, Err("hidden"));
         assert!(cache.lock().get("k").is_none());
+    }
+
+    /// Requests `k` at `now` until the background renewal has settled, counting builds.
+    async fn settle(
+        cache: &Arc<BoardCache>,
+        now: i64,
+        builds: &Arc<std::sync::atomic::AtomicUsize>,
+        value: &'static str,
+    ) -> String {
+        let mut last = String::new();
+        for _ in 0..50 {
+            let counter = Arc::clone(builds);
+            let got = cache
+                .get_or_build("k", now, move || async move {
+                    counter.fetch_add(1, Ordering::SeqCst);
+                    Ok::<_, ()>(Bytes::from(value))
+                })
+                .await
+                .expect("built");
+            last = text(&got).to_owned();
+            if cache.refreshing.lock().expect("lock").is_empty()
+                && cache.lock().peek("k").is_some_and(|e| now < e.checked_at)
+            {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        last
+    }
+
+    #[tokio::test]
+    async fn an_expired_entry_is_kept_without_a_build_until_another_connection_commits() {
+        let dir = tempfile::tempdir().expect("dir");
+        let path = dir.path().join("c.db");
+        let open = || {
+            crate::db::Db::open(
+                &path,
+                std::time::Duration::from_secs(5),
+                std::time::Duration::from_secs(60),
+            )
+        };
+        let db = open().await.expect("db");
+        let cache = Arc::new(BoardCache::new(Some(db.clone())));
+        let builds = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        assert_eq!(settle(&cache, 0, &builds, "v1").await, "v1");
+        assert_eq!(builds.load(Ordering::SeqCst), 1);
+        // Expired twice over, with nothing committed: served and kept, never built again.
+        settle(&cache, TTL_MS + 1, &builds, "v2").await;
+        assert_eq!(settle(&cache, 3 * TTL_MS, &builds, "v2").await, "v1");
+        assert_eq!(
+            builds.load(Ordering::SeqCst),
+            1,
+            "an unchanged database needs no build"
+        );
+        // Another process (its own pool on the same file) commits: the next renewal builds.
+        let other = open().await.expect("second process");
+        sqlx::query("CREATE TABLE written_elsewhere (x INTEGER)")
+            .execute(other.sqlite_pool().expect("sqlite"))
+            .await
+            .expect("write");
+        settle(&cache, 5 * TTL_MS, &builds, "v2").await;
+        assert_eq!(settle(&cache, 5 * TTL_MS + 1, &builds, "v3").await, "v2");
+        assert_eq!(builds.load(Ordering::SeqCst), 2);
+        // Unchanged, but as old as an entry may be: built again (clock-drawn text renews).
+        settle(&cache, 5 * TTL_MS + MAX_KEPT_MS, &builds, "v4").await;
+        assert_eq!(
+            settle(&cache, 5 * TTL_MS + MAX_KEPT_MS + 1, &builds, "v5").await,
+            "v4"
+        );
+        assert_eq!(builds.load(Ordering::SeqCst), 3);
+        other.close().await;
+        db.close().await;
     }
 }

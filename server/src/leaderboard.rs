@@ -138,12 +138,17 @@ pub async fn rows(
     organiser: bool,
 ) -> ApiResult<Board> {
     let now = state.now();
-    // Whatever is built from this table changes at the reveal and at the freeze's start and
-    // end, with no write to tell.
-    for t in [track.reveal_time(), track.freeze_start(), track.closes_at]
-        .into_iter()
-        .flatten()
-        .filter(|&t| t > now)
+    // Whatever is built from this table changes at the opening, the reveal, the freeze's start
+    // and the close, with no write to tell.
+    for t in [
+        track.opens_at,
+        track.reveal_time(),
+        track.freeze_start(),
+        track.closes_at,
+    ]
+    .into_iter()
+    .flatten()
+    .filter(|&t| t > now)
     {
         state.boards.changes_at(t);
     }

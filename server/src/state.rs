@@ -96,6 +96,7 @@ impl AppState {
             .open(&config.data_dir)
             .map_err(crate::error::ApiError::Unavailable)?;
         tracing::info!(store = %store.describe(), "file store opened");
+        let boards = Arc::new(crate::cache::BoardCache::new(Some(db.clone())));
         Ok(Self {
             data_dir_lock: Arc::default(),
             listening: Arc::default(),
@@ -110,7 +111,7 @@ impl AppState {
             config: Arc::new(config),
             jobs_ready: Arc::new(Notify::new()),
             metrics: Arc::default(),
-            boards: Arc::default(),
+            boards,
             ground_truths: Arc::default(),
             hashing: Arc::default(),
         })

@@ -3467,6 +3467,13 @@ async fn an_entry_page_shows_a_ranked_method_at_its_row_s_precision_and_nothing_
     assert!(html.contains(r#"href="https:&#x2f;&#x2f;arxiv.org&#x2f;abs&#x2f;2301.00001""#));
     assert!(text.contains("Odometry LiDAR-inertial"), "{text}");
     assert!(text.contains("Rank 1"), "{text}");
+    // The track page's row carries the same metadata, and only the fields filled in.
+    let board = app.get(&format!("/tracks/{track}"), None).await.text();
+    assert!(
+        board.contains(r#"<summary>DeepLIO* <span class="muted">Alpha</span></summary><dl class="meta"><dt>Odometry</dt><dd>LiDAR-inertial</dd><dt>Paper</dt>"#),
+        "{board}"
+    );
+    assert!(!board.contains("<dt>Sensors</dt>"), "{board}");
     // The row's numbers, rounded as on this aggregate track; never the full precision.
     let row = &app.get("/api/v1/tracks/t/leaderboard", None).await.json()["rows"][0];
     let ate = row["sequences"]["fr1"]["ate"].as_f64().expect("ate");

@@ -8,6 +8,7 @@
 
 use std::path::Path;
 use std::str::FromStr;
+use std::sync::Arc;
 use std::time::Duration;
 
 use sqlx::pool::PoolConnection;
@@ -126,6 +127,17 @@ enum Pool {
 #[derive(Debug, Clone)]
 pub struct Db {
     pool: Pool,
+    /// SQLite: the connection that asks `PRAGMA data_version` (see [`Db::data_version`]),
+    /// opened at its first use.
+    watch: Option<Arc<Watch>>,
+}
+
+/// The options of a SQLite file and the one connection kept apart from the pool for
+/// [`Db::data_version`] (its counter is per connection, so it cannot come from the pool).
+#[derive(Debug)]
+struct Watch {
+    options: SqliteConnectOptions,
+    conn: tokio::sync::Mutex<Option<sqlx::SqliteConnection>>,
 }
 
 /// An open write transaction on either engine.
@@ -294,6 +306,7 @@ impl Db {
         }
         Ok(Self {
             pool: Pool::Postgres(pool),
+            watch: None,
         })
     }
 
@@ -326,6 +339,7 @@ impl Db {
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
             .busy_timeout(busy_timeout);
+        let watch_options = options.clone();
         let pool = SqlitePoolOptions::new()
             .max_connections(o.max_connections)
             .min_connections(1)
@@ -366,6 +380,10 @@ impl Db {
         }
         Ok(Self {
             pool: Pool::Sqlite(pool),
+            watch: Some(Arc::new(Watch {
+                options: watch_options,
+                conn: tokio::sync::Mutex::default(),
+            })),
         })
     }
 
@@ -418,6 +436,31 @@ impl Db {
                 Ok(Some(conn))
             }
             Pool::Sqlite(_) => Ok(None),
+        }
+    }
+
+    /// A number that changes when a change to the database is committed by any other
+    /// connection, in this process or another (a `slamboard worker` or `slamboard admin` on the
+    /// same file): SQLite's `PRAGMA data_version`, asked on a connection kept for it. Lets a
+    /// cache that must notice other processes' writes skip rebuilding what has not changed.
+    /// `None` on PostgreSQL (other processes' writes arrive by `NOTIFY` there) and when the
+    /// file cannot be read: callers then assume a change.
+    pub async fn data_version(&self) -> Option<i64> {
+        let watch = self.watch.as_ref()?;
+        let mut conn = watch.conn.lock().await;
+        if conn.is_none() {
+            *conn = sqlx::ConnectOptions::connect(&watch.options).await.ok();
+        }
+        let version = sqlx::query_scalar("PRAGMA data_version")
+            .fetch_one(conn.as_mut()?)
+            .await;
+        match version {
+            Ok(v) => Some(v),
+            Err(e) => {
+                tracing::debug!(error = %e, "PRAGMA data_version failed");
+                *conn = None;
+                None
+            }
         }
     }
 
@@ -507,6 +550,11 @@ impl Db {
 
     /// Closes the pool (checkpointing the WAL on SQLite).
     pub async fn close(&self) {
+        if let Some(watch) = &self.watch
+            && let Some(conn) = watch.conn.lock().await.take()
+        {
+            let _ = sqlx::Connection::close(conn).await;
+        }
         match &self.pool {
             Pool::Sqlite(p) => p.close().await,
             Pool::Postgres(p) => p.close().await,
