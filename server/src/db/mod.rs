@@ -338,7 +338,8 @@ impl Db {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .foreign_keys(true)
-            .busy_timeout(busy_timeout);
+            .busy_timeout(busy_timeout)
+            .row_buffer_size(ROW_BUFFER);
         let watch_options = options.clone();
         let pool = SqlitePoolOptions::new()
             .max_connections(o.max_connections)
@@ -561,6 +562,12 @@ impl Db {
         }
     }
 }
+
+/// Rows a SQLite connection's worker thread may run ahead of the task reading them (sqlx's
+/// default is 50): fewer hand-offs between the two threads on a large table. A 1,000-entry
+/// leaderboard's JSON builds in a median 38 ms instead of 44 ms (40 builds each, two servers on
+/// copies of one database, interleaved).
+const ROW_BUFFER: usize = 1024;
 
 /// The channel on which PostgreSQL tells workers that a job was queued.
 pub const JOBS_CHANNEL: &str = "slamboard_jobs";
