@@ -25,6 +25,8 @@ type Job = Box<dyn FnOnce() + Send>;
 #[derive(Debug)]
 pub struct Hashing {
     slots: Arc<tokio::sync::Semaphore>,
+    /// How many slots there are.
+    total: u32,
     jobs: std::sync::mpsc::Sender<Job>,
 }
 
@@ -63,6 +65,7 @@ impl Hashing {
         }
         Self {
             slots: Arc::new(tokio::sync::Semaphore::new(slots)),
+            total: u32::try_from(slots).unwrap_or(u32::MAX),
             jobs,
         }
     }
@@ -93,10 +96,13 @@ impl Hashing {
             .map_err(|_| ApiError::internal("a password hashing thread stopped"))
     }
 
-    /// Takes every slot (tests: a saturated server).
+    /// Takes every slot (tests: a saturated server), waiting for a check still in flight
+    /// (a registration's hash finishing) rather than taking only the free ones.
     pub async fn take_all(&self) -> Option<tokio::sync::OwnedSemaphorePermit> {
-        let n = u32::try_from(self.slots.available_permits()).ok()?;
-        Arc::clone(&self.slots).acquire_many_owned(n).await.ok()
+        Arc::clone(&self.slots)
+            .acquire_many_owned(self.total)
+            .await
+            .ok()
     }
 }
 
