@@ -10,9 +10,8 @@
 //! up to [`MAX_KEPT_MS`] after its build (what a page draws from the clock, "in 3 minutes"
 //! or "Time left", which the page's script counts down, is at most a minute old; the opening,
 //! reveal, freeze and close rebuild at once through [`BoardCache::changes_at`]); otherwise its
-//! successor is built. Once a write has
-//! bumped the generation (a track hidden, say), no older entry is served again. A build that
-//! fails (the track is now hidden: 404) removes its key.
+//! successor is built. Once a write has bumped the generation (a track hidden, say), no older
+//! entry is served again. A build that fails (the track is now hidden: 404) removes its key.
 //!
 //! The check matters under load: a 1,000-entry table takes tens of milliseconds (the page
 //! about 80 ms) to rank and render, and rebuilding it every second on one of two cores was
@@ -35,7 +34,7 @@ pub const MAX_KEPT_MS: i64 = 60_000;
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
 /// One rendered table.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct Entry {
     generation: u64,
     built_at: i64,
@@ -165,10 +164,7 @@ impl BoardCache {
     /// Keeps the expired entry `key` for another [`TTL_MS`] when the database has had no
     /// commit since it was built and it is younger than [`MAX_KEPT_MS`]; false otherwise.
     async fn keep_unchanged(&self, key: &str, now: i64) -> bool {
-        let Some(db) = &self.db else {
-            return false;
-        };
-        let Some(version) = db.data_version().await else {
+        let Some(version) = self.data_version().await else {
             return false;
         };
         let generation = self.generation.load(Ordering::SeqCst);
@@ -203,10 +199,7 @@ impl BoardCache {
         {
             return Ok(e.bytes.clone());
         }
-        let version = match &self.db {
-            Some(db) => db.data_version().await,
-            None => None,
-        };
+        let version = self.data_version().await;
         let started = std::time::Instant::now();
         let bytes = match build().await {
             Ok(bytes) => bytes,
@@ -231,6 +224,14 @@ impl BoardCache {
         };
         self.lock().put(key.to_owned(), entry);
         Ok(bytes)
+    }
+
+    /// [`Db::data_version`], `None` without a database.
+    async fn data_version(&self) -> Option<i64> {
+        match &self.db {
+            Some(db) => db.data_version().await,
+            None => None,
+        }
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Entries> {
