@@ -88,6 +88,7 @@ async fn track_with_settings(app: &App, settings: slamboard_server::tracks::Trac
     use slamboard_server::tracks::{NewSequence, TrackSettings, add_ground_truth, create_track};
     let t = create_track(
         &app.state,
+        &slamboard_server::audit::Actor::command_line("test"),
         TrackSettings {
             slug: Some("t".into()),
             name: Some("Test track".into()),
@@ -121,9 +122,14 @@ async fn track_with_settings(app: &App, settings: slamboard_server::tracks::Trac
             times: None,
             split: slamboard_server::domain::Split::Public,
         };
-        add_ground_truth(&app.state, &t, new)
-            .await
-            .expect("gt accepted");
+        add_ground_truth(
+            &app.state,
+            &slamboard_server::audit::Actor::command_line("test"),
+            &t,
+            new,
+        )
+        .await
+        .expect("gt accepted");
     }
 }
 

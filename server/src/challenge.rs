@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::audit::{self, Action, Actor};
 use crate::auth::TeamMember;
 use crate::clock::{parse_rfc3339, rfc3339};
 use crate::db::announcements::{self, AnnouncementRow};
@@ -133,7 +134,11 @@ pub fn checked_timeline(events: Vec<TimelineEvent>) -> ApiResult<Vec<TimelineEve
 ///
 /// # Errors
 /// 422 for a bad field; database errors.
-pub async fn update(state: &AppState, patch: ChallengePatch) -> ApiResult<Challenge> {
+pub async fn update(
+    state: &AppState,
+    actor: &Actor,
+    patch: ChallengePatch,
+) -> ApiResult<Challenge> {
     let mut writes: Vec<(String, String)> = Vec::new();
     if let Some(name) = patch.name {
         check_title("name", &name)?;
@@ -158,9 +163,18 @@ pub async fn update(state: &AppState, patch: ChallengePatch) -> ApiResult<Challe
         ));
     }
     let mut tx = state.db.begin_write().await?;
+    let (mut before, mut after) = (serde_json::Map::new(), serde_json::Map::new());
     for (k, v) in &writes {
+        let old = settings::get(&mut tx, k).await?;
+        if old.as_deref() != Some(v.as_str()) {
+            before.insert(k.clone(), old.map_or(serde_json::Value::Null, Into::into));
+            after.insert(k.clone(), v.clone().into());
+        }
         settings::set(&mut tx, k, v).await?;
     }
+    let action =
+        Action::new("challenge.update", None, "challenge").change(before.into(), after.into());
+    audit::record(&mut tx, actor, state.now(), action).await?;
     tx.commit().await?;
     state.boards.bump();
     get(state).await
@@ -215,7 +229,7 @@ pub struct NewAnnouncement {
 /// 422 for a bad title or body, 404 for an unknown track.
 pub async fn announce(
     state: &AppState,
-    by: Option<i64>,
+    actor: &Actor,
     new: NewAnnouncement,
 ) -> ApiResult<Announcement> {
     check_title("title", &new.title)?;
@@ -229,15 +243,23 @@ pub async fn announce(
         None => None,
     };
     let now = state.now();
+    let mut tx = state.db.begin_write().await?;
     let id = announcements::insert(
-        &state.db,
+        &mut tx,
         track.as_ref().map(|t| t.id),
         new.title.trim(),
         &new.body,
-        by,
+        actor.id,
         now,
     )
     .await?;
+    let slug = track.as_ref().map(|t| t.slug.as_str());
+    let action = Action::new("announcement.create", slug, id.to_string()).change(
+        serde_json::Value::Null,
+        serde_json::json!({"title": new.title.trim(), "body": new.body}),
+    );
+    audit::record(&mut tx, actor, now, action).await?;
+    tx.commit().await?;
     state.boards.bump();
     Ok(Announcement {
         id,
@@ -246,6 +268,30 @@ pub async fn announce(
         body: new.body,
         created_at: rfc3339(now),
     })
+}
+
+/// Deletes an announcement (recorded in the audit log with its text).
+///
+/// # Errors
+/// 404 for an unknown one, database errors.
+pub async fn delete_announcement(state: &AppState, actor: &Actor, id: i64) -> ApiResult<()> {
+    let mut tx = state.db.begin_write().await?;
+    let Some(gone) = announcements::delete(&mut tx, id).await? else {
+        return Err(ApiError::not_found("announcement"));
+    };
+    let action = Action::new(
+        "announcement.delete",
+        gone.track_slug.as_deref(),
+        id.to_string(),
+    )
+    .change(
+        serde_json::json!({"title": gone.title, "body": gone.body}),
+        serde_json::Value::Null,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    state.boards.bump();
+    Ok(())
 }
 
 /// Whether `track` lets `who`'s team upload: its rules accepted, where it requires that.

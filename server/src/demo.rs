@@ -411,8 +411,13 @@ async fn seed_challenge(state: &AppState, organiser: i64, now: i64) -> ApiResult
         at: at(d),
         title: title.to_owned(),
     };
+    let demo = crate::audit::Actor {
+        id: Some(organiser),
+        name: "(demo)".into(),
+    };
     crate::challenge::update(
         state,
+        &demo,
         crate::challenge::ChallengePatch {
             name: Some("slamboard demo: a SubT-MRS-style SLAM challenge".into()),
             overview: Some(OVERVIEW.into()),
@@ -430,7 +435,7 @@ async fn seed_challenge(state: &AppState, organiser: i64, now: i64) -> ApiResult
     .await?;
     crate::challenge::announce(
         state,
-        Some(organiser),
+        &demo,
         crate::challenge::NewAnnouncement {
             title: "The demo challenge is open".into(),
             body: "Three tracks, thirteen sequences and five teams are ranked already. \
@@ -481,7 +486,9 @@ async fn seed(state: &AppState) -> ApiResult<String> {
         };
         let track = match tracks::by_slug(&state.db, dt.slug).await? {
             Some(t) => t,
-            None => create_track(state, settings).await?,
+            None => {
+                create_track(state, &crate::audit::Actor::command_line("demo"), settings).await?
+            }
         };
         let mut gts = Vec::new();
         let mut categories = Vec::new();
@@ -498,7 +505,13 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 times: None,
                 split: crate::domain::Split::Public,
             };
-            add_ground_truth(state, &track, new).await?;
+            add_ground_truth(
+                state,
+                &crate::audit::Actor::command_line("demo"),
+                &track,
+                new,
+            )
+            .await?;
             gts.push((slug, gt));
             categories.push(*category);
         }

@@ -206,6 +206,8 @@ mod tests {
             length_m: 0.0,
             created_at: 0,
             split: crate::domain::Split::Public,
+            position: 0,
+            retired: false,
         }
     }
 

@@ -4,6 +4,7 @@
 //! [`router`] builds the app for a state; [`run`] serves it on a listener with an in-process
 //! worker until a shutdown future resolves, so tests start the real app on `127.0.0.1:0`.
 
+pub mod audit;
 pub mod auth;
 pub mod cache;
 pub mod challenge;
@@ -22,6 +23,7 @@ pub mod markdown;
 pub mod metrics;
 pub mod names;
 pub mod pages;
+pub mod people;
 pub mod queue;
 pub mod ranking;
 pub mod ratelimit;

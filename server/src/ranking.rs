@@ -302,6 +302,8 @@ mod tests {
                 length_m: if i == 1 { 100.0 } else { 300.0 },
                 created_at: 0,
                 split: crate::domain::Split::Public,
+                position: 0,
+                retired: false,
             })
             .collect()
     }

@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::audit::{self, Action, Actor};
 use crate::auth::{TeamMember, random_id};
 use crate::clock::{rfc3339, utc_day_start};
 use crate::db::lifecycle;
@@ -33,12 +34,18 @@ pub enum Role {
     Baseline,
 }
 
-/// Refuses a submission outside the track's open window (409); after the close a
-/// `post_challenge` track still accepts them (marked `post_challenge`).
+/// Refuses a submission to an archived track or outside the track's open window (409); after
+/// the close a `post_challenge` track still accepts them (marked `post_challenge`).
 ///
 /// # Errors
 /// [`ApiError::Conflict`] naming the window.
 pub fn check_window(track: &TrackRow, now: i64) -> ApiResult<()> {
+    if track.archived {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' is archived: it takes no new submissions",
+            track.slug
+        )));
+    }
     if let Some(opens) = track.opens_at
         && now < opens
     {
@@ -342,6 +349,8 @@ pub struct SubmissionResponse {
     pub post_challenge: bool,
     /// Where it stands on the track's leaderboard.
     pub standing: Standing,
+    /// Why its team is disqualified on the track (its submissions are no entries there).
+    pub disqualified: Option<String>,
     /// Every scoring, newest first: organisers only (absent for teams).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<ScoringView>>,
@@ -592,11 +601,14 @@ async fn describe_as(
     };
     let summary =
         (status == SubmissionStatus::Done).then(|| ranking::summarize(&track, &seqs, sub, &res));
+    // Organisers see the history on every sequence, retired ones too.
     let history = if organiser {
-        Some(history(state, sub, &seqs).await?)
+        let with_retired = sequences::with_retired(&state.db, track.id).await?;
+        Some(history(state, sub, &with_retired).await?)
     } else {
         None
     };
+    let disqualified = crate::db::teams::disqualification(&state.db, track.id, sub.team_id).await?;
     Ok(SubmissionResponse {
         id: sub.id.clone(),
         track: sub.track_slug.clone(),
@@ -620,6 +632,7 @@ async fn describe_as(
         selected: sub.selected,
         post_challenge: sub.post_challenge,
         standing: standing(sub, row.as_ref()),
+        disqualified,
         history,
     })
 }
@@ -754,16 +767,66 @@ pub async fn select(
 ///
 /// # Errors
 /// 404 for an unknown submission, database errors.
-pub async fn set_flags(state: &AppState, id: &str, change: FlagChange) -> ApiResult<SubmissionRow> {
+pub async fn set_flags(
+    state: &AppState,
+    actor: &Actor,
+    id: &str,
+    change: FlagChange,
+) -> ApiResult<SubmissionRow> {
     let mut tx = state.db.begin_write().await?;
     let mut sub = submissions::by_id(&mut tx, id)
         .await?
         .ok_or_else(|| ApiError::not_found("submission"))?;
+    let flags = |s: &SubmissionRow| serde_json::json!({"hidden": s.hidden, "baseline": s.baseline, "flagged": s.flagged});
+    let before = flags(&sub);
     sub.hidden = change.hidden.unwrap_or(sub.hidden);
     sub.baseline = change.baseline.unwrap_or(sub.baseline);
     sub.flagged = change.flagged.unwrap_or(sub.flagged);
     submissions::set_flags(&mut tx, id, sub.hidden, sub.baseline, sub.flagged).await?;
+    let track = tracks::by_id(&mut tx, sub.track_id).await?.map(|t| t.slug);
+    let action = Action::new("submission.flags", track.as_deref(), id).diff(&before, &flags(&sub));
+    audit::record(&mut tx, actor, state.now(), action).await?;
     tx.commit().await?;
     state.boards_changed().await;
     Ok(sub)
+}
+
+/// Queues a failed submission again with fresh attempts (after a fixed worker or ground
+/// truth), recorded in the audit log; returns it as it now is.
+///
+/// # Errors
+/// 404 for an unknown submission, 409 when it has not failed or its track is archived.
+pub async fn retry(state: &AppState, actor: &Actor, id: &str) -> ApiResult<SubmissionRow> {
+    let mut tx = state.db.begin_write().await?;
+    let sub = submissions::by_id(&mut tx, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("submission"))?;
+    if sub.status != SubmissionStatus::Failed {
+        return Err(ApiError::Conflict(format!(
+            "submission {id} is {}: only a failed submission can be retried",
+            sub.status
+        )));
+    }
+    let track = tracks::by_id(&mut tx, sub.track_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("track"))?;
+    crate::tracks::check_writable(&track)?;
+    if !lifecycle::requeue_scored(&mut tx, id, state.now()).await? {
+        return Err(ApiError::Conflict(format!(
+            "submission {id} has no finished job to queue again"
+        )));
+    }
+    let action = Action::new("submission.retry", Some(&track.slug), id).change(
+        serde_json::json!({"status": sub.status, "error": sub.error}),
+        serde_json::json!({"status": SubmissionStatus::Queued}),
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    state.boards_changed().await;
+    state.jobs_ready.notify_one();
+    Ok(SubmissionRow {
+        status: SubmissionStatus::Queued,
+        error: None,
+        ..sub
+    })
 }

@@ -4,10 +4,11 @@
 //! call these, so each rule is written once; none of them knows about HTTP (a ground truth
 //! arrives as a [`NewSequence`]).
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use slamboard_evaluator::formats::{self, Format};
 use slamboard_evaluator::{AlignMode, RobustnessMode};
 
+use crate::audit::{self, Action, Actor};
 use crate::clock::parse_rfc3339;
 use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::{self, TrackRow};
@@ -90,6 +91,9 @@ pub struct TrackSettings {
     pub opens_at: Option<Option<String>>,
     #[serde(default, with = "double_option")]
     pub closes_at: Option<Option<String>>,
+    /// An archived track is read-only: still public with its tables, it takes no submissions,
+    /// and its other settings cannot change until it is unarchived.
+    pub archived: Option<bool>,
 }
 
 mod double_option {
@@ -191,6 +195,7 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
             *slot = v;
         }
     }
+    t.archived = s.archived.unwrap_or(t.archived);
     t.final_ranking = s.final_ranking.unwrap_or(t.final_ranking);
     t.post_challenge = s.post_challenge.unwrap_or(t.post_challenge);
     if let Some(n) = s.max_selected {
@@ -231,44 +236,62 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
     Ok(())
 }
 
-/// Writes a track's settings (the leaderboards follow at once). A new robustness mode is
-/// checked against every sequence's ground truth first ([`check_mode`]) and, once saved,
-/// queues a rescore of the track: rows of different modes are never ranked together, and
-/// until its rescore a row shows that it is stale. Returns how many submissions were queued.
+/// Writes a track's settings (the leaderboards follow at once), recorded in the audit log
+/// with the fields that changed. A new robustness mode is checked against every sequence's
+/// ground truth first ([`check_mode`]) and, once saved, queues a rescore of the track: rows
+/// of different modes are never ranked together, and until its rescore a row shows that it
+/// is stale. Returns how many submissions were queued.
 ///
 /// # Errors
-/// 422 when a ground truth cannot be scored in the new mode; database errors.
-pub async fn save_track(state: &AppState, t: &TrackRow) -> ApiResult<usize> {
-    let before = tracks::by_slug(&state.db, &t.slug)
+/// 404 for a track that is gone; 409 for a change other than unarchiving to an archived
+/// track; 422 when a ground truth cannot be scored in the new mode; database errors.
+pub async fn save_track(state: &AppState, actor: &Actor, t: &TrackRow) -> ApiResult<usize> {
+    let before = tracks::by_id(&state.db, t.id)
         .await?
-        .map(|b| b.robustness_mode);
-    let mode_changed = before.is_some_and(|b| b != t.robustness_mode);
+        .ok_or_else(|| ApiError::not_found(&format!("track '{}'", t.slug)))?;
+    if before.archived && t.archived && before != *t {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' is archived: unarchive it first (archived: false)",
+            t.slug
+        )));
+    }
+    let mode_changed = before.robustness_mode != t.robustness_mode;
     if mode_changed {
         check_mode(state, t).await?;
     }
-    tracks::update(&state.db, t).await?;
+    let mut tx = state.db.begin_write().await?;
+    tracks::update(&mut tx, t).await?;
+    let action = Action::new("track.update", Some(&t.slug), &t.slug).diff(&before, t);
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
     state.boards_changed().await;
     if mode_changed {
-        return rescore_track(state, t.id).await;
+        return rescore_track(state, actor, t).await;
     }
     Ok(0)
 }
 
 /// Queues every finished submission of a track again, to be scored with the current evaluator
-/// and the track's current parameters; returns how many.
+/// and the track's current parameters; returns how many (recorded in the audit log).
 ///
 /// # Errors
-/// Database errors.
-pub async fn rescore_track(state: &AppState, track_id: i64) -> ApiResult<usize> {
+/// 409 for an archived track; database errors.
+pub async fn rescore_track(state: &AppState, actor: &Actor, track: &TrackRow) -> ApiResult<usize> {
+    check_writable(track)?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
-    let ids = crate::db::submissions::rescorable(&mut tx, track_id).await?;
+    let ids = crate::db::submissions::rescorable(&mut tx, track.id).await?;
     let mut queued = 0;
     for id in &ids {
         if crate::db::lifecycle::requeue_scored(&mut tx, id, now).await? {
             queued += 1;
         }
     }
+    let action = Action::new("track.rescore", Some(&track.slug), &track.slug).change(
+        serde_json::Value::Null,
+        serde_json::json!({"queued": queued}),
+    );
+    audit::record(&mut tx, actor, now, action).await?;
     tx.commit().await?;
     state.boards_changed().await;
     state.jobs_ready.notify_one();
@@ -372,6 +395,7 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         max_selected: 2,
         post_challenge: false,
         freeze_hours: 0.0,
+        archived: false,
         created_at: now,
     }
 }
@@ -380,7 +404,11 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
 ///
 /// # Errors
 /// 422 for bad settings, 409 for a taken slug.
-pub async fn create_track(state: &AppState, mut s: TrackSettings) -> ApiResult<TrackRow> {
+pub async fn create_track(
+    state: &AppState,
+    actor: &Actor,
+    mut s: TrackSettings,
+) -> ApiResult<TrackRow> {
     let slug = s
         .slug
         .take()
@@ -396,6 +424,11 @@ pub async fn create_track(state: &AppState, mut s: TrackSettings) -> ApiResult<T
         return Err(ApiError::Conflict(format!("track '{}' exists", t.slug)));
     }
     t.id = tracks::insert(&mut tx, &t).await?;
+    let action = Action::new("track.create", Some(&t.slug), &t.slug).change(
+        serde_json::Value::Null,
+        serde_json::to_value(&t).map_err(ApiError::internal)?,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
     tx.commit().await?;
     Ok(t)
 }
@@ -452,27 +485,65 @@ impl NewSequence {
     }
 }
 
-/// Validates and stores a ground truth (and KITTI times) as a new sequence of `track`.
+/// Refuses a change to an archived track (409).
 ///
 /// # Errors
-/// 422 for a bad slug or file, no stamps or no velocity sample; 409 for a taken slug.
-pub async fn add_ground_truth(
+/// [`ApiError::Conflict`].
+pub fn check_writable(track: &TrackRow) -> ApiResult<()> {
+    if track.archived {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' is archived: unarchive it first (archived: false)",
+            track.slug
+        )));
+    }
+    Ok(())
+}
+
+/// A validated ground truth, stored: what a sequence row records of its file.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+struct StoredGroundTruth {
+    gt_format: Format,
+    gt_sha256: String,
+    times_sha256: Option<String>,
+    poses: i64,
+    duration_s: Option<f64>,
+    length_m: f64,
+}
+
+impl StoredGroundTruth {
+    fn of(s: &SequenceRow) -> Self {
+        Self {
+            gt_format: s.gt_format,
+            gt_sha256: s.gt_sha256.clone(),
+            times_sha256: s.times_sha256.clone(),
+            poses: s.poses,
+            duration_s: s.duration_s,
+            length_m: s.length_m,
+        }
+    }
+
+    fn write_to(self, s: &mut SequenceRow) {
+        s.gt_format = self.gt_format;
+        s.gt_sha256 = self.gt_sha256;
+        s.times_sha256 = self.times_sha256;
+        s.poses = self.poses;
+        s.duration_s = self.duration_s;
+        s.length_m = self.length_m;
+    }
+}
+
+/// Validates a ground truth (and KITTI times) with the track's parameters and robustness
+/// mode, then stores its files.
+///
+/// # Errors
+/// 422 for a bad file, no stamps or no velocity sample; storage errors.
+async fn store_ground_truth(
     state: &AppState,
     track: &TrackRow,
-    new: NewSequence,
-) -> ApiResult<SequenceRow> {
-    check_slug("sequence", &new.slug)?;
-    let NewSequence {
-        slug,
-        name,
-        category,
-        description,
-        format,
-        gt: gt_file,
-        times: times_file,
-        split,
-    } = new;
-    let name = if name.is_empty() { slug.clone() } else { name };
+    format: Format,
+    gt_file: IncomingFile,
+    times_file: Option<IncomingFile>,
+) -> ApiResult<StoredGroundTruth> {
     let params = track.params();
     let (gt_file, times_file, parsed, samples) = tokio::task::spawn_blocking(move || {
         let mut parsed = parse_named(
@@ -516,21 +587,13 @@ pub async fn add_ground_truth(
         )));
     }
     let traj = &parsed.trajectory;
-    let mut seq = SequenceRow {
-        id: 0,
-        track_id: track.id,
-        slug,
-        name,
-        category,
-        description,
+    let stored = StoredGroundTruth {
         gt_format: parsed.format,
         gt_sha256: gt_file.upload.sha256.clone(),
         times_sha256: times_file.as_ref().map(|t| t.upload.sha256.clone()),
         poses: i64::try_from(traj.len()).unwrap_or(i64::MAX),
         duration_s: traj.time_span().map(|(a, b)| b - a),
         length_m: traj.path_length(),
-        created_at: state.now(),
-        split,
     };
     let store = &state.store;
     store
@@ -543,19 +606,304 @@ pub async fn add_ground_truth(
             .await
             .map_err(crate::error::storage_error)?;
     }
+    Ok(stored)
+}
+
+/// Validates and stores a ground truth (and KITTI times) as a new sequence of `track`, last
+/// in its column order.
+///
+/// # Errors
+/// 422 for a bad slug or file, no stamps or no velocity sample; 409 for a taken slug or an
+/// archived track.
+pub async fn add_ground_truth(
+    state: &AppState,
+    actor: &Actor,
+    track: &TrackRow,
+    new: NewSequence,
+) -> ApiResult<SequenceRow> {
+    check_slug("sequence", &new.slug)?;
+    check_writable(track)?;
+    let NewSequence {
+        slug,
+        name,
+        category,
+        description,
+        format,
+        gt: gt_file,
+        times: times_file,
+        split,
+    } = new;
+    let name = if name.is_empty() { slug.clone() } else { name };
+    let stored = store_ground_truth(state, track, format, gt_file, times_file).await?;
+    let mut seq = SequenceRow {
+        id: 0,
+        track_id: track.id,
+        slug,
+        name,
+        category,
+        description,
+        gt_format: stored.gt_format,
+        gt_sha256: String::new(),
+        times_sha256: None,
+        poses: 0,
+        duration_s: None,
+        length_m: 0.0,
+        created_at: state.now(),
+        split,
+        position: 0,
+        retired: false,
+    };
+    stored.write_to(&mut seq);
     let mut tx = state.db.begin_write().await?;
-    if sequences::of_track(&mut tx, track.id)
-        .await?
-        .iter()
-        .any(|s| s.slug == seq.slug)
-    {
+    let existing = sequences::with_retired(&mut tx, track.id).await?;
+    if existing.iter().any(|s| s.slug == seq.slug) {
         return Err(ApiError::Conflict(format!(
             "sequence '{}' exists in track '{}'",
             seq.slug, track.slug
         )));
     }
     seq.id = sequences::insert(&mut tx, &seq).await?;
+    seq.position = existing.iter().map(|s| s.position).max().unwrap_or(0) + 1;
+    let action = Action::new("sequence.create", Some(&track.slug), &seq.slug).change(
+        serde_json::Value::Null,
+        serde_json::to_value(&seq).map_err(ApiError::internal)?,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
     tx.commit().await?;
     state.boards_changed().await;
     Ok(seq)
+}
+
+/// The sequence `slug` of `track`, retired or not.
+///
+/// # Errors
+/// 404.
+pub async fn sequence_of(state: &AppState, track: &TrackRow, slug: &str) -> ApiResult<SequenceRow> {
+    sequences::with_retired(&state.db, track.id)
+        .await?
+        .into_iter()
+        .find(|s| s.slug == slug)
+        .ok_or_else(|| ApiError::not_found(&format!("sequence '{slug}' of track '{}'", track.slug)))
+}
+
+/// An organiser's edit of a sequence; absent fields keep their value.
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SequencePatch {
+    pub name: Option<String>,
+    pub category: Option<String>,
+    pub description: Option<String>,
+    /// Its place among the track's sequences (1 is the first column); the others move up or
+    /// down to make room.
+    pub position: Option<i64>,
+    /// Retired: left out of ranking, uploads and scoring, kept with its results in their
+    /// history; `false` brings it back.
+    pub retired: Option<bool>,
+    /// `public` or `private`.
+    pub split: Option<crate::domain::Split>,
+}
+
+/// Edits a sequence (recorded in the audit log); the leaderboards follow at once. A
+/// sequence retired or brought back changes what the track's entries are scored on; their
+/// stored results do not change (a rescore scores the sequences the track has then).
+///
+/// # Errors
+/// 404, 409 for an archived track, 422 for a bad name or position.
+pub async fn edit_sequence(
+    state: &AppState,
+    actor: &Actor,
+    track: &TrackRow,
+    slug: &str,
+    patch: SequencePatch,
+) -> ApiResult<SequenceRow> {
+    check_writable(track)?;
+    let mut tx = state.db.begin_write().await?;
+    let mut all = sequences::with_retired(&mut tx, track.id).await?;
+    let index = all.iter().position(|s| s.slug == slug).ok_or_else(|| {
+        ApiError::not_found(&format!("sequence '{slug}' of track '{}'", track.slug))
+    })?;
+    let before = all[index].clone();
+    let seq = &mut all[index];
+    if let Some(name) = patch.name {
+        if name.trim().is_empty() || name.chars().count() > 200 {
+            return Err(ApiError::Unprocessable(
+                "name must be 1 to 200 characters".into(),
+            ));
+        }
+        seq.name = name;
+    }
+    for (field, value, slot) in [
+        ("category", patch.category, &mut seq.category),
+        ("description", patch.description, &mut seq.description),
+    ] {
+        if let Some(v) = value {
+            if v.chars().count() > 2000 {
+                return Err(ApiError::Unprocessable(format!(
+                    "{field} must be at most 2000 characters"
+                )));
+            }
+            *slot = v;
+        }
+    }
+    seq.retired = patch.retired.unwrap_or(seq.retired);
+    seq.split = patch.split.unwrap_or(seq.split);
+    if let Some(p) = patch.position {
+        let n = i64::try_from(all.len()).unwrap_or(i64::MAX);
+        if !(1..=n).contains(&p) {
+            return Err(ApiError::Unprocessable(format!(
+                "position must be 1 to {n} (the track's number of sequences)"
+            )));
+        }
+        let moved = all.remove(index);
+        all.insert(usize::try_from(p - 1).unwrap_or(0), moved);
+    }
+    // Positions 1..n in the new order; only the rows whose values changed are written.
+    let old: Vec<SequenceRow> = sequences::with_retired(&mut tx, track.id).await?;
+    for (i, s) in all.iter_mut().enumerate() {
+        s.position = i64::try_from(i).unwrap_or(i64::MAX) + 1;
+        if old.iter().find(|o| o.id == s.id) != Some(s) {
+            sequences::update(&mut tx, s).await?;
+        }
+    }
+    let after = all
+        .iter()
+        .find(|s| s.slug == slug)
+        .cloned()
+        .ok_or_else(|| ApiError::internal("the edited sequence vanished"))?;
+    let name = match (before.retired, after.retired) {
+        (false, true) => "sequence.retire",
+        (true, false) => "sequence.unretire",
+        _ => "sequence.update",
+    };
+    let action = Action::new(name, Some(&track.slug), slug).diff(&before, &after);
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    state.boards_changed().await;
+    Ok(after)
+}
+
+/// Deletes a sequence that has no results (one with results can be retired instead).
+///
+/// # Errors
+/// 404, 409 when it has results or the track is archived.
+pub async fn delete_sequence(
+    state: &AppState,
+    actor: &Actor,
+    track: &TrackRow,
+    slug: &str,
+) -> ApiResult<()> {
+    check_writable(track)?;
+    let seq = sequence_of(state, track, slug).await?;
+    let mut tx = state.db.begin_write().await?;
+    let results = sequences::result_count(&mut tx, seq.id).await?;
+    if results > 0 {
+        return Err(ApiError::Conflict(format!(
+            "sequence '{slug}' has results: retire it instead ({{\"retired\": true}}), which keeps them"
+        )));
+    }
+    sequences::delete(&mut tx, seq.id).await?;
+    let action = Action::new("sequence.delete", Some(&track.slug), slug).change(
+        serde_json::to_value(&seq).map_err(ApiError::internal)?,
+        serde_json::Value::Null,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    state.boards_changed().await;
+    Ok(())
+}
+
+/// Replaces a sequence's ground truth with a new file, validated like a new one, then
+/// rescores the track. The old file stays in the store and the results scored against it
+/// stay in each submission's result history; the audit log records both files' hashes.
+/// Returns the sequence and how many submissions were queued.
+///
+/// # Errors
+/// 404, 409 for an archived track, 422 for a bad file.
+pub async fn replace_ground_truth(
+    state: &AppState,
+    actor: &Actor,
+    track: &TrackRow,
+    slug: &str,
+    format: Format,
+    gt: IncomingFile,
+    times: Option<IncomingFile>,
+) -> ApiResult<(SequenceRow, usize)> {
+    check_writable(track)?;
+    let mut seq = sequence_of(state, track, slug).await?;
+    let stored = store_ground_truth(state, track, format, gt, times).await?;
+    let before = StoredGroundTruth::of(&seq);
+    stored.write_to(&mut seq);
+    let mut tx = state.db.begin_write().await?;
+    sequences::replace_ground_truth(&mut tx, &seq).await?;
+    let action = Action::new("sequence.replace_ground_truth", Some(&track.slug), slug)
+        .diff(&before, &StoredGroundTruth::of(&seq));
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    let queued = rescore_track(state, actor, track).await?;
+    Ok((seq, queued))
+}
+
+/// Deletes a track that has no submissions, with its sequences, announcements and rules
+/// acceptances (the audit log keeps its entries, and records the track's settings).
+///
+/// # Errors
+/// 409 when it has submissions (archive it instead).
+pub async fn delete_track(state: &AppState, actor: &Actor, track: &TrackRow) -> ApiResult<()> {
+    let mut tx = state.db.begin_write().await?;
+    if !tracks::delete_unused(&mut tx, track.id).await? {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' has submissions: archive it instead (archived: true), which keeps them",
+            track.slug
+        )));
+    }
+    let action = Action::new("track.delete", Some(&track.slug), &track.slug).change(
+        serde_json::to_value(track).map_err(ApiError::internal)?,
+        serde_json::Value::Null,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    state.boards_changed().await;
+    Ok(())
+}
+
+/// A new track with `track`'s settings and texts under a new slug and name, hidden (so that
+/// its sequences can be added before anyone sees it), not archived, without sequences.
+///
+/// # Errors
+/// 422 for a bad slug or name, 409 for a taken slug.
+pub async fn clone_track(
+    state: &AppState,
+    actor: &Actor,
+    track: &TrackRow,
+    slug: String,
+    name: String,
+) -> ApiResult<TrackRow> {
+    check_slug("track", &slug)?;
+    let mut t = TrackRow {
+        id: 0,
+        slug,
+        visibility: Visibility::Hidden,
+        archived: false,
+        created_at: state.now(),
+        ..track.clone()
+    };
+    apply(
+        &mut t,
+        TrackSettings {
+            name: Some(name),
+            ..TrackSettings::default()
+        },
+    )?;
+    let mut tx = state.db.begin_write().await?;
+    if tracks::by_slug(&mut tx, &t.slug).await?.is_some() {
+        return Err(ApiError::Conflict(format!("track '{}' exists", t.slug)));
+    }
+    t.id = tracks::insert(&mut tx, &t).await?;
+    let action = Action::new("track.clone", Some(&t.slug), &t.slug).change(
+        serde_json::json!({"from": track.slug}),
+        serde_json::to_value(&t).map_err(ApiError::internal)?,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    Ok(t)
 }

@@ -3,6 +3,7 @@
 //! under an injected clock.
 
 mod common;
+mod organiser;
 
 use std::sync::Arc;
 use std::time::Duration;

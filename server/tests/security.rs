@@ -99,6 +99,8 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         json!({"slug": "h", "name": "Hidden", "visibility": "hidden"}),
     )
     .await;
+    app.create_track(&org, json!({"slug": "gone", "name": "To delete"}))
+        .await;
     let (a, _) = app.team("alice", "Alpha").await;
     let (b, _) = app.team("bob", "Beta").await;
     let sa = app
@@ -812,6 +814,119 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [200, 200, 200, 200],
+        ),
+        // ---- organiser tools (a team member gets 403 on each) ----
+        row(
+            "PATCH",
+            "/api/v1/tracks/{track}/sequences/{slug}",
+            "/api/v1/tracks/t/sequences/fr2",
+            false,
+            json_body(json!({"description": "edited"})),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "DELETE",
+            "/api/v1/tracks/{track}/sequences/{slug}",
+            "/api/v1/tracks/t/sequences/nope",
+            false,
+            none(),
+            [401, 403, 403, 404],
+        ),
+        row(
+            "PUT",
+            "/api/v1/tracks/{track}/sequences/{slug}/ground-truth",
+            "/api/v1/tracks/t/sequences/nope/ground-truth",
+            false,
+            multipart(est_form),
+            [401, 403, 403, 404],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/clone",
+            "/api/v1/tracks/t/clone",
+            false,
+            json_body(json!({"slug": "t-copy", "name": "Copy"})),
+            [401, 403, 403, 201],
+        ),
+        row(
+            "DELETE",
+            "/api/v1/tracks/{track}",
+            "/api/v1/tracks/gone",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/tracks/{track}/disqualifications",
+            "/api/v1/tracks/t/disqualifications",
+            false,
+            json_body(json!({"team": "Beta", "reason": "matrix"})),
+            [401, 403, 403, 201],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/disqualifications",
+            "/api/v1/tracks/t/disqualifications",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "DELETE",
+            "/api/v1/tracks/{track}/disqualifications/{team}",
+            "/api/v1/tracks/t/disqualifications/Beta",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/submissions/{id}/retry",
+            format!("/api/v1/submissions/{sa}/retry"),
+            false,
+            none(),
+            [401, 403, 403, 409],
+        ),
+        row(
+            "GET",
+            "/api/v1/users",
+            "/api/v1/users?q=a",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "PATCH",
+            "/api/v1/users/{id}",
+            "/api/v1/users/99999",
+            false,
+            json_body(json!({"disabled": false})),
+            [401, 403, 403, 404],
+        ),
+        row(
+            "GET",
+            "/api/v1/teams",
+            "/api/v1/teams",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/audit",
+            "/api/v1/audit?track=t",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/admin/audit",
+            "/admin/audit",
+            true,
+            none(),
+            [303, 403, 403, 200],
         ),
         // Registering (like logging in) replaces the browser's session: these two come last.
         row(

@@ -166,6 +166,10 @@ pub async fn authenticate(
     )
     .await?;
     match user {
+        // Said only to whoever knows the password.
+        Some(u) if ok && u.disabled_at.is_some() => Err(ApiError::Unauthorized(
+            "this account is disabled: ask the organisers".into(),
+        )),
         Some(u) if ok => Ok(u),
         _ => Err(ApiError::Unauthorized("wrong username or password".into())),
     }

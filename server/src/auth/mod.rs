@@ -118,9 +118,11 @@ impl FromRequestParts<AppState> for CurrentUser {
         let user_id = tokens::use_token(&state.db, &hash_secret(token), state.now())
             .await?
             .ok_or_else(|| ApiError::Unauthorized("the token is unknown or revoked".into()))?;
+        // A disabled account's tokens are revoked with it; this is the second lock.
         let user = users::by_id(&state.db, user_id)
             .await?
-            .ok_or_else(|| ApiError::Unauthorized("the token's user is gone".into()))?;
+            .filter(|u| u.disabled_at.is_none())
+            .ok_or_else(|| ApiError::Unauthorized("the token's user is gone or disabled".into()))?;
         Ok(Self { user })
     }
 }
@@ -192,6 +194,13 @@ impl FromRequestParts<AppState> for Organiser {
             return Err(ApiError::Forbidden("this needs the organiser role".into()));
         }
         Ok(Self { user })
+    }
+}
+
+impl Organiser {
+    /// The organiser as the audit log names them.
+    pub fn actor(&self) -> crate::audit::Actor {
+        crate::audit::Actor::user(&self.user)
     }
 }
 

@@ -6,6 +6,7 @@ use axum::extract::FromRequestParts;
 use axum::http::header;
 use axum::http::request::Parts;
 
+use crate::audit::{self, Action, Actor};
 use crate::db::{tokens, worker_tokens};
 use crate::error::ApiError;
 use crate::state::AppState;
@@ -22,8 +23,8 @@ const MAX_NAME: usize = 64;
 /// 422 for an empty or overlong name, database errors.
 pub async fn create(
     state: &AppState,
+    actor: &Actor,
     name: &str,
-    created_by: Option<i64>,
 ) -> Result<(i64, String), ApiError> {
     let name = name.trim();
     if name.is_empty() || name.chars().count() > MAX_NAME || name.chars().any(char::is_control) {
@@ -33,17 +34,41 @@ pub async fn create(
     }
     let secret = super::random_secret(WORKER_TOKEN_PREFIX);
     let prefix: String = secret.chars().take(WORKER_TOKEN_PREFIX.len() + 8).collect();
+    let mut tx = state.db.begin_write().await?;
     let id = worker_tokens::insert(
-        &state.db,
+        &mut tx,
         name,
         &super::hash_secret(&secret),
         &prefix,
-        created_by,
+        actor.id,
         state.now(),
     )
     .await?;
+    let action = Action::new("worker_token.create", None, id.to_string()).change(
+        serde_json::Value::Null,
+        serde_json::json!({"name": name, "prefix": prefix}),
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
     tracing::info!(worker_token.id = id, worker_token.name = %name, "worker token created");
     Ok((id, secret))
+}
+
+/// Revokes a worker token at once (recorded in the audit log); false when there is no such
+/// live token.
+///
+/// # Errors
+/// Database errors.
+pub async fn revoke(state: &AppState, actor: &Actor, id: i64) -> Result<bool, ApiError> {
+    let mut tx = state.db.begin_write().await?;
+    if !worker_tokens::revoke(&mut tx, id, state.now()).await? {
+        return Ok(false);
+    }
+    let action = Action::new("worker_token.revoke", None, id.to_string());
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    tracing::info!(worker_token.id = id, "worker token revoked");
+    Ok(true)
 }
 
 /// The caller of a worker route: a live worker token.

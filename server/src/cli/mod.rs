@@ -459,9 +459,13 @@ fn admin(args: AdminArgs) -> ExitCode {
                     modality: Some(modality),
                     ..Default::default()
                 };
-                crate::tracks::create_track(&state, settings)
-                    .await
-                    .map(|_| format!("track '{slug}' created"))
+                crate::tracks::create_track(
+                    &state,
+                    &crate::audit::Actor::command_line("slamboard admin"),
+                    settings,
+                )
+                .await
+                .map(|_| format!("track '{slug}' created"))
             }
         };
         state.db.close().await;
@@ -515,7 +519,12 @@ async fn challenge(
                 submission: read(submission_file)?,
                 timeline,
             };
-            let c = crate::challenge::update(state, patch).await?;
+            let c = crate::challenge::update(
+                state,
+                &crate::audit::Actor::command_line("slamboard admin"),
+                patch,
+            )
+            .await?;
             Ok(format!(
                 "challenge '{}' saved ({} timeline events)",
                 c.name,
@@ -529,7 +538,12 @@ async fn challenge(
         } => {
             let body = read(Some(body_file))?.unwrap_or_default();
             let new = crate::challenge::NewAnnouncement { title, body, track };
-            let a = crate::challenge::announce(state, None, new).await?;
+            let a = crate::challenge::announce(
+                state,
+                &crate::audit::Actor::command_line("slamboard admin"),
+                new,
+            )
+            .await?;
             Ok(format!("announcement {} posted: {}", a.id, a.title))
         }
     }
@@ -543,7 +557,12 @@ async fn worker_token(
     use crate::db::worker_tokens;
     match action {
         WorkerTokenAction::Create { name } => {
-            let (id, token) = crate::auth::workers::create(state, &name, None).await?;
+            let (id, token) = crate::auth::workers::create(
+                state,
+                &crate::audit::Actor::command_line("slamboard admin"),
+                &name,
+            )
+            .await?;
             Ok(format!(
                 "worker token {id} for '{}' (shown once): {token}",
                 name.trim()
@@ -572,7 +591,13 @@ async fn worker_token(
             Ok(out)
         }
         WorkerTokenAction::Revoke { id } => {
-            if worker_tokens::revoke(&state.db, id, state.now()).await? {
+            if crate::auth::workers::revoke(
+                state,
+                &crate::audit::Actor::command_line("slamboard admin"),
+                id,
+            )
+            .await?
+            {
                 Ok(format!("worker token {id} revoked"))
             } else {
                 Err(crate::error::ApiError::NotFound(format!(

@@ -49,12 +49,23 @@ pub async fn list(
     .bind(limit), fetch_all)
 }
 
-/// Deletes an announcement; false when there was none.
-pub async fn delete(ex: impl Into<Ex<'_>>, id: i64) -> Result<bool, sqlx::Error> {
-    let n = dual!(
-        ex,
-        sqlx::query("DELETE FROM announcements WHERE id = $1").bind(id),
-        execute
-    )?;
-    Ok(n > 0)
+/// Deletes an announcement; what it was (`None` when there was none). Call it inside a
+/// transaction.
+pub async fn delete(
+    tx: &mut crate::db::Tx,
+    id: i64,
+) -> Result<Option<AnnouncementRow>, sqlx::Error> {
+    let row: Option<AnnouncementRow> = dual!(&mut *tx, sqlx::query_as(
+        "SELECT a.id, a.track_id, t.slug AS track_slug, a.title, a.body, a.created_at FROM announcements a \
+         LEFT JOIN tracks t ON t.id = a.track_id WHERE a.id = $1",
+    )
+    .bind(id), fetch_optional)?;
+    if row.is_some() {
+        dual!(
+            &mut *tx,
+            sqlx::query("DELETE FROM announcements WHERE id = $1").bind(id),
+            execute
+        )?;
+    }
+    Ok(row)
 }

@@ -54,6 +54,7 @@ macro_rules! dual {
 }
 
 pub mod announcements;
+pub mod audit;
 pub mod copy;
 pub mod jobs;
 pub mod lifecycle;

@@ -45,6 +45,15 @@ pub async fn delete(ex: impl Into<Ex<'_>>, id_hash: &str) -> Result<(), sqlx::Er
     Ok(())
 }
 
+/// Ends every session of a user; how many.
+pub async fn delete_all(ex: impl Into<Ex<'_>>, user_id: i64) -> Result<u64, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("DELETE FROM sessions WHERE user_id = $1").bind(user_id),
+        execute
+    )
+}
+
 /// Leaves a one-time message for the session's next page.
 pub async fn set_flash(
     ex: impl Into<Ex<'_>>,

@@ -190,13 +190,16 @@ pub async fn of_track(
     )
 }
 
-/// The `done`, not hidden submissions of a track, oldest first: the leaderboard's candidates.
+/// The `done`, not hidden submissions of a track by teams not disqualified on it, oldest
+/// first: the leaderboard's candidates.
 pub async fn ranked_candidates(
     ex: impl Into<Ex<'_>>,
     track_id: i64,
 ) -> Result<Vec<SubmissionRow>, sqlx::Error> {
     dual!(ex, sqlx::query_as(select_submissions!(
-        "WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE ORDER BY s.created_at, s.rowid"
+        "WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE \
+         AND NOT EXISTS (SELECT 1 FROM disqualifications d WHERE d.track_id = s.track_id AND d.team_id = s.team_id) \
+         ORDER BY s.created_at, s.rowid"
     ))
     .bind(track_id), fetch_all)
 }

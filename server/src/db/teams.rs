@@ -90,3 +90,123 @@ pub async fn member_names(ex: impl Into<Ex<'_>>, team_id: i64) -> Result<Vec<Str
 pub async fn names(ex: impl Into<Ex<'_>>) -> Result<Vec<String>, sqlx::Error> {
     dual!(ex, sqlx::query_scalar("SELECT name FROM teams"), fetch_all)
 }
+
+/// A team as organisers list them.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize, utoipa::ToSchema)]
+pub struct TeamListRow {
+    pub id: i64,
+    pub name: String,
+    pub created_at: i64,
+    pub members: i64,
+    pub submissions: i64,
+}
+
+/// Teams whose name or a member's name contains `q` (all with an empty `q`), by id, at most
+/// `limit` from `after_id` on.
+pub async fn search(
+    ex: impl Into<Ex<'_>>,
+    q: &str,
+    after_id: i64,
+    limit: i64,
+) -> Result<Vec<TeamListRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT t.id, t.name, t.created_at, \
+         (SELECT COUNT(*) FROM team_members m WHERE m.team_id = t.id) AS members, \
+         (SELECT COUNT(*) FROM submissions s WHERE s.team_id = t.id) AS submissions \
+         FROM teams t WHERE t.id > $1 AND (LOWER(t.name) LIKE $2 ESCAPE '\\' OR EXISTS (\
+           SELECT 1 FROM team_members m JOIN users u ON u.id = m.user_id \
+           WHERE m.team_id = t.id AND LOWER(u.username) LIKE $2 ESCAPE '\\')) \
+         ORDER BY t.id LIMIT $3",
+        )
+        .bind(after_id)
+        .bind(crate::db::users::contains_pattern(q))
+        .bind(limit),
+        fetch_all
+    )
+}
+
+/// The team with `id`.
+pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<TeamRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as("SELECT id, name, invite_code, created_at FROM teams WHERE id = $1")
+            .bind(id),
+        fetch_optional
+    )
+}
+
+/// A team's disqualification from a track.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize, utoipa::ToSchema)]
+pub struct Disqualification {
+    pub team: String,
+    pub reason: String,
+    pub created_at: i64,
+}
+
+/// Disqualifies a team on a track (a second call replaces the reason).
+pub async fn disqualify(
+    ex: impl Into<Ex<'_>>,
+    track_id: i64,
+    team_id: i64,
+    reason: &str,
+    by: Option<i64>,
+    now: i64,
+) -> Result<(), sqlx::Error> {
+    dual!(ex, sqlx::query(
+        "INSERT INTO disqualifications (track_id, team_id, reason, created_by, created_at) VALUES ($1, $2, $3, $4, $5) \
+         ON CONFLICT (track_id, team_id) DO UPDATE SET reason = excluded.reason, created_by = excluded.created_by, created_at = excluded.created_at",
+    )
+    .bind(track_id)
+    .bind(team_id)
+    .bind(reason)
+    .bind(by)
+    .bind(now), execute)?;
+    Ok(())
+}
+
+/// Lifts a disqualification; false when there was none.
+pub async fn requalify(
+    ex: impl Into<Ex<'_>>,
+    track_id: i64,
+    team_id: i64,
+) -> Result<bool, sqlx::Error> {
+    let n = dual!(
+        ex,
+        sqlx::query("DELETE FROM disqualifications WHERE track_id = $1 AND team_id = $2")
+            .bind(track_id)
+            .bind(team_id),
+        execute
+    )?;
+    Ok(n > 0)
+}
+
+/// The teams disqualified on a track, by name.
+pub async fn disqualified(
+    ex: impl Into<Ex<'_>>,
+    track_id: i64,
+) -> Result<Vec<Disqualification>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
+        "SELECT t.name AS team, d.reason, d.created_at FROM disqualifications d JOIN teams t ON t.id = d.team_id \
+         WHERE d.track_id = $1 ORDER BY t.name",
+    )
+    .bind(track_id), fetch_all)
+}
+
+/// Why a team is disqualified on a track (`None`: it is not).
+pub async fn disqualification(
+    ex: impl Into<Ex<'_>>,
+    track_id: i64,
+    team_id: i64,
+) -> Result<Option<String>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_scalar(
+            "SELECT reason FROM disqualifications WHERE track_id = $1 AND team_id = $2"
+        )
+        .bind(track_id)
+        .bind(team_id),
+        fetch_optional
+    )
+}

@@ -72,3 +72,16 @@ pub async fn revoke(
     .bind(user_id), execute)?;
     Ok(r == 1)
 }
+
+/// Revokes every live token of a user; how many.
+pub async fn revoke_all(ex: impl Into<Ex<'_>>, user_id: i64, now: i64) -> Result<u64, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query(
+            "UPDATE api_tokens SET revoked_at = $1 WHERE user_id = $2 AND revoked_at IS NULL"
+        )
+        .bind(now)
+        .bind(user_id),
+        execute
+    )
+}

@@ -6,7 +6,7 @@ use slamboard_evaluator::{AlignMode, Params, RobustnessMode};
 use crate::domain::{Averaging, CountedEntry, Diagnostics, PrimaryMetric, Visibility};
 
 /// A row of `tracks`: every setting of a track.
-#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize)]
 pub struct TrackRow {
     pub id: i64,
     pub slug: String,
@@ -52,6 +52,8 @@ pub struct TrackRow {
     pub post_challenge: bool,
     /// The public table stops changing this many hours before `closes_at`.
     pub freeze_hours: f64,
+    /// Read-only: still public, takes no submissions and no setting changes but this flag.
+    pub archived: bool,
     pub created_at: i64,
 }
 
@@ -155,7 +157,7 @@ impl TrackRow {
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, max_selected, post_challenge, freeze_hours, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, max_selected, post_challenge, freeze_hours, archived, created_at", " FROM tracks ", $tail)
     };
 }
 
@@ -184,7 +186,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
          leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
          averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20, \
          overview = $21, rules = $22, evaluation = $23, submission_text = $24, require_rules = $25, \
-         reveal_at = $26, final_ranking = $27, max_selected = $28, post_challenge = $29, freeze_hours = $30 WHERE id = $31",
+         reveal_at = $26, final_ranking = $27, max_selected = $28, post_challenge = $29, freeze_hours = $30, archived = $31 WHERE id = $32",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -216,6 +218,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     .bind(t.max_selected)
     .bind(t.post_challenge)
     .bind(t.freeze_hours)
+    .bind(t.archived)
     .bind(t.id), execute)?;
     Ok(())
 }
@@ -249,4 +252,32 @@ pub async fn list(
         select_tracks!("WHERE visibility = 'public' ORDER BY id")
     };
     dual!(ex, sqlx::query_as(sql), fetch_all)
+}
+
+/// Deletes a track that has no submissions, with its sequences, announcements, rules
+/// acceptances and disqualifications (inside `tx`); false when there is no such track or it
+/// has submissions.
+pub async fn delete_unused(tx: &mut Tx, id: i64) -> Result<bool, sqlx::Error> {
+    let used: i64 = dual!(
+        &mut *tx,
+        sqlx::query_scalar("SELECT COUNT(*) FROM submissions WHERE track_id = $1").bind(id),
+        fetch_one
+    )?;
+    if used > 0 {
+        return Ok(false);
+    }
+    for sql in [
+        "DELETE FROM sequences WHERE track_id = $1",
+        "DELETE FROM announcements WHERE track_id = $1",
+        "DELETE FROM rules_acceptances WHERE track_id = $1",
+        "DELETE FROM disqualifications WHERE track_id = $1",
+    ] {
+        dual!(&mut *tx, sqlx::query(sql).bind(id), execute)?;
+    }
+    let n = dual!(
+        &mut *tx,
+        sqlx::query("DELETE FROM tracks WHERE id = $1").bind(id),
+        execute
+    )?;
+    Ok(n > 0)
 }

@@ -148,6 +148,7 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
     };
     let keep = |k: &str| text(f, k).filter(|v| !v.is_empty());
     Ok(TrackSettings {
+        archived: None,
         slug: keep("slug"),
         name: keep("name"),
         description: text(f, "description"),
@@ -188,9 +189,9 @@ pub async fn create_track(
     user: PageUser,
     Form(f): Form<HashMap<String, String>>,
 ) -> PageResult {
-    user.require_organiser()?;
+    let org = crate::audit::Actor::user(user.require_organiser()?);
     let result = match settings_from(&f) {
-        Ok(s) => create_track_service(&state, s).await,
+        Ok(s) => create_track_service(&state, &org, s).await,
         Err(e) => Err(e),
     };
     match result {
@@ -373,7 +374,7 @@ pub async fn update_track(
     Path(slug): Path<String>,
     Form(f): Form<HashMap<String, String>>,
 ) -> PageResult {
-    user.require_organiser()?;
+    let org = crate::audit::Actor::user(user.require_organiser()?);
     let mut t = visible_track(&state, &slug, true).await?;
     let result = settings_from(&f).and_then(|mut s| {
         s.slug = None;
@@ -381,7 +382,7 @@ pub async fn update_track(
     });
     match result {
         Ok(()) => {
-            let queued = crate::tracks::save_track(&state, &t).await?;
+            let queued = crate::tracks::save_track(&state, &org, &t).await?;
             let notice = if queued > 0 {
                 format!(
                     "Saved. The robustness mode changed: rescore queued ({}).",
@@ -407,14 +408,14 @@ pub async fn add_sequence(
     Path(slug): Path<String>,
     crate::upload::multipart::Upload(body): crate::upload::multipart::Upload,
 ) -> PageResult {
-    user.require_organiser()?;
+    let org = crate::audit::Actor::user(user.require_organiser()?);
     let t = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
     let typed: HashMap<String, String> = ["slug", "name", "category", "format", "split"]
         .into_iter()
         .map(|k| (k.to_owned(), form.text(k)))
         .collect();
-    match async { add_ground_truth(&state, &t, NewSequence::from_form(form)?).await }.await {
+    match async { add_ground_truth(&state, &org, &t, NewSequence::from_form(form)?).await }.await {
         Ok(added) => {
             let notice = format!(
                 "Ground truth of sequence {} saved ({} poses).",
@@ -446,9 +447,9 @@ pub async fn rescore(
     user: PageUser,
     Path(slug): Path<String>,
 ) -> PageResult {
-    user.require_organiser()?;
+    let org = crate::audit::Actor::user(user.require_organiser()?);
     let t = visible_track(&state, &slug, true).await?;
-    let queued = rescore_track(&state, t.id).await?;
+    let queued = rescore_track(&state, &org, &t).await?;
     let notice = format!("Rescore queued ({}).", submissions_n(queued));
     user.stash(&state, "notice", &notice).await?;
     Ok(see_other(&format!("/admin/tracks/{slug}")))
@@ -480,7 +481,8 @@ pub async fn set_flags(
             flagged: Some(on("flagged")),
             selected: None,
         };
-        crate::submissions::set_flags(&state, &id, change).await?;
+        crate::submissions::set_flags(&state, &crate::audit::Actor::user(organiser), &id, change)
+            .await?;
         format!("Flags of submission {id} saved.")
     };
     user.stash(&state, "notice", &notice).await?;
@@ -495,7 +497,7 @@ pub async fn create_worker_token(
 ) -> PageResult {
     let org = user.require_organiser()?;
     let name = text(&f, "name").unwrap_or_default();
-    match crate::auth::workers::create(&state, &name, Some(org.id)).await {
+    match crate::auth::workers::create(&state, &crate::audit::Actor::user(org), &name).await {
         Ok((_, token)) => {
             user.stash(&state, "worker_token", &token).await?;
             Ok(see_other("/admin"))
@@ -514,8 +516,8 @@ pub async fn revoke_worker_token(
     user: PageUser,
     Path(id): Path<i64>,
 ) -> PageResult {
-    user.require_organiser()?;
-    crate::db::worker_tokens::revoke(&state.db, id, state.now()).await?;
+    let org = crate::audit::Actor::user(user.require_organiser()?);
+    crate::auth::workers::revoke(&state, &org, id).await?;
     user.stash(&state, "notice", "Worker token revoked.")
         .await?;
     Ok(see_other("/admin"))
@@ -559,7 +561,7 @@ pub async fn update_challenge(
     user: PageUser,
     Form(f): Form<HashMap<String, String>>,
 ) -> PageResult {
-    user.require_organiser()?;
+    let org = crate::audit::Actor::user(user.require_organiser()?);
     let result = async {
         let patch = crate::challenge::ChallengePatch {
             name: text(&f, "name"),
@@ -569,7 +571,7 @@ pub async fn update_challenge(
             submission: f.get("submission").cloned(),
             timeline: f.get("timeline").map(|t| timeline_from(t)).transpose()?,
         };
-        crate::challenge::update(&state, patch).await
+        crate::challenge::update(&state, &org, patch).await
     }
     .await;
     match result {
@@ -597,7 +599,7 @@ pub async fn announce(
         body: f.get("body").cloned().unwrap_or_default(),
         track: text(&f, "track").filter(|t| !t.is_empty()),
     };
-    match crate::challenge::announce(&state, Some(org.id), new).await {
+    match crate::challenge::announce(&state, &crate::audit::Actor::user(org), new).await {
         Ok(a) => {
             let notice = format!("Announcement \"{}\" posted.", a.title);
             user.stash(&state, "notice", &notice).await?;
@@ -617,12 +619,43 @@ pub async fn delete_announcement(
     user: PageUser,
     Path(id): Path<i64>,
 ) -> PageResult {
-    user.require_organiser()?;
-    if !crate::db::announcements::delete(&state.db, id).await? {
-        return Err(ApiError::not_found("announcement").into());
-    }
-    state.boards.bump();
+    let org = crate::audit::Actor::user(user.require_organiser()?);
+    crate::challenge::delete_announcement(&state, &org, id).await?;
     user.stash(&state, "notice", "Announcement deleted.")
         .await?;
     Ok(see_other("/admin"))
+}
+
+/// `GET /admin/audit?track=&before=`: the audit log, 100 entries a page, newest first.
+pub async fn audit(
+    State(state): State<AppState>,
+    user: PageUser,
+    axum::extract::Query(q): axum::extract::Query<crate::routes::admin::AuditQuery>,
+) -> PageResult {
+    user.require_organiser()?;
+    const PER_PAGE: i64 = 100;
+    let track = q.track.filter(|t| !t.is_empty());
+    let rows = crate::db::audit::list(&state.db, track.as_deref(), q.before, PER_PAGE).await?;
+    let older = (rows.len() == usize::try_from(PER_PAGE).unwrap_or(usize::MAX))
+        .then(|| rows.last().map(|r| r.id))
+        .flatten();
+    let entries: Vec<_> = rows
+        .into_iter()
+        .map(|r| {
+            let e = crate::routes::admin::AuditEntry::from(r);
+            let text = |v: &serde_json::Value| if v.is_null() { String::new() } else { v.to_string() };
+            minijinja::context! { at => e.at, actor => e.actor, action => e.action, track => e.track, target => e.target, before => text(&e.before), after => text(&e.after) }
+        })
+        .collect();
+    let tracks: Vec<String> = tracks::list(&state.db, true)
+        .await?
+        .into_iter()
+        .map(|t| t.slug)
+        .collect();
+    Ok(render(
+        "audit.html",
+        &user,
+        minijinja::context! { entries => entries, tracks => tracks, track => track, older => older },
+    )?
+    .into_response())
 }

@@ -102,6 +102,10 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/admin_track.html"),
             ),
             (
+                "audit.html",
+                include_str!("../../../web/templates/audit.html"),
+            ),
+            (
                 "error.html",
                 include_str!("../../../web/templates/error.html"),
             ),
@@ -408,7 +412,10 @@ impl FromRequestParts<AppState> for PageUser {
         else {
             return Ok(Self::anonymous(now));
         };
-        let user = users::by_id(&state.db, user_id).await?;
+        // A disabled account's sessions are deleted with it; this is the second lock.
+        let user = users::by_id(&state.db, user_id)
+            .await?
+            .filter(|u| u.disabled_at.is_none());
         let team = match &user {
             Some(u) => teams::of_user(&state.db, u.id).await?,
             None => None,
@@ -675,6 +682,7 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             post(team::select),
         ),
         ("GET", "/admin", false, get(admin::index)),
+        ("GET", "/admin/audit", false, get(admin::audit)),
         ("POST", "/admin/tracks", false, post(admin::create_track)),
         (
             "POST",

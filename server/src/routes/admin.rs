@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use crate::audit::Actor;
 use crate::auth::Organiser;
 use crate::clock::rfc3339;
 use crate::db::{jobs, submissions};
@@ -15,17 +16,17 @@ use crate::submissions::FlagChange;
 use crate::tracks::rescore_track;
 use crate::tracks::visible_track;
 use axum::Json;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 
 /// `POST /api/v1/tracks/{track}/rescore`.
 pub async fn rescore(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     Path(slug): Path<String>,
 ) -> ApiResult<(StatusCode, Json<Rescored>)> {
     let track = visible_track(&state, &slug, true).await?;
-    let queued = rescore_track(&state, track.id).await?;
+    let queued = rescore_track(&state, &org.actor(), &track).await?;
     let body = Rescored {
         track: slug,
         queued,
@@ -71,7 +72,7 @@ pub async fn set_flags(
                     "the hidden, baseline and flagged flags are for organisers".into(),
                 ));
             }
-            crate::submissions::set_flags(&state, &id, change).await?
+            crate::submissions::set_flags(&state, &Actor::user(&who.user), &id, change).await?
         }
         (false, Some(selected)) => {
             let member = crate::auth::team_member(&state, who.user).await?;
@@ -187,7 +188,7 @@ pub async fn create_worker_token(
     org: Organiser,
     crate::routes::JsonBody(req): crate::routes::JsonBody<NewWorkerToken>,
 ) -> ApiResult<(axum::http::StatusCode, Json<WorkerTokenCreated>)> {
-    let (id, token) = crate::auth::workers::create(&state, &req.name, Some(org.user.id)).await?;
+    let (id, token) = crate::auth::workers::create(&state, &org.actor(), &req.name).await?;
     Ok((
         axum::http::StatusCode::CREATED,
         Json(WorkerTokenCreated {
@@ -216,14 +217,160 @@ pub struct WorkerTokenRevoked {
 /// job it holds is claimed again when its lease expires.
 pub async fn revoke_worker_token(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     axum::extract::Path(id): axum::extract::Path<i64>,
 ) -> ApiResult<Json<WorkerTokenRevoked>> {
-    if crate::db::worker_tokens::revoke(&state.db, id, state.now()).await? {
+    if crate::auth::workers::revoke(&state, &org.actor(), id).await? {
         Ok(Json(WorkerTokenRevoked { revoked: true }))
     } else {
         Err(crate::error::ApiError::NotFound(format!(
             "no live worker token {id}"
         )))
     }
+}
+
+/// Query of the people listings: a search text and the last id of the previous page.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct PeopleQuery {
+    #[serde(default)]
+    pub q: String,
+    #[serde(default)]
+    pub after: i64,
+}
+
+/// `GET /api/v1/users?q=&after=` (organiser): users whose name or team contains `q`, 50 at a
+/// time, with their team and submission count.
+pub async fn users(
+    State(state): State<AppState>,
+    _: Organiser,
+    Query(q): Query<PeopleQuery>,
+) -> ApiResult<Json<Vec<crate::db::users::UserListRow>>> {
+    Ok(Json(crate::people::users(&state, &q.q, q.after).await?))
+}
+
+/// `PATCH /api/v1/users/{id}` (organiser): `{"disabled": bool, "organiser": bool}`.
+pub async fn update_user(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path(id): Path<i64>,
+    JsonBody(patch): JsonBody<crate::people::UserPatch>,
+) -> ApiResult<Json<crate::db::users::UserListRow>> {
+    Ok(Json(
+        crate::people::update_user(&state, &org.actor(), id, patch).await?,
+    ))
+}
+
+/// `GET /api/v1/teams?q=&after=` (organiser): teams whose name or a member's name contains
+/// `q`, 50 at a time, with member and submission counts.
+pub async fn teams(
+    State(state): State<AppState>,
+    _: Organiser,
+    Query(q): Query<PeopleQuery>,
+) -> ApiResult<Json<Vec<crate::db::teams::TeamListRow>>> {
+    Ok(Json(crate::people::teams(&state, &q.q, q.after).await?))
+}
+
+/// `POST /api/v1/tracks/{track}/disqualifications` (organiser): `{"team", "reason"}`.
+pub async fn disqualify(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path(slug): Path<String>,
+    JsonBody(new): JsonBody<crate::people::NewDisqualification>,
+) -> ApiResult<(StatusCode, Json<crate::db::teams::Disqualification>)> {
+    let track = visible_track(&state, &slug, true).await?;
+    let d = crate::people::disqualify(&state, &org.actor(), &track, new).await?;
+    Ok((StatusCode::CREATED, Json(d)))
+}
+
+/// `GET /api/v1/tracks/{track}/disqualifications` (organiser).
+pub async fn disqualifications(
+    State(state): State<AppState>,
+    _: Organiser,
+    Path(slug): Path<String>,
+) -> ApiResult<Json<Vec<crate::db::teams::Disqualification>>> {
+    let track = visible_track(&state, &slug, true).await?;
+    Ok(Json(
+        crate::db::teams::disqualified(&state.db, track.id).await?,
+    ))
+}
+
+/// `DELETE /api/v1/tracks/{track}/disqualifications/{team}` (organiser).
+pub async fn requalify(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path((slug, team)): Path<(String, String)>,
+) -> ApiResult<Json<crate::routes::tracks::Removed>> {
+    let track = visible_track(&state, &slug, true).await?;
+    crate::people::requalify(&state, &org.actor(), &track, &team).await?;
+    Ok(Json(crate::routes::tracks::Removed { removed: team }))
+}
+
+/// `POST /api/v1/submissions/{id}/retry` (organiser): a failed submission queued again.
+pub async fn retry(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path(id): Path<String>,
+) -> ApiResult<(StatusCode, Json<crate::routes::submissions::StatusResponse>)> {
+    let sub = crate::submissions::retry(&state, &org.actor(), &id).await?;
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(crate::routes::submissions::StatusResponse {
+            id: sub.id,
+            status: sub.status,
+        }),
+    ))
+}
+
+/// Query of the audit log: one track's entries, older than an id, how many.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct AuditQuery {
+    pub track: Option<String>,
+    pub before: Option<i64>,
+    pub limit: Option<i64>,
+}
+
+/// One audit entry: who, when, what, and the fields before and after.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct AuditEntry {
+    pub id: i64,
+    pub at: String,
+    pub actor: String,
+    pub action: String,
+    pub track: Option<String>,
+    pub target: String,
+    #[schema(value_type = Object)]
+    pub before: serde_json::Value,
+    #[schema(value_type = Object)]
+    pub after: serde_json::Value,
+}
+
+impl From<crate::db::audit::AuditRow> for AuditEntry {
+    fn from(r: crate::db::audit::AuditRow) -> Self {
+        let json = |t: Option<String>| {
+            t.and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or(serde_json::Value::Null)
+        };
+        Self {
+            id: r.id,
+            at: rfc3339(r.at),
+            actor: r.actor,
+            action: r.action,
+            track: r.track,
+            target: r.target,
+            before: json(r.before),
+            after: json(r.after),
+        }
+    }
+}
+
+/// `GET /api/v1/audit?track=&before=&limit=` (organiser): the audit log, newest first (at
+/// most 500 entries a page; `before` the last id of the previous page).
+pub async fn audit(
+    State(state): State<AppState>,
+    _: Organiser,
+    Query(q): Query<AuditQuery>,
+) -> ApiResult<Json<Vec<AuditEntry>>> {
+    let limit = q.limit.unwrap_or(100).clamp(1, 500);
+    let rows = crate::db::audit::list(&state.db, q.track.as_deref(), q.before, limit).await?;
+    Ok(Json(rows.into_iter().map(AuditEntry::from).collect()))
 }

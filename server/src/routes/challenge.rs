@@ -9,7 +9,7 @@ use crate::auth::{MaybeUser, Organiser, TeamMember};
 use crate::challenge::{self, Announcement, Challenge, ChallengePatch, NewAnnouncement};
 use crate::clock::rfc3339;
 use crate::db::{announcements, rules};
-use crate::error::{ApiError, ApiResult};
+use crate::error::ApiResult;
 use crate::routes::JsonBody;
 use crate::state::AppState;
 use crate::tracks::visible_track;
@@ -22,10 +22,10 @@ pub async fn show(State(state): State<AppState>) -> ApiResult<Json<Challenge>> {
 /// `PATCH /api/v1/challenge` (organiser).
 pub async fn update(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     JsonBody(patch): JsonBody<ChallengePatch>,
 ) -> ApiResult<Json<Challenge>> {
-    Ok(Json(challenge::update(&state, patch).await?))
+    Ok(Json(challenge::update(&state, &org.actor(), patch).await?))
 }
 
 /// Query of the announcement list.
@@ -56,7 +56,7 @@ pub async fn create(
     org: Organiser,
     JsonBody(new): JsonBody<NewAnnouncement>,
 ) -> ApiResult<(StatusCode, Json<Announcement>)> {
-    let a = challenge::announce(&state, Some(org.user.id), new).await?;
+    let a = challenge::announce(&state, &org.actor(), new).await?;
     Ok((StatusCode::CREATED, Json(a)))
 }
 
@@ -70,13 +70,10 @@ pub struct Deleted {
 /// `DELETE /api/v1/announcements/{id}` (organiser).
 pub async fn delete(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     Path(id): Path<i64>,
 ) -> ApiResult<Json<Deleted>> {
-    if !announcements::delete(&state.db, id).await? {
-        return Err(ApiError::not_found("announcement"));
-    }
-    state.boards.bump();
+    challenge::delete_announcement(&state, &org.actor(), id).await?;
     Ok(Json(Deleted { id, deleted: true }))
 }
 

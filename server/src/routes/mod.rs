@@ -172,6 +172,19 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(DELETE "/api/v1/announcements/{id}" => challenge::delete, "organisers", Organiser, N, 200 => named::<challenge::Deleted>, "Delete an announcement"),
         route!(POST "/api/v1/tracks/{track}/accept-rules" => challenge::accept, "submissions", TeamMember, N, 200 => named::<challenge::RulesAccepted>, "Accept the track's rules for the caller's team (once; needed where the track requires it)"),
         route!(GET "/api/v1/tracks/{track}/rules-acceptances" => challenge::acceptances, "organisers", Organiser, N, 200 => list::<challenge::RulesAccepted>, "Who accepted the track's rules for which team, when"),
+        route!(DELETE "/api/v1/tracks/{track}" => tracks::delete, "organisers", Organiser, N, 200 => named::<tracks::Removed>, "Delete a track that has no submissions (archive one that has: archived: true)"),
+        route!(POST "/api/v1/tracks/{track}/clone" => tracks::clone, "organisers", Organiser, J(named::<tracks::CloneRequest>), 201 => named::<TrackResponse>, "A new hidden track with this one's settings and texts, without sequences"),
+        route!(PATCH "/api/v1/tracks/{track}/sequences/{slug}" => tracks::edit_sequence, "organisers", Organiser, J(named::<crate::tracks::SequencePatch>), 200 => named::<tracks::SequenceResponse>, "Edit a sequence: name, category, description, position, split, retired"),
+        route!(DELETE "/api/v1/tracks/{track}/sequences/{slug}" => tracks::delete_sequence, "organisers", Organiser, N, 200 => named::<tracks::Removed>, "Delete a sequence that has no results (retire one that has)"),
+        route!(PUT "/api/v1/tracks/{track}/sequences/{slug}/ground-truth" => tracks::replace_ground_truth, "organisers", Organiser, M(named::<GroundTruthReplacement>), 200 => named::<tracks::GroundTruthReplaced>, "Replace a sequence's ground truth and rescore the track (earlier results stay in the history)"),
+        route!(POST "/api/v1/tracks/{track}/disqualifications" => admin::disqualify, "organisers", Organiser, J(named::<crate::people::NewDisqualification>), 201 => named::<crate::db::teams::Disqualification>, "Disqualify a team on the track: its submissions are no entries; the team sees the reason"),
+        route!(GET "/api/v1/tracks/{track}/disqualifications" => admin::disqualifications, "organisers", Organiser, N, 200 => list::<crate::db::teams::Disqualification>, "The teams disqualified on the track"),
+        route!(DELETE "/api/v1/tracks/{track}/disqualifications/{team}" => admin::requalify, "organisers", Organiser, N, 200 => named::<tracks::Removed>, "Lift a team's disqualification"),
+        route!(POST "/api/v1/submissions/{id}/retry" => admin::retry, "organisers", Organiser, N, 202 => named::<submissions::StatusResponse>, "Queue a failed submission again"),
+        route!(GET "/api/v1/users" => admin::users, "organisers", Organiser, N, 200 => list::<crate::db::users::UserListRow>, "Users whose name or team contains ?q=, 50 at a time (?after= the last id)"),
+        route!(PATCH "/api/v1/users/{id}" => admin::update_user, "organisers", Organiser, J(named::<crate::people::UserPatch>), 200 => named::<crate::db::users::UserListRow>, "Disable or enable a user (sessions and tokens end at once), give or take the organiser role"),
+        route!(GET "/api/v1/teams" => admin::teams, "organisers", Organiser, N, 200 => list::<crate::db::teams::TeamListRow>, "Teams whose name or a member's name contains ?q=, 50 at a time (?after= the last id)"),
+        route!(GET "/api/v1/audit" => admin::audit, "organisers", Organiser, N, 200 => list::<admin::AuditEntry>, "The audit log of organiser actions, newest first; ?track=, ?before= (an id), ?limit= (<= 500)"),
         route!(GET "/api/openapi.json" => openapi_json, "service", Anyone, N, 200 => object, "This document"),
     ]
 }
@@ -212,6 +225,23 @@ pub struct GroundTruthUpload {
     /// `auto` (default), `tum`, `euroc` or `kitti`.
     format: Option<String>,
     /// The ground-truth trajectory.
+    #[schema(value_type = String, format = Binary)]
+    file: String,
+    /// KITTI only: its `times.txt`.
+    #[schema(value_type = Option<String>, format = Binary)]
+    times: Option<String>,
+}
+
+/// The multipart form of a ground-truth replacement (documentation only).
+#[derive(Debug, utoipa::ToSchema)]
+#[expect(
+    dead_code,
+    reason = "describes a multipart form in the OpenAPI document"
+)]
+pub struct GroundTruthReplacement {
+    /// `auto` (default), `tum`, `euroc` or `kitti`.
+    format: Option<String>,
+    /// The new ground-truth trajectory.
     #[schema(value_type = String, format = Binary)]
     file: String,
     /// KITTI only: its `times.txt`.

@@ -17,7 +17,8 @@ use crate::error::{ApiError, ApiResult};
 use crate::routes::JsonBody;
 use crate::state::AppState;
 use crate::tracks::{
-    NewSequence, TrackSettings, add_ground_truth, apply, create_track, save_track, visible_track,
+    NewSequence, SequencePatch, TrackSettings, add_ground_truth, apply, create_track, save_track,
+    visible_track,
 };
 use crate::upload::multipart::{self, Upload};
 
@@ -37,6 +38,11 @@ pub struct SequenceResponse {
     /// `public` or `private` (scored from the start, shown and ranked after the reveal).
     /// Teams upload every sequence either way.
     pub split: crate::domain::Split,
+    /// Its column (1 is the first).
+    pub position: i64,
+    /// Retired: kept with its results, left out of ranking and uploads (listed to organisers
+    /// only).
+    pub retired: bool,
 }
 
 impl SequenceResponse {
@@ -50,6 +56,8 @@ impl SequenceResponse {
             length_m: if full { s.length_m } else { s.length_m.round() },
             poses: (full || s.gt_format == Format::Kitti).then_some(s.poses),
             split: s.split,
+            position: s.position,
+            retired: s.retired,
         }
     }
 }
@@ -101,6 +109,9 @@ pub struct TrackResponse {
     pub evaluation: String,
     pub submission: String,
     pub require_rules: bool,
+    /// Read-only: still shown, takes no submissions or changes until unarchived.
+    pub archived: bool,
+    /// Its sequences in column order (organisers: the retired ones too).
     pub sequences: Vec<SequenceResponse>,
 }
 
@@ -149,8 +160,10 @@ impl TrackResponse {
             evaluation: t.evaluation.clone(),
             submission: t.submission_text.clone(),
             require_rules: t.require_rules,
+            archived: t.archived,
             sequences: seqs
                 .iter()
+                .filter(|s| organiser || !s.retired)
                 .map(|s| SequenceResponse::new(s, t, organiser))
                 .collect(),
         }
@@ -184,17 +197,17 @@ pub async fn show(
 ) -> ApiResult<Json<TrackResponse>> {
     let organiser = who.is_organiser();
     let t = visible_track(&state, &slug, organiser).await?;
-    let seqs = sequences::of_track(&state.db, t.id).await?;
+    let seqs = sequences::with_retired(&state.db, t.id).await?;
     Ok(Json(TrackResponse::new(&t, &seqs, organiser)))
 }
 
 /// `POST /api/v1/tracks` (organiser).
 pub async fn create(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     JsonBody(s): JsonBody<TrackSettings>,
 ) -> ApiResult<(StatusCode, Json<TrackResponse>)> {
-    let t = create_track(&state, s).await?;
+    let t = create_track(&state, &org.actor(), s).await?;
     Ok((StatusCode::CREATED, Json(TrackResponse::new(&t, &[], true))))
 }
 
@@ -202,7 +215,7 @@ pub async fn create(
 /// apply to new evaluations (rescore to apply them to old ones).
 pub async fn update(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     Path(slug): Path<String>,
     JsonBody(s): JsonBody<TrackSettings>,
 ) -> ApiResult<Json<TrackResponse>> {
@@ -213,21 +226,21 @@ pub async fn update(
     }
     let mut t = visible_track(&state, &slug, true).await?;
     apply(&mut t, s)?;
-    save_track(&state, &t).await?;
-    let seqs = sequences::of_track(&state.db, t.id).await?;
+    save_track(&state, &org.actor(), &t).await?;
+    let seqs = sequences::with_retired(&state.db, t.id).await?;
     Ok(Json(TrackResponse::new(&t, &seqs, true)))
 }
 
 /// `POST /api/v1/tracks/{track}/sequences` (organiser, multipart).
 pub async fn add_sequence(
     State(state): State<AppState>,
-    _: Organiser,
+    org: Organiser,
     Path(slug): Path<String>,
     Upload(body): Upload,
 ) -> ApiResult<(StatusCode, Json<SequenceCreated>)> {
     let track = visible_track(&state, &slug, true).await?;
     let form = multipart::read(&state.store, body).await?;
-    let seq = add_ground_truth(&state, &track, NewSequence::from_form(form)?).await?;
+    let seq = add_ground_truth(&state, &org.actor(), &track, NewSequence::from_form(form)?).await?;
     let body = SequenceCreated {
         slug: seq.slug,
         poses: seq.poses,
@@ -242,4 +255,121 @@ pub struct SequenceCreated {
     pub slug: String,
     pub poses: i64,
     pub length_m: f64,
+}
+
+/// `PATCH /api/v1/tracks/{track}/sequences/{slug}` (organiser): name, category,
+/// description, position, split, retired.
+pub async fn edit_sequence(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path((track, slug)): Path<(String, String)>,
+    JsonBody(patch): JsonBody<SequencePatch>,
+) -> ApiResult<Json<SequenceResponse>> {
+    let t = visible_track(&state, &track, true).await?;
+    let seq = crate::tracks::edit_sequence(&state, &org.actor(), &t, &slug, patch).await?;
+    Ok(Json(SequenceResponse::new(&seq, &t, true)))
+}
+
+/// `DELETE /api/v1/tracks/{track}/sequences/{slug}` (organiser): only a sequence without
+/// results (retire one that has them).
+pub async fn delete_sequence(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path((track, slug)): Path<(String, String)>,
+) -> ApiResult<Json<Removed>> {
+    let t = visible_track(&state, &track, true).await?;
+    crate::tracks::delete_sequence(&state, &org.actor(), &t, &slug).await?;
+    Ok(Json(Removed { removed: slug }))
+}
+
+/// What a DELETE removed.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Removed {
+    pub removed: String,
+}
+
+/// `PUT /api/v1/tracks/{track}/sequences/{slug}/ground-truth` (organiser, multipart:
+/// `file`, optional `format` and `times`): a new ground truth, validated like a new
+/// sequence's; the track is rescored, earlier results stay in the history.
+pub async fn replace_ground_truth(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path((track, slug)): Path<(String, String)>,
+    Upload(body): Upload,
+) -> ApiResult<Json<GroundTruthReplaced>> {
+    let t = visible_track(&state, &track, true).await?;
+    let mut form = multipart::read(&state.store, body).await?;
+    let format = match form.text("format").as_str() {
+        "" => Format::Auto,
+        other => other.parse().map_err(ApiError::Unprocessable)?,
+    };
+    let mut files = form.take_files("file");
+    if files.len() != 1 {
+        return Err(ApiError::Unprocessable(
+            "send exactly one ground-truth file in the field 'file'".into(),
+        ));
+    }
+    let times = form.take_files("times").into_iter().next();
+    let (seq, queued) = crate::tracks::replace_ground_truth(
+        &state,
+        &org.actor(),
+        &t,
+        &slug,
+        format,
+        files.remove(0),
+        times,
+    )
+    .await?;
+    Ok(Json(GroundTruthReplaced {
+        slug: seq.slug,
+        poses: seq.poses,
+        length_m: seq.length_m,
+        rescoring: queued,
+    }))
+}
+
+/// A replaced ground truth: the new file's pose count and path length, and how many
+/// submissions were queued to be scored against it.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct GroundTruthReplaced {
+    pub slug: String,
+    pub poses: i64,
+    pub length_m: f64,
+    pub rescoring: usize,
+}
+
+/// `DELETE /api/v1/tracks/{track}` (organiser): only a track with no submissions; its
+/// sequences and announcements go with it (their audit entries stay).
+pub async fn delete(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path(slug): Path<String>,
+) -> ApiResult<Json<Removed>> {
+    let t = visible_track(&state, &slug, true).await?;
+    crate::tracks::delete_track(&state, &org.actor(), &t).await?;
+    Ok(Json(Removed { removed: slug }))
+}
+
+/// `POST /api/v1/tracks/{track}/clone` (organiser, JSON `{"slug", "name"}`): a new track with
+/// this one's settings and texts, hidden, without sequences or submissions.
+pub async fn clone(
+    State(state): State<AppState>,
+    org: Organiser,
+    Path(slug): Path<String>,
+    JsonBody(req): JsonBody<CloneRequest>,
+) -> ApiResult<(StatusCode, Json<TrackResponse>)> {
+    let t = visible_track(&state, &slug, true).await?;
+    let new = crate::tracks::clone_track(&state, &org.actor(), &t, req.slug, req.name).await?;
+    Ok((
+        StatusCode::CREATED,
+        Json(TrackResponse::new(&new, &[], true)),
+    ))
+}
+
+/// The new track of a clone.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CloneRequest {
+    pub slug: String,
+    pub name: String,
 }
