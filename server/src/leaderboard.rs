@@ -371,7 +371,7 @@ pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
     }
 }
 
-fn csv_field(s: &str) -> String {
+pub(crate) fn csv_field(s: &str) -> String {
     // Also defuses spreadsheet formulas.
     let s = if s.starts_with(['=', '+', '-', '@']) {
         format!("'{s}")

@@ -4,6 +4,7 @@
 //! [`router`] builds the app for a state; [`run`] serves it on a listener with an in-process
 //! worker until a shutdown future resolves, so tests start the real app on `127.0.0.1:0`.
 
+pub mod archive;
 pub mod audit;
 pub mod auth;
 pub mod cache;

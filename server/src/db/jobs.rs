@@ -34,6 +34,9 @@ pub async fn counts(ex: impl Into<Ex<'_>>) -> Result<Vec<(String, i64)>, sqlx::E
 #[derive(Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize)]
 pub struct JobRow {
     pub submission_id: String,
+    pub team: String,
+    pub track: String,
+    pub method: String,
     pub state: JobState,
     pub attempts: i64,
     pub worker: Option<String>,
@@ -43,11 +46,22 @@ pub struct JobRow {
     pub finished_at: Option<i64>,
 }
 
-/// The most recent jobs, queued and running first.
-pub async fn recent(ex: impl Into<Ex<'_>>, limit: i64) -> Result<Vec<JobRow>, sqlx::Error> {
+/// The most recent jobs, queued and running first, with their submission's team, track and
+/// method; only those in `state` and of `track` (a slug) where given.
+pub async fn recent(
+    ex: impl Into<Ex<'_>>,
+    state: Option<JobState>,
+    track: Option<&str>,
+    limit: i64,
+) -> Result<Vec<JobRow>, sqlx::Error> {
     dual!(ex, sqlx::query_as(
-        "SELECT submission_id, state, attempts, worker, last_error, enqueued_at, started_at, finished_at FROM jobs \
-         ORDER BY CASE state WHEN 'running' THEN 0 WHEN 'queued' THEN 1 ELSE 2 END, enqueued_at DESC LIMIT $1",
+        "SELECT j.submission_id, t.name AS team, tr.slug AS track, s.method, j.state, j.attempts, j.worker, j.last_error, \
+         j.enqueued_at, j.started_at, j.finished_at FROM jobs j \
+         JOIN submissions s ON s.id = j.submission_id JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id \
+         WHERE (CAST($1 AS TEXT) IS NULL OR j.state = $1) AND (CAST($2 AS TEXT) IS NULL OR tr.slug = $2) \
+         ORDER BY CASE j.state WHEN 'running' THEN 0 WHEN 'queued' THEN 1 ELSE 2 END, j.enqueued_at DESC LIMIT $3",
     )
+    .bind(state.map(|s| s.to_string()))
+    .bind(track)
     .bind(limit), fetch_all)
 }

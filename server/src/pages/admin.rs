@@ -43,7 +43,7 @@ async fn index_page(
         .map(|t| minijinja::context! { slug => t.slug, name => t.name, visibility => t.visibility, modality => t.modality })
         .collect();
     let counts: HashMap<String, i64> = jobs::counts(&state.db).await?.into_iter().collect();
-    let recent: Vec<_> = jobs::recent(&state.db, 30)
+    let recent: Vec<_> = jobs::recent(&state.db, None, None, 30)
         .await?
         .into_iter()
         .map(|j| {
@@ -658,4 +658,62 @@ pub async fn audit(
         minijinja::context! { entries => entries, tracks => tracks, track => track, older => older },
     )?
     .into_response())
+}
+
+/// Seconds between reloads of the queue page.
+const QUEUE_REFRESH_S: u32 = 10;
+
+/// `GET /admin/queue?state=&track=`: the 200 most recent jobs with team, track, method,
+/// attempts, duration and error; reloads itself; failed jobs have a retry.
+pub async fn queue(
+    State(state): State<AppState>,
+    user: PageUser,
+    axum::extract::Query(q): axum::extract::Query<HashMap<String, String>>,
+) -> PageResult {
+    user.require_organiser()?;
+    let notice = match user.take_any_stash(&state).await? {
+        Some((k, v)) if k == "notice" => Some(v),
+        _ => None,
+    };
+    let job_state: Option<crate::domain::JobState> = match q.get("state").map(String::as_str) {
+        None | Some("") => None,
+        Some(s) => Some(s.parse().map_err(|e: crate::domain::UnknownValue| {
+            ApiError::Unprocessable(format!("state: {e}"))
+        })?),
+    };
+    let track = q.get("track").filter(|t| !t.is_empty()).cloned();
+    let counts: HashMap<String, i64> = jobs::counts(&state.db).await?.into_iter().collect();
+    let rows: Vec<_> = jobs::recent(&state.db, job_state, track.as_deref(), 200)
+        .await?
+        .into_iter()
+        .map(|j| {
+            let duration = j.started_at.zip(j.finished_at).map(|(a, b)| format!("{:.2} s", (b - a) as f64 / 1000.0));
+            minijinja::context! { id => j.submission_id, team => j.team, track => j.track, method => j.method, state => j.state, attempts => j.attempts, worker => j.worker, error => j.last_error, enqueued_at => rfc3339(j.enqueued_at), duration => duration }
+        })
+        .collect();
+    let tracks: Vec<String> = tracks::list(&state.db, true)
+        .await?
+        .into_iter()
+        .map(|t| t.slug)
+        .collect();
+    let states = ["queued", "running", "done", "failed", "cancelled"];
+    Ok(render(
+        "queue.html",
+        &user,
+        minijinja::context! { jobs => rows, counts => counts, tracks => tracks, states => states, state => job_state.map(|s| s.to_string()), track => track, refresh => QUEUE_REFRESH_S, notice => notice },
+    )?
+    .into_response())
+}
+
+/// `POST /admin/submissions/{id}/retry`: a failed submission queued again.
+pub async fn retry(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<String>,
+) -> PageResult {
+    let org = crate::audit::Actor::user(user.require_organiser()?);
+    crate::submissions::retry(&state, &org, &id).await?;
+    user.stash(&state, "notice", &format!("Submission {id} queued again."))
+        .await?;
+    Ok(see_other("/admin/queue"))
 }

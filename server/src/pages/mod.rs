@@ -102,6 +102,10 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/admin_track.html"),
             ),
             (
+                "queue.html",
+                include_str!("../../../web/templates/queue.html"),
+            ),
+            (
                 "audit.html",
                 include_str!("../../../web/templates/audit.html"),
             ),
@@ -683,6 +687,13 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/admin", false, get(admin::index)),
         ("GET", "/admin/audit", false, get(admin::audit)),
+        ("GET", "/admin/queue", false, get(admin::queue)),
+        (
+            "POST",
+            "/admin/submissions/{id}/retry",
+            false,
+            post(admin::retry),
+        ),
         ("POST", "/admin/tracks", false, post(admin::create_track)),
         (
             "POST",

@@ -92,6 +92,9 @@ pub async fn set_flags(
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct QueueJob {
     pub submission_id: String,
+    pub team: String,
+    pub track: String,
+    pub method: String,
     pub state: JobState,
     pub attempts: i64,
     pub worker: Option<String>,
@@ -110,15 +113,31 @@ pub struct QueueResponse {
     pub jobs: Vec<QueueJob>,
 }
 
-/// `GET /api/v1/queue` (organiser): jobs by state and the most recent ones.
-pub async fn queue(State(state): State<AppState>, _: Organiser) -> ApiResult<Json<QueueResponse>> {
+/// Query of the queue: one state, one track.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct QueueQuery {
+    pub state: Option<JobState>,
+    pub track: Option<String>,
+}
+
+/// `GET /api/v1/queue?state=&track=` (organiser): jobs by state and the 100 most recent ones
+/// (of that state and track, where given).
+pub async fn queue(
+    State(state): State<AppState>,
+    _: Organiser,
+    Query(q): Query<QueueQuery>,
+) -> ApiResult<Json<QueueResponse>> {
     let counts = jobs::counts(&state.db).await?.into_iter().collect();
-    let jobs = jobs::recent(&state.db, 100)
+    let track = q.track.as_deref().filter(|t| !t.is_empty());
+    let jobs = jobs::recent(&state.db, q.state, track, 100)
         .await?
         .into_iter()
         .map(|j| QueueJob {
             duration_ms: j.started_at.zip(j.finished_at).map(|(a, b)| b - a),
             submission_id: j.submission_id,
+            team: j.team,
+            track: j.track,
+            method: j.method,
             state: j.state,
             attempts: j.attempts,
             worker: j.worker,
@@ -142,28 +161,100 @@ pub struct TrackSubmission {
     pub created_at: String,
 }
 
-/// `GET /api/v1/tracks/{track}/submissions` (organiser): every submission of a track.
+/// Query of a track's submissions: a search text (team, method or id), a state, a page.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct SubmissionQuery {
+    #[serde(default)]
+    pub q: String,
+    pub status: Option<SubmissionStatus>,
+    pub page: Option<usize>,
+}
+
+/// Submissions per page of [`track_submissions`].
+pub const SUBMISSIONS_PAGE: usize = 50;
+
+/// `GET /api/v1/tracks/{track}/submissions?q=&status=&page=` (organiser): the track's
+/// submissions, newest first, 50 a page (`page` from 1); `q` matches the team, the method or
+/// the id (case-insensitive), `status` one state. `X-Total-Count` gives how many match.
 pub async fn track_submissions(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-) -> ApiResult<Json<Vec<TrackSubmission>>> {
+    Query(query): Query<SubmissionQuery>,
+) -> ApiResult<(
+    [(axum::http::HeaderName, String); 1],
+    Json<Vec<TrackSubmission>>,
+)> {
     let track = visible_track(&state, &slug, true).await?;
-    let subs = submissions::of_track(&state.db, track.id).await?;
-    Ok(Json(
-        subs.into_iter()
-            .map(|s| TrackSubmission {
-                id: s.id,
-                team: s.team_name,
-                method: s.metadata.method,
-                status: s.status,
-                hidden: s.hidden,
-                baseline: s.baseline,
-                flagged: s.flagged,
-                created_at: rfc3339(s.created_at),
-            })
-            .collect(),
-    ))
+    let q = query.q.trim().to_lowercase();
+    if q.chars().count() > 100 {
+        return Err(ApiError::Unprocessable(
+            "q must be at most 100 characters".into(),
+        ));
+    }
+    let page = query.page.unwrap_or(1);
+    if page == 0 {
+        return Err(ApiError::Unprocessable("page counts from 1".into()));
+    }
+    let matching: Vec<_> = submissions::of_track(&state.db, track.id)
+        .await?
+        .into_iter()
+        .filter(|s| query.status.is_none_or(|st| s.status == st))
+        .filter(|s| {
+            q.is_empty()
+                || s.team_name.to_lowercase().contains(&q)
+                || s.metadata.method.to_lowercase().contains(&q)
+                || s.id.contains(&q)
+        })
+        .collect();
+    let total = matching.len();
+    let rows = matching
+        .into_iter()
+        .skip((page - 1).saturating_mul(SUBMISSIONS_PAGE))
+        .take(SUBMISSIONS_PAGE)
+        .map(|s| TrackSubmission {
+            id: s.id,
+            team: s.team_name,
+            method: s.metadata.method,
+            status: s.status,
+            hidden: s.hidden,
+            baseline: s.baseline,
+            flagged: s.flagged,
+            created_at: rfc3339(s.created_at),
+        })
+        .collect();
+    let count = axum::http::HeaderName::from_static("x-total-count");
+    Ok(([(count, total.to_string())], Json(rows)))
+}
+
+/// `GET /api/v1/tracks/{track}/submissions.zip` (organiser): every submission of the track
+/// in one zip ([`crate::archive`]).
+pub async fn track_zip(
+    State(state): State<AppState>,
+    _: Organiser,
+    Path(slug): Path<String>,
+) -> ApiResult<axum::response::Response> {
+    use axum::response::IntoResponse;
+    let track = visible_track(&state, &slug, true).await?;
+    let (file, _) = crate::archive::track_zip(&state, &track).await?;
+    let len = file.metadata().map_err(crate::error::storage_error)?.len();
+    let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(
+        tokio::fs::File::from_std(file),
+    ));
+    let header = axum::http::header::HeaderName::from_static;
+    Ok((
+        [
+            (header("content-type"), "application/zip".to_owned()),
+            (header("content-length"), len.to_string()),
+            (
+                header("content-disposition"),
+                format!("attachment; filename=\"{}-submissions.zip\"", track.slug),
+            ),
+            (header("cache-control"), "no-store".to_owned()),
+        ],
+        body,
+    )
+        .into_response())
 }
 
 /// `POST /api/v1/worker-tokens`: what to call the worker.

@@ -694,12 +694,15 @@ async fn a_failed_submission_is_retried_by_an_organiser() {
     let (alice, _) = app.team("alice", "Alpha").await;
     let id = app.submit(&alice, "t", &[("fr1", FR1_EST)], "a").await.id();
     let w = app.worker();
-    for _ in 1..=3 {
-        w.claim().await.expect("claim").expect("job");
-        app.clock.advance(31_000); // the worker dies each time
-    }
-    assert!(w.claim().await.expect("claim").is_none());
-    assert_eq!(app.submission(&id, &alice).await["status"], "failed");
+    let fail = async || {
+        for _ in 1..=3 {
+            w.claim().await.expect("claim").expect("job");
+            app.clock.advance(31_000); // the worker dies each time
+        }
+        assert!(w.claim().await.expect("claim").is_none());
+        assert_eq!(app.submission(&id, &alice).await["status"], "failed");
+    };
+    fail().await;
     let path = format!("/api/v1/submissions/{id}/retry");
     let retry = |token: &String| {
         let (app, path, token) = (&app, &path, token.clone());
@@ -711,6 +714,57 @@ async fn a_failed_submission_is_retried_by_an_organiser() {
         (r.status, r.json()["status"].clone()),
         (StatusCode::ACCEPTED, json!("queued"))
     );
+    fail().await;
+    // The queue page shows whose job failed, with a retry; the API filters the same way.
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let page = app
+        .get_with_cookie("/admin/queue?state=failed&track=t", &cookie)
+        .await;
+    assert_eq!(page.status, StatusCode::OK, "{}", page.text());
+    let html = page.text();
+    assert!(
+        html.contains("<td>Alpha</td><td>t</td><td>a</td><td>failed</td><td>3</td>"),
+        "{html}"
+    );
+    assert!(
+        html.contains(&format!("action=\"/admin/submissions/{id}/retry\"")),
+        "{html}"
+    );
+    assert!(html.contains("http-equiv=\"refresh\""), "{html}");
+    let none = app
+        .get_with_cookie("/admin/queue?state=running", &cookie)
+        .await
+        .text();
+    assert!(!none.contains(&format!("/submissions/{id}\"")), "{none}");
+    let api = app
+        .get("/api/v1/queue?state=failed", Some(&org))
+        .await
+        .json();
+    assert_eq!(
+        (
+            &api["jobs"][0]["team"],
+            &api["jobs"][0]["method"],
+            &api["jobs"][0]["attempts"]
+        ),
+        (&json!("Alpha"), &json!("a"), &json!(3)),
+        "{api}"
+    );
+    let queued = app
+        .get("/api/v1/queue?state=queued", Some(&org))
+        .await
+        .json();
+    assert_eq!(queued["jobs"], json!([]));
+    let r = app
+        .with_headers(
+            "POST",
+            &format!("/admin/submissions/{id}/retry"),
+            &[("cookie", cookie.clone())],
+            None,
+            Vec::new(),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
+    assert_eq!(app.submission(&id, &alice).await["status"], "queued");
     assert_eq!(app.drain().await, 1);
     assert_eq!(app.submission(&id, &alice).await["status"], "done");
     let r = retry(&org).await;
@@ -754,4 +808,114 @@ async fn the_audit_page_lists_the_entries_for_organisers_only() {
         app.get_with_cookie("/admin/audit", &member).await.status,
         StatusCode::FORBIDDEN
     );
+}
+
+#[tokio::test]
+async fn the_submissions_zip_holds_every_file_the_metadata_and_the_results() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let (bob, _) = app.team("bob", "Beta").await;
+    let fr1 = std::fs::read(data(FR1_EST)).expect("estimate");
+    let fr2 = std::fs::read(data(FR2_EST)).expect("estimate");
+    let form = Multipart::default()
+        .text("method", "=SUM(A1), \"quoted\"")
+        .file("file", "../../evil name.txt", &fr1)
+        .file("file", "fr2.txt", &fr2);
+    // The first file's name gives no sequence: it is refused; sent under its slug instead.
+    let r = app
+        .multipart("/api/v1/tracks/t/submissions", Some(&alice), form, &[])
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    let form = Multipart::default()
+        .text("method", "=SUM(A1), \"quoted\"")
+        .file("file", "fr1.txt", &fr1)
+        .file("file", "fr2.txt", &fr2);
+    let a = app
+        .multipart("/api/v1/tracks/t/submissions", Some(&alice), form, &[])
+        .await
+        .id();
+    let b = app.submit(&bob, "t", &[("fr1", FR1_EST)], "b").await.id();
+    app.drain().await;
+
+    assert_eq!(
+        app.get("/api/v1/tracks/t/submissions.zip", Some(&alice))
+            .await
+            .status,
+        StatusCode::FORBIDDEN
+    );
+    let r = app
+        .get("/api/v1/tracks/t/submissions.zip", Some(&org))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(r.headers["content-type"], "application/zip");
+    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(r.body)).expect("a zip");
+    let mut names: Vec<String> = zip.file_names().map(str::to_owned).collect();
+    names.sort();
+    let mut expected = vec![
+        "results.json".to_owned(),
+        "submissions.csv".to_owned(),
+        format!("files/{a}/fr1.txt"),
+        format!("files/{a}/fr2.txt"),
+        format!("files/{b}/fr1.txt"),
+    ];
+    expected.sort();
+    assert_eq!(names, expected);
+    let read = |zip: &mut zip::ZipArchive<std::io::Cursor<Vec<u8>>>, name: &str| {
+        let mut out = Vec::new();
+        std::io::Read::read_to_end(&mut zip.by_name(name).expect(name), &mut out).expect(name);
+        out
+    };
+    assert_eq!(read(&mut zip, &format!("files/{a}/fr1.txt")), fr1);
+    assert_eq!(read(&mut zip, &format!("files/{a}/fr2.txt")), fr2);
+    let csv = String::from_utf8(read(&mut zip, "submissions.csv")).expect("utf-8");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 3, "{csv}");
+    assert!(
+        lines[0].starts_with("id,team,status,error,created_at"),
+        "{csv}"
+    );
+    assert!(lines[0].contains(",method,"), "{csv}");
+    let alpha = lines
+        .iter()
+        .find(|l| l.contains("Alpha"))
+        .expect("Alpha's line");
+    assert!(alpha.starts_with(&format!("{a},Alpha,done,")), "{alpha}");
+    // Quoted, and defused for spreadsheets.
+    assert!(alpha.contains("\"'=SUM(A1), \"\"quoted\"\"\""), "{alpha}");
+    let results: Value =
+        serde_json::from_slice(&read(&mut zip, "results.json")).expect("results JSON");
+    let shown = app.submission(&a, &org).await;
+    assert_eq!(
+        results[&a]["sequences"]["fr2"]["ate"],
+        shown["sequences"]["fr2"]["ate"]
+    );
+    assert!(
+        results[&a]["sequences"]["fr1"]["report"]["ate"]["rmse"].is_f64(),
+        "{results}"
+    );
+    assert_eq!(results[&b]["team"], "Beta");
+
+    // The listing: search, state, pages.
+    let list = |q: &str| {
+        let (app, org, path) = (
+            &app,
+            org.clone(),
+            format!("/api/v1/tracks/t/submissions{q}"),
+        );
+        async move { app.get(&path, Some(&org)).await }
+    };
+    let r = list("?q=ALP").await;
+    assert_eq!(r.json().as_array().map(Vec::len), Some(1), "{}", r.text());
+    assert_eq!(r.json()[0]["id"], a.as_str());
+    let r = list("?status=done").await;
+    assert_eq!(r.headers["x-total-count"], "2");
+    assert_eq!(list("?status=queued").await.json(), json!([]));
+    assert_eq!(list("?page=2").await.json(), json!([]));
+    assert_eq!(
+        list("?page=0").await.status,
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    assert_eq!(list(&format!("?q={b}")).await.json()[0]["team"], "Beta");
 }
