@@ -456,15 +456,44 @@ impl NewSequence {
     /// # Errors
     /// 422 for an unknown format or not exactly one ground-truth file.
     pub fn from_form(mut form: Form) -> ApiResult<Self> {
-        let format = match form.text("format").as_str() {
-            "" => Format::Auto,
-            other => other.parse().map_err(ApiError::Unprocessable)?,
-        };
         let split = match form.text("split").as_str() {
             "" => crate::domain::Split::Public,
             other => other.parse().map_err(|e: crate::domain::UnknownValue| {
                 ApiError::Unprocessable(format!("split: {e}"))
             })?,
+        };
+        let GroundTruthForm { format, gt, times } = GroundTruthForm::from_form(&mut form)?;
+        Ok(Self {
+            slug: form.text("slug"),
+            name: form.text("name"),
+            category: form.text("category"),
+            description: form.text("description"),
+            format,
+            gt,
+            times,
+            split,
+        })
+    }
+}
+
+/// The files of a ground-truth upload (a new sequence's or a replacement): `format` (`auto`
+/// when empty), exactly one `file`, an optional `times`.
+#[derive(Debug)]
+pub struct GroundTruthForm {
+    pub format: Format,
+    pub gt: IncomingFile,
+    pub times: Option<IncomingFile>,
+}
+
+impl GroundTruthForm {
+    /// Takes the ground-truth fields out of a form.
+    ///
+    /// # Errors
+    /// 422 for an unknown format or not exactly one ground-truth file.
+    pub fn from_form(form: &mut Form) -> ApiResult<Self> {
+        let format = match form.text("format").as_str() {
+            "" => Format::Auto,
+            other => other.parse().map_err(ApiError::Unprocessable)?,
         };
         let mut gt_files = form.take_files("file");
         if gt_files.len() != 1 {
@@ -473,14 +502,9 @@ impl NewSequence {
             ));
         }
         Ok(Self {
-            slug: form.text("slug"),
-            name: form.text("name"),
-            category: form.text("category"),
-            description: form.text("description"),
             format,
             gt: gt_files.remove(0),
             times: form.take_files("times").into_iter().next(),
-            split,
         })
     }
 }
@@ -824,12 +848,11 @@ pub async fn replace_ground_truth(
     actor: &Actor,
     track: &TrackRow,
     slug: &str,
-    format: Format,
-    gt: IncomingFile,
-    times: Option<IncomingFile>,
+    files: GroundTruthForm,
 ) -> ApiResult<(SequenceRow, usize)> {
     check_writable(track)?;
     let mut seq = sequence_of(state, track, slug).await?;
+    let GroundTruthForm { format, gt, times } = files;
     let stored = store_ground_truth(state, track, format, gt, times).await?;
     let before = StoredGroundTruth::of(&seq);
     stored.write_to(&mut seq);

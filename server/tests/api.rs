@@ -1425,13 +1425,15 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
             route.path
         );
         let content = &op["responses"][route.status.to_string()]["content"];
-        if route.also.contains(&slamboard_server::routes::BINARY) {
+        if let Some(file) = route
+            .also
+            .iter()
+            .find(|t| slamboard_server::routes::is_file(t))
+        {
             assert_eq!(
-                content[slamboard_server::routes::BINARY]["schema"]["format"],
-                "binary",
+                content[*file]["schema"]["format"], "binary",
                 "{} {} is a file",
-                route.method,
-                route.path
+                route.method, route.path
             );
         } else {
             let ok = &content["application/json"]["schema"];

@@ -99,8 +99,10 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         json!({"slug": "h", "name": "Hidden", "visibility": "hidden"}),
     )
     .await;
-    app.create_track(&org, json!({"slug": "gone", "name": "To delete"}))
-        .await;
+    for slug in ["gone", "gone-page"] {
+        app.create_track(&org, json!({"slug": slug, "name": "To delete"}))
+            .await;
+    }
     let (a, _) = app.team("alice", "Alpha").await;
     let (b, _) = app.team("bob", "Beta").await;
     let sa = app
@@ -943,6 +945,86 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [303, 403, 403, 409],
+        ),
+        row(
+            "GET",
+            "/admin/people",
+            "/admin/people?q=a",
+            true,
+            none(),
+            [303, 403, 403, 200],
+        ),
+        row(
+            "POST",
+            "/admin/users/{id}",
+            "/admin/users/99999",
+            true,
+            form(|_| "disabled=false".into()),
+            [303, 403, 403, 404],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/sequences/{slug}",
+            "/admin/tracks/t/sequences/fr2",
+            true,
+            form(|_| "category=geometric".into()),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/sequences/{slug}/delete",
+            "/admin/tracks/t/sequences/nope/delete",
+            true,
+            none(),
+            [303, 403, 403, 404],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/sequences/{slug}/ground-truth",
+            "/admin/tracks/t/sequences/nope/ground-truth",
+            true,
+            multipart(est_form),
+            [303, 403, 403, 404],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/archive",
+            "/admin/tracks/t/archive",
+            true,
+            form(|_| "archived=false".into()),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/clone",
+            "/admin/tracks/t/clone",
+            true,
+            form(|_| "slug=t-page-copy&name=Copy".into()),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/delete",
+            "/admin/tracks/gone-page/delete",
+            true,
+            none(),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/disqualifications",
+            "/admin/tracks/t/disqualifications",
+            true,
+            form(|_| "team=Beta&reason=page".into()),
+            [303, 403, 403, 303],
+        ),
+        row(
+            "POST",
+            "/admin/tracks/{track}/disqualifications/{team}/delete",
+            "/admin/tracks/t/disqualifications/Beta/delete",
+            true,
+            none(),
+            [303, 403, 403, 303],
         ),
         row(
             "GET",

@@ -291,11 +291,13 @@ async fn track_page(
     notice: Option<String>,
 ) -> PageResult {
     let t = visible_track(state, slug, true).await?;
-    let seqs: Vec<_> = sequences::of_track(&state.db, t.id)
+    let seqs: Vec<_> = sequences::with_retired(&state.db, t.id)
         .await?
         .into_iter()
-        .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some(), split => s.split })
+        .map(|s| minijinja::context! { slug => s.slug, name => s.name, category => s.category, description => s.description, position => s.position, retired => s.retired, poses => s.poses, length_m => format!("{:.1}", s.length_m), format => s.gt_format, times => s.times_sha256.is_some(), split => s.split })
         .collect();
+    let disqualified = crate::db::teams::disqualified(&state.db, t.id).await?;
+    let archived = t.archived;
     let all = submissions::of_track(&state.db, t.id).await?;
     let rescorable = all
         .iter()
@@ -338,6 +340,8 @@ async fn track_page(
     }
     let ctx = minijinja::context! {
         track => track,
+        archived => archived,
+        disqualified => disqualified,
         notice => notice,
         rescorable => rescorable,
         acceptances => acceptances,

@@ -10,6 +10,7 @@
 pub mod account;
 pub mod admin;
 pub mod challenge;
+pub mod organise;
 pub mod plots;
 pub mod public;
 pub mod team;
@@ -104,6 +105,10 @@ fn templates() -> &'static Environment<'static> {
             (
                 "queue.html",
                 include_str!("../../../web/templates/queue.html"),
+            ),
+            (
+                "people.html",
+                include_str!("../../../web/templates/people.html"),
             ),
             (
                 "audit.html",
@@ -688,6 +693,61 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("GET", "/admin", false, get(admin::index)),
         ("GET", "/admin/audit", false, get(admin::audit)),
         ("GET", "/admin/queue", false, get(admin::queue)),
+        ("GET", "/admin/people", false, get(organise::people)),
+        (
+            "POST",
+            "/admin/users/{id}",
+            false,
+            post(organise::update_user),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/sequences/{slug}",
+            false,
+            post(organise::edit_sequence),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/sequences/{slug}/delete",
+            false,
+            post(organise::delete_sequence),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/sequences/{slug}/ground-truth",
+            true,
+            post(organise::replace_ground_truth),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/archive",
+            false,
+            post(organise::archive),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/clone",
+            false,
+            post(organise::clone),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/delete",
+            false,
+            post(organise::delete_track),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/disqualifications",
+            false,
+            post(organise::disqualify),
+        ),
+        (
+            "POST",
+            "/admin/tracks/{track}/disqualifications/{team}/delete",
+            false,
+            post(organise::requalify),
+        ),
         (
             "POST",
             "/admin/submissions/{id}/retry",

@@ -122,6 +122,10 @@ pub struct TrackQuery {
     pub metric: Option<String>,
     /// `public` or `final`.
     pub phase: Option<String>,
+    /// `visitor`: an organiser's preview of the page as the public sees it (a hidden track as
+    /// it will look once published); ignored for everyone else.
+    #[serde(rename = "as")]
+    pub view: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -295,6 +299,16 @@ pub async fn track(
         let phase = crate::leaderboard::phase_for(&t, phase, organiser, state.now())?;
         Ok::<_, PageError>((t, metric, phase))
     };
+    if organiser && q.view.as_deref() == Some("visitor") {
+        // Built for this request only (never cached: the track may be hidden).
+        let t = visible_track(&state, &slug, true).await?;
+        let metric = asked.unwrap_or(t.primary_metric);
+        let phase = crate::leaderboard::phase_for(&t, phase, false, state.now())?;
+        let visitor = PageUser::anonymous(state.now());
+        return Ok(track_page(&state, &t, metric, phase, &visitor)
+            .await?
+            .into_response());
+    }
     if user.user.is_none() {
         // Anonymous visitors all see the same page: serve it from the cache, keyed by what
         // they asked for, so that a hit needs no query at all.

@@ -244,7 +244,7 @@ pub async fn track_zip(
     let header = axum::http::header::HeaderName::from_static;
     Ok((
         [
-            (header("content-type"), "application/zip".to_owned()),
+            (header("content-type"), crate::routes::ZIP.to_owned()),
             (header("content-length"), len.to_string()),
             (
                 header("content-disposition"),

@@ -32,6 +32,15 @@ use tracks::TrackResponse;
 /// document then describes no JSON body for it.
 pub const BINARY: &str = "application/octet-stream";
 
+/// The content type of a route whose success body is a zip archive.
+pub const ZIP: &str = "application/zip";
+
+/// True for the content types of files ([`BINARY`], [`ZIP`]): a route that lists one in its
+/// `also` answers with that file, never JSON.
+pub fn is_file(content_type: &str) -> bool {
+    content_type == BINARY || content_type == ZIP
+}
+
 /// Body limit of every route that does not take an upload.
 pub const SMALL_BODY_LIMIT: usize = 64 * 1024;
 
@@ -146,7 +155,7 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(POST "/api/v1/tracks/{track}/sequences" => tracks::add_sequence, "organisers", Organiser, M(named::<GroundTruthUpload>), 201 => named::<tracks::SequenceCreated>, "Add a sequence with its ground truth"),
         route!(POST "/api/v1/tracks/{track}/submissions" => submissions::create, "submissions", TeamMember, M(named::<SubmissionUpload>), 202 => named::<submissions::StatusResponse>, "Submit trajectories (one zip or files named <sequence>.<ext>, with metadata fields); honours Idempotency-Key"),
         route!(GET "/api/v1/tracks/{track}/submissions" => admin::track_submissions, "organisers", Organiser, N, 200 => list::<admin::TrackSubmission>, "The track's submissions, newest first, 50 a page: ?q= (team, method or id), ?status=, ?page= (from 1); X-Total-Count says how many match"),
-        route!(GET "/api/v1/tracks/{track}/submissions.zip" => admin::track_zip, "organisers", Organiser, N, 200 => object, "Every submission of the track in one zip: submissions.csv, results.json (full reports), files/<id>/<sequence>.<ext>", also &["application/zip"]),
+        route!(GET "/api/v1/tracks/{track}/submissions.zip" => admin::track_zip, "organisers", Organiser, N, 200 => object, "Every submission of the track in one zip: submissions.csv, results.json (full reports), files/<id>/<sequence>.<ext>", also &[ZIP]),
         route!(POST "/api/v1/tracks/{track}/rescore" => admin::rescore, "organisers", Organiser, N, 202 => named::<admin::Rescored>, "Queue every finished submission of the track again"),
         route!(POST "/api/v1/register" => accounts::register, "accounts", Anyone, J(named::<RegisterRequest>), 201 => named::<accounts::Registered>, "Register; a new team name creates the team, an existing one needs its invitation code"),
         route!(POST "/api/v1/tokens" => accounts::create_token, "accounts", Anyone, J(named::<TokenRequest>), 201 => named::<accounts::NewToken>, "Exchange a username and password for an API token (shown once)"),
@@ -286,12 +295,14 @@ pub fn openapi() -> serde_json::Value {
             .map(|name| serde_json::json!({"name": name, "in": "path", "required": true, "schema": {"type": "string"}}))
             .collect();
         let mut content = serde_json::Map::new();
-        if d.also.contains(&BINARY) {
+        if d.also.iter().any(|t| is_file(t)) {
             // A file, never JSON.
-            content.insert(
-                BINARY.into(),
-                serde_json::json!({"schema": {"type": "string", "format": "binary"}}),
-            );
+            for file in d.also {
+                content.insert(
+                    (*file).into(),
+                    serde_json::json!({"schema": {"type": "string", "format": "binary"}}),
+                );
+            }
         } else {
             content.insert(
                 "application/json".into(),

@@ -299,27 +299,9 @@ pub async fn replace_ground_truth(
 ) -> ApiResult<Json<GroundTruthReplaced>> {
     let t = visible_track(&state, &track, true).await?;
     let mut form = multipart::read(&state.store, body).await?;
-    let format = match form.text("format").as_str() {
-        "" => Format::Auto,
-        other => other.parse().map_err(ApiError::Unprocessable)?,
-    };
-    let mut files = form.take_files("file");
-    if files.len() != 1 {
-        return Err(ApiError::Unprocessable(
-            "send exactly one ground-truth file in the field 'file'".into(),
-        ));
-    }
-    let times = form.take_files("times").into_iter().next();
-    let (seq, queued) = crate::tracks::replace_ground_truth(
-        &state,
-        &org.actor(),
-        &t,
-        &slug,
-        format,
-        files.remove(0),
-        times,
-    )
-    .await?;
+    let files = crate::tracks::GroundTruthForm::from_form(&mut form)?;
+    let (seq, queued) =
+        crate::tracks::replace_ground_truth(&state, &org.actor(), &t, &slug, files).await?;
     Ok(Json(GroundTruthReplaced {
         slug: seq.slug,
         poses: seq.poses,

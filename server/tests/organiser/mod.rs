@@ -919,3 +919,173 @@ async fn the_submissions_zip_holds_every_file_the_metadata_and_the_results() {
     );
     assert_eq!(list(&format!("?q={b}")).await.json()[0]["team"], "Beta");
 }
+
+#[tokio::test]
+async fn the_organiser_pages_edit_retire_disqualify_archive_clone_delete_and_disable() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    app.submit(&alice, "t", &[("fr1", FR1_EST), ("fr2", FR2_EST)], "a")
+        .await;
+    app.drain().await;
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let member = app.login_cookie("alice", "a-long-password").await;
+    let post = |path: &str, body: &str, who: &str| {
+        let (app, path, body, who) = (&app, path.to_owned(), body.to_owned(), who.to_owned());
+        async move {
+            app.with_headers(
+                "POST",
+                &path,
+                &[("cookie", who)],
+                Some("application/x-www-form-urlencoded"),
+                body.into_bytes(),
+            )
+            .await
+        }
+    };
+    let see_other = |r: &crate::common::Reply| {
+        assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
+    };
+    assert_eq!(
+        post("/admin/tracks/t/archive", "archived=true", &member)
+            .await
+            .status,
+        StatusCode::FORBIDDEN
+    );
+    see_other(
+        &post(
+            "/admin/tracks/t/sequences/fr2",
+            "name=Desk&position=1",
+            &cookie,
+        )
+        .await,
+    );
+    let page = app.get_with_cookie("/admin/tracks/t", &cookie).await.text();
+    let (a, b) = (
+        page.find("data-sequence=\"fr2\"").expect("fr2 row"),
+        page.find("data-sequence=\"fr1\"").expect("fr1 row"),
+    );
+    assert!(a < b, "fr2 is the first column now");
+    assert!(page.contains("Sequence fr2 saved."), "the notice");
+    see_other(&post("/admin/tracks/t/sequences/fr1", "retired=true", &cookie).await);
+    assert_eq!(slugs(&app, None).await, vec![("fr2".into(), false)]);
+    let r = post("/admin/tracks/t/sequences/fr1/delete", "", &cookie).await;
+    assert_eq!(r.status, StatusCode::CONFLICT, "it has results");
+    see_other(&post("/admin/tracks/t/sequences/fr1", "retired=false", &cookie).await);
+    assert_eq!(slugs(&app, None).await.len(), 2);
+
+    // A new ground truth through the page's upload form.
+    let form = Multipart::default().file("file", "gt.txt", &scaled_ground_truth(2.0));
+    let r = app
+        .with_headers(
+            "POST",
+            "/admin/tracks/t/sequences/fr1/ground-truth",
+            &[("cookie", cookie.clone())],
+            Some(&format!("multipart/form-data; boundary={BOUNDARY}")),
+            form.finish(),
+        )
+        .await;
+    see_other(&r);
+    let page = app.get_with_cookie("/admin/tracks/t", &cookie).await.text();
+    assert!(page.contains("rescore queued (1 submission)"), "{page}");
+    app.drain().await;
+
+    see_other(
+        &post(
+            "/admin/tracks/t/disqualifications",
+            "team=Alpha&reason=shared+the+GT",
+            &cookie,
+        )
+        .await,
+    );
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["rows"], json!([]));
+    let page = app.get_with_cookie("/admin/tracks/t", &cookie).await.text();
+    assert!(page.contains("<td>shared the GT</td>"), "{page}");
+    see_other(
+        &post(
+            "/admin/tracks/t/disqualifications/Alpha/delete",
+            "",
+            &cookie,
+        )
+        .await,
+    );
+    let lb = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    assert_eq!(lb["rows"].as_array().map(Vec::len), Some(1));
+
+    see_other(&post("/admin/tracks/t/archive", "archived=true", &cookie).await);
+    let page = app.get_with_cookie("/admin/tracks/t", &cookie).await.text();
+    assert!(
+        page.contains("id=\"archived\"") && page.contains("id=\"unarchive\""),
+        "{page}"
+    );
+    assert!(
+        !page.contains("Edit…"),
+        "no edit forms on an archived track"
+    );
+    see_other(&post("/admin/tracks/t/archive", "archived=false", &cookie).await);
+
+    let r = post("/admin/tracks/t/clone", "slug=t3&name=Third", &cookie).await;
+    see_other(&r);
+    assert_eq!(r.headers["location"], "/admin/tracks/t3");
+    // The preview shows a hidden track as the public will see it; nobody else gets it.
+    let preview = app.get_with_cookie("/tracks/t3?as=visitor", &cookie).await;
+    assert_eq!(preview.status, StatusCode::OK);
+    assert!(preview.text().contains("Third"));
+    assert!(
+        !preview.text().contains("href=\"/admin\""),
+        "rendered as for a visitor"
+    );
+    assert_eq!(
+        app.get("/tracks/t3?as=visitor", None).await.status,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        app.get_with_cookie("/tracks/t3?as=visitor", &member)
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
+    see_other(&post("/admin/tracks/t3/delete", "", &cookie).await);
+    assert_eq!(
+        app.get("/api/v1/tracks/t3", Some(&org)).await.status,
+        StatusCode::NOT_FOUND
+    );
+
+    let people = app.get_with_cookie("/admin/people?q=ali", &cookie).await;
+    assert_eq!(people.status, StatusCode::OK);
+    let html = people.text();
+    assert!(
+        html.contains("data-user=\"alice\"") && !html.contains("data-user=\"org\""),
+        "{html}"
+    );
+    let id = app
+        .scalar("SELECT id FROM users WHERE username = 'alice'")
+        .await;
+    see_other(&post(&format!("/admin/users/{id}"), "disabled=true", &cookie).await);
+    assert_eq!(
+        app.get("/api/v1/team", Some(&alice)).await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    let log = app.get("/api/v1/audit?limit=500", Some(&org)).await.json();
+    let names: Vec<&str> = log
+        .as_array()
+        .expect("log")
+        .iter()
+        .filter_map(|e| e["action"].as_str())
+        .collect();
+    for action in [
+        "sequence.update",
+        "sequence.retire",
+        "sequence.unretire",
+        "sequence.replace_ground_truth",
+        "team.disqualify",
+        "team.requalify",
+        "track.clone",
+        "track.delete",
+        "user.disable",
+    ] {
+        assert!(names.contains(&action), "{action} in {names:?}");
+    }
+}
