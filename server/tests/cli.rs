@@ -675,3 +675,166 @@ fn admin_challenge_sets_the_texts_and_timeline_shows_them_and_announces() {
         String::from_utf8_lossy(&posted.stdout).contains("announcement 1 posted: fr2 replaced")
     );
 }
+
+#[test]
+fn admin_organiser_tools_work_on_the_data_dir_ask_before_deleting_and_are_audited() {
+    let dir = tempfile::tempdir().expect("dir");
+    let d = dir.path().to_str().expect("utf-8");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+        .args([
+            "admin",
+            "create-organiser",
+            "--data-dir",
+            d,
+            "--username",
+            "chief",
+            "--password-stdin",
+        ])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("runs");
+    std::io::Write::write_all(
+        child.stdin.as_mut().expect("stdin"),
+        b"a-long-organiser-password\n",
+    )
+    .expect("password");
+    assert!(child.wait().expect("exits").success());
+    let ok = |args: &[&str]| {
+        let o = slamboard(args);
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(
+            o.status.success(),
+            "{args:?}: {text} {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        text
+    };
+    ok(&[
+        "admin",
+        "create-track",
+        "--data-dir",
+        d,
+        "--slug",
+        "t",
+        "--name",
+        "First",
+    ]);
+    let cloned = ok(&[
+        "admin",
+        "clone-track",
+        "--data-dir",
+        d,
+        "--track",
+        "t",
+        "--slug",
+        "t2",
+        "--name",
+        "Second",
+    ]);
+    assert!(cloned.contains("track 't2' created from 't'"), "{cloned}");
+    assert!(ok(&["admin", "archive-track", "--data-dir", d, "--track", "t"]).contains("archived"));
+    let refused = slamboard(&["admin", "delete-track", "--data-dir", d, "--track", "t2"]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("--yes"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+    assert!(
+        ok(&[
+            "admin",
+            "delete-track",
+            "--data-dir",
+            d,
+            "--track",
+            "t2",
+            "--yes"
+        ])
+        .contains("deleted")
+    );
+    let edit = || {
+        slamboard(&[
+            "admin",
+            "edit-sequence",
+            "--data-dir",
+            d,
+            "--track",
+            "t",
+            "--slug",
+            "nope",
+            "--name",
+            "x",
+        ])
+    };
+    let archived = edit();
+    assert!(!archived.status.success());
+    assert!(String::from_utf8_lossy(&archived.stderr).contains("archived"));
+    assert!(
+        ok(&[
+            "admin",
+            "archive-track",
+            "--data-dir",
+            d,
+            "--track",
+            "t",
+            "--undo"
+        ])
+        .contains("unarchived")
+    );
+    let missing = edit();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("sequence 'nope'"));
+    let users = ok(&["admin", "users", "--data-dir", d, "--q", "chi"]);
+    assert!(
+        users.contains("chief") && users.contains("organiser"),
+        "{users}"
+    );
+    // Nobody takes their own role away here either: the command line is not that organiser,
+    // so it may, and the change is audited.
+    let u = ok(&[
+        "admin",
+        "user",
+        "--data-dir",
+        d,
+        "--username",
+        "chief",
+        "--disable",
+    ]);
+    assert!(u.contains("disabled"), "{u}");
+    let zip_path = dir.path().join("t.zip");
+    let exported = ok(&[
+        "admin",
+        "export",
+        "--data-dir",
+        d,
+        "--track",
+        "t",
+        "--out",
+        zip_path.to_str().expect("utf-8"),
+    ]);
+    assert!(exported.contains("0 submission(s)"), "{exported}");
+    let zip = zip::ZipArchive::new(std::fs::File::open(&zip_path).expect("zip")).expect("a zip");
+    let mut names: Vec<&str> = zip.file_names().collect();
+    names.sort_unstable();
+    assert_eq!(names, vec!["results.json", "submissions.csv"]);
+    let audit = ok(&["admin", "audit", "--data-dir", d]);
+    let actions: Vec<&str> = audit.lines().filter_map(|l| l.split("  ").nth(2)).collect();
+    assert_eq!(
+        actions,
+        vec![
+            "user.disable",
+            "track.update",
+            "track.delete",
+            "track.update",
+            "track.clone",
+            "track.create",
+            "user.create_organiser"
+        ],
+        "{audit}"
+    );
+    assert!(
+        audit.lines().all(|l| l.contains("(slamboard admin)")),
+        "{audit}"
+    );
+}

@@ -13,6 +13,7 @@ use crate::state::AppState;
 
 pub mod client;
 pub mod eval;
+pub mod organise;
 
 /// slamboard: SLAM benchmark challenges with evo-exact ATE and SubT-MRS robustness.
 #[derive(Debug, Parser)]
@@ -162,6 +163,8 @@ pub enum AdminCommand {
         #[arg(long, default_value = "")]
         modality: String,
     },
+    #[command(flatten)]
+    Organise(organise::OrganiseCommand),
 }
 
 /// `slamboard admin challenge ...`.
@@ -429,6 +432,7 @@ fn admin(args: AdminArgs) -> ExitCode {
             | AdminCommand::CreateTrack { db, .. }
             | AdminCommand::WorkerToken { db, .. }
             | AdminCommand::Challenge { db, .. } => db.config(),
+            AdminCommand::Organise(c) => c.db().config(),
         };
         let state = match AppState::open(db, Arc::new(SystemClock)).await {
             Ok(s) => s,
@@ -447,6 +451,7 @@ fn admin(args: AdminArgs) -> ExitCode {
             }
             AdminCommand::WorkerToken { action, .. } => worker_token(&state, action).await,
             AdminCommand::Challenge { action, .. } => challenge(&state, action).await,
+            AdminCommand::Organise(c) => organise::run(&state, c).await,
             AdminCommand::CreateTrack {
                 slug,
                 name,
@@ -620,11 +625,26 @@ pub async fn create_organiser(
     crate::auth::check_username(username)?;
     crate::auth::check_password(&password, &[username])?;
     let hash = crate::auth::hash_password(&state.hashing, password).await?;
-    match crate::db::users::by_name(&state.db, username).await? {
-        Some(u) => crate::db::users::set_organiser(&state.db, u.id, &hash).await?,
-        None => {
-            crate::db::users::insert(&state.db, username, &hash, true, state.now()).await?;
+    let mut tx = state.db.begin_write().await?;
+    let (id, before) = match crate::db::users::by_name(&mut tx, username).await? {
+        Some(u) => {
+            crate::db::users::set_organiser(&mut tx, u.id, &hash).await?;
+            (u.id, serde_json::json!({"organiser": u.is_organiser}))
         }
-    }
+        None => (
+            crate::db::users::insert(&mut tx, username, &hash, true, state.now()).await?,
+            serde_json::Value::Null,
+        ),
+    };
+    // The password is not recorded, only that it was set.
+    let action =
+        crate::audit::Action::new("user.create_organiser", None, format!("{username} ({id})"))
+            .change(
+                before,
+                serde_json::json!({"organiser": true, "password": "set"}),
+            );
+    let actor = crate::audit::Actor::command_line("slamboard admin");
+    crate::audit::record(&mut tx, &actor, state.now(), action).await?;
+    tx.commit().await?;
     Ok(())
 }

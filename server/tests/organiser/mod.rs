@@ -220,7 +220,7 @@ async fn nobody_can_change_or_delete_an_audit_entry_not_even_with_sql() {
     }
     assert_eq!(app.count("audit_log").await, before);
     assert_eq!(
-        app.text("SELECT actor FROM audit_log ORDER BY id LIMIT 1")
+        app.text("SELECT actor FROM audit_log WHERE action = 'track.create'")
             .await,
         "org"
     );
@@ -588,6 +588,11 @@ async fn a_disabled_user_loses_tokens_and_sessions_at_once_and_people_are_search
             ("user.update", &*format!("bob ({bob_id})"), "org"),
             ("user.enable", &*format!("alice ({alice_id})"), "org"),
             ("user.disable", &*format!("alice ({alice_id})"), "org"),
+            (
+                "user.create_organiser",
+                &*format!("org ({org_id})"),
+                "(slamboard admin)"
+            ),
         ]
     );
 }
