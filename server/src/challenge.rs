@@ -167,8 +167,13 @@ pub async fn update(
     for (k, v) in &writes {
         let old = settings::get(&mut tx, k).await?;
         if old.as_deref() != Some(v.as_str()) {
-            before.insert(k.clone(), old.map_or(serde_json::Value::Null, Into::into));
-            after.insert(k.clone(), v.clone().into());
+            // Recorded under the API's field names.
+            let field = k.strip_prefix("challenge_").unwrap_or(k).to_owned();
+            before.insert(
+                field.clone(),
+                old.map_or(serde_json::Value::Null, Into::into),
+            );
+            after.insert(field, v.clone().into());
         }
         settings::set(&mut tx, k, v).await?;
     }

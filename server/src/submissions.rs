@@ -830,3 +830,71 @@ pub async fn retry(state: &AppState, actor: &Actor, id: &str) -> ApiResult<Submi
         ..sub
     })
 }
+
+/// A search of a track's submissions (organisers): a text (team, method or id), a state, a
+/// page of [`SEARCH_PAGE`] from 1.
+#[derive(Debug, Default, Clone, Deserialize)]
+pub struct SubmissionSearch {
+    #[serde(default)]
+    pub q: String,
+    /// Empty: any state (what a form's "any" sends).
+    #[serde(default, deserialize_with = "empty_is_none")]
+    pub status: Option<SubmissionStatus>,
+    pub page: Option<usize>,
+}
+
+/// An optional query value where an empty one means none.
+fn empty_is_none<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: std::str::FromStr,
+    T::Err: std::fmt::Display,
+{
+    match Option::<String>::deserialize(d)? {
+        None => Ok(None),
+        Some(v) if v.is_empty() => Ok(None),
+        Some(v) => v.parse().map(Some).map_err(serde::de::Error::custom),
+    }
+}
+
+/// Submissions per page of [`search_track`].
+pub const SEARCH_PAGE: usize = 50;
+
+/// One page of a track's submissions matching `search`, newest first, and how many match.
+///
+/// # Errors
+/// 422 for an overlong text or page 0; database errors.
+pub async fn search_track(
+    state: &AppState,
+    track: &TrackRow,
+    search: &SubmissionSearch,
+) -> ApiResult<(Vec<SubmissionRow>, usize)> {
+    let q = search.q.trim().to_lowercase();
+    if q.chars().count() > 100 {
+        return Err(ApiError::Unprocessable(
+            "q must be at most 100 characters".into(),
+        ));
+    }
+    let page = search.page.unwrap_or(1);
+    if page == 0 {
+        return Err(ApiError::Unprocessable("page counts from 1".into()));
+    }
+    let matching: Vec<_> = submissions::of_track(&state.db, track.id)
+        .await?
+        .into_iter()
+        .filter(|s| search.status.is_none_or(|st| s.status == st))
+        .filter(|s| {
+            q.is_empty()
+                || s.team_name.to_lowercase().contains(&q)
+                || s.metadata.method.to_lowercase().contains(&q)
+                || s.id.contains(&q)
+        })
+        .collect();
+    let total = matching.len();
+    let rows = matching
+        .into_iter()
+        .skip((page - 1).saturating_mul(SEARCH_PAGE))
+        .take(SEARCH_PAGE)
+        .collect();
+    Ok((rows, total))
+}

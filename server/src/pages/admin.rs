@@ -290,6 +290,19 @@ async fn track_page(
     refused: Option<Refusal>,
     notice: Option<String>,
 ) -> PageResult {
+    let search = crate::submissions::SubmissionSearch::default();
+    track_page_of(state, user, slug, refused, notice, &search).await
+}
+
+/// The track's organiser page with one page of its submissions (`search`).
+async fn track_page_of(
+    state: &AppState,
+    user: &PageUser,
+    slug: &str,
+    refused: Option<Refusal>,
+    notice: Option<String>,
+    search: &crate::submissions::SubmissionSearch,
+) -> PageResult {
     let t = visible_track(state, slug, true).await?;
     let seqs: Vec<_> = sequences::with_retired(&state.db, t.id)
         .await?
@@ -308,7 +321,11 @@ async fn track_page(
             )
         })
         .count();
-    let subs: Vec<_> = all
+    let all_count = all.len();
+    let (found, matching) = crate::submissions::search_track(state, &t, search).await?;
+    let page = search.page.unwrap_or(1);
+    let pages = matching.div_ceil(crate::submissions::SEARCH_PAGE).max(1);
+    let subs: Vec<_> = found
         .into_iter()
         .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
         .collect();
@@ -345,6 +362,7 @@ async fn track_page(
         notice => notice,
         rescorable => rescorable,
         acceptances => acceptances,
+        search => minijinja::context! { q => search.q, status => search.status, page => page, pages => pages, matching => matching, total => all_count },
         sequences => seqs,
         submissions => subs,
         error => refused.as_ref().map(|r| r.message.clone()),
@@ -365,10 +383,11 @@ pub async fn track(
     State(state): State<AppState>,
     user: PageUser,
     Path(slug): Path<String>,
+    axum::extract::Query(search): axum::extract::Query<crate::submissions::SubmissionSearch>,
 ) -> PageResult {
     user.require_organiser()?;
     let notice = user.take_stash(&state, "notice").await?;
-    track_page(&state, &user, &slug, None, notice).await
+    track_page_of(&state, &user, &slug, None, notice, &search).await
 }
 
 /// `POST /admin/tracks/{track}`: edit settings.

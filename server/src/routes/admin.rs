@@ -7,7 +7,7 @@ use serde::Serialize;
 use crate::audit::Actor;
 use crate::auth::Organiser;
 use crate::clock::rfc3339;
-use crate::db::{jobs, submissions};
+use crate::db::jobs;
 use crate::domain::{JobState, SubmissionStatus};
 use crate::error::{ApiError, ApiResult};
 use crate::routes::JsonBody;
@@ -161,18 +161,6 @@ pub struct TrackSubmission {
     pub created_at: String,
 }
 
-/// Query of a track's submissions: a search text (team, method or id), a state, a page.
-#[derive(Debug, Default, serde::Deserialize)]
-pub struct SubmissionQuery {
-    #[serde(default)]
-    pub q: String,
-    pub status: Option<SubmissionStatus>,
-    pub page: Option<usize>,
-}
-
-/// Submissions per page of [`track_submissions`].
-pub const SUBMISSIONS_PAGE: usize = 50;
-
 /// `GET /api/v1/tracks/{track}/submissions?q=&status=&page=` (organiser): the track's
 /// submissions, newest first, 50 a page (`page` from 1); `q` matches the team, the method or
 /// the id (case-insensitive), `status` one state. `X-Total-Count` gives how many match.
@@ -180,38 +168,15 @@ pub async fn track_submissions(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-    Query(query): Query<SubmissionQuery>,
+    Query(search): Query<crate::submissions::SubmissionSearch>,
 ) -> ApiResult<(
     [(axum::http::HeaderName, String); 1],
     Json<Vec<TrackSubmission>>,
 )> {
     let track = visible_track(&state, &slug, true).await?;
-    let q = query.q.trim().to_lowercase();
-    if q.chars().count() > 100 {
-        return Err(ApiError::Unprocessable(
-            "q must be at most 100 characters".into(),
-        ));
-    }
-    let page = query.page.unwrap_or(1);
-    if page == 0 {
-        return Err(ApiError::Unprocessable("page counts from 1".into()));
-    }
-    let matching: Vec<_> = submissions::of_track(&state.db, track.id)
-        .await?
+    let (found, total) = crate::submissions::search_track(&state, &track, &search).await?;
+    let rows = found
         .into_iter()
-        .filter(|s| query.status.is_none_or(|st| s.status == st))
-        .filter(|s| {
-            q.is_empty()
-                || s.team_name.to_lowercase().contains(&q)
-                || s.metadata.method.to_lowercase().contains(&q)
-                || s.id.contains(&q)
-        })
-        .collect();
-    let total = matching.len();
-    let rows = matching
-        .into_iter()
-        .skip((page - 1).saturating_mul(SUBMISSIONS_PAGE))
-        .take(SUBMISSIONS_PAGE)
         .map(|s| TrackSubmission {
             id: s.id,
             team: s.team_name,

@@ -664,6 +664,15 @@ async fn a_disqualified_team_has_no_entry_and_sees_why() {
         "used the ground truth"
     );
     assert_eq!(app.submission(&b, &bob).await["disqualified"], Value::Null);
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let page = app
+        .get_with_cookie(&format!("/submissions/{a}"), &cookie)
+        .await
+        .text();
+    assert!(
+        page.contains("id=\"disqualified\"") && page.contains("used the ground truth"),
+        "the team sees why: {page}"
+    );
     let list = app
         .get("/api/v1/tracks/t/disqualifications", Some(&org))
         .await
@@ -917,6 +926,7 @@ async fn the_submissions_zip_holds_every_file_the_metadata_and_the_results() {
     let r = list("?status=done").await;
     assert_eq!(r.headers["x-total-count"], "2");
     assert_eq!(list("?status=queued").await.json(), json!([]));
+    assert_eq!(list("?status=").await.headers["x-total-count"], "2");
     assert_eq!(list("?page=2").await.json(), json!([]));
     assert_eq!(
         list("?page=0").await.status,
@@ -973,6 +983,22 @@ async fn the_organiser_pages_edit_retire_disqualify_archive_clone_delete_and_dis
     );
     assert!(a < b, "fr2 is the first column now");
     assert!(page.contains("Sequence fr2 saved."), "the notice");
+    let found = app
+        .get_with_cookie("/admin/tracks/t?q=ALP&status=", &cookie)
+        .await
+        .text();
+    assert!(
+        found.contains("id=\"submission-count\">1 of 1 submission<"),
+        "{found}"
+    );
+    let none = app
+        .get_with_cookie("/admin/tracks/t?q=zzz&status=done", &cookie)
+        .await
+        .text();
+    assert!(
+        none.contains("id=\"submission-count\">0 of 1 submission<"),
+        "{none}"
+    );
     see_other(&post("/admin/tracks/t/sequences/fr1", "retired=true", &cookie).await);
     assert_eq!(slugs(&app, None).await, vec![("fr2".into(), false)]);
     let r = post("/admin/tracks/t/sequences/fr1/delete", "", &cookie).await;
@@ -1093,4 +1119,113 @@ async fn the_organiser_pages_edit_retire_disqualify_archive_clone_delete_and_dis
     ] {
         assert!(names.contains(&action), "{action} in {names:?}");
     }
+}
+
+#[tokio::test]
+async fn flags_the_challenge_announcements_and_worker_tokens_are_audited_with_their_changes() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let id = app.submit(&alice, "t", &[("fr1", FR1_EST)], "a").await.id();
+    app.drain().await;
+    let ok = |r: crate::common::Reply| {
+        assert!(r.status.is_success(), "{}", r.text());
+        r
+    };
+    ok(app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{id}"),
+            Some(&org),
+            json!({"baseline": true}),
+        )
+        .await);
+    ok(app
+        .json(
+            "PATCH",
+            "/api/v1/challenge",
+            Some(&org),
+            json!({"name": "Cave Challenge"}),
+        )
+        .await);
+    let news = ok(app
+        .json(
+            "POST",
+            "/api/v1/announcements",
+            Some(&org),
+            json!({"title": "Hello", "body": "First.", "track": "t"}),
+        )
+        .await)
+    .json()["id"]
+        .as_i64()
+        .expect("id");
+    ok(app
+        .json(
+            "DELETE",
+            &format!("/api/v1/announcements/{news}"),
+            Some(&org),
+            json!({}),
+        )
+        .await);
+    let worker = ok(app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            json!({"name": "gpu-1"}),
+        )
+        .await)
+    .json();
+    let secret = worker["token"].as_str().expect("token").to_owned();
+    ok(app
+        .json(
+            "DELETE",
+            &format!("/api/v1/worker-tokens/{}", worker["id"]),
+            Some(&org),
+            json!({}),
+        )
+        .await);
+    let log = app.get("/api/v1/audit", Some(&org)).await;
+    let entries = log.json();
+    let find = |action: &str| -> Value {
+        entries
+            .as_array()
+            .expect("log")
+            .iter()
+            .find(|e| e["action"] == action)
+            .unwrap_or_else(|| panic!("{action} in {entries}"))
+            .clone()
+    };
+    let flags = find("submission.flags");
+    assert_eq!(
+        (&flags["track"], &flags["target"]),
+        (&json!("t"), &json!(id))
+    );
+    assert_eq!(
+        (&flags["before"], &flags["after"]),
+        (&json!({"baseline": false}), &json!({"baseline": true}))
+    );
+    let challenge = find("challenge.update");
+    assert_eq!(
+        challenge["after"],
+        json!({"name": "Cave Challenge"}),
+        "{challenge}"
+    );
+    assert_eq!(find("announcement.create")["after"]["title"], "Hello");
+    let gone = find("announcement.delete");
+    assert_eq!(
+        (&gone["track"], &gone["before"]["body"]),
+        (&json!("t"), &json!("First."))
+    );
+    assert_eq!(find("worker_token.create")["after"]["name"], "gpu-1");
+    find("worker_token.revoke");
+    assert!(!log.text().contains(&secret), "never the secret");
+    assert!(
+        entries
+            .as_array()
+            .expect("log")
+            .iter()
+            .all(|e| e["actor"] == "org" || e["actor"] == "(slamboard admin)")
+    );
 }
