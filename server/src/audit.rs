@@ -136,6 +136,48 @@ pub async fn record(
     .await
 }
 
+/// Query of the audit log: one track's entries, older than an id, how many.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct AuditQuery {
+    pub track: Option<String>,
+    pub before: Option<i64>,
+    pub limit: Option<i64>,
+}
+
+/// One audit entry: who, when, what, and the fields before and after.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct AuditEntry {
+    pub id: i64,
+    pub at: String,
+    pub actor: String,
+    pub action: String,
+    pub track: Option<String>,
+    pub target: String,
+    #[schema(value_type = Object)]
+    pub before: serde_json::Value,
+    #[schema(value_type = Object)]
+    pub after: serde_json::Value,
+}
+
+impl From<crate::db::audit::AuditRow> for AuditEntry {
+    fn from(r: crate::db::audit::AuditRow) -> Self {
+        let json = |t: Option<String>| {
+            t.and_then(|t| serde_json::from_str(&t).ok())
+                .unwrap_or(serde_json::Value::Null)
+        };
+        Self {
+            id: r.id,
+            at: crate::clock::rfc3339(r.at),
+            actor: r.actor,
+            action: r.action,
+            track: r.track,
+            target: r.target,
+            before: json(r.before),
+            after: json(r.after),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -32,6 +32,15 @@ fn query(q: &str) -> ApiResult<&str> {
     Ok(q.trim())
 }
 
+/// Query of the people listings: a search text and the last id of the previous page.
+#[derive(Debug, Default, serde::Deserialize)]
+pub struct PeopleQuery {
+    #[serde(default)]
+    pub q: String,
+    #[serde(default)]
+    pub after: i64,
+}
+
 /// Users whose name or team contains `q`, [`PAGE`] at a time after id `after`.
 ///
 /// # Errors

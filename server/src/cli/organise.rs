@@ -218,6 +218,26 @@ fn incoming(state: &AppState, path: &std::path::Path) -> Result<IncomingFile, Ap
     })
 }
 
+/// Every row of a listing read a page at a time (`page(after)` gives the rows after an id).
+async fn every_page<T, F, Fut>(page: F, id: fn(&T) -> i64) -> Result<Vec<T>, ApiError>
+where
+    F: Fn(i64) -> Fut,
+    Fut: std::future::Future<Output = Result<Vec<T>, ApiError>>,
+{
+    let full = usize::try_from(crate::people::PAGE).unwrap_or(usize::MAX);
+    let mut all = Vec::new();
+    let mut after = 0;
+    loop {
+        let rows = page(after).await?;
+        let done = rows.len() < full;
+        after = rows.last().map_or(after, id);
+        all.extend(rows);
+        if done {
+            return Ok(all);
+        }
+    }
+}
+
 /// Runs a command; what to print.
 ///
 /// # Errors
@@ -232,7 +252,7 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
             let lines: Vec<String> = rows
                 .into_iter()
                 .map(|r| {
-                    let e = crate::routes::admin::AuditEntry::from(r);
+                    let e = crate::audit::AuditEntry::from(r);
                     format!(
                         "{}  {}  {}  {}  {}  {} -> {}",
                         e.at,
@@ -252,34 +272,24 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
                 "{:>5}  {:<24} {:<24} {:>11}  role         account",
                 "id", "username", "team", "submissions"
             );
-            let mut after = 0;
-            loop {
-                let page = crate::people::users(state, &q, after).await?;
-                for u in &page {
-                    out.push_str(&format!(
-                        "\n{:>5}  {:<24} {:<24} {:>11}  {:<12} {}",
-                        u.id,
-                        u.username,
-                        u.team.as_deref().unwrap_or("-"),
-                        u.submissions,
-                        if u.is_organiser {
-                            "organiser"
-                        } else {
-                            "participant"
-                        },
-                        if u.disabled_at.is_some() {
-                            "disabled"
-                        } else {
-                            "active"
-                        }
-                    ));
-                }
-                match page.last() {
-                    Some(u) if page.len() == usize::try_from(crate::people::PAGE).unwrap_or(0) => {
-                        after = u.id;
+            for u in every_page(|after| crate::people::users(state, &q, after), |u| u.id).await? {
+                out.push_str(&format!(
+                    "\n{:>5}  {:<24} {:<24} {:>11}  {:<12} {}",
+                    u.id,
+                    u.username,
+                    u.team.as_deref().unwrap_or("-"),
+                    u.submissions,
+                    if u.is_organiser {
+                        "organiser"
+                    } else {
+                        "participant"
+                    },
+                    if u.disabled_at.is_some() {
+                        "disabled"
+                    } else {
+                        "active"
                     }
-                    _ => break,
-                }
+                ));
             }
             Ok(out)
         }
@@ -288,21 +298,11 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
                 "{:>5}  {:<32} {:>7} {:>11}",
                 "id", "team", "members", "submissions"
             );
-            let mut after = 0;
-            loop {
-                let page = crate::people::teams(state, &q, after).await?;
-                for t in &page {
-                    out.push_str(&format!(
-                        "\n{:>5}  {:<32} {:>7} {:>11}",
-                        t.id, t.name, t.members, t.submissions
-                    ));
-                }
-                match page.last() {
-                    Some(t) if page.len() == usize::try_from(crate::people::PAGE).unwrap_or(0) => {
-                        after = t.id;
-                    }
-                    _ => break,
-                }
+            for t in every_page(|after| crate::people::teams(state, &q, after), |t| t.id).await? {
+                out.push_str(&format!(
+                    "\n{:>5}  {:<32} {:>7} {:>11}",
+                    t.id, t.name, t.members, t.submissions
+                ));
             }
             Ok(out)
         }

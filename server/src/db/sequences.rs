@@ -72,14 +72,9 @@ pub async fn of_track(
     ex: impl Into<Ex<'_>>,
     track_id: i64,
 ) -> Result<Vec<SequenceRow>, sqlx::Error> {
-    dual!(
-        ex,
-        sqlx::query_as(select_sequences!(
-            "WHERE track_id = $1 AND NOT retired ORDER BY position, id"
-        ))
-        .bind(track_id),
-        fetch_all
-    )
+    let mut all = with_retired(ex, track_id).await?;
+    all.retain(|s| !s.retired);
+    Ok(all)
 }
 
 /// Every sequence of a track, the retired ones too, in column order.

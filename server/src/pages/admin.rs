@@ -46,10 +46,7 @@ async fn index_page(
     let recent: Vec<_> = jobs::recent(&state.db, None, None, 30)
         .await?
         .into_iter()
-        .map(|j| {
-            let duration = j.started_at.zip(j.finished_at).map(|(a, b)| format!("{:.2} s", (b - a) as f64 / 1000.0));
-            minijinja::context! { id => j.submission_id, state => j.state, attempts => j.attempts, worker => j.worker, error => j.last_error, enqueued_at => rfc3339(j.enqueued_at), duration => duration }
-        })
+        .map(job_context)
         .collect();
     let status = if refused.is_some() {
         axum::http::StatusCode::UNPROCESSABLE_ENTITY
@@ -653,7 +650,7 @@ pub async fn delete_announcement(
 pub async fn audit(
     State(state): State<AppState>,
     user: PageUser,
-    axum::extract::Query(q): axum::extract::Query<crate::routes::admin::AuditQuery>,
+    axum::extract::Query(q): axum::extract::Query<crate::audit::AuditQuery>,
 ) -> PageResult {
     user.require_organiser()?;
     const PER_PAGE: i64 = 100;
@@ -665,22 +662,36 @@ pub async fn audit(
     let entries: Vec<_> = rows
         .into_iter()
         .map(|r| {
-            let e = crate::routes::admin::AuditEntry::from(r);
+            let e = crate::audit::AuditEntry::from(r);
             let text = |v: &serde_json::Value| if v.is_null() { String::new() } else { v.to_string() };
             minijinja::context! { at => e.at, actor => e.actor, action => e.action, track => e.track, target => e.target, before => text(&e.before), after => text(&e.after) }
         })
         .collect();
-    let tracks: Vec<String> = tracks::list(&state.db, true)
-        .await?
-        .into_iter()
-        .map(|t| t.slug)
-        .collect();
+    let tracks = track_slugs(&state).await?;
     Ok(render(
         "audit.html",
         &user,
         minijinja::context! { entries => entries, tracks => tracks, track => track, older => older },
     )?
     .into_response())
+}
+
+/// A job as the queue tables show it.
+fn job_context(j: jobs::JobRow) -> minijinja::Value {
+    let duration = j
+        .started_at
+        .zip(j.finished_at)
+        .map(|(a, b)| format!("{:.2} s", (b - a) as f64 / 1000.0));
+    minijinja::context! { id => j.submission_id, team => j.team, track => j.track, method => j.method, state => j.state, attempts => j.attempts, worker => j.worker, error => j.last_error, enqueued_at => rfc3339(j.enqueued_at), duration => duration }
+}
+
+/// Every track's slug (hidden ones too), for the filters of the organiser pages.
+async fn track_slugs(state: &AppState) -> Result<Vec<String>, ApiError> {
+    Ok(tracks::list(&state.db, true)
+        .await?
+        .into_iter()
+        .map(|t| t.slug)
+        .collect())
 }
 
 /// Seconds between reloads of the queue page.
@@ -709,16 +720,9 @@ pub async fn queue(
     let rows: Vec<_> = jobs::recent(&state.db, job_state, track.as_deref(), 200)
         .await?
         .into_iter()
-        .map(|j| {
-            let duration = j.started_at.zip(j.finished_at).map(|(a, b)| format!("{:.2} s", (b - a) as f64 / 1000.0));
-            minijinja::context! { id => j.submission_id, team => j.team, track => j.track, method => j.method, state => j.state, attempts => j.attempts, worker => j.worker, error => j.last_error, enqueued_at => rfc3339(j.enqueued_at), duration => duration }
-        })
+        .map(job_context)
         .collect();
-    let tracks: Vec<String> = tracks::list(&state.db, true)
-        .await?
-        .into_iter()
-        .map(|t| t.slug)
-        .collect();
+    let tracks = track_slugs(&state).await?;
     let states = ["queued", "running", "done", "failed", "cancelled"];
     Ok(render(
         "queue.html",

@@ -216,7 +216,7 @@ pub async fn requalify(
 pub async fn people(
     State(state): State<AppState>,
     user: PageUser,
-    Query(q): Query<crate::routes::admin::PeopleQuery>,
+    Query(q): Query<crate::people::PeopleQuery>,
 ) -> PageResult {
     user.require_organiser()?;
     let notice = match user.take_any_stash(&state).await? {

@@ -285,21 +285,12 @@ pub async fn revoke_worker_token(
     }
 }
 
-/// Query of the people listings: a search text and the last id of the previous page.
-#[derive(Debug, Default, serde::Deserialize)]
-pub struct PeopleQuery {
-    #[serde(default)]
-    pub q: String,
-    #[serde(default)]
-    pub after: i64,
-}
-
 /// `GET /api/v1/users?q=&after=` (organiser): users whose name or team contains `q`, 50 at a
 /// time, with their team and submission count.
 pub async fn users(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<PeopleQuery>,
+    Query(q): Query<crate::people::PeopleQuery>,
 ) -> ApiResult<Json<Vec<crate::db::users::UserListRow>>> {
     Ok(Json(crate::people::users(&state, &q.q, q.after).await?))
 }
@@ -321,7 +312,7 @@ pub async fn update_user(
 pub async fn teams(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<PeopleQuery>,
+    Query(q): Query<crate::people::PeopleQuery>,
 ) -> ApiResult<Json<Vec<crate::db::teams::TeamListRow>>> {
     Ok(Json(crate::people::teams(&state, &q.q, q.after).await?))
 }
@@ -377,56 +368,18 @@ pub async fn retry(
     ))
 }
 
-/// Query of the audit log: one track's entries, older than an id, how many.
-#[derive(Debug, Default, serde::Deserialize)]
-pub struct AuditQuery {
-    pub track: Option<String>,
-    pub before: Option<i64>,
-    pub limit: Option<i64>,
-}
-
-/// One audit entry: who, when, what, and the fields before and after.
-#[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct AuditEntry {
-    pub id: i64,
-    pub at: String,
-    pub actor: String,
-    pub action: String,
-    pub track: Option<String>,
-    pub target: String,
-    #[schema(value_type = Object)]
-    pub before: serde_json::Value,
-    #[schema(value_type = Object)]
-    pub after: serde_json::Value,
-}
-
-impl From<crate::db::audit::AuditRow> for AuditEntry {
-    fn from(r: crate::db::audit::AuditRow) -> Self {
-        let json = |t: Option<String>| {
-            t.and_then(|t| serde_json::from_str(&t).ok())
-                .unwrap_or(serde_json::Value::Null)
-        };
-        Self {
-            id: r.id,
-            at: rfc3339(r.at),
-            actor: r.actor,
-            action: r.action,
-            track: r.track,
-            target: r.target,
-            before: json(r.before),
-            after: json(r.after),
-        }
-    }
-}
-
 /// `GET /api/v1/audit?track=&before=&limit=` (organiser): the audit log, newest first (at
 /// most 500 entries a page; `before` the last id of the previous page).
 pub async fn audit(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<AuditQuery>,
-) -> ApiResult<Json<Vec<AuditEntry>>> {
+    Query(q): Query<crate::audit::AuditQuery>,
+) -> ApiResult<Json<Vec<crate::audit::AuditEntry>>> {
     let limit = q.limit.unwrap_or(100).clamp(1, 500);
     let rows = crate::db::audit::list(&state.db, q.track.as_deref(), q.before, limit).await?;
-    Ok(Json(rows.into_iter().map(AuditEntry::from).collect()))
+    Ok(Json(
+        rows.into_iter()
+            .map(crate::audit::AuditEntry::from)
+            .collect(),
+    ))
 }

@@ -194,7 +194,7 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(GET "/api/v1/users" => admin::users, "organisers", Organiser, N, 200 => list::<crate::db::users::UserListRow>, "Users whose name or team contains ?q=, 50 at a time (?after= the last id)"),
         route!(PATCH "/api/v1/users/{id}" => admin::update_user, "organisers", Organiser, J(named::<crate::people::UserPatch>), 200 => named::<crate::db::users::UserListRow>, "Disable or enable a user (sessions and tokens end at once), give or take the organiser role"),
         route!(GET "/api/v1/teams" => admin::teams, "organisers", Organiser, N, 200 => list::<crate::db::teams::TeamListRow>, "Teams whose name or a member's name contains ?q=, 50 at a time (?after= the last id)"),
-        route!(GET "/api/v1/audit" => admin::audit, "organisers", Organiser, N, 200 => list::<admin::AuditEntry>, "The audit log of organiser actions, newest first; ?track=, ?before= (an id), ?limit= (<= 500)"),
+        route!(GET "/api/v1/audit" => admin::audit, "organisers", Organiser, N, 200 => list::<crate::audit::AuditEntry>, "The audit log of organiser actions, newest first; ?track=, ?before= (an id), ?limit= (<= 500)"),
         route!(GET "/api/openapi.json" => openapi_json, "service", Anyone, N, 200 => object, "This document"),
     ]
 }
