@@ -855,3 +855,33 @@ async fn the_challenge_pages_show_overview_timeline_rules_evaluation_and_announc
     })
     .await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_organiser_retires_a_sequence_and_disables_a_user_behind_confirm_steps_and_sees_the_audit_log()
+ {
+    run("organiser_tools", false, async |b: &Browser, app: &App| {
+        track_with_ground_truth(app).await;
+        let base = &app.base;
+        register(b, base, "carol", "Gamma").await?;
+        login(b, base, "org", "organiser-password").await?;
+        b.goto(&format!("{base}/admin/tracks/t")).await?;
+        let open = b.number("return document.querySelector(\"tr[data-sequence='fr2'] details.retire\").open ? 1 : 0;").await?;
+        ensure(open == 0.0, "retiring is behind a confirm step")?;
+        b.click("tr[data-sequence='fr2'] details.retire summary").await?;
+        b.click("tr[data-sequence='fr2'] details.retire button.danger").await?;
+        b.wait_for_text("#notice", "Sequence fr2 retired", Duration::from_secs(10)).await?;
+        b.goto(&format!("{base}/tracks/t?as=visitor")).await?;
+        let listed = b.number("return document.body.innerText.includes('fr2') ? 1 : 0;").await?;
+        ensure(listed == 0.0, "a visitor no longer sees the retired sequence")?;
+        b.goto(&format!("{base}/admin/people?q=car")).await?;
+        let summaries = b.find_all("tr[data-user='carol'] details.confirm").await?;
+        ensure(summaries.len() == 2, format!("make organiser and disable: {}", summaries.len()))?;
+        b.click("tr[data-user='carol'] td:last-child details.confirm summary").await?;
+        b.click("tr[data-user='carol'] td:last-child details.confirm button.danger").await?;
+        b.wait_for_text("#notice", "carol disabled", Duration::from_secs(10)).await?;
+        b.goto(&format!("{base}/admin/audit")).await?;
+        let rows = b.number("return document.querySelectorAll('#audit tr[data-action=\"sequence.retire\"], #audit tr[data-action=\"user.disable\"]').length;").await?;
+        ensure(rows == 2.0, format!("both actions are in the audit log: {rows}")).map(|_| ())
+    })
+    .await;
+}
