@@ -2,6 +2,7 @@
 //! submission lifecycle through the real worker, ranking, privacy, and the queue's rules
 //! under an injected clock.
 
+mod accounts;
 mod common;
 mod organiser;
 

@@ -817,6 +817,22 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             none(),
             [200, 200, 200, 200],
         ),
+        row(
+            "POST",
+            "/api/v1/account/password",
+            "/api/v1/account/password",
+            false,
+            json_body(json!({"current_password": "x", "new_password": "short"})),
+            [401, 422, 422, 422],
+        ),
+        row(
+            "POST",
+            "/account/password",
+            "/account/password",
+            true,
+            form(|_| "current_password=x&new_password=short".into()),
+            [303, 422, 422, 422],
+        ),
         // ---- organiser tools (a team member gets 403 on each) ----
         row(
             "PATCH",
@@ -1033,6 +1049,24 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [303, 403, 403, 200],
+        ),
+        // Ending every session and token of a caller: after every row that uses them (the
+        // page row then finds its session gone, like a visitor's).
+        row(
+            "POST",
+            "/api/v1/account/logout-everywhere",
+            "/api/v1/account/logout-everywhere",
+            false,
+            none(),
+            [401, 200, 200, 200],
+        ),
+        row(
+            "POST",
+            "/account/logout-everywhere",
+            "/account/logout-everywhere",
+            true,
+            none(),
+            [303, 303, 303, 303],
         ),
         // Registering (like logging in) replaces the browser's session: these two come last.
         row(

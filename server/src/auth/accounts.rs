@@ -6,7 +6,7 @@ use serde::Deserialize;
 
 use crate::auth::{self, TOKEN_PREFIX};
 use crate::config::Registration;
-use crate::db::{teams, tokens, users};
+use crate::db::{sessions, teams, tokens, users};
 use crate::error::{ApiError, ApiResult};
 use crate::names;
 use crate::ratelimit;
@@ -190,4 +190,91 @@ pub async fn issue_token(state: &AppState, user_id: i64) -> ApiResult<String> {
     )
     .await?;
     Ok(token)
+}
+
+/// A password change: the current password and the new one.
+#[derive(Debug, serde::Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PasswordChange {
+    pub current_password: String,
+    pub new_password: String,
+}
+
+/// What ending sessions ended: web sessions and API tokens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+pub struct Ended {
+    pub sessions_ended: u64,
+    pub tokens_revoked: u64,
+}
+
+/// The session or token a request came with, which a password change keeps.
+#[derive(Debug, Clone, Copy)]
+pub enum Keep<'a> {
+    /// A web session, by the hash of its cookie.
+    Session(&'a str),
+    /// An API token, by its hash.
+    Token(&'a str),
+}
+
+/// Changes `user`'s password: the new one is checked like a registration's first (no hashing
+/// for a weak one), then the current one is verified under the login limits; every other
+/// session and API token of the user ends (the one the request came with stays).
+///
+/// # Errors
+/// 422 for a weak new password, 401 for a wrong current one, 429 over the login limits.
+pub async fn change_password(
+    state: &AppState,
+    user: &users::UserRow,
+    change: PasswordChange,
+    keep: Keep<'_>,
+    client: &str,
+) -> ApiResult<Ended> {
+    auth::check_password(&change.new_password, &[&user.username])?;
+    state.limiter.check(ratelimit::LOGIN_CLIENT, client).await?;
+    state
+        .limiter
+        .check(ratelimit::LOGIN, &format!("{client}:{}", user.username))
+        .await?;
+    let ok = auth::verify_password(
+        &state.hashing,
+        change.current_password,
+        Some(user.password_hash.clone()),
+    )
+    .await?;
+    if !ok {
+        return Err(ApiError::Unauthorized(
+            "the current password is wrong".into(),
+        ));
+    }
+    let hash = auth::hash_password(&state.hashing, change.new_password).await?;
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    users::set_password(&mut tx, user.id, &hash).await?;
+    let ended = match keep {
+        Keep::Session(s) => Ended {
+            sessions_ended: sessions::delete_all_but(&mut tx, user.id, s).await?,
+            tokens_revoked: tokens::revoke_all(&mut tx, user.id, now).await?,
+        },
+        Keep::Token(t) => Ended {
+            sessions_ended: sessions::delete_all(&mut tx, user.id).await?,
+            tokens_revoked: tokens::revoke_all_but(&mut tx, user.id, t, now).await?,
+        },
+    };
+    tx.commit().await?;
+    tracing::info!(user.id = user.id, "password changed; other sessions ended");
+    Ok(ended)
+}
+
+/// Ends every session and revokes every API token of `user`, the caller's own too.
+///
+/// # Errors
+/// Database errors.
+pub async fn log_out_everywhere(state: &AppState, user: &users::UserRow) -> ApiResult<Ended> {
+    let mut tx = state.db.begin_write().await?;
+    let ended = Ended {
+        sessions_ended: sessions::delete_all(&mut tx, user.id).await?,
+        tokens_revoked: tokens::revoke_all(&mut tx, user.id, state.now()).await?,
+    };
+    tx.commit().await?;
+    Ok(ended)
 }

@@ -96,6 +96,8 @@ pub fn check_password(password: &str, context: &[&str]) -> Result<(), ApiError> 
 #[derive(Debug, Clone)]
 pub struct CurrentUser {
     pub user: UserRow,
+    /// The SHA-256 of the token the request came with.
+    pub token_hash: String,
 }
 
 impl FromRequestParts<AppState> for CurrentUser {
@@ -115,7 +117,8 @@ impl FromRequestParts<AppState> for CurrentUser {
             .ok_or_else(|| {
                 ApiError::Unauthorized("the Authorization header must be 'Bearer <token>'".into())
             })?;
-        let user_id = tokens::use_token(&state.db, &hash_secret(token), state.now())
+        let token_hash = hash_secret(token);
+        let user_id = tokens::use_token(&state.db, &token_hash, state.now())
             .await?
             .ok_or_else(|| ApiError::Unauthorized("the token is unknown or revoked".into()))?;
         // A disabled account's tokens are revoked with it; this is the second lock.
@@ -123,7 +126,7 @@ impl FromRequestParts<AppState> for CurrentUser {
             .await?
             .filter(|u| u.disabled_at.is_none())
             .ok_or_else(|| ApiError::Unauthorized("the token's user is gone or disabled".into()))?;
-        Ok(Self { user })
+        Ok(Self { user, token_hash })
     }
 }
 
@@ -174,7 +177,7 @@ impl FromRequestParts<AppState> for TeamMember {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
-        let CurrentUser { user } = CurrentUser::from_request_parts(parts, state).await?;
+        let CurrentUser { user, .. } = CurrentUser::from_request_parts(parts, state).await?;
         team_member(state, user).await
     }
 }
@@ -189,7 +192,7 @@ impl FromRequestParts<AppState> for Organiser {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
-        let CurrentUser { user } = CurrentUser::from_request_parts(parts, state).await?;
+        let CurrentUser { user, .. } = CurrentUser::from_request_parts(parts, state).await?;
         if !user.is_organiser {
             return Err(ApiError::Forbidden("this needs the organiser role".into()));
         }

@@ -54,6 +54,21 @@ pub async fn delete_all(ex: impl Into<Ex<'_>>, user_id: i64) -> Result<u64, sqlx
     )
 }
 
+/// Ends every session of a user but the one hashed `keep`; how many.
+pub async fn delete_all_but(
+    ex: impl Into<Ex<'_>>,
+    user_id: i64,
+    keep: &str,
+) -> Result<u64, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("DELETE FROM sessions WHERE user_id = $1 AND id_hash <> $2")
+            .bind(user_id)
+            .bind(keep),
+        execute
+    )
+}
+
 /// Leaves a one-time message for the session's next page.
 pub async fn set_flash(
     ex: impl Into<Ex<'_>>,

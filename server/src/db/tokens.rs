@@ -85,3 +85,22 @@ pub async fn revoke_all(ex: impl Into<Ex<'_>>, user_id: i64, now: i64) -> Result
         execute
     )
 }
+
+/// Revokes every live token of a user but the one hashed `keep`; how many.
+pub async fn revoke_all_but(
+    ex: impl Into<Ex<'_>>,
+    user_id: i64,
+    keep: &str,
+    now: i64,
+) -> Result<u64, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query(
+            "UPDATE api_tokens SET revoked_at = $1 WHERE user_id = $2 AND revoked_at IS NULL AND token_hash <> $3"
+        )
+        .bind(now)
+        .bind(user_id)
+        .bind(keep),
+        execute
+    )
+}

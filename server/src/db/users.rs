@@ -169,3 +169,15 @@ pub async fn organiser_count(ex: impl Into<Ex<'_>>) -> Result<i64, sqlx::Error> 
         fetch_one
     )
 }
+
+/// Sets a user's password hash.
+pub async fn set_password(ex: impl Into<Ex<'_>>, id: i64, hash: &str) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE users SET password_hash = $1 WHERE id = $2")
+            .bind(hash)
+            .bind(id),
+        execute
+    )?;
+    Ok(())
+}

@@ -166,3 +166,45 @@ pub async fn revoke_token(
     user.stash(&state, "notice", "Token revoked.").await?;
     Ok(see_other("/team"))
 }
+
+/// `POST /account/password` (`current_password`, `new_password`): every other session and
+/// token ends; this browser stays signed in.
+pub async fn change_password(
+    State(state): State<AppState>,
+    user: PageUser,
+    ClientAddr(client): ClientAddr,
+    Form(f): Form<std::collections::HashMap<String, String>>,
+) -> PageResult {
+    let u = user.require()?;
+    let session = user
+        .session
+        .clone()
+        .ok_or_else(|| crate::error::ApiError::Unauthorized("sign in first".into()))?;
+    let change = crate::auth::accounts::PasswordChange {
+        current_password: f.get("current_password").cloned().unwrap_or_default(),
+        new_password: f.get("new_password").cloned().unwrap_or_default(),
+    };
+    let keep = crate::auth::accounts::Keep::Session(&session);
+    let ended = crate::auth::accounts::change_password(&state, u, change, keep, &client).await?;
+    let notice = format!(
+        "Password changed; signed out elsewhere ({} other session{}, {} token{} revoked).",
+        ended.sessions_ended,
+        if ended.sessions_ended == 1 { "" } else { "s" },
+        ended.tokens_revoked,
+        if ended.tokens_revoked == 1 { "" } else { "s" }
+    );
+    user.stash(&state, "notice", &notice).await?;
+    Ok(see_other("/team"))
+}
+
+/// `POST /account/logout-everywhere`: every session (this one too) and API token ends.
+pub async fn log_out_everywhere(
+    State(state): State<AppState>,
+    user: PageUser,
+    headers: HeaderMap,
+) -> PageResult {
+    let u = user.require()?;
+    crate::auth::accounts::log_out_everywhere(&state, u).await?;
+    let cookie = end_session(&state, &headers).await?;
+    Ok(([(header::SET_COOKIE, cookie)], see_other("/login")).into_response())
+}

@@ -672,6 +672,18 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("POST", "/team/tokens", false, post(account::create_token)),
         (
             "POST",
+            "/account/password",
+            false,
+            post(account::change_password),
+        ),
+        (
+            "POST",
+            "/account/logout-everywhere",
+            false,
+            post(account::log_out_everywhere),
+        ),
+        (
+            "POST",
             "/team/tokens/{id}/revoke",
             false,
             post(account::revoke_token),

@@ -104,3 +104,28 @@ pub async fn revoke_token(
     }
     Ok(Json(Revoked { id, revoked: true }))
 }
+
+/// `POST /api/v1/account/password`: `{"current_password", "new_password"}`; every other
+/// session and token of the caller ends, the token of this request stays.
+pub async fn change_password(
+    State(state): State<AppState>,
+    who: crate::auth::CurrentUser,
+    ClientAddr(client): ClientAddr,
+    JsonBody(change): JsonBody<crate::auth::accounts::PasswordChange>,
+) -> ApiResult<Json<crate::auth::accounts::Ended>> {
+    let keep = crate::auth::accounts::Keep::Token(&who.token_hash);
+    Ok(Json(
+        crate::auth::accounts::change_password(&state, &who.user, change, keep, &client).await?,
+    ))
+}
+
+/// `POST /api/v1/account/logout-everywhere`: every session and token of the caller ends,
+/// this request's token too.
+pub async fn log_out_everywhere(
+    State(state): State<AppState>,
+    who: crate::auth::CurrentUser,
+) -> ApiResult<Json<crate::auth::accounts::Ended>> {
+    Ok(Json(
+        crate::auth::accounts::log_out_everywhere(&state, &who.user).await?,
+    ))
+}

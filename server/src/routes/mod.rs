@@ -161,6 +161,8 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(POST "/api/v1/tokens" => accounts::create_token, "accounts", Anyone, J(named::<TokenRequest>), 201 => named::<accounts::NewToken>, "Exchange a username and password for an API token (shown once)"),
         route!(GET "/api/v1/tokens" => accounts::list_tokens, "accounts", User, N, 200 => list::<TokenRow>, "The caller's API tokens (prefixes, times; never the secrets)"),
         route!(DELETE "/api/v1/tokens/{id}" => accounts::revoke_token, "accounts", User, N, 200 => named::<accounts::Revoked>, "Revoke one of the caller's tokens"),
+        route!(POST "/api/v1/account/password" => accounts::change_password, "accounts", User, J(named::<crate::auth::accounts::PasswordChange>), 200 => named::<crate::auth::accounts::Ended>, "Change the caller's password (the current one is asked); every other session and token ends"),
+        route!(POST "/api/v1/account/logout-everywhere" => accounts::log_out_everywhere, "accounts", User, N, 200 => named::<crate::auth::accounts::Ended>, "End every web session and revoke every API token of the caller, this one too"),
         route!(GET "/api/v1/team" => accounts::team, "accounts", TeamMember, N, 200 => named::<accounts::TeamResponse>, "The caller's team: name, members, invitation code"),
         route!(GET "/api/v1/submissions" => submissions::list, "submissions", TeamMember, N, 200 => list::<submissions::SubmissionListItem>, "The caller's team's submissions"),
         route!(GET "/api/v1/submissions/{id}" => submissions::show, "submissions", TeamMember, N, 200 => named::<SubmissionResponse>, "A submission's status and per-sequence results (its team and organisers; others get 404)"),

@@ -57,7 +57,7 @@ pub async fn create(
 /// `GET /api/v1/submissions/{id}`.
 pub async fn show(
     State(state): State<AppState>,
-    CurrentUser { user }: CurrentUser,
+    CurrentUser { user, .. }: CurrentUser,
     Path(id): Path<String>,
 ) -> ApiResult<Json<SubmissionResponse>> {
     let sub = visible_submission(&state, &user, &id).await?;
@@ -76,7 +76,7 @@ pub async fn list(
 /// `POST /api/v1/submissions/{id}/cancel`.
 pub async fn cancel(
     State(state): State<AppState>,
-    CurrentUser { user }: CurrentUser,
+    CurrentUser { user, .. }: CurrentUser,
     Path(id): Path<String>,
 ) -> ApiResult<Json<StatusResponse>> {
     cancel_submission(&state, &user, &id).await?;
