@@ -56,14 +56,7 @@ async fn a_password_change_asks_for_the_current_one_and_ends_every_other_session
         StatusCode::UNAUTHORIZED
     );
     assert!(!signed_in(&app, &c1).await, "the browser session ended");
-    let old = app
-        .json(
-            "POST",
-            "/api/v1/tokens",
-            None,
-            json!({"username": "alice", "password": "a-long-password"}),
-        )
-        .await;
+    let old = app.try_token("alice", "a-long-password").await;
     assert_eq!(old.status, StatusCode::UNAUTHORIZED);
     app.token("alice", NEW).await;
 

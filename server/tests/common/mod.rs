@@ -309,15 +309,19 @@ impl TestApp {
         self.token("org", "organiser-password").await
     }
 
+    /// `POST /api/v1/tokens` with this username and password, whatever it answers.
+    pub async fn try_token(&self, user: &str, password: &str) -> Reply {
+        self.json(
+            "POST",
+            "/api/v1/tokens",
+            None,
+            serde_json::json!({"username": user, "password": password}),
+        )
+        .await
+    }
+
     pub async fn token(&self, user: &str, password: &str) -> String {
-        let r = self
-            .json(
-                "POST",
-                "/api/v1/tokens",
-                None,
-                serde_json::json!({"username": user, "password": password}),
-            )
-            .await;
+        let r = self.try_token(user, password).await;
         assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
         r.json()["token"].as_str().expect("token").to_owned()
     }

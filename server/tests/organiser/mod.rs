@@ -504,24 +504,10 @@ async fn a_disabled_user_loses_tokens_and_sessions_at_once_and_people_are_search
     );
     let page = app.get_with_cookie("/team", &cookie).await;
     assert_ne!(page.status, StatusCode::OK, "the session ended");
-    let r = app
-        .json(
-            "POST",
-            "/api/v1/tokens",
-            None,
-            json!({"username": "alice", "password": "a-long-password"}),
-        )
-        .await;
+    let r = app.try_token("alice", "a-long-password").await;
     assert_eq!(r.status, StatusCode::UNAUTHORIZED);
     assert!(r.error().1.contains("disabled"), "{}", r.text());
-    let r = app
-        .json(
-            "POST",
-            "/api/v1/tokens",
-            None,
-            json!({"username": "alice", "password": "wrong-password"}),
-        )
-        .await;
+    let r = app.try_token("alice", "wrong-password").await;
     assert!(
         !r.error().1.contains("disabled"),
         "a wrong password learns nothing: {}",
