@@ -869,6 +869,17 @@ pub async fn search_track(
     track: &TrackRow,
     search: &SubmissionSearch,
 ) -> ApiResult<(Vec<SubmissionRow>, usize)> {
+    search_rows(submissions::of_track(&state.db, track.id).await?, search)
+}
+
+/// [`search_track`] over a track's submissions already read (newest first).
+///
+/// # Errors
+/// 422 for an overlong text or page 0.
+pub fn search_rows(
+    rows: Vec<SubmissionRow>,
+    search: &SubmissionSearch,
+) -> ApiResult<(Vec<SubmissionRow>, usize)> {
     let q = search.q.trim().to_lowercase();
     if q.chars().count() > 100 {
         return Err(ApiError::Unprocessable(
@@ -879,8 +890,7 @@ pub async fn search_track(
     if page == 0 {
         return Err(ApiError::Unprocessable("page counts from 1".into()));
     }
-    let matching: Vec<_> = submissions::of_track(&state.db, track.id)
-        .await?
+    let matching: Vec<_> = rows
         .into_iter()
         .filter(|s| search.status.is_none_or(|st| s.status == st))
         .filter(|s| {

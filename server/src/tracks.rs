@@ -742,7 +742,8 @@ pub async fn edit_sequence(
 ) -> ApiResult<SequenceRow> {
     check_writable(track)?;
     let mut tx = state.db.begin_write().await?;
-    let mut all = sequences::with_retired(&mut tx, track.id).await?;
+    let old = sequences::with_retired(&mut tx, track.id).await?;
+    let mut all = old.clone();
     let index = all.iter().position(|s| s.slug == slug).ok_or_else(|| {
         ApiError::not_found(&format!("sequence '{slug}' of track '{}'", track.slug))
     })?;
@@ -782,7 +783,6 @@ pub async fn edit_sequence(
         all.insert(usize::try_from(p - 1).unwrap_or(0), moved);
     }
     // Positions 1..n in the new order; only the rows whose values changed are written.
-    let old: Vec<SequenceRow> = sequences::with_retired(&mut tx, track.id).await?;
     for (i, s) in all.iter_mut().enumerate() {
         s.position = i64::try_from(i).unwrap_or(i64::MAX) + 1;
         if old.iter().find(|o| o.id == s.id) != Some(s) {

@@ -100,7 +100,8 @@ async fn index_page(
     Ok((status, render("admin.html", user, ctx)?).into_response())
 }
 
-fn text(f: &HashMap<String, String>, k: &str) -> Option<String> {
+/// A form field, trimmed.
+pub(super) fn text(f: &HashMap<String, String>, k: &str) -> Option<String> {
     f.get(k).map(|v| v.trim().to_owned())
 }
 
@@ -319,7 +320,7 @@ async fn track_page_of(
         })
         .count();
     let all_count = all.len();
-    let (found, matching) = crate::submissions::search_track(state, &t, search).await?;
+    let (found, matching) = crate::submissions::search_rows(all, search)?;
     let page = search.page.unwrap_or(1);
     let pages = matching.div_ceil(crate::submissions::SEARCH_PAGE).max(1);
     let subs: Vec<_> = found

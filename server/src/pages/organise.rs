@@ -11,16 +11,13 @@ use axum::Form;
 use axum::extract::{Path, Query, State};
 use axum::response::IntoResponse;
 
+use super::admin::text;
 use super::{PageResult, PageUser, render, see_other};
 use crate::audit::Actor;
 use crate::error::ApiError;
 use crate::state::AppState;
 use crate::tracks::{SequencePatch, TrackSettings, visible_track};
 use crate::upload::multipart;
-
-fn text(f: &HashMap<String, String>, k: &str) -> Option<String> {
-    f.get(k).map(|v| v.trim().to_owned())
-}
 
 fn flag(f: &HashMap<String, String>, k: &str) -> Result<Option<bool>, ApiError> {
     match f.get(k).map(String::as_str) {
