@@ -42,6 +42,35 @@ pub struct Challenge {
     /// How to submit.
     pub submission: String,
     pub timeline: Vec<TimelineEvent>,
+    #[serde(flatten)]
+    pub accounts: AccountRules,
+}
+
+/// The organiser's rules for accounts and teams.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct AccountRules {
+    /// Registration needs an e-mail address.
+    pub require_email: bool,
+    /// Most members of a team (`null`: no limit).
+    pub max_team_size: Option<u32>,
+    /// A team's new name waits for an organiser's approval.
+    pub approve_team_names: bool,
+}
+
+/// The account rules as stored.
+///
+/// # Errors
+/// Database errors.
+pub async fn account_rules(db: &crate::db::Db) -> ApiResult<AccountRules> {
+    let flag = |v: Option<String>| v.as_deref() == Some("true");
+    Ok(AccountRules {
+        require_email: flag(settings::get(db, &key("require_email")).await?),
+        max_team_size: settings::get(db, &key("max_team_size"))
+            .await?
+            .and_then(|v| v.parse().ok())
+            .filter(|n| *n > 0),
+        approve_team_names: flag(settings::get(db, &key("approve_team_names")).await?),
+    })
 }
 
 /// A change of the challenge: absent fields keep their value; `timeline` replaces the whole
@@ -55,6 +84,10 @@ pub struct ChallengePatch {
     pub evaluation: Option<String>,
     pub submission: Option<String>,
     pub timeline: Option<Vec<TimelineEvent>>,
+    pub require_email: Option<bool>,
+    /// `0` removes the limit.
+    pub max_team_size: Option<u32>,
+    pub approve_team_names: Option<bool>,
 }
 
 const TEXTS: [&str; 4] = ["overview", "rules", "evaluation", "submission"];
@@ -80,6 +113,7 @@ pub async fn get(state: &AppState) -> ApiResult<Challenge> {
         .try_into()
         .map_err(|_| ApiError::internal("four texts"))?;
     Ok(Challenge {
+        accounts: account_rules(&state.db).await?,
         name: settings::get(&state.db, &key("name"))
             .await?
             .filter(|n| !n.is_empty())
@@ -161,6 +195,22 @@ pub async fn update(
             key("timeline"),
             serde_json::to_string(&events).map_err(ApiError::internal)?,
         ));
+    }
+    for (field, value) in [
+        ("require_email", patch.require_email),
+        ("approve_team_names", patch.approve_team_names),
+    ] {
+        if let Some(v) = value {
+            writes.push((key(field), v.to_string()));
+        }
+    }
+    if let Some(n) = patch.max_team_size {
+        if n > 1000 {
+            return Err(ApiError::Unprocessable(
+                "max_team_size must be 1 to 1000 (0: no limit)".into(),
+            ));
+        }
+        writes.push((key("max_team_size"), n.to_string()));
     }
     let mut tx = state.db.begin_write().await?;
     let (mut before, mut after) = (serde_json::Map::new(), serde_json::Map::new());
@@ -264,7 +314,9 @@ pub async fn announce(
         serde_json::json!({"title": new.title.trim(), "body": new.body}),
     );
     audit::record(&mut tx, actor, now, action).await?;
+    crate::notify::announced(state, &mut tx, track.as_ref(), new.title.trim(), &new.body).await?;
     tx.commit().await?;
+    state.mail_ready.notify_one();
     state.boards.bump();
     Ok(Announcement {
         id,

@@ -285,6 +285,18 @@ pub struct ServeConfig {
     /// 12 h idle limit).
     #[arg(long, env = "SLAMBOARD_SESSION_LIFETIME_DAYS", default_value_t = 7)]
     pub session_lifetime_days: u64,
+    /// SMTP server for mail (verification, password reset, notifications):
+    /// `smtp://user:pass@host:587` (STARTTLS; `?tls=none` for a local server without TLS) or
+    /// `smtps://user:pass@host:465` (TLS). Unset: mail is off, and organisers hand out the
+    /// links instead.
+    #[arg(long, env = "SLAMBOARD_SMTP_URL", hide_env_values = true)]
+    pub smtp_url: Option<String>,
+    /// The sender of mail, e.g. `SLAM Challenge <board@example.org>`.
+    #[arg(long, env = "SLAMBOARD_MAIL_FROM")]
+    pub mail_from: Option<String>,
+    /// Registrations per client address and hour (a workshop behind one NAT needs more).
+    #[arg(long, env = "SLAMBOARD_REGISTRATION_LIMIT_PER_HOUR", default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..))]
+    pub registration_limit_per_hour: u32,
 }
 
 impl ServeConfig {
@@ -315,6 +327,9 @@ impl ServeConfig {
             log_format: LogFormat::Text,
             public_url: None,
             session_lifetime_days: 7,
+            smtp_url: None,
+            mail_from: None,
+            registration_limit_per_hour: 10,
         }
     }
 
@@ -328,6 +343,14 @@ impl ServeConfig {
         self.public_url
             .as_ref()
             .map_or_else(|| format!("http://{addr}"), |u| u.origin().to_owned())
+    }
+
+    /// The registration limit per client address.
+    pub fn registration_limit(&self) -> crate::ratelimit::Limit {
+        crate::ratelimit::Limit {
+            max: self.registration_limit_per_hour,
+            ..crate::ratelimit::REGISTER
+        }
     }
 
     /// How to open the database.

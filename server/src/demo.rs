@@ -430,6 +430,7 @@ async fn seed_challenge(state: &AppState, organiser: i64, now: i64) -> ApiResult
                 event(30, "Final submissions"),
                 event(37, "Results and awards at the workshop"),
             ]),
+            ..Default::default()
         },
     )
     .await?;

@@ -20,9 +20,11 @@ pub mod figures;
 pub mod ground_truths;
 pub mod http;
 pub mod leaderboard;
+pub mod mail;
 pub mod markdown;
 pub mod metrics;
 pub mod names;
+pub mod notify;
 pub mod pages;
 pub mod people;
 pub mod queue;
@@ -205,10 +207,23 @@ pub async fn serve_state(
             "removed unfinished uploads left by an earlier stop"
         );
     }
+    state.set_base_url(addr);
     if state.config.demo {
         demo::seed_once(&state, &state.config.base_url(addr)).await?;
     }
     let cancel = CancellationToken::new();
+    let mail = match &state.mailer {
+        Some(m) => {
+            tracing::info!(server = %m.server(), "mail is on");
+            Some(tokio::spawn(mail::run(state.clone(), cancel.clone())))
+        }
+        None => {
+            tracing::info!(
+                "mail is off (no --smtp-url): verification and password-reset links are made by organisers on /admin/people"
+            );
+            None
+        }
+    };
     let notifications = state.spawn_listener(&cancel);
     let worker = state.config.in_process_worker.then(|| {
         let w = Worker::new(state.clone(), format!("serve-{}", std::process::id()));
@@ -237,6 +252,9 @@ pub async fn serve_state(
     }
     if let Some(l) = notifications {
         let _ = l.await;
+    }
+    if let Some(m) = mail {
+        let _ = m.await;
     }
     state.db.close().await;
     tracing::info!("slamboard stopped");

@@ -28,6 +28,12 @@ pub struct AppState {
     pub hashing: Arc<crate::auth::passwords::Hashing>,
     /// Parsed ground truths, for the worker and the trajectory plots.
     pub ground_truths: Arc<crate::ground_truths::GroundTruths>,
+    /// The SMTP server, when mail is on.
+    pub mailer: Option<Arc<crate::mail::Mailer>>,
+    /// Woken when a mail is queued.
+    pub mail_ready: Arc<Notify>,
+    /// The base of absolute links (the public URL, or the listening address once known).
+    base_url: Arc<std::sync::OnceLock<String>>,
     /// The exclusive lock on `DATA_DIR/.lock` of a `serve` or `worker` process, held while
     /// it runs (see [`AppState::lock_data_dir`]).
     data_dir_lock: Arc<std::sync::OnceLock<std::fs::File>>,
@@ -97,7 +103,13 @@ impl AppState {
             .map_err(crate::error::ApiError::Unavailable)?;
         tracing::info!(store = %store.describe(), "file store opened");
         let boards = Arc::new(crate::cache::BoardCache::new(Some(db.clone())));
+        let mailer =
+            crate::mail::Mailer::from_config(config.smtp_url.as_deref(), config.mail_from.as_deref())
+                .map_err(crate::error::ApiError::Unavailable)?;
         Ok(Self {
+            mailer: mailer.map(Arc::new),
+            mail_ready: Arc::new(Notify::new()),
+            base_url: Arc::default(),
             data_dir_lock: Arc::default(),
             listening: Arc::default(),
             limiter: Arc::new(if db.engine() == crate::db::Engine::Postgres {
@@ -172,5 +184,21 @@ impl AppState {
     /// Now, in milliseconds.
     pub fn now(&self) -> i64 {
         self.clock.now_ms()
+    }
+
+    /// Records the listening address as the base of links when no public URL is set.
+    pub fn set_base_url(&self, addr: std::net::SocketAddr) {
+        let _ = self.base_url.set(self.config.base_url(addr));
+    }
+
+    /// The absolute link to `path` (which starts with `/`): on the public URL, or the
+    /// listening address.
+    pub fn link(&self, path: &str) -> String {
+        let base = match (&self.config.public_url, self.base_url.get()) {
+            (Some(u), _) => u.origin().to_owned(),
+            (None, Some(b)) => b.clone(),
+            (None, None) => "http://localhost".to_owned(),
+        };
+        format!("{base}{path}")
     }
 }

@@ -187,6 +187,15 @@ pub enum ChallengeAction {
         submission_file: Option<PathBuf>,
         #[arg(long)]
         timeline_file: Option<PathBuf>,
+        /// Whether registration needs an e-mail address.
+        #[arg(long)]
+        require_email: Option<bool>,
+        /// Most members of a team (0: no limit).
+        #[arg(long)]
+        max_team_size: Option<u32>,
+        /// Whether a team's new name waits for an organiser's approval.
+        #[arg(long)]
+        approve_team_names: Option<bool>,
     },
     /// Post an announcement (its text, Markdown, from a file).
     Announce {
@@ -509,6 +518,9 @@ async fn challenge(
             evaluation_file,
             submission_file,
             timeline_file,
+            require_email,
+            max_team_size,
+            approve_team_names,
         } => {
             let timeline = read(timeline_file)?
                 .map(|t| {
@@ -523,6 +535,9 @@ async fn challenge(
                 evaluation: read(evaluation_file)?,
                 submission: read(submission_file)?,
                 timeline,
+                require_email,
+                max_team_size,
+                approve_team_names,
             };
             let c = crate::challenge::update(
                 state,

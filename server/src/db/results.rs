@@ -236,3 +236,13 @@ pub async fn reports_of(
         fetch_all
     )
 }
+
+/// How many scorings a submission has had (its first is 1).
+pub async fn scoring_count(ex: impl Into<Ex<'_>>, submission: &str) -> Result<i64, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_scalar("SELECT COUNT(*) FROM scorings WHERE submission_id = $1")
+            .bind(submission),
+        fetch_one
+    )
+}

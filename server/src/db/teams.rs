@@ -9,15 +9,28 @@ pub struct TeamRow {
     pub name: String,
     pub invite_code: String,
     pub created_at: i64,
+    /// The member who manages the team (`None` once the last member has left).
+    pub captain_id: Option<i64>,
+    /// A new name waiting for an organiser's approval.
+    pub pending_name: Option<String>,
+}
+
+/// The columns of [`TeamRow`] on `teams t`.
+macro_rules! team_columns {
+    () => {
+        "t.id, t.name, t.invite_code, t.created_at, t.captain_id, t.pending_name"
+    };
 }
 
 /// The team called `name` (case-insensitive).
 pub async fn by_name(ex: impl Into<Ex<'_>>, name: &str) -> Result<Option<TeamRow>, sqlx::Error> {
     dual!(
         ex,
-        sqlx::query_as(
-            "SELECT id, name, invite_code, created_at FROM teams WHERE lower(name) = lower($1)"
-        )
+        sqlx::query_as(concat!(
+            "SELECT ",
+            team_columns!(),
+            " FROM teams t WHERE lower(t.name) = lower($1)"
+        ))
         .bind(name),
         fetch_optional
     )
@@ -27,9 +40,11 @@ pub async fn by_name(ex: impl Into<Ex<'_>>, name: &str) -> Result<Option<TeamRow
 pub async fn by_invite(ex: impl Into<Ex<'_>>, code: &str) -> Result<Option<TeamRow>, sqlx::Error> {
     dual!(
         ex,
-        sqlx::query_as(
-            "SELECT id, name, invite_code, created_at FROM teams WHERE invite_code = $1"
-        )
+        sqlx::query_as(concat!(
+            "SELECT ",
+            team_columns!(),
+            " FROM teams t WHERE t.invite_code = $1"
+        ))
         .bind(code),
         fetch_optional
     )
@@ -74,10 +89,16 @@ pub async fn add_member(
 
 /// The team of a user, if any.
 pub async fn of_user(ex: impl Into<Ex<'_>>, user_id: i64) -> Result<Option<TeamRow>, sqlx::Error> {
-    dual!(ex, sqlx::query_as(
-        "SELECT t.id, t.name, t.invite_code, t.created_at FROM teams t JOIN team_members m ON m.team_id = t.id WHERE m.user_id = $1",
+    dual!(
+        ex,
+        sqlx::query_as(concat!(
+            "SELECT ",
+            team_columns!(),
+            " FROM teams t JOIN team_members m ON m.team_id = t.id WHERE m.user_id = $1"
+        ))
+        .bind(user_id),
+        fetch_optional
     )
-    .bind(user_id), fetch_optional)
 }
 
 /// Usernames of a team's members, in joining order.
@@ -131,7 +152,7 @@ pub async fn search(
 pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<TeamRow>, sqlx::Error> {
     dual!(
         ex,
-        sqlx::query_as("SELECT id, name, invite_code, created_at FROM teams WHERE id = $1")
+        sqlx::query_as(concat!("SELECT ", team_columns!(), " FROM teams t WHERE t.id = $1"))
             .bind(id),
         fetch_optional
     )
@@ -208,5 +229,109 @@ pub async fn disqualification(
         .bind(track_id)
         .bind(team_id),
         fetch_optional
+    )
+}
+
+/// A member of a team.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow, serde::Serialize, utoipa::ToSchema)]
+pub struct Member {
+    #[serde(skip)]
+    pub user_id: i64,
+    pub username: String,
+    pub joined_at: i64,
+}
+
+/// A team's members, in joining order.
+pub async fn members(ex: impl Into<Ex<'_>>, team_id: i64) -> Result<Vec<Member>, sqlx::Error> {
+    dual!(ex, sqlx::query_as("SELECT u.id AS user_id, u.username, m.joined_at FROM users u JOIN team_members m ON m.user_id = u.id WHERE m.team_id = $1 ORDER BY m.joined_at, u.id")
+        .bind(team_id), fetch_all)
+}
+
+/// Takes a user out of their team; false when they were in none.
+pub async fn remove_member(
+    ex: impl Into<Ex<'_>>,
+    team_id: i64,
+    user_id: i64,
+) -> Result<bool, sqlx::Error> {
+    let n = dual!(
+        ex,
+        sqlx::query("DELETE FROM team_members WHERE team_id = $1 AND user_id = $2")
+            .bind(team_id)
+            .bind(user_id),
+        execute
+    )?;
+    Ok(n > 0)
+}
+
+/// Sets the captain (`None`: the team has no members left).
+pub async fn set_captain(
+    ex: impl Into<Ex<'_>>,
+    team_id: i64,
+    user_id: Option<i64>,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE teams SET captain_id = $1 WHERE id = $2")
+            .bind(user_id)
+            .bind(team_id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// Renames a team (any pending name is dropped).
+pub async fn rename(ex: impl Into<Ex<'_>>, team_id: i64, name: &str) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE teams SET name = $1, pending_name = NULL WHERE id = $2")
+            .bind(name)
+            .bind(team_id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// Sets or clears the name awaiting approval.
+pub async fn set_pending_name(
+    ex: impl Into<Ex<'_>>,
+    team_id: i64,
+    name: Option<&str>,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE teams SET pending_name = $1 WHERE id = $2")
+            .bind(name)
+            .bind(team_id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// Replaces the invitation code.
+pub async fn set_invite(
+    ex: impl Into<Ex<'_>>,
+    team_id: i64,
+    code: &str,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE teams SET invite_code = $1 WHERE id = $2")
+            .bind(code)
+            .bind(team_id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// The teams whose new name waits for approval.
+pub async fn pending_renames(ex: impl Into<Ex<'_>>) -> Result<Vec<TeamRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(concat!(
+            "SELECT ",
+            team_columns!(),
+            " FROM teams t WHERE t.pending_name IS NOT NULL ORDER BY t.id"
+        )),
+        fetch_all
     )
 }

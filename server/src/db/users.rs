@@ -12,6 +12,36 @@ pub struct UserRow {
     pub created_at: i64,
     /// When an organiser disabled the account (it cannot sign in; its submissions stay).
     pub disabled_at: Option<i64>,
+    /// The e-mail address, as given (unique whatever its case).
+    pub email: Option<String>,
+    /// When the address was confirmed through a link sent to it (`None` after a change).
+    pub email_verified_at: Option<i64>,
+    /// When the account was deleted (anonymised: `deleted-<id>`, no address or password).
+    pub deleted_at: Option<i64>,
+    /// Mail when one of the team's submissions is scored or fails.
+    pub notify_results: bool,
+    /// Mail 24 h before a track's submissions close.
+    pub notify_deadlines: bool,
+    /// Mail for each announcement.
+    pub notify_announcements: bool,
+    /// The key of the user's unsubscribe links (set at the first opt-in).
+    pub notify_key: Option<String>,
+}
+
+/// The columns of [`UserRow`], for the queries that read one.
+macro_rules! user_columns {
+    () => {
+        "id, username, password_hash, is_organiser, created_at, disabled_at, email, email_verified_at, deleted_at, notify_results, notify_deadlines, notify_announcements, notify_key"
+    };
+}
+
+impl UserRow {
+    /// The address mail may go to: set and verified.
+    pub fn verified_email(&self) -> Option<&str> {
+        self.email
+            .as_deref()
+            .filter(|_| self.email_verified_at.is_some())
+    }
 }
 
 impl std::fmt::Debug for UserRow {
@@ -44,18 +74,24 @@ pub async fn by_name(
     ex: impl Into<Ex<'_>>,
     username: &str,
 ) -> Result<Option<UserRow>, sqlx::Error> {
-    dual!(ex, sqlx::query_as("SELECT id, username, password_hash, is_organiser, created_at, disabled_at FROM users WHERE username = $1")
-        .bind(username), fetch_optional)
+    dual!(
+        ex,
+        sqlx::query_as(concat!(
+            "SELECT ",
+            user_columns!(),
+            " FROM users WHERE username = $1"
+        ))
+        .bind(username),
+        fetch_optional
+    )
 }
 
 /// The user with `id`.
 pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<UserRow>, sqlx::Error> {
     dual!(
         ex,
-        sqlx::query_as(
-            "SELECT id, username, password_hash, is_organiser, created_at, disabled_at FROM users WHERE id = $1",
-        )
-        .bind(id),
+        sqlx::query_as(concat!("SELECT ", user_columns!(), " FROM users WHERE id = $1"))
+            .bind(id),
         fetch_optional
     )
 }
@@ -180,4 +216,132 @@ pub async fn set_password(ex: impl Into<Ex<'_>>, id: i64, hash: &str) -> Result<
         execute
     )?;
     Ok(())
+}
+
+/// The user whose address is `email` (any case).
+pub async fn by_email(
+    ex: impl Into<Ex<'_>>,
+    email: &str,
+) -> Result<Option<UserRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(concat!(
+            "SELECT ",
+            user_columns!(),
+            " FROM users WHERE lower(email) = lower($1)"
+        ))
+        .bind(email),
+        fetch_optional
+    )
+}
+
+/// The user whose unsubscribe links carry `key`.
+pub async fn by_notify_key(
+    ex: impl Into<Ex<'_>>,
+    key: &str,
+) -> Result<Option<UserRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(concat!(
+            "SELECT ",
+            user_columns!(),
+            " FROM users WHERE notify_key = $1"
+        ))
+        .bind(key),
+        fetch_optional
+    )
+}
+
+/// Sets the address (`None` removes it) and whether it is verified (when).
+pub async fn set_email(
+    ex: impl Into<Ex<'_>>,
+    id: i64,
+    email: Option<&str>,
+    verified_at: Option<i64>,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE users SET email = $1, email_verified_at = $2 WHERE id = $3")
+            .bind(email)
+            .bind(verified_at)
+            .bind(id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// Marks the address verified, if it still is `email`; false when it changed since.
+pub async fn verify_email(
+    ex: impl Into<Ex<'_>>,
+    id: i64,
+    email: &str,
+    now: i64,
+) -> Result<bool, sqlx::Error> {
+    let n = dual!(
+        ex,
+        sqlx::query(
+            "UPDATE users SET email_verified_at = $1 WHERE id = $2 AND lower(email) = lower($3)"
+        )
+        .bind(now)
+        .bind(id)
+        .bind(email),
+        execute
+    )?;
+    Ok(n > 0)
+}
+
+/// The notification choices of a user, and the key of their unsubscribe links.
+pub async fn set_notifications(
+    ex: impl Into<Ex<'_>>,
+    id: i64,
+    choice: [bool; 3],
+    key: Option<&str>,
+) -> Result<(), sqlx::Error> {
+    dual!(ex, sqlx::query("UPDATE users SET notify_results = $1, notify_deadlines = $2, notify_announcements = $3, notify_key = COALESCE(notify_key, $4) WHERE id = $5")
+        .bind(choice[0])
+        .bind(choice[1])
+        .bind(choice[2])
+        .bind(key)
+        .bind(id), execute)?;
+    Ok(())
+}
+
+/// Anonymises a user: `deleted-<id>`, no address, an unusable password, no notifications.
+pub async fn anonymise(ex: impl Into<Ex<'_>>, id: i64, now: i64) -> Result<(), sqlx::Error> {
+    dual!(ex, sqlx::query("UPDATE users SET username = $1, password_hash = '!', email = NULL, email_verified_at = NULL, \
+         notify_results = FALSE, notify_deadlines = FALSE, notify_announcements = FALSE, notify_key = NULL, deleted_at = $2 WHERE id = $3")
+        .bind(format!("deleted-{id}"))
+        .bind(now)
+        .bind(id), execute)?;
+    Ok(())
+}
+
+/// Which notification a query asks about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Notice {
+    Results,
+    Deadlines,
+    Announcements,
+}
+
+/// The verified addresses that asked for `notice`, with their unsubscribe keys; only the
+/// members of `team` when given.
+pub async fn subscribers(
+    ex: impl Into<Ex<'_>>,
+    notice: Notice,
+    team: Option<i64>,
+) -> Result<Vec<(String, String)>, sqlx::Error> {
+    let which: i64 = match notice {
+        Notice::Results => 0,
+        Notice::Deadlines => 1,
+        Notice::Announcements => 2,
+    };
+    dual!(ex, sqlx::query_as(
+        "SELECT u.email, u.notify_key FROM users u WHERE \
+         (($2 = 0 AND u.notify_results) OR ($2 = 1 AND u.notify_deadlines) OR ($2 = 2 AND u.notify_announcements)) \
+         AND u.email IS NOT NULL AND u.email_verified_at IS NOT NULL AND u.notify_key IS NOT NULL \
+         AND u.disabled_at IS NULL AND u.deleted_at IS NULL \
+         AND ($1 IS NULL OR EXISTS (SELECT 1 FROM team_members m WHERE m.user_id = u.id AND m.team_id = $1)) ORDER BY u.id")
+        .bind(team)
+        .bind(which), fetch_all)
 }

@@ -574,6 +574,7 @@ const CHALLENGE_FIELDS: &[&str] = &[
     "evaluation",
     "submission",
     "timeline",
+    "max_team_size",
 ];
 
 /// `POST /admin/challenge`: the challenge's name, texts and timeline.
@@ -591,6 +592,20 @@ pub async fn update_challenge(
             evaluation: f.get("evaluation").cloned(),
             submission: f.get("submission").cloned(),
             timeline: f.get("timeline").map(|t| timeline_from(t)).transpose()?,
+            // The account rules' checkboxes are sent only when ticked: the form marks that it
+            // carries them.
+            require_email: f
+                .contains_key("account_rules")
+                .then(|| f.contains_key("require_email")),
+            approve_team_names: f
+                .contains_key("account_rules")
+                .then(|| f.contains_key("approve_team_names")),
+            max_team_size: match text(&f, "max_team_size") {
+                Some(n) => Some(n.parse().map_err(|_| {
+                    ApiError::Unprocessable("max_team_size must be a whole number".into())
+                })?),
+                None => f.contains_key("account_rules").then_some(0),
+            },
         };
         crate::challenge::update(&state, &org, patch).await
     }

@@ -316,8 +316,12 @@ impl Worker {
         // kept in the history and queued again at once, so that modes never meet in a table.
         if scoring.robustness_mode != track.robustness_mode {
             lifecycle::requeue_scored(&mut tx, id, now).await?;
+        } else {
+            let failed = matches!(fin, Final::Failed { .. });
+            crate::notify::scored(&self.state, &mut tx, &sub, &track, failed).await?;
         }
         tx.commit().await?;
+        self.state.mail_ready.notify_one();
         for _ in results.iter().filter(|r| r.status == ResultStatus::Failed) {
             self.state.metrics.failure("sequence");
         }
