@@ -742,10 +742,10 @@ async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices
         b.goto(&format!("{base}/team")).await?;
         b.click("form[action='/team/tokens'] button").await?;
         b.wait_for_text("#new-token", "slb_", Duration::from_secs(10)).await?;
-        let hidden_yes = b.number("const d = document.querySelector('details.confirm'); return d.open ? 1 : 0;").await?;
+        let hidden_yes = b.number("const d = document.querySelector('#tokens details.confirm'); return d.open ? 1 : 0;").await?;
         ensure(hidden_yes == 0.0, "the revoke button is behind a confirm step")?;
-        b.click("details.confirm summary").await?;
-        b.click("details.confirm button.danger").await?;
+        b.click("#tokens details.confirm summary").await?;
+        b.click("#tokens details.confirm button.danger").await?;
         b.wait_for_text("#notice", "Token revoked.", Duration::from_secs(10)).await?;
         // An organiser: "saved", and a rescore that asks and then counts.
         login(b, base, "org", "organiser-password").await?;

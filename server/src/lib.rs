@@ -35,6 +35,7 @@ pub mod sample;
 pub mod state;
 pub mod store;
 pub mod submissions;
+pub mod teamwork;
 pub mod tracks;
 pub mod upload;
 

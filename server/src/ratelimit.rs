@@ -48,6 +48,12 @@ pub const REGISTER: Limit = Limit {
     window_ms: 3_600_000,
     what: "registrations",
 };
+/// Password-reset requests per client: 10 per hour.
+pub const RESET: Limit = Limit {
+    max: 10,
+    window_ms: 3_600_000,
+    what: "password reset requests",
+};
 /// Uploads per team: 20 per minute.
 pub const UPLOAD: Limit = Limit {
     max: 20,

@@ -23,10 +23,14 @@ pub struct RegisterRequest {
     /// An invitation code: joins its team.
     #[serde(default)]
     pub invite: Option<String>,
+    /// An e-mail address (required where the organisers ask for one), verified by a link
+    /// mailed to it.
+    #[serde(default)]
+    pub email: Option<String>,
 }
 
 /// The registration rules, shared by the API and the register page; returns the team name and
-/// its invitation code.
+/// its invitation code (`None`: registered without a team, to join one later).
 ///
 /// # Errors
 /// 403 when registration is closed or the invitation code is wrong, 422 for bad names or
@@ -35,27 +39,38 @@ pub async fn register_user(
     state: &AppState,
     req: &RegisterRequest,
     client: &str,
-) -> ApiResult<(String, String)> {
+) -> ApiResult<Option<(String, String)>> {
     if state.config.registration == Registration::Closed {
         return Err(ApiError::Forbidden("registration is closed".into()));
     }
-    state.limiter.check(ratelimit::REGISTER, client).await?;
+    state
+        .limiter
+        .check(state.config.registration_limit(), client)
+        .await?;
     auth::check_username(&req.username)?;
+    if req.username.to_ascii_lowercase().starts_with("deleted-") {
+        return Err(ApiError::Unprocessable(
+            "usernames starting with 'deleted-' are kept for deleted accounts".into(),
+        ));
+    }
+    let email = match req.email.as_deref().map(str::trim).filter(|e| !e.is_empty()) {
+        Some(e) => Some(crate::auth::email::check_email(e)?),
+        None if crate::challenge::account_rules(&state.db).await?.require_email => {
+            return Err(ApiError::Unprocessable(
+                "an e-mail address is required to register".into(),
+            ));
+        }
+        None => None,
+    };
     let invite = req
         .invite
         .as_deref()
         .map(str::trim)
         .filter(|c| !c.is_empty());
     let asked = req.team.as_deref().map(str::trim).filter(|t| !t.is_empty());
-    let team_name = match (asked, invite) {
-        (Some(t), _) => names::team_name(t)?,
-        (None, Some(_)) => String::new(),
-        (None, None) => {
-            return Err(ApiError::Unprocessable(
-                "give a team name to create a team, or an invitation code to join one".into(),
-            ));
-        }
-    };
+    // Neither a team nor a code: an account without a team, which joins one later.
+    let wants_team = asked.is_some() || invite.is_some();
+    let team_name = asked.map(names::team_name).transpose()?.unwrap_or_default();
     auth::check_password(&req.password, &[&req.username, &team_name])?;
     let team_name = team_name.as_str();
     let hash = auth::hash_password(&state.hashing, req.password.clone()).await?;
@@ -78,11 +93,7 @@ pub async fn register_user(
     // An invitation code decides the team; a team name that is not the code's is a mistake
     // to point out, not to ignore.
     let by_code = match invite {
-        Some(code) => Some(teams::by_invite(&mut tx, code).await?.ok_or_else(|| {
-            ApiError::Forbidden(
-                "this invitation code is not valid; ask your team for its current code".into(),
-            )
-        })?),
+        Some(code) => Some(crate::teamwork::team_of_code(&mut tx, code).await?),
         None => None,
     };
     if let (Some(team), Some(asked)) = (&by_code, asked)
@@ -95,20 +106,27 @@ pub async fn register_user(
     }
     let existing = match by_code {
         Some(team) => Some(team),
-        None => teams::by_name(&mut tx, team_name).await?,
+        None if wants_team => teams::by_name(&mut tx, team_name).await?,
+        None => None,
     };
-    let (team_id, name, invite) = match existing {
+    let team = match existing {
         Some(team) => {
             let given = req.invite.as_deref().unwrap_or_default();
-            if given.is_empty() || !constant_time_eq(given.as_bytes(), team.invite_code.as_bytes())
+            if given.is_empty()
+                || !crate::teamwork::constant_time_eq(
+                    given.trim().as_bytes(),
+                    team.invite_code.as_bytes(),
+                )
             {
                 return Err(ApiError::Forbidden(format!(
                     "team '{}' exists: joining it needs its invitation code",
                     team.name
                 )));
             }
-            (team.id, team.name, team.invite_code)
+            crate::teamwork::check_room(state, &mut tx, &team).await?;
+            Some((team.id, team.name, team.invite_code))
         }
+        None if !wants_team => None,
         None => {
             let existing = teams::names(&mut tx).await?;
             if let Some(other) =
@@ -120,18 +138,32 @@ pub async fn register_user(
             }
             let invite = auth::random_secret("inv_");
             let id = teams::insert(&mut tx, team_name, &invite, now).await?;
-            (id, team_name.to_owned(), invite)
+            Some((id, team_name.to_owned(), invite))
         }
     };
+    if let Some(e) = email.as_deref() {
+        crate::auth::email::ensure_unused(&mut tx, e, 0).await?;
+    }
     let user_id = users::insert(&mut tx, &req.username, &hash, false, now).await?;
-    teams::add_member(&mut tx, team_id, user_id, now).await?;
+    if let Some((team_id, _, _)) = &team {
+        teams::add_member(&mut tx, *team_id, user_id, now).await?;
+        if teams::by_id(&mut tx, *team_id)
+            .await?
+            .is_some_and(|t| t.captain_id.is_none())
+        {
+            teams::set_captain(&mut tx, *team_id, Some(user_id)).await?;
+        }
+    }
+    if let Some(e) = email.as_deref() {
+        users::set_email(&mut tx, user_id, Some(e), None).await?;
+        crate::auth::email::send_verification(state, &mut tx, user_id, &req.username, e).await?;
+    }
     tx.commit().await?;
-    tracing::info!(user = %req.username, team = %name, "user registered");
-    Ok((name, invite))
-}
-
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+    state.mail_ready.notify_one();
+    let team = team.map(|(_, name, invite)| (name, invite));
+    let team_name = team.as_ref().map_or("", |(n, _)| n.as_str());
+    tracing::info!(user = %req.username, team = %team_name, "user registered");
+    Ok(team)
 }
 
 /// `POST /api/v1/tokens` body.
@@ -250,6 +282,7 @@ pub async fn change_password(
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
     users::set_password(&mut tx, user.id, &hash).await?;
+    crate::db::links::end_all(&mut tx, user.id, crate::auth::email::RESET, now).await?;
     let ended = match keep {
         Keep::Session(s) => Ended {
             sessions_ended: sessions::delete_all_but(&mut tx, user.id, s).await?,

@@ -4,6 +4,7 @@
 //! [`Organiser`] and never look at headers themselves.
 
 pub mod accounts;
+pub mod email;
 pub mod passwords;
 pub mod workers;
 

@@ -131,6 +131,8 @@ pub struct UserListRow {
     pub created_at: i64,
     pub team: Option<String>,
     pub submissions: i64,
+    pub email: Option<String>,
+    pub email_verified_at: Option<i64>,
 }
 
 /// `text` as a case-insensitive `LIKE` pattern that matches it anywhere (its `%`, `_` and
@@ -157,7 +159,7 @@ pub async fn search(
 ) -> Result<Vec<UserListRow>, sqlx::Error> {
     dual!(ex, sqlx::query_as(
         "SELECT u.id, u.username, u.is_organiser, u.disabled_at, u.created_at, t.name AS team, \
-         (SELECT COUNT(*) FROM submissions s WHERE s.user_id = u.id) AS submissions \
+         (SELECT COUNT(*) FROM submissions s WHERE s.user_id = u.id) AS submissions, u.email, u.email_verified_at \
          FROM users u LEFT JOIN team_members m ON m.user_id = u.id LEFT JOIN teams t ON t.id = m.team_id \
          WHERE u.id > $1 AND (LOWER(u.username) LIKE $2 ESCAPE '\\' OR LOWER(COALESCE(t.name, '')) LIKE $2 ESCAPE '\\') \
          ORDER BY u.id LIMIT $3",

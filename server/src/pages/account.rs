@@ -10,15 +10,20 @@ use super::{PageResult, PageUser, end_session, render, see_other, start_session}
 use crate::auth::ClientAddr;
 use crate::auth::accounts::{RegisterRequest, authenticate, issue_token, register_user};
 use crate::clock::rfc3339;
-use crate::db::{teams, tokens};
+use crate::db::tokens;
 use crate::state::AppState;
 
-/// `GET /register`.
-pub async fn register_form(user: PageUser) -> PageResult {
+/// `GET /register`, with `?invite=` filled in from an invitation link.
+pub async fn register_form(
+    State(state): State<AppState>,
+    user: PageUser,
+    axum::extract::Query(q): axum::extract::Query<std::collections::HashMap<String, String>>,
+) -> PageResult {
+    let rules = crate::challenge::account_rules(&state.db).await?;
     Ok(render(
         "register.html",
         &user,
-        minijinja::context! { form => minijinja::context! {} },
+        minijinja::context! { form => minijinja::context! { invite => q.get("invite") }, require_email => rules.require_email },
     )?
     .into_response())
 }
@@ -32,6 +37,8 @@ pub struct RegisterForm {
     pub team: String,
     #[serde(default)]
     pub invite: String,
+    #[serde(default)]
+    pub email: String,
 }
 
 /// `POST /register`: creates the user (and team, or joins one), logs in, shows the team page.
@@ -50,6 +57,7 @@ pub async fn register(
         password: f.password,
         team: Some(f.team.clone()),
         invite: Some(f.invite.clone()).filter(|s| !s.is_empty()),
+        email: Some(f.email.clone()).filter(|s| !s.is_empty()),
     };
     match register_user(&state, &req, &client).await {
         Ok(_) => {
@@ -59,7 +67,7 @@ pub async fn register(
         }
         Err(e) => {
             let (status, _) = e.status_and_code();
-            let ctx = minijinja::context! { error => e.public_message(), form => minijinja::context! { username => f.username, team => f.team, invite => f.invite } };
+            let ctx = minijinja::context! { error => e.public_message(), form => minijinja::context! { username => f.username, team => f.team, invite => f.invite, email => f.email } };
             Ok((status, render("register.html", &user, ctx)?).into_response())
         }
     }
@@ -116,18 +124,24 @@ async fn team_page(
     notice: Option<String>,
 ) -> PageResult {
     let u = user.require()?;
-    let members = match &user.team {
-        Some(t) => teams::member_names(&state.db, t.id).await?,
-        None => Vec::new(),
+    let team = match &user.team {
+        Some(t) => Some(crate::teamwork::view(state, t).await?),
+        None => None,
     };
+    let account = crate::auth::email::account(state, u).await?;
     let toks: Vec<_> = tokens::of_user(&state.db, u.id)
         .await?
         .into_iter()
         .map(|t| minijinja::context! { id => t.id, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
         .collect();
+    let invite_link = team
+        .as_ref()
+        .map(|t| state.link(&format!("/join/{}", t.invite)));
     let ctx = minijinja::context! {
-        team => user.team.as_ref().map(|t| minijinja::context! { name => t.name, invite => t.invite_code }),
-        members => members,
+        captain => account.captain,
+        account => account,
+        invite_link => invite_link,
+        team => team,
         tokens => toks,
         new_token => new_token,
         notice => notice,

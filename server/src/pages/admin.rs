@@ -600,12 +600,8 @@ pub async fn update_challenge(
             approve_team_names: f
                 .contains_key("account_rules")
                 .then(|| f.contains_key("approve_team_names")),
-            max_team_size: match text(&f, "max_team_size") {
-                Some(n) => Some(n.parse().map_err(|_| {
-                    ApiError::Unprocessable("max_team_size must be a whole number".into())
-                })?),
-                None => f.contains_key("account_rules").then_some(0),
-            },
+            max_team_size: number::<u32>(&f, "max_team_size")?
+                .or_else(|| f.contains_key("account_rules").then_some(0)),
         };
         crate::challenge::update(&state, &org, patch).await
     }

@@ -10,6 +10,7 @@
 pub mod account;
 pub mod admin;
 pub mod challenge;
+pub mod membership;
 pub mod organise;
 pub mod plots;
 pub mod public;
@@ -669,6 +670,55 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("POST", "/login", false, post(account::login)),
         ("POST", "/logout", false, post(account::logout)),
         ("GET", "/team", false, get(account::team)),
+        ("GET", "/verify/{token}", false, get(membership::verify)),
+        ("GET", "/reset", false, get(membership::reset_form)),
+        ("POST", "/reset", false, post(membership::request_reset)),
+        ("GET", "/reset/{token}", false, get(membership::reset_link_form)),
+        ("POST", "/reset/{token}", false, post(membership::reset)),
+        ("GET", "/join/{code}", false, get(membership::join_page)),
+        ("POST", "/join/{code}", false, post(membership::join)),
+        (
+            "GET",
+            "/unsubscribe/{key}/{what}",
+            false,
+            get(membership::unsubscribe_form),
+        ),
+        (
+            "POST",
+            "/unsubscribe/{key}/{what}",
+            false,
+            post(membership::unsubscribe),
+        ),
+        ("POST", "/account", false, post(membership::update_account)),
+        (
+            "POST",
+            "/account/delete",
+            false,
+            post(membership::delete_account),
+        ),
+        ("POST", "/team/join", false, post(membership::join_form)),
+        ("POST", "/team/leave", false, post(membership::leave)),
+        ("POST", "/team/captain", false, post(membership::transfer_captain)),
+        (
+            "POST",
+            "/team/members/{username}/remove",
+            false,
+            post(membership::remove_member),
+        ),
+        ("POST", "/team/rename", false, post(membership::rename)),
+        ("POST", "/team/invite", false, post(membership::rotate_invite)),
+        (
+            "POST",
+            "/admin/users/{id}/links",
+            false,
+            post(membership::make_link),
+        ),
+        (
+            "POST",
+            "/admin/teams/{id}/name",
+            false,
+            post(membership::review_rename),
+        ),
         ("POST", "/team/tokens", false, post(account::create_token)),
         (
             "POST",

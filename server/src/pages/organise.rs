@@ -226,10 +226,15 @@ pub async fn people(
         .then(|| users.last().map(|u| u.id))
         .flatten();
     let me = user.user.as_ref().map(|u| u.id);
+    let renames: Vec<_> = crate::db::teams::pending_renames(&state.db)
+        .await?
+        .into_iter()
+        .map(|t| minijinja::context! { id => t.id, name => t.name, pending => t.pending_name })
+        .collect();
     Ok(render(
         "people.html",
         &user,
-        minijinja::context! { users => users, teams => teams, q => q.q, next => next, me => me, notice => notice },
+        minijinja::context! { users => users, teams => teams, q => q.q, next => next, me => me, notice => notice, renames => renames, mail_enabled => state.mailer.is_some() },
     )?
     .into_response())
 }

@@ -1,0 +1,500 @@
+//! E-mail addresses and the account links: verification (valid 24 h), password reset
+//! (single use, valid 1 h), the account's own view and settings (address, notifications)
+//! and its deletion.
+//!
+//! A link's secret is shown once (in the mail, or to the organiser who made it) and stored
+//! as its SHA-256. A new link of a kind ends the user's earlier unused ones of that kind;
+//! a password change ends every reset link.
+//!
+//! A reset request answers the same whether or not the account exists or has a verified
+//! address, so it tells nobody which names or addresses are registered.
+
+use serde::{Deserialize, Serialize};
+
+use crate::auth::accounts::Ended;
+use crate::auth::{self, hash_secret, random_secret};
+use crate::db::users::{self, UserRow};
+use crate::db::{Tx, links, sessions, teams, tokens};
+use crate::error::{ApiError, ApiResult};
+use crate::mail::{self, Mail};
+use crate::ratelimit;
+use crate::state::AppState;
+
+/// The purpose of a verification link.
+pub const VERIFY: &str = "verify";
+/// The purpose of a password-reset link.
+pub const RESET: &str = "reset";
+/// How long a verification link works, ms.
+pub const VERIFY_MS: i64 = 24 * 3_600_000;
+/// How long a reset link works, ms.
+pub const RESET_MS: i64 = 3_600_000;
+/// Longest address.
+const MAX_EMAIL: usize = 254;
+
+/// Checks an address: one `@`, no spaces, at most 254 characters, as SMTP takes it.
+///
+/// # Errors
+/// 422 saying what is expected.
+pub fn check_email(text: &str) -> ApiResult<String> {
+    let t = text.trim();
+    let bad = || ApiError::Unprocessable(format!("'{t}' is not an e-mail address"));
+    if t.len() > MAX_EMAIL || t.chars().any(|c| c.is_whitespace() || c.is_control()) {
+        return Err(bad());
+    }
+    let (_, domain) = t.split_once('@').ok_or_else(bad)?;
+    if !domain.contains('.') || domain.starts_with('.') || domain.ends_with('.') {
+        return Err(bad());
+    }
+    t.parse::<lettre::Address>().map_err(|_| bad())?;
+    Ok(t.to_owned())
+}
+
+/// The page a link opens: `/verify/{secret}` or `/reset/{secret}`.
+pub fn link_path(purpose: &str, secret: &str) -> String {
+    format!("/{purpose}/{secret}")
+}
+
+/// A new link (ending the user's unused ones of its purpose); returns its secret.
+async fn new_link(
+    tx: &mut Tx,
+    user_id: i64,
+    purpose: &str,
+    email: Option<&str>,
+    now: i64,
+) -> ApiResult<String> {
+    let secret = random_secret("lnk_");
+    let lifetime = if purpose == VERIFY {
+        VERIFY_MS
+    } else {
+        RESET_MS
+    };
+    links::end_all(&mut *tx, user_id, purpose, now).await?;
+    links::insert(
+        &mut *tx,
+        &hash_secret(&secret),
+        user_id,
+        purpose,
+        email,
+        now,
+        now + lifetime,
+    )
+    .await?;
+    Ok(secret)
+}
+
+/// The challenge's name, for the subject of mails.
+async fn challenge_name(state: &AppState) -> ApiResult<String> {
+    Ok(crate::db::settings::get(&state.db, "challenge_name")
+        .await?
+        .filter(|n| !n.is_empty())
+        .unwrap_or_else(|| crate::challenge::DEFAULT_NAME.to_owned()))
+}
+
+/// Queues the verification mail of `email` for `user` (inside `tx`); nothing when mail is
+/// off (an organiser then makes the link).
+///
+/// # Errors
+/// Database errors.
+pub async fn send_verification(
+    state: &AppState,
+    tx: &mut Tx,
+    user_id: i64,
+    username: &str,
+    email: &str,
+) -> ApiResult<()> {
+    if state.mailer.is_none() {
+        return Ok(());
+    }
+    let secret = new_link(tx, user_id, VERIFY, Some(email), state.now()).await?;
+    let name = challenge_name(state).await?;
+    let body = format!(
+        "Hello {username},\n\nplease confirm that this is your address for {name}: open\n\n{}\n\nThe link works for 24 hours. If you did not give this address, ignore this mail.\n",
+        state.link(&link_path(VERIFY, &secret))
+    );
+    let m = Mail {
+        to: email.to_owned(),
+        subject: format!("{name}: confirm your e-mail address"),
+        body,
+        unsubscribe: None,
+    };
+    mail::queue(state, &mut *tx, &m).await?;
+    Ok(())
+}
+
+/// Takes a link for `purpose`: it must exist, be unused and unexpired; it is used up here
+/// (inside `tx`).
+async fn take_link(tx: &mut Tx, secret: &str, purpose: &str, now: i64) -> ApiResult<links::LinkRow> {
+    let hash = hash_secret(secret);
+    let link = links::get(&mut *tx, &hash)
+        .await?
+        .filter(|l| l.purpose == purpose)
+        .ok_or_else(|| ApiError::NotFound("this link is not valid".into()))?;
+    if link.used_at.is_some() {
+        return Err(ApiError::Gone(
+            "this link was already used or replaced by a newer one".into(),
+        ));
+    }
+    if link.expires_at <= now {
+        return Err(ApiError::Gone("this link has expired: ask for a new one".into()));
+    }
+    if !links::use_link(&mut *tx, &hash, now).await? {
+        return Err(ApiError::Gone("this link was already used".into()));
+    }
+    Ok(link)
+}
+
+/// Verifies an address through its link; returns the address.
+///
+/// # Errors
+/// 404 for an unknown link, 410 for a used or expired one, 409 when the account's address
+/// has changed since the link was sent.
+pub async fn verify(state: &AppState, secret: &str) -> ApiResult<String> {
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    let link = take_link(&mut tx, secret, VERIFY, now).await?;
+    let email = link.email.unwrap_or_default();
+    if !users::verify_email(&mut tx, link.user_id, &email, now).await? {
+        return Err(ApiError::Conflict(
+            "the account's address has changed since this link was sent".into(),
+        ));
+    }
+    tx.commit().await?;
+    Ok(email)
+}
+
+/// `POST /api/v1/account/password-reset` body: a username or an address.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ResetRequest {
+    pub login: String,
+}
+
+/// Sends a reset link to the verified address of the account named (by username or
+/// address), if there is one; the same answer otherwise.
+///
+/// # Errors
+/// 429 over the limit of reset requests per client.
+pub async fn request_reset(state: &AppState, login: &str, client: &str) -> ApiResult<()> {
+    state.limiter.check(ratelimit::RESET, client).await?;
+    let login = login.trim();
+    let user = match users::by_name(&state.db, login).await? {
+        Some(u) => Some(u),
+        None if login.contains('@') => users::by_email(&state.db, login).await?,
+        None => None,
+    };
+    let Some(user) = user.filter(|u| u.disabled_at.is_none() && u.deleted_at.is_none()) else {
+        return Ok(());
+    };
+    let Some(email) = user.verified_email().map(str::to_owned) else {
+        return Ok(());
+    };
+    if state.mailer.is_none() {
+        return Ok(());
+    }
+    let name = challenge_name(state).await?;
+    let mut tx = state.db.begin_write().await?;
+    let secret = new_link(&mut tx, user.id, RESET, None, state.now()).await?;
+    let body = format!(
+        "Hello {},\n\nsomeone (we hope you) asked to reset your password for {name}. To choose a new one, open\n\n{}\n\nThe link works once, for one hour. If you did not ask, ignore this mail: your password stays as it is.\n",
+        user.username,
+        state.link(&link_path(RESET, &secret))
+    );
+    let m = Mail {
+        to: email,
+        subject: format!("{name}: reset your password"),
+        body,
+        unsubscribe: None,
+    };
+    mail::queue(state, &mut tx, &m).await?;
+    tx.commit().await?;
+    state.mail_ready.notify_one();
+    Ok(())
+}
+
+/// `POST /api/v1/account/password-reset/confirm` body.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ResetConfirm {
+    /// The secret of the link (the last part of `/reset/{token}`).
+    pub token: String,
+    pub new_password: String,
+}
+
+/// Sets a new password through a reset link (used up); every session and token of the
+/// account ends.
+///
+/// # Errors
+/// 404 / 410 for an unknown, used or expired link; 422 for a weak password.
+pub async fn reset_password(state: &AppState, confirm: ResetConfirm) -> ApiResult<Ended> {
+    let now = state.now();
+    let user = match links::get(&state.db, &hash_secret(&confirm.token)).await? {
+        Some(l) if l.purpose == RESET => users::by_id(&state.db, l.user_id).await?,
+        _ => None,
+    }
+    .filter(|u| u.disabled_at.is_none() && u.deleted_at.is_none())
+    .ok_or_else(|| ApiError::NotFound("this link is not valid".into()))?;
+    auth::check_password(&confirm.new_password, &[&user.username])?;
+    let hash = auth::hash_password(&state.hashing, confirm.new_password).await?;
+    let mut tx = state.db.begin_write().await?;
+    take_link(&mut tx, &confirm.token, RESET, now).await?;
+    users::set_password(&mut tx, user.id, &hash).await?;
+    let ended = Ended {
+        sessions_ended: sessions::delete_all(&mut tx, user.id).await?,
+        tokens_revoked: tokens::revoke_all(&mut tx, user.id, now).await?,
+    };
+    tx.commit().await?;
+    tracing::info!(user.id = user.id, "password reset through a link");
+    Ok(ended)
+}
+
+/// A link an organiser made, to hand out when mail is off.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct IssuedLink {
+    pub url: String,
+    pub expires_at: String,
+}
+
+/// `POST /api/v1/users/{id}/links` body.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LinkRequest {
+    /// `verify` (the user's address) or `reset` (the password).
+    pub purpose: String,
+}
+
+/// An organiser makes a verification or reset link for a user (recorded in the audit log,
+/// never its secret).
+///
+/// # Errors
+/// 404 for an unknown user; 422 for another purpose, or a verification without an address.
+pub async fn organiser_link(
+    state: &AppState,
+    actor: &crate::audit::Actor,
+    user_id: i64,
+    purpose: &str,
+) -> ApiResult<IssuedLink> {
+    let user = users::by_id(&state.db, user_id)
+        .await?
+        .filter(|u| u.deleted_at.is_none())
+        .ok_or_else(|| ApiError::not_found("user"))?;
+    let email = match purpose {
+        VERIFY => Some(user.email.clone().ok_or_else(|| {
+            ApiError::Unprocessable(format!("{} has no e-mail address to verify", user.username))
+        })?),
+        RESET => None,
+        _ => {
+            return Err(ApiError::Unprocessable(
+                "purpose must be 'verify' or 'reset'".into(),
+            ));
+        }
+    };
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    let secret = new_link(&mut tx, user.id, purpose, email.as_deref(), now).await?;
+    let verb = if purpose == VERIFY {
+        "user.verify_link"
+    } else {
+        "user.reset_link"
+    };
+    let action = crate::audit::Action::new(verb, None, user.username.clone());
+    crate::audit::record(&mut tx, actor, now, action).await?;
+    tx.commit().await?;
+    let lifetime = if purpose == VERIFY { VERIFY_MS } else { RESET_MS };
+    Ok(IssuedLink {
+        url: state.link(&link_path(purpose, &secret)),
+        expires_at: crate::clock::rfc3339(now + lifetime),
+    })
+}
+
+/// Which notifications a user wants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Notifications {
+    /// A submission of the team is scored or fails.
+    pub results: bool,
+    /// A track's submissions close within 24 h.
+    pub deadlines: bool,
+    /// An announcement.
+    pub announcements: bool,
+}
+
+/// The caller's account.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Account {
+    pub username: String,
+    pub email: Option<String>,
+    /// Mail goes only to a verified address.
+    pub email_verified: bool,
+    pub team: Option<String>,
+    /// The caller is their team's captain.
+    pub captain: bool,
+    pub notifications: Notifications,
+    /// Whether this server sends mail (otherwise organisers hand out the links).
+    pub mail_enabled: bool,
+}
+
+/// The account of `user`.
+///
+/// # Errors
+/// Database errors.
+pub async fn account(state: &AppState, user: &UserRow) -> ApiResult<Account> {
+    let team = teams::of_user(&state.db, user.id).await?;
+    Ok(Account {
+        username: user.username.clone(),
+        email: user.email.clone(),
+        email_verified: user.verified_email().is_some(),
+        captain: team.as_ref().is_some_and(|t| t.captain_id == Some(user.id)),
+        team: team.map(|t| t.name),
+        notifications: Notifications {
+            results: user.notify_results,
+            deadlines: user.notify_deadlines,
+            announcements: user.notify_announcements,
+        },
+        mail_enabled: state.mailer.is_some(),
+    })
+}
+
+/// `PATCH /api/v1/account` body: absent fields stay.
+#[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AccountPatch {
+    /// A new address (verified again; `""` removes it).
+    pub email: Option<String>,
+    pub notifications: Option<Notifications>,
+}
+
+/// Changes the caller's address (a verification mail goes to the new one) or notification
+/// choices.
+///
+/// # Errors
+/// 422 for a bad address, 409 for one another account uses.
+pub async fn update_account(
+    state: &AppState,
+    user: &UserRow,
+    patch: AccountPatch,
+) -> ApiResult<Account> {
+    let email = match patch.email.as_deref().map(str::trim) {
+        Some("") => Some(None),
+        Some(e) => Some(Some(check_email(e)?)),
+        None => None,
+    };
+    let mut tx = state.db.begin_write().await?;
+    if let Some(email) = &email {
+        let same = email
+            .as_deref()
+            .zip(user.email.as_deref())
+            .is_some_and(|(a, b)| a.eq_ignore_ascii_case(b));
+        if !same {
+            if let Some(e) = email.as_deref() {
+                ensure_unused(&mut tx, e, user.id).await?;
+            }
+            users::set_email(&mut tx, user.id, email.as_deref(), None).await?;
+            links::end_all(&mut tx, user.id, VERIFY, state.now()).await?;
+            if let Some(e) = email.as_deref() {
+                send_verification(state, &mut tx, user.id, &user.username, e).await?;
+            }
+        }
+    }
+    if let Some(n) = patch.notifications {
+        let key = random_secret("");
+        users::set_notifications(
+            &mut tx,
+            user.id,
+            [n.results, n.deadlines, n.announcements],
+            Some(&key[..32]),
+        )
+        .await?;
+    }
+    tx.commit().await?;
+    state.mail_ready.notify_one();
+    let fresh = users::by_id(&state.db, user.id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("user"))?;
+    account(state, &fresh).await
+}
+
+/// Refuses an address that another account uses.
+///
+/// # Errors
+/// 409.
+pub async fn ensure_unused(tx: &mut Tx, email: &str, user_id: i64) -> ApiResult<()> {
+    match users::by_email(&mut *tx, email).await? {
+        Some(other) if other.id != user_id => Err(ApiError::Conflict(
+            "another account uses this e-mail address".into(),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Turns off one notification of the user whose unsubscribe links carry `key`; returns
+/// their username.
+///
+/// # Errors
+/// 404 for an unknown key or notification.
+pub async fn unsubscribe(state: &AppState, key: &str, notice: &str) -> ApiResult<String> {
+    let notice = crate::notify::notice_by_name(notice)
+        .ok_or_else(|| ApiError::not_found("notification"))?;
+    let user = users::by_notify_key(&state.db, key)
+        .await?
+        .ok_or_else(|| ApiError::NotFound("this link is not valid".into()))?;
+    let mut choice = [
+        user.notify_results,
+        user.notify_deadlines,
+        user.notify_announcements,
+    ];
+    choice[match notice {
+        users::Notice::Results => 0,
+        users::Notice::Deadlines => 1,
+        users::Notice::Announcements => 2,
+    }] = false;
+    users::set_notifications(&state.db, user.id, choice, None).await?;
+    Ok(user.username)
+}
+
+/// `POST /api/v1/account/delete` body: the password, asked again.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AccountDeletion {
+    pub password: String,
+}
+
+/// Deletes the caller's account: it leaves its team (the captaincy passes on), every
+/// session, token and link ends, and the row is anonymised (`deleted-<id>`, no address or
+/// password), so the team's submissions and the audit log keep their references.
+///
+/// # Errors
+/// 401 for a wrong password (under the login limits); 409 for the last organiser.
+pub async fn delete_account(
+    state: &AppState,
+    user: &UserRow,
+    password: String,
+    client: &str,
+) -> ApiResult<()> {
+    state.limiter.check(ratelimit::LOGIN_CLIENT, client).await?;
+    state
+        .limiter
+        .check(ratelimit::LOGIN, &format!("{client}:{}", user.username))
+        .await?;
+    if !auth::verify_password(&state.hashing, password, Some(user.password_hash.clone())).await? {
+        return Err(ApiError::Unauthorized("the password is wrong".into()));
+    }
+    let now = state.now();
+    let mut tx = state.db.begin_write().await?;
+    if user.is_organiser && users::organiser_count(&mut tx).await? <= 1 {
+        return Err(ApiError::Conflict(
+            "the last organiser cannot delete their account; make another organiser first".into(),
+        ));
+    }
+    if let Some(team) = teams::of_user(&mut tx, user.id).await? {
+        crate::teamwork::leave_in(&mut tx, &team, user.id).await?;
+    }
+    sessions::delete_all(&mut tx, user.id).await?;
+    tokens::revoke_all(&mut tx, user.id, now).await?;
+    for purpose in [VERIFY, RESET] {
+        links::end_all(&mut tx, user.id, purpose, now).await?;
+    }
+    users::anonymise(&mut tx, user.id, now).await?;
+    tx.commit().await?;
+    tracing::info!(user.id = user.id, "account deleted (anonymised)");
+    Ok(())
+}
