@@ -239,7 +239,8 @@ async fn checked_name(tx: &mut Tx, team: &TeamRow, asked: &str) -> ApiResult<Str
         .into_iter()
         .filter(|n| n != &team.name)
         .collect();
-    if let Some(other) = names::confusable_with(&name, others.iter().map(String::as_str)) {
+    let same = others.iter().find(|o| o.to_lowercase() == name.to_lowercase());
+    if let Some(other) = same.map(String::as_str).or_else(|| names::confusable_with(&name, others.iter().map(String::as_str))) {
         return Err(ApiError::Conflict(format!(
             "'{name}' is, or looks too much like, the existing team '{other}'; choose another name"
         )));

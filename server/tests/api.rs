@@ -5,6 +5,7 @@
 mod accounts;
 mod common;
 mod organiser;
+mod teams;
 
 use std::sync::Arc;
 use std::time::Duration;

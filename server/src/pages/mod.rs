@@ -120,6 +120,10 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/error.html"),
             ),
             (
+                "account_link.html",
+                include_str!("../../../web/templates/account_link.html"),
+            ),
+            (
                 "docs.html",
                 include_str!("../../../web/templates/docs.html"),
             ),

@@ -541,3 +541,177 @@ pub fn zip_with(entries: &[(&str, &[u8])], method: zip::CompressionMethod) -> Ve
     }
     zip.finish().expect("zip").into_inner()
 }
+
+/// A real SMTP server (Python's aiosmtpd) for this test process, started at first use: each
+/// mail it takes is written, decoded, as a JSON file in its directory. The Python comes from
+/// `SLAMBOARD_TEST_SMTP_PYTHON` (`.ci/run` sets it), else `python3`; without aiosmtpd the
+/// mail tests fail, never skip. It stops when this process ends (its stdin closes).
+pub struct Smtp {
+    pub port: u16,
+    pub dir: tempfile::TempDir,
+    _child: std::sync::Mutex<std::process::Child>,
+}
+
+const SMTP_SERVER: &str = r#"
+import email, email.policy, json, os, sys, uuid
+from aiosmtpd.controller import Controller
+
+class Store:
+    async def handle_DATA(self, server, session, envelope):
+        m = email.message_from_bytes(envelope.content, policy=email.policy.default)
+        part = m.get_body(preferencelist=("plain",))
+        rec = {"to": envelope.rcpt_tos, "from": envelope.mail_from, "subject": str(m["subject"]),
+               "body": part.get_content() if part else "", "headers": {k: str(v) for k, v in m.items()}}
+        name = os.path.join(sys.argv[1], uuid.uuid4().hex)
+        with open(name + ".tmp", "w") as f:
+            json.dump(rec, f)
+        os.rename(name + ".tmp", name + ".json")
+        return "250 OK"
+
+c = Controller(Store(), hostname="127.0.0.1", port=int(sys.argv[2]))
+c.start()
+print("ready", flush=True)
+sys.stdin.read()
+c.stop()
+"#;
+
+/// One mail as the SMTP server took it.
+#[derive(Debug, Clone)]
+pub struct Mail {
+    pub to: Vec<String>,
+    pub from: String,
+    pub subject: String,
+    pub body: String,
+    pub headers: serde_json::Map<String, Value>,
+}
+
+impl Mail {
+    /// The first link in the body that starts with `base` + `path_prefix`, as its path.
+    pub fn link(&self, path_prefix: &str) -> Option<String> {
+        self.body.split_whitespace().find_map(|w| {
+            let at = w.find(path_prefix)?;
+            w.starts_with("http").then(|| w[at..].to_owned())
+        })
+    }
+}
+
+pub fn smtp() -> &'static Smtp {
+    static SMTP: std::sync::OnceLock<Smtp> = std::sync::OnceLock::new();
+    SMTP.get_or_init(|| {
+        use std::io::BufRead;
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free port")
+            .port();
+        let dir = tempfile::tempdir().expect("mail dir");
+        let python =
+            std::env::var("SLAMBOARD_TEST_SMTP_PYTHON").unwrap_or_else(|_| "python3".into());
+        let mut child = std::process::Command::new(&python)
+            .arg("-c")
+            .arg(SMTP_SERVER)
+            .arg(dir.path())
+            .arg(port.to_string())
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start the SMTP test server with {python}: {e}"));
+        let mut line = String::new();
+        let stdout = child.stdout.take().expect("stdout");
+        std::io::BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("read");
+        assert_eq!(
+            line.trim(),
+            "ready",
+            "the SMTP test server did not start (is aiosmtpd installed for {python}?)"
+        );
+        Smtp {
+            port,
+            dir,
+            _child: std::sync::Mutex::new(child),
+        }
+    })
+}
+
+impl Smtp {
+    /// The `--smtp-url` of this server.
+    pub fn url(&self) -> String {
+        format!("smtp://127.0.0.1:{}?tls=none", self.port)
+    }
+
+    /// Every mail that arrived for `to`, in no particular order.
+    pub fn mails_to(&self, to: &str) -> Vec<Mail> {
+        let mut out = Vec::new();
+        for entry in std::fs::read_dir(self.dir.path()).expect("mail dir") {
+            let path = entry.expect("entry").path();
+            if path.extension().and_then(|e| e.to_str()) != Some("json") {
+                continue;
+            }
+            let v: Value =
+                serde_json::from_slice(&std::fs::read(&path).expect("mail")).expect("json");
+            let rcpt: Vec<String> = v["to"]
+                .as_array()
+                .expect("to")
+                .iter()
+                .filter_map(|t| t.as_str().map(str::to_owned))
+                .collect();
+            if rcpt.iter().any(|r| r.eq_ignore_ascii_case(to)) {
+                out.push(Mail {
+                    to: rcpt,
+                    from: v["from"].as_str().unwrap_or_default().to_owned(),
+                    subject: v["subject"].as_str().unwrap_or_default().to_owned(),
+                    body: v["body"].as_str().unwrap_or_default().to_owned(),
+                    headers: v["headers"].as_object().cloned().unwrap_or_default(),
+                });
+            }
+        }
+        out
+    }
+}
+
+impl TestApp {
+    /// An app whose mail goes to the test SMTP server.
+    pub async fn with_mail() -> Self {
+        let url = smtp().url();
+        Self::with_config(|c| {
+            c.smtp_url = Some(url);
+            c.mail_from = Some("SLAM Board <board@example.org>".into());
+        })
+        .await
+    }
+
+    /// Sends the queued mail now (what the server's sender does every few seconds); returns
+    /// how many the SMTP server took.
+    pub async fn send_mail(&self) -> usize {
+        slamboard_server::mail::send_due(&self.state)
+            .await
+            .expect("mail sent")
+    }
+}
+
+impl TestApp {
+    /// A form post to a page, with a session cookie when given.
+    pub async fn post_form(&self, path: &str, cookie: Option<&str>, body: &str) -> Reply {
+        let mut headers = Vec::new();
+        if let Some(c) = cookie {
+            headers.push(("cookie", c.to_owned()));
+        }
+        self.with_headers(
+            "POST",
+            path,
+            &headers,
+            Some("application/x-www-form-urlencoded"),
+            body.as_bytes().to_vec(),
+        )
+        .await
+    }
+
+    /// Registers `user` through the API with these extra fields; returns the reply.
+    pub async fn register(&self, user: &str, extra: Value) -> Reply {
+        let mut body = serde_json::json!({"username": user, "password": "a-long-password"});
+        if let (Some(b), Some(e)) = (body.as_object_mut(), extra.as_object()) {
+            b.extend(e.clone());
+        }
+        self.json("POST", "/api/v1/register", None, body).await
+    }
+}
