@@ -244,12 +244,20 @@ mod tests {
             transport_url("smtps://mail.example.org").as_deref(),
             Ok("smtps://mail.example.org")
         );
-        for bad in ["http://x", "mail.example.org", "smtp://x?tls=maybe", "smtps://x?tls=none"] {
+        for bad in [
+            "http://x",
+            "mail.example.org",
+            "smtp://x?tls=maybe",
+            "smtps://x?tls=none",
+        ] {
             assert!(transport_url(bad).is_err(), "{bad}");
         }
-        let m = Mailer::from_config(Some("smtp://u:secret@mail.example.org"), Some("Board <b@example.org>"))
-            .expect("valid")
-            .expect("on");
+        let m = Mailer::from_config(
+            Some("smtp://u:secret@mail.example.org"),
+            Some("Board <b@example.org>"),
+        )
+        .expect("valid")
+        .expect("on");
         assert_eq!(m.server(), "smtp://mail.example.org");
         assert!(Mailer::from_config(Some("smtp://x"), None).is_err());
         assert!(Mailer::from_config(None, None).expect("off").is_none());

@@ -83,7 +83,9 @@ pub async fn scored(
     track: &TrackRow,
     failed: bool,
 ) -> ApiResult<()> {
-    if state.mailer.is_none() || crate::db::results::scoring_count(&mut *tx, &submission.id).await? != 1 {
+    if state.mailer.is_none()
+        || crate::db::results::scoring_count(&mut *tx, &submission.id).await? != 1
+    {
         return Ok(());
     }
     let short = &submission.id[..submission.id.len().min(8)];

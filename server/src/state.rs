@@ -103,9 +103,11 @@ impl AppState {
             .map_err(crate::error::ApiError::Unavailable)?;
         tracing::info!(store = %store.describe(), "file store opened");
         let boards = Arc::new(crate::cache::BoardCache::new(Some(db.clone())));
-        let mailer =
-            crate::mail::Mailer::from_config(config.smtp_url.as_deref(), config.mail_from.as_deref())
-                .map_err(crate::error::ApiError::Unavailable)?;
+        let mailer = crate::mail::Mailer::from_config(
+            config.smtp_url.as_deref(),
+            config.mail_from.as_deref(),
+        )
+        .map_err(crate::error::ApiError::Unavailable)?;
         Ok(Self {
             mailer: mailer.map(Arc::new),
             mail_ready: Arc::new(Notify::new()),

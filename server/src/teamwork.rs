@@ -12,9 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::audit::{self, Action, Actor};
 use crate::auth::{self, TeamMember};
+use crate::db::Tx;
 use crate::db::teams::{self, Member, TeamRow};
 use crate::db::users::UserRow;
-use crate::db::Tx;
 use crate::error::{ApiError, ApiResult};
 use crate::names;
 use crate::state::AppState;
@@ -86,7 +86,10 @@ pub async fn team_of_code(tx: &mut Tx, code: &str) -> ApiResult<TeamRow> {
 /// # Errors
 /// 409 naming the limit.
 pub async fn check_room(state: &AppState, tx: &mut Tx, team: &TeamRow) -> ApiResult<()> {
-    let Some(max) = crate::challenge::account_rules(&state.db).await?.max_team_size else {
+    let Some(max) = crate::challenge::account_rules(&state.db)
+        .await?
+        .max_team_size
+    else {
         return Ok(());
     };
     let n = teams::members(&mut *tx, team.id).await?.len();
@@ -239,8 +242,13 @@ async fn checked_name(tx: &mut Tx, team: &TeamRow, asked: &str) -> ApiResult<Str
         .into_iter()
         .filter(|n| n != &team.name)
         .collect();
-    let same = others.iter().find(|o| o.to_lowercase() == name.to_lowercase());
-    if let Some(other) = same.map(String::as_str).or_else(|| names::confusable_with(&name, others.iter().map(String::as_str))) {
+    let same = others
+        .iter()
+        .find(|o| o.to_lowercase() == name.to_lowercase());
+    if let Some(other) = same
+        .map(String::as_str)
+        .or_else(|| names::confusable_with(&name, others.iter().map(String::as_str)))
+    {
         return Err(ApiError::Conflict(format!(
             "'{name}' is, or looks too much like, the existing team '{other}'; choose another name"
         )));
@@ -306,7 +314,11 @@ pub async fn review_rename(
         teams::set_pending_name(&mut tx, team.id, None).await?;
         team.name.clone()
     };
-    let verb = if approve { "team.rename" } else { "team.rename_refused" };
+    let verb = if approve {
+        "team.rename"
+    } else {
+        "team.rename_refused"
+    };
     let action = Action::new(verb, None, team.name.clone()).change(
         serde_json::json!({"name": team.name}),
         serde_json::json!({"name": name, "asked": pending}),

@@ -2849,9 +2849,11 @@ async fn an_invitation_code_decides_the_team_and_a_different_team_name_is_explai
     let r = reg(json!({"username": "erin", "password": "a-long-password", "invite": "inv_wrong"}))
         .await;
     assert_eq!(r.status, StatusCode::FORBIDDEN);
+    // Neither: an account without a team, which joins one later (teams::).
     let r = reg(json!({"username": "frank", "password": "a-long-password"})).await;
-    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
-    assert!(r.error().1.contains("team name") && r.error().1.contains("invitation code"));
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    assert_eq!(r.json()["team"], Value::Null);
+    assert_eq!(app.count("teams").await, 1, "no team was created");
 }
 
 #[tokio::test]

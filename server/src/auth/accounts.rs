@@ -53,9 +53,17 @@ pub async fn register_user(
             "usernames starting with 'deleted-' are kept for deleted accounts".into(),
         ));
     }
-    let email = match req.email.as_deref().map(str::trim).filter(|e| !e.is_empty()) {
+    let email = match req
+        .email
+        .as_deref()
+        .map(str::trim)
+        .filter(|e| !e.is_empty())
+    {
         Some(e) => Some(crate::auth::email::check_email(e)?),
-        None if crate::challenge::account_rules(&state.db).await?.require_email => {
+        None if crate::challenge::account_rules(&state.db)
+            .await?
+            .require_email =>
+        {
             return Err(ApiError::Unprocessable(
                 "an e-mail address is required to register".into(),
             ));

@@ -123,7 +123,12 @@ pub async fn send_verification(
 
 /// Takes a link for `purpose`: it must exist, be unused and unexpired; it is used up here
 /// (inside `tx`).
-async fn take_link(tx: &mut Tx, secret: &str, purpose: &str, now: i64) -> ApiResult<links::LinkRow> {
+async fn take_link(
+    tx: &mut Tx,
+    secret: &str,
+    purpose: &str,
+    now: i64,
+) -> ApiResult<links::LinkRow> {
     let hash = hash_secret(secret);
     let link = links::get(&mut *tx, &hash)
         .await?
@@ -135,7 +140,9 @@ async fn take_link(tx: &mut Tx, secret: &str, purpose: &str, now: i64) -> ApiRes
         ));
     }
     if link.expires_at <= now {
-        return Err(ApiError::Gone("this link has expired: ask for a new one".into()));
+        return Err(ApiError::Gone(
+            "this link has expired: ask for a new one".into(),
+        ));
     }
     if !links::use_link(&mut *tx, &hash, now).await? {
         return Err(ApiError::Gone("this link was already used".into()));
@@ -299,7 +306,11 @@ pub async fn organiser_link(
     let action = crate::audit::Action::new(verb, None, user.username.clone());
     crate::audit::record(&mut tx, actor, now, action).await?;
     tx.commit().await?;
-    let lifetime = if purpose == VERIFY { VERIFY_MS } else { RESET_MS };
+    let lifetime = if purpose == VERIFY {
+        VERIFY_MS
+    } else {
+        RESET_MS
+    };
     Ok(IssuedLink {
         url: state.link(&link_path(purpose, &secret)),
         expires_at: crate::clock::rfc3339(now + lifetime),
@@ -432,8 +443,8 @@ pub async fn ensure_unused(tx: &mut Tx, email: &str, user_id: i64) -> ApiResult<
 /// # Errors
 /// 404 for an unknown key or notification.
 pub async fn unsubscribe(state: &AppState, key: &str, notice: &str) -> ApiResult<String> {
-    let notice = crate::notify::notice_by_name(notice)
-        .ok_or_else(|| ApiError::not_found("notification"))?;
+    let notice =
+        crate::notify::notice_by_name(notice).ok_or_else(|| ApiError::not_found("notification"))?;
     let user = users::by_notify_key(&state.db, key)
         .await?
         .ok_or_else(|| ApiError::NotFound("this link is not valid".into()))?;

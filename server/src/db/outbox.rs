@@ -78,22 +78,36 @@ pub async fn failed(
     match retry_at {
         Some(at) => dual!(
             ex,
-            sqlx::query("UPDATE mail_outbox SET next_attempt_at = $1, last_error = $2 WHERE id = $3")
-                .bind(at)
-                .bind(error)
-                .bind(id),
+            sqlx::query(
+                "UPDATE mail_outbox SET next_attempt_at = $1, last_error = $2 WHERE id = $3"
+            )
+            .bind(at)
+            .bind(error)
+            .bind(id),
             execute
         )?,
-        None => dual!(ex, sqlx::query("UPDATE mail_outbox SET sent_at = -1, body = '', last_error = $1 WHERE id = $2")
+        None => dual!(
+            ex,
+            sqlx::query(
+                "UPDATE mail_outbox SET sent_at = -1, body = '', last_error = $1 WHERE id = $2"
+            )
             .bind(error)
-            .bind(id), execute)?,
+            .bind(id),
+            execute
+        )?,
     };
     Ok(())
 }
 
 /// How many mails wait, and how many were given up.
 pub async fn counts(ex: impl Into<Ex<'_>>) -> Result<(i64, i64), sqlx::Error> {
-    dual!(ex, sqlx::query_as("SELECT COUNT(*) FILTER (WHERE sent_at IS NULL), COUNT(*) FILTER (WHERE sent_at = -1) FROM mail_outbox"), fetch_one)
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT COUNT(*) FILTER (WHERE sent_at IS NULL), COUNT(*) FILTER (WHERE sent_at = -1) FROM mail_outbox"
+        ),
+        fetch_one
+    )
 }
 
 /// Records that the reminder of a track's deadline is queued; false when it already was.

@@ -152,8 +152,12 @@ pub async fn search(
 pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<TeamRow>, sqlx::Error> {
     dual!(
         ex,
-        sqlx::query_as(concat!("SELECT ", team_columns!(), " FROM teams t WHERE t.id = $1"))
-            .bind(id),
+        sqlx::query_as(concat!(
+            "SELECT ",
+            team_columns!(),
+            " FROM teams t WHERE t.id = $1"
+        ))
+        .bind(id),
         fetch_optional
     )
 }

@@ -90,8 +90,12 @@ pub async fn by_name(
 pub async fn by_id(ex: impl Into<Ex<'_>>, id: i64) -> Result<Option<UserRow>, sqlx::Error> {
     dual!(
         ex,
-        sqlx::query_as(concat!("SELECT ", user_columns!(), " FROM users WHERE id = $1"))
-            .bind(id),
+        sqlx::query_as(concat!(
+            "SELECT ",
+            user_columns!(),
+            " FROM users WHERE id = $1"
+        ))
+        .bind(id),
         fetch_optional
     )
 }
@@ -221,10 +225,7 @@ pub async fn set_password(ex: impl Into<Ex<'_>>, id: i64, hash: &str) -> Result<
 }
 
 /// The user whose address is `email` (any case).
-pub async fn by_email(
-    ex: impl Into<Ex<'_>>,
-    email: &str,
-) -> Result<Option<UserRow>, sqlx::Error> {
+pub async fn by_email(ex: impl Into<Ex<'_>>, email: &str) -> Result<Option<UserRow>, sqlx::Error> {
     dual!(
         ex,
         sqlx::query_as(concat!(
@@ -343,7 +344,7 @@ pub async fn subscribers(
          (($2 = 0 AND u.notify_results) OR ($2 = 1 AND u.notify_deadlines) OR ($2 = 2 AND u.notify_announcements)) \
          AND u.email IS NOT NULL AND u.email_verified_at IS NOT NULL AND u.notify_key IS NOT NULL \
          AND u.disabled_at IS NULL AND u.deleted_at IS NULL \
-         AND ($1 IS NULL OR EXISTS (SELECT 1 FROM team_members m WHERE m.user_id = u.id AND m.team_id = $1)) ORDER BY u.id")
+         AND (CAST($1 AS BIGINT) IS NULL OR EXISTS (SELECT 1 FROM team_members m WHERE m.user_id = u.id AND m.team_id = $1)) ORDER BY u.id")
         .bind(team)
         .bind(which), fetch_all)
 }

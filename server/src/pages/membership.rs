@@ -60,7 +60,13 @@ pub async fn verify(
     let outcome = email::verify(&state, &token)
         .await
         .map(|e| format!("Your address {e} is confirmed."));
-    link_page(&user, "E-mail address", outcome, None, &[("/team", "Your account")])
+    link_page(
+        &user,
+        "E-mail address",
+        outcome,
+        None,
+        &[("/team", "Your account")],
+    )
 }
 
 /// `GET /reset`: asks for the username or address.
@@ -70,7 +76,13 @@ pub async fn reset_form(user: PageUser) -> PageResult {
         "Send me a reset link",
         &[("login", "Username or e-mail address", "text", "username")],
     );
-    link_page(&user, "Reset your password", Ok(String::new()), Some(f), &[])
+    link_page(
+        &user,
+        "Reset your password",
+        Ok(String::new()),
+        Some(f),
+        &[],
+    )
 }
 
 /// `POST /reset`: mails a link when an account with a verified address matches (the same
@@ -84,7 +96,13 @@ pub async fn request_reset(
     let outcome = email::request_reset(&state, &field(&f, "login"), &client)
         .await
         .map(|()| format!("{}.", capitalised(crate::routes::accounts::RESET_ANSWER)));
-    link_page(&user, "Reset your password", outcome, None, &[("/login", "Log in")])
+    link_page(
+        &user,
+        "Reset your password",
+        outcome,
+        None,
+        &[("/login", "Log in")],
+    )
 }
 
 fn capitalised(text: &str) -> String {
@@ -106,7 +124,13 @@ pub async fn reset_link_form(user: PageUser, Path(token): Path<String>) -> PageR
             "new-password",
         )],
     );
-    link_page(&user, "Choose a new password", Ok(String::new()), Some(f), &[])
+    link_page(
+        &user,
+        "Choose a new password",
+        Ok(String::new()),
+        Some(f),
+        &[],
+    )
 }
 
 /// `POST /reset/{token}`: sets the password; every session and token of the account ends.
@@ -120,10 +144,16 @@ pub async fn reset(
         token,
         new_password: f.get("new_password").cloned().unwrap_or_default(),
     };
-    let outcome = email::reset_password(&state, confirm)
-        .await
-        .map(|_| "Your password is changed; every session and API token of the account has ended.".to_owned());
-    link_page(&user, "Choose a new password", outcome, None, &[("/login", "Log in")])
+    let outcome = email::reset_password(&state, confirm).await.map(|_| {
+        "Your password is changed; every session and API token of the account has ended.".to_owned()
+    });
+    link_page(
+        &user,
+        "Choose a new password",
+        outcome,
+        None,
+        &[("/login", "Log in")],
+    )
 }
 
 /// `GET /join/{code}`: an invitation. Signed in without a team: a button joins; signed out:
@@ -147,9 +177,15 @@ pub async fn join_page(
             link_page(
                 &user,
                 &title,
-                Ok(format!("Register to join team {}, or log in first and open this link again.", team.name)),
+                Ok(format!(
+                    "Register to join team {}, or log in first and open this link again.",
+                    team.name
+                )),
                 None,
-                &[(&register, "Register with this invitation"), ("/login", "Log in")],
+                &[
+                    (&register, "Register with this invitation"),
+                    ("/login", "Log in"),
+                ],
             )
         }
         (Some(_), Some(mine)) => link_page(
@@ -201,7 +237,10 @@ pub async fn join_form(
 
 /// `GET /unsubscribe/{key}/{what}`: a button that turns the notification off (a mail
 /// scanner's visit changes nothing).
-pub async fn unsubscribe_form(user: PageUser, Path((key, what)): Path<(String, String)>) -> PageResult {
+pub async fn unsubscribe_form(
+    user: PageUser,
+    Path((key, what)): Path<(String, String)>,
+) -> PageResult {
     if crate::notify::notice_by_name(&what).is_none() {
         return Err(ApiError::not_found("notification").into());
     }
@@ -221,10 +260,16 @@ pub async fn unsubscribe(
     user: PageUser,
     Path((key, what)): Path<(String, String)>,
 ) -> PageResult {
-    let outcome = email::unsubscribe(&state, &key, &what)
-        .await
-        .map(|_| format!("The {what} notifications are off. Your account page turns them on again."));
-    link_page(&user, "Notifications", outcome, None, &[("/team", "Your account")])
+    let outcome = email::unsubscribe(&state, &key, &what).await.map(|_| {
+        format!("The {what} notifications are off. Your account page turns them on again.")
+    });
+    link_page(
+        &user,
+        "Notifications",
+        outcome,
+        None,
+        &[("/team", "Your account")],
+    )
 }
 
 /// `POST /account` (`email`, the `notify_*` checkboxes): the address and notifications.

@@ -677,7 +677,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("GET", "/verify/{token}", false, get(membership::verify)),
         ("GET", "/reset", false, get(membership::reset_form)),
         ("POST", "/reset", false, post(membership::request_reset)),
-        ("GET", "/reset/{token}", false, get(membership::reset_link_form)),
+        (
+            "GET",
+            "/reset/{token}",
+            false,
+            get(membership::reset_link_form),
+        ),
         ("POST", "/reset/{token}", false, post(membership::reset)),
         ("GET", "/join/{code}", false, get(membership::join_page)),
         ("POST", "/join/{code}", false, post(membership::join)),
@@ -702,7 +707,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("POST", "/team/join", false, post(membership::join_form)),
         ("POST", "/team/leave", false, post(membership::leave)),
-        ("POST", "/team/captain", false, post(membership::transfer_captain)),
+        (
+            "POST",
+            "/team/captain",
+            false,
+            post(membership::transfer_captain),
+        ),
         (
             "POST",
             "/team/members/{username}/remove",
@@ -710,7 +720,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             post(membership::remove_member),
         ),
         ("POST", "/team/rename", false, post(membership::rename)),
-        ("POST", "/team/invite", false, post(membership::rotate_invite)),
+        (
+            "POST",
+            "/team/invite",
+            false,
+            post(membership::rotate_invite),
+        ),
         (
             "POST",
             "/admin/users/{id}/links",

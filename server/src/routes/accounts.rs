@@ -6,17 +6,17 @@ use axum::http::StatusCode;
 use serde::Serialize;
 
 use crate::auth::ClientAddr;
+use crate::auth::CurrentUser;
 use crate::auth::TeamMember;
 use crate::auth::accounts::{
     RegisterRequest, TokenRequest, authenticate, issue_token, register_user,
 };
-use crate::auth::CurrentUser;
 use crate::auth::email::{self, Account, AccountDeletion, AccountPatch, IssuedLink};
 use crate::db::{teams, tokens};
-use crate::teamwork::{self, TeamView};
 use crate::error::{ApiError, ApiResult};
 use crate::routes::JsonBody;
 use crate::state::AppState;
+use crate::teamwork::{self, TeamView};
 
 /// A new account: its user, its team and the team's invitation code (both `null` for an
 /// account registered without a team).
@@ -232,7 +232,9 @@ pub struct Left {
 /// `POST /api/v1/team/leave`.
 pub async fn leave(State(state): State<AppState>, who: TeamMember) -> ApiResult<Json<Left>> {
     teamwork::leave(&state, &who).await?;
-    Ok(Json(Left { team: who.team.name }))
+    Ok(Json(Left {
+        team: who.team.name,
+    }))
 }
 
 /// The caller's team read again, after a change.

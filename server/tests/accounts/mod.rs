@@ -187,8 +187,10 @@ async fn an_address_is_confirmed_by_its_mailed_link_once_and_a_changed_one_again
     // The link's secret is stored only as its hash, and the sent mail's body is cleared.
     let secret = link.trim_start_matches("/verify/");
     assert_eq!(
-        app.scalar(&format!("SELECT COUNT(*) FROM account_links WHERE token_hash = '{secret}'"))
-            .await,
+        app.scalar(&format!(
+            "SELECT COUNT(*) FROM account_links WHERE token_hash = '{secret}'"
+        ))
+        .await,
         0
     );
     assert_eq!(
@@ -198,14 +200,23 @@ async fn an_address_is_confirmed_by_its_mailed_link_once_and_a_changed_one_again
     );
     let page = app.get(&link, None).await;
     assert_eq!(page.status, StatusCode::OK);
-    assert!(page.text().contains("vera@example.org is confirmed"), "{}", page.text());
+    assert!(
+        page.text().contains("vera@example.org is confirmed"),
+        "{}",
+        page.text()
+    );
     let account = app.get("/api/v1/account", Some(&t)).await.json();
     assert_eq!(account["email_verified"], true);
     let again = app.get(&link, None).await;
     assert_eq!(again.status, StatusCode::GONE, "a link works once");
     // A new address is unconfirmed until its own link is opened; that link lasts 24 h.
     let r = app
-        .json("PATCH", "/api/v1/account", Some(&t), json!({"email": "vera@lab.example.org"}))
+        .json(
+            "PATCH",
+            "/api/v1/account",
+            Some(&t),
+            json!({"email": "vera@lab.example.org"}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     assert_eq!(r.json()["email_verified"], false);
@@ -220,16 +231,29 @@ async fn an_address_is_confirmed_by_its_mailed_link_once_and_a_changed_one_again
     let account = app.get("/api/v1/account", Some(&t)).await.json();
     assert_eq!(account["email_verified"], false);
     // Addresses are one per account whatever their case, and checked.
-    app.register("walt", json!({"email": "walt@example.org"})).await;
+    app.register("walt", json!({"email": "walt@example.org"}))
+        .await;
     let taken = app
-        .json("PATCH", "/api/v1/account", Some(&t), json!({"email": "WALT@example.org"}))
+        .json(
+            "PATCH",
+            "/api/v1/account",
+            Some(&t),
+            json!({"email": "WALT@example.org"}),
+        )
         .await;
     assert_eq!(taken.status, StatusCode::CONFLICT, "{}", taken.text());
     let bad = app
-        .json("PATCH", "/api/v1/account", Some(&t), json!({"email": "not an address"}))
+        .json(
+            "PATCH",
+            "/api/v1/account",
+            Some(&t),
+            json!({"email": "not an address"}),
+        )
         .await;
     assert_eq!(bad.status, StatusCode::UNPROCESSABLE_ENTITY);
-    let dup = app.register("wendy", json!({"email": "Walt@Example.org"})).await;
+    let dup = app
+        .register("wendy", json!({"email": "Walt@Example.org"}))
+        .await;
     assert_eq!(dup.status, StatusCode::CONFLICT, "{}", dup.text());
 }
 
@@ -252,7 +276,11 @@ async fn a_reset_link_sets_a_new_password_once_within_the_hour_and_ends_every_se
     assert_eq!(known.text(), unknown.text(), "the answer tells nothing");
     assert_eq!(app.send_mail().await, 1, "one mail: the known account's");
     let mail = the_mail("rita@example.org", "reset your password");
-    assert!(mail.body.contains("works once, for one hour"), "{}", mail.body);
+    assert!(
+        mail.body.contains("works once, for one hour"),
+        "{}",
+        mail.body
+    );
     let link = mail.link("/reset/").expect("a reset link");
     let token = link.trim_start_matches("/reset/").to_owned();
     let form = app.get(&link, None).await;
@@ -274,9 +302,15 @@ async fn a_reset_link_sets_a_new_password_once_within_the_hour_and_ends_every_se
     assert_eq!(done.status, StatusCode::OK, "{}", done.text());
     assert_eq!(done.json()["tokens_revoked"], 1);
     assert_eq!(done.json()["sessions_ended"], 1);
-    assert_eq!(app.get("/api/v1/account", Some(&t)).await.status, StatusCode::UNAUTHORIZED);
+    assert_eq!(
+        app.get("/api/v1/account", Some(&t)).await.status,
+        StatusCode::UNAUTHORIZED
+    );
     assert!(!signed_in(&app, &cookie).await);
-    assert_eq!(app.try_token("rita", "a-long-password").await.status, StatusCode::UNAUTHORIZED);
+    assert_eq!(
+        app.try_token("rita", "a-long-password").await.status,
+        StatusCode::UNAUTHORIZED
+    );
     app.token("rita", NEW).await;
     let reused = confirm(&token, "yet-another-passphrase-9").await;
     assert_eq!(reused.status, StatusCode::GONE, "{}", reused.text());
@@ -298,7 +332,8 @@ async fn a_reset_link_sets_a_new_password_once_within_the_hour_and_ends_every_se
     assert!(late.text().contains("expired"), "{}", late.text());
     app.token("rita", NEW).await;
     // An address never confirmed gets no reset mail.
-    app.register("ugo", json!({"email": "ugo@example.org"})).await;
+    app.register("ugo", json!({"email": "ugo@example.org"}))
+        .await;
     app.send_mail().await;
     ask("ugo").await;
     app.send_mail().await;
@@ -322,7 +357,8 @@ async fn mail_the_smtp_server_refuses_stays_queued_for_a_later_attempt() {
         c.mail_from = Some("board@example.org".into());
     })
     .await;
-    app.register("kim", json!({"email": "kim@example.org"})).await;
+    app.register("kim", json!({"email": "kim@example.org"}))
+        .await;
     assert_eq!(app.send_mail().await, 0);
     assert_eq!(
         app.scalar("SELECT COUNT(*) FROM mail_outbox WHERE sent_at IS NULL AND attempts = 1 AND body LIKE '%/verify/lnk_%' AND last_error IS NOT NULL")
@@ -344,21 +380,29 @@ async fn mail_the_smtp_server_refuses_stays_queued_for_a_later_attempt() {
 async fn with_mail_off_organisers_make_the_links_and_nothing_is_queued() {
     let app = TestApp::new().await;
     let org = app.organiser().await;
-    app.register("lina", json!({"email": "lina@example.org", "team": "Lambda"}))
-        .await;
+    app.register(
+        "lina",
+        json!({"email": "lina@example.org", "team": "Lambda"}),
+    )
+    .await;
     let t = app.token("lina", "a-long-password").await;
-    assert_eq!(app.get("/api/v1/account", Some(&t)).await.json()["mail_enabled"], false);
-    let id = app
-        .get("/api/v1/users?q=lina", Some(&org))
-        .await
-        .json()[0]["id"]
+    assert_eq!(
+        app.get("/api/v1/account", Some(&t)).await.json()["mail_enabled"],
+        false
+    );
+    let id = app.get("/api/v1/users?q=lina", Some(&org)).await.json()[0]["id"]
         .as_i64()
         .expect("id");
     let make = |purpose: &str| {
         let (app, org, body) = (&app, org.clone(), json!({"purpose": purpose}));
         async move {
-            app.json("POST", &format!("/api/v1/users/{id}/links"), Some(&org), body)
-                .await
+            app.json(
+                "POST",
+                &format!("/api/v1/users/{id}/links"),
+                Some(&org),
+                body,
+            )
+            .await
         }
     };
     let v = make("verify").await;
@@ -366,7 +410,10 @@ async fn with_mail_off_organisers_make_the_links_and_nothing_is_queued() {
     let url = v.json()["url"].as_str().expect("url").to_owned();
     let path = &url[url.find("/verify/").expect("path")..];
     assert_eq!(app.get(path, None).await.status, StatusCode::OK);
-    assert_eq!(app.get("/api/v1/account", Some(&t)).await.json()["email_verified"], true);
+    assert_eq!(
+        app.get("/api/v1/account", Some(&t)).await.json()["email_verified"],
+        true
+    );
     let r = make("reset").await.json();
     let url = r["url"].as_str().expect("url");
     let token = &url[url.find("/reset/").expect("path") + 7..];
@@ -384,7 +431,10 @@ async fn with_mail_off_organisers_make_the_links_and_nothing_is_queued() {
     assert_eq!(app.count("mail_outbox").await, 0);
     let audit = app.get("/api/v1/audit", Some(&org)).await.text();
     assert!(audit.contains("user.reset_link") && audit.contains("user.verify_link"));
-    assert!(!audit.contains(token), "the audit log never holds a link's secret");
+    assert!(
+        !audit.contains(token),
+        "the audit log never holds a link's secret"
+    );
 }
 
 #[tokio::test]
@@ -393,14 +443,22 @@ async fn a_deleted_account_is_anonymised_and_its_team_keeps_the_submissions() {
     let org = app.organiser().await;
     let track = app.standard_track(&org, json!({})).await;
     let r = app
-        .register("dora", json!({"team": "Delta", "email": "dora@example.org"}))
+        .register(
+            "dora",
+            json!({"team": "Delta", "email": "dora@example.org"}),
+        )
         .await;
     let invite = r.json()["invite"].as_str().expect("invite").to_owned();
     let dora = app.token("dora", "a-long-password").await;
     app.register("dan", json!({"invite": invite})).await;
     let dan = app.token("dan", "a-long-password").await;
-    app.submit(&dora, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "DoraSLAM")
-        .await;
+    app.submit(
+        &dora,
+        &track,
+        &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+        "DoraSLAM",
+    )
+    .await;
     app.drain().await;
     let delete = |password: &str| {
         let (app, t, body) = (&app, dora.clone(), json!({"password": password}));
@@ -409,18 +467,36 @@ async fn a_deleted_account_is_anonymised_and_its_team_keeps_the_submissions() {
                 .await
         }
     };
-    assert_eq!(delete("wrong-password-1").await.status, StatusCode::UNAUTHORIZED);
+    assert_eq!(
+        delete("wrong-password-1").await.status,
+        StatusCode::UNAUTHORIZED
+    );
     let gone = delete("a-long-password").await;
     assert_eq!(gone.status, StatusCode::OK, "{}", gone.text());
     let name = gone.json()["username"].as_str().expect("name").to_owned();
     assert!(name.starts_with("deleted-"), "{name}");
-    assert_eq!(app.get("/api/v1/account", Some(&dora)).await.status, StatusCode::UNAUTHORIZED);
-    assert_eq!(app.try_token("dora", "a-long-password").await.status, StatusCode::UNAUTHORIZED);
-    assert_eq!(app.try_token(&name, "a-long-password").await.status, StatusCode::UNAUTHORIZED);
-    let row = app.get(&format!("/api/v1/users?q={name}"), Some(&org)).await.json();
+    assert_eq!(
+        app.get("/api/v1/account", Some(&dora)).await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.try_token("dora", "a-long-password").await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    assert_eq!(
+        app.try_token(&name, "a-long-password").await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    let row = app
+        .get(&format!("/api/v1/users?q={name}"), Some(&org))
+        .await
+        .json();
     assert_eq!(row[0]["email"], serde_json::Value::Null);
     assert_eq!(row[0]["team"], serde_json::Value::Null);
-    assert_eq!(row[0]["submissions"], 1, "the submission still points at the row");
+    assert_eq!(
+        row[0]["submissions"], 1,
+        "the submission still points at the row"
+    );
     let team = app.get("/api/v1/team", Some(&dan)).await.json();
     assert_eq!(team["members"], json!(["dan"]));
     assert_eq!(team["captain"], "dan", "the captaincy passed on");
@@ -430,7 +506,9 @@ async fn a_deleted_account_is_anonymised_and_its_team_keeps_the_submissions() {
         .json();
     assert_eq!(board["rows"][0]["team"], "Delta");
     // The address is free again; the deleted- names are kept.
-    let again = app.register("dora2", json!({"email": "dora@example.org"})).await;
+    let again = app
+        .register("dora2", json!({"email": "dora@example.org"}))
+        .await;
     assert_eq!(again.status, StatusCode::CREATED, "{}", again.text());
     let reserved = app.register("deleted-999", json!({})).await;
     assert_eq!(reserved.status, StatusCode::UNPROCESSABLE_ENTITY);
@@ -441,7 +519,12 @@ async fn the_registration_limit_per_client_is_the_organisers_setting() {
     let app = TestApp::with_config(|c| c.registration_limit_per_hour = 12).await;
     for i in 0..12 {
         let r = app.register(&format!("ws-{i}"), json!({})).await;
-        assert_eq!(r.status, StatusCode::CREATED, "registration {i}: {}", r.text());
+        assert_eq!(
+            r.status,
+            StatusCode::CREATED,
+            "registration {i}: {}",
+            r.text()
+        );
     }
     let over = app.register("ws-12", json!({})).await;
     assert_eq!(over.status, StatusCode::TOO_MANY_REQUESTS);

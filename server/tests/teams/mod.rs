@@ -18,19 +18,38 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
     assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
     assert_eq!(r.json()["team"], serde_json::Value::Null);
     let mate = app.token("mate", "a-long-password").await;
-    assert_eq!(app.get("/api/v1/team", Some(&mate)).await.status, StatusCode::FORBIDDEN);
+    assert_eq!(
+        app.get("/api/v1/team", Some(&mate)).await.status,
+        StatusCode::FORBIDDEN
+    );
     let join = |token: &str, code: &str| {
         let (app, token, body) = (&app, token.to_owned(), json!({"invite": code}));
-        async move { app.json("POST", "/api/v1/team/join", Some(&token), body).await }
+        async move {
+            app.json("POST", "/api/v1/team/join", Some(&token), body)
+                .await
+        }
     };
     assert_eq!(join(&mate, "inv_wrong").await.status, StatusCode::FORBIDDEN);
     let joined = join(&mate, &code).await;
     assert_eq!(joined.status, StatusCode::OK, "{}", joined.text());
     assert_eq!(joined.json()["members"], json!(["cap", "mate"]));
-    assert_eq!(joined.json()["captain"], "cap", "the creator is the captain");
-    assert_eq!(join(&mate, &code).await.status, StatusCode::CONFLICT, "already in a team");
+    assert_eq!(
+        joined.json()["captain"],
+        "cap",
+        "the creator is the captain"
+    );
+    assert_eq!(
+        join(&mate, &code).await.status,
+        StatusCode::CONFLICT,
+        "already in a team"
+    );
     let cookie = app.login_cookie("mate", "a-long-password").await;
-    assert!(app.get_with_cookie("/team", &cookie).await.text().contains("Team Crew"));
+    assert!(
+        app.get_with_cookie("/team", &cookie)
+            .await
+            .text()
+            .contains("Team Crew")
+    );
     // Only the captain manages.
     let not_captain = app
         .json("DELETE", "/api/v1/team/members/cap", Some(&mate), json!({}))
@@ -38,7 +57,9 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
     assert_eq!(not_captain.status, StatusCode::FORBIDDEN);
     assert!(not_captain.text().contains("only the team's captain"));
     assert_eq!(
-        app.json("POST", "/api/v1/team/invite", Some(&mate), json!({})).await.status,
+        app.json("POST", "/api/v1/team/invite", Some(&mate), json!({}))
+            .await
+            .status,
         StatusCode::FORBIDDEN
     );
     // Removed: the member's token and browser session lose the team with the next request.
@@ -47,17 +68,30 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
         .await;
     assert_eq!(removed.status, StatusCode::OK, "{}", removed.text());
     assert_eq!(removed.json()["members"], json!(["cap"]));
-    assert_eq!(app.get("/api/v1/team", Some(&mate)).await.status, StatusCode::FORBIDDEN);
+    assert_eq!(
+        app.get("/api/v1/team", Some(&mate)).await.status,
+        StatusCode::FORBIDDEN
+    );
     let upload = crate::common::Multipart::default().file(
         "file",
         "fr1.txt",
         &std::fs::read(crate::common::data("freiburg1_xyz-rgbdslam.txt")).expect("est"),
     );
     let refused = app
-        .multipart(&format!("/api/v1/tracks/{track}/submissions"), Some(&mate), upload, &[])
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&mate),
+            upload,
+            &[],
+        )
         .await;
     assert_eq!(refused.status, StatusCode::FORBIDDEN);
-    assert!(app.get_with_cookie("/team", &cookie).await.text().contains("You are not in a team"));
+    assert!(
+        app.get_with_cookie("/team", &cookie)
+            .await
+            .text()
+            .contains("You are not in a team")
+    );
     // A new code: the old one is refused at once, the new one works.
     let rotated = app
         .json("POST", "/api/v1/team/invite", Some(&cap), json!({}))
@@ -74,8 +108,15 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
     // code; a signed-in user without a team joins with its button.
     let page = app.get(&format!("/join/{new_code}"), None).await;
     assert_eq!(page.status, StatusCode::OK);
-    assert!(page.text().contains(&format!("register?invite={new_code}")), "{}", page.text());
-    assert_eq!(app.get(&format!("/join/{code}"), None).await.status, StatusCode::FORBIDDEN);
+    assert!(
+        page.text().contains(&format!("register?invite={new_code}")),
+        "{}",
+        page.text()
+    );
+    assert_eq!(
+        app.get(&format!("/join/{code}"), None).await.status,
+        StatusCode::FORBIDDEN
+    );
     let by_link = app
         .post_form(&format!("/join/{new_code}"), Some(&cookie), "")
         .await;
@@ -86,7 +127,12 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
     );
     // The organiser's limit: a third member is refused, at registration too.
     let set = app
-        .json("PATCH", "/api/v1/challenge", Some(&org), json!({"max_team_size": 2}))
+        .json(
+            "PATCH",
+            "/api/v1/challenge",
+            Some(&org),
+            json!({"max_team_size": 2}),
+        )
         .await;
     assert_eq!(set.status, StatusCode::OK, "{}", set.text());
     assert_eq!(set.json()["max_team_size"], 2);
@@ -96,8 +142,13 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
     app.register("fourth", json!({})).await;
     let fourth = app.token("fourth", "a-long-password").await;
     assert_eq!(join(&fourth, &new_code).await.status, StatusCode::CONFLICT);
-    app.json("PATCH", "/api/v1/challenge", Some(&org), json!({"max_team_size": 0}))
-        .await;
+    app.json(
+        "PATCH",
+        "/api/v1/challenge",
+        Some(&org),
+        json!({"max_team_size": 0}),
+    )
+    .await;
     assert_eq!(join(&fourth, &new_code).await.status, StatusCode::OK);
 }
 
@@ -110,15 +161,24 @@ async fn renames_wait_for_approval_where_asked_and_a_team_outlives_its_members()
     app.register("mate", json!({"invite": code})).await;
     let mate = app.token("mate", "a-long-password").await;
     app.team("other", "Others").await;
-    app.submit(&cap, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "CrewSLAM")
-        .await;
+    app.submit(
+        &cap,
+        &track,
+        &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+        "CrewSLAM",
+    )
+    .await;
     app.drain().await;
     let rename = |token: &str, name: &str| {
         let (app, token, body) = (&app, token.to_owned(), json!({"name": name}));
         async move { app.json("PATCH", "/api/v1/team", Some(&token), body).await }
     };
     assert_eq!(rename(&mate, "Mates").await.status, StatusCode::FORBIDDEN);
-    assert_eq!(rename(&cap, "others").await.status, StatusCode::CONFLICT, "another team's name");
+    assert_eq!(
+        rename(&cap, "others").await.status,
+        StatusCode::CONFLICT,
+        "another team's name"
+    );
     let r = rename(&cap, "Crew Two").await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     assert_eq!(r.json()["name"], "Crew Two");
@@ -127,8 +187,13 @@ async fn renames_wait_for_approval_where_asked_and_a_team_outlives_its_members()
     assert_eq!(board().await, "Crew Two");
     // With approval asked: the name waits, the board keeps the old one until an organiser
     // approves.
-    app.json("PATCH", "/api/v1/challenge", Some(&org), json!({"approve_team_names": true}))
-        .await;
+    app.json(
+        "PATCH",
+        "/api/v1/challenge",
+        Some(&org),
+        json!({"approve_team_names": true}),
+    )
+    .await;
     let waiting = rename(&cap, "Crew Three").await.json();
     assert_eq!(waiting["name"], "Crew Two");
     assert_eq!(waiting["pending_name"], "Crew Three");
@@ -137,9 +202,19 @@ async fn renames_wait_for_approval_where_asked_and_a_team_outlives_its_members()
         .as_i64()
         .expect("id");
     let people = app.login_cookie("org", "organiser-password").await;
-    assert!(app.get_with_cookie("/admin/people", &people).await.text().contains("Crew Three"));
+    assert!(
+        app.get_with_cookie("/admin/people", &people)
+            .await
+            .text()
+            .contains("Crew Three")
+    );
     let review = app
-        .json("POST", &format!("/api/v1/teams/{id}/name"), Some(&org), json!({"approve": true}))
+        .json(
+            "POST",
+            &format!("/api/v1/teams/{id}/name"),
+            Some(&org),
+            json!({"approve": true}),
+        )
         .await;
     assert_eq!(review.status, StatusCode::OK, "{}", review.text());
     assert_eq!(review.json()["name"], "Crew Three");
@@ -147,24 +222,46 @@ async fn renames_wait_for_approval_where_asked_and_a_team_outlives_its_members()
     let audit = app.get("/api/v1/audit", Some(&org)).await.text();
     assert!(audit.contains("team.rename"), "{audit}");
     let none = app
-        .json("POST", &format!("/api/v1/teams/{id}/name"), Some(&org), json!({"approve": true}))
+        .json(
+            "POST",
+            &format!("/api/v1/teams/{id}/name"),
+            Some(&org),
+            json!({"approve": true}),
+        )
         .await;
     assert_eq!(none.status, StatusCode::NOT_FOUND);
     // The captaincy handed on; the captain leaves; then the last member: the entry stays.
     let handed = app
-        .json("POST", "/api/v1/team/captain", Some(&cap), json!({"username": "mate"}))
+        .json(
+            "POST",
+            "/api/v1/team/captain",
+            Some(&cap),
+            json!({"username": "mate"}),
+        )
         .await;
     assert_eq!(handed.json()["captain"], "mate");
     assert_eq!(
-        app.json("POST", "/api/v1/team/invite", Some(&cap), json!({})).await.status,
+        app.json("POST", "/api/v1/team/invite", Some(&cap), json!({}))
+            .await
+            .status,
         StatusCode::FORBIDDEN,
         "no longer the captain"
     );
-    let left = app.json("POST", "/api/v1/team/leave", Some(&cap), json!({})).await;
+    let left = app
+        .json("POST", "/api/v1/team/leave", Some(&cap), json!({}))
+        .await;
     assert_eq!(left.status, StatusCode::OK, "{}", left.text());
-    assert_eq!(app.get("/api/v1/team", Some(&mate)).await.json()["members"], json!(["mate"]));
-    app.json("POST", "/api/v1/team/leave", Some(&mate), json!({})).await;
-    assert_eq!(board().await, "Crew Three", "a team without members keeps its entry");
+    assert_eq!(
+        app.get("/api/v1/team", Some(&mate)).await.json()["members"],
+        json!(["mate"])
+    );
+    app.json("POST", "/api/v1/team/leave", Some(&mate), json!({}))
+        .await;
+    assert_eq!(
+        board().await,
+        "Crew Three",
+        "a team without members keeps its entry"
+    );
     let teams = app.get("/api/v1/teams?q=Crew", Some(&org)).await.json();
     assert_eq!(teams[0]["members"], 0);
 }
@@ -190,7 +287,12 @@ async fn notifications_reach_only_those_who_asked_and_each_stops_by_its_link() {
     let r = app.json("PATCH", "/api/v1/account", Some(&nina), all).await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
     let id = app
-        .submit(&nina, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "NuSLAM")
+        .submit(
+            &nina,
+            &track,
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "NuSLAM",
+        )
         .await
         .id();
     app.drain().await;
@@ -202,14 +304,29 @@ async fn notifications_reach_only_those_who_asked_and_each_stops_by_its_link() {
         .collect();
     assert_eq!(scored.len(), 1, "{scored:?}");
     let mail = &scored[0];
-    assert!(mail.body.contains(&format!("/submissions/{id}")), "{}", mail.body);
-    assert!(!mail.body.to_lowercase().contains("ate"), "no results in the mail: {}", mail.body);
+    assert!(
+        mail.body.contains(&format!("/submissions/{id}")),
+        "{}",
+        mail.body
+    );
+    assert!(
+        !mail.body.to_lowercase().contains("ate"),
+        "no results in the mail: {}",
+        mail.body
+    );
     let off = mail.link("/unsubscribe/").expect("an unsubscribe link");
     assert!(off.ends_with("/results"), "{off}");
-    let header = mail.headers.get("List-Unsubscribe").and_then(|v| v.as_str()).unwrap_or_default();
+    let header = mail
+        .headers
+        .get("List-Unsubscribe")
+        .and_then(|v| v.as_str())
+        .unwrap_or_default();
     assert!(header.contains(&off), "List-Unsubscribe: {header}");
     assert!(
-        smtp().mails_to("otto@example.org").iter().all(|m| !m.subject.contains("scored")),
+        smtp()
+            .mails_to("otto@example.org")
+            .iter()
+            .all(|m| !m.subject.contains("scored")),
         "a teammate who did not ask gets nothing"
     );
     // An announcement, and a deadline within 24 h (reminded once).
@@ -222,16 +339,40 @@ async fn notifications_reach_only_those_who_asked_and_each_stops_by_its_link() {
     .await;
     let closes = slamboard_server::clock::rfc3339(app.state.now() + 23 * 3_600_000);
     let r = app
-        .json("PATCH", &format!("/api/v1/tracks/{track}"), Some(&org), json!({"closes_at": closes}))
+        .json(
+            "PATCH",
+            &format!("/api/v1/tracks/{track}"),
+            Some(&org),
+            json!({"closes_at": closes}),
+        )
         .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
-    assert_eq!(slamboard_server::notify::deadline_reminders(&app.state).await.expect("ok"), 1);
-    assert_eq!(slamboard_server::notify::deadline_reminders(&app.state).await.expect("ok"), 0);
+    assert_eq!(
+        slamboard_server::notify::deadline_reminders(&app.state)
+            .await
+            .expect("ok"),
+        1
+    );
+    assert_eq!(
+        slamboard_server::notify::deadline_reminders(&app.state)
+            .await
+            .expect("ok"),
+        0
+    );
     app.send_mail().await;
     let nina_mail = smtp().mails_to("nina@example.org");
-    assert!(nina_mail.iter().any(|m| m.subject == "Ground truth fixed" && m.body.contains("Sequence fr1 was rescored.")));
-    assert!(nina_mail.iter().any(|m| m.subject.contains("closes in about 23 h")));
-    assert!(smtp().mails_to("otto@example.org").len() == 1, "otto: only his confirmation");
+    assert!(nina_mail.iter().any(
+        |m| m.subject == "Ground truth fixed" && m.body.contains("Sequence fr1 was rescored.")
+    ));
+    assert!(
+        nina_mail
+            .iter()
+            .any(|m| m.subject.contains("closes in about 23 h"))
+    );
+    assert!(
+        smtp().mails_to("otto@example.org").len() == 1,
+        "otto: only his confirmation"
+    );
     // The unsubscribe link: a page with a button (a scanner's visit changes nothing), then off.
     let page = app.get(&off, None).await;
     assert_eq!(page.status, StatusCode::OK);
@@ -241,9 +382,17 @@ async fn notifications_reach_only_those_who_asked_and_each_stops_by_its_link() {
     assert_eq!(done.status, StatusCode::OK);
     assert!(done.text().contains("are off"));
     let account = app.get("/api/v1/account", Some(&nina)).await.json();
-    assert_eq!(account["notifications"], json!({"results": false, "deadlines": true, "announcements": true}));
-    app.submit(&nina, &track, &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "NuSLAM2")
-        .await;
+    assert_eq!(
+        account["notifications"],
+        json!({"results": false, "deadlines": true, "announcements": true})
+    );
+    app.submit(
+        &nina,
+        &track,
+        &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+        "NuSLAM2",
+    )
+    .await;
     app.drain().await;
     app.send_mail().await;
     let scored = smtp()
@@ -252,6 +401,14 @@ async fn notifications_reach_only_those_who_asked_and_each_stops_by_its_link() {
         .filter(|m| m.subject.contains("is scored"))
         .count();
     assert_eq!(scored, 1, "no result mail once turned off");
-    assert_eq!(app.get("/unsubscribe/nokey/results", None).await.status, StatusCode::OK);
-    assert_eq!(app.post_form("/unsubscribe/nokey/results", None, "").await.status, StatusCode::NOT_FOUND);
+    assert_eq!(
+        app.get("/unsubscribe/nokey/results", None).await.status,
+        StatusCode::OK
+    );
+    assert_eq!(
+        app.post_form("/unsubscribe/nokey/results", None, "")
+            .await
+            .status,
+        StatusCode::NOT_FOUND
+    );
 }
