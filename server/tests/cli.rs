@@ -838,3 +838,145 @@ fn admin_organiser_tools_work_on_the_data_dir_ask_before_deleting_and_are_audite
         "{audit}"
     );
 }
+
+async fn cli_stdin(args: Vec<String>, token: Option<String>, input: &str) -> std::process::Output {
+    let input = input.to_owned();
+    tokio::task::spawn_blocking(move || {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_slamboard"));
+        cmd.args(&args)
+            .env_remove("SLAMBOARD_TOKEN")
+            .env_remove("SLAMBOARD_SERVER")
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        if let Some(t) = token {
+            cmd.env("SLAMBOARD_TOKEN", t);
+        }
+        let mut child = cmd.spawn().expect("the binary runs");
+        std::io::Write::write_all(child.stdin.as_mut().expect("stdin"), input.as_bytes())
+            .expect("stdin");
+        child.wait_with_output().expect("exits")
+    })
+    .await
+    .expect("join")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn account_and_team_commands_drive_the_server() {
+    let r = running().await;
+    let base = r.base.clone();
+    let run = |args: &[&str], token: &str| {
+        cli(
+            s(&[&args[..1], &["--server", &base], &args[1..]].concat()),
+            Some(token.to_owned()),
+        )
+    };
+    let show = run(&["team", "show"], &r.team).await;
+    assert!(show.status.success(), "{}", out(&show));
+    let v: serde_json::Value = serde_json::from_slice(&show.stdout).expect("json");
+    assert_eq!(v["captain"], "alice");
+    let old = v["invite"].as_str().expect("code").to_owned();
+    let rotated = run(&["team", "new-invite"], &r.team).await;
+    let v: serde_json::Value = serde_json::from_slice(&rotated.stdout).expect("json");
+    let code = v["invite"].as_str().expect("code").to_owned();
+    assert_ne!(code, old);
+    // A second account joins with the new code, is removed only with --yes.
+    r.app.register("bea", serde_json::json!({})).await;
+    let bea = r.app.token("bea", "a-long-password").await;
+    let stale = run(&["team", "join", &old], &bea).await;
+    assert_eq!(stale.status.code(), Some(1), "{}", out(&stale));
+    assert!(out(&stale).contains("not valid"), "{}", out(&stale));
+    let joined = run(&["team", "join", &code], &bea).await;
+    assert!(joined.status.success(), "{}", out(&joined));
+    let ask = run(&["team", "remove", "bea"], &r.team).await;
+    assert_eq!(ask.status.code(), Some(2));
+    assert!(out(&ask).contains("--yes"));
+    let removed = run(&["team", "remove", "bea", "--yes"], &r.team).await;
+    assert!(removed.status.success(), "{}", out(&removed));
+    assert_eq!(
+        r.app.get("/api/v1/team", Some(&bea)).await.status.as_u16(),
+        403
+    );
+    // The account: an address, notifications kept where not given, a password change.
+    let email = run(&["account", "email", "alice@example.org"], &r.team).await;
+    assert!(email.status.success(), "{}", out(&email));
+    run(&["account", "notify", "--results", "true"], &r.team).await;
+    let notify = run(&["account", "notify", "--announcements", "true"], &r.team).await;
+    let v: serde_json::Value = serde_json::from_slice(&notify.stdout).expect("json");
+    assert_eq!(v["email"], "alice@example.org");
+    assert_eq!(
+        v["notifications"],
+        serde_json::json!({"results": true, "deadlines": false, "announcements": true})
+    );
+    let pw = cli_stdin(
+        s(&["account", "--server", &base, "password"]),
+        Some(r.team.clone()),
+        "a-long-password\nanother-long-passphrase-7\n",
+    )
+    .await;
+    assert!(pw.status.success(), "{}", out(&pw));
+    r.app.token("alice", "another-long-passphrase-7").await;
+    let _ = &r.org;
+}
+
+#[test]
+fn admin_link_prints_a_working_link_on_the_public_address() {
+    let dir = tempfile::tempdir().expect("dir");
+    let d = dir.path().to_str().expect("utf-8");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+        .args([
+            "admin",
+            "create-organiser",
+            "--data-dir",
+            d,
+            "--username",
+            "chief",
+            "--password-stdin",
+        ])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("runs");
+    std::io::Write::write_all(
+        child.stdin.as_mut().expect("stdin"),
+        b"a-long-organiser-password\n",
+    )
+    .expect("password");
+    assert!(child.wait().expect("exits").success());
+    let link = slamboard(&[
+        "admin",
+        "link",
+        "--data-dir",
+        d,
+        "--username",
+        "chief",
+        "--public-url",
+        "https://board.example.org",
+    ]);
+    let text = String::from_utf8_lossy(&link.stdout).into_owned();
+    assert!(
+        link.status.success(),
+        "{text} {}",
+        String::from_utf8_lossy(&link.stderr)
+    );
+    assert!(
+        text.starts_with("https://board.example.org/reset/lnk_"),
+        "{text}"
+    );
+    let verify = slamboard(&[
+        "admin",
+        "link",
+        "--data-dir",
+        d,
+        "--username",
+        "chief",
+        "--purpose",
+        "verify",
+    ]);
+    assert!(!verify.status.success());
+    assert!(String::from_utf8_lossy(&verify.stderr).contains("no e-mail address"));
+    let names = slamboard(&["admin", "team-name", "--data-dir", d]);
+    assert!(String::from_utf8_lossy(&names.stdout).contains("0 team name(s) awaiting approval"));
+    let audit = slamboard(&["admin", "audit", "--data-dir", d]);
+    assert!(String::from_utf8_lossy(&audit.stdout).contains("user.reset_link"));
+}

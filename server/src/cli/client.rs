@@ -106,15 +106,15 @@ pub struct LeaderboardArgs {
 
 /// A failure of a client command: the message and the exit code.
 #[derive(Debug)]
-struct Failure(String, u8);
+pub(super) struct Failure(String, u8);
 
-type CliResult<T> = Result<T, Failure>;
+pub(super) type CliResult<T> = Result<T, Failure>;
 
-fn usage(msg: impl Into<String>) -> Failure {
+pub(super) fn usage(msg: impl Into<String>) -> Failure {
     Failure(msg.into(), 2)
 }
 
-fn runtime_error(msg: impl Into<String>) -> Failure {
+pub(super) fn runtime_error(msg: impl Into<String>) -> Failure {
     Failure(msg.into(), 1)
 }
 
@@ -128,7 +128,7 @@ fn finish(r: CliResult<()>) -> ExitCode {
     }
 }
 
-fn block_on<F: std::future::Future<Output = CliResult<()>>>(f: F) -> ExitCode {
+pub(super) fn block_on<F: std::future::Future<Output = CliResult<()>>>(f: F) -> ExitCode {
     match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -138,7 +138,7 @@ fn block_on<F: std::future::Future<Output = CliResult<()>>>(f: F) -> ExitCode {
     }
 }
 
-fn token() -> CliResult<String> {
+pub(super) fn token() -> CliResult<String> {
     std::env::var("SLAMBOARD_TOKEN")
         .ok()
         .filter(|t| !t.is_empty())
@@ -159,7 +159,7 @@ async fn get_json(http: &reqwest::Client, url: &str, token: Option<&str>) -> Cli
     json_or_error(resp).await
 }
 
-async fn json_or_error(resp: reqwest::Response) -> CliResult<Value> {
+pub(super) async fn json_or_error(resp: reqwest::Response) -> CliResult<Value> {
     let status = resp.status();
     let body: Value = resp.json().await.unwrap_or(Value::Null);
     if status.is_success() {

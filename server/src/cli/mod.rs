@@ -11,6 +11,7 @@ use crate::clock::SystemClock;
 use crate::config::{LogFormat, ServeConfig};
 use crate::state::AppState;
 
+pub mod account;
 pub mod client;
 pub mod eval;
 pub mod organise;
@@ -52,6 +53,11 @@ pub enum Command {
     Status(client::StatusArgs),
     /// Print a track's leaderboard as a table, CSV, JSON or LaTeX.
     Leaderboard(client::LeaderboardArgs),
+    /// Your account on a server: address, notifications, password, reset links, deletion
+    /// (token in SLAMBOARD_TOKEN).
+    Account(account::AccountArgs),
+    /// Your team on a server: join, leave, and the captain's tools (token in SLAMBOARD_TOKEN).
+    Team(account::TeamArgs),
 }
 
 /// `slamboard worker`.
@@ -392,6 +398,8 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Submit(args) => client::submit(*args),
         Command::Status(args) => client::status(args),
         Command::Leaderboard(args) => client::leaderboard(args),
+        Command::Account(args) => account::account(args),
+        Command::Team(args) => account::team(args),
     }
 }
 

@@ -57,6 +57,32 @@ pub enum OrganiseCommand {
         #[arg(long)]
         organiser: Option<bool>,
     },
+    /// Make a password-reset or address-verification link for a user and print it (to hand
+    /// out when the server sends no mail; it works once).
+    Link {
+        #[command(flatten)]
+        db: DbArgs,
+        #[arg(long)]
+        username: String,
+        /// `reset` or `verify`.
+        #[arg(long, default_value = "reset")]
+        purpose: String,
+        /// The server's public address for the link (`--public-url` of `serve`).
+        #[arg(long, env = "SLAMBOARD_PUBLIC_URL", value_parser = crate::config::PublicUrl::parse)]
+        public_url: Option<crate::config::PublicUrl>,
+    },
+    /// Apply (`--approve`) or drop a team's new name awaiting approval; without either, list
+    /// the names waiting.
+    TeamName {
+        #[command(flatten)]
+        db: DbArgs,
+        #[arg(long, requires = "decision")]
+        team: Option<String>,
+        #[arg(long, group = "decision")]
+        approve: bool,
+        #[arg(long, group = "decision")]
+        refuse: bool,
+    },
     /// Edit a sequence: name, category, description, column, retired.
     EditSequence {
         #[command(flatten)]
@@ -180,6 +206,8 @@ impl OrganiseCommand {
             | Self::Users { db, .. }
             | Self::Teams { db, .. }
             | Self::User { db, .. }
+            | Self::Link { db, .. }
+            | Self::TeamName { db, .. }
             | Self::EditSequence { db, .. }
             | Self::DeleteSequence { db, .. }
             | Self::ReplaceGroundTruth { db, .. }
@@ -341,6 +369,54 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
                 }
             ))
         }
+        OrganiseCommand::Link {
+            username,
+            purpose,
+            public_url,
+            ..
+        } => {
+            let user = crate::db::users::by_name(&state.db, &username)
+                .await?
+                .ok_or_else(|| ApiError::not_found(&format!("user '{username}'")))?;
+            let link = crate::auth::email::organiser_link(state, &me, user.id, &purpose).await?;
+            // The link's path on the public address (the state has no listening address).
+            let path = link
+                .url
+                .find("/reset/")
+                .or_else(|| link.url.find("/verify/"));
+            let url = match (public_url, path) {
+                (Some(u), Some(at)) => u.link(&link.url[at..]),
+                _ => link.url,
+            };
+            Ok(format!("{url}\n(works once, until {})", link.expires_at))
+        }
+        OrganiseCommand::TeamName {
+            team,
+            approve,
+            refuse,
+            ..
+        } => match team {
+            None => {
+                let waiting = crate::db::teams::pending_renames(&state.db).await?;
+                let mut out = format!("{} team name(s) awaiting approval", waiting.len());
+                for t in waiting {
+                    out.push_str(&format!(
+                        "\n{} -> {}",
+                        t.name,
+                        t.pending_name.unwrap_or_default()
+                    ));
+                }
+                Ok(out)
+            }
+            Some(name) => {
+                let t = crate::db::teams::by_name(&state.db, &name)
+                    .await?
+                    .ok_or_else(|| ApiError::not_found(&format!("team '{name}'")))?;
+                let now =
+                    crate::teamwork::review_rename(state, &me, t.id, approve && !refuse).await?;
+                Ok(format!("team '{name}' is called '{now}'"))
+            }
+        },
         OrganiseCommand::EditSequence {
             track,
             slug,
