@@ -885,3 +885,67 @@ async fn an_organiser_retires_a_sequence_and_disables_a_user_behind_confirm_step
     })
     .await;
 }
+
+#[tokio::test]
+async fn a_captain_invites_by_link_removes_a_member_behind_a_confirm_step_and_replaces_the_code() {
+    run("team_captain", false, async |b: &Browser, app: &App| {
+        let base = &app.base;
+        register(b, base, "cap", "Crew").await?;
+        let shown = b.text_of("#invite-link").await?;
+        // Without --public-url the link is on the listening address; opened on the browser's.
+        let at = shown
+            .find("/join/inv_")
+            .ok_or(format!("the invitation link: {shown}"))?;
+        let link = format!("{base}{}", &shown[at..]);
+        // An account without a team joins through the link.
+        b.goto(&format!("{base}/register")).await?;
+        b.type_into("#username", "mate").await?;
+        b.type_into("#password", "a-long-password").await?;
+        b.click("form.form button[type=submit]").await?;
+        b.wait_for_text("h1", "Your account", Duration::from_secs(10))
+            .await?;
+        b.goto(&link).await?;
+        b.wait_for_text("h1", "Join team Crew", Duration::from_secs(10))
+            .await?;
+        b.click("#link-submit").await?;
+        b.wait_for_text("#notice", "You joined team Crew.", Duration::from_secs(10))
+            .await?;
+        // The captain removes the member behind a confirm step.
+        login(b, base, "cap", "a-long-password").await?;
+        b.goto(&format!("{base}/team")).await?;
+        let open = b
+            .number("return document.querySelector('#members details.remove-member').open ? 1 : 0;")
+            .await?;
+        ensure(open == 0.0, "removing is behind a confirm step")?;
+        b.click("#members details.remove-member summary").await?;
+        b.click("#members details.remove-member button.danger")
+            .await?;
+        b.wait_for_text(
+            "#notice",
+            "mate is no longer in the team.",
+            Duration::from_secs(10),
+        )
+        .await?;
+        let members = b.text_of("#members").await?;
+        ensure(
+            !members.contains("mate") && members.contains("captain"),
+            format!("members: {members}"),
+        )?;
+        // A new code: the page shows a new link, and the old one is refused.
+        b.click("#rotate-invite summary").await?;
+        b.click("#rotate-invite button.danger").await?;
+        b.wait_for_text(
+            "#notice",
+            "the old one no longer works",
+            Duration::from_secs(10),
+        )
+        .await?;
+        let fresh = b.text_of("#invite-link").await?;
+        ensure(fresh != shown, "a new link")?;
+        b.goto(&link).await?;
+        b.wait_for_text("main", "not valid", Duration::from_secs(10))
+            .await
+            .map(|_| ())
+    })
+    .await;
+}
