@@ -54,6 +54,19 @@ pub const RESET: Limit = Limit {
     window_ms: 3_600_000,
     what: "password reset requests",
 };
+/// Reset mails per account: 3 per hour (whoever asks; over it the request still gets the
+/// same answer, and no mail goes).
+pub const RESET_MAILS: Limit = Limit {
+    max: 3,
+    window_ms: 3_600_000,
+    what: "password reset mails of an account",
+};
+/// Address changes (each mails a confirmation link) per account: 5 per hour.
+pub const EMAIL_CHANGE: Limit = Limit {
+    max: 5,
+    window_ms: 3_600_000,
+    what: "address changes",
+};
 /// Uploads per team: 20 per minute.
 pub const UPLOAD: Limit = Limit {
     max: 20,

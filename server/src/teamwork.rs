@@ -92,6 +92,9 @@ pub async fn check_room(state: &AppState, tx: &mut Tx, team: &TeamRow) -> ApiRes
     else {
         return Ok(());
     };
+    // Two joins at once must not both see room: the team's row is locked for the rest of the
+    // transaction (PostgreSQL; SQLite's write transactions are serial already).
+    teams::lock(&mut *tx, team.id).await?;
     let n = teams::members(&mut *tx, team.id).await?.len();
     if n >= max as usize {
         return Err(ApiError::Conflict(format!(

@@ -195,7 +195,16 @@ pub async fn request_reset(state: &AppState, login: &str, client: &str) -> ApiRe
     let Some(email) = user.verified_email().map(str::to_owned) else {
         return Ok(());
     };
-    if state.mailer.is_none() {
+    // Mail bombing an account from many addresses: past its own limit no mail goes, with the
+    // same answer (a 429 here would tell that the account exists).
+    let key = format!("user:{}", user.id);
+    if state.mailer.is_none()
+        || state
+            .limiter
+            .check(ratelimit::RESET_MAILS, &key)
+            .await
+            .is_err()
+    {
         return Ok(());
     }
     let name = challenge_name(state).await?;
@@ -389,21 +398,27 @@ pub async fn update_account(
         Some(e) => Some(Some(check_email(e)?)),
         None => None,
     };
-    let mut tx = state.db.begin_write().await?;
-    if let Some(email) = &email {
-        let same = email
-            .as_deref()
+    let changes = email.as_ref().is_some_and(|e| {
+        !e.as_deref()
             .zip(user.email.as_deref())
-            .is_some_and(|(a, b)| a.eq_ignore_ascii_case(b));
-        if !same {
-            if let Some(e) = email.as_deref() {
-                ensure_unused(&mut tx, e, user.id).await?;
-            }
-            users::set_email(&mut tx, user.id, email.as_deref(), None).await?;
-            links::end_all(&mut tx, user.id, VERIFY, state.now()).await?;
-            if let Some(e) = email.as_deref() {
-                send_verification(state, &mut tx, user.id, &user.username, e).await?;
-            }
+            .is_some_and(|(a, b)| a.eq_ignore_ascii_case(b))
+    });
+    if changes && email.as_ref().is_some_and(Option::is_some) {
+        // Each change mails a link: not a way to mail strangers at will.
+        state
+            .limiter
+            .check(ratelimit::EMAIL_CHANGE, &format!("user:{}", user.id))
+            .await?;
+    }
+    let mut tx = state.db.begin_write().await?;
+    if let Some(email) = email.as_ref().filter(|_| changes) {
+        if let Some(e) = email.as_deref() {
+            ensure_unused(&mut tx, e, user.id).await?;
+        }
+        users::set_email(&mut tx, user.id, email.as_deref(), None).await?;
+        links::end_all(&mut tx, user.id, VERIFY, state.now()).await?;
+        if let Some(e) = email.as_deref() {
+            send_verification(state, &mut tx, user.id, &user.username, e).await?;
         }
     }
     if let Some(n) = patch.notifications {

@@ -339,3 +339,14 @@ pub async fn pending_renames(ex: impl Into<Ex<'_>>) -> Result<Vec<TeamRow>, sqlx
         fetch_all
     )
 }
+
+/// Locks a team's row until the end of the transaction (a no-op update: PostgreSQL takes the
+/// row lock; SQLite's write transaction holds the whole database already).
+pub async fn lock(ex: impl Into<Ex<'_>>, team_id: i64) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE teams SET id = id WHERE id = $1").bind(team_id),
+        execute
+    )?;
+    Ok(())
+}

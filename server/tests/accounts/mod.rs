@@ -530,3 +530,56 @@ async fn the_registration_limit_per_client_is_the_organisers_setting() {
     assert_eq!(over.status, StatusCode::TOO_MANY_REQUESTS);
     assert!(over.headers.contains_key("retry-after"));
 }
+
+#[tokio::test]
+async fn nobody_can_make_the_server_mail_an_address_at_will() {
+    let app = TestApp::with_mail().await;
+    let t = verified(&app, "mona", "mona@example.org", "Mu").await;
+    // Reset mails to one account: three an hour, whoever asks; the answer never changes.
+    let body = json!({"login": "mona"});
+    let first = app
+        .json("POST", "/api/v1/account/password-reset", None, body.clone())
+        .await;
+    for _ in 0..4 {
+        let r = app
+            .json("POST", "/api/v1/account/password-reset", None, body.clone())
+            .await;
+        assert_eq!((r.status, r.text()), (first.status, first.text()));
+    }
+    app.send_mail().await;
+    let resets = smtp()
+        .mails_to("mona@example.org")
+        .iter()
+        .filter(|m| m.subject.contains("reset"))
+        .count();
+    assert_eq!(resets, 3);
+    // Address changes (each mails a link): five an hour per account.
+    for i in 0..5 {
+        let r = app
+            .json(
+                "PATCH",
+                "/api/v1/account",
+                Some(&t),
+                json!({"email": format!("m{i}@example.org")}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    }
+    let over = app
+        .json(
+            "PATCH",
+            "/api/v1/account",
+            Some(&t),
+            json!({"email": "m5@example.org"}),
+        )
+        .await;
+    assert_eq!(over.status, StatusCode::TOO_MANY_REQUESTS);
+    // Notification choices alone are not limited.
+    let n = json!({"notifications": {"results": true, "deadlines": false, "announcements": false}});
+    assert_eq!(
+        app.json("PATCH", "/api/v1/account", Some(&t), n)
+            .await
+            .status,
+        StatusCode::OK
+    );
+}
