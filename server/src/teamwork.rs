@@ -64,16 +64,14 @@ pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 ///
 /// # Errors
 /// 403 for an unknown code.
-pub async fn team_of_code(tx: &mut Tx, code: &str) -> ApiResult<TeamRow> {
+pub async fn team_of_code(ex: impl Into<crate::db::Ex<'_>>, code: &str) -> ApiResult<TeamRow> {
     let refused = || {
         ApiError::Forbidden(
             "this invitation code is not valid; ask your team for its current code".into(),
         )
     };
     let code = code.trim();
-    let team = teams::by_invite(&mut *tx, code)
-        .await?
-        .ok_or_else(refused)?;
+    let team = teams::by_invite(ex, code).await?.ok_or_else(refused)?;
     if constant_time_eq(code.as_bytes(), team.invite_code.as_bytes()) {
         Ok(team)
     } else {

@@ -680,26 +680,7 @@ fn admin_challenge_sets_the_texts_and_timeline_shows_them_and_announces() {
 fn admin_organiser_tools_work_on_the_data_dir_ask_before_deleting_and_are_audited() {
     let dir = tempfile::tempdir().expect("dir");
     let d = dir.path().to_str().expect("utf-8");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
-        .args([
-            "admin",
-            "create-organiser",
-            "--data-dir",
-            d,
-            "--username",
-            "chief",
-            "--password-stdin",
-        ])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("runs");
-    std::io::Write::write_all(
-        child.stdin.as_mut().expect("stdin"),
-        b"a-long-organiser-password\n",
-    )
-    .expect("password");
-    assert!(child.wait().expect("exits").success());
+    create_chief(d);
     let ok = |args: &[&str]| {
         let o = slamboard(args);
         let text = String::from_utf8_lossy(&o.stdout).into_owned();
@@ -923,26 +904,7 @@ async fn account_and_team_commands_drive_the_server() {
 fn admin_link_prints_a_working_link_on_the_public_address() {
     let dir = tempfile::tempdir().expect("dir");
     let d = dir.path().to_str().expect("utf-8");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
-        .args([
-            "admin",
-            "create-organiser",
-            "--data-dir",
-            d,
-            "--username",
-            "chief",
-            "--password-stdin",
-        ])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("runs");
-    std::io::Write::write_all(
-        child.stdin.as_mut().expect("stdin"),
-        b"a-long-organiser-password\n",
-    )
-    .expect("password");
-    assert!(child.wait().expect("exits").success());
+    create_chief(d);
     let link = slamboard(&[
         "admin",
         "link",
@@ -979,4 +941,28 @@ fn admin_link_prints_a_working_link_on_the_public_address() {
     assert!(String::from_utf8_lossy(&names.stdout).contains("0 team name(s) awaiting approval"));
     let audit = slamboard(&["admin", "audit", "--data-dir", d]);
     assert!(String::from_utf8_lossy(&audit.stdout).contains("user.reset_link"));
+}
+
+/// `slamboard admin create-organiser` of `chief` on the data directory `d`.
+fn create_chief(d: &str) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+        .args([
+            "admin",
+            "create-organiser",
+            "--data-dir",
+            d,
+            "--username",
+            "chief",
+            "--password-stdin",
+        ])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("runs");
+    std::io::Write::write_all(
+        child.stdin.as_mut().expect("stdin"),
+        b"a-long-organiser-password\n",
+    )
+    .expect("password");
+    assert!(child.wait().expect("exits").success());
 }

@@ -163,10 +163,7 @@ pub async fn join_page(
     user: PageUser,
     Path(code): Path<String>,
 ) -> PageResult {
-    let mut tx = state.db.begin_write().await?;
-    let team = teamwork::team_of_code(&mut tx, &code).await;
-    drop(tx);
-    let team = match team {
+    let team = match teamwork::team_of_code(&state.db, &code).await {
         Ok(t) => t,
         Err(e) => return link_page(&user, "Invitation", Err(e), None, &[]),
     };

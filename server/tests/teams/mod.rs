@@ -412,3 +412,48 @@ async fn notifications_reach_only_those_who_asked_and_each_stops_by_its_link() {
         StatusCode::NOT_FOUND
     );
 }
+
+#[tokio::test]
+async fn teams_made_before_captains_get_their_earliest_member_as_captain() {
+    use sqlx::Executor;
+    let dir = tempfile::tempdir().expect("dir");
+    let url = format!("sqlite://{}?mode=rwc", dir.path().join("old.db").display());
+    let pool = sqlx::SqlitePool::connect(&url).await.expect("sqlite");
+    let all = &slamboard_server::db::MIGRATOR;
+    // The migrations before 0012, from the repository's folder (public sqlx API).
+    let old = tempfile::tempdir().expect("dir");
+    let source = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../migrations");
+    for entry in std::fs::read_dir(&source).expect("migrations") {
+        let path = entry.expect("entry").path();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_owned();
+        if name.ends_with(".sql") && name.as_str() < "0012" {
+            std::fs::copy(&path, old.path().join(&name)).expect("copy");
+        }
+    }
+    let before = sqlx::migrate::Migrator::new(old.path())
+        .await
+        .expect("migrator");
+    before.run(&pool).await.expect("the schema before 0012");
+    pool.execute(
+        "INSERT INTO users (id, username, password_hash, created_at) VALUES (1, 'late', 'x', 5), (2, 'first', 'x', 1), (3, 'second', 'x', 2); \
+         INSERT INTO teams (id, name, invite_code, created_at) VALUES (1, 'Old', 'inv_a', 1), (2, 'Empty', 'inv_b', 1); \
+         INSERT INTO team_members (team_id, user_id, joined_at) VALUES (1, 1, 30), (1, 2, 10), (1, 3, 20);",
+    )
+    .await
+    .expect("an old challenge's teams");
+    all.run(&pool).await.expect("0012 applies");
+    let captains: Vec<(String, Option<i64>)> =
+        sqlx::query_as("SELECT name, captain_id FROM teams ORDER BY id")
+            .fetch_all(&pool)
+            .await
+            .expect("teams");
+    assert_eq!(
+        captains,
+        vec![("Old".to_owned(), Some(2)), ("Empty".to_owned(), None)],
+        "the earliest member (by joining time) captains; a team without members has none"
+    );
+}
