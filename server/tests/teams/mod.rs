@@ -457,3 +457,100 @@ async fn teams_made_before_captains_get_their_earliest_member_as_captain() {
         "the earliest member (by joining time) captains; a team without members has none"
     );
 }
+
+#[tokio::test]
+async fn the_pages_set_the_account_rules_the_address_notifications_and_a_waiting_name() {
+    let app = TestApp::with_mail().await;
+    app.organiser().await;
+    let org = app.login_cookie("org", "organiser-password").await;
+    let saved = app
+        .post_form(
+            "/admin/challenge",
+            Some(&org),
+            "name=Workshop&account_rules=1&require_email=on&approve_team_names=on&max_team_size=3",
+        )
+        .await;
+    assert_eq!(saved.status, StatusCode::SEE_OTHER, "{}", saved.text());
+    let c = app.get("/api/v1/challenge", None).await.json();
+    assert_eq!(
+        (
+            c["require_email"].clone(),
+            c["max_team_size"].clone(),
+            c["approve_team_names"].clone()
+        ),
+        (json!(true), json!(3), json!(true))
+    );
+    let admin = app.get_with_cookie("/admin", &org).await.text();
+    assert!(
+        admin.contains("id=\"require-email\" checked"),
+        "the form shows the rules"
+    );
+    // Registration now needs an address, on the page too.
+    let page = app.get("/register", None).await.text();
+    assert!(page.contains("type=\"email\" autocomplete=\"email\" required"));
+    let refused = app.register("pia", json!({"team": "Pi"})).await;
+    assert_eq!(refused.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let r = app
+        .post_form(
+            "/register",
+            None,
+            "username=pia&password=a-long-password&team=Pi&email=pia%40example.org",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.text());
+    let cookie = r
+        .headers
+        .get("set-cookie")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split(';').next())
+        .expect("a session")
+        .to_owned();
+    // The account form: a new address (mailed), the notification boxes.
+    let saved = app
+        .post_form(
+            "/account",
+            Some(&cookie),
+            "email=pia%40lab.example.org&notify_results=on",
+        )
+        .await;
+    assert_eq!(saved.status, StatusCode::SEE_OTHER);
+    let team_page = app.get_with_cookie("/team", &cookie).await.text();
+    assert!(
+        team_page.contains("A confirmation link was mailed to pia@lab.example.org"),
+        "{team_page}"
+    );
+    assert!(team_page.contains("id=\"notify-results\" checked"));
+    assert!(!team_page.contains("id=\"notify-deadlines\" checked"));
+    assert!(team_page.contains("not confirmed yet"));
+    app.send_mail().await;
+    assert_eq!(smtp().mails_to("pia@lab.example.org").len(), 1);
+    // A rename through the page waits for the organiser's approval on the people page.
+    let renamed = app
+        .post_form("/team/rename", Some(&cookie), "name=Pi+Squared")
+        .await;
+    assert_eq!(renamed.status, StatusCode::SEE_OTHER);
+    let team_page = app.get_with_cookie("/team", &cookie).await.text();
+    assert!(
+        team_page.contains("The new name waits for the organisers&#x27; approval.")
+            || team_page.contains("waits for the organisers"),
+        "{team_page}"
+    );
+    assert!(team_page.contains("id=\"pending-name\""));
+    let people = app.get_with_cookie("/admin/people", &org).await.text();
+    assert!(people.contains("Pi Squared"));
+    let id = app.scalar("SELECT id FROM teams WHERE name = 'Pi'").await;
+    let approved = app
+        .post_form(
+            &format!("/admin/teams/{id}/name"),
+            Some(&org),
+            "approve=true",
+        )
+        .await;
+    assert_eq!(approved.status, StatusCode::SEE_OTHER);
+    assert!(
+        app.get_with_cookie("/team", &cookie)
+            .await
+            .text()
+            .contains("Team Pi Squared")
+    );
+}
