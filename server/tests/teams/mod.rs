@@ -531,8 +531,7 @@ async fn the_pages_set_the_account_rules_the_address_notifications_and_a_waiting
     assert_eq!(renamed.status, StatusCode::SEE_OTHER);
     let team_page = app.get_with_cookie("/team", &cookie).await.text();
     assert!(
-        team_page.contains("The new name waits for the organisers&#x27; approval.")
-            || team_page.contains("waits for the organisers"),
+        team_page.contains("waits for the organisers"),
         "{team_page}"
     );
     assert!(team_page.contains("id=\"pending-name\""));
