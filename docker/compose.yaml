@@ -13,6 +13,10 @@ services:
       SLAMBOARD_IN_PROCESS_WORKER: "false"
       SLAMBOARD_REGISTRATION: open
       SLAMBOARD_LOG_FORMAT: json
+      # Mail (verification, password reset, notifications); the worker needs the same two
+      # to queue result notifications. Unset: mail is off.
+      # SLAMBOARD_SMTP_URL: smtp://user:pass@mail.example.org:587
+      # SLAMBOARD_MAIL_FROM: SLAM Challenge <board@example.org>
     ports:
       - "8080:8080"
     volumes:
@@ -26,6 +30,8 @@ services:
     environment:
       SLAMBOARD_DATA_DIR: /data
       SLAMBOARD_LOG_FORMAT: json
+      # SLAMBOARD_SMTP_URL: smtp://user:pass@mail.example.org:587
+      # SLAMBOARD_MAIL_FROM: SLAM Challenge <board@example.org>
     volumes:
       - slamboard-data:/data
     depends_on:
