@@ -553,3 +553,73 @@ async fn the_pages_set_the_account_rules_the_address_notifications_and_a_waiting
             .contains("Team Pi Squared")
     );
 }
+
+#[tokio::test]
+async fn a_failed_submission_is_mailed_as_failed_and_a_rescore_mails_nobody() {
+    let app = TestApp::with_mail().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let r = app
+        .register("fay", json!({"team": "Phi", "email": "fay@example.org"}))
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED);
+    app.send_mail().await;
+    let link = smtp().mails_to("fay@example.org")[0]
+        .link("/verify/")
+        .expect("link");
+    app.get(&link, None).await;
+    let fay = app.token("fay", "a-long-password").await;
+    let on =
+        json!({"notifications": {"results": true, "deadlines": false, "announcements": false}});
+    app.json("PATCH", "/api/v1/account", Some(&fay), on).await;
+    // Three poses cover too little of the sequence: the submission fails.
+    let tiny = b"1305031102.1758 0 0 0 0 0 0 1\n1305031102.2 0.1 0 0 0 0 0 1\n1305031102.3 0.2 0.1 0 0 0 0 1\n";
+    let form = crate::common::Multipart::default().file("file", "fr1.txt", tiny);
+    let id = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&fay),
+            form,
+            &[],
+        )
+        .await
+        .id();
+    app.drain().await;
+    assert_eq!(app.submission(&id, &fay).await["status"], "failed");
+    app.submit(
+        &fay,
+        &track,
+        &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+        "PhiSLAM",
+    )
+    .await;
+    app.drain().await;
+    app.send_mail().await;
+    let subjects = || {
+        let mut s: Vec<String> = smtp()
+            .mails_to("fay@example.org")
+            .into_iter()
+            .map(|m| m.subject)
+            .filter(|s| s.starts_with("Submission"))
+            .collect();
+        s.sort();
+        s
+    };
+    let got = subjects();
+    assert_eq!(got.len(), 2, "{got:?}");
+    assert!(got.iter().any(|s| s.ends_with("failed")), "{got:?}");
+    assert!(got.iter().any(|s| s.ends_with("is scored")), "{got:?}");
+    // An organiser's rescore scores both again: no new mail.
+    let r = app
+        .json(
+            "POST",
+            &format!("/api/v1/tracks/{track}/rescore"),
+            Some(&org),
+            json!({}),
+        )
+        .await;
+    assert!(r.status.is_success(), "{}", r.text());
+    app.drain().await;
+    app.send_mail().await;
+    assert_eq!(subjects().len(), 2);
+}
