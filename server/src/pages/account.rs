@@ -67,7 +67,10 @@ pub async fn register(
         }
         Err(e) => {
             let (status, _) = e.status_and_code();
-            let ctx = minijinja::context! { error => e.public_message(), form => minijinja::context! { username => f.username, team => f.team, invite => f.invite, email => f.email } };
+            let require_email = crate::challenge::account_rules(&state.db)
+                .await?
+                .require_email;
+            let ctx = minijinja::context! { error => e.public_message(), form => minijinja::context! { username => f.username, team => f.team, invite => f.invite, email => f.email }, require_email => require_email };
             Ok((status, render("register.html", &user, ctx)?).into_response())
         }
     }
