@@ -21,6 +21,7 @@ pub mod ground_truths;
 pub mod http;
 pub mod leaderboard;
 pub mod mail;
+pub mod mail_queue;
 pub mod markdown;
 pub mod metrics;
 pub mod names;
@@ -216,7 +217,9 @@ pub async fn serve_state(
     let mail = match &state.mailer {
         Some(m) => {
             tracing::info!(server = %m.server(), "mail is on");
-            Some(tokio::spawn(mail::run(state.clone(), cancel.clone())))
+            let reminders = tokio::spawn(notify::run(state.clone(), cancel.clone()));
+            let sender = tokio::spawn(mail_queue::run(state.clone(), cancel.clone()));
+            Some((sender, reminders))
         }
         None => {
             tracing::info!(
@@ -254,8 +257,9 @@ pub async fn serve_state(
     if let Some(l) = notifications {
         let _ = l.await;
     }
-    if let Some(m) = mail {
-        let _ = m.await;
+    if let Some((sender, reminders)) = mail {
+        let _ = sender.await;
+        let _ = reminders.await;
     }
     state.db.close().await;
     tracing::info!("slamboard stopped");

@@ -1,4 +1,4 @@
-//! E-mail: the SMTP transport (lettre), the durable outbox and its sender.
+//! E-mail: the SMTP transport (lettre). The outbox and its sender are `mail_queue`.
 //!
 //! A mail is queued in `mail_outbox` inside the transaction of what caused it, so a mail is
 //! neither lost when the SMTP server is down nor sent for a change that rolled back. The
@@ -17,19 +17,7 @@ use lettre::message::header::{ContentType, HeaderName, HeaderValue};
 use lettre::message::{Mailbox, Message};
 use lettre::{AsyncSmtpTransport, AsyncTransport, Tokio1Executor};
 
-use crate::db::{Ex, outbox};
-use crate::state::AppState;
-
-/// Most mails one pass of the sender takes.
-const BATCH: i64 = 50;
-/// Attempts before a mail is given up.
-const MAX_ATTEMPTS: i64 = 8;
-/// How long a claimed mail is left to its sender before another may take it, ms.
-const CLAIM_MS: i64 = 120_000;
-/// How often the deadline reminders are looked for, ms.
-const REMINDERS_EVERY_MS: i64 = 60_000;
-/// How often the sender looks for due mail without being woken.
-const POLL: Duration = Duration::from_secs(5);
+use crate::db::outbox;
 
 /// The configured SMTP server and sender address.
 #[derive(Clone)]
@@ -112,7 +100,11 @@ impl Mailer {
         &self.server
     }
 
-    async fn send(&self, row: &outbox::MailRow) -> Result<(), String> {
+    /// Hands one mail of the outbox to the SMTP server.
+    ///
+    /// # Errors
+    /// What the server or the address refuses, as text.
+    pub async fn send(&self, row: &outbox::MailRow) -> Result<(), String> {
         let to = row
             .recipient
             .parse::<Mailbox>()
@@ -147,83 +139,6 @@ pub struct Mail {
     pub body: String,
     /// The one-click unsubscribe link of a notification.
     pub unsubscribe: Option<String>,
-}
-
-/// Queues `mail` in the transaction `ex` when mail is on; false when it is off.
-///
-/// # Errors
-/// Database errors.
-pub async fn queue(
-    state: &AppState,
-    ex: impl Into<Ex<'_>>,
-    mail: &Mail,
-) -> Result<bool, sqlx::Error> {
-    if state.mailer.is_none() {
-        return Ok(false);
-    }
-    outbox::insert(
-        ex,
-        &mail.to,
-        &mail.subject,
-        &mail.body,
-        mail.unsubscribe.as_deref(),
-        state.now(),
-    )
-    .await?;
-    Ok(true)
-}
-
-/// Sends what is due; returns how many mails the SMTP server took.
-///
-/// # Errors
-/// Database errors (a failed send is recorded on its row and retried later).
-pub async fn send_due(state: &AppState) -> Result<usize, sqlx::Error> {
-    let Some(mailer) = state.mailer.as_ref() else {
-        return Ok(0);
-    };
-    let now = state.now();
-    let mut sent = 0;
-    for row in outbox::due(&state.db, now, BATCH).await? {
-        if !outbox::claim(&state.db, row.id, now, now + CLAIM_MS).await? {
-            continue;
-        }
-        match mailer.send(&row).await {
-            Ok(()) => {
-                outbox::sent(&state.db, row.id, state.now()).await?;
-                sent += 1;
-            }
-            Err(e) => {
-                let attempts = row.attempts + 1;
-                let retry = (attempts < MAX_ATTEMPTS)
-                    .then(|| state.now() + 30_000 * (1_i64 << (attempts - 1).min(10)));
-                tracing::warn!(mail.id = row.id, attempts, error = %e, gave_up = retry.is_none(), "mail not sent");
-                outbox::failed(&state.db, row.id, &e, retry).await?;
-            }
-        }
-    }
-    Ok(sent)
-}
-
-/// The sender: sends due mail when woken (a mail was queued) or every few seconds, until
-/// `cancel`.
-pub async fn run(state: AppState, cancel: tokio_util::sync::CancellationToken) {
-    let mut reminders_at = i64::MIN;
-    loop {
-        if state.now() - reminders_at >= REMINDERS_EVERY_MS {
-            reminders_at = state.now();
-            if let Err(e) = crate::notify::deadline_reminders(&state).await {
-                tracing::warn!(error = %e, "deadline reminders: database error");
-            }
-        }
-        if let Err(e) = send_due(&state).await {
-            tracing::warn!(error = %e, "mail sender: database error");
-        }
-        tokio::select! {
-            () = cancel.cancelled() => break,
-            () = state.mail_ready.notified() => {}
-            () = tokio::time::sleep(POLL) => {}
-        }
-    }
 }
 
 #[cfg(test)]

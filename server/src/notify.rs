@@ -11,7 +11,8 @@ use crate::db::tracks::TrackRow;
 use crate::db::users::{self, Notice};
 use crate::db::{Tx, outbox};
 use crate::error::ApiResult;
-use crate::mail::{self, Mail};
+use crate::mail::Mail;
+use crate::mail_queue;
 use crate::state::AppState;
 
 /// The path of the page that turns off `notice` for the user with `key`.
@@ -66,7 +67,7 @@ async fn send_to_subscribers(
             body: text,
             unsubscribe: Some(off),
         };
-        mail::queue(state, &mut *tx, &m).await?;
+        mail_queue::queue(state, &mut *tx, &m).await?;
     }
     Ok(subscribers.len())
 }
@@ -197,4 +198,17 @@ pub async fn deadline_reminders(state: &AppState) -> ApiResult<usize> {
         reminded += 1;
     }
     Ok(reminded)
+}
+
+/// The reminder loop of a `serve` process with mail on: every minute, until `cancel`.
+pub async fn run(state: AppState, cancel: tokio_util::sync::CancellationToken) {
+    loop {
+        if let Err(e) = deadline_reminders(&state).await {
+            tracing::warn!(error = %e, "deadline reminders: database error");
+        }
+        tokio::select! {
+            () = cancel.cancelled() => break,
+            () = tokio::time::sleep(std::time::Duration::from_secs(60)) => {}
+        }
+    }
 }

@@ -240,12 +240,7 @@ pub struct PasswordChange {
     pub new_password: String,
 }
 
-/// What ending sessions ended: web sessions and API tokens.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
-pub struct Ended {
-    pub sessions_ended: u64,
-    pub tokens_revoked: u64,
-}
+pub use crate::auth::email::Ended;
 
 /// The session or token a request came with, which a password change keeps.
 #[derive(Debug, Clone, Copy)]

@@ -11,14 +11,21 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::auth::accounts::Ended;
 use crate::auth::{self, hash_secret, random_secret};
 use crate::db::users::{self, UserRow};
 use crate::db::{Tx, links, sessions, teams, tokens};
 use crate::error::{ApiError, ApiResult};
-use crate::mail::{self, Mail};
+use crate::mail::Mail;
+use crate::mail_queue;
 use crate::ratelimit;
 use crate::state::AppState;
+
+/// What ending sessions ended: web sessions and API tokens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+pub struct Ended {
+    pub sessions_ended: u64,
+    pub tokens_revoked: u64,
+}
 
 /// The purpose of a verification link.
 pub const VERIFY: &str = "verify";
@@ -117,7 +124,7 @@ pub async fn send_verification(
         body,
         unsubscribe: None,
     };
-    mail::queue(state, &mut *tx, &m).await?;
+    mail_queue::queue(state, &mut *tx, &m).await?;
     Ok(())
 }
 
@@ -221,7 +228,7 @@ pub async fn request_reset(state: &AppState, login: &str, client: &str) -> ApiRe
         body,
         unsubscribe: None,
     };
-    mail::queue(state, &mut tx, &m).await?;
+    mail_queue::queue(state, &mut tx, &m).await?;
     tx.commit().await?;
     state.mail_ready.notify_one();
     Ok(())

@@ -683,7 +683,7 @@ impl TestApp {
     /// Sends the queued mail now (what the server's sender does every few seconds); returns
     /// how many the SMTP server took.
     pub async fn send_mail(&self) -> usize {
-        slamboard_server::mail::send_due(&self.state)
+        slamboard_server::mail_queue::send_due(&self.state)
             .await
             .expect("mail sent")
     }
