@@ -69,8 +69,18 @@ pub async fn verify(
     )
 }
 
-/// `GET /reset`: asks for the username or address.
-pub async fn reset_form(user: PageUser) -> PageResult {
+/// `GET /reset`: asks for the username or address (or, with mail off, says whom to ask).
+pub async fn reset_form(State(state): State<AppState>, user: PageUser) -> PageResult {
+    if state.mailer.is_none() {
+        let says = "This server sends no mail: ask the organisers for a reset link.".to_owned();
+        return link_page(
+            &user,
+            "Reset your password",
+            Ok(says),
+            None,
+            &[("/login", "Log in")],
+        );
+    }
     let f = form(
         "/reset",
         "Send me a reset link",
