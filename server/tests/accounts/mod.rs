@@ -430,7 +430,10 @@ async fn with_mail_off_organisers_make_the_links_and_nothing_is_queued() {
     assert_eq!(make("other").await.status, StatusCode::UNPROCESSABLE_ENTITY);
     assert_eq!(app.count("mail_outbox").await, 0);
     let page = app.get("/reset", None).await.text();
-    assert!(page.contains("ask the organisers for a reset link"), "{page}");
+    assert!(
+        page.contains("ask the organisers for a reset link"),
+        "{page}"
+    );
     let audit = app.get("/api/v1/audit", Some(&org)).await.text();
     assert!(audit.contains("user.reset_link") && audit.contains("user.verify_link"));
     assert!(
