@@ -96,6 +96,17 @@ fn key(field: &str) -> String {
     format!("challenge_{field}")
 }
 
+/// The challenge's name ([`DEFAULT_NAME`] until organisers name it).
+///
+/// # Errors
+/// Database errors.
+pub async fn name(db: &crate::db::Db) -> ApiResult<String> {
+    Ok(settings::get(db, &key("name"))
+        .await?
+        .filter(|n| !n.is_empty())
+        .unwrap_or_else(|| DEFAULT_NAME.to_owned()))
+}
+
 /// The challenge as stored.
 ///
 /// # Errors
@@ -114,10 +125,7 @@ pub async fn get(state: &AppState) -> ApiResult<Challenge> {
         .map_err(|_| ApiError::internal("four texts"))?;
     Ok(Challenge {
         accounts: account_rules(&state.db).await?,
-        name: settings::get(&state.db, &key("name"))
-            .await?
-            .filter(|n| !n.is_empty())
-            .unwrap_or_else(|| DEFAULT_NAME.to_owned()),
+        name: name(&state.db).await?,
         overview,
         rules,
         evaluation,

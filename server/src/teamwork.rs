@@ -111,7 +111,7 @@ pub struct JoinRequest {
 }
 
 /// A user without a team joins the team of an invitation code (and becomes its captain when
-/// it has none).
+/// it has none); returns the team as it is now.
 ///
 /// # Errors
 /// 409 when already in a team or the team is full; 403 for a wrong code.
@@ -123,11 +123,12 @@ pub async fn join(state: &AppState, user: &UserRow, code: &str) -> ApiResult<Tea
             t.name
         )));
     }
-    let team = team_of_code(&mut tx, code).await?;
+    let mut team = team_of_code(&mut tx, code).await?;
     check_room(state, &mut tx, &team).await?;
     teams::add_member(&mut tx, team.id, user.id, state.now()).await?;
     if team.captain_id.is_none() {
         teams::set_captain(&mut tx, team.id, Some(user.id)).await?;
+        team.captain_id = Some(user.id);
     }
     tx.commit().await?;
     tracing::info!(user = %user.username, team = %team.name, "joined a team");
@@ -341,14 +342,4 @@ pub async fn rotate_invite(state: &AppState, who: &TeamMember) -> ApiResult<Stri
     teams::set_invite(&mut tx, team.id, &code).await?;
     tx.commit().await?;
     Ok(code)
-}
-
-/// The team a user captains, if any (for pages).
-///
-/// # Errors
-/// Database errors.
-pub async fn is_captain(state: &AppState, user: &UserRow) -> ApiResult<bool> {
-    Ok(teams::of_user(&state.db, user.id)
-        .await?
-        .is_some_and(|t| t.captain_id == Some(user.id)))
 }

@@ -89,14 +89,6 @@ async fn new_link(
     Ok(secret)
 }
 
-/// The challenge's name, for the subject of mails.
-async fn challenge_name(state: &AppState) -> ApiResult<String> {
-    Ok(crate::db::settings::get(&state.db, "challenge_name")
-        .await?
-        .filter(|n| !n.is_empty())
-        .unwrap_or_else(|| crate::challenge::DEFAULT_NAME.to_owned()))
-}
-
 /// Queues the verification mail of `email` for `user` (inside `tx`); nothing when mail is
 /// off (an organiser then makes the link).
 ///
@@ -113,7 +105,7 @@ pub async fn send_verification(
         return Ok(());
     }
     let secret = new_link(tx, user_id, VERIFY, Some(email), state.now()).await?;
-    let name = challenge_name(state).await?;
+    let name = crate::challenge::name(&state.db).await?;
     let body = format!(
         "Hello {username},\n\nplease confirm that this is your address for {name}: open\n\n{}\n\nThe link works for 24 hours. If you did not give this address, ignore this mail.\n",
         state.link(&link_path(VERIFY, &secret))
@@ -214,7 +206,7 @@ pub async fn request_reset(state: &AppState, login: &str, client: &str) -> ApiRe
     {
         return Ok(());
     }
-    let name = challenge_name(state).await?;
+    let name = crate::challenge::name(&state.db).await?;
     let mut tx = state.db.begin_write().await?;
     let secret = new_link(&mut tx, user.id, RESET, None, state.now()).await?;
     let body = format!(

@@ -99,17 +99,6 @@ pub async fn failed(
     Ok(())
 }
 
-/// How many mails wait, and how many were given up.
-pub async fn counts(ex: impl Into<Ex<'_>>) -> Result<(i64, i64), sqlx::Error> {
-    dual!(
-        ex,
-        sqlx::query_as(
-            "SELECT COUNT(*) FILTER (WHERE sent_at IS NULL), COUNT(*) FILTER (WHERE sent_at = -1) FROM mail_outbox"
-        ),
-        fetch_one
-    )
-}
-
 /// Records that the reminder of a track's deadline is queued; false when it already was.
 pub async fn deadline_noticed(
     ex: impl Into<Ex<'_>>,

@@ -101,12 +101,6 @@ pub async fn of_user(ex: impl Into<Ex<'_>>, user_id: i64) -> Result<Option<TeamR
     )
 }
 
-/// Usernames of a team's members, in joining order.
-pub async fn member_names(ex: impl Into<Ex<'_>>, team_id: i64) -> Result<Vec<String>, sqlx::Error> {
-    dual!(ex, sqlx::query_scalar("SELECT u.username FROM users u JOIN team_members m ON m.user_id = u.id WHERE m.team_id = $1 ORDER BY m.joined_at, u.id")
-        .bind(team_id), fetch_all)
-}
-
 /// Every team's name (for the look-alike check at registration).
 pub async fn names(ex: impl Into<Ex<'_>>) -> Result<Vec<String>, sqlx::Error> {
     dual!(ex, sqlx::query_scalar("SELECT name FROM teams"), fetch_all)

@@ -217,9 +217,6 @@ pub async fn join(
     JsonBody(req): JsonBody<teamwork::JoinRequest>,
 ) -> ApiResult<Json<TeamView>> {
     let team = teamwork::join(&state, &who.user, &req.invite).await?;
-    let team = teams::by_id(&state.db, team.id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("team"))?;
     Ok(Json(teamwork::view(&state, &team).await?))
 }
 
