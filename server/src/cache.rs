@@ -6,11 +6,13 @@
 //! bounds how stale a table can be when a separate `slamboard worker` process writes results.
 //! An expired entry of the current generation is served while a background task renews it:
 //! when the database says that nothing was committed since the entry was built
-//! ([`Db::data_version`], SQLite), the entry is kept for another [`TTL_MS`] without a build,
-//! up to [`MAX_KEPT_MS`] after its build (what a page draws from the clock, "in 3 minutes"
-//! or "Time left", which the page's script counts down, is at most a minute old; the opening,
-//! reveal, freeze and close rebuild at once through [`BoardCache::changes_at`]); otherwise its
-//! successor is built. Once a write has bumped the generation (a track hidden, say), no older
+//! ([`Db::data_version`], SQLite), the entry is kept for another [`TTL_MS`] without a build;
+//! otherwise its successor is built. An entry that draws text from the clock (a page's "in 3
+//! minutes" or "Time left", which the page's script counts down: [`Clock::Drawn`]) is kept so
+//! at most [`MAX_KEPT_MS`] after its build, so that text is at most a minute old; the JSON,
+//! CSV and LaTeX tables hold no such text ([`Clock::Free`]) and are kept until a commit. The
+//! opening, reveal, freeze and close rebuild every entry at once through
+//! [`BoardCache::changes_at`]. Once a write has bumped the generation (a track hidden, say), no older
 //! entry is served again. A build that fails (the track is now hidden: 404) removes its key.
 //!
 //! The check matters under load: a 1,000-entry table takes tens of milliseconds (the page
@@ -28,8 +30,20 @@ use crate::db::Db;
 
 /// Longest life of an entry without asking whether the database changed, milliseconds.
 pub const TTL_MS: i64 = 1000;
-/// Longest life of an entry whose data has not changed, milliseconds.
+/// Longest life of a [`Clock::Drawn`] entry whose data has not changed, milliseconds.
 pub const MAX_KEPT_MS: i64 = 60_000;
+
+/// Whether an entry's bytes depend on the time they were built at, beyond the times given
+/// to [`BoardCache::changes_at`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Clock {
+    /// Text drawn from the clock (relative times): renewed at least every [`MAX_KEPT_MS`].
+    Drawn,
+    /// Nothing drawn from the clock: kept while the database is unchanged. A rebuild of an
+    /// unchanged 1,000-entry table (tens of milliseconds on one of two cores) was the slow
+    /// tail of the JSON's requests once a minute (SPEC 9's p99.9).
+    Free,
+}
 /// Most entries held; the least recently used leaves first.
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
@@ -42,6 +56,7 @@ struct Entry {
     checked_at: i64,
     /// [`Db::data_version`] read before the build.
     version: Option<i64>,
+    clock: Clock,
     bytes: Bytes,
 }
 
@@ -119,6 +134,7 @@ impl BoardCache {
         self: &Arc<Self>,
         key: &str,
         now: i64,
+        clock: Clock,
         build: B,
     ) -> Result<Bytes, E>
     where
@@ -145,7 +161,7 @@ impl BoardCache {
                     let (cache, key) = (Arc::clone(self), key.to_owned());
                     tokio::spawn(async move {
                         if !cache.keep_unchanged(&key, now).await {
-                            let _ = cache.build_and_store(&key, now, build).await;
+                            let _ = cache.build_and_store(&key, now, clock, build).await;
                         }
                         cache
                             .refreshing
@@ -158,11 +174,12 @@ impl BoardCache {
             }
             None => {}
         }
-        self.build_and_store(key, now, build).await
+        self.build_and_store(key, now, clock, build).await
     }
 
     /// Keeps the expired entry `key` for another [`TTL_MS`] when the database has had no
-    /// commit since it was built and it is younger than [`MAX_KEPT_MS`]; false otherwise.
+    /// commit since it was built and, for a [`Clock::Drawn`] entry, it is younger than
+    /// [`MAX_KEPT_MS`]; false otherwise.
     async fn keep_unchanged(&self, key: &str, now: i64) -> bool {
         let Some(version) = self.data_version().await else {
             return false;
@@ -173,7 +190,7 @@ impl BoardCache {
             Some(e)
                 if e.generation == generation
                     && e.version == Some(version)
-                    && now - e.built_at < MAX_KEPT_MS =>
+                    && (e.clock == Clock::Free || now - e.built_at < MAX_KEPT_MS) =>
             {
                 e.checked_at = now + TTL_MS;
                 true
@@ -189,6 +206,7 @@ impl BoardCache {
         &self,
         key: &str,
         now: i64,
+        clock: Clock,
         build: impl FnOnce() -> F,
     ) -> Result<Bytes, E> {
         let building = self.building.lock().await;
@@ -220,6 +238,7 @@ impl BoardCache {
             built_at: now,
             checked_at: now + TTL_MS,
             version,
+            clock,
             bytes: bytes.clone(),
         };
         self.lock().put(key.to_owned(), entry);
@@ -247,12 +266,16 @@ mod reveal_tests {
     async fn an_entry_is_not_served_past_a_time_its_builder_said_it_changes() {
         let cache = Arc::new(BoardCache::default());
         let v1 = cache
-            .get_or_build("k", 0, || async { Ok::<_, ()>(Bytes::from("before")) })
+            .get_or_build("k", 0, Clock::Drawn, || async {
+                Ok::<_, ()>(Bytes::from("before"))
+            })
             .await;
         cache.changes_at(500);
         assert_eq!(v1, Ok(Bytes::from("before")));
         let early = cache
-            .get_or_build("k", 499, || async { Ok::<_, ()>(Bytes::from("after")) })
+            .get_or_build("k", 499, Clock::Drawn, || async {
+                Ok::<_, ()>(Bytes::from("after"))
+            })
             .await;
         assert_eq!(
             early,
@@ -260,7 +283,9 @@ mod reveal_tests {
             "still fresh before the change"
         );
         let at = cache
-            .get_or_build("k", 500, || async { Ok::<_, ()>(Bytes::from("after")) })
+            .get_or_build("k", 500, Clock::Drawn, || async {
+                Ok::<_, ()>(Bytes::from("after"))
+            })
             .await;
         assert_eq!(
             at,
@@ -282,7 +307,9 @@ mod tests {
     async fn an_expired_entry_is_served_while_its_successor_builds_and_a_bump_waits_for_a_build() {
         let cache = Arc::new(BoardCache::default());
         let first = cache
-            .get_or_build("k", 0, || async { Ok::<_, ()>(Bytes::from("v1")) })
+            .get_or_build("k", 0, Clock::Drawn, || async {
+                Ok::<_, ()>(Bytes::from("v1"))
+            })
             .await;
         assert_eq!(first.as_ref().map(text), Ok("v1"));
         // Past the TTL: the old copy comes back at once, while a build that cannot finish
@@ -291,7 +318,7 @@ mod tests {
         let gate = Arc::clone(&release);
         let stale = tokio::time::timeout(
             std::time::Duration::from_secs(5),
-            cache.get_or_build("k", TTL_MS + 1, move || async move {
+            cache.get_or_build("k", TTL_MS + 1, Clock::Drawn, move || async move {
                 gate.notified().await;
                 Ok::<_, ()>(Bytes::from("v2"))
             }),
@@ -303,7 +330,7 @@ mod tests {
         let mut seen = String::new();
         for _ in 0..100 {
             let got = cache
-                .get_or_build("k", TTL_MS + 2, || async {
+                .get_or_build("k", TTL_MS + 2, Clock::Drawn, || async {
                     Ok::<_, ()>(Bytes::from("never"))
                 })
                 .await
@@ -318,22 +345,27 @@ mod tests {
         // After a write, nothing older is served: the caller waits for the new build.
         cache.bump();
         let fresh = cache
-            .get_or_build("k", TTL_MS + 3, || async { Ok::<_, ()>(Bytes::from("v3")) })
+            .get_or_build("k", TTL_MS + 3, Clock::Drawn, || async {
+                Ok::<_, ()>(Bytes::from("v3"))
+            })
             .await;
         assert_eq!(fresh.as_ref().map(text), Ok("v3"));
         // A failed build removes the key.
         cache.bump();
         let failed = cache
-            .get_or_build("k", TTL_MS + 4, || async { Err::<Bytes, _>("hidden") })
+            .get_or_build("k", TTL_MS + 4, Clock::Drawn, || async {
+                Err::<Bytes, _>("hidden")
+            })
             .await;
         assert_eq!(failed, Err("hidden"));
         assert!(cache.lock().get("k").is_none());
     }
 
-    /// Requests `k` at `now` until the background renewal has settled, counting builds.
+    /// Requests `k` (`clock` as given) at `now` until the background renewal has settled, counting builds.
     async fn settle(
         cache: &Arc<BoardCache>,
         now: i64,
+        clock: Clock,
         builds: &Arc<std::sync::atomic::AtomicUsize>,
         value: &'static str,
     ) -> String {
@@ -341,7 +373,7 @@ mod tests {
         for _ in 0..50 {
             let counter = Arc::clone(builds);
             let got = cache
-                .get_or_build("k", now, move || async move {
+                .get_or_build("k", now, clock, move || async move {
                     counter.fetch_add(1, Ordering::SeqCst);
                     Ok::<_, ()>(Bytes::from(value))
                 })
@@ -372,11 +404,14 @@ mod tests {
         let db = open().await.expect("db");
         let cache = Arc::new(BoardCache::new(Some(db.clone())));
         let builds = Arc::new(std::sync::atomic::AtomicUsize::new(0));
-        assert_eq!(settle(&cache, 0, &builds, "v1").await, "v1");
+        assert_eq!(settle(&cache, 0, Clock::Drawn, &builds, "v1").await, "v1");
         assert_eq!(builds.load(Ordering::SeqCst), 1);
         // Expired twice over, with nothing committed: served and kept, never built again.
-        settle(&cache, TTL_MS + 1, &builds, "v2").await;
-        assert_eq!(settle(&cache, 3 * TTL_MS, &builds, "v2").await, "v1");
+        settle(&cache, TTL_MS + 1, Clock::Drawn, &builds, "v2").await;
+        assert_eq!(
+            settle(&cache, 3 * TTL_MS, Clock::Drawn, &builds, "v2").await,
+            "v1"
+        );
         assert_eq!(
             builds.load(Ordering::SeqCst),
             1,
@@ -388,17 +423,75 @@ mod tests {
             .execute(other.sqlite_pool().expect("sqlite"))
             .await
             .expect("write");
-        settle(&cache, 5 * TTL_MS, &builds, "v2").await;
-        assert_eq!(settle(&cache, 5 * TTL_MS + 1, &builds, "v3").await, "v2");
+        settle(&cache, 5 * TTL_MS, Clock::Drawn, &builds, "v2").await;
+        assert_eq!(
+            settle(&cache, 5 * TTL_MS + 1, Clock::Drawn, &builds, "v3").await,
+            "v2"
+        );
         assert_eq!(builds.load(Ordering::SeqCst), 2);
         // Unchanged, but as old as an entry may be: built again (clock-drawn text renews).
-        settle(&cache, 5 * TTL_MS + MAX_KEPT_MS, &builds, "v4").await;
+        settle(
+            &cache,
+            5 * TTL_MS + MAX_KEPT_MS,
+            Clock::Drawn,
+            &builds,
+            "v4",
+        )
+        .await;
         assert_eq!(
-            settle(&cache, 5 * TTL_MS + MAX_KEPT_MS + 1, &builds, "v5").await,
+            settle(
+                &cache,
+                5 * TTL_MS + MAX_KEPT_MS + 1,
+                Clock::Drawn,
+                &builds,
+                "v5"
+            )
+            .await,
             "v4"
         );
         assert_eq!(builds.load(Ordering::SeqCst), 3);
         other.close().await;
+        db.close().await;
+    }
+
+    #[tokio::test]
+    async fn a_table_that_draws_nothing_from_the_clock_is_kept_until_a_commit() {
+        let dir = tempfile::tempdir().expect("dir");
+        let db = crate::db::Db::open(
+            &dir.path().join("c.db"),
+            std::time::Duration::from_secs(5),
+            std::time::Duration::from_secs(60),
+        )
+        .await
+        .expect("db");
+        let cache = Arc::new(BoardCache::new(Some(db.clone())));
+        let builds = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        assert_eq!(settle(&cache, 0, Clock::Free, &builds, "v1").await, "v1");
+        // Ten times as old as a page may be, nothing committed: still the first build.
+        for minute in 1..=10 {
+            let now = minute * MAX_KEPT_MS;
+            settle(&cache, now, Clock::Free, &builds, "v2").await;
+            assert_eq!(
+                settle(&cache, now + 1, Clock::Free, &builds, "v2").await,
+                "v1"
+            );
+        }
+        assert_eq!(
+            builds.load(Ordering::SeqCst),
+            1,
+            "no build without a commit"
+        );
+        sqlx::query("CREATE TABLE written (x INTEGER)")
+            .execute(db.sqlite_pool().expect("sqlite"))
+            .await
+            .expect("write");
+        let now = 11 * MAX_KEPT_MS;
+        settle(&cache, now, Clock::Free, &builds, "v3").await;
+        assert_eq!(
+            settle(&cache, now + 1, Clock::Free, &builds, "v4").await,
+            "v3"
+        );
+        assert_eq!(builds.load(Ordering::SeqCst), 2);
         db.close().await;
     }
 }

@@ -7,6 +7,7 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 
 use super::{PageError, PageResult, PageUser, plots, render};
+use crate::cache::Clock;
 use crate::db::tracks;
 use crate::db::tracks::TrackRow;
 use crate::domain::PrimaryMetric;
@@ -320,7 +321,7 @@ pub async fn track(
         let (built, slug) = (state.clone(), slug.clone());
         let html = state
             .boards
-            .get_or_build(&key, state.now(), move || async move {
+            .get_or_build(&key, state.now(), Clock::Drawn, move || async move {
                 let t = visible_track(&built, &slug, false).await?;
                 let metric = asked.unwrap_or(t.primary_metric);
                 let phase = crate::leaderboard::phase_for(&t, phase, false, built.now())?;

@@ -7,6 +7,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
 use crate::auth::MaybeUser;
+use crate::cache::Clock;
 use crate::error::{ApiError, ApiResult};
 use crate::leaderboard::{Export, rows, to_json, visible_leaderboard};
 use crate::state::AppState;
@@ -50,7 +51,7 @@ pub async fn show(
     let disposition = format.disposition(&slug, state.now());
     let body = state
         .boards
-        .get_or_build(&key, state.now(), move || async move {
+        .get_or_build(&key, state.now(), Clock::Free, move || async move {
             let track = visible_leaderboard(&built, &slug, organiser).await?;
             let phase = crate::leaderboard::phase_for(&track, asked, organiser, built.now())?;
             let board = rows(&built, &track, phase, organiser).await?;
