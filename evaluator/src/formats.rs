@@ -369,6 +369,9 @@ fn for_each_raw_line_until<R: Read>(
 }
 
 /// Position of the first `\n`, eight bytes at a time (the classic "has zero byte" test).
+/// Kept instead of the memchr crate: on trajectory lines (about 100 bytes) `memchr::memchr`
+/// made the whole parse of a 1,000,000-line TUM file 2 to 6 % slower here (best of 10 runs,
+/// interleaved), its setup costing more than it saves on so short a search.
 fn find_newline(s: &[u8]) -> Option<usize> {
     const LO: u64 = 0x0101_0101_0101_0101;
     const HI: u64 = 0x8080_8080_8080_8080;
