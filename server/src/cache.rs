@@ -12,8 +12,9 @@
 //! at most [`MAX_KEPT_MS`] after its build, so that text is at most a minute old; the JSON,
 //! CSV and LaTeX tables hold no such text ([`Clock::Free`]) and are kept until a commit. The
 //! opening, reveal, freeze and close rebuild every entry at once through
-//! [`BoardCache::changes_at`]. Once a write has bumped the generation (a track hidden, say), no older
-//! entry is served again. A build that fails (the track is now hidden: 404) removes its key.
+//! [`BoardCache::changes_at`]. Once a write has bumped the generation (a track hidden, say),
+//! no older entry is served again. A build that fails (the track is now hidden: 404) removes
+//! its key.
 //!
 //! The check matters under load: a 1,000-entry table takes tens of milliseconds (the page
 //! about 80 ms) to rank and render, and rebuilding it every second on one of two cores was
@@ -44,6 +45,7 @@ pub enum Clock {
     /// tail of the JSON's requests once a minute (SPEC 9's p99.9).
     Free,
 }
+
 /// Most entries held; the least recently used leaves first.
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
@@ -361,7 +363,8 @@ mod tests {
         assert!(cache.lock().get("k").is_none());
     }
 
-    /// Requests `k` (`clock` as given) at `now` until the background renewal has settled, counting builds.
+    /// Requests `k` (`clock` as given) at `now` until the background renewal has settled,
+    /// counting builds.
     async fn settle(
         cache: &Arc<BoardCache>,
         now: i64,
