@@ -2590,9 +2590,13 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
     }
     app.drain().await;
     // The epoch is odd while a hiding change is committed and not yet undone: a request that
-    // starts and ends in the same odd epoch must not get the table.
+    // starts and ends in the same odd epoch must not get the table. Each state lasts until the
+    // readers have made enough reads in it (bounded in time), so a slow machine still overlaps
+    // both states instead of failing on a fixed window.
     let epoch = Arc::new(AtomicU64::new(0));
     let stop = Arc::new(AtomicBool::new(false));
+    let hidden_count = Arc::new(AtomicU64::new(0));
+    let served_count = Arc::new(AtomicU64::new(0));
     let paths = [
         "/api/v1/tracks/t/leaderboard",
         "/api/v1/tracks/t/leaderboard?format=csv",
@@ -2602,8 +2606,9 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
     let mut readers = Vec::new();
     for i in 0..6 {
         let (app, epoch, stop) = (Arc::clone(&app), Arc::clone(&epoch), Arc::clone(&stop));
+        let (hidden_count, served_count) = (Arc::clone(&hidden_count), Arc::clone(&served_count));
         readers.push(tokio::spawn(async move {
-            let (mut leaks, mut hidden_reads, mut served) = (Vec::new(), 0, 0);
+            let mut leaks = Vec::new();
             let mut k = i;
             while !stop.load(Ordering::SeqCst) {
                 let path = paths[k % paths.len()];
@@ -2615,17 +2620,17 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
                 let table = reply.status == StatusCode::OK
                     && (path != "/tracks/t" || reply.text().contains("id=\"leaderboard\""));
                 if before == after && before % 2 == 1 {
-                    hidden_reads += 1;
+                    hidden_count.fetch_add(1, Ordering::SeqCst);
                     if table {
                         leaks.push(format!("{path} in epoch {before}"));
                     }
                 } else if before == after && table {
-                    served += 1;
+                    served_count.fetch_add(1, Ordering::SeqCst);
                 }
                 // A cached answer never waits: let the organiser's task run.
                 tokio::task::yield_now().await;
             }
-            (leaks, hidden_reads, served)
+            leaks
         }));
     }
     let patch = |body: Value| {
@@ -2637,8 +2642,19 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
             assert_eq!(r.status, StatusCode::OK, "{}", r.text());
         }
     };
+    // Waits until `count` has grown by `reads` (at least 100 ms, at most 10 s).
+    let reads_in_state = |count: Arc<AtomicU64>, reads: u64| async move {
+        let start = count.load(Ordering::SeqCst);
+        let began = std::time::Instant::now();
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        while count.load(Ordering::SeqCst) < start + reads
+            && began.elapsed() < std::time::Duration::from_secs(10)
+        {
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+    };
     for round in 0..6 {
-        tokio::time::sleep(std::time::Duration::from_millis(150)).await;
+        reads_in_state(Arc::clone(&served_count), 25).await;
         let field = if round % 2 == 0 {
             "leaderboard_visibility"
         } else {
@@ -2646,18 +2662,17 @@ async fn a_hidden_track_or_leaderboard_is_never_served_from_the_cache_under_load
         };
         patch(json!({ field: "hidden" })).await;
         epoch.fetch_add(1, Ordering::SeqCst);
-        tokio::time::sleep(std::time::Duration::from_millis(250)).await;
+        reads_in_state(Arc::clone(&hidden_count), 25).await;
         epoch.fetch_add(1, Ordering::SeqCst);
         patch(json!({ field: "public" })).await;
     }
     stop.store(true, Ordering::SeqCst);
-    let (mut leaks, mut hidden_reads, mut served) = (Vec::new(), 0, 0);
+    let mut leaks = Vec::new();
     for r in readers {
-        let (l, h, s) = r.await.expect("reader");
-        leaks.extend(l);
-        hidden_reads += h;
-        served += s;
+        leaks.extend(r.await.expect("reader"));
     }
+    let hidden_reads = hidden_count.load(Ordering::SeqCst);
+    let served = served_count.load(Ordering::SeqCst);
     assert!(
         hidden_reads > 100 && served > 100,
         "the load must overlap both states: {hidden_reads} hidden reads, {served} served"
