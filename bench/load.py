@@ -5,10 +5,11 @@
    done submission each on a 4-sequence track): `wrk` on the JSON and on the page, 10 s
    each, 2 threads. Prints requests/s, p50 / p99 / p99.9 latency and errors.
    wrk measures the most requests/s; the open-loop generator `tests/benches/http_load.rs`
-   (wrk2's method) measures p50 / p99 at the target rate of 2,000 req/s. Targets: >= 2,000
-   req/s, p99 < 50 ms. The same for the 5 KB stylesheet, and (when nginx is installed) for
-   nginx serving that file: a control for what the machine allows. Before all of it, a
-   10 s probe counts how often the host stalls a spinning thread.
+   (wrk2's method) measures p50 / p99 / p99.9 at the target rate of 2,000 req/s. Targets:
+   >= 2,000 req/s, p99 < 50 ms, the JSON's p99.9 < 10 ms. The same for the 5 KB stylesheet,
+   and (when nginx is installed) for nginx serving the stylesheet and the JSON's bytes: a
+   control for what the machine allows. Before all of it, a 10 s probe counts how often the
+   host stalls a spinning thread.
 2. 50 teams uploading at once (one 4-sequence submission of 2,000 poses per file each):
    time to accept all 50, and until all 50 are scored; p50 / p99 of the upload requests.
 
@@ -71,9 +72,10 @@ def server_histograms(base):
 
 
 @contextlib.contextmanager
-def nginx_control():
-    """nginx serving the same stylesheet, for the same open-loop load: what a server that is not
-    ours gets from this machine. Yields its URL, or None (and says so) without nginx."""
+def nginx_control(files):
+    """nginx serving `files` ({name: bytes}: the stylesheet and the leaderboard JSON as our server
+    answered it), for the same open-loop load: what a server that is not ours gets from this
+    machine for the same bytes. Yields its base URL, or None (and says so) without nginx."""
     nginx = shutil.which("nginx") or (os.path.exists("/usr/sbin/nginx") and "/usr/sbin/nginx")
     if not nginx:
         print("nginx control: not run (apt-get install nginx-light to compare with nginx)")
@@ -81,8 +83,10 @@ def nginx_control():
         return
     with tempfile.TemporaryDirectory() as d:
         os.chmod(d, 0o755)  # nginx's workers run as nobody
-        shutil.copy(os.path.join(root, "web", "static", "style.css"), d)
-        os.chmod(os.path.join(d, "style.css"), 0o644)
+        for name, body in files.items():
+            with open(os.path.join(d, name), "wb") as f:
+                f.write(body)
+            os.chmod(os.path.join(d, name), 0o644)
         port = free_port()
         temp = "".join(f" {k}_temp_path {d}/{k};" for k in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi"))
         conf = os.path.join(d, "nginx.conf")
@@ -91,11 +95,11 @@ def nginx_control():
                     f"events {{ worker_connections 1024; }}\n"
                     f"http {{ access_log off;{temp} keepalive_requests 1000000; server {{ listen 127.0.0.1:{port}; root {d}; }} }}\n")
         proc = subprocess.Popen([nginx, "-c", conf, "-e", f"{d}/error.log"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        url = f"http://127.0.0.1:{port}/style.css"
+        url = f"http://127.0.0.1:{port}"
         try:
             for _ in range(100):
                 try:
-                    urllib.request.urlopen(url, timeout=5).read()
+                    urllib.request.urlopen(f"{url}/{next(iter(files))}", timeout=5).read()
                     break
                 except OSError:
                     time.sleep(0.05)
@@ -156,9 +160,14 @@ with tempfile.TemporaryDirectory() as data_dir:
         # so one run of each says little): every run, then min / median / max of the p99.
         p99s, p999s = {}, {}
         hist_before = server_histograms(base)
-        with nginx_control() as nginx_url:
+        # nginx serves the same bytes: the stylesheet, and the JSON as our server answered it
+        # (a control for the 600 KB answer's tail, which the loopback's bandwidth bounds).
+        served = {"style.css": urllib.request.urlopen(f"{base}/static/style.css", timeout=30).read(),
+                  "leaderboard.json": urllib.request.urlopen(f"{base}/api/v1/tracks/load/leaderboard", timeout=30).read()}
+        with nginx_control(served) as nginx_url:
             if nginx_url:
-                targets.append(("nginx, stylesheet", nginx_url))
+                targets.append(("nginx, stylesheet", f"{nginx_url}/style.css"))
+                targets.append(("nginx, JSON", f"{nginx_url}/leaderboard.json"))
             for r in range(ROUNDS):
                 for name, url in targets:
                     line = open_loop(url)
