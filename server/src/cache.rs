@@ -25,6 +25,8 @@ use std::num::NonZeroUsize;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
+use axum::http::{HeaderMap, HeaderValue, header};
+use axum::response::{IntoResponse, IntoResponseParts, Response};
 use bytes::Bytes;
 
 use crate::db::Db;
@@ -49,6 +51,113 @@ pub enum Clock {
 /// Most entries held; the least recently used leaves first.
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
+/// A cached table: its bytes and, made by the first request that accepts it, their gzip
+/// encoding, once per build. Without it tower-http's compression layer compressed the 600 KB
+/// JSON of a 1,000-entry table on every request of a client that sends `Accept-Encoding:
+/// gzip` (every browser, Python's requests): milliseconds of a core each time, where a cached
+/// answer otherwise costs a lookup.
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    bytes: Bytes,
+    gzip: Arc<tokio::sync::OnceCell<Bytes>>,
+}
+
+impl Rendered {
+    fn new(bytes: Bytes) -> Self {
+        Self {
+            bytes,
+            gzip: Arc::default(),
+        }
+    }
+
+    /// The table's bytes, not encoded.
+    pub fn bytes(&self) -> &Bytes {
+        &self.bytes
+    }
+
+    /// The answer with `headers` for a request with `request`'s headers: gzip-encoded (made
+    /// once per build, at the default level) when the request accepts gzip and the table
+    /// has [`crate::COMPRESS_FROM`] bytes or more, as it is otherwise (tower-http's layer
+    /// then encodes it as the request asks, brotli say, by the same rules); both with
+    /// `Vary: Accept-Encoding`.
+    pub async fn into_response(
+        self,
+        request: &HeaderMap,
+        headers: impl IntoResponseParts,
+    ) -> Response {
+        let vary = (header::VARY, HeaderValue::from_static("accept-encoding"));
+        if u64::try_from(self.bytes.len()).is_ok_and(|n| n < crate::COMPRESS_FROM)
+            || !accepts_gzip(request)
+        {
+            return (headers, [vary], self.bytes).into_response();
+        }
+        let bytes = self.bytes;
+        let gzip = self
+            .gzip
+            .get_or_try_init(|| async {
+                let plain = bytes.clone();
+                tokio::task::spawn_blocking(move || gzip(&plain)).await
+            })
+            .await;
+        match gzip {
+            Ok(gzip) => (
+                headers,
+                [
+                    vary,
+                    (header::CONTENT_ENCODING, HeaderValue::from_static("gzip")),
+                ],
+                gzip.clone(),
+            )
+                .into_response(),
+            // The blocking pool is shutting down: the answer as it is.
+            Err(_) => (headers, [vary], bytes).into_response(),
+        }
+    }
+}
+
+/// `bytes` compressed with gzip at the default level (a 600 KB JSON table to about 7 %).
+fn gzip(bytes: &[u8]) -> Bytes {
+    use std::io::Write;
+    let mut out = flate2::write::GzEncoder::new(
+        Vec::with_capacity(bytes.len() / 8),
+        flate2::Compression::default(),
+    );
+    out.write_all(bytes)
+        .and_then(|()| out.try_finish())
+        .unwrap_or_else(|e| unreachable!("writing to memory cannot fail: {e}"));
+    Bytes::from(out.get_mut().split_off(0))
+}
+
+/// Whether `headers`' `Accept-Encoding` accepts gzip (RFC 9110 12.5.3: a listed `gzip` with
+/// a non-zero quality, or `*` with one when gzip is not listed).
+fn accepts_gzip(headers: &HeaderMap) -> bool {
+    let mut star = false;
+    for value in headers.get_all(header::ACCEPT_ENCODING) {
+        let Ok(value) = value.to_str() else {
+            continue;
+        };
+        for item in value.split(',') {
+            let mut params = item.split(';');
+            let coding = params.next().unwrap_or_default().trim();
+            let quality = params
+                .filter_map(|p| {
+                    let (k, v) = p.split_once('=')?;
+                    k.trim().eq_ignore_ascii_case("q").then(|| v.trim())
+                })
+                .next()
+                .map_or(Some(1.0), |q| q.parse::<f32>().ok());
+            let accepted = quality.is_some_and(|q| q > 0.0);
+            if coding.eq_ignore_ascii_case("gzip") || coding.eq_ignore_ascii_case("x-gzip") {
+                return accepted;
+            }
+            if coding == "*" {
+                star = accepted;
+            }
+        }
+    }
+    star
+}
+
 /// One rendered table.
 #[derive(Debug)]
 struct Entry {
@@ -59,7 +168,7 @@ struct Entry {
     /// [`Db::data_version`] read before the build.
     version: Option<i64>,
     clock: Clock,
-    bytes: Bytes,
+    rendered: Rendered,
 }
 
 type Entries = lru::LruCache<String, Entry>;
@@ -138,7 +247,7 @@ impl BoardCache {
         now: i64,
         clock: Clock,
         build: B,
-    ) -> Result<Bytes, E>
+    ) -> Result<Rendered, E>
     where
         B: FnOnce() -> F + Send + 'static,
         F: std::future::Future<Output = Result<Bytes, E>> + Send + 'static,
@@ -150,7 +259,7 @@ impl BoardCache {
             .lock()
             .get(key)
             .filter(|e| e.generation == generation)
-            .map(|e| (now < e.checked_at, e.bytes.clone()));
+            .map(|e| (now < e.checked_at, e.rendered.clone()));
         match found {
             Some((true, bytes)) => return Ok(bytes),
             Some((false, stale)) => {
@@ -210,14 +319,14 @@ impl BoardCache {
         now: i64,
         clock: Clock,
         build: impl FnOnce() -> F,
-    ) -> Result<Bytes, E> {
+    ) -> Result<Rendered, E> {
         let building = self.building.lock().await;
         let generation = self.generation.load(Ordering::SeqCst);
         if let Some(e) = self.lock().get(key)
             && e.generation == generation
             && now < e.checked_at
         {
-            return Ok(e.bytes.clone());
+            return Ok(e.rendered.clone());
         }
         let version = self.data_version().await;
         let started = std::time::Instant::now();
@@ -235,16 +344,17 @@ impl BoardCache {
             cache.bytes = bytes.len(),
             "leaderboard built"
         );
+        let rendered = Rendered::new(bytes);
         let entry = Entry {
             generation,
             built_at: now,
             checked_at: now + TTL_MS,
             version,
             clock,
-            bytes: bytes.clone(),
+            rendered: rendered.clone(),
         };
         self.lock().put(key.to_owned(), entry);
-        Ok(bytes)
+        Ok(rendered)
     }
 
     /// [`Db::data_version`], `None` without a database.
@@ -271,14 +381,16 @@ mod reveal_tests {
             .get_or_build("k", 0, Clock::Drawn, || async {
                 Ok::<_, ()>(Bytes::from("before"))
             })
-            .await;
+            .await
+            .map(|r| r.bytes().clone());
         cache.changes_at(500);
         assert_eq!(v1, Ok(Bytes::from("before")));
         let early = cache
             .get_or_build("k", 499, Clock::Drawn, || async {
                 Ok::<_, ()>(Bytes::from("after"))
             })
-            .await;
+            .await
+            .map(|r| r.bytes().clone());
         assert_eq!(
             early,
             Ok(Bytes::from("before")),
@@ -288,7 +400,8 @@ mod reveal_tests {
             .get_or_build("k", 500, Clock::Drawn, || async {
                 Ok::<_, ()>(Bytes::from("after"))
             })
-            .await;
+            .await
+            .map(|r| r.bytes().clone());
         assert_eq!(
             at,
             Ok(Bytes::from("after")),
@@ -301,8 +414,8 @@ mod reveal_tests {
 mod tests {
     use super::*;
 
-    fn text(b: &Bytes) -> &str {
-        std::str::from_utf8(b).unwrap_or("?")
+    fn text(r: &Rendered) -> &str {
+        std::str::from_utf8(r.bytes()).unwrap_or("?")
     }
 
     #[tokio::test]
@@ -359,7 +472,7 @@ mod tests {
                 Err::<Bytes, _>("hidden")
             })
             .await;
-        assert_eq!(failed, Err("hidden"));
+        assert_eq!(failed.err(), Some("hidden"));
         assert!(cache.lock().get("k").is_none());
     }
 
@@ -496,5 +609,110 @@ mod tests {
         );
         assert_eq!(builds.load(Ordering::SeqCst), 2);
         db.close().await;
+    }
+
+    /// The answer of `rendered` to a request with `accept_encoding`: its encoding and body.
+    async fn answer(rendered: &Rendered, accept_encoding: &str) -> (Option<String>, Bytes) {
+        let mut request = HeaderMap::new();
+        request.insert(
+            header::ACCEPT_ENCODING,
+            HeaderValue::from_str(accept_encoding).expect("header"),
+        );
+        let response = rendered.clone().into_response(&request, ()).await;
+        assert_eq!(
+            response
+                .headers()
+                .get(header::VARY)
+                .map(HeaderValue::as_bytes),
+            Some(&b"accept-encoding"[..])
+        );
+        let encoding = response
+            .headers()
+            .get(header::CONTENT_ENCODING)
+            .map(|v| v.to_str().unwrap_or("?").to_owned());
+        let body = axum::body::to_bytes(response.into_body(), usize::MAX)
+            .await
+            .expect("body");
+        (encoding, body)
+    }
+
+    #[tokio::test]
+    async fn a_table_s_gzip_is_made_once_per_build_and_decodes_to_the_table() {
+        let cache = Arc::new(BoardCache::default());
+        let table: String = (0..200).map(|i| format!("{{\"rank\":{i}}},")).collect();
+        let build = |text: String| move || async move { Ok::<_, ()>(Bytes::from(text)) };
+        let first = cache
+            .get_or_build("k", 0, Clock::Free, build(table.clone()))
+            .await
+            .expect("built");
+        let (encoding, gzipped) = answer(&first, "br;q=1.0, gzip;q=0.5").await;
+        assert_eq!(encoding.as_deref(), Some("gzip"));
+        let mut plain = String::new();
+        std::io::Read::read_to_string(&mut flate2::read::GzDecoder::new(&gzipped[..]), &mut plain)
+            .expect("gzip");
+        assert_eq!(plain, table);
+        // The next request, served from the cache, gets the very same bytes: not compressed
+        // again.
+        let again = cache
+            .get_or_build("k", 1, Clock::Free, build("never".to_owned()))
+            .await
+            .expect("cached");
+        let (_, second) = answer(&again, "gzip").await;
+        assert_eq!(second.as_ptr(), gzipped.as_ptr());
+        // A rebuild has its own.
+        cache.bump();
+        let rebuilt = cache
+            .get_or_build("k", 2, Clock::Free, build(format!("{table}!")))
+            .await
+            .expect("rebuilt");
+        let (_, third) = answer(&rebuilt, "gzip").await;
+        assert_ne!(third, gzipped);
+        // Not asked for (or refused), and under the size worth compressing: as it is.
+        for refused in ["identity", "gzip;q=0, br", "br", "*;q=0"] {
+            let (encoding, body) = answer(&rebuilt, refused).await;
+            assert_eq!(encoding, None, "{refused}");
+            assert_eq!(body, rebuilt.bytes(), "{refused}");
+        }
+        let small = cache
+            .get_or_build("small", 3, Clock::Free, build("{}".to_owned()))
+            .await
+            .expect("built");
+        assert_eq!(answer(&small, "gzip").await, (None, Bytes::from("{}")));
+    }
+
+    #[test]
+    fn accept_encoding_is_read_with_its_qualities() {
+        let accepts = |value: &str| {
+            let mut h = HeaderMap::new();
+            h.insert(
+                header::ACCEPT_ENCODING,
+                HeaderValue::from_str(value).expect("header"),
+            );
+            accepts_gzip(&h)
+        };
+        for yes in [
+            "gzip",
+            "GZIP",
+            "gzip, deflate, br, zstd",
+            "br;q=1, gzip ; q=0.001",
+            "x-gzip",
+            "*",
+            "br, *;q=0.1",
+        ] {
+            assert!(accepts(yes), "{yes}");
+        }
+        for no in [
+            "identity",
+            "br",
+            "gzip;q=0",
+            "gzip; q=0.000",
+            "*;q=0",
+            "gzip;q=0, *",
+            "gzip;q=x",
+            "",
+        ] {
+            assert!(!accepts(no), "{no}");
+        }
+        assert!(!accepts_gzip(&HeaderMap::new()), "no header: identity");
     }
 }

@@ -3704,6 +3704,33 @@ async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
             assert_eq!(decoded, plain.body, "{path} decodes to the same bytes");
         }
     }
+    // A browser's header: the cached tables (the JSON, the anonymous page) come as their
+    // gzip, made once per build, which decodes to the table; caches are told they vary.
+    let browser = [("accept-encoding", "gzip, deflate, br, zstd".to_owned())];
+    for path in ["/api/v1/tracks/t/leaderboard", "/tracks/t"] {
+        let r = app
+            .with_headers("GET", path, &browser, None, Vec::new())
+            .await;
+        let again = app
+            .with_headers("GET", path, &browser, None, Vec::new())
+            .await;
+        assert_eq!(r.status, StatusCode::OK, "{path}");
+        assert_eq!(
+            r.headers.get("content-encoding").map(|v| v.as_bytes()),
+            Some(&b"gzip"[..]),
+            "{path}"
+        );
+        assert_eq!(
+            r.headers.get_all("vary").iter().collect::<Vec<_>>(),
+            ["accept-encoding"],
+            "{path}"
+        );
+        assert_eq!(r.body, again.body, "{path}");
+        let mut decoded = Vec::new();
+        std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&r.body[..]), &mut decoded)
+            .expect("gzip");
+        assert_eq!(decoded, app.get(path, None).await.body, "{path}");
+    }
     // Under 1 KiB (this CSV), and files (the sample zip), go as they are.
     for path in [
         "/api/v1/tracks/t/leaderboard?format=csv",

@@ -287,6 +287,7 @@ fn table_rows(
 pub async fn track(
     State(state): State<AppState>,
     user: PageUser,
+    request: axum::http::HeaderMap,
     Path(slug): Path<String>,
     Query(q): Query<TrackQuery>,
 ) -> PageResult {
@@ -330,11 +331,12 @@ pub async fn track(
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;
-        return Ok((
-            [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
-            html,
-        )
-            .into_response());
+        return Ok(html
+            .into_response(
+                &request,
+                [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
+            )
+            .await);
     }
     let (t, metric, phase) = check().await?;
     Ok(track_page(&state, &t, metric, phase, &user)

@@ -2,8 +2,8 @@
 //! The rules and exports are in [`crate::leaderboard`].
 
 use axum::extract::{Path, Query, State};
-use axum::http::header;
-use axum::response::{IntoResponse, Response};
+use axum::http::{HeaderMap, header};
+use axum::response::Response;
 use serde::Deserialize;
 
 use crate::auth::MaybeUser;
@@ -24,6 +24,7 @@ pub struct LeaderboardQuery {
 pub async fn show(
     State(state): State<AppState>,
     who: MaybeUser,
+    request: HeaderMap,
     Path(slug): Path<String>,
     Query(q): Query<LeaderboardQuery>,
 ) -> ApiResult<Response> {
@@ -63,12 +64,13 @@ pub async fn show(
             .map_err(ApiError::internal)?
         })
         .await?;
-    Ok((
-        [
-            (header::CONTENT_TYPE, format.content_type().to_owned()),
-            (header::CONTENT_DISPOSITION, disposition),
-        ],
-        body,
-    )
-        .into_response())
+    Ok(body
+        .into_response(
+            &request,
+            [
+                (header::CONTENT_TYPE, format.content_type().to_owned()),
+                (header::CONTENT_DISPOSITION, disposition),
+            ],
+        )
+        .await)
 }
