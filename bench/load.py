@@ -57,8 +57,9 @@ def http_load(**env):
     return "\n".join(l for l in out.splitlines() if l.startswith("http_load"))
 
 
-def open_loop(url):
-    line = http_load(SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32")
+def open_loop(url, accept_encoding=None):
+    extra = {"SLAMBOARD_LOAD_ACCEPT_ENCODING": accept_encoding} if accept_encoding else {}
+    line = http_load(SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32", **extra)
     return line[len("http_load: "):]
 
 
@@ -164,13 +165,17 @@ with tempfile.TemporaryDirectory() as data_dir:
         # (a control for the 600 KB answer's tail, which the loopback's bandwidth bounds).
         served = {"style.css": urllib.request.urlopen(f"{base}/static/style.css", timeout=30).read(),
                   "leaderboard.json": urllib.request.urlopen(f"{base}/api/v1/tracks/load/leaderboard", timeout=30).read()}
+        # The JSON is also asked for as a browser asks (Accept-Encoding: gzip, deflate, br,
+        # zstd): the body then comes compressed, as it is read, not decoded.
+        browser = "gzip, deflate, br, zstd"
+        loop_targets = [(name, url, None) for name, url in targets] + [("JSON, as browser", targets[0][1], browser)]
         with nginx_control(served) as nginx_url:
             if nginx_url:
-                targets.append(("nginx, stylesheet", f"{nginx_url}/style.css"))
-                targets.append(("nginx, JSON", f"{nginx_url}/leaderboard.json"))
+                loop_targets.append(("nginx, stylesheet", f"{nginx_url}/style.css", None))
+                loop_targets.append(("nginx, JSON", f"{nginx_url}/leaderboard.json", None))
             for r in range(ROUNDS):
-                for name, url in targets:
-                    line = open_loop(url)
+                for name, url, accept_encoding in loop_targets:
+                    line = open_loop(url, accept_encoding)
                     p99s.setdefault(name, []).append(float(re.search(r"p99 ([\d.]+) ms", line).group(1)))
                     p999s.setdefault(name, []).append(float(re.search(r"p99\.9 ([\d.]+) ms", line).group(1)))
                     print(f"{name:<17} open loop at 2,000 req/s, round {r + 1}: {line}")

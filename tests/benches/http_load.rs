@@ -6,6 +6,9 @@
 //! `SLAMBOARD_LOAD_URL=http://127.0.0.1:PORT/path SLAMBOARD_LOAD_RATE=2000 SLAMBOARD_LOAD_SECONDS=10 \
 //!  SLAMBOARD_LOAD_CONNECTIONS=32 cargo bench -p slamboard-tests --bench http_load`
 //!
+//! `SLAMBOARD_LOAD_ACCEPT_ENCODING=gzip` sends that `Accept-Encoding` (as a browser does; the
+//! body is read as it comes, not decoded); without it no `Accept-Encoding` is sent (identity).
+//!
 //! `SLAMBOARD_LOAD_PROBE_SECONDS=10 cargo bench -p slamboard-tests --bench http_load` instead
 //! measures how often the machine itself stalls a running thread (see [`probe`]).
 
@@ -102,6 +105,7 @@ fn main() {
     let rate: f64 = env("SLAMBOARD_LOAD_RATE", 2000.0);
     let seconds = env::<f64>("SLAMBOARD_LOAD_SECONDS", 10.0).min(60.0);
     let connections: usize = env("SLAMBOARD_LOAD_CONNECTIONS", 32);
+    let accept_encoding = std::env::var("SLAMBOARD_LOAD_ACCEPT_ENCODING").ok();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -118,13 +122,18 @@ fn main() {
         let mut tasks = Vec::new();
         for c in 0..connections {
             let (client, url) = (client.clone(), url.clone());
+            let accept_encoding = accept_encoding.clone();
             tasks.push(tokio::spawn(async move {
                 let mut lat = Vec::new();
                 let mut errors = 0usize;
                 let mut next = start + interval.mul_f64(c as f64 / connections as f64);
                 while next < end {
                     tokio::time::sleep_until(next).await;
-                    let ok = match client.get(&url).send().await {
+                    let mut request = client.get(&url);
+                    if let Some(value) = &accept_encoding {
+                        request = request.header("accept-encoding", value);
+                    }
+                    let ok = match request.send().await {
                         Ok(r) => r.status().is_success() && r.bytes().await.is_ok(),
                         Err(_) => false,
                     };
