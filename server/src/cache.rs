@@ -48,6 +48,10 @@ pub enum Clock {
     Free,
 }
 
+/// The smallest text answer that is compressed, bytes: a cached table's gzip here, any text
+/// answer by the router's compression layer.
+pub const COMPRESS_FROM: u64 = 1024;
+
 /// Most entries held; the least recently used leaves first.
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
@@ -77,7 +81,7 @@ impl Rendered {
 
     /// The answer with `headers` for a request with `request`'s headers: gzip-encoded (made
     /// once per build, at the default level) when the request accepts gzip and the table
-    /// has [`crate::COMPRESS_FROM`] bytes or more, as it is otherwise (tower-http's layer
+    /// has [`COMPRESS_FROM`] bytes or more, as it is otherwise (tower-http's layer
     /// then encodes it as the request asks, brotli say, by the same rules); both with
     /// `Vary: Accept-Encoding`.
     pub async fn into_response(
@@ -86,7 +90,7 @@ impl Rendered {
         headers: impl IntoResponseParts,
     ) -> Response {
         let vary = (header::VARY, HeaderValue::from_static("accept-encoding"));
-        if u64::try_from(self.bytes.len()).is_ok_and(|n| n < crate::COMPRESS_FROM)
+        if u64::try_from(self.bytes.len()).is_ok_and(|n| n < COMPRESS_FROM)
             || !accepts_gzip(request)
         {
             return (headers, [vary], self.bytes).into_response();

@@ -58,15 +58,13 @@ use crate::state::AppState;
 /// The content security policy of every response: no inline script, nothing from elsewhere.
 pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
-/// The smallest text answer that is compressed, bytes.
-pub(crate) const COMPRESS_FROM: u64 = 1024;
-
 /// gzip or brotli, as the client accepts, for text answers (pages, JSON, CSV, LaTeX, SVG,
-/// scripts, styles) of [`COMPRESS_FROM`] bytes or more, at the fastest level: the leaderboard
-/// JSON of 1,000 rows (600 KB) compresses in a few milliseconds and to about a tenth (a cached
-/// table's gzip is made once per build instead: [`cache::Rendered`]). Files (zips, uploads sent
-/// to workers) are sent as they are. Session cookies are `SameSite=Lax`, so another site
-/// cannot make a browser fetch a signed-in page to measure its compressed size (BREACH).
+/// scripts, styles) of [`cache::COMPRESS_FROM`] bytes or more, at the fastest level: the
+/// leaderboard JSON of 1,000 rows (600 KB) compresses in a few milliseconds and to about a
+/// tenth (a cached table's gzip is made once per build instead: [`cache::Rendered`]). Files
+/// (zips, uploads sent to workers) are sent as they are. Session cookies are `SameSite=Lax`,
+/// so another site cannot make a browser fetch a signed-in page to measure its compressed
+/// size (BREACH).
 fn compression()
 -> tower_http::compression::CompressionLayer<impl tower_http::compression::Predicate> {
     use tower_http::compression::predicate::{Predicate, SizeAbove};
@@ -86,7 +84,7 @@ fn compression()
     };
     tower_http::compression::CompressionLayer::new()
         .quality(tower_http::CompressionLevel::Fastest)
-        .compress_when(SizeAbove::new(COMPRESS_FROM).and(textual))
+        .compress_when(SizeAbove::new(cache::COMPRESS_FROM).and(textual))
 }
 
 /// The whole app for `state`.
