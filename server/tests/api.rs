@@ -4575,3 +4575,52 @@ async fn post_challenge_submissions_are_ranked_apart_and_a_freeze_holds_the_publ
         StatusCode::CONFLICT
     );
 }
+
+#[tokio::test]
+async fn a_malformed_query_or_path_is_a_400_in_the_error_envelope_or_the_error_page() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    for (path, names) in [
+        ("/api/v1/audit?limit=ten", "limit"),
+        ("/api/v1/queue?state=nope", "state"),
+        (
+            "/api/v1/tracks/t/leaderboard?format=csv&format=json",
+            "format",
+        ),
+        ("/api/v1/tokens/abc", "abc"),
+    ] {
+        let method = if path.starts_with("/api/v1/tokens/") {
+            "DELETE"
+        } else {
+            "GET"
+        };
+        let bearer = [("authorization", format!("Bearer {org}"))];
+        let r = app
+            .with_headers(method, path, &bearer, None, Vec::new())
+            .await;
+        assert_eq!(r.status, StatusCode::BAD_REQUEST, "{path}: {}", r.text());
+        let (code, message) = r.error();
+        assert_eq!(code, "bad_request", "{path}");
+        assert!(message.contains(names), "{path}: {message}");
+    }
+    // Who may not use the route is told so first, before its query is read.
+    assert_eq!(
+        app.get("/api/v1/audit?limit=ten", None).await.status,
+        StatusCode::UNAUTHORIZED
+    );
+    // A page answers with its error page.
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let page = app
+        .get_with_cookie("/admin/audit?before=yesterday", &cookie)
+        .await;
+    assert_eq!(page.status, StatusCode::BAD_REQUEST);
+    assert!(
+        page.headers
+            .get("content-type")
+            .is_some_and(|v| v.as_bytes().starts_with(b"text/html")),
+        "{:?}",
+        page.headers
+    );
+    assert!(page.text().contains("before"), "{}", page.text());
+}

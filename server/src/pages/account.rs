@@ -1,7 +1,7 @@
 //! Register, log in and out, the team page with its API tokens.
 
 use axum::Form;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -17,7 +17,7 @@ use crate::state::AppState;
 pub async fn register_form(
     State(state): State<AppState>,
     user: PageUser,
-    axum::extract::Query(q): axum::extract::Query<std::collections::HashMap<String, String>>,
+    super::PageQuery(q): super::PageQuery<std::collections::HashMap<String, String>>,
 ) -> PageResult {
     let rules = crate::challenge::account_rules(&state.db).await?;
     Ok(render(
@@ -174,7 +174,7 @@ pub async fn create_token(State(state): State<AppState>, user: PageUser) -> Page
 pub async fn revoke_token(
     State(state): State<AppState>,
     user: PageUser,
-    Path(id): Path<i64>,
+    super::PagePath(id): super::PagePath<i64>,
 ) -> PageResult<Response> {
     let u = user.require()?;
     if !tokens::revoke(&state.db, u.id, id, state.now()).await? {

@@ -381,7 +381,7 @@ pub async fn track(
     State(state): State<AppState>,
     user: PageUser,
     Path(slug): Path<String>,
-    axum::extract::Query(search): axum::extract::Query<crate::submissions::SubmissionSearch>,
+    super::PageQuery(search): super::PageQuery<crate::submissions::SubmissionSearch>,
 ) -> PageResult {
     user.require_organiser()?;
     let notice = user.take_stash(&state, "notice").await?;
@@ -535,7 +535,7 @@ pub async fn create_worker_token(
 pub async fn revoke_worker_token(
     State(state): State<AppState>,
     user: PageUser,
-    Path(id): Path<i64>,
+    super::PagePath(id): super::PagePath<i64>,
 ) -> PageResult {
     let org = crate::audit::Actor::user(user.require_organiser()?);
     crate::auth::workers::revoke(&state, &org, id).await?;
@@ -649,7 +649,7 @@ pub async fn announce(
 pub async fn delete_announcement(
     State(state): State<AppState>,
     user: PageUser,
-    Path(id): Path<i64>,
+    super::PagePath(id): super::PagePath<i64>,
 ) -> PageResult {
     let org = crate::audit::Actor::user(user.require_organiser()?);
     crate::challenge::delete_announcement(&state, &org, id).await?;
@@ -662,7 +662,7 @@ pub async fn delete_announcement(
 pub async fn audit(
     State(state): State<AppState>,
     user: PageUser,
-    axum::extract::Query(q): axum::extract::Query<crate::audit::AuditQuery>,
+    super::PageQuery(q): super::PageQuery<crate::audit::AuditQuery>,
 ) -> PageResult {
     user.require_organiser()?;
     const PER_PAGE: i64 = 100;
@@ -714,7 +714,7 @@ const QUEUE_REFRESH_S: u32 = 10;
 pub async fn queue(
     State(state): State<AppState>,
     user: PageUser,
-    axum::extract::Query(q): axum::extract::Query<HashMap<String, String>>,
+    super::PageQuery(q): super::PageQuery<HashMap<String, String>>,
 ) -> PageResult {
     user.require_organiser()?;
     let notice = match user.take_any_stash(&state).await? {

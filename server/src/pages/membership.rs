@@ -388,7 +388,7 @@ pub async fn rotate_invite(State(state): State<AppState>, user: PageUser) -> Pag
 pub async fn make_link(
     State(state): State<AppState>,
     user: PageUser,
-    Path(id): Path<i64>,
+    super::PagePath(id): super::PagePath<i64>,
     Form(f): Form<Fields>,
 ) -> PageResult {
     let org = crate::audit::Actor::user(user.require_organiser()?);
@@ -405,7 +405,7 @@ pub async fn make_link(
 pub async fn review_rename(
     State(state): State<AppState>,
     user: PageUser,
-    Path(id): Path<i64>,
+    super::PagePath(id): super::PagePath<i64>,
     Form(f): Form<Fields>,
 ) -> PageResult {
     let org = crate::audit::Actor::user(user.require_organiser()?);

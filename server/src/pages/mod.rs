@@ -406,6 +406,36 @@ fn session_cookie(headers: &HeaderMap) -> Option<String> {
         })
 }
 
+/// The query string parsed into `T` for a page ([`crate::routes::QueryParams`]): a
+/// malformed one (`?page=x`) is the 400 page.
+#[derive(Debug)]
+pub struct PageQuery<T>(pub T);
+
+impl<T: serde::de::DeserializeOwned, S: Send + Sync> FromRequestParts<S> for PageQuery<T> {
+    type Rejection = PageError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, PageError> {
+        let crate::routes::QueryParams(v) =
+            crate::routes::QueryParams::<T>::from_request_parts(parts, state).await?;
+        Ok(Self(v))
+    }
+}
+
+/// The path's parameters parsed into `T` for a page ([`crate::routes::PathParams`]): one that
+/// does not parse is the 400 page.
+#[derive(Debug)]
+pub struct PagePath<T>(pub T);
+
+impl<T: serde::de::DeserializeOwned + Send, S: Send + Sync> FromRequestParts<S> for PagePath<T> {
+    type Rejection = PageError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, PageError> {
+        let crate::routes::PathParams(v) =
+            crate::routes::PathParams::<T>::from_request_parts(parts, state).await?;
+        Ok(Self(v))
+    }
+}
+
 impl FromRequestParts<AppState> for PageUser {
     type Rejection = PageError;
 

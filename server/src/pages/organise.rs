@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 
 use axum::Form;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::response::IntoResponse;
 
 use super::admin::text;
@@ -213,7 +213,7 @@ pub async fn requalify(
 pub async fn people(
     State(state): State<AppState>,
     user: PageUser,
-    Query(q): Query<crate::people::PeopleQuery>,
+    super::PageQuery(q): super::PageQuery<crate::people::PeopleQuery>,
 ) -> PageResult {
     user.require_organiser()?;
     let notice = match user.take_any_stash(&state).await? {
@@ -243,7 +243,7 @@ pub async fn people(
 pub async fn update_user(
     State(state): State<AppState>,
     user: PageUser,
-    Path(id): Path<i64>,
+    super::PagePath(id): super::PagePath<i64>,
     Form(f): Form<HashMap<String, String>>,
 ) -> PageResult {
     let org = organiser(&user)?;

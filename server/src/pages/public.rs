@@ -2,7 +2,7 @@
 
 use std::collections::HashMap;
 
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 
@@ -289,7 +289,7 @@ pub async fn track(
     user: PageUser,
     request: axum::http::HeaderMap,
     Path(slug): Path<String>,
-    Query(q): Query<TrackQuery>,
+    super::PageQuery(q): super::PageQuery<TrackQuery>,
 ) -> PageResult {
     let organiser = user.is_organiser();
     let asked: Option<PrimaryMetric> = q.metric.as_deref().and_then(|m| m.parse().ok());

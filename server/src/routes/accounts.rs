@@ -86,7 +86,7 @@ pub async fn list_tokens(
 pub async fn revoke_token(
     State(state): State<AppState>,
     who: crate::auth::CurrentUser,
-    axum::extract::Path(id): axum::extract::Path<i64>,
+    crate::routes::PathParams(id): crate::routes::PathParams<i64>,
 ) -> ApiResult<Json<Revoked>> {
     if !tokens::revoke(&state.db, who.user.id, id, state.now()).await? {
         return Err(ApiError::not_found("token"));
@@ -287,7 +287,7 @@ pub async fn rotate_invite(
 pub async fn make_link(
     State(state): State<AppState>,
     org: crate::auth::Organiser,
-    axum::extract::Path(id): axum::extract::Path<i64>,
+    crate::routes::PathParams(id): crate::routes::PathParams<i64>,
     JsonBody(req): JsonBody<email::LinkRequest>,
 ) -> ApiResult<(StatusCode, Json<IssuedLink>)> {
     let link = email::organiser_link(&state, &org.actor(), id, &req.purpose).await?;
@@ -304,7 +304,7 @@ pub struct TeamName {
 pub async fn review_rename(
     State(state): State<AppState>,
     org: crate::auth::Organiser,
-    axum::extract::Path(id): axum::extract::Path<i64>,
+    crate::routes::PathParams(id): crate::routes::PathParams<i64>,
     JsonBody(req): JsonBody<teamwork::RenameReview>,
 ) -> ApiResult<Json<TeamName>> {
     let name = teamwork::review_rename(&state, &org.actor(), id, req.approve).await?;

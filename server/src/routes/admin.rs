@@ -10,13 +10,13 @@ use crate::clock::rfc3339;
 use crate::db::jobs;
 use crate::domain::{JobState, SubmissionStatus};
 use crate::error::{ApiError, ApiResult};
-use crate::routes::JsonBody;
+use crate::routes::{JsonBody, QueryParams};
 use crate::state::AppState;
 use crate::submissions::FlagChange;
 use crate::tracks::rescore_track;
 use crate::tracks::visible_track;
 use axum::Json;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
 /// `POST /api/v1/tracks/{track}/rescore`.
@@ -125,7 +125,7 @@ pub struct QueueQuery {
 pub async fn queue(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<QueueQuery>,
+    QueryParams(q): QueryParams<QueueQuery>,
 ) -> ApiResult<Json<QueueResponse>> {
     let counts = jobs::counts(&state.db).await?.into_iter().collect();
     let track = q.track.as_deref().filter(|t| !t.is_empty());
@@ -168,7 +168,7 @@ pub async fn track_submissions(
     State(state): State<AppState>,
     _: Organiser,
     Path(slug): Path<String>,
-    Query(search): Query<crate::submissions::SubmissionSearch>,
+    QueryParams(search): QueryParams<crate::submissions::SubmissionSearch>,
 ) -> ApiResult<(
     [(axum::http::HeaderName, String); 1],
     Json<Vec<TrackSubmission>>,
@@ -274,7 +274,7 @@ pub struct WorkerTokenRevoked {
 pub async fn revoke_worker_token(
     State(state): State<AppState>,
     org: Organiser,
-    axum::extract::Path(id): axum::extract::Path<i64>,
+    crate::routes::PathParams(id): crate::routes::PathParams<i64>,
 ) -> ApiResult<Json<WorkerTokenRevoked>> {
     if crate::auth::workers::revoke(&state, &org.actor(), id).await? {
         Ok(Json(WorkerTokenRevoked { revoked: true }))
@@ -290,7 +290,7 @@ pub async fn revoke_worker_token(
 pub async fn users(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<crate::people::PeopleQuery>,
+    QueryParams(q): QueryParams<crate::people::PeopleQuery>,
 ) -> ApiResult<Json<Vec<crate::db::users::UserListRow>>> {
     Ok(Json(crate::people::users(&state, &q.q, q.after).await?))
 }
@@ -299,7 +299,7 @@ pub async fn users(
 pub async fn update_user(
     State(state): State<AppState>,
     org: Organiser,
-    Path(id): Path<i64>,
+    crate::routes::PathParams(id): crate::routes::PathParams<i64>,
     JsonBody(patch): JsonBody<crate::people::UserPatch>,
 ) -> ApiResult<Json<crate::db::users::UserListRow>> {
     Ok(Json(
@@ -312,7 +312,7 @@ pub async fn update_user(
 pub async fn teams(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<crate::people::PeopleQuery>,
+    QueryParams(q): QueryParams<crate::people::PeopleQuery>,
 ) -> ApiResult<Json<Vec<crate::db::teams::TeamListRow>>> {
     Ok(Json(crate::people::teams(&state, &q.q, q.after).await?))
 }
@@ -373,7 +373,7 @@ pub async fn retry(
 pub async fn audit(
     State(state): State<AppState>,
     _: Organiser,
-    Query(q): Query<crate::audit::AuditQuery>,
+    QueryParams(q): QueryParams<crate::audit::AuditQuery>,
 ) -> ApiResult<Json<Vec<crate::audit::AuditEntry>>> {
     let limit = q.limit.unwrap_or(100).clamp(1, 500);
     let rows = crate::db::audit::list(&state.db, q.track.as_deref(), q.before, limit).await?;

@@ -1,7 +1,7 @@
 //! The challenge layer's API: its texts and timeline, announcements, rules acceptance.
 
 use axum::Json;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 
@@ -10,7 +10,7 @@ use crate::challenge::{self, Announcement, Challenge, ChallengePatch, NewAnnounc
 use crate::clock::rfc3339;
 use crate::db::{announcements, rules};
 use crate::error::ApiResult;
-use crate::routes::JsonBody;
+use crate::routes::{JsonBody, QueryParams};
 use crate::state::AppState;
 use crate::tracks::visible_track;
 
@@ -39,7 +39,7 @@ pub struct AnnouncementQuery {
 pub async fn list(
     State(state): State<AppState>,
     who: MaybeUser,
-    Query(q): Query<AnnouncementQuery>,
+    QueryParams(q): QueryParams<AnnouncementQuery>,
 ) -> ApiResult<Json<Vec<Announcement>>> {
     let organiser = who.is_organiser();
     let track = match q.track.as_deref() {
@@ -71,7 +71,7 @@ pub struct Deleted {
 pub async fn delete(
     State(state): State<AppState>,
     org: Organiser,
-    Path(id): Path<i64>,
+    crate::routes::PathParams(id): crate::routes::PathParams<i64>,
 ) -> ApiResult<Json<Deleted>> {
     challenge::delete_announcement(&state, &org.actor(), id).await?;
     Ok(Json(Deleted { id, deleted: true }))

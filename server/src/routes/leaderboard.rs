@@ -1,7 +1,7 @@
 //! `GET /api/v1/tracks/{track}/leaderboard`: JSON (default), `?format=csv`, `?format=latex`.
 //! The rules and exports are in [`crate::leaderboard`].
 
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::{HeaderMap, header};
 use axum::response::Response;
 use serde::Deserialize;
@@ -10,6 +10,7 @@ use crate::auth::MaybeUser;
 use crate::cache::Clock;
 use crate::error::{ApiError, ApiResult};
 use crate::leaderboard::{Export, rows, to_json, visible_leaderboard};
+use crate::routes::QueryParams;
 use crate::state::AppState;
 
 /// Query of the leaderboard route.
@@ -26,7 +27,7 @@ pub async fn show(
     who: MaybeUser,
     request: HeaderMap,
     Path(slug): Path<String>,
-    Query(q): Query<LeaderboardQuery>,
+    QueryParams(q): QueryParams<LeaderboardQuery>,
 ) -> ApiResult<Response> {
     let organiser = who.is_organiser();
     let format = match q.format.as_deref() {
