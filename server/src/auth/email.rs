@@ -7,7 +7,8 @@
 //! a password change ends every reset link.
 //!
 //! A reset request answers the same whether or not the account exists or has a verified
-//! address, so it tells nobody which names or addresses are registered.
+//! address, and no sooner than [`RESET_ANSWER_AFTER`] in either case, so neither its words
+//! nor its time tell which names or addresses are registered.
 
 use serde::{Deserialize, Serialize};
 
@@ -181,7 +182,22 @@ pub struct ResetRequest {
 /// # Errors
 /// 429 over the limit of reset requests per client.
 pub async fn request_reset(state: &AppState, login: &str, client: &str) -> ApiResult<()> {
+    // The client's limit does not depend on the account, so its 429 may come at once.
     state.limiter.check(ratelimit::RESET, client).await?;
+    let answer_at = tokio::time::Instant::now() + RESET_ANSWER_AFTER;
+    let done = send_reset(state, login).await;
+    tokio::time::sleep_until(answer_at).await;
+    done
+}
+
+/// The least time a reset request takes to answer. An account with a confirmed address costs
+/// a write (a link, a queued mail: a few ms, more on PostgreSQL) that an unknown login does
+/// not, so without a floor the answer's time would tell which names and addresses are
+/// registered; every answer waits until this long after the request was read.
+pub const RESET_ANSWER_AFTER: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// [`request_reset`]'s work after the client's limit: finds the account and queues its mail.
+async fn send_reset(state: &AppState, login: &str) -> ApiResult<()> {
     let login = login.trim();
     let user = match users::by_name(&state.db, login).await? {
         Some(u) => Some(u),

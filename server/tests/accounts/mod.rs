@@ -269,8 +269,19 @@ async fn a_reset_link_sets_a_new_password_once_within_the_hour_and_ends_every_se
                 .await
         }
     };
+    let started = std::time::Instant::now();
     let known = ask("RITA@example.org").await;
+    let known_took = started.elapsed();
+    let started = std::time::Instant::now();
     let unknown = ask("nobody-here").await;
+    let unknown_took = started.elapsed();
+    // Nor does its time: an unknown login waits as long as a known one's write (250 ms).
+    for took in [known_took, unknown_took] {
+        assert!(
+            took >= std::time::Duration::from_millis(250),
+            "answered after {took:?}"
+        );
+    }
     assert_eq!(known.status, StatusCode::ACCEPTED);
     assert_eq!(unknown.status, StatusCode::ACCEPTED);
     assert_eq!(known.text(), unknown.text(), "the answer tells nothing");
