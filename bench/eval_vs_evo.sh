@@ -26,7 +26,10 @@ measure() { # label, command...
 summary=()
 for shape in "${shapes[@]}"; do
   python3 bench/gen_pair.py "$n" "$work" "$shape"
-  cat "$work/gt.txt" "$work/est.txt" > /dev/null  # warm the page cache for both
+  # Write the new files out first, so that the timed runs do not share the two cores with the
+  # kernel's writeback of them, then warm the page cache for both.
+  sync
+  cat "$work/gt.txt" "$work/est.txt" > /dev/null
   # slamboard: the median of 5 runs (this VM's timings vary by +-30% from run to run); evo:
   # one run, which lasts about 35 s.
   runs=()
