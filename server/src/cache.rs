@@ -126,10 +126,11 @@ fn gzip(bytes: &[u8]) -> Bytes {
         Vec::with_capacity(bytes.len() / 8),
         flate2::Compression::default(),
     );
-    out.write_all(bytes)
-        .and_then(|()| out.try_finish())
+    let gzip = out
+        .write_all(bytes)
+        .and_then(|()| out.finish())
         .unwrap_or_else(|e| unreachable!("writing to memory cannot fail: {e}"));
-    Bytes::from(out.get_mut().split_off(0))
+    Bytes::from(gzip)
 }
 
 /// Whether `headers`' `Accept-Encoding` accepts gzip (RFC 9110 12.5.3: a listed `gzip` with
