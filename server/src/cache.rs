@@ -22,8 +22,8 @@
 
 use std::collections::HashSet;
 use std::num::NonZeroUsize;
-use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::response::{IntoResponse, IntoResponseParts, Response};
@@ -55,16 +55,35 @@ pub const COMPRESS_FROM: u64 = 1024;
 /// Most entries held; the least recently used leaves first.
 const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not zero");
 
-/// A cached table: its bytes and, made by the first request that accepts it, their gzip
+/// A cached table: its bytes and, started by the first request that accepts it, their gzip
 /// encoding, once per build. Without it tower-http's compression layer compressed the 600 KB
 /// JSON of a 1,000-entry table on every request of a client that sends `Accept-Encoding:
 /// gzip` (every browser, Python's requests): milliseconds of a core each time, where a cached
 /// answer otherwise costs a lookup.
+///
+/// No request waits for the gzip: it is made on the blocking pool, and until it is there a
+/// request that accepts gzip gets the bytes as they are ([`SendAsIs`], so that the
+/// compression layer does not compress them for it either). When every request of the first
+/// 15-25 ms of a table's life (a 600 KB table at the default level, on this 2-core machine)
+/// waited for it instead, they were the table's slowest: `bench/load.py`'s "JSON, as browser"
+/// had a p99.9 of 15.2 ms in the round that met a fresh table and 2.5 ms in the next.
 #[derive(Debug, Clone)]
 pub struct Rendered {
     bytes: Bytes,
-    gzip: Arc<tokio::sync::OnceCell<Bytes>>,
+    gzip: Arc<Gzip>,
 }
+
+/// A table's gzip: whether a request started it, and the bytes once made.
+#[derive(Debug, Default)]
+struct Gzip {
+    started: AtomicBool,
+    made: OnceLock<Bytes>,
+}
+
+/// A response extension: the body is sent as it is (the router's compression layer leaves
+/// it alone).
+#[derive(Debug, Clone, Copy)]
+pub struct SendAsIs;
 
 impl Rendered {
     fn new(bytes: Bytes) -> Self {
@@ -80,31 +99,19 @@ impl Rendered {
     }
 
     /// The answer with `headers` for a request with `request`'s headers: gzip-encoded (made
-    /// once per build, at the default level) when the request accepts gzip and the table
-    /// has [`COMPRESS_FROM`] bytes or more, as it is otherwise (tower-http's layer
-    /// then encodes it as the request asks, brotli say, by the same rules); both with
-    /// `Vary: Accept-Encoding`.
-    pub async fn into_response(
-        self,
-        request: &HeaderMap,
-        headers: impl IntoResponseParts,
-    ) -> Response {
+    /// once per build, at the default level) when the request accepts gzip, the table has
+    /// [`COMPRESS_FROM`] bytes or more and its gzip is made; as it is while the gzip is being
+    /// made ([`SendAsIs`]); as it is otherwise (tower-http's layer then encodes it as the
+    /// request asks, brotli say, by the same rules). All with `Vary: Accept-Encoding`.
+    pub fn into_response(self, request: &HeaderMap, headers: impl IntoResponseParts) -> Response {
         let vary = (header::VARY, HeaderValue::from_static("accept-encoding"));
         if u64::try_from(self.bytes.len()).is_ok_and(|n| n < COMPRESS_FROM)
             || !accepts_gzip(request)
         {
             return (headers, [vary], self.bytes).into_response();
         }
-        let bytes = self.bytes;
-        let gzip = self
-            .gzip
-            .get_or_try_init(|| async {
-                let plain = bytes.clone();
-                tokio::task::spawn_blocking(move || gzip(&plain)).await
-            })
-            .await;
-        match gzip {
-            Ok(gzip) => (
+        if let Some(gzip) = self.gzip.made.get() {
+            return (
                 headers,
                 [
                     vary,
@@ -112,10 +119,19 @@ impl Rendered {
                 ],
                 gzip.clone(),
             )
-                .into_response(),
-            // The blocking pool is shutting down: the answer as it is.
-            Err(_) => (headers, [vary], bytes).into_response(),
+                .into_response();
         }
+        if !self.gzip.started.swap(true, Ordering::SeqCst) {
+            let (plain, cell) = (self.bytes.clone(), Arc::clone(&self.gzip));
+            // Dropped when the blocking pool is shutting down: the table is then never
+            // encoded, which only costs bytes.
+            drop(tokio::task::spawn_blocking(move || {
+                let _ = cell.made.set(gzip(&plain));
+            }));
+        }
+        let mut response = (headers, [vary], self.bytes).into_response();
+        response.extensions_mut().insert(SendAsIs);
+        response
     }
 }
 
@@ -616,14 +632,15 @@ mod tests {
         db.close().await;
     }
 
-    /// The answer of `rendered` to a request with `accept_encoding`: its encoding and body.
-    async fn answer(rendered: &Rendered, accept_encoding: &str) -> (Option<String>, Bytes) {
+    /// The answer of `rendered` to a request with `accept_encoding`: its encoding, body and
+    /// whether the compression layer is to leave it alone.
+    async fn answer(rendered: &Rendered, accept_encoding: &str) -> (Option<String>, Bytes, bool) {
         let mut request = HeaderMap::new();
         request.insert(
             header::ACCEPT_ENCODING,
             HeaderValue::from_str(accept_encoding).expect("header"),
         );
-        let response = rendered.clone().into_response(&request, ()).await;
+        let response = rendered.clone().into_response(&request, ());
         assert_eq!(
             response
                 .headers()
@@ -635,14 +652,35 @@ mod tests {
             .headers()
             .get(header::CONTENT_ENCODING)
             .map(|v| v.to_str().unwrap_or("?").to_owned());
+        let as_is = response.extensions().get::<SendAsIs>().is_some();
         let body = axum::body::to_bytes(response.into_body(), usize::MAX)
             .await
             .expect("body");
-        (encoding, body)
+        (encoding, body, as_is)
+    }
+
+    /// The answers to `accept_encoding` until one comes as gzip (which is returned): each
+    /// before it was the table as it is, marked to be sent so.
+    async fn until_gzip(rendered: &Rendered, accept_encoding: &str) -> Bytes {
+        for _ in 0..2000 {
+            match answer(rendered, accept_encoding).await {
+                (Some(encoding), gzip, as_is) => {
+                    assert_eq!(encoding, "gzip");
+                    assert!(!as_is);
+                    return gzip;
+                }
+                (None, body, as_is) => {
+                    assert_eq!(&body, rendered.bytes(), "as it is while the gzip is made");
+                    assert!(as_is, "not compressed by the layer either");
+                }
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        }
+        panic!("the gzip was never made");
     }
 
     #[tokio::test]
-    async fn a_table_s_gzip_is_made_once_per_build_and_decodes_to_the_table() {
+    async fn a_table_s_gzip_is_made_once_per_build_off_the_request_and_decodes_to_the_table() {
         let cache = Arc::new(BoardCache::default());
         let table: String = (0..200).map(|i| format!("{{\"rank\":{i}}},")).collect();
         let build = |text: String| move || async move { Ok::<_, ()>(Bytes::from(text)) };
@@ -650,8 +688,10 @@ mod tests {
             .get_or_build("k", 0, Clock::Free, build(table.clone()))
             .await
             .expect("built");
-        let (encoding, gzipped) = answer(&first, "br;q=1.0, gzip;q=0.5").await;
-        assert_eq!(encoding.as_deref(), Some("gzip"));
+        // The first request that accepts gzip does not wait for it: the table as it is.
+        let (encoding, body, as_is) = answer(&first, "br;q=1.0, gzip;q=0.5").await;
+        assert_eq!((encoding, &body, as_is), (None, first.bytes(), true));
+        let gzipped = until_gzip(&first, "br;q=1.0, gzip;q=0.5").await;
         let mut plain = String::new();
         std::io::Read::read_to_string(&mut flate2::read::GzDecoder::new(&gzipped[..]), &mut plain)
             .expect("gzip");
@@ -662,7 +702,7 @@ mod tests {
             .get_or_build("k", 1, Clock::Free, build("never".to_owned()))
             .await
             .expect("cached");
-        let (_, second) = answer(&again, "gzip").await;
+        let (_, second, _) = answer(&again, "gzip").await;
         assert_eq!(second.as_ptr(), gzipped.as_ptr());
         // A rebuild has its own.
         cache.bump();
@@ -670,19 +710,23 @@ mod tests {
             .get_or_build("k", 2, Clock::Free, build(format!("{table}!")))
             .await
             .expect("rebuilt");
-        let (_, third) = answer(&rebuilt, "gzip").await;
-        assert_ne!(third, gzipped);
-        // Not asked for (or refused), and under the size worth compressing: as it is.
+        assert_ne!(until_gzip(&rebuilt, "gzip").await, gzipped);
+        // Not asked for (or refused), and under the size worth compressing: as it is, and
+        // the layer may encode it as the request asks.
         for refused in ["identity", "gzip;q=0, br", "br", "*;q=0"] {
-            let (encoding, body) = answer(&rebuilt, refused).await;
+            let (encoding, body, as_is) = answer(&rebuilt, refused).await;
             assert_eq!(encoding, None, "{refused}");
             assert_eq!(body, rebuilt.bytes(), "{refused}");
+            assert!(!as_is, "{refused}");
         }
         let small = cache
             .get_or_build("small", 3, Clock::Free, build("{}".to_owned()))
             .await
             .expect("built");
-        assert_eq!(answer(&small, "gzip").await, (None, Bytes::from("{}")));
+        assert_eq!(
+            answer(&small, "gzip").await,
+            (None, Bytes::from("{}"), false)
+        );
     }
 
     #[test]

@@ -62,7 +62,8 @@ pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; 
 /// scripts, styles) of [`cache::COMPRESS_FROM`] bytes or more, at the fastest level: the
 /// leaderboard JSON of 1,000 rows (600 KB) compresses in a few milliseconds and to about a
 /// tenth (a cached table's gzip is made once per build instead: [`cache::Rendered`]). Files
-/// (zips, uploads sent to workers) are sent as they are. Session cookies are `SameSite=Lax`,
+/// (zips, uploads sent to workers), and a cached table while its gzip is being made
+/// ([`cache::SendAsIs`]), are sent as they are. Session cookies are `SameSite=Lax`,
 /// so another site cannot make a browser fetch a signed-in page to measure its compressed
 /// size (BREACH).
 fn compression()
@@ -71,16 +72,17 @@ fn compression()
     let textual = |_: axum::http::StatusCode,
                    _: axum::http::Version,
                    headers: &axum::http::HeaderMap,
-                   _: &axum::http::Extensions| {
-        headers
-            .get(header::CONTENT_TYPE)
-            .and_then(|v| v.to_str().ok())
-            .is_some_and(|t| {
-                t.starts_with("text/")
-                    || t.starts_with("application/json")
-                    || t.starts_with("application/atom+xml")
-                    || t.starts_with("image/svg+xml")
-            })
+                   extensions: &axum::http::Extensions| {
+        extensions.get::<cache::SendAsIs>().is_none()
+            && headers
+                .get(header::CONTENT_TYPE)
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|t| {
+                    t.starts_with("text/")
+                        || t.starts_with("application/json")
+                        || t.starts_with("application/atom+xml")
+                        || t.starts_with("image/svg+xml")
+                })
     };
     tower_http::compression::CompressionLayer::new()
         .quality(tower_http::CompressionLevel::Fastest)
@@ -289,4 +291,51 @@ pub async fn shutdown_signal() {
         () = term => {}
     }
     tracing::info!("shutdown requested");
+}
+
+#[cfg(test)]
+mod tests {
+    use axum::body::Body;
+    use axum::http::{Request, header};
+    use axum::response::IntoResponse;
+    use tower::ServiceExt;
+
+    /// The compression layer encodes a large text answer for a client that accepts gzip,
+    /// except one marked [`crate::cache::SendAsIs`] (a cached table whose gzip is being made).
+    #[tokio::test]
+    async fn the_compression_layer_leaves_an_answer_marked_send_as_is_alone() {
+        let text = "{\"rank\":1},".repeat(1000);
+        for marked in [false, true] {
+            let body = text.clone();
+            let app = axum::Router::new()
+                .route(
+                    "/",
+                    axum::routing::get(move || async move {
+                        let mut r =
+                            ([(header::CONTENT_TYPE, "application/json")], body).into_response();
+                        if marked {
+                            r.extensions_mut().insert(crate::cache::SendAsIs);
+                        }
+                        r
+                    }),
+                )
+                .layer(super::compression());
+            let request = Request::get("/")
+                .header(header::ACCEPT_ENCODING, "gzip")
+                .body(Body::empty())
+                .expect("request");
+            let response = app.oneshot(request).await.expect("answer");
+            let encoding = response.headers().get(header::CONTENT_ENCODING).cloned();
+            let bytes = axum::body::to_bytes(response.into_body(), usize::MAX)
+                .await
+                .expect("body");
+            if marked {
+                assert_eq!(encoding, None);
+                assert_eq!(bytes, text.as_bytes());
+            } else {
+                assert_eq!(encoding.as_ref().map(|v| v.as_bytes()), Some(&b"gzip"[..]));
+                assert!(bytes.len() < text.len() / 4);
+            }
+        }
+    }
 }

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use axum::http::StatusCode;
-use common::{Multipart, T0, TestApp, data, zip_with};
+use common::{Multipart, Reply, T0, TestApp, data, zip_with};
 use serde_json::{Value, json};
 use slamboard_evaluator::formats::{Format, parse_path};
 use slamboard_evaluator::{Params, evaluate};
@@ -3587,6 +3587,34 @@ async fn a_full_track_s_submission_page_shows_every_number_of_the_report_and_an_
     assert!(visible(&html).contains(&format!("fr1 done {ate:.3}")));
 }
 
+/// `path` asked with `accept_encoding` until the answer comes encoded: a cached table is
+/// answered as it is (the very bytes of `plain`, with `Vary` and no `Content-Encoding`) while
+/// its gzip is being made, which takes milliseconds; anything else is encoded at once.
+async fn encoded(app: &TestApp, path: &str, accept_encoding: &str, plain: &[u8]) -> Reply {
+    let headers = [("accept-encoding", accept_encoding.to_owned())];
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    loop {
+        let r = app
+            .with_headers("GET", path, &headers, None, Vec::new())
+            .await;
+        if r.headers.contains_key("content-encoding") {
+            return r;
+        }
+        assert_eq!(r.status, StatusCode::OK, "{path}");
+        assert_eq!(r.body, plain, "{path}: as it is while its gzip is made");
+        assert_eq!(
+            r.headers.get_all("vary").iter().collect::<Vec<_>>(),
+            ["accept-encoding"],
+            "{path}"
+        );
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{path} never came encoded for {accept_encoding}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
 #[tokio::test]
 async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
     let app = TestApp::new().await;
@@ -3660,15 +3688,9 @@ async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
         ("/api/openapi.json", "br"),
         ("/static/style.css", "gzip"),
     ] {
-        let r = app
-            .with_headers(
-                "GET",
-                path,
-                &[("accept-encoding", enc.to_owned())],
-                None,
-                Vec::new(),
-            )
-            .await;
+        let plain = app.get(path, None).await;
+        assert!(plain.headers.get("content-encoding").is_none());
+        let r = encoded(&app, path, enc, &plain.body).await;
         assert_eq!(r.status, StatusCode::OK, "{path}");
         assert_eq!(
             r.headers
@@ -3678,8 +3700,6 @@ async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
             "{path}: {:?}",
             r.headers
         );
-        let plain = app.get(path, None).await;
-        assert!(plain.headers.get("content-encoding").is_none());
         let decoded: Vec<u8> = match enc {
             "gzip" => {
                 let mut out = Vec::new();
@@ -3708,9 +3728,8 @@ async fn exports_download_as_dated_files_and_text_answers_are_compressed() {
     // gzip, made once per build, which decodes to the table; caches are told they vary.
     let browser = [("accept-encoding", "gzip, deflate, br, zstd".to_owned())];
     for path in ["/api/v1/tracks/t/leaderboard", "/tracks/t"] {
-        let r = app
-            .with_headers("GET", path, &browser, None, Vec::new())
-            .await;
+        let plain = app.get(path, None).await;
+        let r = encoded(&app, path, &browser[0].1, &plain.body).await;
         let again = app
             .with_headers("GET", path, &browser, None, Vec::new())
             .await;

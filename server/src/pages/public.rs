@@ -331,12 +331,10 @@ pub async fn track(
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;
-        return Ok(html
-            .into_response(
-                &request,
-                [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
-            )
-            .await);
+        return Ok(html.into_response(
+            &request,
+            [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
+        ));
     }
     let (t, metric, phase) = check().await?;
     Ok(track_page(&state, &t, metric, phase, &user)

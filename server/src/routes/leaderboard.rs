@@ -65,13 +65,11 @@ pub async fn show(
             .map_err(ApiError::internal)?
         })
         .await?;
-    Ok(body
-        .into_response(
-            &request,
-            [
-                (header::CONTENT_TYPE, format.content_type().to_owned()),
-                (header::CONTENT_DISPOSITION, disposition),
-            ],
-        )
-        .await)
+    Ok(body.into_response(
+        &request,
+        [
+            (header::CONTENT_TYPE, format.content_type().to_owned()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+    ))
 }
