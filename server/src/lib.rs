@@ -69,10 +69,10 @@ pub const CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; 
 fn compression()
 -> tower_http::compression::CompressionLayer<impl tower_http::compression::Predicate> {
     use tower_http::compression::predicate::{Predicate, SizeAbove};
-    let textual = |_: axum::http::StatusCode,
-                   _: axum::http::Version,
-                   headers: &axum::http::HeaderMap,
-                   extensions: &axum::http::Extensions| {
+    let compressible = |_: axum::http::StatusCode,
+                        _: axum::http::Version,
+                        headers: &axum::http::HeaderMap,
+                        extensions: &axum::http::Extensions| {
         extensions.get::<cache::SendAsIs>().is_none()
             && headers
                 .get(header::CONTENT_TYPE)
@@ -86,7 +86,7 @@ fn compression()
     };
     tower_http::compression::CompressionLayer::new()
         .quality(tower_http::CompressionLevel::Fastest)
-        .compress_when(SizeAbove::new(cache::COMPRESS_FROM).and(textual))
+        .compress_when(SizeAbove::new(cache::COMPRESS_FROM).and(compressible))
 }
 
 /// The whole app for `state`.

@@ -275,10 +275,10 @@ async fn a_reset_link_sets_a_new_password_once_within_the_hour_and_ends_every_se
     let started = std::time::Instant::now();
     let unknown = ask("nobody-here").await;
     let unknown_took = started.elapsed();
-    // Nor does its time: an unknown login waits as long as a known one's write (250 ms).
+    // Nor does its time: an unknown login waits as long as a known one's write.
     for took in [known_took, unknown_took] {
         assert!(
-            took >= std::time::Duration::from_millis(250),
+            took >= slamboard_server::auth::email::RESET_ANSWER_AFTER,
             "answered after {took:?}"
         );
     }
