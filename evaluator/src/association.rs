@@ -8,15 +8,46 @@ pub enum Indices {
     List(Vec<u32>),
 }
 
-impl Indices {
-    fn from_list(list: Vec<u32>) -> Self {
-        if list.iter().enumerate().all(|(k, &i)| i as usize == k) {
-            Self::All(list.len())
-        } else {
-            Self::List(list)
+/// [`Indices`] built one index at a time: `0..n` is counted, and a list is written only from
+/// the first index that breaks it (a 1,000,000-pose pair at one rate then writes no 8 MB of
+/// fresh pages for two lists it would drop).
+struct IndicesBuilder {
+    list: Option<Vec<u32>>,
+    counted: usize,
+    room: usize,
+}
+
+impl IndicesBuilder {
+    fn new(room: usize) -> Self {
+        Self {
+            list: None,
+            counted: 0,
+            room,
         }
     }
 
+    fn push(&mut self, i: u32) {
+        match &mut self.list {
+            Some(list) => list.push(i),
+            None if i as usize == self.counted => self.counted += 1,
+            None => {
+                let mut list = Vec::with_capacity(self.room);
+                list.extend(0..self.counted as u32);
+                list.push(i);
+                self.list = Some(list);
+            }
+        }
+    }
+
+    fn finish(self) -> Indices {
+        match self.list {
+            Some(list) => Indices::List(list),
+            None => Indices::All(self.counted),
+        }
+    }
+}
+
+impl Indices {
     /// Number of indices.
     pub fn len(&self) -> usize {
         match self {
@@ -84,8 +115,8 @@ impl Pairs {
 pub fn associate(gt: &[f64], est: &[f64], max_diff: f64) -> Pairs {
     let est_is_short = gt.len() >= est.len();
     let (short, long) = if est_is_short { (est, gt) } else { (gt, est) };
-    let mut short_idx = Vec::with_capacity(short.len());
-    let mut long_idx = Vec::with_capacity(short.len());
+    let mut short_idx = IndicesBuilder::new(short.len());
+    let mut long_idx = IndicesBuilder::new(short.len());
     if let (Some(&first), Some(&last)) = (long.first(), long.last()) {
         let lastj = long.len() - 1;
         // j = number of long stamps <= s (numpy searchsorted side="right"); monotone in s.
@@ -115,7 +146,7 @@ pub fn associate(gt: &[f64], est: &[f64], max_diff: f64) -> Pairs {
             long_idx.push(best as u32);
         }
     }
-    let (short_idx, long_idx) = (Indices::from_list(short_idx), Indices::from_list(long_idx));
+    let (short_idx, long_idx) = (short_idx.finish(), long_idx.finish());
     if est_is_short {
         Pairs {
             est: short_idx,
@@ -132,6 +163,22 @@ pub fn associate(gt: &[f64], est: &[f64], max_diff: f64) -> Pairs {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn indices_that_count_from_zero_are_not_stored_and_others_are_listed_whole() {
+        let stamps = [0.0, 1.0, 2.0, 3.0];
+        let p = associate(&stamps, &stamps, 0.01);
+        assert_eq!(p.est, Indices::All(4));
+        assert_eq!(p.gt, Indices::All(4));
+        // The estimate's third stamp matches nothing: 0, 1 then 3 (the list from the break).
+        let p = associate(&stamps, &[0.0, 1.0, 2.5, 3.0], 0.01);
+        assert_eq!(p.est, Indices::List(vec![0, 1, 3]));
+        assert_eq!(p.gt, Indices::List(vec![0, 1, 3]));
+        // A list that breaks at its first index.
+        let p = associate(&stamps, &[1.0, 2.0], 0.01);
+        assert_eq!(p.est, Indices::All(2));
+        assert_eq!(p.gt, Indices::List(vec![1, 2]));
+    }
 
     #[test]
     fn nearest_stamp_within_max_diff_is_taken_and_others_skipped() {

@@ -6,13 +6,23 @@ use crate::so3;
 use crate::stats::Stats;
 use crate::trajectory::{Rotations, Trajectory};
 
-/// Translation errors `|p'_est - p_gt|` (metres) over the pairs, computed as they are
-/// needed ([`Stats::of_fn`]: no buffer; the error is one transform and a norm).
-pub fn ate_translation(gt: &Trajectory, est: &Trajectory, pairs: &Pairs, a: &Alignment) -> Stats {
-    Stats::of_fn(pairs.len(), |k| {
-        let (e, g) = (pairs.est.get(k), pairs.gt.get(k));
-        (a.position(&est.positions()[e]) - gt.positions()[g]).norm()
-    })
+/// Translation errors `|p'_est - p_gt|` (metres) over the pairs. `buf` is reused scratch
+/// space.
+pub fn ate_translation(
+    gt: &Trajectory,
+    est: &Trajectory,
+    pairs: &Pairs,
+    a: &Alignment,
+    buf: &mut Vec<f64>,
+) -> Stats {
+    buf.clear();
+    let (gp, ep) = (gt.positions(), est.positions());
+    buf.extend(
+        pairs
+            .iter()
+            .map(|(e, g)| (a.position(&ep[e]) - gp[g]).norm()),
+    );
+    Stats::of(buf)
 }
 
 /// Rotation errors, the angle of `R'_est^T R_gt` (degrees), over the pairs. `buf` is reused

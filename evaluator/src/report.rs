@@ -1,6 +1,8 @@
 //! One evaluation of an estimate against ground truth, and its [`Report`]: the JSON object of
 //! `slamboard eval --json` (SPEC 4), stored by the server as each sequence's report.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -268,33 +270,44 @@ pub fn evaluate_with(
         });
     }
     let a = alignment::align(gt, est, &pairs, params.align)?;
-    // Two threads (the two cores a machine has at least): the ATE translation and robustness
-    // on the second, the rotation ATE and both RPEs on this one, which holds the one scratch
-    // buffer (one f64 per pair, for the medians): the ATE translation is computed on the fly
-    // ([`Stats::of_fn`]), which keeps a 1,000,000-pose pair 8 MB smaller at no cost in time
-    // (the second thread's part was the shorter one).
+    // Two threads (the two cores a machine has at least), each with one scratch buffer (one
+    // f64 per pair, for the medians): the rotation ATE and the RPE rotation on this one, the
+    // ATE translation and robustness on the second, and the RPE translation on whichever is
+    // done first. The fixed parts take about as long on a pair at one rate (1,000,000 pairs:
+    // 89 and 61 ms, the RPE translation 28 ms), while on an estimate at a third of the GT's
+    // rate robustness (which walks the GT's grid) is the longer one.
     // A compatibility mode's own score runs on this thread after the RPEs; it takes SPEC
     // 3.6's coverage from the second thread at the end.
     let mode = params.robustness_mode;
+    let rpe_t_taken = AtomicBool::new(false);
+    let rpe_t_if_free = |buf: &mut Vec<f64>| {
+        (!rpe_t_taken.swap(true, Ordering::AcqRel))
+            .then(|| rpe(gt, est, &pairs, &a, Part::Translation, buf))
+    };
     let (ate_t, ate_r, rpe_t, rpe_r, spec, compat) = std::thread::scope(|s| {
         let second = s.spawn(|| {
-            let ate_t = ate_translation(gt, est, &pairs, &a);
+            let mut buf = Vec::with_capacity(pairs.len());
+            let ate_t = ate_translation(gt, est, &pairs, &a, &mut buf);
             let mut warnings = Vec::new();
             let spec = robustness_of(gt, est, &a, params, &mut warnings);
-            (ate_t, (spec, warnings))
+            let rpe_t = rpe_t_if_free(&mut buf);
+            (ate_t, rpe_t, (spec, warnings))
         });
         let mut buf = Vec::with_capacity(pairs.len());
         let ate_r = ate_rotation(gt, est, &pairs, &a, &mut buf);
-        let rpe_t = rpe(gt, est, &pairs, &a, Part::Translation, &mut buf);
         let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
+        let mine = rpe_t_if_free(&mut buf);
         drop(buf);
         let compat = mode
             .is_compat()
             .then(|| compat::score(inputs.gt.unwrap_or(gt), inputs.est.unwrap_or(est), mode));
-        let (ate_t, (spec, mut more)) = second
+        let (ate_t, theirs, (spec, mut more)) = second
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         warnings.append(&mut more);
+        let Some(rpe_t) = mine.or(theirs) else {
+            unreachable!("one of the two threads computes the RPE translation");
+        };
         (ate_t, ate_r, rpe_t, rpe_r, spec, compat)
     });
     let robustness = match compat {

@@ -57,44 +57,6 @@ impl Stats {
     }
 }
 
-impl Stats {
-    /// [`Stats::of`] the `n` values `f(0)`, ..., `f(n - 1)`, without holding them: the same
-    /// sums in the same order (numpy's pairwise summation walks the values in order, so it
-    /// needs each value when it comes), then the median by counting (a histogram of the top
-    /// 16 bits of each value, then the values of the one or two buckets that hold the middle).
-    /// `f` is called about four times per index, so this is for values that are cheap to
-    /// compute: it saves a buffer of `n` f64 (8 MB on a 1,000,000-pose pair).
-    ///
-    /// # Panics
-    /// When `n` is 0, as [`Stats::of`].
-    pub fn of_fn(n: usize, f: impl Fn(usize) -> f64) -> Self {
-        assert!(n > 0, "statistics need at least one value");
-        let extremes = std::cell::Cell::new((f64::INFINITY, f64::NEG_INFINITY));
-        let [sum, sse] = pairwise_at(0, n, &|i| {
-            let x = f(i);
-            let (min, max) = extremes.get();
-            extremes.set((min.min(x), max.max(x)));
-            [x, x * x]
-        });
-        let count = n as f64;
-        let mean = sum / count;
-        let [var] = pairwise_at(0, n, &|i| {
-            let d = f(i) - mean;
-            [d * d]
-        });
-        let (min, max) = extremes.get();
-        Self {
-            rmse: (sse / count).sqrt(),
-            mean,
-            median: median_by_counting(n, &f),
-            std: (var / count).sqrt(),
-            min,
-            max,
-            sse,
-        }
-    }
-}
-
 /// numpy's pairwise summation of `f(lo..lo + n)`, `K` sums at once (each as [`pairwise_sum`]
 /// would add it).
 fn pairwise_at<const K: usize>(lo: usize, n: usize, f: &impl Fn(usize) -> [f64; K]) -> [f64; K] {
@@ -143,51 +105,6 @@ fn pairwise_at<const K: usize>(lo: usize, n: usize, f: &impl Fn(usize) -> [f64; 
     res
 }
 
-/// A key whose order is `f64::total_cmp`'s.
-fn order_key(x: f64) -> u64 {
-    let bits = x.to_bits();
-    if bits >> 63 == 1 {
-        !bits
-    } else {
-        bits | 1 << 63
-    }
-}
-
-/// The median of `f(0..n)` as [`median`] gives it, holding only the values of the one or
-/// two histogram buckets (top 16 bits of [`order_key`]) that hold the middle ranks.
-fn median_by_counting(n: usize, f: &impl Fn(usize) -> f64) -> f64 {
-    let bucket = |x: f64| (order_key(x) >> 48) as usize;
-    let mut counts = vec![0u32; 1 << 16];
-    for i in 0..n {
-        counts[bucket(f(i))] += 1;
-    }
-    let mid = n / 2;
-    let lower_rank = if n % 2 == 1 { mid } else { mid - 1 };
-    // The bucket of `lower_rank`, and the values before it.
-    let (mut first, mut before) = (0, 0usize);
-    while before + counts[first] as usize <= lower_rank {
-        before += counts[first] as usize;
-        first += 1;
-    }
-    // The bucket of `mid`: the same, or the next non-empty one.
-    let mut second = first;
-    if before + counts[first] as usize <= mid {
-        second += 1;
-        while counts[second] == 0 {
-            second += 1;
-        }
-    }
-    let mut held: Vec<f64> = Vec::with_capacity((counts[first] + counts[second]) as usize);
-    for i in 0..n {
-        let x = f(i);
-        let b = bucket(x);
-        if b == first || b == second {
-            held.push(x);
-        }
-    }
-    median_of_ranks(&mut held, mid - before, n % 2 == 1)
-}
-
 /// The value of rank `upper` of `a` (an odd count), or the mean of ranks `upper - 1` and
 /// `upper` (an even count: the largest value below rank `upper` is the one of rank
 /// `upper - 1`).
@@ -226,25 +143,6 @@ mod tests {
         );
         let mut odd = [5.0, 1.0, 3.0];
         assert_eq!(Stats::of(&mut odd).median, 3.0);
-    }
-
-    #[test]
-    fn statistics_computed_on_the_fly_are_those_of_the_stored_values() {
-        // Values with many in one histogram bucket, repeats, and middles across buckets.
-        let shapes: [fn(usize) -> f64; 5] = [
-            |i| ((i * 7919) % 1013) as f64 * 0.001 + 0.5,
-            |i| 1.0 + (i % 3) as f64 * 1e-12,
-            |i| if i % 2 == 0 { 0.25 } else { 4.0 },
-            |i| ((i as f64) * 0.37).sin().abs() * 10.0,
-            |i| (i % 5) as f64,
-        ];
-        for f in shapes {
-            for n in [1usize, 2, 3, 8, 9, 128, 129, 1000, 4099] {
-                let mut stored: Vec<f64> = (0..n).map(f).collect();
-                let want = Stats::of(&mut stored);
-                assert_eq!(Stats::of_fn(n, f), want, "n = {n}");
-            }
-        }
     }
 
     #[test]
