@@ -16,6 +16,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::column::Column;
 use crate::error::{ParseError, ParseErrorKind};
 use crate::trajectory::{PackedQuaternions, Rotations, Trajectory};
 
@@ -146,7 +147,7 @@ fn parse_sequential<R: Read>(
     format: Format,
     max_poses: usize,
 ) -> Result<Parsed, ParseError> {
-    let mut sink = PoseSink::new(name, format, max_poses, capacity_for(len, max_poses));
+    let mut sink = PoseSink::new(name, format, max_poses, len);
     for_each_line(name, file, |line_no, line| sink.line(line_no, line))?;
     sink.finish()
 }
@@ -556,8 +557,10 @@ struct PoseSink<'a> {
     name: &'a str,
     format: Format,
     max_poses: usize,
-    stamps: Vec<f64>,
-    positions: Vec<Vector3<f64>>,
+    /// The bytes the sink's lines come from (with those of the parts appended to it).
+    room: u64,
+    stamps: Column<f64>,
+    positions: Column<Vector3<f64>>,
     quats: PackedQuaternions,
     mats: Vec<Matrix3<f64>>,
     /// Line of the first pose (0 before it).
@@ -569,14 +572,17 @@ struct PoseSink<'a> {
 }
 
 impl<'a> PoseSink<'a> {
-    /// A sink with room for `cap` poses (stamps, positions, quaternions).
-    fn new(name: &'a str, format: Format, max_poses: usize, cap: usize) -> Self {
+    /// A sink for the poses of `room` bytes of lines (with room for as many as those can
+    /// hold: [`capacity_for`]).
+    fn new(name: &'a str, format: Format, max_poses: usize, room: u64) -> Self {
+        let cap = capacity_for(room, max_poses);
         Self {
             name,
             format,
             max_poses,
-            stamps: Vec::with_capacity(cap),
-            positions: Vec::with_capacity(cap),
+            room,
+            stamps: Column::with_capacity(cap),
+            positions: Column::with_capacity(cap),
             quats: PackedQuaternions::with_capacity(cap),
             mats: Vec::new(),
             first_line: 0,
@@ -600,6 +606,9 @@ impl<'a> PoseSink<'a> {
             return Err(err(ParseErrorKind::TooManyPoses {
                 limit: self.max_poses,
             }));
+        }
+        if self.positions.is_empty() {
+            self.expect(line.len());
         }
         let mut f = [0.0f64; 12];
         match self.format {
@@ -655,6 +664,23 @@ impl<'a> PoseSink<'a> {
                 Ok(())
             }
         }
+    }
+
+    /// Tells the columns how many poses to expect ([`Column::expect`]): 97 % of the lines of
+    /// the first data line's length that the sink's bytes hold (a file's lines are mostly
+    /// alike), so that a column's last, partly filled 2 MiB is rarely a huge page; at worst, a
+    /// file whose later lines are much longer than its first, each column holds one mostly
+    /// empty 2 MiB page.
+    fn expect(&mut self, first_line: usize) {
+        let per_line = u64::try_from(first_line)
+            .unwrap_or(u64::MAX)
+            .saturating_add(1);
+        let n = usize::try_from(self.room / per_line / 100 * 97)
+            .unwrap_or(usize::MAX)
+            .min(self.max_poses);
+        self.stamps.expect(n);
+        self.positions.expect(n);
+        self.quats.expect(n);
     }
 
     fn push_quaternion_pose(
@@ -776,8 +802,10 @@ impl<'a> PoseSink<'a> {
             ));
         }
         let trajectory = match self.format {
-            Format::Kitti => Trajectory::new(None, self.positions, Rotations::Matrices(self.mats)),
-            _ => Trajectory::new(
+            Format::Kitti => {
+                Trajectory::from_columns(None, self.positions, Rotations::Matrices(self.mats))
+            }
+            _ => Trajectory::from_columns(
                 Some(self.stamps),
                 self.positions,
                 Rotations::Quaternions(self.quats),

@@ -11,6 +11,7 @@
 pub mod alignment;
 pub mod association;
 pub mod ate;
+mod column;
 pub mod compat;
 pub mod error;
 pub mod formats;

@@ -9,13 +9,14 @@ use serde::{Deserialize, Serialize};
 use crate::alignment::{self, AlignMode, Alignment};
 use crate::association::{self, Pairs};
 use crate::ate::{ate_rotation, ate_translation};
+use crate::column::Column;
 use crate::compat::{self, CompatRobustness};
 use crate::error::EvalError;
 use crate::params::Params;
 use crate::robustness::{self, PoseSource, Robustness, Unscorable};
 use crate::rpe::{Part, rpe};
 use crate::stats::Stats;
-use crate::trajectory::Trajectory;
+use crate::trajectory::{Poses, Trajectory};
 
 /// The alignment as reported.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -123,7 +124,7 @@ pub struct CompatInputs<'a> {
 
 struct Source<'a> {
     stamps: &'a [f64],
-    traj: &'a Trajectory,
+    traj: Poses<'a>,
     align: Option<&'a Alignment>,
 }
 
@@ -132,7 +133,7 @@ impl PoseSource for Source<'_> {
         self.stamps
     }
     fn pose(&self, i: usize) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        let (p, q) = (self.traj.positions()[i], self.traj.unit_quaternion(i));
+        let (p, q) = (self.traj.position(i), self.traj.unit_quaternion(i));
         match self.align {
             Some(a) => (a.position(&p), a.quaternion(&q)),
             None => (p, q),
@@ -153,12 +154,12 @@ fn robustness_of(
     };
     let gt_src = Source {
         stamps: gs,
-        traj: gt,
+        traj: gt.poses(),
         align: None,
     };
     let est_src = Source {
         stamps: est.stamps().unwrap_or(gs),
-        traj: est,
+        traj: est.poses(),
         align: Some(a),
     };
     robustness::robustness(&gt_src, &est_src, params.dt, params.gap_max)
@@ -183,7 +184,7 @@ pub fn ground_truth_velocity_samples(
     let stamps = gt.stamps().ok_or(no_velocity)?;
     let src = Source {
         stamps,
-        traj: gt,
+        traj: gt.poses(),
         align: None,
     };
     robustness::gt_velocity_samples(&src, params.dt, params.gap_max)
@@ -221,6 +222,7 @@ pub fn position_errors(
 ) -> Result<Vec<(f64, f64)>, EvalError> {
     let pairs = pairs_of(gt, est, params)?;
     let t0 = gt.stamps().and_then(|s| s.first().copied());
+    let (gp, ep) = (gt.positions(), est.positions());
     Ok(pairs
         .iter()
         .map(|(e, g)| {
@@ -228,9 +230,9 @@ pub fn position_errors(
                 (Some(s), Some(t0)) => s[g] - t0,
                 _ => g as f64,
             };
-            let p = est.positions()[e];
+            let p = ep[e];
             let q = report.alignment.position([p[0], p[1], p[2]]);
-            (t, (Vector3::from(q) - gt.positions()[g]).norm())
+            (t, (Vector3::from(q) - gp[g]).norm())
         })
         .collect())
 }
@@ -280,20 +282,20 @@ pub fn evaluate_with(
     // 3.6's coverage from the second thread at the end.
     let mode = params.robustness_mode;
     let rpe_t_taken = AtomicBool::new(false);
-    let rpe_t_if_free = |buf: &mut Vec<f64>| {
+    let rpe_t_if_free = |buf: &mut [f64]| {
         (!rpe_t_taken.swap(true, Ordering::AcqRel))
             .then(|| rpe(gt, est, &pairs, &a, Part::Translation, buf))
     };
     let (ate_t, ate_r, rpe_t, rpe_r, spec, compat) = std::thread::scope(|s| {
         let second = s.spawn(|| {
-            let mut buf = Vec::with_capacity(pairs.len());
+            let mut buf = Column::<f64>::zeroed(pairs.len());
             let ate_t = ate_translation(gt, est, &pairs, &a, &mut buf);
             let mut warnings = Vec::new();
             let spec = robustness_of(gt, est, &a, params, &mut warnings);
             let rpe_t = rpe_t_if_free(&mut buf);
             (ate_t, rpe_t, (spec, warnings))
         });
-        let mut buf = Vec::with_capacity(pairs.len());
+        let mut buf = Column::<f64>::zeroed(pairs.len());
         let ate_r = ate_rotation(gt, est, &pairs, &a, &mut buf);
         let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
         let mine = rpe_t_if_free(&mut buf);

@@ -7,7 +7,7 @@ use crate::alignment::Alignment;
 use crate::association::Pairs;
 use crate::so3;
 use crate::stats::Stats;
-use crate::trajectory::{Rotations, Trajectory};
+use crate::trajectory::Trajectory;
 
 /// `p1^-1 p2` for poses given as (rotation, translation), with evo's `se3_inverse` (`R^T`,
 /// which KITTI's slightly non-orthonormal matrices make differ from the true inverse).
@@ -33,29 +33,35 @@ pub enum Part {
     Rotation,
 }
 
-/// Statistics of one part of the RPE over consecutive pairs. `buf` is reused scratch space.
+/// Statistics of one part of the RPE over consecutive pairs. `buf` is scratch space of at
+/// least `pairs.len() - 1` values.
+///
+/// # Panics
+/// When `buf` is shorter, or there are fewer than 2 pairs.
 pub fn rpe(
     gt: &Trajectory,
     est: &Trajectory,
     pairs: &Pairs,
     a: &Alignment,
     part: Part,
-    buf: &mut Vec<f64>,
+    buf: &mut [f64],
 ) -> Stats {
-    buf.clear();
-    buf.reserve(pairs.len().saturating_sub(1));
-    if let (Rotations::Quaternions(_), Rotations::Quaternions(_)) =
-        (gt.rotations(), est.rotations())
-    {
+    let mut n = 0;
+    let mut put = |x: f64| {
+        buf[n] = x;
+        n += 1;
+    };
+    let (gp, ep) = (gt.poses(), est.poses());
+    if gp.has_quaternions() && ep.has_quaternions() {
         // Orientations are orthonormal to the last bit here, so quaternions give evo's numbers:
         // E's translation is R_Qrel^T (t_Prel - t_Qrel), of norm |t_Prel - t_Qrel|, and the
         // rigid part of the alignment cancels in P_i^-1 P_{i+1}; only its scale remains.
         let mut prev: Option<(QuatPose, QuatPose)> = None;
         for (e, g) in pairs.iter() {
-            let (qg, tg) = (gt.unit_quaternion(g), gt.positions()[g]);
-            let (qe, te) = (est.unit_quaternion(e), est.positions()[e]);
+            let (qg, tg) = (gp.unit_quaternion(g), gp.position(g));
+            let (qe, te) = (ep.unit_quaternion(e), ep.position(e));
             if let Some(((qg0, tg0), (qe0, te0))) = prev {
-                buf.push(match part {
+                put(match part {
                     Part::Translation => {
                         let qt = qg0.inverse_transform_vector(&(tg - tg0));
                         let pt = qe0.inverse_transform_vector(&(te - te0)) * a.scale;
@@ -70,13 +76,13 @@ pub fn rpe(
             }
             prev = Some(((qg, tg), (qe, te)));
         }
-        return Stats::of(buf);
+        return Stats::of(&mut buf[..n]);
     }
-    let pose_gt = |g: usize| (gt.rotation_matrix(g), gt.positions()[g]);
+    let pose_gt = |g: usize| (gp.rotation_matrix(g), gp.position(g));
     let pose_est = |e: usize| {
         (
-            a.rotation_matrix(&est.rotation_matrix(e)),
-            a.position(&est.positions()[e]),
+            a.rotation_matrix(&ep.rotation_matrix(e)),
+            a.position(&ep.position(e)),
         )
     };
     let mut prev: Option<(MatPose, MatPose)> = None;
@@ -86,12 +92,12 @@ pub fn rpe(
             let (qr, qt) = relative(&q0.0, &q0.1, &q1.0, &q1.1);
             let (pr, pt) = relative(&p0.0, &p0.1, &p1.0, &p1.1);
             let (er, et) = relative(&qr, &qt, &pr, &pt);
-            buf.push(match part {
+            put(match part {
                 Part::Translation => et.norm(),
                 Part::Rotation => so3::rad2deg(so3::rotation_angle(&er)),
             });
         }
         prev = Some((q1, p1));
     }
-    Stats::of(buf)
+    Stats::of(&mut buf[..n])
 }

@@ -2,6 +2,7 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
+use crate::column::Column;
 use crate::so3;
 
 /// Orientations as they were read: unit quaternions (TUM, EuRoC) or rotation matrices
@@ -20,17 +21,23 @@ pub enum Rotations {
 /// quaternion is within a few ulp of the normalised input.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PackedQuaternions {
-    rest: Vec<[f64; 3]>,
-    largest: Vec<u8>,
+    rest: Column<[f64; 3]>,
+    largest: Column<u8>,
 }
 
 impl PackedQuaternions {
     /// Room for `n` quaternions without growing.
     pub fn with_capacity(n: usize) -> Self {
         Self {
-            rest: Vec::with_capacity(n),
-            largest: Vec::with_capacity(n),
+            rest: Column::with_capacity(n),
+            largest: Column::with_capacity(n),
         }
+    }
+
+    /// Says that about `n` quaternions will be pushed ([`Column::expect`]).
+    pub(crate) fn expect(&mut self, n: usize) {
+        self.rest.expect(n);
+        self.largest.expect(n);
     }
 
     /// Appends `[w, x, y, z]` (any non-zero norm; normalised here).
@@ -69,6 +76,40 @@ impl PackedQuaternions {
 
     /// Quaternion `i` as `[w, x, y, z]`, unit norm.
     pub fn get(&self, i: usize) -> [f64; 4] {
+        self.view().get(i)
+    }
+
+    /// The quaternions as slices, for reading many ([`PackedView`]).
+    pub fn view(&self) -> PackedView<'_> {
+        PackedView {
+            rest: &self.rest,
+            largest: &self.largest,
+        }
+    }
+
+    /// Number of quaternions.
+    pub fn len(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.rest.is_empty()
+    }
+}
+
+/// [`PackedQuaternions`] read through slices taken once: a mapped column checks its mapping
+/// on each read, which cost the scoring of the `rate` pair about 10 ms when every pose was
+/// read through the columns.
+#[derive(Debug, Clone, Copy)]
+pub struct PackedView<'a> {
+    rest: &'a [[f64; 3]],
+    largest: &'a [u8],
+}
+
+impl PackedView<'_> {
+    /// Quaternion `i` as `[w, x, y, z]`, unit norm.
+    pub fn get(&self, i: usize) -> [f64; 4] {
         let r = self.rest[i];
         let m = self.largest[i] as usize;
         let big = (1.0 - r[0] * r[0] - r[1] * r[1] - r[2] * r[2])
@@ -86,15 +127,50 @@ impl PackedQuaternions {
         }
         q
     }
+}
 
-    /// Number of quaternions.
-    pub fn len(&self) -> usize {
-        self.rest.len()
+/// A trajectory's poses read through slices taken once ([`Trajectory::poses`]), for loops
+/// over many of them.
+#[derive(Debug, Clone, Copy)]
+pub struct Poses<'a> {
+    positions: &'a [Vector3<f64>],
+    rotations: RotationsView<'a>,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum RotationsView<'a> {
+    Quaternions(PackedView<'a>),
+    Matrices(&'a [Matrix3<f64>]),
+}
+
+impl Poses<'_> {
+    /// Position `i`, metres.
+    pub fn position(&self, i: usize) -> Vector3<f64> {
+        self.positions[i]
     }
 
-    /// True when empty.
-    pub fn is_empty(&self) -> bool {
-        self.rest.is_empty()
+    /// True when the orientations are quaternions (TUM, EuRoC).
+    pub fn has_quaternions(&self) -> bool {
+        matches!(self.rotations, RotationsView::Quaternions(_))
+    }
+
+    /// Rotation matrix of pose `i` (evo's `quaternion_matrix` for quaternions).
+    pub fn rotation_matrix(&self, i: usize) -> Matrix3<f64> {
+        match self.rotations {
+            RotationsView::Quaternions(q) => so3::quaternion_matrix(q.get(i)),
+            RotationsView::Matrices(m) => m[i],
+        }
+    }
+
+    /// Unit quaternion of pose `i`.
+    pub fn unit_quaternion(&self, i: usize) -> UnitQuaternion<f64> {
+        match self.rotations {
+            RotationsView::Quaternions(q) => {
+                let [w, x, y, z] = q.get(i);
+                UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z))
+            }
+            RotationsView::Matrices(m) => so3::matrix_to_quaternion(&m[i]),
+        }
     }
 }
 
@@ -113,8 +189,8 @@ impl FromIterator<[f64; 4]> for PackedQuaternions {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     /// Shared with another trajectory after [`Trajectory::share_stamps`].
-    stamps: Option<std::sync::Arc<Vec<f64>>>,
-    positions: Vec<Vector3<f64>>,
+    stamps: Option<std::sync::Arc<Column<f64>>>,
+    positions: Column<Vector3<f64>>,
     rotations: Rotations,
 }
 
@@ -127,6 +203,15 @@ impl Trajectory {
     pub fn new(
         stamps: Option<Vec<f64>>,
         positions: Vec<Vector3<f64>>,
+        rotations: Rotations,
+    ) -> Self {
+        Self::from_columns(stamps.map(Column::from), positions.into(), rotations)
+    }
+
+    /// [`Trajectory::new`] from the parser's columns.
+    pub(crate) fn from_columns(
+        stamps: Option<Column<f64>>,
+        positions: Column<Vector3<f64>>,
         rotations: Rotations,
     ) -> Self {
         let n = positions.len();
@@ -157,7 +242,7 @@ impl Trajectory {
 
     /// Stamps in seconds, if the file had them.
     pub fn stamps(&self) -> Option<&[f64]> {
-        self.stamps.as_deref().map(Vec::as_slice)
+        self.stamps.as_deref().map(|s| &s[..])
     }
 
     /// Takes `other`'s stamps when they are the same as this trajectory's, so that the two
@@ -178,7 +263,7 @@ impl Trajectory {
     /// When the count differs from the number of poses.
     pub fn set_stamps(&mut self, stamps: Vec<f64>) {
         assert_eq!(stamps.len(), self.len(), "one stamp per pose");
-        self.stamps = Some(std::sync::Arc::new(stamps));
+        self.stamps = Some(std::sync::Arc::new(stamps.into()));
     }
 
     /// Positions in metres.
@@ -191,23 +276,25 @@ impl Trajectory {
         &self.rotations
     }
 
+    /// The poses, for reading many ([`Poses`]).
+    pub fn poses(&self) -> Poses<'_> {
+        Poses {
+            positions: &self.positions,
+            rotations: match &self.rotations {
+                Rotations::Quaternions(q) => RotationsView::Quaternions(q.view()),
+                Rotations::Matrices(m) => RotationsView::Matrices(m),
+            },
+        }
+    }
+
     /// Rotation matrix of pose `i` (evo's `quaternion_matrix` for quaternions).
     pub fn rotation_matrix(&self, i: usize) -> Matrix3<f64> {
-        match &self.rotations {
-            Rotations::Quaternions(q) => so3::quaternion_matrix(q.get(i)),
-            Rotations::Matrices(m) => m[i],
-        }
+        self.poses().rotation_matrix(i)
     }
 
     /// Unit quaternion of pose `i`.
     pub fn unit_quaternion(&self, i: usize) -> UnitQuaternion<f64> {
-        match &self.rotations {
-            Rotations::Quaternions(q) => {
-                let [w, x, y, z] = q.get(i);
-                UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(w, x, y, z))
-            }
-            Rotations::Matrices(m) => so3::matrix_to_quaternion(&m[i]),
-        }
+        self.poses().unit_quaternion(i)
     }
 
     /// Path length in metres: the sum of distances between consecutive positions.

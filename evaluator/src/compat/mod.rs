@@ -28,7 +28,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::so3;
-use crate::trajectory::Trajectory;
+use crate::trajectory::{Poses, Trajectory};
 
 /// A track's robustness mode: SPEC 3.6 (`spec`, the default) or one of the official scripts'.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -423,8 +423,9 @@ fn relative_errors(
     est: &Trajectory,
     pairs: &[(usize, usize)],
 ) -> (Vec<f32>, Vec<f32>) {
-    let pose = |t: &Trajectory, i: usize| -> (UnitQuaternion<f64>, Vector3<f64>) {
-        (t.unit_quaternion(i), t.positions()[i])
+    let (gp, ep) = (gt.poses(), est.poses());
+    let pose = |t: &Poses<'_>, i: usize| -> (UnitQuaternion<f64>, Vector3<f64>) {
+        (t.unit_quaternion(i), t.position(i))
     };
     let (mut e_t, mut e_r) = (
         Vec::with_capacity(pairs.len()),
@@ -432,8 +433,8 @@ fn relative_errors(
     );
     for w in pairs.windows(2) {
         let ((g0, e0), (g1, e1)) = (w[0], w[1]);
-        let ((qg0, tg0), (qg1, tg1)) = (pose(gt, g0), pose(gt, g1));
-        let ((qe0, te0), (qe1, te1)) = (pose(est, e0), pose(est, e1));
+        let ((qg0, tg0), (qg1, tg1)) = (pose(&gp, g0), pose(&gp, g1));
+        let ((qe0, te0), (qe1, te1)) = (pose(&ep, e0), pose(&ep, e1));
         let qt = qg0.inverse_transform_vector(&(tg1 - tg0));
         let pt = qe0.inverse_transform_vector(&(te1 - te0));
         e_t.push((pt - qt).norm() as f32);

@@ -13,7 +13,7 @@ use std::fs::File;
 use std::io::Read;
 use std::os::unix::fs::FileExt;
 
-use super::{Format, PoseSink, capacity_for, detect, for_each_line_until, parse_sequential};
+use super::{Format, PoseSink, detect, for_each_line_until, parse_sequential};
 use crate::error::{ParseError, ParseErrorKind};
 use crate::formats::Parsed;
 
@@ -250,7 +250,7 @@ fn read_part<'a>(
     } else {
         part.end - part.start
     };
-    let mut sink = PoseSink::new(name, format, max_poses, capacity_for(room, max_poses));
+    let mut sink = PoseSink::new(name, format, max_poses, room);
     let io = |e: std::io::Error| ParseError {
         file: name.to_owned(),
         line: None,
