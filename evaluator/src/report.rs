@@ -275,9 +275,11 @@ pub fn evaluate_with(
     // Two threads (the two cores a machine has at least), each with one scratch buffer (one
     // f64 per pair, for the medians): the rotation ATE and the RPE rotation on this one, the
     // ATE translation and robustness on the second, and the RPE translation on whichever is
-    // done first. The fixed parts take about as long on a pair at one rate (1,000,000 pairs:
-    // 89 and 61 ms, the RPE translation 28 ms), while on an estimate at a third of the GT's
-    // rate robustness (which walks the GT's grid) is the longer one.
+    // done first: on the benchmark's 6dec pair (1,000,000 pairs) the ATE rotation took 43 ms,
+    // the RPE rotation 46, the RPE translation 28 and robustness 36, so the second thread takes
+    // it there, while on its `rate` pair robustness (which walks the GT's grid) is the longer
+    // part and this thread takes it. The scoring of 6dec: 102-104 ms instead of 129-150 with
+    // the RPE translation fixed on this thread.
     // A compatibility mode's own score runs on this thread after the RPEs; it takes SPEC
     // 3.6's coverage from the second thread at the end.
     let mode = params.robustness_mode;
