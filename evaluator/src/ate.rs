@@ -18,19 +18,15 @@ pub fn ate_translation(
     a: &Alignment,
     buf: &mut [f64],
 ) -> Stats {
-    let buf = &mut buf[..pairs.len()];
     let (gp, ep) = (gt.positions(), est.positions());
-    for (slot, (e, g)) in buf.iter_mut().zip(pairs.iter()) {
-        *slot = (a.position(&ep[e]) - gp[g]).norm();
-    }
-    Stats::of(buf)
+    stats_over(pairs, buf, |e, g| (a.position(&ep[e]) - gp[g]).norm())
 }
 
-/// Rotation errors, the angle of `R'_est^T R_gt` (degrees), over the pairs. `buf` is scratch
-/// space of at least `pairs.len()` values.
+/// Rotation errors, the angle of `R'_est^T R_gt` (degrees), over the pairs; `buf` as for
+/// [`ate_translation`].
 ///
 /// # Panics
-/// When `buf` is shorter, or there are no pairs.
+/// As [`ate_translation`].
 pub fn ate_rotation(
     gt: &Trajectory,
     est: &Trajectory,
@@ -38,20 +34,26 @@ pub fn ate_rotation(
     a: &Alignment,
     buf: &mut [f64],
 ) -> Stats {
-    let buf = &mut buf[..pairs.len()];
     let (gp, ep) = (gt.poses(), est.poses());
-    let slots = buf.iter_mut().zip(pairs.iter());
     if gp.has_quaternions() && ep.has_quaternions() {
-        for (slot, (e, g)) in slots {
+        stats_over(pairs, buf, |e, g| {
             let delta = a.quaternion(&ep.unit_quaternion(e)).inverse() * gp.unit_quaternion(g);
-            *slot = so3::rad2deg(so3::quaternion_angle(&delta));
-        }
+            so3::rad2deg(so3::quaternion_angle(&delta))
+        })
     } else {
-        for (slot, (e, g)) in slots {
+        stats_over(pairs, buf, |e, g| {
             let r_est = a.rotation_matrix(&ep.rotation_matrix(e));
             let delta = r_est.transpose() * gp.rotation_matrix(g);
-            *slot = so3::rad2deg(so3::rotation_angle(&delta));
-        }
+            so3::rad2deg(so3::rotation_angle(&delta))
+        })
+    }
+}
+
+/// The statistics of `error(est_index, gt_index)` over the pairs, written into `buf` first.
+fn stats_over(pairs: &Pairs, buf: &mut [f64], error: impl Fn(usize, usize) -> f64) -> Stats {
+    let buf = &mut buf[..pairs.len()];
+    for (slot, (e, g)) in buf.iter_mut().zip(pairs.iter()) {
+        *slot = error(e, g);
     }
     Stats::of(buf)
 }

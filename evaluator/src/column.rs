@@ -5,8 +5,8 @@
 //! Why: the first write to a fresh 4 KiB page costs a page fault, and on this project's 2-core
 //! VM those cost about 0.7 to 0.9 ms per MB (100 MB of 4 KiB pages touched in 70 to 98 ms by a
 //! small C program, the same 100 MB in 2 MiB pages in 10 to 13 ms once the kernel has them
-//! free). A 1,000,000-pose TUM file fills 57 MB of columns: `slamboard eval` took 24,200 page
-//! faults on the benchmark's `rate` pair, and 4,800 with the columns mapped (README, "Speed
+//! free). A 1,000,000-pose TUM file fills 57 MB of columns: `slamboard eval` took 24,700 page
+//! faults on the benchmark's `rate` pair, and 5,500 with the columns mapped (README, "Speed
 //! and memory", for the times). The allocator (mimalloc, built with `no_thp`) does not ask for
 //! huge pages for all of its memory, which cost 15 to 20 MB of mostly empty 2 MiB pages; a
 //! column asks for them only over the whole 2 MiB spans it expects to fill. Where the kernel's
