@@ -276,17 +276,17 @@ fn for_each_line<R: Read>(
     reader: R,
     f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<(), ParseError> {
-    for_each_line_until(name, reader, true, u64::MAX, f).map(|_| ())
+    for_each_line_until(name, reader, true, |_| u64::MAX, f).map(|_| ())
 }
 
-/// [`for_each_line`] over the lines that start less than `limit` bytes into `reader`;
+/// [`for_each_line`] over the lines that start before a limit of `reader` ([`Limit`]);
 /// `first` says whether the reader starts at the file's start (where a BOM may be). Returns
 /// the number of lines read.
 fn for_each_line_until<R: Read>(
     name: &str,
     reader: R,
     mut first: bool,
-    limit: u64,
+    limit: impl Limit,
     mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<usize, ParseError> {
     for_each_raw_line_until(name, reader, limit, |line_no, line| {
@@ -302,15 +302,25 @@ pub(crate) fn for_each_raw_line<R: Read>(
     reader: R,
     f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<(), ParseError> {
-    for_each_raw_line_until(name, reader, u64::MAX, f).map(|_| ())
+    for_each_raw_line_until(name, reader, |_| u64::MAX, f).map(|_| ())
 }
 
-/// [`for_each_raw_line`], stopping before the first line that starts `limit` or more bytes
-/// into `reader`; returns the number of lines read.
+/// Where a reading stops: called with `0` before the first line and then with the offset
+/// (bytes into the reader) of each line that starts at or after the offset it last returned,
+/// it returns the offset before which lines are read; the reading stops at the first line
+/// that starts at or after the offset returned for it. A fixed limit is `|_| limit`; a part
+/// of a file read on several threads claims its bytes as it goes
+/// ([`parallel`]'s claims, which another thread may shorten).
+trait Limit: FnMut(u64) -> u64 {}
+
+impl<F: FnMut(u64) -> u64> Limit for F {}
+
+/// [`for_each_raw_line`], stopping before the first line that starts at or after the
+/// [`Limit`]; returns the number of lines read.
 fn for_each_raw_line_until<R: Read>(
     name: &str,
     mut reader: R,
-    limit: u64,
+    mut limit: impl Limit,
     mut f: impl FnMut(usize, &[u8]) -> Result<(), ParseError>,
 ) -> Result<usize, ParseError> {
     let io_err = |e: std::io::Error| ParseError {
@@ -324,9 +334,14 @@ fn for_each_raw_line_until<R: Read>(
     let mut base = 0u64;
     let mut line_no = 0usize;
     let mut eof = false;
+    let mut until = limit(0);
     loop {
-        if base + start as u64 >= limit {
-            return Ok(line_no);
+        let at = base + start as u64;
+        if at >= until {
+            until = limit(at);
+            if at >= until {
+                return Ok(line_no);
+            }
         }
         if let Some(pos) = find_newline(&buf[start..end]) {
             line_no += 1;
