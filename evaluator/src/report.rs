@@ -1,7 +1,8 @@
 //! One evaluation of an estimate against ground truth, and its [`Report`]: the JSON object of
 //! `slamboard eval --json` (SPEC 4), stored by the server as each sequence's report.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -13,8 +14,8 @@ use crate::column::Column;
 use crate::compat::{self, CompatRobustness};
 use crate::error::EvalError;
 use crate::params::Params;
-use crate::robustness::{self, PoseSource, Robustness, Unscorable};
-use crate::rpe::{Part, rpe};
+use crate::robustness::{self, PoseSource, Robustness, Span, Unscorable};
+use crate::rpe::{self, Part, rpe};
 use crate::stats::Stats;
 use crate::trajectory::{Poses, Trajectory};
 
@@ -141,31 +142,83 @@ impl PoseSource for Source<'_> {
     }
 }
 
-fn robustness_of(
-    gt: &Trajectory,
-    est: &Trajectory,
-    a: &Alignment,
+/// The robustness walk of SPEC 3.6 cut into `parts` spans ([`robustness::spans`]), with the
+/// ground truth as it reads it, or the warning saying why robustness is not computed.
+fn robustness_plan<'a>(
+    gt: &'a Trajectory,
     params: &Params,
-    warnings: &mut Vec<String>,
-) -> Option<Robustness> {
+    parts: usize,
+) -> Result<(Source<'a>, Vec<Span>), String> {
     let Some(gs) = gt.stamps() else {
-        warnings.push("the ground truth has no timestamps (KITTI without times.txt): robustness is not computed".to_owned());
-        return None;
+        return Err("the ground truth has no timestamps (KITTI without times.txt): robustness is not computed".to_owned());
     };
     let gt_src = Source {
         stamps: gs,
         traj: gt.poses(),
         align: None,
     };
-    let est_src = Source {
-        stamps: est.stamps().unwrap_or(gs),
-        traj: est.poses(),
-        align: Some(a),
-    };
-    robustness::robustness(&gt_src, &est_src, params.dt, params.gap_max)
-        .map_err(|e| warnings.push(format!("{e}: robustness is not computed")))
-        .ok()
+    let spans = robustness::spans(&gt_src, params.dt, params.gap_max, parts)
+        .map_err(|e| format!("{e}: robustness is not computed"))?;
+    Ok((gt_src, spans))
 }
+
+/// One piece of an evaluation's scoring, run by whichever scoring thread is free: a
+/// compatibility mode's score, one of the four error statistics, or a span of the robustness
+/// walk.
+#[derive(Debug, Clone, Copy)]
+enum Task {
+    Compat,
+    Stats(Metric),
+    Robustness(usize),
+}
+
+/// The four error statistics, in the order the scoring threads take them (the longest first).
+#[derive(Debug, Clone, Copy)]
+enum Metric {
+    RpeRotation,
+    AteRotation,
+    RpeTranslation,
+    AteTranslation,
+}
+
+const STATS: [Metric; 4] = [
+    Metric::RpeRotation,
+    Metric::AteRotation,
+    Metric::RpeTranslation,
+    Metric::AteTranslation,
+];
+
+impl Metric {
+    /// Whether the statistic reads the alignment (the ATEs do; an RPE may not).
+    fn reads_alignment(self, gt: &Trajectory, est: &Trajectory, mode: AlignMode) -> bool {
+        match self {
+            Self::RpeRotation => rpe::reads_alignment(gt, est, Part::Rotation, mode),
+            Self::RpeTranslation => rpe::reads_alignment(gt, est, Part::Translation, mode),
+            Self::AteRotation | Self::AteTranslation => true,
+        }
+    }
+
+    /// The statistic over `pairs` with the alignment `a`; `buf` holds one value per pair.
+    fn of(
+        self,
+        gt: &Trajectory,
+        est: &Trajectory,
+        pairs: &Pairs,
+        a: &Alignment,
+        buf: &mut [f64],
+    ) -> Stats {
+        match self {
+            Self::RpeRotation => rpe(gt, est, pairs, a, Part::Rotation, buf),
+            Self::AteRotation => ate_rotation(gt, est, pairs, a, buf),
+            Self::RpeTranslation => rpe(gt, est, pairs, a, Part::Translation, buf),
+            Self::AteTranslation => ate_translation(gt, est, pairs, a, buf),
+        }
+    }
+}
+
+/// Spans of the robustness walk: small pieces at the end of the task list, so that the two
+/// threads finish within a few milliseconds of each other.
+const ROBUSTNESS_SPANS: usize = 4;
 
 /// Number of grid indices with a ground-truth velocity (`|S_G|` of SPEC 3.6): a sequence
 /// whose ground truth cannot score robustness is refused at upload.
@@ -271,49 +324,99 @@ pub fn evaluate_with(
             est_end,
         });
     }
-    let a = alignment::align(gt, est, &pairs, params.align)?;
-    // Two threads (the two cores a machine has at least), each with one scratch buffer (one
-    // f64 per pair, for the medians): the rotation ATE and the RPE rotation on this one, the
-    // ATE translation and robustness on the second, and the RPE translation on whichever is
-    // done first: on the benchmark's 6dec pair (1,000,000 pairs) the ATE rotation took 43 ms,
-    // the RPE rotation 46, the RPE translation 28 and robustness 36, so the second thread takes
-    // it there, while on its `rate` pair robustness (which walks the GT's grid) is the longer
-    // part and this thread takes it. The scoring of 6dec: 102-104 ms instead of 129-150 with
-    // the RPE translation fixed on this thread.
-    // A compatibility mode's own score runs on this thread after the RPEs; it takes SPEC
-    // 3.6's coverage from the second thread at the end.
+    // Two threads (the two cores a machine has at least) take the tasks in this order, each
+    // the next one not yet taken: the longest first and the robustness walk in four spans
+    // last. On the benchmark's 6dec pair (1,000,000 pairs) the RPE rotation takes 46 ms, the
+    // ATE rotation 43, the RPE translation 28, the ATE translation 15 and each span 9, so
+    // that neither thread waits long for the other at the end. The alignment is computed by
+    // the first task that reads it, while the other thread starts on one that does not (the
+    // RPE of quaternion poses, [`rpe::reads_alignment`]). Each thread has one scratch buffer
+    // (one f64 per pair, for the medians), made when it first needs it. A compatibility
+    // mode's own score comes first.
     let mode = params.robustness_mode;
-    let rpe_t_taken = AtomicBool::new(false);
-    let rpe_t_if_free = |buf: &mut [f64]| {
-        (!rpe_t_taken.swap(true, Ordering::AcqRel))
-            .then(|| rpe(gt, est, &pairs, &a, Part::Translation, buf))
+    let aligned = OnceLock::new();
+    let alignment = || {
+        aligned
+            .get_or_init(|| alignment::align(gt, est, &pairs, params.align))
+            .as_ref()
+            .ok()
     };
-    let (ate_t, ate_r, rpe_t, rpe_r, spec, compat) = std::thread::scope(|s| {
-        let second = s.spawn(|| {
-            let mut buf = Column::<f64>::zeroed(pairs.len());
-            let ate_t = ate_translation(gt, est, &pairs, &a, &mut buf);
-            let mut warnings = Vec::new();
-            let spec = robustness_of(gt, est, &a, params, &mut warnings);
-            let rpe_t = rpe_t_if_free(&mut buf);
-            (ate_t, rpe_t, (spec, warnings))
-        });
-        let mut buf = Column::<f64>::zeroed(pairs.len());
-        let ate_r = ate_rotation(gt, est, &pairs, &a, &mut buf);
-        let rpe_r = rpe(gt, est, &pairs, &a, Part::Rotation, &mut buf);
-        let mine = rpe_t_if_free(&mut buf);
-        drop(buf);
-        let compat = mode
-            .is_compat()
-            .then(|| compat::score(inputs.gt.unwrap_or(gt), inputs.est.unwrap_or(est), mode));
-        let (ate_t, theirs, (spec, mut more)) = second
+    let walk = robustness_plan(gt, params, ROBUSTNESS_SPANS);
+    let mut tasks = Vec::new();
+    if mode.is_compat() {
+        tasks.push(Task::Compat);
+    }
+    tasks.extend(STATS.map(Task::Stats));
+    if let Ok((_, spans)) = &walk {
+        tasks.extend((0..spans.len()).map(Task::Robustness));
+    }
+    let stats: [OnceLock<Stats>; 4] = Default::default();
+    let counts: Vec<OnceLock<robustness::Counts>> = match &walk {
+        Ok((_, spans)) => spans.iter().map(|_| OnceLock::new()).collect(),
+        Err(_) => Vec::new(),
+    };
+    let compat = OnceLock::new();
+    let next = AtomicUsize::new(0);
+    let score = || {
+        let mut scratch: Option<Column<f64>> = None;
+        while let Some(&task) = tasks.get(next.fetch_add(1, Ordering::Relaxed)) {
+            match task {
+                Task::Compat => {
+                    let score =
+                        compat::score(inputs.gt.unwrap_or(gt), inputs.est.unwrap_or(est), mode);
+                    let _ = compat.set(score);
+                }
+                Task::Stats(metric) => {
+                    let identity = Alignment::identity();
+                    let a = if metric.reads_alignment(gt, est, params.align) {
+                        alignment()
+                    } else {
+                        Some(&identity)
+                    };
+                    if let Some(a) = a {
+                        let buf = scratch.get_or_insert_with(|| Column::zeroed(pairs.len()));
+                        let _ = stats[metric as usize].set(metric.of(gt, est, &pairs, a, buf));
+                    }
+                }
+                Task::Robustness(i) => {
+                    if let (Ok((g, spans)), Some(a)) = (&walk, alignment()) {
+                        let e = Source {
+                            stamps: est.stamps().unwrap_or(g.stamps),
+                            traj: est.poses(),
+                            align: Some(a),
+                        };
+                        let _ = counts[i].set(robustness::count(g, &e, &spans[i]));
+                    }
+                }
+            }
+        }
+    };
+    std::thread::scope(|s| {
+        let second = s.spawn(score);
+        score();
+        second
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-        warnings.append(&mut more);
-        let Some(rpe_t) = mine.or(theirs) else {
-            unreachable!("one of the two threads computes the RPE translation");
-        };
-        (ate_t, ate_r, rpe_t, rpe_r, spec, compat)
     });
+    // The alignment's error, when it has one, is the evaluation's (no statistic is then made).
+    let a = match aligned.into_inner() {
+        Some(a) => a?,
+        None => alignment::align(gt, est, &pairs, params.align)?,
+    };
+    let [rpe_r, ate_r, rpe_t, ate_t] = stats.map(|s| {
+        s.into_inner()
+            .unwrap_or_else(|| unreachable!("every task is done when the threads are joined"))
+    });
+    let spec = walk.and_then(|_| {
+        let sum = counts
+            .into_iter()
+            .filter_map(OnceLock::into_inner)
+            .fold(robustness::Counts::default(), std::ops::Add::add);
+        robustness::finish(&sum, params.dt, params.gap_max)
+            .map_err(|e| format!("{e}: robustness is not computed"))
+    });
+    let spec = spec.map_err(|w| warnings.push(w)).ok();
+    let compat = compat.into_inner();
     let robustness = match compat {
         None => spec.map(RobustnessReport::Spec),
         Some(result) => {

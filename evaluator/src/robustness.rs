@@ -150,12 +150,20 @@ struct Cursor<'a, S> {
 }
 
 impl<'a, S: PoseSource> Cursor<'a, S> {
-    fn new(src: &'a S, gap_max: f64) -> Self {
+    /// A cursor for grid times from `tau` on: its state is that of a cursor called at every
+    /// earlier time (found by binary search, not by walking the stamps before `tau`).
+    fn from(src: &'a S, gap_max: f64, tau: f64) -> Self {
+        let s = src.stamps();
+        let j = s.partition_point(|&t| t < tau);
+        let run = j.checked_sub(1).map_or(0, |last| {
+            let stamp = s[last];
+            s[..last].partition_point(|&t| t < stamp)
+        });
         Self {
             src,
             gap_max,
-            j: 0,
-            run: 0,
+            j,
+            run,
         }
     }
 
@@ -213,25 +221,36 @@ fn window_velocity(w: &[Sample; 3], dt: f64) -> Option<Velocity> {
     }
 }
 
-/// Calls `each(gt_velocity, est_velocity)` for every grid index of `S_G`, in order (steps
-/// 2 to 5). Runs of grid points inside a ground-truth gap are skipped, not visited: they
-/// hold no GT sample, so no velocity needs them. Memory is constant.
-fn walk<G: PoseSource, E: PoseSource>(
-    gt: &G,
-    est: Option<&E>,
-    dt: f64,
-    gap_max: f64,
-    mut each: impl FnMut(&Velocity, Option<Velocity>),
-) -> Result<(), Unscorable> {
+/// The grid of a ground truth, when its walk is small enough ([`MAX_VISITED`]).
+fn grid_of(gt: &impl PoseSource, dt: f64, gap_max: f64) -> Result<Grid, Unscorable> {
     let grid = Grid::over(gt.stamps(), dt).ok_or(Unscorable::TooLarge { dt })?;
     if visits_bound(gt.stamps(), dt, gap_max) > MAX_VISITED as f64 {
         return Err(Unscorable::TooLarge { dt });
     }
-    let mut g_cursor = Cursor::new(gt, gap_max);
-    let mut e_cursor = est.map(|e| Cursor::new(e, gap_max));
+    Ok(grid)
+}
+
+/// Calls `each(gt_velocity, est_velocity)` for every grid index of `S_G` in `ks`, in order
+/// (steps 2 to 5). Runs of grid points inside a ground-truth gap are skipped, not visited:
+/// they hold no GT sample, so no velocity needs them. Memory is constant. A range that
+/// starts after 0 starts its walk two points earlier (the samples of its first window)
+/// with cursors found by binary search, so that the grid's indices can be shared out
+/// between threads, each range giving the velocities a whole walk gives there.
+fn walk<G: PoseSource, E: PoseSource>(
+    gt: &G,
+    est: Option<&E>,
+    grid: &Grid,
+    gap_max: f64,
+    ks: std::ops::Range<usize>,
+    mut each: impl FnMut(&Velocity, Option<Velocity>),
+) {
+    let mut k = ks.start.saturating_sub(2);
+    let from = grid.tau(k);
+    let mut g_cursor = Cursor::from(gt, gap_max, from);
+    let mut e_cursor = est.map(|e| Cursor::from(e, gap_max, from));
     let (mut g_win, mut e_win): ([Sample; 3], [Sample; 3]) = ([None; 3], [None; 3]);
-    let mut k = 0usize;
-    while k <= grid.k_max {
+    let last = ks.end.min(grid.k_max + 1);
+    while k < last {
         let tau = grid.tau(k);
         let Some(g) = g_cursor.at(tau) else {
             let Some(end) = g_cursor.gap_end() else { break };
@@ -245,12 +264,13 @@ fn walk<G: PoseSource, E: PoseSource>(
             e_win[2],
             e_cursor.as_mut().and_then(|c| c.at(tau)),
         ];
-        if let Some(gv) = window_velocity(&g_win, dt) {
-            each(&gv, window_velocity(&e_win, dt));
+        if k >= ks.start
+            && let Some(gv) = window_velocity(&g_win, grid.dt)
+        {
+            each(&gv, window_velocity(&e_win, grid.dt));
         }
         k += 1;
     }
-    Ok(())
 }
 
 /// At least the number of grid points [`walk`] visits: those within bridged spans
@@ -275,8 +295,11 @@ pub fn gt_velocity_samples<G: PoseSource>(
     dt: f64,
     gap_max: f64,
 ) -> Result<usize, Unscorable> {
+    let grid = grid_of(gt, dt, gap_max)?;
     let mut n = 0usize;
-    walk(gt, None::<&G>, dt, gap_max, |_, _| n += 1)?;
+    walk(gt, None::<&G>, &grid, gap_max, 0..grid.k_max + 1, |_, _| {
+        n += 1;
+    });
     if n == 0 {
         return Err(Unscorable::NoVelocity { dt, gap_max });
     }
@@ -293,24 +316,108 @@ pub fn robustness(
     dt: f64,
     gap_max: f64,
 ) -> Result<Robustness, Unscorable> {
-    let (mut gt_samples, mut est_samples) = (0usize, 0usize);
-    // Inliers n_j of the linear and angular velocity errors at each threshold.
-    let (mut n_v, mut n_w) = ([0usize; THRESHOLDS], [0usize; THRESHOLDS]);
-    walk(gt, Some(est), dt, gap_max, |(gv, gw), e| {
-        gt_samples += 1;
-        if let Some((ev, ew)) = e {
-            est_samples += 1;
-            let (e_v, e_w) = ((ev - gv).norm(), (ew - gw).norm());
-            for j in 0..THRESHOLDS {
-                n_v[j] += usize::from(e_v <= threshold(j));
-                n_w[j] += usize::from(e_w <= threshold(j));
-            }
+    let counts = spans(gt, dt, gap_max, 1)?
+        .iter()
+        .map(|span| count(gt, est, span))
+        .fold(Counts::default(), std::ops::Add::add);
+    finish(&counts, dt, gap_max)
+}
+
+/// A share of one robustness walk: the indices `ks` of a ground truth's grid.
+#[derive(Debug, Clone)]
+pub struct Span {
+    grid: Grid,
+    gap_max: f64,
+    ks: std::ops::Range<usize>,
+}
+
+/// The grid of `gt` cut into `parts` spans of about as many indices ([`count`] each, in
+/// any order or on any thread, and [`finish`] their sum: the same numbers as
+/// [`robustness`], which is integer counts added up).
+///
+/// # Errors
+/// [`Unscorable::TooLarge`] as [`robustness`].
+pub fn spans(
+    gt: &impl PoseSource,
+    dt: f64,
+    gap_max: f64,
+    parts: usize,
+) -> Result<Vec<Span>, Unscorable> {
+    let grid = grid_of(gt, dt, gap_max)?;
+    let n = grid.k_max + 1;
+    let parts = parts.clamp(1, n);
+    Ok((0..parts)
+        .map(|i| Span {
+            grid,
+            gap_max,
+            ks: n / parts * i + (n % parts).min(i)..n / parts * (i + 1) + (n % parts).min(i + 1),
+        })
+        .collect())
+}
+
+/// What R_p and R_r are computed from: `|S_G|`, `|S_E|` and the inliers `n_j` of the linear
+/// and angular velocity errors at each threshold, over a [`Span`] or a sum of them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    gt_samples: usize,
+    est_samples: usize,
+    n_v: [usize; THRESHOLDS],
+    n_w: [usize; THRESHOLDS],
+}
+
+/// The counts of two spans together.
+impl std::ops::Add for Counts {
+    type Output = Self;
+
+    fn add(mut self, other: Self) -> Self {
+        self.gt_samples += other.gt_samples;
+        self.est_samples += other.est_samples;
+        for j in 0..THRESHOLDS {
+            self.n_v[j] += other.n_v[j];
+            self.n_w[j] += other.n_w[j];
         }
-    })?;
-    if gt_samples == 0 {
+        self
+    }
+}
+
+/// The counts of an aligned estimate against the ground truth over `span`.
+pub fn count(gt: &impl PoseSource, est: &impl PoseSource, span: &Span) -> Counts {
+    let mut c = Counts::default();
+    walk(
+        gt,
+        Some(est),
+        &span.grid,
+        span.gap_max,
+        span.ks.clone(),
+        |(gv, gw), e| {
+            c.gt_samples += 1;
+            if let Some((ev, ew)) = e {
+                c.est_samples += 1;
+                let (e_v, e_w) = ((ev - gv).norm(), (ew - gw).norm());
+                for j in 0..THRESHOLDS {
+                    c.n_v[j] += usize::from(e_v <= threshold(j));
+                    c.n_w[j] += usize::from(e_w <= threshold(j));
+                }
+            }
+        },
+    );
+    c
+}
+
+/// R_p and R_r from the counts of a whole grid.
+///
+/// # Errors
+/// [`Unscorable::NoVelocity`] when no grid index has a ground-truth velocity.
+pub fn finish(counts: &Counts, dt: f64, gap_max: f64) -> Result<Robustness, Unscorable> {
+    if counts.gt_samples == 0 {
         return Err(Unscorable::NoVelocity { dt, gap_max });
     }
-    Ok(scores(gt_samples, est_samples, &n_v, &n_w))
+    Ok(scores(
+        counts.gt_samples,
+        counts.est_samples,
+        &counts.n_v,
+        &counts.n_w,
+    ))
 }
 
 /// Steps 6 to 8 from the counts: `|S_G|`, `|S_E|` and the inliers `n_j` of the linear and
@@ -598,6 +705,38 @@ mod tests {
                     gt_velocity_samples(&gt, dt, gap_max).ok(),
                     expected.as_ref().map(|r| r.gt_samples)
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn the_grid_cut_into_spans_counts_what_one_walk_counts() {
+        for seed in 0..40u64 {
+            let gt = traj(ragged(seed, 400, 0.0), Vector3::zeros());
+            let est = traj(
+                ragged(seed + 1000, 300, 0.37 * seed as f64),
+                Vector3::new(0.02, 0.0, -0.01),
+            );
+            for (dt, gap_max) in [(0.2, 1.0), (0.05, 0.5), (0.3, 2.0)] {
+                let whole = spans(&gt, dt, gap_max, 1).expect("a grid");
+                assert_eq!(whole.len(), 1);
+                let one = count(&gt, &est, &whole[0]);
+                assert_eq!(
+                    finish(&one, dt, gap_max).ok(),
+                    reference(&gt, &est, dt, gap_max),
+                    "seed {seed}"
+                );
+                // Spans start anywhere: in holes, on duplicates, on exact hits.
+                for parts in [2, 3, 7, 50, 100_000] {
+                    let cut = spans(&gt, dt, gap_max, parts).expect("a grid");
+                    assert!(cut.windows(2).all(|w| w[0].ks.end == w[1].ks.start));
+                    assert_eq!(cut.last().map(|s| s.ks.end), Some(whole[0].ks.end));
+                    let sum = cut
+                        .iter()
+                        .map(|span| count(&gt, &est, span))
+                        .fold(Counts::default(), std::ops::Add::add);
+                    assert_eq!(sum, one, "seed {seed}, dt {dt}, {parts} spans");
+                }
             }
         }
     }

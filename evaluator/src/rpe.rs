@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::alignment::Alignment;
+use crate::alignment::{AlignMode, Alignment};
 use crate::association::Pairs;
 use crate::so3;
 use crate::stats::Stats;
@@ -31,6 +31,15 @@ pub enum Part {
     Translation,
     /// The rotation angle of `E`, degrees.
     Rotation,
+}
+
+/// Whether [`rpe`] of `part` reads the alignment of mode `mode`: for quaternion orientations
+/// the rigid part of an alignment cancels in `P_i^-1 P_{i+1}`, so the rotation part never
+/// reads it and the translation part reads only its scale (1 unless `Sim3`). The scoring
+/// starts such a part before the alignment is computed, with [`Alignment::identity`].
+pub fn reads_alignment(gt: &Trajectory, est: &Trajectory, part: Part, mode: AlignMode) -> bool {
+    let quaternions = gt.poses().has_quaternions() && est.poses().has_quaternions();
+    !quaternions || (part == Part::Translation && mode == AlignMode::Sim3)
 }
 
 /// Statistics of one part of the RPE over consecutive pairs. `buf` is scratch space of at
@@ -100,4 +109,76 @@ pub fn rpe(
         prev = Some((q1, p1));
     }
     Stats::of(&mut buf[..n])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::alignment::align;
+    use crate::trajectory::Rotations;
+
+    fn pose_pair() -> (Trajectory, Trajectory) {
+        let stamps: Vec<f64> = (0..200).map(|i| f64::from(i) * 0.05).collect();
+        let gt_p: Vec<Vector3<f64>> = stamps
+            .iter()
+            .map(|t| Vector3::new(t.sin() * 2.0, t * 0.4, (t * 0.7).cos()))
+            .collect();
+        let gt_q: Vec<UnitQuaternion<f64>> = stamps
+            .iter()
+            .map(|t| UnitQuaternion::from_euler_angles(0.1 * t.sin(), 0.05 * t, 0.3 * t))
+            .collect();
+        // The estimate: the ground truth moved rigidly, scaled, with a wobble of its own.
+        let m = UnitQuaternion::from_euler_angles(0.4, -0.2, 1.1);
+        let est_p = gt_p
+            .iter()
+            .enumerate()
+            .map(|(i, p)| m * p * 0.8 + Vector3::new(3.0, -1.0, 0.5 + 0.01 * (i % 5) as f64))
+            .collect();
+        let est_q = gt_q
+            .iter()
+            .enumerate()
+            .map(|(i, q)| {
+                m * q * UnitQuaternion::from_euler_angles(0.002 * (i % 3) as f64, 0.0, 0.0)
+            })
+            .collect();
+        let quats = |q: Vec<UnitQuaternion<f64>>| {
+            Rotations::Quaternions(q.iter().map(|q| [q.w, q.i, q.j, q.k]).collect())
+        };
+        (
+            Trajectory::new(Some(stamps.clone()), gt_p, quats(gt_q)),
+            Trajectory::new(Some(stamps), est_p, quats(est_q)),
+        )
+    }
+
+    #[test]
+    fn the_parts_said_not_to_read_the_alignment_are_the_same_without_it() {
+        let (gt, est) = pose_pair();
+        let pairs = Pairs::by_index(gt.len());
+        let mut buf = vec![0.0; pairs.len()];
+        for mode in [AlignMode::None, AlignMode::Se3, AlignMode::Sim3] {
+            let a = align(&gt, &est, &pairs, mode).expect("aligns");
+            for part in [Part::Rotation, Part::Translation] {
+                let with = rpe(&gt, &est, &pairs, &a, part, &mut buf);
+                let without = rpe(&gt, &est, &pairs, &Alignment::identity(), part, &mut buf);
+                if reads_alignment(&gt, &est, part, mode) {
+                    assert_eq!((part, mode), (Part::Translation, AlignMode::Sim3));
+                    assert_ne!(with, without, "Sim3's scale changes the RPE translation");
+                } else {
+                    assert_eq!(with, without, "{part:?} with {mode:?}");
+                }
+            }
+        }
+        // Rotation matrices (KITTI) are read through the whole alignment.
+        let kitti = Trajectory::new(
+            None,
+            gt.positions().to_vec(),
+            Rotations::Matrices((0..gt.len()).map(|i| gt.rotation_matrix(i)).collect()),
+        );
+        assert!(reads_alignment(
+            &kitti,
+            &est,
+            Part::Rotation,
+            AlignMode::Se3
+        ));
+    }
 }
