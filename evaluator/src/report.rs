@@ -341,20 +341,17 @@ pub fn evaluate_with(
             .as_ref()
             .ok()
     };
-    let walk = robustness_plan(gt, params, ROBUSTNESS_SPANS);
+    // The robustness walk's spans, likewise made by the first span's task.
+    let walk = OnceLock::new();
+    let plan = || walk.get_or_init(|| robustness_plan(gt, params, ROBUSTNESS_SPANS));
     let mut tasks = Vec::new();
     if mode.is_compat() {
         tasks.push(Task::Compat);
     }
     tasks.extend(STATS.map(Task::Stats));
-    if let Ok((_, spans)) = &walk {
-        tasks.extend((0..spans.len()).map(Task::Robustness));
-    }
+    tasks.extend((0..ROBUSTNESS_SPANS).map(Task::Robustness));
     let stats: [OnceLock<Stats>; 4] = Default::default();
-    let counts: Vec<OnceLock<robustness::Counts>> = match &walk {
-        Ok((_, spans)) => spans.iter().map(|_| OnceLock::new()).collect(),
-        Err(_) => Vec::new(),
-    };
+    let counts: [OnceLock<robustness::Counts>; ROBUSTNESS_SPANS] = Default::default();
     let compat = OnceLock::new();
     let next = AtomicUsize::new(0);
     let score = || {
@@ -379,13 +376,15 @@ pub fn evaluate_with(
                     }
                 }
                 Task::Robustness(i) => {
-                    if let (Ok((g, spans)), Some(a)) = (&walk, alignment()) {
+                    if let (Ok((g, spans)), Some(a)) = (plan(), alignment())
+                        && let Some(span) = spans.get(i)
+                    {
                         let e = Source {
                             stamps: est.stamps().unwrap_or(g.stamps),
                             traj: est.poses(),
                             align: Some(a),
                         };
-                        let _ = counts[i].set(robustness::count(g, &e, &spans[i]));
+                        let _ = counts[i].set(robustness::count(g, &e, span));
                     }
                 }
             }
@@ -407,6 +406,9 @@ pub fn evaluate_with(
         s.into_inner()
             .unwrap_or_else(|| unreachable!("every task is done when the threads are joined"))
     });
+    let walk = walk
+        .into_inner()
+        .unwrap_or_else(|| robustness_plan(gt, params, ROBUSTNESS_SPANS));
     let spec = walk.and_then(|_| {
         let sum = counts
             .into_iter()

@@ -277,13 +277,16 @@ fn walk<G: PoseSource, E: PoseSource>(
 /// (`len / dt + 1` for each interval of at most `gap_max`), plus one per pose for exact hits
 /// and gap ends. O(poses), so an oversized grid is refused before any work.
 fn visits_bound(stamps: &[f64], dt: f64, gap_max: f64) -> f64 {
-    let bridged: f64 = stamps
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|&len| len <= gap_max)
-        .map(|len| len / dt + 1.0)
-        .sum();
-    bridged + 2.0 * stamps.len() as f64
+    // The bridged length divided once (not each interval: a million divisions were 1.5 ms).
+    let (mut length, mut bridged) = (0.0, 0usize);
+    for w in stamps.windows(2) {
+        let len = w[1] - w[0];
+        if len <= gap_max {
+            length += len;
+            bridged += 1;
+        }
+    }
+    length / dt + bridged as f64 + 2.0 * stamps.len() as f64
 }
 
 /// `|S_G|`: the grid indices with a ground-truth velocity.

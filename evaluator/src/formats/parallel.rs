@@ -77,13 +77,15 @@ fn plan(lens: &[u64], whole: &[bool], threads: usize, min_part: u64) -> Vec<Vec<
                 continue;
             }
             // Where the file's rest is less than a share, the next thread reads it first and
-            // goes on to other files: this part then ends a quarter of that rest earlier, so
-            // that its thread is likely done first and appends the file's later parts while
-            // the next thread still reads (the threads then share what is left, [`run`]),
-            // instead of both finishing together and the append waiting for both.
+            // goes on to other files: this part then ends a sixteenth of that rest earlier
+            // (about the time appending the rest takes, against reading it: on the `rate`
+            // pair 6 to 10 ms for the GT's last 390,000 poses), so that its thread appends
+            // the file's later parts while the next thread still reads, instead of both
+            // finishing together and the append waiting for both (what is left is shared out
+            // at the end, [`run`]). A quarter was 3 ms slower there at the tenth percentile.
             let early = end < len && len - end < share;
             if early {
-                end -= ((len - end) / 4).min(end - start - min_part);
+                end -= ((len - end) / 16).min(end - start - min_part);
             }
             out[t].push(Part { file, start, end });
             budget = budget.saturating_sub(end - start);
@@ -784,14 +786,14 @@ mod tests {
 
     #[test]
     fn a_large_file_beside_a_small_one_is_shared_between_the_threads() {
-        // The even cut would be at 200; the first part ends a quarter of the rest (100)
+        // The even cut would be at 200; the first part ends a sixteenth of the rest (100)
         // earlier, so that its thread can append the rest while the other reads file 1.
         let parts = plan(&[300, 100], &[false, false], 2, 10);
         assert_eq!(
             parts,
             [
-                vec![part(0, 0, 175)],
-                vec![part(0, 175, 300), part(1, 0, 100)]
+                vec![part(0, 0, 194)],
+                vec![part(0, 194, 300), part(1, 0, 100)]
             ]
         );
         // One file: cut in halves, its rest being the whole of the second share.
