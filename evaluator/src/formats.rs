@@ -215,7 +215,7 @@ pub fn parse_times_reader<R: Read>(
             kind,
         };
         let mut fields = [0.0; 1];
-        let n = split_whitespace_into(line, &mut fields, &["timestamp"]).map_err(err)?;
+        let n = split_into(line, Fields::Blanks, &mut fields, &["timestamp"]).map_err(err)?;
         if n != 1 {
             return Err(err(ParseErrorKind::FieldCount {
                 expected: "1 field (timestamp)",
@@ -469,20 +469,35 @@ fn trim(mut s: &[u8]) -> &[u8] {
     s
 }
 
-/// Parses one field as a decimal number, correctly rounded (the value `str::parse` gives),
-/// with the fast-float2 crate (Lemire's algorithm, SIMD-free and allocation-free).
+/// Parses one field as a decimal number, correctly rounded (the value `str::parse` gives):
+/// the whole of `text` must be the number (`field` and `names` name it in errors).
 pub(crate) fn parse_field(
     text: &[u8],
     field: usize,
     names: &[&'static str],
 ) -> Result<f64, ParseErrorKind> {
+    let bare = text.first().is_some_and(|&b| !is_blank(b))
+        && text.last().is_some_and(|&b| !is_blank(b))
+        && !text.contains(&b',');
+    let mut one = [0.0];
+    if bare && split_into(text, Fields::Commas, &mut one, names) == Ok(1) {
+        return Ok(one[0]);
+    }
+    field_value(text, field, names)
+}
+
+/// A field that [`split_into`] did not take as a number: its value, or why it is not one.
+/// It reads Rust's float grammar with `str::parse` (signs, "5.", ".5", exponents, "inf",
+/// "nan"), which fast-float2 reads alike (`the_number_parser_agrees_with_str_parse`), and
+/// refuses non-finite values.
+#[cold]
+#[inline(never)]
+fn field_value(text: &[u8], field: usize, names: &[&'static str]) -> Result<f64, ParseErrorKind> {
     let name = names.get(field - 1).copied().unwrap_or("value");
     let shown = || String::from_utf8_lossy(&text[..text.len().min(40)]).into_owned();
-    // It reads exactly Rust's float grammar (signs, "5.", ".5", exponents, "inf", "nan"),
-    // which `the_number_parser_agrees_with_str_parse` checks; non-finite values are refused
-    // below.
-    let value: f64 = fast_float2::parse(text)
+    let value: f64 = std::str::from_utf8(text)
         .ok()
+        .and_then(|t| t.parse().ok())
         .ok_or_else(|| ParseErrorKind::NotANumber {
             field,
             name,
@@ -498,67 +513,84 @@ pub(crate) fn parse_field(
     Ok(value)
 }
 
-/// Splits on runs of blanks, parsing up to `out.len()` fields; returns the field count.
-///
-/// Each field is parsed where it starts (`fast_float2::parse_partial`), which finds its end
-/// while reading it, instead of first cutting the line into fields and then parsing each: a
-/// field is taken when the number ends at a blank or at the end of the line, and anything
-/// else goes through [`parse_field`] for its message. The same fields are accepted as before
-/// (`the_number_parser_agrees_with_str_parse`); one pass over the bytes instead of two made
-/// the parse of a 1,000,000-pose TUM file about 10 % faster (`bench/eval_vs_evo.sh`).
-fn split_whitespace_into(
-    line: &[u8],
-    out: &mut [f64],
-    names: &[&'static str],
-) -> Result<usize, ParseErrorKind> {
-    let mut count = 0;
-    let mut i = 0;
-    while i < line.len() {
-        if is_blank(line[i]) {
-            i += 1;
-            continue;
-        }
-        let start = i;
-        if count < out.len() {
-            if let Ok((value, used)) = fast_float2::parse_partial::<f64, _>(&line[start..]) {
-                let end = start + used;
-                if value.is_finite() && line.get(end).is_none_or(|&b| is_blank(b)) {
-                    out[count] = value;
-                    count += 1;
-                    i = end;
-                    continue;
-                }
-            }
-            let end = line[start..]
-                .iter()
-                .position(|&b| is_blank(b))
-                .map_or(line.len(), |p| start + p);
-            out[count] = parse_field(&line[start..end], count + 1, names)?;
-            i = end;
-        } else {
-            while i < line.len() && !is_blank(line[i]) {
-                i += 1;
-            }
-        }
-        count += 1;
-    }
-    Ok(count)
+/// How the fields of a line are separated: runs of blanks (TUM, KITTI), or commas with
+/// blanks around them (EuRoC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fields {
+    Blanks,
+    Commas,
 }
 
-/// Splits on commas (fields trimmed), parsing the first `out.len()`; returns the field count.
-fn split_commas_into(
+/// Splits `line` into fields, parsing up to `out.len()`; returns the field count (a comma
+/// line has one field more than it has commas, empty ones included).
+///
+/// Each field is parsed where it starts (`fast_float2::parse_partial`, correctly rounded),
+/// which finds its end while reading it, instead of first cutting the line into fields and
+/// then parsing each: a field is taken when the number is finite and ends at its separator
+/// or the end of the line, and anything else goes through [`field_value`] for its value or
+/// its message. This is the evaluator's only call of fast-float2, so that the compiler
+/// inlines it here: with a second caller it did not, and the parse of the benchmark's `rate`
+/// pair took 158 ms instead of 138 (tenth percentiles of 24 interleaved runs).
+#[inline(never)]
+fn split_into(
     line: &[u8],
+    sep: Fields,
     out: &mut [f64],
     names: &[&'static str],
 ) -> Result<usize, ParseErrorKind> {
-    let mut count = 0;
-    for text in line.split(|&b| b == b',') {
+    let n = line.len();
+    let field_end = |mut i: usize| {
+        while i < n && !(line[i] == b',' || (sep == Fields::Blanks && is_blank(line[i]))) {
+            i += 1;
+        }
+        i
+    };
+    let (mut count, mut i) = (0, 0);
+    loop {
+        while i < n && is_blank(line[i]) {
+            i += 1;
+        }
+        if i == n && sep == Fields::Blanks {
+            return Ok(count);
+        }
         if count < out.len() {
-            out[count] = parse_field(trim(text), count + 1, names)?;
+            let taken = fast_float2::parse_partial::<f64, _>(&line[i..])
+                .ok()
+                .and_then(|(value, used)| {
+                    let mut end = i + used;
+                    if sep == Fields::Commas {
+                        while end < n && is_blank(line[end]) {
+                            end += 1;
+                        }
+                    }
+                    let ends = match sep {
+                        Fields::Blanks => end == n || is_blank(line[end]),
+                        Fields::Commas => end == n || line[end] == b',',
+                    };
+                    (value.is_finite() && ends).then_some((value, end))
+                });
+            match taken {
+                Some((value, end)) => {
+                    out[count] = value;
+                    i = end;
+                }
+                None => {
+                    let end = field_end(i);
+                    out[count] = field_value(trim(&line[i..end]), count + 1, names)?;
+                    i = end;
+                }
+            }
+        } else {
+            i = field_end(i);
         }
         count += 1;
+        if sep == Fields::Commas {
+            if i == n {
+                return Ok(count);
+            }
+            i += 1; // the comma
+        }
     }
-    Ok(count)
 }
 
 const TUM_NAMES: [&str; 8] = ["timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"];
@@ -628,7 +660,7 @@ impl<'a> PoseSink<'a> {
         let mut f = [0.0f64; 12];
         match self.format {
             Format::Tum => {
-                let n = split_whitespace_into(line, &mut f[..8], &TUM_NAMES).map_err(err)?;
+                let n = split_into(line, Fields::Blanks, &mut f[..8], &TUM_NAMES).map_err(err)?;
                 if n != 8 {
                     return Err(err(ParseErrorKind::FieldCount {
                         expected: "8 fields (timestamp tx ty tz qx qy qz qw)",
@@ -643,7 +675,7 @@ impl<'a> PoseSink<'a> {
                 )
             }
             Format::Euroc => {
-                let n = split_commas_into(line, &mut f[..8], &EUROC_NAMES).map_err(err)?;
+                let n = split_into(line, Fields::Commas, &mut f[..8], &EUROC_NAMES).map_err(err)?;
                 if n < 8 {
                     return Err(err(ParseErrorKind::FieldCount {
                         expected: "at least 8 comma-separated fields (timestamp_ns, px, py, pz, qw, qx, qy, qz)",
@@ -658,7 +690,7 @@ impl<'a> PoseSink<'a> {
                 )
             }
             Format::Kitti | Format::Auto => {
-                let n = split_whitespace_into(line, &mut f, &KITTI_NAMES).map_err(err)?;
+                let n = split_into(line, Fields::Blanks, &mut f, &KITTI_NAMES).map_err(err)?;
                 if n != 12 {
                     return Err(err(ParseErrorKind::FieldCount {
                         expected: "12 fields (a row-major 3x4 matrix [R|t])",
@@ -1032,7 +1064,33 @@ mod tests {
             let expected: f64 = c.parse().expect("valid");
             let got = parse_field(c.as_bytes(), 1, &[]).expect("valid");
             assert_eq!(got.to_bits(), expected.to_bits(), "{c}");
+            // The same values inside lines, between blanks and between commas.
+            for (line, sep) in [
+                (format!("{c} \t{c}"), Fields::Blanks),
+                (format!(" {c}\t"), Fields::Blanks),
+                (format!("{c}, {c}\t,{c}"), Fields::Commas),
+            ] {
+                let mut out = [0.0; 3];
+                let n = split_into(line.as_bytes(), sep, &mut out, &[]).expect("valid");
+                for v in &out[..n] {
+                    assert_eq!(v.to_bits(), expected.to_bits(), "{line:?}");
+                }
+            }
         }
+        // Field counts: runs of blanks separate, and a comma line has one field more than
+        // commas (the ones not parsed are counted as they are).
+        let count = |line: &str, sep, parsed: usize| {
+            let mut out = vec![0.0; parsed];
+            split_into(line.as_bytes(), sep, &mut out, &[])
+        };
+        assert_eq!(count("1  2\t 3 ", Fields::Blanks, 8), Ok(3));
+        assert_eq!(count("1 2 3 x y", Fields::Blanks, 3), Ok(5));
+        assert_eq!(count("1,2, 3 ,x,", Fields::Commas, 3), Ok(5));
+        assert!(count("1,,3", Fields::Commas, 3).is_err());
+        assert!(count("1,2,", Fields::Commas, 3).is_err());
+        assert!(count("1, 2 3", Fields::Commas, 3).is_err());
+        assert!(count("1 2x", Fields::Blanks, 3).is_err());
+        assert!(count("1 inf", Fields::Blanks, 3).is_err());
         for bad in [
             "", "-", ".", "e5", "1e", "1.2.3", "1e+", "--1", "0x10", "1,5", "1 2", "1_0",
         ] {

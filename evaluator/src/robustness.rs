@@ -199,25 +199,54 @@ impl<'a, S: PoseSource> Cursor<'a, S> {
     }
 }
 
-/// The knot velocity at the middle of three consecutive samples (step 4).
-fn knot(
+/// The rotation log between two neighbouring samples, `log(q_a^-1 q_b)`.
+fn step_log(
     a: &(Vector3<f64>, UnitQuaternion<f64>),
     b: &(Vector3<f64>, UnitQuaternion<f64>),
-    c: &(Vector3<f64>, UnitQuaternion<f64>),
+) -> Vector3<f64> {
+    so3::log(&(a.1.inverse() * b.1))
+}
+
+/// The knot velocity at the middle of three consecutive samples (step 4), from the first
+/// and last positions and the two step logs.
+fn knot_of(
+    p_a: &Vector3<f64>,
+    p_c: &Vector3<f64>,
+    d_minus: &Vector3<f64>,
+    d_plus: &Vector3<f64>,
     dt: f64,
 ) -> Velocity {
-    let v = (c.0 - a.0) / (2.0 * dt);
-    let d_minus = so3::log(&(a.1.inverse() * b.1));
-    let d_plus = so3::log(&(b.1.inverse() * c.1));
+    let v = (p_c - p_a) / (2.0 * dt);
     let w = (so3::exp(&(-d_plus / 6.0)) * d_minus + d_plus) / (2.0 * dt);
     (v, w)
 }
 
-/// The velocity of a window of three samples, when all three exist.
-fn window_velocity(w: &[Sample; 3], dt: f64) -> Option<Velocity> {
-    match w {
-        [Some(a), Some(b), Some(c)] => Some(knot(a, b, c, dt)),
-        _ => None,
+/// The last three samples of a walk and the step logs between them, each log computed once:
+/// a knot's `d_plus` is the next knot's `d_minus`.
+#[derive(Clone, Copy, Default)]
+struct Window {
+    samples: [Sample; 3],
+    logs: [Option<Vector3<f64>>; 2],
+}
+
+impl Window {
+    fn push(&mut self, s: Sample) {
+        let log = match (&self.samples[2], &s) {
+            (Some(b), Some(c)) => Some(step_log(b, c)),
+            _ => None,
+        };
+        self.samples = [self.samples[1], self.samples[2], s];
+        self.logs = [self.logs[1], log];
+    }
+
+    /// The velocity at the middle sample, when all three exist.
+    fn velocity(&self, dt: f64) -> Option<Velocity> {
+        match (&self.samples, &self.logs) {
+            ([Some(a), Some(_), Some(c)], [Some(d_minus), Some(d_plus)]) => {
+                Some(knot_of(&a.0, &c.0, d_minus, d_plus, dt))
+            }
+            _ => None,
+        }
     }
 }
 
@@ -248,26 +277,22 @@ fn walk<G: PoseSource, E: PoseSource>(
     let from = grid.tau(k);
     let mut g_cursor = Cursor::from(gt, gap_max, from);
     let mut e_cursor = est.map(|e| Cursor::from(e, gap_max, from));
-    let (mut g_win, mut e_win): ([Sample; 3], [Sample; 3]) = ([None; 3], [None; 3]);
+    let (mut g_win, mut e_win) = (Window::default(), Window::default());
     let last = ks.end.min(grid.k_max + 1);
     while k < last {
         let tau = grid.tau(k);
         let Some(g) = g_cursor.at(tau) else {
             let Some(end) = g_cursor.gap_end() else { break };
-            (g_win, e_win) = ([None; 3], [None; 3]);
+            (g_win, e_win) = (Window::default(), Window::default());
             k = grid.first_at_or_after(k, end);
             continue;
         };
-        g_win = [g_win[1], g_win[2], Some(g)];
-        e_win = [
-            e_win[1],
-            e_win[2],
-            e_cursor.as_mut().and_then(|c| c.at(tau)),
-        ];
+        g_win.push(Some(g));
+        e_win.push(e_cursor.as_mut().and_then(|c| c.at(tau)));
         if k >= ks.start
-            && let Some(gv) = window_velocity(&g_win, grid.dt)
+            && let Some(gv) = g_win.velocity(grid.dt)
         {
-            each(&gv, window_velocity(&e_win, grid.dt));
+            each(&gv, e_win.velocity(grid.dt));
         }
         k += 1;
     }
@@ -587,6 +612,24 @@ mod tests {
             "linear velocity is in the world frame: {}",
             r.r_p
         );
+    }
+
+    /// The knot velocity of three samples, computing both logs.
+    fn knot(
+        a: &(Vector3<f64>, UnitQuaternion<f64>),
+        b: &(Vector3<f64>, UnitQuaternion<f64>),
+        c: &(Vector3<f64>, UnitQuaternion<f64>),
+        dt: f64,
+    ) -> Velocity {
+        knot_of(&a.0, &c.0, &step_log(a, b), &step_log(b, c), dt)
+    }
+
+    /// The velocity of a window of three samples, when all three exist.
+    fn window_velocity(w: &[Sample; 3], dt: f64) -> Option<Velocity> {
+        match w {
+            [Some(a), Some(b), Some(c)] => Some(knot(a, b, c, dt)),
+            _ => None,
+        }
     }
 
     #[test]

@@ -187,7 +187,7 @@ pub fn read_csv<R: Read>(
             let header: Vec<&str> = text.split(',').collect();
             let numeric = header
                 .iter()
-                .all(|h| fast_float2::parse::<f64, _>(h.trim()).is_ok());
+                .all(|h| parse_field(h.trim().as_bytes(), 1, &[]).is_ok());
             if numeric {
                 return Err(misread(
                     mode,
