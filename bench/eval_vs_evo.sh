@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # SPEC 9 benchmark: `slamboard eval` against `evo_ape tum GT EST -a` on deterministic pairs of
 # 1,000,000-pose TUM files, one per file shape (bench/gen_pair.py: 6dec, 9dec, rate), in one run
-# on this machine. Prints wall time and peak memory (max RSS, from GNU time) of both, and the
-# ratios, for each shape.
+# on this machine. Prints wall time (milliseconds) and peak memory (max RSS) of both, from
+# bench/timed.py, and the ratios, for each shape.
 #
 # usage: bench/eval_vs_evo.sh [POSES [SHAPE...]]   (default: 1000000 6dec 9dec rate)
-#        (needs: pip install evo==1.38.1; apt-get install time)
+#        (needs: pip install evo==1.38.1)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 n=${1:-1000000}
@@ -14,14 +14,11 @@ shapes=("$@")
 [ ${#shapes[@]} -gt 0 ] || shapes=(6dec 9dec rate)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-command -v /usr/bin/time >/dev/null || { echo "needs GNU time (apt-get install time)"; exit 1; }
 command -v evo_ape >/dev/null || { echo "needs evo (pip install evo==1.38.1)"; exit 1; }
 cargo build --release --quiet -p slamboard-server
-measure() { # label, command...
+measure() { # label, command...: its wall seconds (to the millisecond) and peak KiB
   local label=$1; shift
-  /usr/bin/time -f "%e %M" -o "$work/$label.time" "$@" > "$work/$label.out" 2>"$work/$label.err"
-  read -r secs kib < "$work/$label.time"
-  echo "$label $secs $kib"
+  echo "$label $(python3 bench/timed.py "$work/$label.out" "$work/$label.err" "$@")"
 }
 summary=()
 for shape in "${shapes[@]}"; do
@@ -42,8 +39,8 @@ for shape in "${shapes[@]}"; do
   e_rmse=$(grep -E '^\s+rmse' "$work/evo.out" | awk '{print $2}')
   echo "== $shape: $(wc -l < "$work/gt.txt") GT poses, $(wc -l < "$work/est.txt") estimate poses"
   printf 'slamboard runs (s, KiB): %s\n' "$(printf '%s; ' "${runs[@]#slamboard }")"
-  printf 'slamboard eval:     %6.2f s  %8d KiB peak   ATE rmse %s\n' "$s_secs" "$s_kib" "$s_rmse"
-  printf 'evo_ape tum -a:     %6.2f s  %8d KiB peak   ATE rmse %s\n' "$e_secs" "$e_kib" "$e_rmse"
+  printf 'slamboard eval:     %7.3f s  %8d KiB peak   ATE rmse %s\n' "$s_secs" "$s_kib" "$s_rmse"
+  printf 'evo_ape tum -a:     %7.3f s  %8d KiB peak   ATE rmse %s\n' "$e_secs" "$e_kib" "$e_rmse"
   summary+=("$(python3 -c "print(f'{\"$shape\":6} {$e_secs/$s_secs:6.1f}x faster   {$s_kib/$e_kib:.3f} of evo\'s memory')")")
 done
 echo "== summary (targets: >= 100x faster, <= 0.1 of the memory)"

@@ -610,6 +610,10 @@ struct PoseSink<'a> {
     positions: Column<Vector3<f64>>,
     quats: PackedQuaternions,
     mats: Vec<Matrix3<f64>>,
+    /// Poses pushed, and the stamp of the last (kept here so that each line's checks read no
+    /// column).
+    count: usize,
+    last_stamp: f64,
     /// Line of the first pose (0 before it).
     first_line: usize,
     duplicates: usize,
@@ -632,6 +636,8 @@ impl<'a> PoseSink<'a> {
             positions: Column::with_capacity(cap),
             quats: PackedQuaternions::with_capacity(cap),
             mats: Vec::new(),
+            count: 0,
+            last_stamp: 0.0,
             first_line: 0,
             duplicates: 0,
             first_duplicate: 0,
@@ -649,12 +655,12 @@ impl<'a> PoseSink<'a> {
         if self.format == Format::Auto {
             self.format = detect(self.name, line).map_err(err)?;
         }
-        if self.positions.len() >= self.max_poses {
+        if self.count >= self.max_poses {
             return Err(err(ParseErrorKind::TooManyPoses {
                 limit: self.max_poses,
             }));
         }
-        if self.positions.is_empty() {
+        if self.count == 0 {
             self.expect(line.len());
         }
         let mut f = [0.0f64; 12];
@@ -708,6 +714,7 @@ impl<'a> PoseSink<'a> {
                 }
                 self.mats.push(r);
                 self.positions.push(Vector3::new(f[3], f[7], f[11]));
+                self.count += 1;
                 Ok(())
             }
         }
@@ -742,10 +749,10 @@ impl<'a> PoseSink<'a> {
             line: Some(line_no),
             kind,
         };
-        if self.stamps.is_empty() {
+        if self.count == 0 {
             self.first_line = line_no;
-        }
-        if let Some(&prev) = self.stamps.last() {
+        } else {
+            let prev = self.last_stamp;
             if stamp < prev {
                 return Err(err(ParseErrorKind::TimestampDecreasing {
                     stamp,
@@ -773,6 +780,8 @@ impl<'a> PoseSink<'a> {
         self.stamps.push(stamp);
         self.positions.push(Vector3::from(p));
         self.quats.push_with_norm(q, norm);
+        self.count += 1;
+        self.last_stamp = stamp;
         Ok(())
     }
 
@@ -824,6 +833,10 @@ impl<'a> PoseSink<'a> {
         self.positions.extend_from_slice(&next.positions);
         self.quats.extend(&next.quats);
         self.mats.extend_from_slice(&next.mats);
+        if next.count > 0 {
+            self.count += next.count;
+            self.last_stamp = next.last_stamp;
+        }
         Ok(())
     }
 
