@@ -34,9 +34,9 @@ impl Stats {
     pub fn of(errors: &mut [f64]) -> Self {
         assert!(!errors.is_empty(), "statistics need at least one value");
         let n = errors.len() as f64;
-        let sum = pairwise_sum(errors);
+        // The sum and the sum of squares in one pass (each added as `pairwise_sum` would).
+        let [sum, sse] = pairwise_at(0, errors.len(), &|i| [errors[i], errors[i] * errors[i]]);
         let mean = sum / n;
-        let sse = pairwise_sum_by(errors, |x| x * x);
         let rmse = (sse / n).sqrt();
         let var = pairwise_sum_by(errors, |x| (x - mean) * (x - mean)) / n;
         let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
