@@ -736,7 +736,7 @@ mod tests {
     }
 
     #[test]
-    fn the_streaming_walk_matches_the_plain_resampling_bit_for_bit() {
+    fn the_streaming_walk_matches_the_plain_resampling_bit_for_bit_whole_or_in_spans() {
         for seed in 0..40u64 {
             let gt = traj(ragged(seed, 400, 0.0), Vector3::zeros());
             let est = traj(
@@ -751,28 +751,12 @@ mod tests {
                     gt_velocity_samples(&gt, dt, gap_max).ok(),
                     expected.as_ref().map(|r| r.gt_samples)
                 );
-            }
-        }
-    }
-
-    #[test]
-    fn the_grid_cut_into_spans_counts_what_one_walk_counts() {
-        for seed in 0..40u64 {
-            let gt = traj(ragged(seed, 400, 0.0), Vector3::zeros());
-            let est = traj(
-                ragged(seed + 1000, 300, 0.37 * seed as f64),
-                Vector3::new(0.02, 0.0, -0.01),
-            );
-            for (dt, gap_max) in [(0.2, 1.0), (0.05, 0.5), (0.3, 2.0)] {
+                // The grid cut into spans (starting anywhere: in holes, on duplicates, on
+                // exact hits) counts what one walk counts.
                 let whole = spans(&gt, dt, gap_max, 1).expect("a grid");
                 assert_eq!(whole.len(), 1);
                 let one = count(&gt, &est, &whole[0]);
-                assert_eq!(
-                    finish(&one, dt, gap_max).ok(),
-                    reference(&gt, &est, dt, gap_max),
-                    "seed {seed}"
-                );
-                // Spans start anywhere: in holes, on duplicates, on exact hits.
+                assert_eq!(finish(&one, dt, gap_max).ok(), expected, "seed {seed}");
                 for parts in [2, 3, 7, 50, 100_000] {
                     let cut = spans(&gt, dt, gap_max, parts).expect("a grid");
                     assert!(cut.windows(2).all(|w| w[0].ks.end == w[1].ks.start));
