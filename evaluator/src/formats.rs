@@ -539,8 +539,12 @@ fn split_into(
     names: &[&'static str],
 ) -> Result<usize, ParseErrorKind> {
     let n = line.len();
+    let ends_field = |b: u8| match sep {
+        Fields::Blanks => is_blank(b),
+        Fields::Commas => b == b',',
+    };
     let field_end = |mut i: usize| {
-        while i < n && !(line[i] == b',' || (sep == Fields::Blanks && is_blank(line[i]))) {
+        while i < n && !ends_field(line[i]) {
             i += 1;
         }
         i
@@ -563,11 +567,8 @@ fn split_into(
                             end += 1;
                         }
                     }
-                    let ends = match sep {
-                        Fields::Blanks => end == n || is_blank(line[end]),
-                        Fields::Commas => end == n || line[end] == b',',
-                    };
-                    (value.is_finite() && ends).then_some((value, end))
+                    (value.is_finite() && (end == n || ends_field(line[end])))
+                        .then_some((value, end))
                 });
             match taken {
                 Some((value, end)) => {
@@ -1104,6 +1105,31 @@ mod tests {
         assert!(count("1, 2 3", Fields::Commas, 3).is_err());
         assert!(count("1 2x", Fields::Blanks, 3).is_err());
         assert!(count("1 inf", Fields::Blanks, 3).is_err());
+        // A refused field is named whole, up to its separator.
+        let refused = |line: &str, sep| {
+            let mut out = [0.0; 3];
+            split_into(line.as_bytes(), sep, &mut out, &["a", "b", "c"]).err()
+        };
+        let not_a_number = |field, name, text: &str| {
+            Some(ParseErrorKind::NotANumber {
+                field,
+                name,
+                text: text.to_owned(),
+            })
+        };
+        assert_eq!(
+            refused("1,5 2", Fields::Blanks),
+            not_a_number(1, "a", "1,5")
+        );
+        assert_eq!(
+            refused("1 2 3;4", Fields::Blanks),
+            not_a_number(3, "c", "3;4")
+        );
+        assert_eq!(
+            refused("1, 2 x ,3", Fields::Commas),
+            not_a_number(2, "b", "2 x")
+        );
+        assert_eq!(refused("1,,3", Fields::Commas), not_a_number(2, "b", ""));
         for bad in [
             "", "-", ".", "e5", "1e", "1.2.3", "1e+", "--1", "0x10", "1,5", "1 2", "1_0",
         ] {
