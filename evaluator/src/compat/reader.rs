@@ -187,7 +187,9 @@ pub fn read_csv<R: Read>(
             let header: Vec<&str> = text.split(',').collect();
             let numeric = header
                 .iter()
-                .all(|h| parse_field(h.trim().as_bytes(), 1, &[]).is_ok());
+                // Any number, "inf" and "nan" included (Rust's float grammar, which
+                // fast-float2 reads alike), as the header check always read them.
+                .all(|h| h.trim().parse::<f64>().is_ok());
             if numeric {
                 return Err(misread(
                     mode,
