@@ -19,7 +19,11 @@ ENV SLAMBOARD_DATA_DIR=/data \
     SLAMBOARD_LOG_FORMAT=json
 VOLUME ["/data"]
 EXPOSE 8080
+# Healthy = ready to serve: /readyz asks the database and the store, each for at most 2 s.
+# (An orchestrator that restarts what fails its probe, Kubernetes' liveness, should ask
+# /healthz instead, which the process answers alone: an outage of the database must not
+# restart every replica.)
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
-  CMD curl -fsS http://127.0.0.1:8080/healthz || exit 1
+  CMD curl -fsS http://127.0.0.1:8080/readyz || exit 1
 ENTRYPOINT ["slamboard"]
 CMD ["serve"]

@@ -105,7 +105,10 @@ services:
     ports: ["8080:8080"]
     networks:
       default: { ipv4_address: 172.28.0.10 }
-    depends_on: [web1, web2]
+    # Traffic once a replica is ready (the image's HEALTHCHECK asks /readyz).
+    depends_on:
+      web1: { condition: service_healthy }
+      web2: { condition: service_healthy }
 
 networks:
   default:

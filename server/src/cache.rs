@@ -16,6 +16,14 @@
 //! no older entry is served again. A build that fails (the track is now hidden: 404) removes
 //! its key.
 //!
+//! During an outage of the database (a build that fails with a 503: [`MayServeStale`]), the
+//! last table built is served for up to [`BoardCache::stale_if_error_ms`] after its build
+//! (`--stale-if-error-s`, 300 s by default), marked stale ([`Rendered::stale_for_s`]: a
+//! `Warning: 110` header, and a note on the page), unless a write in this process or a
+//! change announced by another has made it wrong since: only a listener's lost connection
+//! ([`BoardCache::bump_unsure`]) may have missed a change, and that alone does not withhold
+//! it.
+//!
 //! The check matters under load: a 1,000-entry table takes tens of milliseconds (the page
 //! about 80 ms) to rank and render, and rebuilding it every second on one of two cores was
 //! the slow tail of every other request (SPEC 9's p99.9).
@@ -71,6 +79,27 @@ const MAX_ENTRIES: NonZeroUsize = NonZeroUsize::new(1024).expect("1024 is not ze
 pub struct Rendered {
     bytes: Bytes,
     gzip: Arc<Gzip>,
+    /// Served during an outage of the database, built this many seconds ago.
+    stale_for_s: Option<u64>,
+}
+
+/// A build error after which the last table built may be served stale: the database (or the
+/// store) out of reach, not a refusal (a track hidden, a phase not shown).
+pub trait MayServeStale {
+    /// True when a stale table may answer instead.
+    fn may_serve_stale(&self) -> bool;
+}
+
+impl MayServeStale for crate::error::ApiError {
+    fn may_serve_stale(&self) -> bool {
+        self.is_unavailable()
+    }
+}
+
+impl MayServeStale for () {
+    fn may_serve_stale(&self) -> bool {
+        false
+    }
 }
 
 /// A table's gzip: whether a request started it, and the bytes once made.
@@ -90,7 +119,30 @@ impl Rendered {
         Self {
             bytes,
             gzip: Arc::default(),
+            stale_for_s: None,
         }
+    }
+
+    /// Marked as served from an older build while the database is out of reach.
+    fn stale(&self, age_ms: i64) -> Self {
+        Self {
+            stale_for_s: Some(u64::try_from(age_ms / 1000).unwrap_or(0)),
+            ..self.clone()
+        }
+    }
+
+    /// The same answer (stale mark included) with other bytes: a stale page with its note.
+    pub fn with_bytes(&self, bytes: Bytes) -> Self {
+        Self {
+            bytes,
+            gzip: Arc::default(),
+            stale_for_s: self.stale_for_s,
+        }
+    }
+
+    /// `Some(age in seconds)` when this is an older table served during a database outage.
+    pub fn stale_for_s(&self) -> Option<u64> {
+        self.stale_for_s
     }
 
     /// The table's bytes, not encoded.
@@ -104,6 +156,19 @@ impl Rendered {
     /// made ([`SendAsIs`]); as it is otherwise (tower-http's layer then encodes it as the
     /// request asks, brotli say, by the same rules). All with `Vary: Accept-Encoding`.
     pub fn into_response(self, request: &HeaderMap, headers: impl IntoResponseParts) -> Response {
+        if let Some(age) = self.stale_for_s {
+            let mut response = (headers, self.bytes).into_response();
+            let marks = response.headers_mut();
+            marks.insert(
+                header::WARNING,
+                HeaderValue::from_static("110 slamboard \"Response is Stale\""),
+            );
+            if let Ok(v) = HeaderValue::from_str(&age.to_string()) {
+                marks.insert(header::AGE, v);
+            }
+            marks.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+            return response;
+        }
         let vary = (header::VARY, HeaderValue::from_static("accept-encoding"));
         if u64::try_from(self.bytes.len()).is_ok_and(|n| n < COMPRESS_FROM)
             || !accepts_gzip(request)
@@ -190,6 +255,8 @@ struct Entry {
     version: Option<i64>,
     clock: Clock,
     rendered: Rendered,
+    /// The last renewal failed for an outage: served stale (marked) until one succeeds.
+    renewal_failed: bool,
 }
 
 type Entries = lru::LruCache<String, Entry>;
@@ -198,6 +265,11 @@ type Entries = lru::LruCache<String, Entry>;
 #[derive(Debug)]
 pub struct BoardCache {
     generation: AtomicU64,
+    /// The generation of the last change known to have happened (a write, a notification):
+    /// an entry built before it is never served, not even stale.
+    changed: AtomicU64,
+    /// How long after its build an entry may answer while the database is out of reach.
+    stale_if_error_ms: AtomicI64,
     /// The next time at which what a table shows changes without a write (a track's reveal):
     /// the first request at or after it bumps the generation.
     change_at: AtomicI64,
@@ -220,6 +292,8 @@ impl BoardCache {
     pub fn new(db: Option<Db>) -> Self {
         Self {
             generation: AtomicU64::default(),
+            changed: AtomicU64::default(),
+            stale_if_error_ms: AtomicI64::new(300_000),
             change_at: AtomicI64::new(i64::MAX),
             entries: Mutex::new(lru::LruCache::new(MAX_ENTRIES)),
             building: tokio::sync::Mutex::default(),
@@ -230,7 +304,26 @@ impl BoardCache {
 
     /// Invalidates every entry (call after any write that can change a leaderboard).
     pub fn bump(&self) {
+        let g = self.generation.fetch_add(1, Ordering::SeqCst) + 1;
+        self.changed.fetch_max(g, Ordering::SeqCst);
+    }
+
+    /// Invalidates every entry after something may have changed unseen (a notification
+    /// listener that lost its connection): entries are built again, but during an outage the
+    /// last one may still answer, marked stale.
+    pub fn bump_unsure(&self) {
         self.generation.fetch_add(1, Ordering::SeqCst);
+    }
+
+    /// Sets how long after its build an entry may answer, marked stale, while builds fail
+    /// for an outage (`--stale-if-error-s`; 0 turns it off).
+    pub fn set_stale_if_error_ms(&self, ms: i64) {
+        self.stale_if_error_ms.store(ms, Ordering::SeqCst);
+    }
+
+    /// How long after its build an entry may answer during an outage, milliseconds.
+    pub fn stale_if_error_ms(&self) -> i64 {
+        self.stale_if_error_ms.load(Ordering::SeqCst)
     }
 
     /// Says that what an entry being built shows changes at `at` with no write (a reveal):
@@ -272,15 +365,24 @@ impl BoardCache {
     where
         B: FnOnce() -> F + Send + 'static,
         F: std::future::Future<Output = Result<Bytes, E>> + Send + 'static,
-        E: Send + 'static,
+        E: MayServeStale + Send + 'static,
     {
         self.pass_time(now);
         let generation = self.generation.load(Ordering::SeqCst);
+        let stale_limit = self.stale_if_error_ms();
         let found = self
             .lock()
             .get(key)
             .filter(|e| e.generation == generation)
-            .map(|e| (now < e.checked_at, e.rendered.clone()));
+            .filter(|e| !e.renewal_failed || now - e.built_at <= stale_limit)
+            .map(|e| {
+                let rendered = if e.renewal_failed {
+                    e.rendered.stale(now - e.built_at)
+                } else {
+                    e.rendered.clone()
+                };
+                (now < e.checked_at, rendered)
+            });
         match found {
             Some((true, bytes)) => return Ok(bytes),
             Some((false, stale)) => {
@@ -334,7 +436,10 @@ impl BoardCache {
     /// Builds `key` (one build at a time; a build that another caller finished meanwhile is
     /// not repeated) and stores it under the generation and data version read before
     /// building.
-    async fn build_and_store<E, F: std::future::Future<Output = Result<Bytes, E>>>(
+    async fn build_and_store<
+        E: MayServeStale,
+        F: std::future::Future<Output = Result<Bytes, E>>,
+    >(
         &self,
         key: &str,
         now: i64,
@@ -354,7 +459,24 @@ impl BoardCache {
         let bytes = match build().await {
             Ok(bytes) => bytes,
             Err(e) => {
-                self.lock().pop(key);
+                let mut entries = self.lock();
+                let changed = self.changed.load(Ordering::SeqCst);
+                let limit = self.stale_if_error_ms();
+                if e.may_serve_stale()
+                    && let Some(old) = entries.peek_mut(key)
+                    && old.generation >= changed
+                    && now - old.built_at <= limit
+                {
+                    tracing::warn!(
+                        cache.key = key,
+                        cache.age_ms = now - old.built_at,
+                        "database out of reach: serving the last table built, marked stale"
+                    );
+                    old.renewal_failed = true;
+                    old.generation = generation;
+                    return Ok(old.rendered.stale(now - old.built_at));
+                }
+                entries.pop(key);
                 return Err(e);
             }
         };
@@ -373,6 +495,7 @@ impl BoardCache {
             version,
             clock,
             rendered: rendered.clone(),
+            renewal_failed: false,
         };
         self.lock().put(key.to_owned(), entry);
         Ok(rendered)
@@ -490,11 +613,101 @@ mod tests {
         cache.bump();
         let failed = cache
             .get_or_build("k", TTL_MS + 4, Clock::Drawn, || async {
-                Err::<Bytes, _>("hidden")
+                Err::<Bytes, _>(())
             })
             .await;
-        assert_eq!(failed.err(), Some("hidden"));
+        assert_eq!(failed.err(), Some(()));
         assert!(cache.lock().get("k").is_none());
+    }
+
+    /// During an outage (builds fail with a 503) the last table answers, marked stale with
+    /// its age, until `--stale-if-error-s` after its build; a listener's lost connection does
+    /// not withhold it, a known change (a write) does, and a refusal (404) is never hidden.
+    #[tokio::test]
+    async fn the_last_table_answers_marked_stale_while_the_database_is_out_of_reach() {
+        use crate::error::ApiError;
+        let down = || async { Err::<Bytes, _>(ApiError::Unavailable("database down".into())) };
+        let cache = Arc::new(BoardCache::default());
+        cache.set_stale_if_error_ms(300_000);
+        let v1 = cache
+            .get_or_build("k", 0, Clock::Free, || async {
+                Ok::<_, ApiError>(Bytes::from("v1"))
+            })
+            .await
+            .expect("built");
+        assert_eq!(v1.stale_for_s(), None);
+        // The listener lost its connection: every entry is built again, and the build fails.
+        cache.bump_unsure();
+        let stale = cache
+            .get_or_build("k", 90_000, Clock::Free, down)
+            .await
+            .expect("served stale");
+        assert_eq!((text(&stale), stale.stale_for_s()), ("v1", Some(90)));
+        let response = stale.into_response(&HeaderMap::new(), ());
+        assert!(
+            response.headers()[header::WARNING]
+                .to_str()
+                .expect("ascii")
+                .starts_with("110")
+        );
+        assert_eq!(response.headers()[header::AGE], "90");
+        // Later requests get it too (the renewal keeps failing) until the limit.
+        let again = cache
+            .get_or_build("k", 200_000, Clock::Free, down)
+            .await
+            .expect("still");
+        assert_eq!(again.stale_for_s(), Some(200));
+        for _ in 0..50 {
+            if cache.refreshing.lock().expect("lock").is_empty() {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        }
+        let past = cache.get_or_build("k", 300_001, Clock::Free, down).await;
+        assert!(past.is_err(), "not past --stale-if-error-s");
+        // A fresh table, then a write this process made: nothing older is served.
+        cache
+            .get_or_build("k", 400_000, Clock::Free, || async {
+                Ok::<_, ApiError>(Bytes::from("v2"))
+            })
+            .await
+            .expect("built");
+        cache.bump();
+        assert!(
+            cache
+                .get_or_build("k", 400_001, Clock::Free, down)
+                .await
+                .is_err()
+        );
+        // A refusal is not an outage.
+        cache
+            .get_or_build("h", 500_000, Clock::Free, || async {
+                Ok::<_, ApiError>(Bytes::from("h"))
+            })
+            .await
+            .expect("built");
+        cache.bump_unsure();
+        let hidden = cache
+            .get_or_build("h", 500_001, Clock::Free, || async {
+                Err::<Bytes, _>(ApiError::not_found("track"))
+            })
+            .await;
+        assert!(matches!(hidden, Err(ApiError::NotFound(_))));
+        // Turned off: a 503 at once.
+        cache.set_stale_if_error_ms(0);
+        cache
+            .get_or_build("z", 600_000, Clock::Free, || async {
+                Ok::<_, ApiError>(Bytes::from("z"))
+            })
+            .await
+            .expect("built");
+        cache.bump_unsure();
+        assert!(
+            cache
+                .get_or_build("z", 601_000, Clock::Free, down)
+                .await
+                .is_err()
+        );
     }
 
     /// Requests `k` (`clock` as given) at `now` until the background renewal has settled,

@@ -130,32 +130,30 @@ impl StoreUrl {
 pub struct StoreArgs {
     /// File store: `fs` (the data directory) or `s3://BUCKET[/PREFIX]`, credentials from the
     /// standard `AWS_*` variables.
-    #[arg(long = "store", env = "SLAMBOARD_STORE", default_value = "fs", value_parser = StoreUrl::parse)]
+    #[arg(long = "store", env = "SLAMBOARD_STORE", default_value = "fs", value_parser = StoreUrl::parse, global = true)]
     pub url: StoreUrl,
     /// Endpoint of an S3-compatible server (`http://127.0.0.1:3900`); AWS when unset.
-    #[arg(long, env = "SLAMBOARD_S3_ENDPOINT")]
+    #[arg(long, env = "SLAMBOARD_S3_ENDPOINT", global = true)]
     pub s3_endpoint: Option<String>,
     /// Region of the bucket (`AWS_REGION` otherwise).
-    #[arg(long, env = "SLAMBOARD_S3_REGION")]
+    #[arg(long, env = "SLAMBOARD_S3_REGION", global = true)]
     pub s3_region: Option<String>,
     /// Allow a plain-HTTP S3 endpoint.
-    #[arg(long, env = "SLAMBOARD_S3_ALLOW_HTTP")]
+    #[arg(long, env = "SLAMBOARD_S3_ALLOW_HTTP", global = true)]
     pub s3_allow_http: bool,
+    /// Longest time of one request to the S3 server, retries included, seconds (connecting
+    /// takes at most a third of it): a store that hangs fails an upload with a 503 after
+    /// this, and a job's files are fetched again later.
+    #[arg(long, env = "SLAMBOARD_S3_TIMEOUT_S", default_value_t = 15, value_parser = clap::value_parser!(u64).range(1..), global = true)]
+    pub s3_timeout_s: u64,
     /// Largest size of the local copies of a bucket's files, MiB (least recently used out).
-    #[arg(long, env = "SLAMBOARD_CACHE_LIMIT_MB", default_value_t = 2048)]
+    #[arg(
+        long,
+        env = "SLAMBOARD_CACHE_LIMIT_MB",
+        default_value_t = 2048,
+        global = true
+    )]
     pub cache_limit_mb: u64,
-}
-
-impl Default for StoreArgs {
-    fn default() -> Self {
-        Self {
-            url: StoreUrl::Fs,
-            s3_endpoint: None,
-            s3_region: None,
-            s3_allow_http: false,
-            cache_limit_mb: 2048,
-        }
-    }
 }
 
 impl StoreArgs {
@@ -175,6 +173,7 @@ impl StoreArgs {
                     endpoint: self.s3_endpoint.clone(),
                     region: self.s3_region.clone(),
                     allow_http: self.s3_allow_http,
+                    timeout: std::time::Duration::from_secs(self.s3_timeout_s),
                 })?;
                 crate::store::Store::remote(
                     data_dir,
@@ -191,32 +190,107 @@ impl StoreArgs {
     }
 }
 
+/// Where the data is and how to reach it: the database, the files and their limits. The one
+/// set of options of every subcommand that opens the data (`serve`, `worker`, `admin ...`,
+/// `backup`, `migrate`), flattened into each, so that they all read the same database and
+/// store from the same flags and `SLAMBOARD_*` variables. They are global: in `admin
+/// worker-token create --name N --database-url URL` they may come after the subcommand.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DataArgs {
+    /// Data directory: the SQLite database and the files (`--store fs`), or this process's
+    /// scratch space and cache (PostgreSQL with an S3 store).
+    #[arg(
+        long,
+        env = "SLAMBOARD_DATA_DIR",
+        default_value = "./slamboard-data",
+        global = true
+    )]
+    pub data_dir: PathBuf,
+    /// A `postgres://` URL selects PostgreSQL (TLS as libpq: `?sslmode=verify-full&sslrootcert=ca.pem`);
+    /// empty means the SQLite file in the data directory.
+    #[arg(
+        long,
+        env = "SLAMBOARD_DATABASE_URL",
+        default_value = "",
+        hide_env_values = true,
+        global = true
+    )]
+    pub database_url: String,
+    /// Most pooled database connections.
+    #[arg(long, env = "SLAMBOARD_DB_MAX_CONNECTIONS", default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..), global = true)]
+    pub db_max_connections: u32,
+    /// Apply pending database migrations at start-up.
+    #[arg(
+        long,
+        env = "SLAMBOARD_MIGRATE",
+        value_enum,
+        default_value = "auto",
+        global = true
+    )]
+    pub migrate: Migrate,
+    /// How long a database statement waits for another writer, milliseconds.
+    #[arg(
+        long,
+        env = "SLAMBOARD_BUSY_TIMEOUT_MS",
+        default_value_t = 10_000,
+        global = true
+    )]
+    pub busy_timeout_ms: u64,
+    /// Seconds after which a database connection is replaced by a new one. A connection
+    /// opened while the data directory was read-only stays read-only, so this bounds how
+    /// long writes fail (503, try again) once the disk is writable again.
+    #[arg(
+        long,
+        env = "SLAMBOARD_DB_CONNECTION_LIFETIME_S",
+        default_value_t = 60,
+        global = true
+    )]
+    pub db_connection_lifetime_s: u64,
+    #[command(flatten)]
+    pub store: StoreArgs,
+}
+
+impl DataArgs {
+    /// True when the data directory holds nothing shared: PostgreSQL and an S3 store, where
+    /// it is only a process's scratch space.
+    pub fn dir_is_scratch(&self) -> bool {
+        !self.database_url.is_empty() && self.store.url != StoreUrl::Fs
+    }
+
+    /// How to open the database.
+    pub fn db_options(&self) -> crate::db::Options {
+        crate::db::Options {
+            url: (!self.database_url.is_empty()).then(|| self.database_url.clone()),
+            path: self.db_path(),
+            busy_timeout: std::time::Duration::from_millis(self.busy_timeout_ms),
+            lifetime: std::time::Duration::from_secs(self.db_connection_lifetime_s.max(1)),
+            max_connections: self.db_max_connections,
+            migrate: self.migrate == Migrate::Auto,
+        }
+    }
+
+    /// Path of the SQLite database file.
+    pub fn db_path(&self) -> PathBuf {
+        self.data_dir.join("slamboard.db")
+    }
+
+    /// The server's configuration with these data options and the defaults otherwise, for
+    /// the commands that open the data without serving it.
+    pub fn serve_config(&self) -> ServeConfig {
+        let mut config = ServeConfig::for_data_dir(self.data_dir.clone());
+        config.data = self.clone();
+        config
+    }
+}
+
 /// Options of `slamboard serve` (and, for the worker part, `slamboard worker`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServeConfig {
     /// Address to listen on.
     #[arg(long, env = "SLAMBOARD_BIND", default_value = "127.0.0.1:8080")]
     pub bind: String,
-    /// Data directory: database, file store.
-    #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
-    pub data_dir: PathBuf,
-    /// A `postgres://` URL selects PostgreSQL; empty means the SQLite file in the data
-    /// directory.
-    #[arg(
-        long,
-        env = "SLAMBOARD_DATABASE_URL",
-        default_value = "",
-        hide_env_values = true
-    )]
-    pub database_url: String,
-    /// Most pooled database connections.
-    #[arg(long, env = "SLAMBOARD_DB_MAX_CONNECTIONS", default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..))]
-    pub db_max_connections: u32,
-    /// Apply pending database migrations at start-up.
-    #[arg(long, env = "SLAMBOARD_MIGRATE", value_enum, default_value = "auto")]
-    pub migrate: Migrate,
     #[command(flatten)]
-    pub store: StoreArgs,
+    pub data: DataArgs,
     /// Take the client address from `X-Forwarded-For` only when the connection comes from one
     /// of these ranges (`10.0.0.0/8,127.0.0.1/32`): the load balancers. Unset: the header is
     /// ignored and the socket address is the client.
@@ -265,14 +339,11 @@ pub struct ServeConfig {
     /// active idle or half-sent one.
     #[arg(long, env = "SLAMBOARD_HTTP_MAX_CONNECTIONS", default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
     pub http_max_connections: u64,
-    /// How long a database statement waits for another writer, milliseconds.
-    #[arg(long, env = "SLAMBOARD_BUSY_TIMEOUT_MS", default_value_t = 10_000)]
-    pub busy_timeout_ms: u64,
-    /// Seconds after which a database connection is replaced by a new one. A connection
-    /// opened while the data directory was read-only stays read-only, so this bounds how
-    /// long writes fail (503, try again) once the disk is writable again.
-    #[arg(long, env = "SLAMBOARD_DB_CONNECTION_LIFETIME_S", default_value_t = 60)]
-    pub db_connection_lifetime_s: u64,
+    /// While the database is out of reach, the leaderboards (JSON, CSV, LaTeX, the public
+    /// page) built before the outage are served for up to this many seconds after their
+    /// build, marked stale (`Warning: 110`, a note on the page); 0: a 503 at once.
+    #[arg(long, env = "SLAMBOARD_STALE_IF_ERROR_S", default_value_t = 300)]
+    pub stale_if_error_s: u64,
     /// Log format.
     #[arg(long, env = "SLAMBOARD_LOG_FORMAT", value_enum, default_value = "text")]
     pub log_format: LogFormat,
@@ -300,37 +371,21 @@ pub struct ServeConfig {
 }
 
 impl ServeConfig {
-    /// Defaults for a data directory (tests, the worker command).
+    /// The defaults of `slamboard serve --data-dir DATA_DIR --bind 127.0.0.1:0`, from clap's own
+    /// definitions (so they are written once) with every `SLAMBOARD_*` variable ignored:
+    /// for tests and for the commands that open the data without serving it.
     pub fn for_data_dir(data_dir: PathBuf) -> Self {
-        Self {
-            bind: "127.0.0.1:0".to_owned(),
-            data_dir,
-            database_url: String::new(),
-            db_max_connections: 8,
-            migrate: Migrate::Auto,
-            store: StoreArgs::default(),
-            trusted_proxies: Vec::new(),
-            demo: false,
-            registration: Registration::Open,
-            upload_limit_mb: 256,
-            unzip_limit_mb: 1024,
-            job_timeout_s: 600,
-            lease_s: 30,
-            in_process_worker: true,
-            body_idle_timeout_s: 30,
-            request_timeout_s: 900,
-            header_read_timeout_s: 10,
-            idle_timeout_s: 60,
-            http_max_connections: 1000,
-            busy_timeout_ms: 10_000,
-            db_connection_lifetime_s: 60,
-            log_format: LogFormat::Text,
-            public_url: None,
-            session_lifetime_days: 7,
-            smtp_url: None,
-            mail_from: None,
-            registration_limit_per_hour: 10,
-        }
+        use clap::{Args, FromArgMatches};
+        let command = Self::augment_args(clap::Command::new("serve"))
+            .mut_args(|a| a.env(None))
+            .no_binary_name(true);
+        let matches = command
+            .try_get_matches_from(["--bind", "127.0.0.1:0"])
+            .expect("every option of serve has a default");
+        let mut config =
+            Self::from_arg_matches(&matches).expect("the defaults parse into ServeConfig");
+        config.data.data_dir = data_dir;
+        config
     }
 
     /// The absolute session lifetime, milliseconds.
@@ -355,14 +410,7 @@ impl ServeConfig {
 
     /// How to open the database.
     pub fn db_options(&self) -> crate::db::Options {
-        crate::db::Options {
-            url: (!self.database_url.is_empty()).then(|| self.database_url.clone()),
-            path: self.db_path(),
-            busy_timeout: std::time::Duration::from_millis(self.busy_timeout_ms),
-            lifetime: std::time::Duration::from_secs(self.db_connection_lifetime_s.max(1)),
-            max_connections: self.db_max_connections,
-            migrate: self.migrate == Migrate::Auto,
-        }
+        self.data.db_options()
     }
 
     /// The connection limits of the HTTP server.
@@ -382,11 +430,6 @@ impl ServeConfig {
     /// Largest unpacked zip, bytes.
     pub fn unzip_limit(&self) -> u64 {
         self.unzip_limit_mb * 1024 * 1024
-    }
-
-    /// Path of the database file.
-    pub fn db_path(&self) -> PathBuf {
-        self.data_dir.join("slamboard.db")
     }
 }
 

@@ -334,7 +334,7 @@ const SEED_LOCK: i64 = 0x5e_ed_de_40;
 /// # Errors
 /// Database or storage errors.
 pub async fn seed_once(state: &AppState, url: &str) -> ApiResult<()> {
-    let cred_path = state.config.data_dir.join("demo-organiser.txt");
+    let cred_path = state.config.data.data_dir.join("demo-organiser.txt");
     // Replicas that start together on one PostgreSQL seed one after the other: the first
     // seeds, the others find the marker.
     let lock = state.db.advisory_lock(SEED_LOCK).await?;

@@ -35,6 +35,11 @@ pub enum ApiError {
     },
     #[error("{0}")]
     Unavailable(String),
+    /// A write transaction that lost a race with another one (PostgreSQL's serialization
+    /// failure or deadlock): [`retry_contention`] runs it again; a 503 once the tries are
+    /// spent.
+    #[error("the database is busy; try again in a moment")]
+    Contention,
     #[error("database: {0}")]
     Database(sqlx::Error),
     #[error("internal: {0}")]
@@ -55,11 +60,18 @@ impl ApiError {
             Self::PayloadTooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),
             Self::Unprocessable(_) => (StatusCode::UNPROCESSABLE_ENTITY, "invalid_input"),
             Self::TooManyRequests { .. } => (StatusCode::TOO_MANY_REQUESTS, "too_many_requests"),
-            Self::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
+            Self::Unavailable(_) | Self::Contention => {
+                (StatusCode::SERVICE_UNAVAILABLE, "unavailable")
+            }
             Self::Database(_) | Self::Internal(_) => {
                 (StatusCode::INTERNAL_SERVER_ERROR, "internal")
             }
         }
+    }
+
+    /// True for a 503 (try again later): the database or the store out of reach or busy.
+    pub fn is_unavailable(&self) -> bool {
+        matches!(self, Self::Unavailable(_) | Self::Contention)
     }
 
     /// A 404 for an object the caller may not see (never a 403: existence is not revealed).
@@ -110,7 +122,7 @@ impl IntoResponse for ApiError {
             },
         };
         let mut response = (status, Json(body)).into_response();
-        if matches!(self, Self::Unavailable(_)) {
+        if matches!(self, Self::Unavailable(_) | Self::Contention) {
             response
                 .headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
@@ -129,7 +141,9 @@ impl IntoResponse for ApiError {
 
 /// What a database error means for the client.
 enum DbTrouble {
-    /// Busy (locked, a serialization conflict, no pooled connection in time): try again.
+    /// A transaction that lost a race (serialization failure, deadlock): run it again.
+    Raced,
+    /// Busy (locked, no pooled connection in time): try again.
     Busy,
     /// Cannot be written (disk full, read-only, unreachable, shutting down): try later.
     Unwritable,
@@ -146,8 +160,10 @@ fn trouble(e: &sqlx::Error) -> DbTrouble {
         sqlx::Error::Database(d) => {
             if let Some(pg) = d.try_downcast_ref::<sqlx::postgres::PgDatabaseError>() {
                 return match pg.code() {
-                    // serialization failure, deadlock, lock not available
-                    "40001" | "40P01" | "55P03" => DbTrouble::Busy,
+                    // serialization failure, deadlock
+                    "40001" | "40P01" => DbTrouble::Raced,
+                    // lock not available (the lock timeout)
+                    "55P03" => DbTrouble::Busy,
                     // connection exceptions, insufficient resources (disk full, out of
                     // memory, too many connections), shutting down, read-only after a failover
                     c if c.starts_with("08") || c.starts_with("53") || c.starts_with("57P") => {
@@ -181,6 +197,10 @@ impl From<sqlx::Error> for ApiError {
     /// says which, not an internal error.
     fn from(e: sqlx::Error) -> Self {
         match trouble(&e) {
+            DbTrouble::Raced => {
+                tracing::debug!(error = %e, "transaction lost a race");
+                Self::Contention
+            }
             DbTrouble::Busy => {
                 tracing::warn!(error = %e, "database busy");
                 Self::Unavailable("the database is busy; try again in a moment".into())
@@ -209,3 +229,35 @@ pub fn storage_error(e: std::io::Error) -> ApiError {
 
 /// Result of a handler.
 pub type ApiResult<T> = Result<T, ApiError>;
+
+/// How many times [`retry_contention`] runs a transaction that keeps losing races.
+pub const CONTENTION_TRIES: u32 = 8;
+
+/// Runs `transaction` (a closure that begins, does and commits one write transaction; a
+/// `move || async move` over references, so that each try is a new future) again
+/// while it fails with [`ApiError::Contention`], at most [`CONTENTION_TRIES`] times, after a
+/// jittered backoff that doubles from about 10 ms (1.3 s in all on average, 1.9 s at most): PostgreSQL's
+/// SERIALIZABLE transactions of concurrent requests (uploads of many teams at once, say) may
+/// fail one another, and the loser is retried whole, so users see no 503 from contention. On
+/// SQLite a write transaction holds the lock from its start and never loses such a race.
+///
+/// # Errors
+/// The transaction's error; [`ApiError::Contention`] (a 503) once the tries are spent.
+pub async fn retry_contention<T, F>(mut transaction: impl FnMut() -> F) -> ApiResult<T>
+where
+    F: std::future::Future<Output = ApiResult<T>>,
+{
+    let mut tries = 0;
+    loop {
+        match transaction().await {
+            Err(ApiError::Contention) if tries + 1 < CONTENTION_TRIES => {
+                tries += 1;
+                let base_ms = 5u64 << tries.min(7);
+                let wait = rand::random_range(base_ms / 2..=base_ms + base_ms / 2);
+                tracing::debug!(tries, wait_ms = wait, "transaction retried after a race");
+                tokio::time::sleep(std::time::Duration::from_millis(wait)).await;
+            }
+            other => return other,
+        }
+    }
+}

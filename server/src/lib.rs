@@ -164,12 +164,17 @@ async fn request_span(
         })
         .map_or_else(|| auth::random_id()[..16].to_owned(), str::to_owned);
     let span = tracing::info_span!("request", request.id = %id, http.method = %req.method(), http.route = tracing::field::Empty);
-    let started = std::time::Instant::now();
+    let mut pending = Pending {
+        span: span.clone(),
+        started: std::time::Instant::now(),
+        answered: false,
+    };
     let mut response = next.run(req).instrument(span.clone()).await;
+    pending.answered = true;
     span.in_scope(|| {
         tracing::info!(
             http.status = response.status().as_u16(),
-            http.duration_ms = started.elapsed().as_millis() as u64,
+            http.duration_ms = pending.started.elapsed().as_millis() as u64,
             "request"
         )
     });
@@ -177,6 +182,28 @@ async fn request_span(
         response.headers_mut().insert("x-request-id", v);
     }
     response
+}
+
+/// A request on its way: when the client (or a balancer's timeout) closes the connection
+/// before the answer is ready, the request's future is dropped, and this says so in the log
+/// (`request abandoned`, with the time spent), so that every request leaves a line.
+struct Pending {
+    span: tracing::Span,
+    started: std::time::Instant,
+    answered: bool,
+}
+
+impl Drop for Pending {
+    fn drop(&mut self) {
+        if !self.answered {
+            self.span.in_scope(|| {
+                tracing::warn!(
+                    http.duration_ms = self.started.elapsed().as_millis() as u64,
+                    "request abandoned: the client closed the connection before the answer"
+                );
+            });
+        }
+    }
 }
 
 /// Opens the data directory, seeds the demo when asked, and serves the app on `listener`

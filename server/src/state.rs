@@ -80,7 +80,7 @@ fn private(_: &std::path::Path, _: u32) -> std::io::Result<()> {
 }
 
 impl AppState {
-    /// Opens the database (migrating it) and the file store of `config.data_dir`.
+    /// Opens the database (migrating it) and the file store of `config.data.data_dir`.
     ///
     /// # Errors
     /// When the data directory, database or store cannot be opened.
@@ -88,21 +88,32 @@ impl AppState {
         config: ServeConfig,
         clock: SharedClock,
     ) -> Result<Self, crate::error::ApiError> {
-        std::fs::create_dir_all(&config.data_dir).map_err(crate::error::ApiError::internal)?;
-        private(&config.data_dir, 0o700).map_err(crate::error::ApiError::internal)?;
+        std::fs::create_dir_all(&config.data.data_dir).map_err(crate::error::ApiError::internal)?;
+        private(&config.data.data_dir, 0o700).map_err(crate::error::ApiError::internal)?;
         let db = Db::connect(&config.db_options()).await?;
         for file in ["slamboard.db", "slamboard.db-wal", "slamboard.db-shm"] {
-            let path = config.data_dir.join(file);
+            let path = config.data.data_dir.join(file);
             if path.exists() {
                 private(&path, 0o600).map_err(crate::error::ApiError::internal)?;
             }
         }
         let store = config
+            .data
             .store
-            .open(&config.data_dir)
+            .open(&config.data.data_dir)
             .map_err(crate::error::ApiError::Unavailable)?;
+        if store.is_remote() {
+            // A bucket that does not exist, or credentials it refuses, stop the start here
+            // rather than fail the first upload.
+            store.check().await.map_err(|e| {
+                crate::error::ApiError::Unavailable(format!("the file store cannot be used: {e}"))
+            })?;
+        }
         tracing::info!(store = %store.describe(), "file store opened");
         let boards = Arc::new(crate::cache::BoardCache::new(Some(db.clone())));
+        boards.set_stale_if_error_ms(
+            i64::try_from(config.stale_if_error_s.saturating_mul(1000)).unwrap_or(i64::MAX),
+        );
         let mailer = crate::mail::Mailer::from_config(
             config.smtp_url.as_deref(),
             config.mail_from.as_deref(),
@@ -141,7 +152,7 @@ impl AppState {
     /// 503 naming the directory when another process holds it.
     pub fn lock_data_dir(&self) -> Result<(), crate::error::ApiError> {
         if self.db.engine() == crate::db::Engine::Postgres || self.store.is_remote() {
-            let file = lock_dir(&self.config.data_dir)?;
+            let file = lock_dir(&self.config.data.data_dir)?;
             let _ = self.data_dir_lock.set(file);
         }
         Ok(())
@@ -173,9 +184,13 @@ impl AppState {
             pool,
             &[crate::db::JOBS_CHANNEL, crate::db::BOARDS_CHANNEL],
             cancel.clone(),
-            move |channel| {
+            move |channel, heard| {
                 if channel == crate::db::BOARDS_CHANNEL {
-                    boards.bump();
+                    if heard {
+                        boards.bump();
+                    } else {
+                        boards.bump_unsure();
+                    }
                 } else {
                     jobs.notify_one();
                 }

@@ -156,46 +156,53 @@ pub async fn create(
     }
     let now = state.now();
     let id = random_id();
-    let mut tx = state.db.begin_write().await?;
-    if let Some(key) = idempotency_key
-        && let Some(prev) = submissions::by_idempotency_key(&mut tx, who.team.id, key).await?
-    {
-        return Ok(prev.id);
-    }
-    check_window(track, now)?;
-    check_quota(&mut tx, track, who.team.id, now).await?;
-    let inserted = submissions::insert(
-        &mut tx,
-        &id,
-        track.id,
-        who.team.id,
-        who.user.id,
-        metadata,
-        role == Role::Baseline,
-        track.closes_at.is_some_and(|c| now >= c),
-        idempotency_key,
-        now,
-    )
-    .await;
-    match (inserted, idempotency_key) {
-        (Err(sqlx::Error::Database(e)), Some(key)) if e.is_unique_violation() => {
-            // The same key committed by a request that ran at the same moment (on
-            // PostgreSQL, another replica): that one is the submission.
-            tx.rollback().await?;
-            return submissions::by_idempotency_key(&state.db, who.team.id, key)
-                .await?
-                .map(|prev| prev.id)
-                .ok_or_else(|| {
-                    ApiError::Unavailable("the database is busy; try again in a moment".into())
-                });
+    let (id_ref, stored_ref) = (&id, &stored);
+    let committed = crate::error::retry_contention(move || async move {
+        let (id, stored) = (id_ref, stored_ref);
+        let mut tx = state.db.begin_write().await?;
+        if let Some(key) = idempotency_key
+            && let Some(prev) = submissions::by_idempotency_key(&mut tx, who.team.id, key).await?
+        {
+            return Ok(Some(prev.id));
         }
-        (inserted, _) => inserted?,
+        check_window(track, now)?;
+        check_quota(&mut tx, track, who.team.id, now).await?;
+        let inserted = submissions::insert(
+            &mut tx,
+            id,
+            track.id,
+            who.team.id,
+            who.user.id,
+            metadata,
+            role == Role::Baseline,
+            track.closes_at.is_some_and(|c| now >= c),
+            idempotency_key,
+            now,
+        )
+        .await;
+        match (inserted, idempotency_key) {
+            (Err(sqlx::Error::Database(e)), Some(key)) if e.is_unique_violation() => {
+                // The same key committed by a request that ran at the same moment (on
+                // PostgreSQL, another replica): that one is the submission.
+                tx.rollback().await?;
+                return submissions::by_idempotency_key(&state.db, who.team.id, key)
+                    .await?
+                    .map(|prev| Some(prev.id))
+                    .ok_or(ApiError::Contention);
+            }
+            (inserted, _) => inserted?,
+        }
+        for (sequence_id, name, format, sha) in stored {
+            submissions::insert_file(&mut tx, id, *sequence_id, name, *format, sha).await?;
+        }
+        lifecycle::queue_new(&mut tx, id, now).await?;
+        tx.commit().await?;
+        Ok(None)
+    })
+    .await?;
+    if let Some(prev) = committed {
+        return Ok(prev);
     }
-    for (sequence_id, name, format, sha) in &stored {
-        submissions::insert_file(&mut tx, &id, *sequence_id, name, *format, sha).await?;
-    }
-    lifecycle::queue_new(&mut tx, &id, now).await?;
-    tx.commit().await?;
     state.jobs_ready.notify_one();
     tracing::info!(submission.id = %id, track = %track.slug, team = %who.team.name, files = stored.len(), "submission queued");
     Ok(id)

@@ -116,6 +116,11 @@ pub struct JoinRequest {
 /// # Errors
 /// 409 when already in a team or the team is full; 403 for a wrong code.
 pub async fn join(state: &AppState, user: &UserRow, code: &str) -> ApiResult<TeamRow> {
+    crate::error::retry_contention(move || join_once(state, user, code)).await
+}
+
+/// One try of [`join`] (one transaction).
+async fn join_once(state: &AppState, user: &UserRow, code: &str) -> ApiResult<TeamRow> {
     let mut tx = state.db.begin_write().await?;
     if let Some(t) = teams::of_user(&mut tx, user.id).await? {
         return Err(ApiError::Conflict(format!(
@@ -157,6 +162,11 @@ pub async fn leave_in(tx: &mut Tx, team: &TeamRow, user_id: i64) -> ApiResult<()
 /// # Errors
 /// Database errors.
 pub async fn leave(state: &AppState, who: &TeamMember) -> ApiResult<()> {
+    crate::error::retry_contention(move || leave_once(state, who)).await
+}
+
+/// One try of [`leave`] (one transaction).
+async fn leave_once(state: &AppState, who: &TeamMember) -> ApiResult<()> {
     let mut tx = state.db.begin_write().await?;
     // Read again inside the transaction: the captain may have changed since the request began.
     let team = teams::by_id(&mut tx, who.team.id)
@@ -201,6 +211,15 @@ pub struct CaptainChange {
 /// # Errors
 /// 403 for a non-captain, 404 for someone outside the team.
 pub async fn transfer_captain(state: &AppState, who: &TeamMember, username: &str) -> ApiResult<()> {
+    crate::error::retry_contention(move || transfer_captain_once(state, who, username)).await
+}
+
+/// One try of [`transfer_captain`] (one transaction).
+async fn transfer_captain_once(
+    state: &AppState,
+    who: &TeamMember,
+    username: &str,
+) -> ApiResult<()> {
     let mut tx = state.db.begin_write().await?;
     let team = captains_team(&mut tx, who, "name another captain").await?;
     let m = member(&mut tx, &team, username).await?;
@@ -214,6 +233,11 @@ pub async fn transfer_captain(state: &AppState, who: &TeamMember, username: &str
 /// # Errors
 /// 403 for a non-captain, 404 for someone outside the team, 422 for the captain themselves.
 pub async fn remove_member(state: &AppState, who: &TeamMember, username: &str) -> ApiResult<()> {
+    crate::error::retry_contention(move || remove_member_once(state, who, username)).await
+}
+
+/// One try of [`remove_member`] (one transaction).
+async fn remove_member_once(state: &AppState, who: &TeamMember, username: &str) -> ApiResult<()> {
     let mut tx = state.db.begin_write().await?;
     let team = captains_team(&mut tx, who, "remove members").await?;
     let m = member(&mut tx, &team, username).await?;
@@ -264,6 +288,11 @@ async fn checked_name(tx: &mut Tx, team: &TeamRow, asked: &str) -> ApiResult<Str
 /// # Errors
 /// 403 for a non-captain; 422 / 409 for a name refused as at registration.
 pub async fn rename(state: &AppState, who: &TeamMember, asked: &str) -> ApiResult<bool> {
+    crate::error::retry_contention(move || rename_once(state, who, asked)).await
+}
+
+/// One try of [`rename`] (one transaction).
+async fn rename_once(state: &AppState, who: &TeamMember, asked: &str) -> ApiResult<bool> {
     let approve = crate::challenge::account_rules(&state.db)
         .await?
         .approve_team_names;
@@ -336,6 +365,11 @@ pub async fn review_rename(
 /// # Errors
 /// 403 for a non-captain.
 pub async fn rotate_invite(state: &AppState, who: &TeamMember) -> ApiResult<String> {
+    crate::error::retry_contention(move || rotate_invite_once(state, who)).await
+}
+
+/// One try of [`rotate_invite`] (one transaction).
+async fn rotate_invite_once(state: &AppState, who: &TeamMember) -> ApiResult<String> {
     let mut tx = state.db.begin_write().await?;
     let team = captains_team(&mut tx, who, "replace the invitation code").await?;
     let code = auth::random_secret("inv_");

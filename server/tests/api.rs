@@ -39,6 +39,14 @@ async fn healthz_answers_ok_and_unknown_routes_get_the_json_envelope() {
         (r.status, r.json()),
         (StatusCode::OK, json!({"status": "ok"}))
     );
+    let r = app.get("/readyz", None).await;
+    assert_eq!(
+        (r.status, r.json()),
+        (
+            StatusCode::OK,
+            json!({"status": "ok", "database": "ok", "store": "ok"})
+        )
+    );
     let r = app.get("/api/v1/nope", None).await;
     assert_eq!(r.status, StatusCode::NOT_FOUND);
     assert_eq!(r.error().0, "not_found");
@@ -1911,6 +1919,66 @@ async fn both_migration_folders_give_the_same_tables_and_columns() {
     assert_eq!(applied(pg).await, files);
 }
 
+/// The database URL's TLS settings work as libpq's: in CI the PostgreSQL accepts only TLS
+/// over TCP, and the server connects with `sslmode=verify-full` against the run's CA; the
+/// same URL without TLS, or with a certificate check that cannot pass, is refused with a
+/// message that says why.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgresql_is_reached_over_verified_tls_and_plain_text_is_refused() {
+    let Some(pg) = common::postgres_url_or_skip("the PostgreSQL TLS test") else {
+        return;
+    };
+    let url = common::fresh_database(&pg).await;
+    if std::env::var_os("CI").is_some() {
+        assert!(
+            url.contains("sslmode=verify-full"),
+            "CI's PostgreSQL is reached over verified TLS: {url}"
+        );
+    }
+    let app = TestApp::with_config(|c| c.data.database_url.clone_from(&url)).await;
+    let r = app.get("/readyz", None).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    let Some((plain, _)) = url.split_once('?') else {
+        return;
+    };
+    let open = |u: String| async move {
+        let config = slamboard_server::config::ServeConfig::for_data_dir(std::env::temp_dir());
+        let mut options = config.db_options();
+        options.url = Some(u);
+        slamboard_server::db::Db::connect(&options).await
+    };
+    let refused = open(format!("{plain}?sslmode=disable"))
+        .await
+        .expect_err("plain text refused");
+    assert!(
+        refused.to_string().contains("no encryption") || refused.to_string().contains("pg_hba"),
+        "{refused}"
+    );
+    // Certificates checked against other CAs (the system's, not the run's): refused.
+    let system = "/etc/ssl/certs/ca-certificates.crt";
+    if url.contains("sslrootcert=") && std::path::Path::new(system).exists() {
+        let query = url.split_once('?').map_or("", |(_, q)| q);
+        let others: Vec<String> = query
+            .split('&')
+            .map(|kv| {
+                if kv.starts_with("sslrootcert=") {
+                    format!("sslrootcert={system}")
+                } else {
+                    kv.to_owned()
+                }
+            })
+            .collect();
+        let untrusted = open(format!("{plain}?{}", others.join("&")))
+            .await
+            .expect_err("an unknown CA is refused");
+        assert!(
+            untrusted.to_string().to_lowercase().contains("certificate")
+                || untrusted.to_string().contains("UnknownIssuer"),
+            "{untrusted}"
+        );
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_waiting_worker_on_postgres_wakes_when_another_process_queues_a_job() {
     let Some(pg) = common::postgres_url_or_skip(
@@ -1921,8 +1989,8 @@ async fn a_waiting_worker_on_postgres_wakes_when_another_process_queues_a_job() 
     // Two app states on one database: a worker in one, the upload in the other (as on two
     // machines).
     let url = common::fresh_database(&pg).await;
-    let worker_side = TestApp::with_config(|c| c.database_url.clone_from(&url)).await;
-    let upload_side = TestApp::with_config(|c| c.database_url.clone_from(&url)).await;
+    let worker_side = TestApp::with_config(|c| c.data.database_url.clone_from(&url)).await;
+    let upload_side = TestApp::with_config(|c| c.data.database_url.clone_from(&url)).await;
     let org = worker_side.organiser().await;
     worker_side.standard_track(&org, json!({})).await;
     let (token, _) = worker_side.team("alice", "Alpha").await;
@@ -1965,8 +2033,8 @@ async fn replicas_starting_together_on_postgres_migrate_and_seed_the_demo_once()
     let url = common::fresh_database(&pg).await;
     // Both open (and migrate) the empty database at once, then both seed.
     let (a, b) = tokio::join!(
-        TestApp::with_config(|c| c.database_url.clone_from(&url)),
-        TestApp::with_config(|c| c.database_url.clone_from(&url)),
+        TestApp::with_config(|c| c.data.database_url.clone_from(&url)),
+        TestApp::with_config(|c| c.data.database_url.clone_from(&url)),
     );
     let (sa, sb) = tokio::join!(
         slamboard_server::demo::seed_once(&a.state, "http://a"),
@@ -2023,7 +2091,7 @@ async fn copy_db_moves_a_sqlite_challenge_to_postgres_with_its_rankings_history_
     ) else {
         return;
     };
-    let src = TestApp::with_config(|c| c.database_url.clear()).await;
+    let src = TestApp::with_config(|c| c.data.database_url.clear()).await;
     assert_eq!(src.state.db.engine(), slamboard_server::db::Engine::Sqlite);
     let org = src.organiser().await;
     src.standard_track(&org, json!({})).await;
@@ -2062,7 +2130,7 @@ async fn copy_db_moves_a_sqlite_challenge_to_postgres_with_its_rankings_history_
         .text();
     assert!(seen.contains("\"history\""), "{seen}");
     let url = common::fresh_database(&pg).await;
-    let dst = TestApp::with_config(|c| c.database_url.clone_from(&url)).await;
+    let dst = TestApp::with_config(|c| c.data.database_url.clone_from(&url)).await;
     assert_eq!(
         dst.state.db.engine(),
         slamboard_server::db::Engine::Postgres
@@ -2107,7 +2175,7 @@ async fn copy_db_moves_a_sqlite_challenge_to_postgres_with_its_rankings_history_
 
 /// A connection to the test database of `app` (PostgreSQL), beside the app's pool.
 async fn side_connection(app: &TestApp) -> sqlx::PgConnection {
-    <sqlx::PgConnection as sqlx::Connection>::connect(&app.state.config.database_url)
+    <sqlx::PgConnection as sqlx::Connection>::connect(&app.state.config.data.database_url)
         .await
         .expect("a second connection")
 }
@@ -2121,8 +2189,8 @@ async fn on_postgres_a_lock_held_elsewhere_and_killed_connections_give_503_then_
     };
     let url = common::fresh_database(&pg).await;
     let app = TestApp::with_config(|c| {
-        c.database_url.clone_from(&url);
-        c.busy_timeout_ms = 300;
+        c.data.database_url.clone_from(&url);
+        c.data.busy_timeout_ms = 300;
     })
     .await;
     let body = json!({"username": "alice", "password": "a-long-password", "team": "Alpha"});

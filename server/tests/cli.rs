@@ -200,7 +200,8 @@ fn admin_worker_token_creates_lists_and_revokes_and_a_worker_needs_one() {
         .find(|w| w.starts_with("slbw_"))
         .expect("the token, once");
     assert_eq!(secret.len(), "slbw_".len() + 64);
-    let listed = slamboard(&["admin", "worker-token", "--data-dir", d, "list"]);
+    // The data options may come after the subcommand too.
+    let listed = slamboard(&["admin", "worker-token", "list", "--data-dir", d]);
     let listed = String::from_utf8_lossy(&listed.stdout).into_owned();
     assert!(
         listed.contains("lab-gpu-1") && listed.contains("live"),
@@ -562,6 +563,116 @@ async fn submit_wait_prints_the_results_and_the_leaderboard_has_the_row() {
     let lb: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON");
     assert_eq!(lb["rows"][0]["submission_id"], id.as_str());
     drop(r.org);
+}
+
+/// A balancer in front of the app that answers the first upload (read to its end) with a
+/// JSON 503 and `Retry-After: 1`, as a replica whose database is out of reach does, and
+/// passes everything else through; it records each upload's `Idempotency-Key`.
+async fn flaky_front(app: String) -> (String, std::sync::Arc<std::sync::Mutex<Vec<String>>>) {
+    use axum::body::Body;
+    use axum::http::Request;
+    let keys: std::sync::Arc<std::sync::Mutex<Vec<String>>> = std::sync::Arc::default();
+    let seen = std::sync::Arc::clone(&keys);
+    let http = reqwest::Client::new();
+    let front = axum::Router::new().fallback(move |req: Request<Body>| {
+        let (http, app, seen) = (http.clone(), app.clone(), std::sync::Arc::clone(&seen));
+        async move {
+            let (parts, body) = req.into_parts();
+            let bytes = axum::body::to_bytes(body, usize::MAX).await.expect("body");
+            let upload = parts.method == "POST" && parts.uri.path().ends_with("/submissions");
+            if upload {
+                let key = parts
+                    .headers
+                    .get("idempotency-key")
+                    .and_then(|v| v.to_str().ok())
+                    .unwrap_or("")
+                    .to_owned();
+                let first = {
+                    let mut k = seen.lock().expect("lock");
+                    k.push(key);
+                    k.len() == 1
+                };
+                if first {
+                    return axum::response::Response::builder()
+                        .status(503)
+                        .header("retry-after", "1")
+                        .header("content-type", "application/json")
+                        .body(Body::from(r#"{"error":{"code":"unavailable","message":"the database is busy; try again in a moment"}}"#))
+                        .expect("response");
+                }
+            }
+            let mut forward = http.request(parts.method.clone(), format!("{app}{}", parts.uri));
+            for (name, value) in &parts.headers {
+                if name != "host" && name != "content-length" {
+                    forward = forward.header(name, value);
+                }
+            }
+            let answer = forward.body(bytes).send().await.expect("the app answers");
+            let mut back = axum::response::Response::builder().status(answer.status().as_u16());
+            for (name, value) in answer.headers() {
+                if name != "content-length" && name != "transfer-encoding" {
+                    back = back.header(name.as_str(), value.as_bytes());
+                }
+            }
+            back.body(Body::from(answer.bytes().await.expect("body"))).expect("response")
+        }
+    });
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    tokio::spawn(async move {
+        let _ = axum::serve(listener, front).await;
+    });
+    (format!("http://{addr}"), keys)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn submit_retries_a_503_with_the_same_idempotency_key_and_says_so() {
+    let r = running().await;
+    let (front, keys) = flaky_front(r.base.clone()).await;
+    let dir = tempfile::tempdir().expect("dir");
+    let f1 = dir.path().join("fr1.txt");
+    std::fs::copy(data("freiburg1_xyz-rgbdslam.txt"), &f1).expect("copy");
+    let started = std::time::Instant::now();
+    let o = cli(
+        s(&[
+            "submit",
+            "--server",
+            &front,
+            "--track",
+            "t",
+            f1.to_str().expect("utf-8"),
+        ]),
+        Some(r.team.clone()),
+    )
+    .await;
+    assert!(o.status.success(), "{}", out(&o));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("503") && stderr.contains("same Idempotency-Key"),
+        "says it retried: {stderr}"
+    );
+    assert!(
+        started.elapsed() >= std::time::Duration::from_secs(1),
+        "Retry-After honoured"
+    );
+    let keys = keys.lock().expect("lock").clone();
+    assert_eq!(keys.len(), 2, "{keys:?}");
+    assert!(
+        !keys[0].is_empty() && keys[0] == keys[1],
+        "one key for both tries: {keys:?}"
+    );
+    let listed = r
+        .app
+        .get("/api/v1/submissions", Some(r.team.as_str()))
+        .await
+        .json();
+    assert_eq!(
+        listed.as_array().map(Vec::len),
+        Some(1),
+        "one submission: {listed}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

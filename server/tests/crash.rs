@@ -71,10 +71,11 @@ fn serve(dir: &Path, port: u16, delay_ms: Option<u64>, worker: bool) -> Proc {
     )
 }
 
+/// Waits until `base` is ready: its `/readyz` (the database and the store answer).
 async fn wait_healthy(http: &reqwest::Client, base: &str) {
     let started = Instant::now();
     while !http
-        .get(format!("{base}/healthz"))
+        .get(format!("{base}/readyz"))
         .send()
         .await
         .is_ok_and(|r| r.status().is_success())
@@ -97,7 +98,12 @@ async fn body(resp: reqwest::Response, status: u16) -> Value {
 /// Track `t` (with `settings` besides its slug, name and no limits) and its fr1 ground truth,
 /// created by the organiser token `org`.
 async fn track_with_fr1(http: &reqwest::Client, base: &str, org: &str, settings: Value) {
-    let mut track = json!({"slug": "t", "name": "T", "daily_limit": null, "total_limit": null});
+    fr1_track(http, base, org, "t", settings).await;
+}
+
+/// Track `slug` as [`track_with_fr1`] makes `t`.
+async fn fr1_track(http: &reqwest::Client, base: &str, org: &str, slug: &str, settings: Value) {
+    let mut track = json!({"slug": slug, "name": slug.to_uppercase(), "daily_limit": null, "total_limit": null});
     if let (Some(t), Some(extra)) = (track.as_object_mut(), settings.as_object()) {
         t.extend(extra.clone());
     }
@@ -117,7 +123,7 @@ async fn track_with_fr1(http: &reqwest::Client, base: &str, org: &str, settings:
         reqwest::multipart::Part::bytes(gt).file_name("gt.txt"),
     );
     body(
-        http.post(format!("{base}/api/v1/tracks/t/sequences"))
+        http.post(format!("{base}/api/v1/tracks/{slug}/sequences"))
             .bearer_auth(org)
             .multipart(form)
             .send()
@@ -1136,7 +1142,7 @@ mod scaleout {
 
         // A read-only database (a failover's old primary) answers writes with 503, not 500.
         // (Altered from the server's maintenance database, with everyone reconnected.)
-        let name = db.rsplit('/').next().expect("name").to_owned();
+        let name = common::database_name(&db).to_owned();
         let maintenance = pg(&pg_server).await;
         let read_only = |on: bool| {
             let (maintenance, name) = (maintenance.clone(), name.clone());
@@ -1169,8 +1175,12 @@ mod scaleout {
         assert!(r.headers().contains_key("retry-after"));
         read_only(false).await;
         maintenance.close().await;
-        // PostgreSQL stopped: writes and health checks are 503 with Retry-After, and the
-        // replicas recover by themselves once it is back.
+        // PostgreSQL stopped: writes and readiness are 503 with Retry-After, liveness answers
+        // at once, the leaderboards built before are served marked stale, and the replicas
+        // recover by themselves once it is back.
+        board(&http, &b).await;
+        let page = |base: &String| http.get(format!("{base}/tracks/t")).send();
+        assert_eq!(page(&b).await.expect("send").status(), 200);
         pg_ctl("stop");
         let r = http
             .post(format!("{b}/api/v1/register"))
@@ -1180,8 +1190,55 @@ mod scaleout {
             .expect("send");
         assert_eq!(r.status(), 503);
         assert!(r.headers().contains_key("retry-after"));
-        let health = http.get(format!("{a}/healthz")).send().await.expect("send");
-        assert_eq!(health.status(), 503);
+        let asked = Instant::now();
+        let live = http.get(format!("{a}/healthz")).send().await.expect("send");
+        assert_eq!(live.status(), 200, "liveness asks nothing of the database");
+        assert!(
+            asked.elapsed() < Duration::from_millis(500),
+            "/healthz took {:?}",
+            asked.elapsed()
+        );
+        let asked = Instant::now();
+        let ready = http.get(format!("{a}/readyz")).send().await.expect("send");
+        assert_eq!(ready.status(), 503);
+        let ready: Value = ready.json().await.expect("JSON");
+        assert_ne!(ready["database"], "ok", "{ready}");
+        assert_eq!(ready["store"], "ok", "{ready}");
+        assert!(
+            asked.elapsed() < Duration::from_secs(3),
+            "/readyz took {:?}",
+            asked.elapsed()
+        );
+        let stale = http
+            .get(format!("{b}/api/v1/tracks/t/leaderboard"))
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(
+            stale.status(),
+            200,
+            "the cached table is served during the outage"
+        );
+        assert!(
+            stale
+                .headers()
+                .get("warning")
+                .is_some_and(|w| w.to_str().is_ok_and(|w| w.starts_with("110"))),
+            "marked stale: {:?}",
+            stale.headers()
+        );
+        assert!(
+            stale.json::<Value>().await.expect("JSON")["rows"]
+                .as_array()
+                .is_some_and(|r| !r.is_empty())
+        );
+        let stale_page = page(&b).await.expect("send");
+        assert_eq!(stale_page.status(), 200);
+        let html = stale_page.text().await.expect("text");
+        assert!(
+            html.contains("id=\"stale\"") && html.contains("may be out of date"),
+            "the page says it may be out of date"
+        );
         pg_ctl("start");
         wait_healthy(&http, &a).await;
         wait_healthy(&http, &b).await;
@@ -1201,6 +1258,16 @@ mod scaleout {
             .expect("send");
         assert_eq!(r.status(), 503);
         assert!(r.text().await.expect("text").contains("cannot store files"));
+        let ready = http.get(format!("{a}/readyz")).send().await.expect("send");
+        assert_eq!(ready.status(), 503);
+        let ready: Value = ready.json().await.expect("JSON");
+        assert_eq!(ready["database"], "ok", "{ready}");
+        assert!(
+            ready["store"]
+                .as_str()
+                .is_some_and(|s| s.contains("s3://slamboard-test")),
+            "{ready}"
+        );
         assert_eq!(
             scalar(&pool, "SELECT COUNT(*) FROM submissions").await,
             count
@@ -1224,5 +1291,560 @@ mod scaleout {
         assert_eq!(r.status(), 202);
         pool.close().await;
         drop(rb);
+    }
+
+    /// nginx running `docker/nginx.conf` (`SLAMBOARD_TEST_NGINX` names the binary; `.ci/run`
+    /// installs it), its two `server` lines pointed at `upstreams` and its `listen` at a free
+    /// port; its base URL.
+    struct Nginx {
+        _proc: Proc,
+        url: String,
+        _dir: tempfile::TempDir,
+    }
+
+    fn nginx_or_skip() -> Option<String> {
+        match std::env::var("SLAMBOARD_TEST_NGINX") {
+            Ok(p) if !p.is_empty() => Some(p),
+            _ if std::env::var_os("CI").is_some() => {
+                panic!(
+                    "the balancer test needs SLAMBOARD_TEST_NGINX in CI (.ci/run installs nginx)"
+                )
+            }
+            _ => {
+                eprintln!("SKIPPED the balancer test: set SLAMBOARD_TEST_NGINX=/usr/sbin/nginx");
+                None
+            }
+        }
+    }
+
+    async fn start_nginx(bin: &str, upstreams: [u16; 2], http: &reqwest::Client) -> Nginx {
+        let shipped = std::fs::read_to_string(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docker/nginx.conf"),
+        )
+        .expect("docker/nginx.conf");
+        let dir = tempfile::tempdir().expect("dir");
+        let prefix = dir.path().display().to_string();
+        for sub in ["body", "proxy", "fastcgi", "uwsgi", "scgi"] {
+            let d = dir.path().join(sub);
+            std::fs::create_dir_all(&d).expect("temp dir");
+            // nginx's workers may run as nobody.
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o777)).expect("mode");
+        }
+        let port = free_port();
+        let mut conf = shipped
+            .replace(
+                "server web1:8080",
+                &format!("server 127.0.0.1:{}", upstreams[0]),
+            )
+            .replace(
+                "server web2:8080",
+                &format!("server 127.0.0.1:{}", upstreams[1]),
+            )
+            .replace("listen 8080;", &format!("listen 127.0.0.1:{port};"));
+        assert!(
+            !conf.contains("web1") && !conf.contains("8080;"),
+            "the shipped file changed shape"
+        );
+        conf = conf.replacen(
+            "http {",
+            &format!(
+                "http {{\n  access_log off;\n  client_body_temp_path {prefix}/body;\n  proxy_temp_path {prefix}/proxy;\n  fastcgi_temp_path {prefix}/fastcgi;\n  uwsgi_temp_path {prefix}/uwsgi;\n  scgi_temp_path {prefix}/scgi;"
+            ),
+            1,
+        );
+        let conf_path = dir.path().join("nginx.conf");
+        std::fs::write(&conf_path, conf).expect("write");
+        let proc = Proc(
+            Command::new(bin)
+                .args(["-p", &prefix, "-c", conf_path.to_str().expect("utf-8")])
+                .args(["-g", &format!("daemon off; master_process on; pid {prefix}/nginx.pid; error_log {prefix}/error.log;")])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("nginx starts"),
+        );
+        let url = format!("http://127.0.0.1:{port}");
+        let started = Instant::now();
+        while !http
+            .get(format!("{url}/healthz"))
+            .send()
+            .await
+            .is_ok_and(|r| r.status() == 200)
+        {
+            assert!(
+                started.elapsed() < Duration::from_secs(20),
+                "nginx did not come up: {}",
+                std::fs::read_to_string(dir.path().join("error.log")).unwrap_or_default()
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        Nginx {
+            _proc: proc,
+            url,
+            _dir: dir,
+        }
+    }
+
+    /// A TCP relay to `target` that can be made to hang: accepted connections, new and old,
+    /// then get no byte either way (an S3 server that stops answering without closing).
+    async fn hanging_relay(target: u16) -> (u16, std::sync::Arc<std::sync::atomic::AtomicBool>) {
+        use std::sync::atomic::AtomicBool;
+        let hang = std::sync::Arc::new(AtomicBool::new(false));
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind");
+        let port = listener.local_addr().expect("addr").port();
+        let flag = std::sync::Arc::clone(&hang);
+        tokio::spawn(async move {
+            while let Ok((client, _)) = listener.accept().await {
+                let flag = std::sync::Arc::clone(&flag);
+                tokio::spawn(async move {
+                    let Ok(server) = tokio::net::TcpStream::connect(("127.0.0.1", target)).await
+                    else {
+                        return;
+                    };
+                    let (cr, cw) = client.into_split();
+                    let (sr, sw) = server.into_split();
+                    tokio::join!(
+                        pump(cr, sw, std::sync::Arc::clone(&flag)),
+                        pump(sr, cw, flag)
+                    );
+                });
+            }
+        });
+        (port, hang)
+    }
+
+    /// Copies `from` to `to`, holding every chunk while `hang` is set.
+    async fn pump(
+        mut from: tokio::net::tcp::OwnedReadHalf,
+        mut to: tokio::net::tcp::OwnedWriteHalf,
+        hang: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let mut buf = vec![0; 64 * 1024];
+        loop {
+            let Ok(n) = from.read(&mut buf).await else {
+                return;
+            };
+            while hang.load(std::sync::atomic::Ordering::SeqCst) {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            if n == 0 || to.write_all(&buf[..n]).await.is_err() {
+                return;
+            }
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn the_shipped_balancer_passes_answers_through_and_contention_store_faults_and_admin_behave()
+     {
+        let (Some(moto_bin), Some(pg_server), Some(nginx_bin)) = (
+            moto_or_skip(),
+            common::postgres_url_or_skip("the balancer test"),
+            nginx_or_skip(),
+        ) else {
+            return;
+        };
+        let http = reqwest::Client::new();
+        let moto = start_moto(&moto_bin, free_port(), &http).await;
+        let db = common::fresh_database(&pg_server).await;
+        let root = tempfile::Builder::new()
+            .disable_cleanup(std::env::var_os("SLAMBOARD_TEST_KEEP").is_some())
+            .tempdir()
+            .expect("dir");
+        eprintln!(
+            "processes' directories and logs in {}",
+            root.path().display()
+        );
+        let dir = |name: &str| {
+            let d = root.path().join(name);
+            std::fs::create_dir_all(&d).expect("dir");
+            d
+        };
+
+        // A bucket that does not exist: the server refuses to start, naming it.
+        let started = Instant::now();
+        let refused = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+            .args(["serve", "--bind", "127.0.0.1:0", "--data-dir"])
+            .arg(dir("nobucket"))
+            .args([
+                "--database-url",
+                &db,
+                "--store",
+                "s3://no-such-bucket",
+                "--s3-endpoint",
+                &moto.url,
+            ])
+            .args(["--s3-allow-http", "--s3-region", "us-east-1"])
+            .env("AWS_ACCESS_KEY_ID", KEY)
+            .env("AWS_SECRET_ACCESS_KEY", KEY)
+            .output()
+            .expect("runs");
+        assert!(!refused.status.success());
+        let said = String::from_utf8_lossy(&refused.stderr);
+        assert!(said.contains("s3://no-such-bucket"), "{said}");
+        assert!(started.elapsed() < Duration::from_secs(20));
+        assert!(
+            http.put(format!("{}/slamboard-test", moto.url))
+                .send()
+                .await
+                .expect("bucket")
+                .status()
+                .is_success()
+        );
+
+        // Two replicas behind nginx with the shipped configuration.
+        organiser_on(&dir("admin"), Some(&db));
+        let (pa, pb) = (free_port(), free_port());
+        let _ra = replica(&dir("a"), pa, &db, &moto.url, true);
+        let _rb = replica(&dir("b"), pb, &db, &moto.url, true);
+        wait_healthy(&http, &format!("http://127.0.0.1:{pa}")).await;
+        wait_healthy(&http, &format!("http://127.0.0.1:{pb}")).await;
+        let lb = start_nginx(&nginx_bin, [pa, pb], &http).await;
+        let base = lb.url.clone();
+        let org = token_for(&http, &base, "org", "organiser-password").await;
+        fr1_track(&http, &base, &org, "t", json!({"diagnostics": "full"})).await;
+
+        // 40 uploads from 8 teams at the same moment, through the balancer: every one is
+        // accepted (a lost SERIALIZABLE race is retried by the server, never a 503).
+        let mut teams = Vec::new();
+        for i in 0..8 {
+            teams.push(register(&http, &base, &format!("user{i}"), &format!("Team {i}")).await);
+        }
+        let uploads = (0..40).map(|i| {
+            let (http, base, token) = (http.clone(), base.clone(), teams[i % 8].clone());
+            async move {
+                let r = http
+                    .post(format!("{base}/api/v1/tracks/t/submissions"))
+                    .bearer_auth(&token)
+                    .multipart(est_form(&format!("m{i}")))
+                    .send()
+                    .await
+                    .expect("send");
+                let status = r.status().as_u16();
+                (status, r.text().await.unwrap_or_default())
+            }
+        });
+        let answers = futures_util::future::join_all(uploads).await;
+        let refused: Vec<_> = answers.iter().filter(|(s, _)| *s != 202).collect();
+        assert!(
+            refused.is_empty(),
+            "{} of 40 not accepted: {refused:?}",
+            refused.len()
+        );
+        let pool = pg(&db).await;
+        assert_eq!(scalar(&pool, "SELECT COUNT(*) FROM submissions").await, 40);
+
+        // A quota of 3 under 8 simultaneous uploads of one team gives exactly 3.
+        fr1_track(
+            &http,
+            &base,
+            &org,
+            "q",
+            json!({"diagnostics": "full", "total_limit": 3}),
+        )
+        .await;
+        let quota = register(&http, &base, "quota", "Quota").await;
+        let attempts = (0..8).map(|i| {
+            let (http, base, quota) = (http.clone(), base.clone(), quota.clone());
+            async move {
+                http.post(format!("{base}/api/v1/tracks/q/submissions"))
+                    .bearer_auth(&quota)
+                    .multipart(est_form(&format!("q{i}")))
+                    .send()
+                    .await
+                    .expect("send")
+                    .status()
+                    .as_u16()
+            }
+        });
+        let mut codes = futures_util::future::join_all(attempts).await;
+        codes.sort_unstable();
+        assert_eq!(codes, [202, 202, 202, 429, 429, 429, 429, 429]);
+
+        // An idempotent replay of a 20 MB upload, through the balancer: the first
+        // submission's id, not a 502.
+        let first = body(
+            http.post(format!("{base}/api/v1/tracks/t/submissions"))
+                .bearer_auth(&teams[0])
+                .header("Idempotency-Key", "replay-1")
+                .multipart(est_form("replayed"))
+                .send()
+                .await
+                .expect("send"),
+            202,
+        )
+        .await;
+        let large: Vec<u8> = std::iter::repeat_n(
+            std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est"),
+            20 * 1024 * 1024
+                / std::fs::metadata(data("freiburg1_xyz-rgbdslam.txt"))
+                    .expect("size")
+                    .len() as usize
+                + 1,
+        )
+        .flatten()
+        .collect();
+        assert!(large.len() >= 20 * 1024 * 1024);
+        let replay = http
+            .post(format!("{base}/api/v1/tracks/t/submissions"))
+            .bearer_auth(&teams[0])
+            .header("Idempotency-Key", "replay-1")
+            .multipart(reqwest::multipart::Form::new().part(
+                "file",
+                reqwest::multipart::Part::bytes(large).file_name("fr1.txt"),
+            ))
+            .send()
+            .await
+            .expect("send");
+        let replayed = body(replay, 202).await;
+        assert_eq!(replayed["id"], first["id"], "the same submission");
+
+        // A worker scores everything; then a new ground truth for q's sequence, from
+        // `slamboard admin` with the deployment's database and bucket options, rescores q
+        // with the new file's numbers, and no data directory appears where it ran.
+        let _w = process(
+            &["worker", "--lease-s", "2"],
+            &dir("w"),
+            &db,
+            &moto.url,
+            None,
+        );
+        let wait_done = |n: i64| {
+            let pool = pool.clone();
+            async move {
+                let started = Instant::now();
+                while scalar(
+                    &pool,
+                    "SELECT COUNT(*) FROM submissions WHERE status = 'done'",
+                )
+                .await
+                    < n
+                {
+                    let failed = scalar(
+                        &pool,
+                        "SELECT COUNT(*) FROM submissions WHERE status = 'failed'",
+                    )
+                    .await;
+                    assert_eq!(failed, 0, "a submission failed");
+                    assert!(
+                        started.elapsed() < Duration::from_secs(120),
+                        "the queue did not drain"
+                    );
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            }
+        };
+        wait_done(44).await;
+        let gt = std::fs::read_to_string(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
+        let moved: String = gt
+            .lines()
+            .enumerate()
+            .map(|(i, line)| {
+                let mut f: Vec<String> = line.split_whitespace().map(str::to_owned).collect();
+                if !line.starts_with('#') && f.len() == 8 && i % 7 == 0 {
+                    let x: f64 = f[1].parse().expect("x");
+                    f[1] = format!("{:.4}", x + 0.05);
+                }
+                f.join(" ") + "\n"
+            })
+            .collect();
+        let new_gt = root.path().join("new-gt.txt");
+        std::fs::write(&new_gt, moved).expect("write");
+        let cwd = dir("admin-cwd");
+        let admin = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+            .current_dir(&cwd)
+            .args([
+                "admin",
+                "replace-ground-truth",
+                "--track",
+                "q",
+                "--slug",
+                "fr1",
+                "--file",
+            ])
+            .arg(&new_gt)
+            .args([
+                "--yes",
+                "--database-url",
+                &db,
+                "--store",
+                "s3://slamboard-test",
+                "--s3-endpoint",
+                &moto.url,
+            ])
+            .args(["--s3-allow-http", "--s3-region", "us-east-1"])
+            .env("AWS_ACCESS_KEY_ID", KEY)
+            .env("AWS_SECRET_ACCESS_KEY", KEY)
+            .output()
+            .expect("runs");
+        assert!(
+            admin.status.success(),
+            "{}",
+            String::from_utf8_lossy(&admin.stderr)
+        );
+        assert_eq!(
+            std::fs::read_dir(&cwd).expect("cwd").count(),
+            0,
+            "admin on PostgreSQL and S3 made no data directory"
+        );
+        let expected = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+            .args(["eval", "--json", "--gt"])
+            .arg(&new_gt)
+            .arg("--est")
+            .arg(data("freiburg1_xyz-rgbdslam.txt"))
+            .output()
+            .expect("eval");
+        let expected: Value = serde_json::from_slice(&expected.stdout).expect("eval JSON");
+        let started = Instant::now();
+        loop {
+            // One team, so one entry: its best submission, scored against the new file.
+            let rows = body(
+                http.get(format!("{base}/api/v1/tracks/q/leaderboard"))
+                    .send()
+                    .await
+                    .expect("send"),
+                200,
+            )
+            .await;
+            let ates: Vec<f64> = rows["rows"]
+                .as_array()
+                .expect("rows")
+                .iter()
+                .filter_map(|r| r["sequences"]["fr1"]["ate"].as_f64())
+                .collect();
+            let want = expected["ate"]["rmse"].as_f64().expect("rmse");
+            if ates.len() == 1 && ates.iter().all(|a| (a - want).abs() <= 1e-9 * want) {
+                break;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(60),
+                "q not rescored against the new ground truth: {ates:?} vs {want}"
+            );
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        assert_eq!(
+            scalar(
+                &pool,
+                "SELECT COUNT(*) FROM submissions WHERE status = 'failed'"
+            )
+            .await,
+            0
+        );
+
+        // A store that hangs (accepts, never answers): an upload through a replica on it is
+        // a 503 within its --s3-timeout-s (4 s here), and the replica keeps serving.
+        let (relay, hang) = hanging_relay(
+            moto.url
+                .rsplit(':')
+                .next()
+                .expect("port")
+                .parse()
+                .expect("port"),
+        )
+        .await;
+        let pc = free_port();
+        let c = format!("http://127.0.0.1:{pc}");
+        let _rc = process(
+            &[
+                "serve",
+                "--bind",
+                &format!("127.0.0.1:{pc}"),
+                "--in-process-worker",
+                "false",
+                "--s3-timeout-s",
+                "4",
+            ],
+            &dir("c"),
+            &db,
+            &format!("http://127.0.0.1:{relay}"),
+            None,
+        );
+        wait_healthy(&http, &c).await;
+        hang.store(true, std::sync::atomic::Ordering::SeqCst);
+        let asked = Instant::now();
+        let r = http
+            .post(format!("{c}/api/v1/tracks/t/submissions"))
+            .bearer_auth(&teams[1])
+            .multipart(est_form("hung"))
+            .send()
+            .await
+            .expect("send");
+        let took = asked.elapsed();
+        assert_eq!(r.status(), 503, "{}", r.text().await.unwrap_or_default());
+        assert!(
+            took < Duration::from_secs(7),
+            "a hanging store held the upload {took:?}"
+        );
+        let live = http.get(format!("{c}/healthz")).send().await.expect("send");
+        assert_eq!(live.status(), 200);
+        let ready: Value = http
+            .get(format!("{c}/readyz"))
+            .send()
+            .await
+            .expect("send")
+            .json()
+            .await
+            .expect("JSON");
+        assert!(
+            ready["store"]
+                .as_str()
+                .is_some_and(|s| s.contains("within")),
+            "{ready}"
+        );
+        hang.store(false, std::sync::atomic::Ordering::SeqCst);
+
+        // The store down: the replicas' JSON 503 with Retry-After reaches the client through
+        // the balancer unchanged, and both replicas stay in its rotation.
+        drop(moto);
+        for _ in 0..2 {
+            let r = http
+                .post(format!("{base}/api/v1/tracks/t/submissions"))
+                .bearer_auth(&teams[2])
+                .multipart(est_form("down"))
+                .send()
+                .await
+                .expect("send");
+            assert_eq!(r.status(), 503);
+            assert!(r.headers().contains_key("retry-after"), "{:?}", r.headers());
+            let e: Value = r
+                .json()
+                .await
+                .expect("the replica's JSON, not nginx's page");
+            assert_eq!(e["error"]["code"], "unavailable", "{e}");
+        }
+        // A GET answered 503 too (readiness, the store being down): passed through, not
+        // tried on the other replica and counted against both.
+        for _ in 0..2 {
+            let r = http
+                .get(format!("{base}/readyz"))
+                .send()
+                .await
+                .expect("send");
+            assert_eq!(r.status(), 503);
+            assert!(r.headers().contains_key("retry-after"), "{:?}", r.headers());
+            let ready: Value = r
+                .json()
+                .await
+                .expect("the replica's JSON, not nginx's page");
+            assert_eq!(ready["status"], "unavailable", "{ready}");
+        }
+        let asked = Instant::now();
+        for _ in 0..4 {
+            let r = http
+                .get(format!("{base}/healthz"))
+                .send()
+                .await
+                .expect("send");
+            assert_eq!(
+                r.status(),
+                200,
+                "a replica was taken out of rotation for a 503"
+            );
+        }
+        assert!(asked.elapsed() < Duration::from_secs(2));
+        pool.close().await;
     }
 }

@@ -468,8 +468,8 @@ async fn odd_but_valid_files_are_accepted_with_warnings() {
 
 #[tokio::test]
 async fn a_database_held_by_another_writer_gives_503_and_recovers() {
-    let app = TestApp::with_config(|c| c.busy_timeout_ms = 300).await;
-    let url = format!("sqlite://{}", app.state.config.db_path().display());
+    let app = TestApp::with_config(|c| c.data.busy_timeout_ms = 300).await;
+    let url = format!("sqlite://{}", app.state.config.data.db_path().display());
     let mut other = <sqlx::SqliteConnection as sqlx::Connection>::connect(&url)
         .await
         .expect("second connection");
@@ -563,7 +563,7 @@ fn fill(path: &std::path::Path) {
 async fn a_full_disk_gives_clear_503s_loses_no_submission_and_recovers_when_space_returns() {
     let disk = SmallDisk::new("8m");
     let data_dir = disk.path().join("data");
-    let app = TestApp::with_config(|c| c.data_dir = data_dir).await;
+    let app = TestApp::with_config(|c| c.data.data_dir = data_dir).await;
     let org = app.organiser().await;
     app.standard_track(&org, json!({})).await;
     let (token, _) = app.team("alice", "Alpha").await;
@@ -742,8 +742,8 @@ async fn a_read_only_data_directory_gives_a_clear_503_and_stores_nothing() {
     let disk = SmallDisk::new("16m");
     let data_dir = disk.path().join("data");
     let app = TestApp::with_config(|c| {
-        c.data_dir = data_dir.clone();
-        c.db_connection_lifetime_s = 1;
+        c.data.data_dir = data_dir.clone();
+        c.data.db_connection_lifetime_s = 1;
     })
     .await;
     let org = app.organiser().await;
@@ -823,7 +823,10 @@ async fn a_backup_taken_in_use_restores_every_submission_and_result() {
     app.state.db.backup(&copy).await.expect("backup");
     // Restore: the database copy plus the content-addressed files.
     for sub in ["uploads", "gt"] {
-        copy_dir(&app.state.config.data_dir.join(sub), &dest.path().join(sub));
+        copy_dir(
+            &app.state.config.data.data_dir.join(sub),
+            &dest.path().join(sub),
+        );
     }
     let restored = slamboard_server::state::AppState::open(
         slamboard_server::config::ServeConfig::for_data_dir(dest.path().to_path_buf()),

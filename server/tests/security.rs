@@ -193,6 +193,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         ),
         row(
             "GET",
+            "/readyz",
+            "/readyz",
+            false,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
             "/api/openapi.json",
             "/api/openapi.json",
             false,
@@ -1685,7 +1693,7 @@ async fn the_origin_check_compares_the_scheme_and_the_data_is_private_to_its_own
         let mode = |p: &std::path::Path| {
             std::fs::metadata(p).expect("exists").permissions().mode() & 0o777
         };
-        let dir = &app.state.config.data_dir;
+        let dir = &app.state.config.data.data_dir;
         assert_eq!(mode(dir), 0o700, "the data directory");
         // A SQLite database is a file of the data directory (PostgreSQL keeps its own).
         if app.state.db.engine() == slamboard_server::db::Engine::Sqlite {
@@ -1831,7 +1839,7 @@ async fn a_zip_entry_that_inflates_past_its_declared_size_is_refused_and_stores_
         r.text()
     );
     assert_eq!(app.count("submissions").await, 0);
-    let tmp = app.state.config.data_dir.join("tmp");
+    let tmp = app.state.config.data.data_dir.join("tmp");
     let left = std::fs::read_dir(&tmp).map_or(0, |d| d.count());
     assert_eq!(left, 0, "no temporary file is left behind");
 }
@@ -1886,7 +1894,7 @@ async fn an_upload_of_thousands_of_parts_is_a_413_and_stores_nothing() {
     assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE, "{}", r.text());
     assert!(r.error().1.contains("more than 600 parts"), "{}", r.text());
     assert_eq!(app.count("submissions").await, 0);
-    let tmp = app.state.config.data_dir.join("tmp");
+    let tmp = app.state.config.data.data_dir.join("tmp");
     assert_eq!(std::fs::read_dir(&tmp).map_or(0, |d| d.count()), 0);
     // Within the cap, an upload with many text parts is accepted as before.
     let est = std::fs::read(data("freiburg1_xyz-rgbdslam.txt")).expect("est");

@@ -83,90 +83,96 @@ pub async fn register_user(
     let team_name = team_name.as_str();
     let hash = auth::hash_password(&state.hashing, req.password.clone()).await?;
     let now = state.now();
-    let mut tx = state.db.begin_write().await?;
-    if users::by_name(&mut tx, &req.username).await?.is_some() {
-        return Err(ApiError::Conflict(format!(
-            "username '{}' is taken",
-            req.username
-        )));
-    }
-    let usernames = users::names(&mut tx).await?;
-    if let Some(other) = names::confusable_with(&req.username, usernames.iter().map(String::as_str))
-    {
-        return Err(ApiError::Conflict(format!(
-            "username '{}' looks too much like the existing '{other}'; choose another",
-            req.username
-        )));
-    }
-    // An invitation code decides the team; a team name that is not the code's is a mistake
-    // to point out, not to ignore.
-    let by_code = match invite {
-        Some(code) => Some(crate::teamwork::team_of_code(&mut tx, code).await?),
-        None => None,
-    };
-    if let (Some(team), Some(asked)) = (&by_code, asked)
-        && names::team_name(asked)?.to_lowercase() != team.name.to_lowercase()
-    {
-        return Err(ApiError::Unprocessable(format!(
-            "the invitation code is for team '{}', not '{asked}': leave the team name empty (or write '{}') to join it, or leave the code empty to create '{asked}'",
-            team.name, team.name
-        )));
-    }
-    let existing = match by_code {
-        Some(team) => Some(team),
-        None if wants_team => teams::by_name(&mut tx, team_name).await?,
-        None => None,
-    };
-    let team = match existing {
-        Some(team) => {
-            let given = req.invite.as_deref().unwrap_or_default();
-            if given.is_empty()
-                || !crate::teamwork::constant_time_eq(
-                    given.trim().as_bytes(),
-                    team.invite_code.as_bytes(),
-                )
-            {
-                return Err(ApiError::Forbidden(format!(
-                    "team '{}' exists: joining it needs its invitation code",
-                    team.name
-                )));
-            }
-            crate::teamwork::check_room(state, &mut tx, &team).await?;
-            Some((team.id, team.name, team.invite_code))
+    // Whole again after a lost race (PostgreSQL): the checks above need no repeating.
+    let (hash, email) = (&hash, &email);
+    let team = crate::error::retry_contention(move || async move {
+        let mut tx = state.db.begin_write().await?;
+        if users::by_name(&mut tx, &req.username).await?.is_some() {
+            return Err(ApiError::Conflict(format!(
+                "username '{}' is taken",
+                req.username
+            )));
         }
-        None if !wants_team => None,
-        None => {
-            let existing = teams::names(&mut tx).await?;
-            if let Some(other) =
-                names::confusable_with(team_name, existing.iter().map(String::as_str))
-            {
-                return Err(ApiError::Conflict(format!(
-                    "team '{team_name}' looks too much like the existing team '{other}'; choose another name, or join '{other}' with its invitation code"
-                )));
-            }
-            let invite = auth::random_secret("inv_");
-            let id = teams::insert(&mut tx, team_name, &invite, now).await?;
-            Some((id, team_name.to_owned(), invite))
-        }
-    };
-    if let Some(e) = email.as_deref() {
-        crate::auth::email::ensure_unused(&mut tx, e, 0).await?;
-    }
-    let user_id = users::insert(&mut tx, &req.username, &hash, false, now).await?;
-    if let Some((team_id, _, _)) = &team {
-        teams::add_member(&mut tx, *team_id, user_id, now).await?;
-        if teams::by_id(&mut tx, *team_id)
-            .await?
-            .is_some_and(|t| t.captain_id.is_none())
+        let usernames = users::names(&mut tx).await?;
+        if let Some(other) = names::confusable_with(&req.username, usernames.iter().map(String::as_str))
         {
-            teams::set_captain(&mut tx, *team_id, Some(user_id)).await?;
+            return Err(ApiError::Conflict(format!(
+                "username '{}' looks too much like the existing '{other}'; choose another",
+                req.username
+            )));
         }
-    }
-    if let Some(e) = email.as_deref() {
-        users::set_email(&mut tx, user_id, Some(e), None).await?;
-        crate::auth::email::send_verification(state, &mut tx, user_id, &req.username, e).await?;
-    }
-    tx.commit().await?;
+        // An invitation code decides the team; a team name that is not the code's is a mistake
+        // to point out, not to ignore.
+        let by_code = match invite {
+            Some(code) => Some(crate::teamwork::team_of_code(&mut tx, code).await?),
+            None => None,
+        };
+        if let (Some(team), Some(asked)) = (&by_code, asked)
+            && names::team_name(asked)?.to_lowercase() != team.name.to_lowercase()
+        {
+            return Err(ApiError::Unprocessable(format!(
+                "the invitation code is for team '{}', not '{asked}': leave the team name empty (or write '{}') to join it, or leave the code empty to create '{asked}'",
+                team.name, team.name
+            )));
+        }
+        let existing = match by_code {
+            Some(team) => Some(team),
+            None if wants_team => teams::by_name(&mut tx, team_name).await?,
+            None => None,
+        };
+        let team = match existing {
+            Some(team) => {
+                let given = req.invite.as_deref().unwrap_or_default();
+                if given.is_empty()
+                    || !crate::teamwork::constant_time_eq(
+                        given.trim().as_bytes(),
+                        team.invite_code.as_bytes(),
+                    )
+                {
+                    return Err(ApiError::Forbidden(format!(
+                        "team '{}' exists: joining it needs its invitation code",
+                        team.name
+                    )));
+                }
+                crate::teamwork::check_room(state, &mut tx, &team).await?;
+                Some((team.id, team.name, team.invite_code))
+            }
+            None if !wants_team => None,
+            None => {
+                let existing = teams::names(&mut tx).await?;
+                if let Some(other) =
+                    names::confusable_with(team_name, existing.iter().map(String::as_str))
+                {
+                    return Err(ApiError::Conflict(format!(
+                        "team '{team_name}' looks too much like the existing team '{other}'; choose another name, or join '{other}' with its invitation code"
+                    )));
+                }
+                let invite = auth::random_secret("inv_");
+                let id = teams::insert(&mut tx, team_name, &invite, now).await?;
+                Some((id, team_name.to_owned(), invite))
+            }
+        };
+        if let Some(e) = email.as_deref() {
+            crate::auth::email::ensure_unused(&mut tx, e, 0).await?;
+        }
+        let user_id = users::insert(&mut tx, &req.username, hash, false, now).await?;
+        if let Some((team_id, _, _)) = &team {
+            teams::add_member(&mut tx, *team_id, user_id, now).await?;
+            if teams::by_id(&mut tx, *team_id)
+                .await?
+                .is_some_and(|t| t.captain_id.is_none())
+            {
+                teams::set_captain(&mut tx, *team_id, Some(user_id)).await?;
+            }
+        }
+        if let Some(e) = email.as_deref() {
+            users::set_email(&mut tx, user_id, Some(e), None).await?;
+            crate::auth::email::send_verification(state, &mut tx, user_id, &req.username, e).await?;
+        }
+        tx.commit().await?;
+        Ok(team)
+    })
+    .await?;
     state.mail_ready.notify_one();
     let team = team.map(|(_, name, invite)| (name, invite));
     let team_name = team.as_ref().map_or("", |(n, _)| n.as_str());

@@ -411,43 +411,45 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
         for l in &lines {
             eprintln!("{l}");
         }
-        let body = zip_files(&args.files)?;
-        let total = body.len() as u64;
-        let chunks: Vec<Result<bytes::Bytes, std::io::Error>> = body
-            .chunks(64 * 1024)
-            .map(|c| Ok(bytes::Bytes::copy_from_slice(c)))
-            .collect();
-        let progress = upload_bar(total);
-        let ticks = progress.clone();
-        let stream = futures_util::stream::iter(chunks).map(
-            move |c: Result<bytes::Bytes, std::io::Error>| {
-                if let Ok(b) = &c {
-                    ticks.inc(b.len() as u64);
+        let body = bytes::Bytes::from(zip_files(&args.files)?);
+        // One key for every try: a retried upload that the server had stored already is
+        // answered with that submission, never stored twice.
+        let key = args
+            .idempotency_key
+            .clone()
+            .unwrap_or_else(|| format!("cli-{}", hex::encode(rand::random::<[u8; 16]>())));
+        let started = std::time::Instant::now();
+        let mut tries = 0;
+        let resp = loop {
+            tries += 1;
+            let sent = send_upload(&http, &server, &token, &args, &key, body.clone()).await;
+            let wait = match &sent {
+                Ok(r) if matches!(r.status().as_u16(), 502..=504) => {
+                    let asked = r
+                        .headers()
+                        .get(reqwest::header::RETRY_AFTER)
+                        .and_then(|v| v.to_str().ok())
+                        .and_then(|v| v.trim().parse::<u64>().ok());
+                    Some((format!("the server answered {}", r.status()), asked))
                 }
-                c
-            },
-        );
-        let part =
-            reqwest::multipart::Part::stream_with_length(reqwest::Body::wrap_stream(stream), total)
-                .file_name("submission.zip");
-        let mut form = reqwest::multipart::Form::new().part("file", part);
-        for (name, value) in args.metadata.pairs() {
-            if !value.is_empty() {
-                form = form.text(name, value.to_owned());
+                Err(e) if !e.is_builder() => Some((format!("the upload failed ({e})"), None)),
+                _ => None,
+            };
+            match wait {
+                Some((why, asked))
+                    if tries < UPLOAD_TRIES && started.elapsed() < UPLOAD_PATIENCE =>
+                {
+                    let backoff = Duration::from_secs(asked.unwrap_or(1 << (tries - 1)).min(30));
+                    eprintln!(
+                        "{why}; trying again in {} s with the same Idempotency-Key (try {} of {UPLOAD_TRIES})",
+                        backoff.as_secs(),
+                        tries + 1
+                    );
+                    tokio::time::sleep(backoff).await;
+                }
+                _ => break sent.map_err(|e| runtime_error(format!("upload failed: {e}")))?,
             }
-        }
-        let mut req = http
-            .post(format!("{server}/api/v1/tracks/{}/submissions", args.track))
-            .bearer_auth(&token)
-            .multipart(form);
-        if let Some(k) = &args.idempotency_key {
-            req = req.header("Idempotency-Key", k);
-        }
-        let resp = req
-            .send()
-            .await
-            .map_err(|e| runtime_error(format!("upload failed: {e}")))?;
-        finish_upload(&progress, total);
+        };
         let v = json_or_error(resp).await?;
         let id = v["id"].as_str().unwrap_or_default().to_owned();
         println!("submission {id} {}", v["status"].as_str().unwrap_or(""));
@@ -488,6 +490,54 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
             tokio::time::sleep(Duration::from_millis(500)).await;
         }
     })
+}
+
+/// How many times `slamboard submit` sends an upload answered 502, 503 or 504, or cut off.
+const UPLOAD_TRIES: u32 = 6;
+/// Past this, no new try starts.
+const UPLOAD_PATIENCE: Duration = Duration::from_secs(120);
+
+/// Sends the upload once, with a progress bar.
+async fn send_upload(
+    http: &reqwest::Client,
+    server: &str,
+    token: &str,
+    args: &SubmitArgs,
+    key: &str,
+    body: bytes::Bytes,
+) -> reqwest::Result<reqwest::Response> {
+    let total = body.len() as u64;
+    let chunks: Vec<Result<bytes::Bytes, std::io::Error>> = (0..body.len())
+        .step_by(64 * 1024)
+        .map(|at| Ok(body.slice(at..(at + 64 * 1024).min(body.len()))))
+        .collect();
+    let progress = upload_bar(total);
+    let ticks = progress.clone();
+    let stream =
+        futures_util::stream::iter(chunks).map(move |c: Result<bytes::Bytes, std::io::Error>| {
+            if let Ok(b) = &c {
+                ticks.inc(b.len() as u64);
+            }
+            c
+        });
+    let part =
+        reqwest::multipart::Part::stream_with_length(reqwest::Body::wrap_stream(stream), total)
+            .file_name("submission.zip");
+    let mut form = reqwest::multipart::Form::new().part("file", part);
+    for (name, value) in args.metadata.pairs() {
+        if !value.is_empty() {
+            form = form.text(name, value.to_owned());
+        }
+    }
+    let sent = http
+        .post(format!("{server}/api/v1/tracks/{}/submissions", args.track))
+        .bearer_auth(token)
+        .header("Idempotency-Key", key)
+        .multipart(form)
+        .send()
+        .await;
+    finish_upload(&progress, total);
+    sent
 }
 
 /// `slamboard status ID`.

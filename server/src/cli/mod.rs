@@ -8,7 +8,7 @@ use std::sync::Arc;
 use clap::{Parser, Subcommand};
 
 use crate::clock::SystemClock;
-use crate::config::{LogFormat, ServeConfig};
+use crate::config::{DataArgs, LogFormat, ServeConfig};
 use crate::state::AppState;
 
 pub mod account;
@@ -41,10 +41,10 @@ pub enum Command {
     /// PostgreSQL use pg_dump).
     Backup(BackupArgs),
     /// Apply the pending database migrations and exit (for `serve --migrate skip`).
-    Migrate(DbArgs),
+    Migrate(DataArgs),
     /// Copy every row of one database into a new, empty one (SQLite to PostgreSQL, say);
     /// files stay in the data directory.
-    CopyDb(CopyDbArgs),
+    CopyDb(CopyDataArgs),
     /// Check trajectory files offline with the server's upload validation.
     Validate(client::ValidateArgs),
     /// Upload a submission to a server (token in SLAMBOARD_TOKEN).
@@ -72,34 +72,9 @@ pub struct WorkerArgs {
     pub server: Option<String>,
 }
 
-/// Where the database is: the data directory's SQLite file, or a PostgreSQL URL.
-#[derive(Debug, Clone, clap::Args)]
-pub struct DbArgs {
-    #[arg(long, env = "SLAMBOARD_DATA_DIR", default_value = "./slamboard-data")]
-    pub data_dir: PathBuf,
-    /// A `postgres://` URL selects PostgreSQL; empty means the SQLite file in the data
-    /// directory.
-    #[arg(
-        long,
-        env = "SLAMBOARD_DATABASE_URL",
-        default_value = "",
-        hide_env_values = true
-    )]
-    pub database_url: String,
-}
-
-impl DbArgs {
-    /// Server options for these (the defaults otherwise).
-    pub fn config(&self) -> ServeConfig {
-        let mut c = ServeConfig::for_data_dir(self.data_dir.clone());
-        c.database_url.clone_from(&self.database_url);
-        c
-    }
-}
-
 /// `slamboard copy-db`.
 #[derive(Debug, clap::Args)]
-pub struct CopyDbArgs {
+pub struct CopyDataArgs {
     /// The database to copy: `sqlite://PATH` (e.g. `sqlite://slamboard-data/slamboard.db`)
     /// or `postgres://...`. It is brought to the current schema first.
     #[arg(long)]
@@ -137,7 +112,7 @@ pub enum AdminCommand {
     /// standard input.
     CreateOrganiser {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         username: String,
         /// Read the password from standard input (required: passwords never go on the command line).
@@ -147,21 +122,21 @@ pub enum AdminCommand {
     /// Worker tokens of remote evaluator workers (`slamboard worker --server URL`).
     WorkerToken {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[command(subcommand)]
         action: WorkerTokenAction,
     },
     /// The challenge's name, texts and timeline, and its announcements.
     Challenge {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[command(subcommand)]
         action: ChallengeAction,
     },
     /// Create a track with the SPEC defaults (edit it further through the API).
     CreateTrack {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         slug: String,
         #[arg(long)]
@@ -236,7 +211,7 @@ pub enum WorkerTokenAction {
 #[derive(Debug, clap::Args)]
 pub struct BackupArgs {
     #[command(flatten)]
-    pub db: DbArgs,
+    pub db: DataArgs,
     /// Where to write the copy (must not exist).
     pub dest: PathBuf,
 }
@@ -322,17 +297,28 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => return fail(e),
             };
             rt.block_on(async move {
-                let state = match AppState::open(args.db.config(), Arc::new(SystemClock)).await {
-                    Ok(s) => s,
-                    Err(e) => return fail(e),
-                };
+                if !args.db.database_url.is_empty() {
+                    return fail("on PostgreSQL, back up with pg_dump");
+                }
                 if args.dest.exists() {
                     return fail(format!(
                         "{} exists; give a new file name",
                         args.dest.display()
                     ));
                 }
-                match state.db.backup(&args.dest).await {
+                if !args.db.db_path().exists() {
+                    return fail(format!(
+                        "no database at {} (give the server's --data-dir)",
+                        args.db.db_path().display()
+                    ));
+                }
+                let db = match crate::db::Db::connect(&args.db.db_options()).await {
+                    Ok(db) => db,
+                    Err(e) => return fail(e),
+                };
+                let done = db.backup(&args.dest).await;
+                db.close().await;
+                match done {
                     Ok(()) => {
                         println!("backup written to {}", args.dest.display());
                         ExitCode::SUCCESS
@@ -347,9 +333,14 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => return fail(e),
             };
             rt.block_on(async move {
-                let mut config = args.config();
-                config.migrate = crate::config::Migrate::Skip;
-                let db = match crate::db::Db::connect(&config.db_options()).await {
+                let mut options = args.db_options();
+                options.migrate = false;
+                if options.url.is_none()
+                    && let Err(e) = std::fs::create_dir_all(&args.data_dir)
+                {
+                    return fail(format!("data directory {}: {e}", args.data_dir.display()));
+                }
+                let db = match crate::db::Db::connect(&options).await {
                     Ok(db) => db,
                     Err(e) => return fail(e),
                 };
@@ -410,18 +401,21 @@ async fn remote_worker(server: &str, config: &ServeConfig) -> ExitCode {
             "set SLAMBOARD_WORKER_TOKEN to a worker token (organisers create them: slamboard admin worker-token create, or the admin page)",
         );
     };
-    if let Err(e) = std::fs::create_dir_all(&config.data_dir) {
-        return fail(format!("data directory {}: {e}", config.data_dir.display()));
+    if let Err(e) = std::fs::create_dir_all(&config.data.data_dir) {
+        return fail(format!(
+            "data directory {}: {e}",
+            config.data.data_dir.display()
+        ));
     }
-    let _lock = match crate::state::lock_dir(&config.data_dir) {
+    let _lock = match crate::state::lock_dir(&config.data.data_dir) {
         Ok(l) => l,
         Err(e) => return fail(e),
     };
     let worker = match crate::queue::remote::RemoteWorker::new(
         server,
         token.trim(),
-        &config.data_dir,
-        config.store.cache_limit_mb.saturating_mul(1024 * 1024),
+        &config.data.data_dir,
+        config.data.store.cache_limit_mb.saturating_mul(1024 * 1024),
     ) {
         Ok(w) => w,
         Err(e) => return fail(e),
@@ -444,14 +438,29 @@ fn admin(args: AdminArgs) -> ExitCode {
         Err(e) => return fail(e),
     };
     rt.block_on(async move {
-        let db = match &args.command {
+        let data = match &args.command {
             AdminCommand::CreateOrganiser { db, .. }
             | AdminCommand::CreateTrack { db, .. }
             | AdminCommand::WorkerToken { db, .. }
-            | AdminCommand::Challenge { db, .. } => db.config(),
-            AdminCommand::Organise(c) => c.db().config(),
+            | AdminCommand::Challenge { db, .. } => db,
+            AdminCommand::Organise(c) => c.db(),
         };
-        let state = match AppState::open(db, Arc::new(SystemClock)).await {
+        let mut config = data.serve_config();
+        // On PostgreSQL with a bucket nothing lives in the data directory: a command's files
+        // in transit (a new ground truth on its way to the bucket) go through a temporary
+        // one, removed when it ends.
+        let scratch = if config.data.dir_is_scratch() {
+            match tempfile::Builder::new().prefix("slamboard-admin").tempdir() {
+                Ok(t) => {
+                    config.data.data_dir = t.path().to_path_buf();
+                    Some(t)
+                }
+                Err(e) => return fail(format!("temporary directory: {e}")),
+            }
+        } else {
+            None
+        };
+        let state = match AppState::open(config, Arc::new(SystemClock)).await {
             Ok(s) => s,
             Err(e) => return fail(e),
         };
@@ -491,6 +500,7 @@ fn admin(args: AdminArgs) -> ExitCode {
             }
         };
         state.db.close().await;
+        drop(scratch);
         match result {
             Ok(msg) => {
                 println!("{msg}");

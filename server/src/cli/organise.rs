@@ -8,8 +8,8 @@ use std::path::PathBuf;
 
 use clap::Subcommand;
 
-use super::DbArgs;
 use crate::audit::Actor;
+use crate::config::DataArgs;
 use crate::error::ApiError;
 use crate::state::AppState;
 use crate::tracks::{GroundTruthForm, SequencePatch, TrackSettings, visible_track};
@@ -21,7 +21,7 @@ pub enum OrganiseCommand {
     /// Print the audit log, newest first.
     Audit {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         /// One track's entries only.
         #[arg(long)]
         track: Option<String>,
@@ -31,14 +31,14 @@ pub enum OrganiseCommand {
     /// List users whose name or team contains TEXT (all without it).
     Users {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long, default_value = "")]
         q: String,
     },
     /// List teams whose name or a member's name contains TEXT.
     Teams {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long, default_value = "")]
         q: String,
     },
@@ -46,7 +46,7 @@ pub enum OrganiseCommand {
     /// take the organiser role.
     User {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         username: String,
         #[arg(long, conflicts_with = "enable")]
@@ -61,7 +61,7 @@ pub enum OrganiseCommand {
     /// out when the server sends no mail; it works once).
     Link {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         username: String,
         /// `reset` or `verify`.
@@ -75,7 +75,7 @@ pub enum OrganiseCommand {
     /// the names waiting.
     TeamName {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long, requires = "decision")]
         team: Option<String>,
         #[arg(long, group = "decision")]
@@ -86,7 +86,7 @@ pub enum OrganiseCommand {
     /// Edit a sequence: name, category, description, column, retired.
     EditSequence {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -107,7 +107,7 @@ pub enum OrganiseCommand {
     /// Delete a sequence that has no results.
     DeleteSequence {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -120,7 +120,7 @@ pub enum OrganiseCommand {
     /// stay in the history).
     ReplaceGroundTruth {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -140,7 +140,7 @@ pub enum OrganiseCommand {
     /// Archive a track (read-only, still public), or unarchive it with `--undo`.
     ArchiveTrack {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -149,7 +149,7 @@ pub enum OrganiseCommand {
     /// A new hidden track with this one's settings and texts, without sequences.
     CloneTrack {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -160,7 +160,7 @@ pub enum OrganiseCommand {
     /// Delete a track that has no submissions.
     DeleteTrack {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         /// Really delete.
@@ -170,7 +170,7 @@ pub enum OrganiseCommand {
     /// Disqualify a team on a track (`--lift` ends it).
     Disqualify {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -184,13 +184,13 @@ pub enum OrganiseCommand {
     /// Queue a failed submission again.
     Retry {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         id: String,
     },
     /// Write every submission of a track to one zip (submissions.csv, results.json, files/).
     Export {
         #[command(flatten)]
-        db: DbArgs,
+        db: DataArgs,
         #[arg(long)]
         track: String,
         #[arg(long)]
@@ -200,7 +200,7 @@ pub enum OrganiseCommand {
 
 impl OrganiseCommand {
     /// Where the database of the command is.
-    pub fn db(&self) -> &DbArgs {
+    pub fn db(&self) -> &DataArgs {
         match self {
             Self::Audit { db, .. }
             | Self::Users { db, .. }

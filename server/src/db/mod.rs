@@ -581,16 +581,17 @@ pub const BOARDS_CHANNEL: &str = "slamboard_boards";
 /// How long a listener waits before connecting again after a failure.
 const LISTEN_RETRY: std::time::Duration = std::time::Duration::from_secs(1);
 
-/// Listens on PostgreSQL `channels` until `cancel`, calling `on(channel)` for each
+/// Listens on PostgreSQL `channels` until `cancel`, calling `on(channel, true)` for each
 /// notification. A lost connection is opened again; since notifications sent meanwhile are
-/// lost, `on` is then called once for every channel.
+/// lost, `on(channel, false)` is then called once for every channel (something may have
+/// been missed).
 pub async fn listen(
     pool: sqlx::PgPool,
     channels: &[&str],
     cancel: tokio_util::sync::CancellationToken,
-    on: impl Fn(&str) + Send,
+    on: impl Fn(&str, bool) + Send,
 ) {
-    let missed = || channels.iter().for_each(|c| on(c));
+    let missed = || channels.iter().for_each(|c| on(c, false));
     while !cancel.is_cancelled() {
         let connected = async {
             let mut l = sqlx::postgres::PgListener::connect_with(&pool).await?;
@@ -611,7 +612,7 @@ pub async fn listen(
         loop {
             tokio::select! {
                 got = listener.try_recv() => match got {
-                    Ok(Some(n)) => on(n.channel()),
+                    Ok(Some(n)) => on(n.channel(), true),
                     // The connection was lost; `try_recv` reconnects on the next call.
                     Ok(None) => {
                         tracing::warn!("notifications interrupted; listening again");

@@ -196,8 +196,15 @@ impl From<ApiError> for PageError {
 }
 
 impl From<sqlx::Error> for PageError {
+    /// As the API classifies it: a database out of reach or busy is a 503, not a 500.
     fn from(e: sqlx::Error) -> Self {
-        Self(ApiError::Database(e))
+        Self(ApiError::from(e))
+    }
+}
+
+impl crate::cache::MayServeStale for PageError {
+    fn may_serve_stale(&self) -> bool {
+        self.0.is_unavailable()
     }
 }
 

@@ -331,6 +331,10 @@ pub async fn track(
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
             })
             .await?;
+        let html = match html.stale_for_s() {
+            Some(age) => stale_note(&html, age),
+            None => html,
+        };
         return Ok(html.into_response(
             &request,
             [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
@@ -553,4 +557,21 @@ pub async fn sample(
         bytes,
     )
         .into_response())
+}
+
+/// The cached page served during a database outage, with a note at the top of its content
+/// that it may be out of date and how old it is.
+fn stale_note(page: &crate::cache::Rendered, age_s: u64) -> crate::cache::Rendered {
+    let age = if age_s < 120 {
+        format!("{age_s} seconds")
+    } else {
+        format!("{} minutes", age_s / 60)
+    };
+    let note = format!(
+        "<p class=\"notice\" role=\"status\" id=\"stale\">The server cannot reach its database right now: this table was made {age} ago and may be out of date.</p>"
+    );
+    let text = String::from_utf8_lossy(page.bytes());
+    let marker = "<main id=\"main\">";
+    let noted = text.replacen(marker, &format!("{marker}{note}"), 1);
+    page.with_bytes(bytes::Bytes::from(noted))
 }

@@ -343,11 +343,11 @@ impl Worker {
         let mut wait = Duration::from_millis(250);
         loop {
             match self.complete(claim, outcome).await {
-                Err(QueueError::Api(ApiError::Unavailable(why))) => {
+                Err(QueueError::Api(why)) if why.is_unavailable() => {
                     tracing::warn!(submission.id = %claim.submission_id, retry_in_ms = wait.as_millis() as u64, "result not stored yet: {why}");
                     tokio::select! {
                         () = tokio::time::sleep(wait) => {}
-                        () = cancel.cancelled() => return Err(ApiError::Unavailable(why).into()),
+                        () = cancel.cancelled() => return Err(why.into()),
                     }
                     wait = (wait * 2).min(Duration::from_secs(5));
                 }
@@ -390,11 +390,11 @@ impl Worker {
                     Ok(outcome) => break outcome,
                     // The database or the store is out of reach before scoring began: give the
                     // job back without using up an attempt, and try again after the poll.
-                    Err(QueueError::Api(ApiError::Unavailable(why))) => {
+                    Err(QueueError::Api(why)) if why.is_unavailable() => {
                         let mut tx = self.state.db.begin_queue().await?;
                         lifecycle::release(&mut tx, &claim).await?;
                         tx.commit().await?;
-                        return Err(QueueError::Api(ApiError::Unavailable(why)));
+                        return Err(QueueError::Api(why));
                     }
                     Err(e) => return Err(e),
                 },

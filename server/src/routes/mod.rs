@@ -146,7 +146,8 @@ macro_rules! route {
 pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
     use BodyKind::{Json as J, LargeJson as LJ, Multipart as M, None as N};
     vec![
-        route!(GET "/healthz" => healthz, "service", Anyone, N, 200 => named::<Health>, "Health: 200 when the database answers"),
+        route!(GET "/healthz" => healthz, "service", Anyone, N, 200 => named::<Health>, "Liveness: 200 while the process serves requests (it asks nothing else)"),
+        route!(GET "/readyz" => readyz, "service", Anyone, N, 200 => named::<Readiness>, "Readiness: 200 when the database and the file store answer (each within 2 s), else 503 naming which failed"),
         route!(GET "/api/v1/tracks" => tracks::list, "tracks", Anyone, N, 200 => list::<TrackResponse>, "Published tracks with their sequences (all tracks for organisers)"),
         route!(POST "/api/v1/tracks" => tracks::create, "organisers", Organiser, J(named::<TrackSettings>), 201 => named::<TrackResponse>, "Create a track"),
         route!(GET "/api/v1/tracks/{track}" => tracks::show, "tracks", Anyone, N, 200 => named::<TrackResponse>, "One track with its settings and sequences"),
@@ -218,9 +219,23 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
 /// The answer of `/healthz`.
 #[derive(Debug, serde::Serialize, utoipa::ToSchema)]
 pub struct Health {
-    /// `ok`, or `database unavailable` (with 503).
+    /// `ok`.
     pub status: String,
 }
+
+/// The answer of `/readyz`.
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct Readiness {
+    /// `ok`, or `unavailable` (with 503).
+    pub status: String,
+    /// `ok`, or what failed (`no answer within 2 s`, the error).
+    pub database: String,
+    /// `ok`, or what failed.
+    pub store: String,
+}
+
+/// How long `/readyz` waits for each of the database and the store.
+pub const READY_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// The multipart form of a submission (documentation only: the handler streams the parts).
 #[derive(Debug, utoipa::ToSchema)]
@@ -374,14 +389,64 @@ async fn openapi_json() -> Json<serde_json::Value> {
     Json(openapi())
 }
 
-async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
-    let (code, status) = if state.db.ping().await {
-        (StatusCode::OK, "ok")
-    } else {
-        (StatusCode::SERVICE_UNAVAILABLE, "database unavailable")
+/// Liveness (SPEC 5's `/healthz`): answered by the process alone, so that a balancer's or
+/// Docker's check never waits on the database (readiness is [`readyz`]). The SPEC's "when the
+/// database answers" moved to `/readyz`, which orchestrators ask before sending traffic.
+async fn healthz() -> Json<Health> {
+    Json(Health {
+        status: "ok".to_owned(),
+    })
+}
+
+/// Readiness: the database and the store asked at once, each for at most [`READY_WAIT`].
+async fn readyz(State(state): State<AppState>) -> impl IntoResponse {
+    let bounded = |what: &'static str, ok: bool, timed_out: bool, error: String| {
+        if timed_out {
+            format!("no answer within {} s", READY_WAIT.as_secs())
+        } else if ok {
+            "ok".to_owned()
+        } else {
+            tracing::warn!(check = what, error = %error, "not ready");
+            error
+        }
     };
-    let status = status.to_owned();
-    (code, Json(Health { status }))
+    let (db, store) = tokio::join!(
+        tokio::time::timeout(READY_WAIT, state.db.ping()),
+        tokio::time::timeout(READY_WAIT, state.store.check()),
+    );
+    let database = match db {
+        Ok(true) => bounded("database", true, false, String::new()),
+        Ok(false) => bounded("database", false, false, "unavailable".into()),
+        Err(_) => bounded("database", false, true, String::new()),
+    };
+    let store = match store {
+        Ok(Ok(())) => bounded("store", true, false, String::new()),
+        Ok(Err(e)) => bounded("store", false, false, e.to_string()),
+        Err(_) => bounded("store", false, true, String::new()),
+    };
+    let ready = database == "ok" && store == "ok";
+    let code = if ready {
+        StatusCode::OK
+    } else {
+        StatusCode::SERVICE_UNAVAILABLE
+    };
+    let status = if ready { "ok" } else { "unavailable" }.to_owned();
+    let mut response = (
+        code,
+        Json(Readiness {
+            status,
+            database,
+            store,
+        }),
+    )
+        .into_response();
+    if !ready {
+        response.headers_mut().insert(
+            axum::http::header::RETRY_AFTER,
+            axum::http::HeaderValue::from_static("1"),
+        );
+    }
+    response
 }
 
 /// The JSON 404 of unknown API routes.

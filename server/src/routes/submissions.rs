@@ -42,8 +42,10 @@ pub async fn create(
             "Idempotency-Key must be 1 to 200 characters".into(),
         ));
     }
-    // A repeated key is answered before the body is read.
+    // A repeated key is answered with the first submission, without storing the body again
+    // (it is read to its end first: [`multipart::drain`]).
     if let Some(prev) = existing(&state, who.team.id, key.as_deref()).await? {
+        multipart::drain(body).await;
         let (id, status) = (prev.id, prev.status);
         return Ok((StatusCode::ACCEPTED, Json(StatusResponse { id, status })));
     }

@@ -73,6 +73,11 @@ pub trait BlobStore: Send + Sync + std::fmt::Debug {
     fn local_path(&self, key: &str) -> Option<PathBuf>;
     /// How the backend is named in logs (`fs`, `s3://bucket/prefix`).
     fn describe(&self) -> String;
+    /// Whether the backend answers and may be read (the bucket exists, the credentials are
+    /// good): at start-up and for `/readyz`. A local folder has nothing to ask.
+    fn check(&self) -> BoxFuture<'_, io::Result<()>> {
+        Box::pin(async { Ok(()) })
+    }
 }
 
 /// The file store.
@@ -136,6 +141,14 @@ impl Store {
     /// How the backend is named in logs.
     pub fn describe(&self) -> String {
         self.blobs.describe()
+    }
+
+    /// Whether the backend answers (see [`BlobStore::check`]).
+    ///
+    /// # Errors
+    /// What the backend said, naming it.
+    pub async fn check(&self) -> io::Result<()> {
+        self.blobs.check().await
     }
 
     /// Whether files live outside the data directory (a bucket): the data directory is then

@@ -1,10 +1,14 @@
 //! An S3 bucket (AWS, Garage, MinIO, Ceph RGW...) as the file store, through `object_store`.
 //!
 //! Credentials come from the standard `AWS_*` variables (`AWS_ACCESS_KEY_ID`,
-//! `AWS_SECRET_ACCESS_KEY`, `AWS_SESSION_TOKEN`, `AWS_REGION`...). Requests retry a few times
-//! within 15 s, then fail: an upload is then answered 503 ("cannot store files"), a job is
-//! given back to the queue. No object gets a public or pre-signed URL: ground truth is read
-//! by the processes' own credentials only.
+//! `AWS_SECRET_ACCESS_KEY`, `AWS_SESSION_TOKEN`, `AWS_REGION`...). Every request is bounded
+//! by `--s3-timeout-s` (T, 15 s by default): connecting and each read wait at most T/4, retries
+//! start only within T/2, and a question that must answer at once (does an object exist, is
+//! the bucket there) is cut off at T. A store that refuses, fails or hangs is then an error,
+//! never a panic: an upload is answered 503 ("cannot store files"), a job is given back to the
+//! queue. At start-up `serve` and `worker` list the bucket once ([`S3Blobs::check`]) and
+//! refuse to start, naming the bucket and the error, when that fails. No object gets a public
+//! or pre-signed URL: ground truth is read by the processes' own credentials only.
 
 use std::fs::File;
 use std::io::{self, Write};
@@ -18,7 +22,6 @@ use object_store::aws::AmazonS3Builder;
 use object_store::path::Path as ObjectPath;
 use object_store::{ClientOptions, ObjectStore, ObjectStoreExt, RetryConfig};
 use tempfile::TempPath;
-use tokio::io::AsyncWriteExt;
 
 use super::BlobStore;
 
@@ -33,6 +36,8 @@ pub struct S3Options {
     pub region: Option<String>,
     /// Allow plain `http://` endpoints (test servers, a private network).
     pub allow_http: bool,
+    /// The bound of one request, retries included (`--s3-timeout-s`).
+    pub timeout: Duration,
 }
 
 /// Makes rustls on ring the process's TLS provider (an S3 client needs one); a provider
@@ -62,14 +67,17 @@ impl S3Blobs {
             .with_allow_http(options.allow_http)
             .with_retry(RetryConfig {
                 max_retries: 3,
-                retry_timeout: Duration::from_secs(15),
+                retry_timeout: options.timeout / 2,
                 ..RetryConfig::default()
             })
             .with_client_options(
                 ClientOptions::new()
                     .with_allow_http(options.allow_http)
-                    .with_connect_timeout(Duration::from_secs(5))
-                    .with_timeout(Duration::from_secs(120)),
+                    .with_connect_timeout(options.timeout / 4)
+                    .with_read_timeout(options.timeout / 4)
+                    // A large file moves in parts of 10 MiB; a part that takes this long
+                    // is given up (and retried).
+                    .with_timeout(Duration::from_secs(300)),
             );
         if let Some(endpoint) = &options.endpoint {
             builder = builder
@@ -97,21 +105,82 @@ impl S3Blobs {
     }
 
     async fn upload(&self, path: &ObjectPath, file: &TempPath) -> io::Result<()> {
-        let mut src = tokio::fs::File::open(file).await?;
-        // Multipart past 10 MiB, one request below.
-        let mut dest =
-            object_store::buffered::BufWriter::new(Arc::clone(&self.store), path.clone());
-        let copied = tokio::io::copy(&mut src, &mut dest).await;
-        let done = match copied {
-            Ok(_) => dest.shutdown().await,
-            Err(e) => Err(e),
-        };
-        if done.is_err() {
-            let _ = dest.abort().await;
+        let size = tokio::fs::metadata(file).await?.len();
+        if size <= PART {
+            let bytes = tokio::fs::read(file).await?;
+            self.store.put(path, bytes.into()).await?;
+            return Ok(());
         }
-        done
+        // Multipart past one part; a failed upload is aborted (its parts deleted), and a
+        // failed abort leaves parts that the bucket's lifecycle rule removes: an error either
+        // way, never a panic.
+        let upload = self.store.put_multipart(path).await?;
+        let mut writer = object_store::WriteMultipart::new_with_chunk_size(
+            upload,
+            usize::try_from(PART).unwrap_or(usize::MAX),
+        );
+        let sent = async {
+            let mut src = tokio::fs::File::open(file).await?;
+            let mut buf = vec![0; 1 << 20];
+            loop {
+                let n = tokio::io::AsyncReadExt::read(&mut src, &mut buf).await?;
+                if n == 0 {
+                    return Ok::<_, io::Error>(());
+                }
+                writer.wait_for_capacity(2).await?;
+                writer.write(&buf[..n]);
+            }
+        }
+        .await;
+        match sent {
+            Ok(()) => {
+                writer.finish().await?;
+                Ok(())
+            }
+            Err(e) => {
+                if let Err(abort) = writer.abort().await {
+                    tracing::warn!(error = %abort, key = %path, "cannot abort a failed multipart upload");
+                }
+                Err(e)
+            }
+        }
+    }
+
+    /// The bound of a question that must be answered at once.
+    async fn bounded<T>(
+        &self,
+        what: impl std::future::Future<Output = object_store::Result<T>>,
+    ) -> io::Result<T> {
+        match tokio::time::timeout(self.options.timeout, what).await {
+            Ok(done) => done.map_err(io::Error::other),
+            Err(_) => Err(io::Error::new(
+                io::ErrorKind::TimedOut,
+                format!(
+                    "{} did not answer within {} s",
+                    self.describe(),
+                    self.options.timeout.as_secs()
+                ),
+            )),
+        }
+    }
+
+    /// Lists the prefix's first level once: an error names the bucket and what S3 said (no
+    /// such bucket, bad credentials, no answer).
+    ///
+    /// # Errors
+    /// That error.
+    pub async fn check(&self) -> io::Result<()> {
+        let prefix = (!self.options.prefix.is_empty())
+            .then(|| ObjectPath::from(self.options.prefix.as_str()));
+        self.bounded(self.store.list_with_delimiter(prefix.as_ref()))
+            .await
+            .map(drop)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", self.describe())))
     }
 }
+
+/// Files up to this size go in one request; larger ones in parts of this size.
+const PART: u64 = 10 * 1024 * 1024;
 
 impl BlobStore for S3Blobs {
     fn put<'a>(
@@ -141,16 +210,24 @@ impl BlobStore for S3Blobs {
 
     fn exists<'a>(&'a self, key: &'a str) -> BoxFuture<'a, io::Result<bool>> {
         Box::pin(async move {
-            match self.store.head(&self.path(key)).await {
-                Ok(_) => Ok(true),
-                Err(object_store::Error::NotFound { .. }) => Ok(false),
-                Err(e) => Err(e.into()),
-            }
+            let path = self.path(key);
+            let asked = async {
+                match self.store.head(&path).await {
+                    Ok(_) => Ok(true),
+                    Err(object_store::Error::NotFound { .. }) => Ok(false),
+                    Err(e) => Err(e),
+                }
+            };
+            self.bounded(asked).await
         })
     }
 
     fn local_path(&self, _: &str) -> Option<PathBuf> {
         None
+    }
+
+    fn check(&self) -> BoxFuture<'_, io::Result<()>> {
+        Box::pin(S3Blobs::check(self))
     }
 
     fn describe(&self) -> String {

@@ -134,6 +134,18 @@ pub async fn read(store: &Store, mut multipart: Multipart) -> Result<Form, ApiEr
 #[derive(Debug)]
 pub struct Upload(pub Multipart);
 
+/// Reads what is left of a multipart body and drops it (within the route's body limits):
+/// for an answer decided before the body is needed (an `Idempotency-Key` seen before). A
+/// server that answers and closes while the client still sends makes a balancer streaming
+/// the body (nginx with `proxy_request_buffering off`) fail the exchange with a 502, or the
+/// client see a reset instead of the answer; read to its end, the body is no such hazard. A
+/// body that breaks off or is refused on the way ends the reading, not the answer.
+pub async fn drain(mut body: Multipart) {
+    while let Ok(Some(mut field)) = body.next_field().await {
+        while let Ok(Some(_)) = field.chunk().await {}
+    }
+}
+
 impl<S: Send + Sync> axum::extract::FromRequest<S> for Upload {
     type Rejection = ApiError;
 

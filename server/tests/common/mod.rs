@@ -155,8 +155,26 @@ pub async fn fresh_database(url: &str) -> String {
         .await
         .expect("create the test database");
     let _ = admin.close().await;
-    let base = url.rsplit_once('/').map_or(url, |(b, _)| b);
-    format!("{base}/{name}")
+    with_database(url, &name)
+}
+
+/// `url` (`postgres://user@host:port/db?sslmode=...`) naming database `name` instead, with
+/// its parameters (TLS) kept.
+pub fn with_database(url: &str, name: &str) -> String {
+    let (path, query) = url
+        .split_once('?')
+        .map_or((url, None), |(p, q)| (p, Some(q)));
+    let base = path.rsplit_once('/').map_or(path, |(b, _)| b);
+    match query {
+        Some(q) => format!("{base}/{name}?{q}"),
+        None => format!("{base}/{name}"),
+    }
+}
+
+/// The database name of a `postgres://` URL.
+pub fn database_name(url: &str) -> &str {
+    let path = url.split_once('?').map_or(url, |(p, _)| p);
+    path.rsplit('/').next().unwrap_or(path)
 }
 
 fn rand_u64() -> u64 {
@@ -197,7 +215,7 @@ impl TestApp {
         let dir = tempfile::tempdir().expect("temp dir");
         let mut config = ServeConfig::for_data_dir(dir.path().to_path_buf());
         if let Some(url) = postgres_for_tests() {
-            config.database_url = fresh_database(&url).await;
+            config.data.database_url = fresh_database(&url).await;
         }
         f(&mut config);
         let clock = ManualClock::at(T0);
