@@ -446,6 +446,25 @@ impl BoardCache {
         clock: Clock,
         build: impl FnOnce() -> F,
     ) -> Result<Rendered, E> {
+        // During an outage the last table answers at once (marked stale) instead of after
+        // the pool's wait for a connection (`--busy-timeout-ms`, 10 s), which every build in
+        // line would repeat: a database that does not answer a ping within a second is out
+        // of reach for this purpose.
+        if self.stale_candidate(key, now).is_some() && !self.database_answers().await {
+            let mut entries = self.lock();
+            if let Some(old) = entries.peek_mut(key) {
+                // Current again, so that the next requests are answered from it at once while
+                // one renewal at a time tries the database.
+                old.generation = self.generation.load(Ordering::SeqCst);
+                old.renewal_failed = true;
+                tracing::warn!(
+                    cache.key = key,
+                    cache.age_ms = now - old.built_at,
+                    "database out of reach: serving the last table built, marked stale"
+                );
+                return Ok(old.rendered.stale(now - old.built_at));
+            }
+        }
         let building = self.building.lock().await;
         let generation = self.generation.load(Ordering::SeqCst);
         if let Some(e) = self.lock().get(key)
@@ -499,6 +518,27 @@ impl BoardCache {
         };
         self.lock().put(key.to_owned(), entry);
         Ok(rendered)
+    }
+
+    /// The entry of `key` that may answer during an outage: built no longer than
+    /// [`BoardCache::stale_if_error_ms`] ago, and not made wrong since by a known change.
+    fn stale_candidate(&self, key: &str, now: i64) -> Option<i64> {
+        let changed = self.changed.load(Ordering::SeqCst);
+        let limit = self.stale_if_error_ms();
+        self.lock()
+            .peek(key)
+            .filter(|e| e.generation >= changed && now - e.built_at <= limit)
+            .map(|e| e.built_at)
+    }
+
+    /// Whether the database answers a ping within a second (true without one).
+    async fn database_answers(&self) -> bool {
+        match &self.db {
+            Some(db) => {
+                tokio::time::timeout(std::time::Duration::from_secs(1), db.ping()).await == Ok(true)
+            }
+            None => true,
+        }
     }
 
     /// [`Db::data_version`], `None` without a database.

@@ -247,8 +247,11 @@ async fn remove_member_once(state: &AppState, who: &TeamMember, username: &str) 
         ));
     }
     teams::remove_member(&mut tx, team.id, m.user_id).await?;
+    // The removed member knew the invitation code: a new one, so that removal ends the way
+    // back in (the captain's team page shows the new code to hand to the others).
+    teams::set_invite(&mut tx, team.id, &auth::random_secret("inv_")).await?;
     tx.commit().await?;
-    tracing::info!(team = %team.name, member = %username, "member removed by the captain");
+    tracing::info!(team = %team.name, member = %username, "member removed by the captain; invitation code replaced");
     Ok(())
 }
 

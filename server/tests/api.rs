@@ -1762,7 +1762,7 @@ async fn eight_concurrent_claimers_on_500_jobs_claim_each_exactly_once() {
 }
 
 #[tokio::test]
-async fn a_heartbeat_that_lands_after_the_reaper_read_the_lease_keeps_the_job() {
+async fn a_late_heartbeat_is_refused_and_a_completion_after_the_reaper_read_keeps_its_result() {
     let app = TestApp::with_config(|c| c.lease_s = 30).await;
     let ids = queued_jobs(&app, 1).await;
     let worker = app.worker();
@@ -1777,32 +1777,34 @@ async fn a_heartbeat_that_lands_after_the_reaper_read_the_lease_keeps_the_job() 
         .expect("read");
     tx.commit().await.expect("commit");
     assert_eq!(expired.len(), 1);
-    // ...then the late heartbeat lands before the reaper writes.
+    // ...a heartbeat now is refused: the lease has ended, even before another claim...
     assert!(
-        slamboard_server::db::jobs::heartbeat(&app.state.db, &claim, now, 30_000)
+        !slamboard_server::db::jobs::heartbeat(&app.state.db, &claim, now, 30_000)
             .await
             .expect("heartbeat"),
-        "the lease is still this worker's"
+        "a lease that has ended is not renewed"
     );
+    // ...but the outcome it finished lands before the reaper writes, and is kept: the
+    // reaper's write is conditional on the claim it read.
+    let outcome = Outcome::Failed("stopped by the test".into());
+    worker
+        .complete(&claim, &outcome)
+        .await
+        .expect("the holder completes");
     let mut tx = app.state.db.begin_queue().await.expect("begin");
     let requeued = slamboard_server::db::lifecycle::requeue_expired(&mut tx, &expired[0], now)
         .await
         .expect("reap");
     tx.commit().await.expect("commit");
-    assert!(!requeued, "a renewed lease is not reaped");
+    assert!(!requeued, "a finished job is not reaped");
     assert_eq!(
         app.text(&format!(
             "SELECT state FROM jobs WHERE submission_id = '{}'",
             ids[0]
         ))
         .await,
-        "running"
+        "failed"
     );
-    let outcome = Outcome::Failed("stopped by the test".into());
-    worker
-        .complete(&claim, &outcome)
-        .await
-        .expect("the holder completes");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -2512,6 +2514,103 @@ fn sha256_of(name: &str) -> String {
     ))
 }
 
+/// A worker token is trusted to score, not to invent: results that cannot be (a negative or
+/// infinite ATE, R_p outside the track's range, a sequence the job lacks, a report that is not
+/// one) are refused with 422, never stored or ranked, and the job fails with the reason for
+/// organisers.
+#[tokio::test]
+async fn impossible_results_from_a_worker_are_refused_and_fail_the_job_with_the_reason() {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let token = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            json!({"name": "rogue"}),
+        )
+        .await
+        .json()["token"]
+        .as_str()
+        .expect("token")
+        .to_owned();
+    let good_report = {
+        let p = Params::default();
+        let gt = parse_path(
+            &data("freiburg1_xyz-groundtruth.txt"),
+            Format::Auto,
+            p.max_poses,
+        )
+        .expect("gt");
+        let est = parse_path(&data(FR1_EST), Format::Auto, p.max_poses).expect("est");
+        let report = evaluate(&gt.trajectory, &est.trajectory, &p).expect("scores");
+        serde_json::to_string(&report).expect("json")
+    };
+    let result = |ate: f64, r_p: Option<f64>, sequence_id: Option<i64>, report: Option<&str>| {
+        json!({"scored": [{"sequence_id": sequence_id, "status": "done", "error": null, "error_detail": null,
+            "ate": ate, "r_p": r_p, "r_r": r_p, "report": report}]})
+    };
+    let cases = [
+        ("ATE", result(-1000.0, Some(0.5), None, Some(&good_report))),
+        ("R_p", result(0.01, Some(7.5), None, Some(&good_report))),
+        (
+            "not one of this job's files",
+            result(0.01, Some(0.5), Some(999_999), Some(&good_report)),
+        ),
+        (
+            "not an evaluation report",
+            result(0.01, Some(0.5), None, Some("{\"ate\": 1}")),
+        ),
+    ];
+    for (i, (what, outcome)) in cases.into_iter().enumerate() {
+        let id = app
+            .submit(
+                &a,
+                &track,
+                &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+                &format!("m{i}"),
+            )
+            .await
+            .id();
+        let job = app
+            .json("POST", "/api/v1/worker/claim", Some(&token), json!({}))
+            .await
+            .json()["job"]
+            .clone();
+        assert_eq!(job["submission_id"], id.as_str(), "{job}");
+        let mut outcome = outcome;
+        if outcome["scored"][0]["sequence_id"].is_null() {
+            outcome["scored"][0]["sequence_id"] = job["job"]["files"][0]["sequence_id"].clone();
+        }
+        let completion = json!({"submission_id": job["submission_id"], "lease_token": job["lease_token"], "outcome": outcome});
+        let r = app
+            .json("POST", "/api/v1/worker/complete", Some(&token), completion)
+            .await;
+        assert_eq!(
+            r.status,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{what}: {}",
+            r.text()
+        );
+        assert!(r.text().contains(what), "{what}: {}", r.text());
+        let seen = app.submission(&id, &org).await;
+        assert_eq!(seen["status"], "failed", "{what}: {seen}");
+        assert!(
+            seen["error"]
+                .as_str()
+                .is_some_and(|e| e.contains("rogue") && e.contains(what)),
+            "{seen}"
+        );
+        let board = app
+            .get(&format!("/api/v1/tracks/{track}/leaderboard"), None)
+            .await
+            .json();
+        assert_eq!(board["rows"], json!([]), "nothing ranked: {board}");
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_worker_api_serves_only_the_held_job_s_files_and_refuses_stale_completions() {
     let app = TestApp::with_config(|c| c.in_process_worker = false).await;
@@ -2639,18 +2738,19 @@ async fn the_worker_api_serves_only_the_held_job_s_files_and_refuses_stale_compl
             .status,
         StatusCode::CONFLICT
     );
-    // Results for a sequence the job does not have are refused.
-    let mut bogus = lease(&c1);
-    bogus["outcome"] = json!({"scored": [{"sequence_id": 999_999, "status": "done", "error": null, "error_detail": null, "ate": 1.0, "r_p": null, "r_r": null, "report": null}]});
-    assert_eq!(
-        app.json("POST", "/api/v1/worker/complete", Some(&w1), bogus)
-            .await
-            .status,
-        StatusCode::UNPROCESSABLE_ENTITY
-    );
 
-    // W1 goes quiet past its lease: W2's next claim takes the job over (attempt 2).
+    // W1 goes quiet past its lease: W2's next claim takes the job over (attempt 2). Before
+    // that claim, W1's lease has ended all the same: its heartbeat is refused.
     app.clock.advance(31_000);
+    let ended = app
+        .json("POST", "/api/v1/worker/heartbeat", Some(&w1), lease(&c1))
+        .await;
+    assert_eq!(
+        ended.status,
+        StatusCode::CONFLICT,
+        "a lease that has ended is ended: {}",
+        ended.text()
+    );
     let mut done_b = lease(&c2);
     done_b["outcome"] = json!({"failed": "remote says no"});
     let r = app

@@ -579,6 +579,9 @@ mod scaleout {
 
     const KEY: &str = "testing";
 
+    /// One scale-out test at a time: one of them stops the shared PostgreSQL for a while.
+    static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
     struct Moto {
         _proc: Proc,
         url: String,
@@ -756,6 +759,7 @@ mod scaleout {
         ) else {
             return;
         };
+        let _alone = ONE_AT_A_TIME.lock().await;
         let http = reqwest::Client::new();
         let moto_port = free_port();
         let moto = start_moto(&moto_bin, moto_port, &http).await;
@@ -1178,6 +1182,22 @@ mod scaleout {
         // PostgreSQL stopped: writes and readiness are 503 with Retry-After, liveness answers
         // at once, the leaderboards built before are served marked stale, and the replicas
         // recover by themselves once it is back.
+        // (Once the queue is empty: a result stored after the table was built would make it
+        // wrong, and then it is not served, stale or not.)
+        let started = Instant::now();
+        while scalar(
+            &pool,
+            "SELECT COUNT(*) FROM jobs WHERE state IN ('queued', 'running')",
+        )
+        .await
+            > 0
+        {
+            assert!(
+                started.elapsed() < Duration::from_secs(60),
+                "the queue did not drain"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
         board(&http, &b).await;
         let page = |base: &String| http.get(format!("{base}/tracks/t")).send();
         assert_eq!(page(&b).await.expect("send").status(), 200);
@@ -1209,36 +1229,57 @@ mod scaleout {
             "/readyz took {:?}",
             asked.elapsed()
         );
-        let stale = http
-            .get(format!("{b}/api/v1/tracks/t/leaderboard"))
-            .send()
-            .await
-            .expect("send");
-        assert_eq!(
-            stale.status(),
-            200,
-            "the cached table is served during the outage"
-        );
-        assert!(
-            stale
-                .headers()
+        // Until the replica has met the outage its table is simply still fresh; from then on
+        // it is served marked stale (within a few seconds), never refused.
+        let asked = Instant::now();
+        let stale = loop {
+            let r = http
+                .get(format!("{b}/api/v1/tracks/t/leaderboard"))
+                .send()
+                .await
+                .expect("send");
+            assert_eq!(
+                r.status(),
+                200,
+                "the cached table is served during the outage"
+            );
+            if r.headers()
                 .get("warning")
-                .is_some_and(|w| w.to_str().is_ok_and(|w| w.starts_with("110"))),
-            "marked stale: {:?}",
-            stale.headers()
-        );
+                .is_some_and(|w| w.to_str().is_ok_and(|w| w.starts_with("110")))
+            {
+                break r;
+            }
+            assert!(
+                asked.elapsed() < Duration::from_secs(15),
+                "never marked stale: {:?}",
+                r.headers()
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        };
+        eprintln!("marked stale after {:?}", asked.elapsed());
         assert!(
             stale.json::<Value>().await.expect("JSON")["rows"]
                 .as_array()
                 .is_some_and(|r| !r.is_empty())
         );
-        let stale_page = page(&b).await.expect("send");
-        assert_eq!(stale_page.status(), 200);
-        let html = stale_page.text().await.expect("text");
-        assert!(
-            html.contains("id=\"stale\"") && html.contains("may be out of date"),
-            "the page says it may be out of date"
-        );
+        let asked = Instant::now();
+        loop {
+            let stale_page = page(&b).await.expect("send");
+            assert_eq!(
+                stale_page.status(),
+                200,
+                "the cached page is served during the outage"
+            );
+            let html = stale_page.text().await.expect("text");
+            if html.contains("id=\"stale\"") && html.contains("may be out of date") {
+                break;
+            }
+            assert!(
+                asked.elapsed() < Duration::from_secs(15),
+                "the page never says it may be out of date"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
         pg_ctl("start");
         wait_healthy(&http, &a).await;
         wait_healthy(&http, &b).await;
@@ -1447,6 +1488,7 @@ mod scaleout {
         ) else {
             return;
         };
+        let _alone = ONE_AT_A_TIME.lock().await;
         let http = reqwest::Client::new();
         let moto = start_moto(&moto_bin, free_port(), &http).await;
         let db = common::fresh_database(&pg_server).await;

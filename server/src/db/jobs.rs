@@ -7,17 +7,22 @@ use crate::db::Ex;
 use crate::db::lifecycle::Claim;
 use crate::domain::JobState;
 
-/// Extends a lease; false when the claim is no longer current (expired and re-claimed).
+/// Extends a lease; false when the claim is no longer current: its lease has ended (whether or
+/// not the job was claimed again since) or another claim holds it.
 pub async fn heartbeat(
     ex: impl Into<Ex<'_>>,
     c: &Claim,
     now: i64,
     lease_ms: i64,
 ) -> Result<bool, sqlx::Error> {
-    let r = dual!(ex, sqlx::query("UPDATE jobs SET lease_expires_at = $1 WHERE submission_id = $2 AND lease_token = $3 AND state = 'running'")
+    // A lease that has ended is ended, even while no other worker has claimed the job yet:
+    // renewing it then would let a worker that was cut off for longer than its lease carry on
+    // as if nothing happened.
+    let r = dual!(ex, sqlx::query("UPDATE jobs SET lease_expires_at = $1 WHERE submission_id = $2 AND lease_token = $3 AND state = 'running' AND lease_expires_at > $4")
         .bind(now + lease_ms)
         .bind(&c.submission_id)
-        .bind(c.lease_token), execute)?;
+        .bind(c.lease_token)
+        .bind(now), execute)?;
     Ok(r == 1)
 }
 

@@ -115,27 +115,44 @@ pub async fn release(
     Ok(Json(LeaseAnswer { ok }))
 }
 
-/// Refuses results that do not fit the job: one per file at most, for the job's sequences,
-/// scores present and finite exactly when done.
-fn check_outcome(files: &[FileRow], outcome: &Outcome) -> ApiResult<()> {
+/// Refuses results that cannot be this job's: one per file at most, for the job's sequences;
+/// a done result with a finite, non-negative ATE, R_p and R_r (when given) finite within
+/// `[0, robustness_max]`, and a report that parses as the evaluator's. The message says what
+/// is wrong without repeating the numbers.
+fn check_outcome(files: &[FileRow], outcome: &Outcome, robustness_max: f64) -> Result<(), String> {
     let Outcome::Scored(results) = outcome else {
         return Ok(());
     };
     let mut seen = std::collections::HashSet::new();
     for r in results {
-        if !files.iter().any(|f| f.sequence_id == r.sequence_id) || !seen.insert(r.sequence_id) {
-            return Err(ApiError::Unprocessable(format!(
-                "result for sequence {} is not one of this job's files, or repeated",
-                r.sequence_id
-            )));
+        let id = r.sequence_id;
+        if !files.iter().any(|f| f.sequence_id == id) || !seen.insert(id) {
+            return Err(format!(
+                "result for sequence {id} is not one of this job's files, or repeated"
+            ));
         }
         let done = r.status == crate::domain::ResultStatus::Done;
-        let finite = |v: Option<f64>| v.is_some_and(f64::is_finite);
-        if done && !finite(r.ate) {
-            return Err(ApiError::Unprocessable(format!(
-                "a done result needs a finite ate (sequence {})",
-                r.sequence_id
-            )));
+        if done && !r.ate.is_some_and(|a| a.is_finite() && a >= 0.0) {
+            return Err(format!(
+                "a done result needs an ATE that is a finite number of metres, 0 or more (sequence {id})"
+            ));
+        }
+        for (name, v) in [("R_p", r.r_p), ("R_r", r.r_r)] {
+            if v.is_some_and(|v| !(v.is_finite() && (0.0..=robustness_max).contains(&v))) {
+                return Err(format!(
+                    "{name} must lie in [0, {robustness_max:.4}], the track's robustness range (sequence {id})"
+                ));
+            }
+        }
+        if let Some(report) = &r.report
+            && serde_json::from_str::<slamboard_evaluator::Report>(report).is_err()
+        {
+            return Err(format!(
+                "the report of sequence {id} is not an evaluation report"
+            ));
+        }
+        if done && r.report.is_none() {
+            return Err(format!("a done result needs its report (sequence {id})"));
         }
     }
     Ok(())
@@ -158,11 +175,33 @@ pub async fn complete(
     }
     let claim = current(&r, job_state.as_deref())?;
     let files = submissions::files(&state.db, &claim.submission_id).await?;
-    check_outcome(&files, &c.outcome)?;
+    let max = robustness_max(&state, &claim.submission_id).await?;
     let w = worker(&state, &caller);
+    if let Err(why) = check_outcome(&files, &c.outcome, max) {
+        // Results that cannot be are never stored or ranked: the job fails, with the reason
+        // for organisers (an organiser's retry queues it again for another worker).
+        tracing::warn!(submission.id = %c.submission_id, worker = %caller.name, reason = %why, "a remote worker's results were refused");
+        let failed = Outcome::Failed(format!(
+            "the results of worker '{}' were refused: {why}",
+            caller.name
+        ));
+        w.complete(&claim, &failed).await?;
+        return Err(ApiError::Unprocessable(why));
+    }
     w.complete(&claim, &c.outcome).await?;
     tracing::info!(submission.id = %c.submission_id, worker = %caller.name, "job completed by a remote worker");
     Ok(Json(LeaseAnswer { ok: true }))
+}
+
+/// The largest R_p / R_r of the submission's track (its robustness mode's).
+async fn robustness_max(state: &AppState, submission_id: &str) -> ApiResult<f64> {
+    let sub = submissions::by_id(&state.db, submission_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("submission"))?;
+    let track = crate::db::tracks::by_id(&state.db, sub.track_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("track"))?;
+    Ok(track.robustness_mode.max_score())
 }
 
 /// `GET /api/v1/worker/files/{sha256}`: a file of the job this token holds now, streamed;

@@ -72,6 +72,16 @@ async fn a_captain_manages_the_team_and_a_removed_member_loses_it_at_once() {
         app.get("/api/v1/team", Some(&mate)).await.status,
         StatusCode::FORBIDDEN
     );
+    // The code the removed member knew no longer lets them back in (it was replaced).
+    assert_eq!(
+        join(&mate, &code).await.status,
+        StatusCode::FORBIDDEN,
+        "a removed member cannot rejoin with the old code"
+    );
+    let code = removed.json()["invite"]
+        .as_str()
+        .expect("the new code")
+        .to_owned();
     let upload = crate::common::Multipart::default().file(
         "file",
         "fr1.txt",
