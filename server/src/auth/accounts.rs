@@ -6,7 +6,7 @@ use serde::Deserialize;
 
 use crate::auth::{self, TOKEN_PREFIX};
 use crate::config::Registration;
-use crate::db::{sessions, teams, tokens, users};
+use crate::db::{Tx, sessions, teams, tokens, users};
 use crate::error::{ApiError, ApiResult};
 use crate::names;
 use crate::ratelimit;
@@ -271,40 +271,60 @@ pub async fn change_password(
     client: &str,
 ) -> ApiResult<Ended> {
     auth::check_password(&change.new_password, &[&user.username])?;
-    state.limiter.check(ratelimit::LOGIN_CLIENT, client).await?;
-    state
-        .limiter
-        .check(ratelimit::LOGIN, &format!("{client}:{}", user.username))
-        .await?;
-    let ok = auth::verify_password(
-        &state.hashing,
-        change.current_password,
-        Some(user.password_hash.clone()),
-    )
-    .await?;
-    if !ok {
-        return Err(ApiError::Unauthorized(
-            "the current password is wrong".into(),
-        ));
-    }
+    check_current_password(state, user, change.current_password, client).await?;
     let hash = auth::hash_password(&state.hashing, change.new_password).await?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
     users::set_password(&mut tx, user.id, &hash).await?;
     crate::db::links::end_all(&mut tx, user.id, crate::auth::email::RESET, now).await?;
-    let ended = match keep {
-        Keep::Session(s) => Ended {
-            sessions_ended: sessions::delete_all_but(&mut tx, user.id, s).await?,
-            tokens_revoked: tokens::revoke_all(&mut tx, user.id, now).await?,
-        },
-        Keep::Token(t) => Ended {
-            sessions_ended: sessions::delete_all(&mut tx, user.id).await?,
-            tokens_revoked: tokens::revoke_all_but(&mut tx, user.id, t, now).await?,
-        },
-    };
+    let ended = end_others(&mut tx, user.id, keep, now).await?;
     tx.commit().await?;
     tracing::info!(user.id = user.id, "password changed; other sessions ended");
     Ok(ended)
+}
+
+/// Checks the caller's current password (for a change of password or address), under the
+/// login limits of the client and of the account, so that a stolen session cannot guess it.
+///
+/// # Errors
+/// 401 when it is wrong, 429 over the limits.
+pub async fn check_current_password(
+    state: &AppState,
+    user: &users::UserRow,
+    password: String,
+    client: &str,
+) -> ApiResult<()> {
+    state.limiter.check(ratelimit::LOGIN_CLIENT, client).await?;
+    state
+        .limiter
+        .check(ratelimit::LOGIN, &format!("{client}:{}", user.username))
+        .await?;
+    let ok =
+        auth::verify_password(&state.hashing, password, Some(user.password_hash.clone())).await?;
+    if ok {
+        Ok(())
+    } else {
+        Err(ApiError::Unauthorized(
+            "the current password is wrong".into(),
+        ))
+    }
+}
+
+/// Ends every other web session and API token of `user_id`: all but the one `keep` names.
+///
+/// # Errors
+/// Database errors.
+pub async fn end_others(tx: &mut Tx, user_id: i64, keep: Keep<'_>, now: i64) -> ApiResult<Ended> {
+    Ok(match keep {
+        Keep::Session(s) => Ended {
+            sessions_ended: sessions::delete_all_but(&mut *tx, user_id, s).await?,
+            tokens_revoked: tokens::revoke_all(&mut *tx, user_id, now).await?,
+        },
+        Keep::Token(t) => Ended {
+            sessions_ended: sessions::delete_all(&mut *tx, user_id).await?,
+            tokens_revoked: tokens::revoke_all_but(&mut *tx, user_id, t, now).await?,
+        },
+    })
 }
 
 /// Ends every session and revokes every API token of `user`, the caller's own too.

@@ -160,11 +160,10 @@ pub async fn verify(state: &AppState, secret: &str) -> ApiResult<String> {
     let mut tx = state.db.begin_write().await?;
     let link = take_link(&mut tx, secret, VERIFY, now).await?;
     let email = link.email.unwrap_or_default();
-    if !users::verify_email(&mut tx, link.user_id, &email, now).await? {
-        return Err(ApiError::Conflict(
-            "the account's address has changed since this link was sent".into(),
-        ));
-    }
+    // The link carries the address it confirms: the registration's, or a change that waits
+    // for this confirmation (the account keeps its old address until then).
+    ensure_unused(&mut tx, &email, link.user_id).await?;
+    users::confirm_email(&mut tx, link.user_id, &email, now).await?;
     tx.commit().await?;
     Ok(email)
 }
@@ -308,8 +307,9 @@ pub async fn organiser_link(
         .await?
         .filter(|u| u.deleted_at.is_none())
         .ok_or_else(|| ApiError::not_found("user"))?;
+    let pending = links::pending_email(&state.db, user.id, state.now()).await?;
     let email = match purpose {
-        VERIFY => Some(user.email.clone().ok_or_else(|| {
+        VERIFY => Some(pending.or_else(|| user.email.clone()).ok_or_else(|| {
             ApiError::Unprocessable(format!("{} has no e-mail address to verify", user.username))
         })?),
         RESET => None,
@@ -360,6 +360,9 @@ pub struct Account {
     pub email: Option<String>,
     /// Mail goes only to a verified address.
     pub email_verified: bool,
+    /// A new address asked for and not confirmed yet: the account keeps `email` until its
+    /// link is opened (24 h).
+    pub pending_email: Option<String>,
     pub team: Option<String>,
     /// The caller is their team's captain.
     pub captain: bool,
@@ -378,6 +381,14 @@ pub async fn account(state: &AppState, user: &UserRow) -> ApiResult<Account> {
         username: user.username.clone(),
         email: user.email.clone(),
         email_verified: user.verified_email().is_some(),
+        pending_email: links::pending_email(&state.db, user.id, state.now())
+            .await?
+            .filter(|p| {
+                !user
+                    .email
+                    .as_deref()
+                    .is_some_and(|e| e.eq_ignore_ascii_case(p))
+            }),
         captain: team.as_ref().is_some_and(|t| t.captain_id == Some(user.id)),
         team: team.map(|t| t.name),
         notifications: Notifications {
@@ -393,31 +404,57 @@ pub async fn account(state: &AppState, user: &UserRow) -> ApiResult<Account> {
 #[derive(Debug, Default, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AccountPatch {
-    /// A new address (verified again; `""` removes it).
+    /// A new address (it replaces the current one once confirmed by the link mailed to it;
+    /// `""` removes the address at once). Needs `current_password`.
     pub email: Option<String>,
     pub notifications: Option<Notifications>,
+    /// The account's password, asked for a change of address.
+    pub current_password: Option<String>,
 }
 
-/// Changes the caller's address (a verification mail goes to the new one) or notification
-/// choices.
+/// Changes the caller's address or notification choices.
+///
+/// A change of address asks for the current password (under the login limits), so a stolen
+/// session or token cannot move the account to an address its thief reads and then reset
+/// the password. The new address does not replace the old one at once: a link is mailed to
+/// it, and the account's address changes when the link is opened (`pending_email` until
+/// then). The old confirmed address is told, and every other session and token of the
+/// account ends. An address that another account uses gets the same answer as a free one
+/// (no 409 tells who is registered): the mail to it says that it is in use and nothing
+/// changed, and its link could never be opened. `""` removes the address at once.
 ///
 /// # Errors
-/// 422 for a bad address, 409 for one another account uses.
+/// 422 for a bad address or a change without `current_password`, 401 for a wrong one, 429
+/// over the limits.
 pub async fn update_account(
     state: &AppState,
     user: &UserRow,
     patch: AccountPatch,
+    keep: crate::auth::accounts::Keep<'_>,
+    client: &str,
 ) -> ApiResult<Account> {
     let email = match patch.email.as_deref().map(str::trim) {
         Some("") => Some(None),
         Some(e) => Some(Some(check_email(e)?)),
         None => None,
     };
-    let changes = email.as_ref().is_some_and(|e| {
-        !e.as_deref()
-            .zip(user.email.as_deref())
-            .is_some_and(|(a, b)| a.eq_ignore_ascii_case(b))
-    });
+    let current = user.email.as_deref();
+    let changes = email
+        .as_ref()
+        .is_some_and(|e| match (e.as_deref(), current) {
+            (Some(a), Some(b)) => !a.eq_ignore_ascii_case(b),
+            (None, None) => false,
+            _ => true,
+        });
+    if changes {
+        let Some(password) = patch.current_password.filter(|p| !p.is_empty()) else {
+            return Err(ApiError::Unprocessable(
+                "give the account's current password (current_password) to change its address"
+                    .into(),
+            ));
+        };
+        crate::auth::accounts::check_current_password(state, user, password, client).await?;
+    }
     if changes && email.as_ref().is_some_and(Option::is_some) {
         // Each change mails a link: not a way to mail strangers at will.
         state
@@ -425,16 +462,32 @@ pub async fn update_account(
             .check(ratelimit::EMAIL_CHANGE, &format!("user:{}", user.id))
             .await?;
     }
+    let now = state.now();
     let mut tx = state.db.begin_write().await?;
     if let Some(email) = email.as_ref().filter(|_| changes) {
-        if let Some(e) = email.as_deref() {
-            ensure_unused(&mut tx, e, user.id).await?;
+        links::end_all(&mut tx, user.id, VERIFY, now).await?;
+        match email.as_deref() {
+            Some(new) => ask_for_address(state, &mut tx, user, new).await?,
+            None => users::set_email(&mut tx, user.id, None, None).await?,
         }
-        users::set_email(&mut tx, user.id, email.as_deref(), None).await?;
-        links::end_all(&mut tx, user.id, VERIFY, state.now()).await?;
-        if let Some(e) = email.as_deref() {
-            send_verification(state, &mut tx, user.id, &user.username, e).await?;
+        if let Some(old) = user.verified_email() {
+            let name = crate::challenge::name(&state.db).await?;
+            let what = email.as_deref().map_or_else(
+                || "the address of your account was removed".to_owned(),
+                |new| format!("a change of your account's address to {new} was asked for (it takes effect once confirmed from that address)"),
+            );
+            let m = Mail {
+                to: old.to_owned(),
+                subject: format!("{name}: your account's address"),
+                body: format!(
+                    "Hello {},\n\n{what}. Every other session and API token of the account was ended.\n\nIf this was not you, reset your password now and tell the organisers.\n",
+                    user.username
+                ),
+                unsubscribe: None,
+            };
+            mail_queue::queue(state, &mut tx, &m).await?;
         }
+        crate::auth::accounts::end_others(&mut tx, user.id, keep, now).await?;
     }
     if let Some(n) = patch.notifications {
         let key = random_secret("");
@@ -452,6 +505,37 @@ pub async fn update_account(
         .await?
         .ok_or_else(|| ApiError::not_found("user"))?;
     account(state, &fresh).await
+}
+
+/// Records `new` as the address `user` asked for (a link that confirms it) and mails it: the
+/// link, or, when another account uses the address, a notice that nothing changed (the link
+/// is then never sent, and opening it would be refused anyway).
+async fn ask_for_address(
+    state: &AppState,
+    tx: &mut Tx,
+    user: &UserRow,
+    new: &str,
+) -> ApiResult<()> {
+    if ensure_unused(tx, new, user.id).await.is_ok() {
+        // Stored even with mail off: organisers then hand out its link from /admin/people.
+        if state.mailer.is_none() {
+            new_link(tx, user.id, VERIFY, Some(new), state.now()).await?;
+            return Ok(());
+        }
+        return send_verification(state, tx, user.id, &user.username, new).await;
+    }
+    new_link(tx, user.id, VERIFY, Some(new), state.now()).await?;
+    let name = crate::challenge::name(&state.db).await?;
+    let m = Mail {
+        to: new.to_owned(),
+        subject: format!("{name}: this address already has an account"),
+        body: format!(
+            "Hello,\n\nsomeone asked to use this address for an account on {name}, but an account there uses it already, so nothing changed. If that account is yours, sign in to it (or reset its password from the sign-in page). If you did not ask, ignore this mail.\n"
+        ),
+        unsubscribe: None,
+    };
+    mail_queue::queue(state, &mut *tx, &m).await?;
+    Ok(())
 }
 
 /// Refuses an address that another account uses.

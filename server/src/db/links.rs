@@ -33,6 +33,19 @@ pub async fn insert(
     Ok(())
 }
 
+/// The address of `user_id`'s newest verification link that is neither used nor expired: an
+/// address asked for and not confirmed yet (or the registration's).
+pub async fn pending_email(
+    ex: impl Into<Ex<'_>>,
+    user_id: i64,
+    now: i64,
+) -> Result<Option<String>, sqlx::Error> {
+    let found: Option<Option<String>> = dual!(ex, sqlx::query_scalar("SELECT email FROM account_links WHERE user_id = $1 AND purpose = 'verify' AND used_at IS NULL AND expires_at > $2 ORDER BY created_at DESC LIMIT 1")
+        .bind(user_id)
+        .bind(now), fetch_optional)?;
+    Ok(found.flatten())
+}
+
 /// The link with this hash, used or not.
 pub async fn get(ex: impl Into<Ex<'_>>, token_hash: &str) -> Result<Option<LinkRow>, sqlx::Error> {
     dual!(ex, sqlx::query_as("SELECT user_id, purpose, email, expires_at, used_at FROM account_links WHERE token_hash = $1")

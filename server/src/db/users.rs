@@ -273,24 +273,23 @@ pub async fn set_email(
     Ok(())
 }
 
-/// Marks the address verified, if it still is `email`; false when it changed since.
-pub async fn verify_email(
+/// Makes `email` the account's address, confirmed at `now` (the address of a verification
+/// link just opened).
+pub async fn confirm_email(
     ex: impl Into<Ex<'_>>,
     id: i64,
     email: &str,
     now: i64,
-) -> Result<bool, sqlx::Error> {
-    let n = dual!(
+) -> Result<(), sqlx::Error> {
+    dual!(
         ex,
-        sqlx::query(
-            "UPDATE users SET email_verified_at = $1 WHERE id = $2 AND lower(email) = lower($3)"
-        )
-        .bind(now)
-        .bind(id)
-        .bind(email),
+        sqlx::query("UPDATE users SET email = $3, email_verified_at = $1 WHERE id = $2")
+            .bind(now)
+            .bind(id)
+            .bind(email),
         execute
     )?;
-    Ok(n > 0)
+    Ok(())
 }
 
 /// The notification choices of a user, and the key of their unsubscribe links.

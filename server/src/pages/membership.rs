@@ -283,22 +283,34 @@ pub async fn unsubscribe(
 pub async fn update_account(
     State(state): State<AppState>,
     user: PageUser,
+    crate::auth::ClientAddr(client): crate::auth::ClientAddr,
     Form(f): Form<Fields>,
 ) -> PageResult {
     let u = user.require()?;
+    let session = user
+        .session
+        .clone()
+        .ok_or_else(|| crate::error::ApiError::Unauthorized("sign in first".into()))?;
     let new_email = field(&f, "email");
     let changed = !new_email.eq_ignore_ascii_case(u.email.as_deref().unwrap_or_default());
     let patch = AccountPatch {
-        email: Some(new_email.clone()),
+        // The address only when it changes: saving the notifications asks no password.
+        email: changed.then(|| new_email.clone()),
         notifications: Some(Notifications {
             results: f.contains_key("notify_results"),
             deadlines: f.contains_key("notify_deadlines"),
             announcements: f.contains_key("notify_announcements"),
         }),
+        current_password: f.get("current_password").cloned(),
     };
-    email::update_account(&state, u, patch).await?;
+    let keep = crate::auth::accounts::Keep::Session(&session);
+    email::update_account(&state, u, patch, keep, &client).await?;
     let notice = if changed && !new_email.is_empty() && state.mailer.is_some() {
-        format!("Saved. A confirmation link was mailed to {new_email}.")
+        format!(
+            "Saved. A confirmation link was mailed to {new_email}; the address changes when it is opened. Your other sessions were ended."
+        )
+    } else if changed {
+        "Saved. Your other sessions were ended.".to_owned()
     } else {
         "Saved.".to_owned()
     };

@@ -124,13 +124,18 @@ pub async fn account(State(state): State<AppState>, who: CurrentUser) -> ApiResu
     Ok(Json(email::account(&state, &who.user).await?))
 }
 
-/// `PATCH /api/v1/account`: a new address (verified again by mail) or notification choices.
+/// `PATCH /api/v1/account`: a new address (with `current_password`; it takes effect once
+/// confirmed by mail) or notification choices.
 pub async fn update_account(
     State(state): State<AppState>,
     who: CurrentUser,
+    ClientAddr(client): ClientAddr,
     JsonBody(patch): JsonBody<AccountPatch>,
 ) -> ApiResult<Json<Account>> {
-    Ok(Json(email::update_account(&state, &who.user, patch).await?))
+    let keep = crate::auth::accounts::Keep::Token(&who.token_hash);
+    Ok(Json(
+        email::update_account(&state, &who.user, patch, keep, &client).await?,
+    ))
 }
 
 /// What an account deletion did.

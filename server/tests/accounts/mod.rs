@@ -209,18 +209,53 @@ async fn an_address_is_confirmed_by_its_mailed_link_once_and_a_changed_one_again
     assert_eq!(account["email_verified"], true);
     let again = app.get(&link, None).await;
     assert_eq!(again.status, StatusCode::GONE, "a link works once");
-    // A new address is unconfirmed until its own link is opened; that link lasts 24 h.
-    let r = app
-        .json(
-            "PATCH",
-            "/api/v1/account",
-            Some(&t),
-            json!({"email": "vera@lab.example.org"}),
-        )
-        .await;
+    // A new address asks for the current password: a stolen session or token alone cannot
+    // move the account to its thief's address (and then reset the password).
+    let patch = |token: &str, body: serde_json::Value| {
+        let (app, token) = (&app, token.to_owned());
+        async move {
+            app.json("PATCH", "/api/v1/account", Some(&token), body)
+                .await
+        }
+    };
+    let r = patch(&t, json!({"email": "vera@lab.example.org"})).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(r.text().contains("current_password"), "{}", r.text());
+    let r = patch(
+        &t,
+        json!({"email": "vera@lab.example.org", "current_password": "wrong-password"}),
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::UNAUTHORIZED, "{}", r.text());
+    // With it, the new address waits for its own link (24 h); the account keeps the old
+    // confirmed one meanwhile, the old one is told, and every other session and token ends.
+    let elsewhere = app.token("vera", "a-long-password").await;
+    let r = patch(
+        &t,
+        json!({"email": "vera@lab.example.org", "current_password": "a-long-password"}),
+    )
+    .await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text());
-    assert_eq!(r.json()["email_verified"], false);
+    let changed = r.json();
+    assert_eq!(changed["email"], "vera@example.org", "{changed}");
+    assert_eq!(changed["email_verified"], true);
+    assert_eq!(changed["pending_email"], "vera@lab.example.org");
+    assert_eq!(
+        app.get("/api/v1/account", Some(&elsewhere)).await.status,
+        StatusCode::UNAUTHORIZED,
+        "the other token ended"
+    );
+    assert_eq!(
+        app.get("/api/v1/account", Some(&t)).await.status,
+        StatusCode::OK
+    );
     app.send_mail().await;
+    let told = the_mail("vera@example.org", "your account's address");
+    assert!(
+        told.body.contains("vera@lab.example.org") && told.body.contains("reset your password"),
+        "{}",
+        told.body
+    );
     let link = the_mail("vera@lab.example.org", "confirm")
         .link("/verify/")
         .expect("a link");
@@ -229,19 +264,47 @@ async fn an_address_is_confirmed_by_its_mailed_link_once_and_a_changed_one_again
     assert_eq!(late.status, StatusCode::GONE);
     assert!(late.text().contains("expired"), "{}", late.text());
     let account = app.get("/api/v1/account", Some(&t)).await.json();
-    assert_eq!(account["email_verified"], false);
-    // Addresses are one per account whatever their case, and checked.
+    assert_eq!(
+        account["email"], "vera@example.org",
+        "the change lapsed: {account}"
+    );
+    assert_eq!(account["email_verified"], true);
+    assert_eq!(account["pending_email"], serde_json::Value::Null);
+    // Addresses are one per account whatever their case; an address another account uses
+    // gets the same answer as a free one (nothing tells who is registered), and the mail to
+    // it says that nothing changed.
     app.register("walt", json!({"email": "walt@example.org"}))
         .await;
-    let taken = app
-        .json(
-            "PATCH",
-            "/api/v1/account",
-            Some(&t),
-            json!({"email": "WALT@example.org"}),
-        )
-        .await;
-    assert_eq!(taken.status, StatusCode::CONFLICT, "{}", taken.text());
+    app.send_mail().await;
+    let free = patch(
+        &t,
+        json!({"email": "vera@free.example.org", "current_password": "a-long-password"}),
+    )
+    .await;
+    let taken = patch(
+        &t,
+        json!({"email": "WALT@example.org", "current_password": "a-long-password"}),
+    )
+    .await;
+    assert_eq!(taken.status, free.status, "{}", taken.text());
+    let (mut free, mut taken) = (free.json(), taken.json());
+    assert_eq!(free["pending_email"], "vera@free.example.org");
+    assert_eq!(taken["pending_email"], "WALT@example.org");
+    free["pending_email"] = serde_json::Value::Null;
+    taken["pending_email"] = serde_json::Value::Null;
+    assert_eq!(free, taken, "the same answer for a taken address");
+    app.send_mail().await;
+    let notice = the_mail("walt@example.org", "already has an account");
+    assert!(
+        notice.link("/verify/").is_none(),
+        "no link to the taken address"
+    );
+    assert!(notice.body.contains("nothing changed"), "{}", notice.body);
+    assert_eq!(
+        app.get("/api/v1/account", Some(&t)).await.json()["email"],
+        "vera@example.org",
+        "the taken address never becomes this account's"
+    );
     let bad = app
         .json(
             "PATCH",
@@ -576,7 +639,7 @@ async fn nobody_can_make_the_server_mail_an_address_at_will() {
                 "PATCH",
                 "/api/v1/account",
                 Some(&t),
-                json!({"email": format!("m{i}@example.org")}),
+                json!({"email": format!("m{i}@example.org"), "current_password": "a-long-password"}),
             )
             .await;
         assert_eq!(r.status, StatusCode::OK, "{}", r.text());
@@ -586,7 +649,7 @@ async fn nobody_can_make_the_server_mail_an_address_at_will() {
             "PATCH",
             "/api/v1/account",
             Some(&t),
-            json!({"email": "m5@example.org"}),
+            json!({"email": "m5@example.org", "current_password": "a-long-password"}),
         )
         .await;
     assert_eq!(over.status, StatusCode::TOO_MANY_REQUESTS);

@@ -520,7 +520,7 @@ async fn the_pages_set_the_account_rules_the_address_notifications_and_a_waiting
         .post_form(
             "/account",
             Some(&cookie),
-            "email=pia%40lab.example.org&notify_results=on",
+            "email=pia%40lab.example.org&current_password=a-long-password&notify_results=on",
         )
         .await;
     assert_eq!(saved.status, StatusCode::SEE_OTHER);
@@ -532,6 +532,10 @@ async fn the_pages_set_the_account_rules_the_address_notifications_and_a_waiting
     assert!(team_page.contains("id=\"notify-results\" checked"));
     assert!(!team_page.contains("id=\"notify-deadlines\" checked"));
     assert!(team_page.contains("not confirmed yet"));
+    assert!(
+        team_page.contains("id=\"pending-email\"") && team_page.contains("pia@lab.example.org"),
+        "the new address waits for its link"
+    );
     app.send_mail().await;
     assert_eq!(smtp().mails_to("pia@lab.example.org").len(), 1);
     // A rename through the page waits for the organiser's approval on the people page.
