@@ -53,6 +53,7 @@ pub async fn register_user(
             "usernames starting with 'deleted-' are kept for deleted accounts".into(),
         ));
     }
+    let rules = crate::challenge::account_rules(&state.db).await?;
     let email = match req
         .email
         .as_deref()
@@ -60,10 +61,7 @@ pub async fn register_user(
         .filter(|e| !e.is_empty())
     {
         Some(e) => Some(crate::auth::email::check_email(e)?),
-        None if crate::challenge::account_rules(&state.db)
-            .await?
-            .require_email =>
-        {
+        None if rules.require_email => {
             return Err(ApiError::Unprocessable(
                 "an e-mail address is required to register".into(),
             ));
@@ -108,7 +106,7 @@ pub async fn register_user(
             None => None,
         };
         if let (Some(team), Some(asked)) = (&by_code, asked)
-            && names::team_name(asked)?.to_lowercase() != team.name.to_lowercase()
+            && !team.is_named(&names::team_name(asked)?)
         {
             return Err(ApiError::Unprocessable(format!(
                 "the invitation code is for team '{}', not '{asked}': leave the team name empty (or write '{}') to join it, or leave the code empty to create '{asked}'",
@@ -148,8 +146,18 @@ pub async fn register_user(
                     )));
                 }
                 let invite = auth::random_secret("inv_");
-                let id = teams::insert(&mut tx, team_name, &invite, now).await?;
-                Some((id, team_name.to_owned(), invite))
+                // Where organisers approve team names, the new team's name waits for them like a
+                // rename's: until then the team is shown under a neutral name of its own.
+                let public = if rules.approve_team_names {
+                    format!("New team {}", &auth::random_secret("")[..8])
+                } else {
+                    team_name.to_owned()
+                };
+                let id = teams::insert(&mut tx, &public, &invite, now).await?;
+                if rules.approve_team_names {
+                    teams::set_pending_name(&mut tx, id, Some(team_name)).await?;
+                }
+                Some((id, public, invite))
             }
         };
         if let Some(e) = email.as_deref() {

@@ -15,6 +15,18 @@ pub struct TeamRow {
     pub pending_name: Option<String>,
 }
 
+impl TeamRow {
+    /// Whether `name` is this team's (its shown name, or the name waiting for approval),
+    /// whatever the case.
+    pub fn is_named(&self, name: &str) -> bool {
+        self.name.to_lowercase() == name.to_lowercase()
+            || self
+                .pending_name
+                .as_ref()
+                .is_some_and(|p| p.to_lowercase() == name.to_lowercase())
+    }
+}
+
 /// The columns of [`TeamRow`] on `teams t`.
 macro_rules! team_columns {
     () => {

@@ -231,6 +231,39 @@ async fn renames_wait_for_approval_where_asked_and_a_team_outlives_its_members()
     assert_eq!(board().await, "Crew Three");
     let audit = app.get("/api/v1/audit", Some(&org)).await.text();
     assert!(audit.contains("team.rename"), "{audit}");
+    // A team created at registration waits for approval too: its entry is shown under a
+    // neutral name until an organiser approves the one asked for.
+    let r = app.register("dee", json!({"team": "Delta Force"})).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let shown = r.json()["team"].as_str().expect("team").to_owned();
+    assert!(shown.starts_with("New team "), "{shown}");
+    let dee = app.token("dee", "a-long-password").await;
+    let team = app.get("/api/v1/team", Some(&dee)).await.json();
+    assert_eq!(team["pending_name"], "Delta Force", "{team}");
+    app.submit(
+        &dee,
+        &track,
+        &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")],
+        "DeltaSLAM",
+    )
+    .await;
+    app.drain().await;
+    let public = app.get(&path, None).await.text();
+    assert!(!public.contains("Delta Force"), "{public}");
+    assert!(public.contains(&shown), "{public}");
+    let dee_id = app.get("/api/v1/teams?q=dee", Some(&org)).await.json()[0]["id"]
+        .as_i64()
+        .expect("id");
+    let review = app
+        .json(
+            "POST",
+            &format!("/api/v1/teams/{dee_id}/name"),
+            Some(&org),
+            json!({"approve": true}),
+        )
+        .await;
+    assert_eq!(review.status, StatusCode::OK, "{}", review.text());
+    assert!(app.get(&path, None).await.text().contains("Delta Force"));
     let none = app
         .json(
             "POST",
@@ -551,7 +584,10 @@ async fn the_pages_set_the_account_rules_the_address_notifications_and_a_waiting
     assert!(team_page.contains("id=\"pending-name\""));
     let people = app.get_with_cookie("/admin/people", &org).await.text();
     assert!(people.contains("Pi Squared"));
-    let id = app.scalar("SELECT id FROM teams WHERE name = 'Pi'").await;
+    // (Pi itself waited for approval since the registration: the rename replaced it.)
+    let id = app
+        .scalar("SELECT id FROM teams WHERE pending_name = 'Pi Squared'")
+        .await;
     let approved = app
         .post_form(
             &format!("/admin/teams/{id}/name"),
