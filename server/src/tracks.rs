@@ -577,6 +577,11 @@ async fn store_ground_truth(
             params.max_poses,
         )
         .map_err(|e| e.to_string())?;
+        crate::upload::check_padding(
+            gt_file.upload.path(),
+            &gt_file.name,
+            parsed.trajectory.len(),
+        )?;
         if let Some(t) = &times_file {
             let file = std::fs::File::open(t.upload.path()).map_err(|e| e.to_string())?;
             let stamps = formats::parse_times_reader(&t.name, file, params.max_poses)

@@ -504,6 +504,30 @@ async fn a_bad_file_is_a_422_naming_file_and_line_and_stores_nothing() {
             "fr2.txt:3: field 4 (tz) is not a number: 'zero'".to_owned()
         )
     );
+    // A real trajectory padded with 12 MB of comments: refused, naming the file and the
+    // line at which its comment and blank lines pass 1 MiB; nothing is stored.
+    let real = std::fs::read(data(FR1_EST)).expect("est");
+    let comment = b"# padding padding padding padding padding padding padding padding\n";
+    let mut padded = comment.repeat(100_000);
+    padded.extend_from_slice(&real);
+    padded.extend_from_slice(&comment.repeat(100_000));
+    let form = Multipart::default().file("file", "fr1.txt", &padded);
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{track}/submissions"),
+            Some(&token),
+            form,
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    let line = 1024 * 1024 / comment.len() + 1;
+    assert_eq!(
+        r.error().1,
+        format!(
+            "fr1.txt:{line}: more than 1024 KiB of comment and blank lines; a trajectory file may carry at most that besides its poses"
+        )
+    );
     let form = Multipart::default()
         .file("file", "nope.txt", b"1 0 0 0 0 0 0 1\n")
         .file("file", "fr1.txt", b"1 0 0 0 0 0 0 1\n")

@@ -212,6 +212,62 @@ pub const BYTES_PER_POSE: u64 = 512;
 /// Bytes a trajectory file may have besides [`BYTES_PER_POSE`] per pose (headers, comments).
 pub const FILE_SLACK: u64 = 1 << 20;
 
+/// The most bytes of comment and blank lines (the lines SPEC 3.1 skips) a trajectory file may
+/// carry besides its poses: a header of a few lines is a few hundred bytes, while a real
+/// trajectory padded with megabytes of comments would be stored and served to workers for
+/// nothing.
+pub const MAX_SKIPPED_BYTES: u64 = 1 << 20;
+/// The shortest a pose line can be (`0 0 0 0 0 0 0 1` and its newline): a file of `n` poses
+/// that is at most this times `n` plus [`MAX_SKIPPED_BYTES`] long needs no count.
+const MIN_POSE_LINE: u64 = 16;
+
+/// Refuses a file (`poses` parsed from it) whose comment and blank lines take more than
+/// [`MAX_SKIPPED_BYTES`], naming the line at which they pass it. Files too short to hold that
+/// much besides their poses are not read again.
+///
+/// # Errors
+/// `NAME:LINE: ...`, or the read error.
+pub fn check_padding(path: &Path, name: &str, poses: usize) -> Result<(), String> {
+    use std::io::BufRead;
+    let size = std::fs::metadata(path)
+        .map_err(|e| format!("{name}: {e}"))?
+        .len();
+    let least_poses = u64::try_from(poses)
+        .unwrap_or(u64::MAX)
+        .saturating_mul(MIN_POSE_LINE);
+    if size.saturating_sub(least_poses) <= MAX_SKIPPED_BYTES {
+        return Ok(());
+    }
+    let file = std::fs::File::open(path).map_err(|e| format!("{name}: {e}"))?;
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+    let (mut line, mut skipped, mut buf) = (0u64, 0u64, Vec::with_capacity(256));
+    loop {
+        buf.clear();
+        let n = reader
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| format!("{name}: {e}"))?;
+        if n == 0 {
+            return Ok(());
+        }
+        line += 1;
+        let text = if line == 1 {
+            buf.strip_prefix(b"\xef\xbb\xbf").unwrap_or(&buf)
+        } else {
+            &buf[..]
+        };
+        let first = text.iter().find(|b| !b.is_ascii_whitespace());
+        if first.is_none_or(|&b| b == b'#') {
+            skipped += n as u64;
+            if skipped > MAX_SKIPPED_BYTES {
+                return Err(format!(
+                    "{name}:{line}: more than {} KiB of comment and blank lines; a trajectory file may carry at most that besides its poses",
+                    MAX_SKIPPED_BYTES / 1024
+                ));
+            }
+        }
+    }
+}
+
 /// The largest trajectory file for `max_poses`.
 pub fn max_file_bytes(max_poses: usize) -> u64 {
     u64::try_from(max_poses)
@@ -340,6 +396,7 @@ pub fn check_estimate(
         ));
     }
     let parsed = parse_named(path, name, Format::Auto, max_poses).map_err(|e| e.to_string())?;
+    check_padding(path, name, parsed.trajectory.len())?;
     if parsed.trajectory.stamps().is_none()
         && let Some(n) = expected.gt_poses
         && parsed.trajectory.len() != n
@@ -428,5 +485,40 @@ mod tests {
         assert_eq!(stem("run/results/seq01.tum.txt"), "seq01");
         assert_eq!(stem("..\\..\\evil\\seq02.csv"), "seq02");
         assert_eq!(stem("noext"), "noext");
+    }
+
+    #[test]
+    fn comment_lines_are_bounded_besides_the_poses_and_a_header_is_not_padding() {
+        let dir = tempfile::tempdir().expect("dir");
+        let pose = b"1.0 0 0 0 0 0 0 1\n";
+        let write = |name: &str, header: &[u8], poses: usize, trailer: &[u8]| {
+            let mut bytes = header.to_vec();
+            for _ in 0..poses {
+                bytes.extend_from_slice(pose);
+            }
+            bytes.extend_from_slice(trailer);
+            let path = dir.path().join(name);
+            std::fs::write(&path, bytes).expect("write");
+            path
+        };
+        let headed = write(
+            "h.txt",
+            b"\xef\xbb\xbf# t x y z qx qy qz qw\n\n",
+            200_000,
+            b"",
+        );
+        assert_eq!(check_padding(&headed, "h.txt", 200_000), Ok(()));
+        // Exactly the bound is allowed, one byte past it is not, at the line that passes it.
+        let blank_lines = usize::try_from(MAX_SKIPPED_BYTES).expect("fits");
+        let at_bound = write("b.txt", &b"\n".repeat(blank_lines), 10, b"");
+        assert_eq!(check_padding(&at_bound, "b.txt", 10), Ok(()));
+        let past = write("p.txt", &b"\n".repeat(blank_lines), 10, b"  # one more\n");
+        assert_eq!(
+            check_padding(&past, "p.txt", 10),
+            Err(format!(
+                "p.txt:{}: more than 1024 KiB of comment and blank lines; a trajectory file may carry at most that besides its poses",
+                blank_lines + 11
+            ))
+        );
     }
 }
