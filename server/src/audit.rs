@@ -149,7 +149,11 @@ pub struct AuditQuery {
 pub struct AuditEntry {
     pub id: i64,
     pub at: String,
+    /// The actor's username when the entry was written (`(slamboard admin)` for the command
+    /// line). A deleted account's name can be registered again: `actor_id` tells accounts apart.
     pub actor: String,
+    /// The actor's account, `null` for the command line.
+    pub actor_id: Option<i64>,
     pub action: String,
     pub track: Option<String>,
     pub target: String,
@@ -169,6 +173,7 @@ impl From<crate::db::audit::AuditRow> for AuditEntry {
             id: r.id,
             at: crate::clock::rfc3339(r.at),
             actor: r.actor,
+            actor_id: r.actor_id,
             action: r.action,
             track: r.track,
             target: r.target,

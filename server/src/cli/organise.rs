@@ -281,10 +281,14 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
                 .into_iter()
                 .map(|r| {
                     let e = crate::audit::AuditEntry::from(r);
+                    let actor = match e.actor_id {
+                        Some(id) => format!("{} (account {id})", e.actor),
+                        None => e.actor,
+                    };
                     format!(
                         "{}  {}  {}  {}  {}  {} -> {}",
                         e.at,
-                        e.actor,
+                        actor,
                         e.action,
                         e.track.unwrap_or_else(|| "-".into()),
                         e.target,

@@ -676,7 +676,7 @@ pub async fn audit(
         .map(|r| {
             let e = crate::audit::AuditEntry::from(r);
             let text = |v: &serde_json::Value| if v.is_null() { String::new() } else { v.to_string() };
-            minijinja::context! { at => e.at, actor => e.actor, action => e.action, track => e.track, target => e.target, before => text(&e.before), after => text(&e.after) }
+            minijinja::context! { at => e.at, actor => e.actor, actor_id => e.actor_id, action => e.action, track => e.track, target => e.target, before => text(&e.before), after => text(&e.after) }
         })
         .collect();
     let tracks = track_slugs(&state).await?;

@@ -1214,4 +1214,46 @@ async fn flags_the_challenge_announcements_and_worker_tokens_are_audited_with_th
             .iter()
             .all(|e| e["actor"] == "org" || e["actor"] == "(slamboard admin)")
     );
+    // Entries name the account, not only its name: a deleted organiser's name can be
+    // registered again, and the log still tells the two accounts apart.
+    let org_id = app
+        .scalar("SELECT id FROM users WHERE username = 'org'")
+        .await;
+    assert_eq!(flags["actor_id"], org_id, "{flags}");
+    slamboard_server::cli::create_organiser(&app.state, "chief", "organiser-password-2".into())
+        .await
+        .expect("a second organiser");
+    let chief = app.token("chief", "organiser-password-2").await;
+    let deleted = app
+        .json(
+            "POST",
+            "/api/v1/account/delete",
+            Some(&org),
+            json!({"password": "organiser-password"}),
+        )
+        .await;
+    assert!(deleted.status.is_success(), "{}", deleted.text());
+    assert_eq!(
+        app.register("org", json!({})).await.status,
+        StatusCode::CREATED
+    );
+    let new_org = app
+        .scalar("SELECT id FROM users WHERE username = 'org'")
+        .await;
+    assert_ne!(new_org, org_id);
+    let again = app.get("/api/v1/audit", Some(&chief)).await.json();
+    let flags = again
+        .as_array()
+        .expect("log")
+        .iter()
+        .find(|e| e["action"] == "submission.flags")
+        .expect("the entry")
+        .clone();
+    assert_eq!(
+        (&flags["actor"], &flags["actor_id"]),
+        (&json!("org"), &json!(org_id))
+    );
+    let cookie = app.login_cookie("chief", "organiser-password-2").await;
+    let page = app.get_with_cookie("/admin/audit", &cookie).await.text();
+    assert!(page.contains(&format!("(account {org_id})")), "{page}");
 }
