@@ -164,6 +164,13 @@ pub async fn rows(
         subs.retain(|s| s.created_at < start);
     }
     let res = results::of_ranked_candidates(&state.db, track.id).await?;
+    if phase == Phase::Public && private > 0 {
+        // The public table's entries are decided by the public sequences alone: a submission
+        // whose only scored results are private is no entry there, so that neither the table
+        // nor its count tells whether a private sequence scored.
+        let entries = crate::submissions::public_entries(&res, &choose);
+        subs.retain(|s| entries.contains(s.id.as_str()));
+    }
     let stale_ids = results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
     let mut stale = Vec::new();
     if !stale_ids.is_empty() {

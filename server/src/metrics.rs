@@ -157,18 +157,27 @@ impl Metrics {
         self.failures.get_or_create(&KindLabels { kind }).inc();
     }
 
-    /// The exposition text, with the queue depth by state given by the caller (every state
-    /// is present, 0 when it has no job).
+    /// The exposition text, with the queue depth by state given by the caller: `queued`,
+    /// `running`, `cancelled`, and `finished` for done and failed together (0 when none).
+    /// Anyone may read `/metrics`, and how many jobs failed would count the submissions whose
+    /// private sequences failed before the reveal; how many finished tells nothing of that.
     pub fn render(&self, queue: &[(String, i64)]) -> String {
-        for state in JobState::ALL {
-            let n = queue
+        let count = |state: JobState| {
+            queue
                 .iter()
                 .find(|(s, _)| s == state.as_str())
-                .map_or(0, |(_, n)| *n);
-            let labels = StateLabels {
-                state: state.as_str(),
+                .map_or(0, |(_, n)| *n)
+        };
+        for &state in JobState::ALL {
+            let (label, n) = match state {
+                JobState::Done | JobState::Failed => {
+                    ("finished", count(JobState::Done) + count(JobState::Failed))
+                }
+                other => (other.as_str(), count(other)),
             };
-            self.queue.get_or_create(&labels).set(n);
+            self.queue
+                .get_or_create(&StateLabels { state: label })
+                .set(n);
         }
         let mut out = String::new();
         // Writing to a String cannot fail.

@@ -35,13 +35,36 @@ pub fn team_name(raw: &str) -> Result<String, ApiError> {
 /// The confusable skeletons of a name, of its letters as written and of them in lower case
 /// (each then case-folded): two names that share one look alike ("aIice" and "alice" share
 /// the first, "ΑLPHA" and "alpha" the second).
+///
+/// Spaces and punctuation do not count: "Bravo.", "B r a v o" and "B-r-a-v-o" look like
+/// "Bravo" on a leaderboard, so each is refused beside it (and "Team A" beside "TeamA").
+/// Letters, digits and symbols (`+`, `#`, emoji) count.
 pub fn skeletons(name: &str) -> [String; 2] {
+    let bare: String = name
+        .chars()
+        .filter(|c| {
+            !c.is_whitespace()
+                && !matches!(
+                    c.general_category(),
+                    GeneralCategory::ConnectorPunctuation
+                        | GeneralCategory::DashPunctuation
+                        | GeneralCategory::OpenPunctuation
+                        | GeneralCategory::ClosePunctuation
+                        | GeneralCategory::InitialPunctuation
+                        | GeneralCategory::FinalPunctuation
+                        | GeneralCategory::OtherPunctuation
+                        | GeneralCategory::SpaceSeparator
+                        | GeneralCategory::LineSeparator
+                        | GeneralCategory::ParagraphSeparator
+                )
+        })
+        .collect();
     let of = |s: &str| {
         unicode_security::confusable_detection::skeleton(s)
             .collect::<String>()
             .to_lowercase()
     };
-    [of(name), of(&name.to_lowercase())]
+    [of(&bare), of(&bare.to_lowercase())]
 }
 
 /// The first of `existing` that looks like `name` without being it (ignoring case).
@@ -105,6 +128,15 @@ mod tests {
             "the same name, other case"
         );
         assert_eq!(confusable_with("Gamma", ["Alpha", "Beta"]), None);
+        for near in ["Bravo.", "B r a v o", "B-r-a-v-o", "bravo!", "«Bravo»"] {
+            assert_eq!(confusable_with(near, ["Bravo"]), Some("Bravo"), "{near}");
+        }
+        assert_eq!(
+            confusable_with("Bravo+", ["Bravo"]),
+            None,
+            "a symbol counts"
+        );
+        assert_eq!(confusable_with("Bravo2", ["Bravo"]), None);
         assert!(check_link("paper_url", "https://arxiv.org/abs/1").is_ok());
         assert!(check_link("paper_url", "").is_ok());
         for bad in [

@@ -571,33 +571,33 @@ async fn describe_as(
     let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
-    let row = match team_row_known {
-        Some(row) => row,
-        None if sub.status == SubmissionStatus::Done => {
-            team_row(state, &track, sub.team_id, organiser).await?
-        }
-        None => None,
-    };
     let all_seqs = sequences::of_track(&state.db, track.id).await?;
     // Before the reveal a team sees its results on the public sequences only; what became of
     // a private one (scored, failed, its numbers) stays hidden, also in the status.
     let seqs = track.visible_sequences(&all_seqs, organiser, state.now());
     let withheld = seqs.len() < all_seqs.len();
-    let res: Vec<ResultRow> = results::of_submission(&state.db, &sub.id)
-        .await?
+    let all_res = results::of_submission(&state.db, &sub.id).await?;
+    let shown_status = if withheld {
+        public_status(sub.status, &all_res, &seqs)
+    } else {
+        sub.status
+    };
+    let error = if withheld && sub.status.is_scored() && !all_res.is_empty() {
+        None
+    } else {
+        sub.error.clone()
+    };
+    let status = shown_status;
+    let res: Vec<ResultRow> = all_res
         .into_iter()
         .filter(|r| seqs.iter().any(|q| q.id == r.sequence_id))
         .collect();
-    let (status, error) = if withheld && sub.status.is_scored() {
-        let uploaded = res.len();
-        let done = res.iter().any(|r| r.status == ResultStatus::Done);
-        if uploaded > 0 && !done {
-            (SubmissionStatus::Failed, None)
-        } else {
-            (SubmissionStatus::Done, None)
+    let row = match team_row_known {
+        Some(row) => row,
+        None if status == SubmissionStatus::Done => {
+            team_row(state, &track, sub.team_id, organiser).await?
         }
-    } else {
-        (sub.status, sub.error.clone())
+        None => None,
     };
     let full = organiser || track.full_diagnostics();
     let r = |v: f64| if full { v } else { shown(&track, v) };
@@ -642,6 +642,65 @@ async fn describe_as(
         disqualified,
         history,
     })
+}
+
+/// The status a team or visitor is told before the reveal, from the results on the `shown`
+/// (public) sequences alone, whatever became of the private ones (SECURITY.md, "What a
+/// submission reveals"): `failed` when every public sequence it uploaded failed, `done`
+/// otherwise (also when it uploaded none); a job that failed as a whole (no results) stays
+/// `failed`; an unscored status (queued, running, cancelled) is told as it is.
+pub fn public_status(
+    raw: SubmissionStatus,
+    results: &[ResultRow],
+    shown: &[SequenceRow],
+) -> SubmissionStatus {
+    public_status_of(
+        raw,
+        results.iter().map(|r| (r.sequence_id, r.status)),
+        shown,
+    )
+}
+
+/// [`public_status`] from `(sequence id, result status)` pairs.
+pub fn public_status_of(
+    raw: SubmissionStatus,
+    results: impl Iterator<Item = (i64, ResultStatus)>,
+    shown: &[SequenceRow],
+) -> SubmissionStatus {
+    if !raw.is_scored() {
+        return raw;
+    }
+    let (mut any, mut public, mut public_done) = (false, 0usize, false);
+    for (sequence_id, status) in results {
+        any = true;
+        if shown.iter().any(|q| q.id == sequence_id) {
+            public += 1;
+            public_done |= status == ResultStatus::Done;
+        }
+    }
+    if !any {
+        raw
+    } else if public > 0 && !public_done {
+        SubmissionStatus::Failed
+    } else {
+        SubmissionStatus::Done
+    }
+}
+
+/// The submissions among `results`' that are entries of the public phase's table: those with
+/// a scored result on a public sequence. Decided by the public sequences alone, so a
+/// submission whose only scored results are private ones is no entry there, whether those
+/// scored or failed. One pass over the results.
+pub fn public_entries<'a>(
+    results: &'a [ResultRow],
+    public: &[SequenceRow],
+) -> std::collections::HashSet<&'a str> {
+    let public: std::collections::HashSet<i64> = public.iter().map(|q| q.id).collect();
+    results
+        .iter()
+        .filter(|r| r.status == ResultStatus::Done && public.contains(&r.sequence_id))
+        .map(|r| r.submission_id.as_str())
+        .collect()
 }
 
 /// The submission `id` if the caller may see it: its team's members and organisers. Others
@@ -747,10 +806,20 @@ pub async fn select(
             crate::clock::human_utc(c)
         )));
     }
-    if selected && sub.status != SubmissionStatus::Done {
+    // Before the reveal, selectable or not as the public sequences say (the status the team
+    // is told), so that the answer tells nothing of a private sequence.
+    let told = if track.revealed(now) {
+        sub.status
+    } else {
+        let all_seqs = sequences::of_track(&state.db, track.id).await?;
+        let public = track.visible_sequences(&all_seqs, false, now);
+        let res = results::of_submission(&state.db, &sub.id).await?;
+        public_status(sub.status, &res, &public)
+    };
+    if selected && told != SubmissionStatus::Done {
         return Err(ApiError::Conflict(format!(
-            "submission {} is {}: only a scored (done) submission can be selected",
-            sub.id, sub.status
+            "submission {} is {told}: only a scored (done) submission can be selected",
+            sub.id
         )));
     }
     let mut tx = state.db.begin_write().await?;

@@ -1601,7 +1601,16 @@ async fn metrics_are_prometheus_text_and_move_when_a_submission_is_evaluated() {
         sample(&after, "slamboard_evaluation_duration_seconds_count"),
         1.0
     );
-    assert_eq!(sample(&after, "slamboard_queue_jobs{state=\"done\"}"), 1.0);
+    assert_eq!(
+        sample(&after, "slamboard_queue_jobs{state=\"finished\"}"),
+        1.0
+    );
+    assert!(
+        !after
+            .iter()
+            .any(|(name, _)| name.contains("state=\"failed\"")),
+        "failed jobs are not counted apart"
+    );
     assert_eq!(
         sample(&after, "slamboard_queue_jobs{state=\"queued\"}"),
         0.0
@@ -4277,6 +4286,231 @@ async fn rules_must_be_accepted_once_per_team_before_an_upload_where_a_track_req
         "{}",
         visible(&admin)
     );
+}
+
+/// What a team and visitors see of one submission before the reveal, on two tracks (the
+/// team's chosen entry on `s`, its newest on `l`), each with a public and a private sequence:
+/// the probe fails on the public sequence and, as `private_scores` says, scores or fails on
+/// the private one. Ids, the address and nothing else are normalised.
+async fn split_probe(private_scores: bool, tag: &str) -> Vec<(String, String)> {
+    let app = TestApp::with_mail().await;
+    let org = app.organiser().await;
+    let closes = slamboard_server::clock::rfc3339(T0 + 10 * 86_400_000);
+    for (slug, counted) in [("s", "selected"), ("l", "latest")] {
+        let r = app
+            .create_track(
+                &org,
+                json!({"slug": slug, "name": slug.to_uppercase(), "closes_at": closes, "counted_entry": counted}),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        app.add_sequence(
+            &org,
+            slug,
+            "fr1",
+            "geometric",
+            "freiburg1_xyz-groundtruth.txt",
+        )
+        .await;
+        let form = Multipart::default()
+            .text("slug", "fr2")
+            .text("category", "visual")
+            .text("split", "private")
+            .file(
+                "file",
+                "gt.txt",
+                &std::fs::read(data("fr2_desk_groundtruth.txt")).expect("gt"),
+            );
+        let r = app
+            .multipart(
+                &format!("/api/v1/tracks/{slug}/sequences"),
+                Some(&org),
+                form,
+                &[],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    }
+    let email = format!("alice-{tag}@example.org");
+    let r = app
+        .register("alice", json!({"team": "Alpha", "email": email}))
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    app.send_mail().await;
+    let confirm = crate::common::smtp()
+        .mails_to(&email)
+        .into_iter()
+        .find_map(|m| m.link("/verify/"))
+        .expect("a confirmation link");
+    assert_eq!(app.get(&confirm, None).await.status, StatusCode::OK);
+    let team = app.token("alice", "a-long-password").await;
+    let n = json!({"notifications": {"results": true, "deadlines": false, "announcements": false}});
+    assert_eq!(
+        app.json("PATCH", "/api/v1/account", Some(&team), n)
+            .await
+            .status,
+        StatusCode::OK
+    );
+    let far = "1000.0 0 0 0 0 0 0 1\n1001.0 1 0 0 0 0 0 1\n1002.0 2 1 0 0 0 0 1\n";
+    let fr2 = std::fs::read(data(FR2_EST)).expect("est");
+    let mut ids = Vec::new();
+    for slug in ["s", "l"] {
+        // A scored submission first, then the probe.
+        let base = app
+            .submit(&team, slug, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "base")
+            .await
+            .id();
+        app.clock.advance(1000);
+        let private: &[u8] = if private_scores { &fr2 } else { far.as_bytes() };
+        let form = Multipart::default()
+            .text("method", "probe")
+            .file("file", "fr1.txt", far.as_bytes())
+            .file("file", "fr2.txt", private);
+        let r = app
+            .multipart(
+                &format!("/api/v1/tracks/{slug}/submissions"),
+                Some(&team),
+                form,
+                &[],
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text());
+        ids.push((base, r.id()));
+        app.clock.advance(1000);
+    }
+    app.drain().await;
+    app.send_mail().await;
+    let (s_probe, l_probe) = (ids[0].1.clone(), ids[1].1.clone());
+    let org_view = app.submission(&s_probe, &org).await;
+    assert_eq!(
+        org_view["sequences"]["fr2"]["status"],
+        if private_scores { "done" } else { "failed" },
+        "the probe's private outcome, as organisers see it: {org_view}"
+    );
+    let normalise = |text: String| {
+        let mut t = text.replace(&email, "ADDRESS");
+        for (i, (base, probe)) in ids.iter().enumerate() {
+            t = t.replace(base.as_str(), &format!("BASE{i}"));
+            t = t.replace(&base[..8], &format!("BASE{i}"));
+            t = t.replace(probe.as_str(), &format!("PROBE{i}"));
+            t = t.replace(&probe[..8], &format!("PROBE{i}"));
+        }
+        t
+    };
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let mut seen = Vec::new();
+    let mut look = |what: &str, answer: String| seen.push((what.to_owned(), normalise(answer)));
+    for probe in [&s_probe, &l_probe] {
+        look(
+            "submission JSON",
+            app.get(&format!("/api/v1/submissions/{probe}"), Some(&team))
+                .await
+                .text(),
+        );
+        look(
+            "submission page",
+            app.get_with_cookie(&format!("/submissions/{probe}"), &cookie)
+                .await
+                .text(),
+        );
+    }
+    look(
+        "list JSON",
+        app.get("/api/v1/submissions", Some(&team)).await.text(),
+    );
+    look(
+        "list page",
+        app.get_with_cookie("/submissions", &cookie).await.text(),
+    );
+    let select = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/submissions/{s_probe}"),
+            Some(&team),
+            json!({"selected": true}),
+        )
+        .await;
+    look("select", format!("{} {}", select.status, select.text()));
+    for slug in ["s", "l"] {
+        for format in ["json", "csv", "latex"] {
+            look(
+                &format!("leaderboard {slug} {format}"),
+                app.get(
+                    &format!("/api/v1/tracks/{slug}/leaderboard?format={format}"),
+                    None,
+                )
+                .await
+                .text(),
+            );
+        }
+        look(
+            &format!("track page {slug}"),
+            app.get(&format!("/tracks/{slug}"), None).await.text(),
+        );
+        look(
+            &format!("track JSON {slug}"),
+            app.get(&format!("/api/v1/tracks/{slug}"), None)
+                .await
+                .text(),
+        );
+    }
+    look("home", app.get("/", None).await.text());
+    let mut metrics: Vec<String> = app
+        .get("/metrics", None)
+        .await
+        .text()
+        .lines()
+        .filter(|l| !l.contains("http") && !l.contains("duration") && !l.starts_with('#'))
+        .map(str::to_owned)
+        .collect();
+    metrics.sort();
+    look("metrics", metrics.join("\n"));
+    let mut mails: Vec<String> = crate::common::smtp()
+        .mails_to(&email)
+        .into_iter()
+        .filter(|m| !m.subject.contains("confirm"))
+        .map(|m| {
+            // The unsubscribe links carry a random per-user key.
+            let body: Vec<&str> = m
+                .body
+                .split_whitespace()
+                .map(|w| {
+                    if w.contains("/unsubscribe/") {
+                        "UNSUBSCRIBE"
+                    } else {
+                        w
+                    }
+                })
+                .collect();
+            normalise(format!("{}\n{}", m.subject, body.join(" ")))
+        })
+        .collect();
+    mails.sort();
+    look("mails", mails.join("\n---\n"));
+    seen
+}
+
+/// The bit that leaked before: whether a private sequence scored. Two teams' submissions
+/// that differ only in that (the public sequence fails in both) get byte-identical answers,
+/// apart from ids, on every route a team or visitor has (the submission, the lists, the
+/// selection, every export and page of both tracks, the home page), in the metrics a visitor
+/// reads and in the result mails.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_private_sequence_that_scores_and_one_that_fails_look_the_same_before_the_reveal() {
+    let scored = split_probe(true, "a").await;
+    let failed = split_probe(false, "b").await;
+    assert_eq!(scored.len(), failed.len());
+    for ((what, a), (_, b)) in scored.iter().zip(&failed) {
+        if a != b {
+            let at = a.bytes().zip(b.bytes()).take_while(|(x, y)| x == y).count();
+            let from = at.saturating_sub(200);
+            panic!(
+                "{what} tells whether the private sequence scored:\n scored: ...{}\n failed: ...{}",
+                &a[from..(at + 200).min(a.len())],
+                &b[from..(at + 200).min(b.len())]
+            );
+        }
+    }
 }
 
 #[tokio::test]

@@ -316,13 +316,30 @@ impl Worker {
         // kept in the history and queued again at once, so that modes never meet in a table.
         if scoring.robustness_mode != track.robustness_mode {
             lifecycle::requeue_scored(&mut tx, id, now).await?;
-        } else {
-            let failed = matches!(fin, Final::Failed { .. });
+        }
+        // What the team's mail and the public metrics tell is what the team is told: before
+        // the reveal, the outcome of the public sequences alone.
+        let all_seqs = crate::db::sequences::of_track(&mut tx, track.id).await?;
+        let shown = track.visible_sequences(&all_seqs, false, now);
+        let raw = match fin {
+            Final::Done { .. } => crate::domain::SubmissionStatus::Done,
+            Final::Failed { .. } => crate::domain::SubmissionStatus::Failed,
+        };
+        let told = crate::submissions::public_status_of(
+            raw,
+            results.iter().map(|r| (r.sequence_id, r.status)),
+            &shown,
+        );
+        if scoring.robustness_mode == track.robustness_mode {
+            let failed = told == crate::domain::SubmissionStatus::Failed;
             crate::notify::scored(&self.state, &mut tx, &sub, &track, failed).await?;
         }
         tx.commit().await?;
         self.state.mail_ready.notify_one();
-        for _ in results.iter().filter(|r| r.status == ResultStatus::Failed) {
+        let public_failures = results.iter().filter(|r| {
+            r.status == ResultStatus::Failed && shown.iter().any(|q| q.id == r.sequence_id)
+        });
+        for _ in public_failures {
             self.state.metrics.failure("sequence");
         }
         self.state.boards_changed().await;
