@@ -1416,6 +1416,37 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
     let app = TestApp::new().await;
     let doc = app.get("/api/openapi.json", None).await.json();
     assert_eq!(doc["openapi"], "3.1.0");
+    // The closed sets are listed as the API sends them (`queued`), never as Rust names.
+    assert_eq!(
+        doc["components"]["schemas"]["SubmissionStatus"]["enum"],
+        json!(["queued", "running", "done", "failed", "cancelled"]),
+        "{}",
+        doc["components"]["schemas"]["SubmissionStatus"]
+    );
+    fn enums<'a>(v: &'a Value, out: &mut Vec<&'a Value>) {
+        match v {
+            Value::Object(m) => {
+                if let Some(e) = m.get("enum") {
+                    out.push(e);
+                }
+                m.values().for_each(|x| enums(x, out));
+            }
+            Value::Array(a) => a.iter().for_each(|x| enums(x, out)),
+            _ => {}
+        }
+    }
+    let mut found = Vec::new();
+    enums(&doc, &mut found);
+    assert!(found.len() >= 10, "{} enums", found.len());
+    for e in found {
+        for value in e.as_array().expect("an enum's values") {
+            let text = value.as_str().unwrap_or_default();
+            assert!(
+                !text.starts_with(|c: char| c.is_ascii_uppercase()),
+                "a Rust variant name in the document: {e}"
+            );
+        }
+    }
     let catalog = slamboard_server::routes::catalog();
     let documented: usize = doc["paths"]
         .as_object()
