@@ -137,10 +137,14 @@ pub async fn record(
 }
 
 /// Query of the audit log: one track's entries, older than an id, how many.
-#[derive(Debug, Default, serde::Deserialize)]
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct AuditQuery {
+    /// Only this track's entries (its slug).
     pub track: Option<String>,
+    /// Only entries older than this id (the last id of the previous page).
     pub before: Option<i64>,
+    /// How many, at most 500 (50 by default).
     pub limit: Option<i64>,
 }
 

@@ -33,11 +33,16 @@ fn query(q: &str) -> ApiResult<&str> {
 }
 
 /// Query of the people listings: a search text and the last id of the previous page.
-#[derive(Debug, Default, serde::Deserialize)]
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct PeopleQuery {
+    /// Text the name (or a member's or team's name) contains; all without it.
     #[serde(default)]
+    #[param(required = false)]
     pub q: String,
+    /// The last id of the previous page (0: the first page).
     #[serde(default)]
+    #[param(required = false)]
     pub after: i64,
 }
 

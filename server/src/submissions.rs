@@ -909,13 +909,17 @@ pub async fn retry(state: &AppState, actor: &Actor, id: &str) -> ApiResult<Submi
 
 /// A search of a track's submissions (organisers): a text (team, method or id), a state, a
 /// page of [`SEARCH_PAGE`] from 1.
-#[derive(Debug, Default, Clone, Deserialize)]
+#[derive(Debug, Default, Clone, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct SubmissionSearch {
+    /// Text the team, the method or the id contains.
     #[serde(default)]
+    #[param(required = false)]
     pub q: String,
-    /// Empty: any state (what a form's "any" sends).
+    /// Only submissions in this state (empty: any state, what a form's "any" sends).
     #[serde(default, deserialize_with = "empty_is_none")]
     pub status: Option<SubmissionStatus>,
+    /// The page, from 1.
     pub page: Option<usize>,
 }
 

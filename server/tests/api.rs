@@ -1447,6 +1447,44 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
             );
         }
     }
+    // Every query parameter a handler reads is documented, and every reference resolves.
+    let query = |path: &str| -> Vec<String> {
+        doc["paths"][path]["get"]["parameters"]
+            .as_array()
+            .expect("parameters")
+            .iter()
+            .filter(|p| p["in"] == "query")
+            .map(|p| p["name"].as_str().expect("name").to_owned())
+            .collect()
+    };
+    for (path, names) in [
+        (
+            "/api/v1/tracks/{track}/leaderboard",
+            vec!["format", "phase"],
+        ),
+        (
+            "/api/v1/tracks/{track}/submissions",
+            vec!["q", "status", "page"],
+        ),
+        ("/api/v1/queue", vec!["state", "track"]),
+        ("/api/v1/announcements", vec!["track"]),
+        ("/api/v1/users", vec!["q", "after"]),
+        ("/api/v1/teams", vec!["q", "after"]),
+        ("/api/v1/audit", vec!["track", "before", "limit"]),
+    ] {
+        assert_eq!(query(path), names, "{path}");
+    }
+    let text = doc.to_string();
+    for r in text.split("#/components/schemas/").skip(1) {
+        let name: String = r
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect();
+        assert!(
+            doc["components"]["schemas"].get(&name).is_some(),
+            "a $ref to {name} resolves"
+        );
+    }
     let catalog = slamboard_server::routes::catalog();
     let documented: usize = doc["paths"]
         .as_object()

@@ -114,9 +114,12 @@ pub struct QueueResponse {
 }
 
 /// Query of the queue: one state, one track.
-#[derive(Debug, Default, serde::Deserialize)]
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct QueueQuery {
+    /// Only jobs in this state.
     pub state: Option<JobState>,
+    /// Only jobs of this track (its slug).
     pub track: Option<String>,
 }
 

@@ -29,7 +29,8 @@ pub async fn update(
 }
 
 /// Query of the announcement list.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct AnnouncementQuery {
     /// A track's slug: that track's and the challenge's announcements.
     pub track: Option<String>,

@@ -14,8 +14,10 @@ use crate::routes::QueryParams;
 use crate::state::AppState;
 
 /// Query of the leaderboard route.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct LeaderboardQuery {
+    /// `json` (the default), `csv` or `latex`.
     pub format: Option<String>,
     /// `public` or `final` (default: `final` once the track's private sequences are revealed).
     pub phase: Option<String>,

@@ -118,11 +118,26 @@ pub struct RouteDoc {
     pub response: SchemaFn,
     /// Other content types of the success body (text).
     pub also: &'static [&'static str],
+    /// The query parameters the handler reads (a `utoipa::IntoParams` type's).
+    pub query: QueryFn,
+}
+
+/// The query parameters of a route, for the document.
+pub type QueryFn = fn() -> Vec<utoipa::openapi::path::Parameter>;
+
+/// No query parameters.
+fn no_query() -> Vec<utoipa::openapi::path::Parameter> {
+    Vec::new()
+}
+
+/// The query parameters of `T`.
+fn query_of<T: utoipa::IntoParams>() -> Vec<utoipa::openapi::path::Parameter> {
+    T::into_params(|| Some(utoipa::openapi::path::ParameterIn::Query))
 }
 
 /// One line of [`catalog`]: `METHOD "path" => handler, tag, who, body, status => response, summary`.
 macro_rules! route {
-    ($method:ident $path:literal => $handler:expr, $tag:literal, $who:ident, $body:expr, $status:literal => $response:expr, $summary:literal $(, also $also:expr)?) => {
+    ($method:ident $path:literal => $handler:expr, $tag:literal, $who:ident, $body:expr, $status:literal => $response:expr, $summary:literal $(, also $also:expr)? $(, query $query:ty)?) => {
         (
             RouteDoc {
                 method: stringify!($method),
@@ -134,12 +149,15 @@ macro_rules! route {
                 status: $status,
                 response: $response,
                 also: route!(@also $($also)?),
+                query: route!(@query $($query)?),
             },
             on(MethodFilter::$method, $handler),
         )
     };
     (@also) => { &[] };
     (@also $also:expr) => { $also };
+    (@query) => { no_query };
+    (@query $query:ty) => { query_of::<$query> };
 }
 
 /// Every API route with its handler.
@@ -152,10 +170,10 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(POST "/api/v1/tracks" => tracks::create, "organisers", Organiser, J(named::<TrackSettings>), 201 => named::<TrackResponse>, "Create a track"),
         route!(GET "/api/v1/tracks/{track}" => tracks::show, "tracks", Anyone, N, 200 => named::<TrackResponse>, "One track with its settings and sequences"),
         route!(PATCH "/api/v1/tracks/{track}" => tracks::update, "organisers", Organiser, J(named::<TrackSettings>), 200 => named::<TrackResponse>, "Edit a track's settings"),
-        route!(GET "/api/v1/tracks/{track}/leaderboard" => leaderboard::show, "tracks", Anyone, N, 200 => named::<LeaderboardJson>, "The ranked table; ?format=csv or ?format=latex", also &["text/csv", "text/x-tex"]),
+        route!(GET "/api/v1/tracks/{track}/leaderboard" => leaderboard::show, "tracks", Anyone, N, 200 => named::<LeaderboardJson>, "The ranked table; ?format=csv or ?format=latex", also &["text/csv", "text/x-tex"], query leaderboard::LeaderboardQuery),
         route!(POST "/api/v1/tracks/{track}/sequences" => tracks::add_sequence, "organisers", Organiser, M(named::<GroundTruthUpload>), 201 => named::<tracks::SequenceCreated>, "Add a sequence with its ground truth"),
         route!(POST "/api/v1/tracks/{track}/submissions" => submissions::create, "submissions", TeamMember, M(named::<SubmissionUpload>), 202 => named::<submissions::StatusResponse>, "Submit trajectories (one zip or files named <sequence>.<ext>, with metadata fields); honours Idempotency-Key"),
-        route!(GET "/api/v1/tracks/{track}/submissions" => admin::track_submissions, "organisers", Organiser, N, 200 => list::<admin::TrackSubmission>, "The track's submissions, newest first, 50 a page: ?q= (team, method or id), ?status=, ?page= (from 1); X-Total-Count says how many match"),
+        route!(GET "/api/v1/tracks/{track}/submissions" => admin::track_submissions, "organisers", Organiser, N, 200 => list::<admin::TrackSubmission>, "The track's submissions, newest first, 50 a page: ?q= (team, method or id), ?status=, ?page= (from 1); X-Total-Count says how many match", query crate::submissions::SubmissionSearch),
         route!(GET "/api/v1/tracks/{track}/submissions.zip" => admin::track_zip, "organisers", Organiser, N, 200 => object, "Every submission of the track in one zip: submissions.csv, results.json (full reports), files/<id>/<sequence>.<ext>", also &[ZIP]),
         route!(POST "/api/v1/tracks/{track}/rescore" => admin::rescore, "organisers", Organiser, N, 202 => named::<admin::Rescored>, "Queue every finished submission of the track again"),
         route!(POST "/api/v1/register" => accounts::register, "accounts", Anyone, J(named::<RegisterRequest>), 201 => named::<accounts::Registered>, "Register; a new team name creates the team, an existing one needs its invitation code"),
@@ -181,7 +199,7 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(GET "/api/v1/submissions/{id}" => submissions::show, "submissions", TeamMember, N, 200 => named::<SubmissionResponse>, "A submission's status and per-sequence results (its team and organisers; others get 404)"),
         route!(PATCH "/api/v1/submissions/{id}" => admin::set_flags, "submissions", User, J(named::<FlagChange>), 200 => named::<admin::Flags>, "Organisers: set the hidden, baseline and flagged flags; its team: select it for the final ranking ({\"selected\": true|false})"),
         route!(POST "/api/v1/submissions/{id}/cancel" => submissions::cancel, "submissions", TeamMember, N, 200 => named::<submissions::StatusResponse>, "Cancel a queued submission"),
-        route!(GET "/api/v1/queue" => admin::queue, "organisers", Organiser, N, 200 => named::<admin::QueueResponse>, "Jobs by state and the most recent jobs"),
+        route!(GET "/api/v1/queue" => admin::queue, "organisers", Organiser, N, 200 => named::<admin::QueueResponse>, "Jobs by state and the most recent jobs", query admin::QueueQuery),
         route!(POST "/api/v1/worker-tokens" => admin::create_worker_token, "organisers", Organiser, J(named::<admin::NewWorkerToken>), 201 => named::<admin::WorkerTokenCreated>, "Create a worker token (shown once) for a remote evaluator worker"),
         route!(GET "/api/v1/worker-tokens" => admin::list_worker_tokens, "organisers", Organiser, N, 200 => list::<crate::db::worker_tokens::WorkerTokenRow>, "Every worker token (names, prefixes, times; never the secrets)"),
         route!(DELETE "/api/v1/worker-tokens/{id}" => admin::revoke_worker_token, "organisers", Organiser, N, 200 => named::<admin::WorkerTokenRevoked>, "Revoke a worker token"),
@@ -192,7 +210,7 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(GET "/api/v1/worker/files/{sha256}" => worker::file, "workers", Worker, N, 200 => object, "A file (upload or ground truth) of the job this worker holds, while it holds it", also &[BINARY]),
         route!(GET "/api/v1/challenge" => challenge::show, "challenge", Anyone, N, 200 => named::<crate::challenge::Challenge>, "The challenge: name, Markdown texts (overview, rules, evaluation, submission) and timeline"),
         route!(PATCH "/api/v1/challenge" => challenge::update, "organisers", Organiser, J(named::<crate::challenge::ChallengePatch>), 200 => named::<crate::challenge::Challenge>, "Edit the challenge's name, texts or timeline"),
-        route!(GET "/api/v1/announcements" => challenge::list, "challenge", Anyone, N, 200 => list::<crate::challenge::Announcement>, "Announcements, newest first; ?track= for one track's and the challenge's"),
+        route!(GET "/api/v1/announcements" => challenge::list, "challenge", Anyone, N, 200 => list::<crate::challenge::Announcement>, "Announcements, newest first; ?track= for one track's and the challenge's", query challenge::AnnouncementQuery),
         route!(POST "/api/v1/announcements" => challenge::create, "organisers", Organiser, J(named::<crate::challenge::NewAnnouncement>), 201 => named::<crate::challenge::Announcement>, "Post an announcement (Markdown; optionally for one track)"),
         route!(DELETE "/api/v1/announcements/{id}" => challenge::delete, "organisers", Organiser, N, 200 => named::<challenge::Deleted>, "Delete an announcement"),
         route!(POST "/api/v1/tracks/{track}/accept-rules" => challenge::accept, "submissions", TeamMember, N, 200 => named::<challenge::RulesAccepted>, "Accept the track's rules for the caller's team (once; needed where the track requires it)"),
@@ -206,12 +224,12 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(GET "/api/v1/tracks/{track}/disqualifications" => admin::disqualifications, "organisers", Organiser, N, 200 => list::<crate::db::teams::Disqualification>, "The teams disqualified on the track"),
         route!(DELETE "/api/v1/tracks/{track}/disqualifications/{team}" => admin::requalify, "organisers", Organiser, N, 200 => named::<tracks::Removed>, "Lift a team's disqualification"),
         route!(POST "/api/v1/submissions/{id}/retry" => admin::retry, "organisers", Organiser, N, 202 => named::<submissions::StatusResponse>, "Queue a failed submission again"),
-        route!(GET "/api/v1/users" => admin::users, "organisers", Organiser, N, 200 => list::<crate::db::users::UserListRow>, "Users whose name or team contains ?q=, 50 at a time (?after= the last id)"),
+        route!(GET "/api/v1/users" => admin::users, "organisers", Organiser, N, 200 => list::<crate::db::users::UserListRow>, "Users whose name or team contains ?q=, 50 at a time (?after= the last id)", query crate::people::PeopleQuery),
         route!(PATCH "/api/v1/users/{id}" => admin::update_user, "organisers", Organiser, J(named::<crate::people::UserPatch>), 200 => named::<crate::db::users::UserListRow>, "Disable or enable a user (sessions and tokens end at once), give or take the organiser role"),
         route!(POST "/api/v1/users/{id}/links" => accounts::make_link, "organisers", Organiser, J(named::<crate::auth::email::LinkRequest>), 201 => named::<crate::auth::email::IssuedLink>, "Make a verification or password-reset link for a user, to hand out when mail is off (shown once)"),
         route!(POST "/api/v1/teams/{id}/name" => accounts::review_rename, "organisers", Organiser, J(named::<crate::teamwork::RenameReview>), 200 => named::<accounts::TeamName>, "Apply (approve: true) or drop a team's name awaiting approval"),
-        route!(GET "/api/v1/teams" => admin::teams, "organisers", Organiser, N, 200 => list::<crate::db::teams::TeamListRow>, "Teams whose name or a member's name contains ?q=, 50 at a time (?after= the last id)"),
-        route!(GET "/api/v1/audit" => admin::audit, "organisers", Organiser, N, 200 => list::<crate::audit::AuditEntry>, "The audit log of organiser actions, newest first; ?track=, ?before= (an id), ?limit= (<= 500)"),
+        route!(GET "/api/v1/teams" => admin::teams, "organisers", Organiser, N, 200 => list::<crate::db::teams::TeamListRow>, "Teams whose name or a member's name contains ?q=, 50 at a time (?after= the last id)", query crate::people::PeopleQuery),
+        route!(GET "/api/v1/audit" => admin::audit, "organisers", Organiser, N, 200 => list::<crate::audit::AuditEntry>, "The audit log of organiser actions, newest first; ?track=, ?before= (an id), ?limit= (<= 500)", query crate::audit::AuditQuery),
         route!(GET "/api/openapi.json" => openapi_json, "service", Anyone, N, 200 => object, "This document"),
     ]
 }
@@ -319,12 +337,17 @@ pub fn openapi() -> serde_json::Value {
     let error = serde_json::json!({"description": "error", "content": {"application/json": {"schema": error_ref}}});
     let mut paths = serde_json::Map::new();
     for (d, _) in catalog() {
-        let params: Vec<serde_json::Value> = d
+        let mut params: Vec<serde_json::Value> = d
             .path
             .split('/')
             .filter_map(|seg| seg.strip_prefix('{').and_then(|s| s.strip_suffix('}')))
             .map(|name| serde_json::json!({"name": name, "in": "path", "required": true, "schema": {"type": "string"}}))
             .collect();
+        params.extend(
+            (d.query)()
+                .iter()
+                .map(|p| serde_json::to_value(p).unwrap_or(serde_json::Value::Null)),
+        );
         let mut content = serde_json::Map::new();
         if d.also.iter().any(|t| is_file(t)) {
             // A file, never JSON.
