@@ -327,6 +327,46 @@ mod tests {
     use axum::response::IntoResponse;
     use tower::ServiceExt;
 
+    /// A request whose answer never comes (the client or the balancer gave up, and its
+    /// future was dropped) still leaves a line in the log, with the time it had run.
+    #[tokio::test]
+    async fn a_request_dropped_before_its_answer_leaves_a_log_line() {
+        #[derive(Clone, Default)]
+        struct Lines(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+        impl std::io::Write for Lines {
+            fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+                self.0
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let lines = Lines::default();
+        let writer = lines.clone();
+        let subscriber = tracing_subscriber::fmt()
+            .with_writer(move || writer.clone())
+            .with_ansi(false)
+            .finish();
+        let _guard = tracing::subscriber::set_default(subscriber);
+        let app = axum::Router::new()
+            .route(
+                "/slow",
+                axum::routing::get(|| async { std::future::pending::<&str>().await }),
+            )
+            .layer(axum::middleware::from_fn(super::request_span));
+        let request = Request::get("/slow").body(Body::empty()).expect("request");
+        let gave_up =
+            tokio::time::timeout(std::time::Duration::from_millis(50), app.oneshot(request)).await;
+        assert!(gave_up.is_err(), "the handler never answers");
+        let log = String::from_utf8(lines.0.lock().expect("lock").clone()).expect("utf-8");
+        assert!(log.contains("request abandoned"), "{log}");
+        assert!(log.contains("http.duration_ms"), "{log}");
+    }
+
     /// The compression layer encodes a large text answer for a client that accepts gzip,
     /// except one marked [`crate::cache::SendAsIs`] (a cached table whose gzip is being made).
     #[tokio::test]

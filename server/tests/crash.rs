@@ -648,8 +648,6 @@ mod scaleout {
                 db,
             ])
             .args([
-                "--store",
-                "s3://slamboard-test",
                 "--s3-endpoint",
                 s3,
                 "--s3-allow-http",
@@ -660,6 +658,9 @@ mod scaleout {
             .env("AWS_SECRET_ACCESS_KEY", KEY)
             .stdout(log.try_clone().expect("log"))
             .stderr(log);
+        if !args.contains(&"--store") {
+            cmd.args(["--store", "s3://slamboard-test"]);
+        }
         if let Some(ms) = delay_ms {
             cmd.env("SLAMBOARD_TEST_EVAL_DELAY_MS", ms.to_string());
         }
@@ -1837,6 +1838,73 @@ mod scaleout {
             "{ready}"
         );
         hang.store(false, std::sync::atomic::Ordering::SeqCst);
+
+        // A bucket deleted under a running replica: a ground truth stored through it is a 503
+        // naming the store, and the process goes on (a failed upload is an error, never an
+        // abort).
+        let gone = format!("{}/doomed", moto.url);
+        assert!(
+            http.put(&gone)
+                .send()
+                .await
+                .expect("bucket")
+                .status()
+                .is_success()
+        );
+        let pd = free_port();
+        let d = format!("http://127.0.0.1:{pd}");
+        let _rd = process(
+            &[
+                "serve",
+                "--bind",
+                &format!("127.0.0.1:{pd}"),
+                "--in-process-worker",
+                "false",
+                "--store",
+                "s3://doomed",
+            ],
+            &dir("d"),
+            &db,
+            &moto.url,
+            None,
+        );
+        wait_healthy(&http, &d).await;
+        assert!(
+            http.delete(&gone)
+                .send()
+                .await
+                .expect("delete")
+                .status()
+                .is_success()
+        );
+        body(
+            http.post(format!("{d}/api/v1/tracks"))
+                .bearer_auth(&org)
+                .json(&json!({"slug": "g", "name": "G"}))
+                .send()
+                .await
+                .expect("send"),
+            201,
+        )
+        .await;
+        let gt = std::fs::read(data("freiburg1_xyz-groundtruth.txt")).expect("gt");
+        let r = http
+            .post(format!("{d}/api/v1/tracks/g/sequences"))
+            .bearer_auth(&org)
+            .multipart(reqwest::multipart::Form::new().text("slug", "fr1").part(
+                "file",
+                reqwest::multipart::Part::bytes(gt).file_name("gt.txt"),
+            ))
+            .send()
+            .await
+            .expect("send");
+        assert_eq!(r.status(), 503, "{}", r.text().await.unwrap_or_default());
+        let live = http
+            .get(format!("{d}/healthz"))
+            .send()
+            .await
+            .expect("the process lives");
+        assert_eq!(live.status(), 200);
 
         // The store down: the replicas' JSON 503 with Retry-After reaches the client through
         // the balancer unchanged, and both replicas stay in its rotation.
