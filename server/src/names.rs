@@ -84,11 +84,23 @@ pub fn confusable_with<'a>(
 /// # Errors
 /// 422 naming the field.
 pub fn check_link(field: &str, value: &str) -> Result<(), ApiError> {
+    // Parsed as a browser would (url::Url): an http(s) link with a host; and written without
+    // whitespace, control or format characters (U+202E, U+200B...), which the parser would
+    // accept or escape but which make a link read as another on a page.
+    let parsed = url::Url::parse(value).ok();
     let lower = value.to_ascii_lowercase();
     let ok = value.is_empty()
         || ((lower.starts_with("https://") || lower.starts_with("http://"))
             && value.len() <= 2048
-            && !value.chars().any(|c| c.is_whitespace() || c.is_control()));
+            && parsed.is_some_and(|u| {
+                matches!(u.scheme(), "http" | "https")
+                    && u.host_str().is_some_and(|h| !h.is_empty())
+            })
+            && !value.chars().any(|c| {
+                c.is_whitespace()
+                    || c.is_control()
+                    || matches!(c.general_category(), GeneralCategory::Format)
+            }));
     if ok {
         Ok(())
     } else {
@@ -144,6 +156,9 @@ mod tests {
             "ftp://x",
             "data:text/html,x",
             "https://x y",
+            "https://",
+            "https://example.org/\u{202E}fdp.exe",
+            "https://exa\u{200B}mple.org/",
         ] {
             assert!(check_link("code_url", bad).is_err(), "{bad}");
         }

@@ -1862,6 +1862,8 @@ mod scaleout {
                 "false",
                 "--store",
                 "s3://doomed",
+                "--log-format",
+                "json",
             ],
             &dir("d"),
             &db,
@@ -1905,6 +1907,24 @@ mod scaleout {
             .await
             .expect("the process lives");
         assert_eq!(live.status(), 200);
+        // Logs as collectors want them: a file gets no colour codes; JSON is one object a
+        // line with the event's fields at the top.
+        let text_log = std::fs::read_to_string(root.path().join("a/log")).expect("a's log");
+        assert!(
+            text_log.contains("request") && !text_log.contains('\u{1b}'),
+            "no ANSI codes in a file"
+        );
+        let json_log = std::fs::read_to_string(root.path().join("d/log")).expect("d's log");
+        let lines: Vec<Value> = json_log
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+            .collect();
+        assert!(
+            lines
+                .iter()
+                .any(|l| l["message"] == "request" && l["http.status"] == 503),
+            "the upload's 503 logged with its fields at the top: {json_log}"
+        );
 
         // The store down: the replicas' JSON 503 with Retry-After reaches the client through
         // the balancer unchanged, and both replicas stay in its rotation.

@@ -216,13 +216,19 @@ pub struct BackupArgs {
     pub dest: PathBuf,
 }
 
-/// Starts logging (text or JSON) at `info` unless `RUST_LOG` says otherwise.
+/// Starts logging (text or JSON, on standard output) at `info` unless `RUST_LOG` says
+/// otherwise. Text has ANSI colours only on a terminal (a file or a pipe gets plain text);
+/// JSON has one object a line with the event's fields at its top level (`message`,
+/// `http.status`, ...), as log collectors expect.
 pub fn init_tracing(format: LogFormat) {
+    use std::io::IsTerminal;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| "info,sqlx=warn,tower_http=warn".into());
-    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::stdout().is_terminal());
     let _ = match format {
-        LogFormat::Json => builder.json().try_init(),
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
         LogFormat::Text => builder.try_init(),
     };
 }

@@ -267,7 +267,9 @@ pub fn trajectory_figure(
     let px = |x: f64| 10.0 + (x - x0) / span * size;
     let py = |y: f64| 10.0 + size - (y - y0) / span * size;
     let line = |pts: &[(f64, f64)]| -> String {
-        let step = (pts.len() / 2000).max(1);
+        // Every step-th point, the step rounded up: at most 2,000 (rounded down, 3,999
+        // points kept 3,999).
+        let step = pts.len().div_ceil(2000).max(1);
         pts.iter()
             .step_by(step)
             .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
@@ -356,6 +358,21 @@ pub fn error_figure(id: &str, errors: &[(f64, f64)], rmse: f64, indexed: bool) -
 mod tests {
     use super::{f1_figure, trajectory_figure};
     use slamboard_evaluator::RobustnessMode;
+
+    #[test]
+    fn a_trajectory_figure_keeps_at_most_2000_points_of_each_line() {
+        for n in [10u32, 2000, 2001, 3999, 4000, 100_001] {
+            let pts: Vec<(f64, f64)> = (0..n).map(|i| (f64::from(i), f64::from(i % 7))).collect();
+            let svg = trajectory_figure("t", &pts, &pts, ("x", "y"));
+            for line in svg.split("points=\"").skip(1) {
+                let kept = line.split('"').next().expect("points").split(' ').count();
+                assert!(
+                    kept <= 2000 && kept >= usize::try_from(n.min(2000) / 2).expect("small"),
+                    "{n} points: {kept} kept"
+                );
+            }
+        }
+    }
 
     #[test]
     fn the_error_figure_keeps_each_column_s_largest_error() {
