@@ -735,6 +735,15 @@ pub async fn cancel_submission(
     user: &crate::db::users::UserRow,
     id: &str,
 ) -> ApiResult<()> {
+    crate::error::retry_contention(move || cancel_once(state, user, id)).await
+}
+
+/// One try of [`cancel_submission`] (one transaction).
+async fn cancel_once(
+    state: &AppState,
+    user: &crate::db::users::UserRow,
+    id: &str,
+) -> ApiResult<()> {
     let sub = visible_submission(state, user, id).await?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
@@ -778,6 +787,16 @@ impl FlagChange {
 /// 404 another team's, 409 after the close, not `done`, over `max_selected`, or on a track
 /// whose counted entry is not `selected`.
 pub async fn select(
+    state: &AppState,
+    who: &TeamMember,
+    id: &str,
+    selected: bool,
+) -> ApiResult<SubmissionRow> {
+    crate::error::retry_contention(move || select_once(state, who, id, selected)).await
+}
+
+/// One try of [`select`] (one transaction).
+async fn select_once(
     state: &AppState,
     who: &TeamMember,
     id: &str,
