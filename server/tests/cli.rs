@@ -989,13 +989,21 @@ async fn account_and_team_commands_drive_the_server() {
         r.app.get("/api/v1/team", Some(&bea)).await.status.as_u16(),
         403
     );
-    // The account: an address, notifications kept where not given, a password change.
-    let email = run(&["account", "email", "alice@example.org"], &r.team).await;
+    // The account: an address (the current password from standard input; it waits for its
+    // link), notifications kept where not given, a password change.
+    let no_password = run(&["account", "email", "alice@example.org"], &r.team).await;
+    assert_eq!(no_password.status.code(), Some(2), "{}", out(&no_password));
+    let email = cli_stdin(
+        s(&["account", "--server", &base, "email", "alice@example.org"]),
+        Some(r.team.clone()),
+        "a-long-password\n",
+    )
+    .await;
     assert!(email.status.success(), "{}", out(&email));
     run(&["account", "notify", "--results", "true"], &r.team).await;
     let notify = run(&["account", "notify", "--announcements", "true"], &r.team).await;
     let v: serde_json::Value = serde_json::from_slice(&notify.stdout).expect("json");
-    assert_eq!(v["email"], "alice@example.org");
+    assert_eq!(v["pending_email"], "alice@example.org", "{v}");
     assert_eq!(
         v["notifications"],
         serde_json::json!({"results": true, "deadlines": false, "announcements": true})

@@ -24,7 +24,9 @@ pub struct AccountArgs {
 pub enum AccountAction {
     /// Print the account: address (confirmed or not), notifications, team.
     Show,
-    /// Set the e-mail address (a confirmation link is mailed to it); "" removes it.
+    /// Change the e-mail address; standard input gives the current password (a line). The
+    /// new address takes effect once the link mailed to it is opened; "" removes it at once.
+    /// Every other session and token ends.
     Email { address: String },
     /// Choose the notifications (each `true` or `false`; what is not given is kept).
     Notify {
@@ -149,7 +151,8 @@ pub fn account(args: AccountArgs) -> ExitCode {
         match args.action {
             AccountAction::Show => call(s, Method::GET, "/api/v1/account", None, true).await,
             AccountAction::Email { address } => {
-                let body = json!({"email": address});
+                let password = read_lines(1)?.remove(0);
+                let body = json!({"email": address, "current_password": password});
                 call(s, Method::PATCH, "/api/v1/account", Some(body), true).await
             }
             AccountAction::Notify {
