@@ -502,6 +502,59 @@ async fn a_database_held_by_another_writer_gives_503_and_recovers() {
     );
 }
 
+/// A heartbeat that fails while the database is held by another writer does not drop the
+/// evaluation: the worker scores on while its lease may hold, the next heartbeat renews it, and
+/// the job is done on its first attempt.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_heartbeat_within_the_lease_keeps_the_evaluation() {
+    let app = TestApp::with_config(|c| {
+        c.data.busy_timeout_ms = 100;
+        c.lease_s = 3;
+        c.in_process_worker = false;
+    })
+    .await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "a")
+        .await
+        .id();
+    let worker = app.worker().with_hook(std::sync::Arc::new(|_: &str| {
+        std::thread::sleep(std::time::Duration::from_millis(2500));
+    }));
+    let job = tokio::spawn(async move { worker.process_next().await });
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    // The database is held from before the first heartbeat (at 1 s) until after it.
+    let url = format!("sqlite://{}", app.state.config.data.db_path().display());
+    let mut other = <sqlx::SqliteConnection as sqlx::Connection>::connect(&url)
+        .await
+        .expect("second connection");
+    sqlx::query("BEGIN EXCLUSIVE")
+        .execute(&mut other)
+        .await
+        .expect("lock");
+    tokio::time::sleep(std::time::Duration::from_millis(1200)).await;
+    sqlx::query("ROLLBACK")
+        .execute(&mut other)
+        .await
+        .expect("unlock");
+    let done = job.await.expect("join");
+    assert_eq!(
+        done.expect("scored through the failed heartbeat"),
+        Some(id.clone())
+    );
+    assert_eq!(app.submission(&id, &org).await["status"], "done");
+    assert_eq!(
+        app.scalar(&format!(
+            "SELECT attempts FROM jobs WHERE submission_id = '{id}'"
+        ))
+        .await,
+        1,
+        "no attempt lost"
+    );
+}
+
 /// A real, small file system: a tmpfs of `size` mounted on a fresh directory (and unmounted
 /// when dropped), so that "disk full" and "read-only" are the kernel's own ENOSPC and EROFS.
 /// Mounting needs root, as the CI runs; elsewhere these tests fail saying so.

@@ -391,11 +391,16 @@ impl Worker {
         &self,
         cancel: &CancellationToken,
     ) -> Result<Option<String>, QueueError> {
+        let asked = std::time::Instant::now();
         let Some(claim) = self.claim().await? else {
             return Ok(None);
         };
         let started = std::time::Instant::now();
         let lease_ms = self.lease_ms();
+        let lease = Duration::from_millis(u64::try_from(lease_ms).unwrap_or(0));
+        // Until when the lease surely holds, measured from before the request that gave or
+        // renewed it (so never later than the database's own end of it).
+        let mut held_until = asked + lease;
         let beat = Duration::from_millis(u64::try_from(lease_ms / 3).unwrap_or(1000).max(10));
         let work = self.evaluate(&claim);
         tokio::pin!(work);
@@ -416,9 +421,24 @@ impl Worker {
                     Err(e) => return Err(e),
                 },
                 _ = ticker.tick() => {
-                    let now = self.queue_now().await?;
-                    if !jobs::heartbeat(&self.state.db, &claim, now, lease_ms).await? {
-                        return Err(QueueError::StaleLease(claim.submission_id.clone()));
+                    // A heartbeat that fails (the database busy or out of reach) does not drop
+                    // the evaluation while the lease may still hold: the next tick tries again,
+                    // and only at the lease's end does the worker give up.
+                    let beat_at = std::time::Instant::now();
+                    let renewed = async {
+                        let now = self.queue_now().await?;
+                        Ok::<_, QueueError>(jobs::heartbeat(&self.state.db, &claim, now, lease_ms).await?)
+                    }
+                    .await;
+                    match renewed {
+                        Ok(true) => held_until = beat_at + lease,
+                        Ok(false) => {
+                            return Err(QueueError::StaleLease(claim.submission_id.clone()));
+                        }
+                        Err(e) if std::time::Instant::now() < held_until => {
+                            tracing::warn!(submission.id = %claim.submission_id, error = %e, "heartbeat failed; scoring on while the lease holds");
+                        }
+                        Err(e) => return Err(e),
                     }
                 }
                 () = cancel.cancelled() => {
