@@ -261,7 +261,7 @@ pub async fn serve_state(
     };
     let notifications = state.spawn_listener(&cancel);
     let worker = state.config.in_process_worker.then(|| {
-        let w = Worker::new(state.clone(), format!("serve-{}", std::process::id()));
+        let w = Worker::new(state.clone(), queue::default_worker_name());
         tokio::spawn(w.run(cancel.clone()))
     });
     tracing::info!(

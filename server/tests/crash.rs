@@ -831,7 +831,7 @@ mod scaleout {
 
         // Two workers with empty caches, slow enough to be caught mid-job.
         let mut w1 = Some(process(
-            &["worker", "--lease-s", "2"],
+            &["worker", "--lease-s", "2", "--worker-name", "lab-1"],
             &dir("w1"),
             &db,
             &moto.url,
@@ -883,7 +883,8 @@ mod scaleout {
             if i == 3 {
                 // Worker 1 holds a job now or soon: kill it mid-job.
                 let pool = pg(&db).await;
-                let name = format!("worker-{}", w1.as_ref().map_or(0, |w| w.0.id()));
+                // Named on the command line; the claim records the name.
+                let name = "lab-1";
                 let started = Instant::now();
                 while sqlx::query_scalar::<_, i64>(
                     "SELECT COUNT(*) FROM jobs WHERE state = 'running' AND worker = $1",
@@ -983,6 +984,15 @@ mod scaleout {
             1,
             "the job worker 1 held when killed was claimed again; no other twice"
         );
+        // Worker 2 gave no name: it is `<hostname>-<pid>`.
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").expect("hostname");
+        let w2_name = format!("{}-{}", host.trim(), _w2.0.id());
+        let by_w2: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE worker = $1")
+            .bind(&w2_name)
+            .fetch_one(&pool)
+            .await
+            .expect("count");
+        assert!(by_w2 > 0, "jobs finished by {w2_name}");
 
         // Every object is named by its content; ground truth and uploads are both there.
         let listing = http

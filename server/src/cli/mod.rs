@@ -65,6 +65,11 @@ pub enum Command {
 pub struct WorkerArgs {
     #[command(flatten)]
     pub config: ServeConfig,
+    /// This worker's name, recorded on every job it claims (shown on the queue page):
+    /// `<hostname>-<pid>` by default. (A worker through `--server` is known to the server by
+    /// its token's name.)
+    #[arg(long, env = "SLAMBOARD_WORKER_NAME", default_value_t = crate::queue::default_worker_name())]
+    pub worker_name: String,
     /// Work through this server's worker API (`https://board.example.org`) instead of its
     /// database: the worker then needs only HTTP(S) and a worker token (in
     /// SLAMBOARD_WORKER_TOKEN); `--data-dir` holds its cache of the jobs' files.
@@ -266,7 +271,11 @@ pub fn run(cli: Cli) -> ExitCode {
             })
         }
         Command::Worker(args) => {
-            let WorkerArgs { config, server } = *args;
+            let WorkerArgs {
+                config,
+                server,
+                worker_name,
+            } = *args;
             init_tracing(config.log_format);
             let rt = match runtime() {
                 Ok(rt) => rt,
@@ -289,7 +298,7 @@ pub fn run(cli: Cli) -> ExitCode {
                     crate::shutdown_signal().await;
                     stop.cancel();
                 });
-                crate::queue::Worker::new(state.clone(), format!("worker-{}", std::process::id()))
+                crate::queue::Worker::new(state.clone(), worker_name)
                     .run(cancel)
                     .await;
                 state.db.close().await;

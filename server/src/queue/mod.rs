@@ -499,6 +499,18 @@ pub struct Job {
     pub min_coverage: f64,
 }
 
+/// A worker's name when it is given none: `<hostname>-<pid>`, so that workers on several
+/// machines, or in containers (where every process is PID 1), tell themselves apart.
+pub fn default_worker_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| h.trim().to_owned())
+        .filter(|h| !h.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok().filter(|h| !h.is_empty()))
+        .unwrap_or_else(|| "localhost".to_owned());
+    format!("{host}-{}", std::process::id())
+}
+
 /// Scores `job` (its files fetched into `store`'s reach first) on a blocking thread, within
 /// `limit`; a panic or the time limit is a failed outcome. The in-process worker, the
 /// `slamboard worker` command and remote workers all score through here.
