@@ -889,7 +889,7 @@ mod scaleout {
                 while sqlx::query_scalar::<_, i64>(
                     "SELECT COUNT(*) FROM jobs WHERE state = 'running' AND worker = $1",
                 )
-                .bind(&name)
+                .bind(name)
                 .fetch_one(&pool)
                 .await
                 .expect("running jobs")
