@@ -260,6 +260,7 @@ pub async fn serve_state(
         }
     };
     let notifications = state.spawn_listener(&cancel);
+    let reaper = tokio::spawn(queue::reap_until(state.clone(), cancel.clone()));
     let worker = state.config.in_process_worker.then(|| {
         let w = Worker::new(state.clone(), queue::default_worker_name());
         tokio::spawn(w.run(cancel.clone()))
@@ -285,6 +286,7 @@ pub async fn serve_state(
     if let Some(w) = worker {
         let _ = w.await;
     }
+    let _ = reaper.await;
     if let Some(l) = notifications {
         let _ = l.await;
     }

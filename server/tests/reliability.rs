@@ -555,6 +555,37 @@ async fn a_failed_heartbeat_within_the_lease_keeps_the_evaluation() {
     );
 }
 
+/// The server's reaper: a worker that claimed a job and died (no heartbeat, no completion)
+/// gets its job queued again within seconds of the lease's end, with no other worker claiming.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_dead_worker_s_job_is_queued_again_by_the_server_without_a_claim() {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, json!({})).await;
+    let (token, _) = app.team("alice", "Alpha").await;
+    let id = app
+        .submit(&token, "t", &[("fr1", "freiburg1_xyz-rgbdslam.txt")], "a")
+        .await
+        .id();
+    let _served = app.serve_tcp().await;
+    let dead = app.worker();
+    assert!(dead.claim().await.expect("claim").is_some());
+    let q = format!("SELECT state FROM jobs WHERE submission_id = '{id}'");
+    let state = || app.text(&q);
+    assert_eq!(state().await, "running");
+    // The lease (30 s) ends; nobody claims.
+    app.clock.advance(31_000);
+    let started = std::time::Instant::now();
+    while state().await != "queued" {
+        assert!(
+            started.elapsed() < slamboard_server::queue::REAP_INTERVAL * 3,
+            "still running {:?} after the lease's end",
+            started.elapsed()
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+}
+
 /// A real, small file system: a tmpfs of `size` mounted on a fresh directory (and unmounted
 /// when dropped), so that "disk full" and "read-only" are the kernel's own ENOSPC and EROFS.
 /// Mounting needs root, as the CI runs; elsewhere these tests fail saying so.

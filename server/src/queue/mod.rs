@@ -162,6 +162,7 @@ impl Worker {
         let now = self.queue_now().await?;
         let mut tx = self.state.db.begin_queue().await?;
         let expired = lifecycle::expired(&mut tx, now).await?;
+        let mut requeued = false;
         for job in &expired {
             let id = &job.submission_id;
             if job.attempts >= MAX_ATTEMPTS {
@@ -174,9 +175,16 @@ impl Worker {
                 }
             } else if lifecycle::requeue_expired(&mut tx, job, now).await? {
                 tracing::warn!(submission.id = %id, attempts = job.attempts, "lease expired; job queued again");
+                requeued = true;
             }
         }
+        if requeued {
+            crate::db::notify_jobs(&mut tx).await?;
+        }
         tx.commit().await?;
+        if requeued {
+            self.state.jobs_ready.notify_one();
+        }
         if !expired.is_empty() {
             self.state.boards_changed().await;
         }
@@ -497,6 +505,28 @@ pub struct Job {
     #[schema(value_type = Object)]
     pub params: slamboard_evaluator::Params,
     pub min_coverage: f64,
+}
+
+/// How often the server looks for leases that ended ([`reap_until`]).
+pub const REAP_INTERVAL: Duration = Duration::from_secs(2);
+
+/// The server's reaper: every [`REAP_INTERVAL`] until `cancel`, jobs whose lease ended go back
+/// to the queue (or fail, out of attempts), so that a dead worker's job is queued again within
+/// seconds of its lease's end even when no other worker claims meanwhile (claims reap too).
+/// Every replica runs one; each change is conditional on the claim it read, so they never
+/// clash.
+pub async fn reap_until(state: AppState, cancel: CancellationToken) {
+    let reaper = Worker::new(state, "reaper".to_owned());
+    loop {
+        tokio::select! {
+            () = tokio::time::sleep(REAP_INTERVAL) => {
+                if let Err(e) = reaper.reap().await {
+                    tracing::debug!(error = %e, "reaper: cannot look for ended leases now");
+                }
+            }
+            () = cancel.cancelled() => return,
+        }
+    }
 }
 
 /// A worker's name when it is given none: `<hostname>-<pid>`, so that workers on several
