@@ -4357,6 +4357,44 @@ async fn rules_must_be_accepted_once_per_team_before_an_upload_where_a_track_req
     );
 }
 
+/// Track `slug` (`settings` besides its slug, name and a close in 10 days) with a public
+/// sequence fr1 and a private one fr2, as organiser `org` makes it.
+async fn split_track(app: &TestApp, org: &str, slug: &str, name: &str, settings: Value) {
+    let closes = slamboard_server::clock::rfc3339(T0 + 10 * 86_400_000);
+    let mut track = json!({"slug": slug, "name": name, "closes_at": closes});
+    if let (Some(t), Some(extra)) = (track.as_object_mut(), settings.as_object()) {
+        t.extend(extra.clone());
+    }
+    let r = app.create_track(org, track).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    app.add_sequence(
+        org,
+        slug,
+        "fr1",
+        "geometric",
+        "freiburg1_xyz-groundtruth.txt",
+    )
+    .await;
+    let form = Multipart::default()
+        .text("slug", "fr2")
+        .text("category", "visual")
+        .text("split", "private")
+        .file(
+            "file",
+            "gt.txt",
+            &std::fs::read(data("fr2_desk_groundtruth.txt")).expect("gt"),
+        );
+    let r = app
+        .multipart(
+            &format!("/api/v1/tracks/{slug}/sequences"),
+            Some(org),
+            form,
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+}
+
 /// What a team and visitors see of one submission before the reveal, on two tracks (the
 /// team's chosen entry on `s`, its newest on `l`), each with a public and a private sequence:
 /// the probe fails on the public sequence and, as `private_scores` says, scores or fails on
@@ -4364,41 +4402,9 @@ async fn rules_must_be_accepted_once_per_team_before_an_upload_where_a_track_req
 async fn split_probe(private_scores: bool, tag: &str) -> Vec<(String, String)> {
     let app = TestApp::with_mail().await;
     let org = app.organiser().await;
-    let closes = slamboard_server::clock::rfc3339(T0 + 10 * 86_400_000);
     for (slug, counted) in [("s", "selected"), ("l", "latest")] {
-        let r = app
-            .create_track(
-                &org,
-                json!({"slug": slug, "name": slug.to_uppercase(), "closes_at": closes, "counted_entry": counted}),
-            )
-            .await;
-        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
-        app.add_sequence(
-            &org,
-            slug,
-            "fr1",
-            "geometric",
-            "freiburg1_xyz-groundtruth.txt",
-        )
-        .await;
-        let form = Multipart::default()
-            .text("slug", "fr2")
-            .text("category", "visual")
-            .text("split", "private")
-            .file(
-                "file",
-                "gt.txt",
-                &std::fs::read(data("fr2_desk_groundtruth.txt")).expect("gt"),
-            );
-        let r = app
-            .multipart(
-                &format!("/api/v1/tracks/{slug}/sequences"),
-                Some(&org),
-                form,
-                &[],
-            )
-            .await;
-        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        let name = slug.to_uppercase();
+        split_track(&app, &org, slug, &name, json!({"counted_entry": counted})).await;
     }
     let email = format!("alice-{tag}@example.org");
     let r = app
@@ -4692,35 +4698,9 @@ async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visit
     let app = TestApp::new().await;
     let org = app.organiser().await;
     let day = 86_400_000;
+    // (The close, and so the reveal, in 10 days: `split_track`'s.)
     let closes = slamboard_server::clock::rfc3339(T0 + 10 * day);
-    let r = app
-        .create_track(
-            &org,
-            json!({"slug": "t", "name": "Split", "closes_at": closes, "diagnostics": "full"}),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
-    app.add_sequence(
-        &org,
-        "t",
-        "fr1",
-        "geometric",
-        "freiburg1_xyz-groundtruth.txt",
-    )
-    .await;
-    let form = Multipart::default()
-        .text("slug", "fr2")
-        .text("category", "visual")
-        .text("split", "private")
-        .file(
-            "file",
-            "gt.txt",
-            &std::fs::read(data("fr2_desk_groundtruth.txt")).expect("gt"),
-        );
-    let r = app
-        .multipart("/api/v1/tracks/t/sequences", Some(&org), form, &[])
-        .await;
-    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    split_track(&app, &org, "t", "Split", json!({"diagnostics": "full"})).await;
     let (a, _) = app.team("alice", "Alpha").await;
     let (b, _) = app.team("bob", "Beta").await;
     let sa = app

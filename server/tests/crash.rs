@@ -579,6 +579,27 @@ mod scaleout {
 
     const KEY: &str = "testing";
 
+    /// The folder of the processes' data directories and logs (said on stderr);
+    /// SLAMBOARD_TEST_KEEP=1 keeps it.
+    fn scratch_root() -> tempfile::TempDir {
+        let root = tempfile::Builder::new()
+            .disable_cleanup(std::env::var_os("SLAMBOARD_TEST_KEEP").is_some())
+            .tempdir()
+            .expect("dir");
+        eprintln!(
+            "processes' directories and logs in {}",
+            root.path().display()
+        );
+        root
+    }
+
+    /// `root/name`, made.
+    fn scratch(root: &tempfile::TempDir, name: &str) -> PathBuf {
+        let d = root.path().join(name);
+        std::fs::create_dir_all(&d).expect("dir");
+        d
+    }
+
     /// One scale-out test at a time: one of them stops the shared PostgreSQL for a while.
     static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
@@ -773,20 +794,8 @@ mod scaleout {
                 .is_success()
         );
         let db = common::fresh_database(&pg_server).await;
-        // SLAMBOARD_TEST_KEEP=1 keeps the processes' data directories and logs.
-        let root = tempfile::Builder::new()
-            .disable_cleanup(std::env::var_os("SLAMBOARD_TEST_KEEP").is_some())
-            .tempdir()
-            .expect("dir");
-        eprintln!(
-            "processes' directories and logs in {}",
-            root.path().display()
-        );
-        let dir = |name: &str| {
-            let d = root.path().join(name);
-            std::fs::create_dir_all(&d).expect("dir");
-            d
-        };
+        let root = scratch_root();
+        let dir = |name: &str| scratch(&root, name);
         organiser_on(&dir("admin"), Some(&db));
 
         let (pa, pb) = (free_port(), free_port());
@@ -1503,19 +1512,8 @@ mod scaleout {
         let http = reqwest::Client::new();
         let moto = start_moto(&moto_bin, free_port(), &http).await;
         let db = common::fresh_database(&pg_server).await;
-        let root = tempfile::Builder::new()
-            .disable_cleanup(std::env::var_os("SLAMBOARD_TEST_KEEP").is_some())
-            .tempdir()
-            .expect("dir");
-        eprintln!(
-            "processes' directories and logs in {}",
-            root.path().display()
-        );
-        let dir = |name: &str| {
-            let d = root.path().join(name);
-            std::fs::create_dir_all(&d).expect("dir");
-            d
-        };
+        let root = scratch_root();
+        let dir = |name: &str| scratch(&root, name);
 
         // A bucket that does not exist: the server refuses to start, naming it.
         let started = Instant::now();

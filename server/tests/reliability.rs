@@ -466,9 +466,9 @@ async fn odd_but_valid_files_are_accepted_with_warnings() {
     );
 }
 
-#[tokio::test]
-async fn a_database_held_by_another_writer_gives_503_and_recovers() {
-    let app = TestApp::with_config(|c| c.data.busy_timeout_ms = 300).await;
+/// A second connection to the app's SQLite file that holds it (`BEGIN EXCLUSIVE`) until
+/// [`let_go`].
+async fn hold_database(app: &TestApp) -> sqlx::SqliteConnection {
     let url = format!("sqlite://{}", app.state.config.data.db_path().display());
     let mut other = <sqlx::SqliteConnection as sqlx::Connection>::connect(&url)
         .await
@@ -477,6 +477,21 @@ async fn a_database_held_by_another_writer_gives_503_and_recovers() {
         .execute(&mut other)
         .await
         .expect("lock");
+    other
+}
+
+/// Ends [`hold_database`]'s hold.
+async fn let_go(other: &mut sqlx::SqliteConnection) {
+    sqlx::query("ROLLBACK")
+        .execute(&mut *other)
+        .await
+        .expect("unlock");
+}
+
+#[tokio::test]
+async fn a_database_held_by_another_writer_gives_503_and_recovers() {
+    let app = TestApp::with_config(|c| c.data.busy_timeout_ms = 300).await;
+    let mut other = hold_database(&app).await;
     let body = json!({"username": "alice", "password": "a-long-password", "team": "Alpha"});
     let r = app
         .json("POST", "/api/v1/register", None, body.clone())
@@ -490,10 +505,7 @@ async fn a_database_held_by_another_writer_gives_503_and_recovers() {
         )
     );
     assert_eq!(r.headers["retry-after"], "1");
-    sqlx::query("ROLLBACK")
-        .execute(&mut other)
-        .await
-        .expect("unlock");
+    let_go(&mut other).await;
     assert_eq!(
         app.json("POST", "/api/v1/register", None, body)
             .await
@@ -526,19 +538,9 @@ async fn a_failed_heartbeat_within_the_lease_keeps_the_evaluation() {
     let job = tokio::spawn(async move { worker.process_next().await });
     tokio::time::sleep(std::time::Duration::from_millis(300)).await;
     // The database is held from before the first heartbeat (at 1 s) until after it.
-    let url = format!("sqlite://{}", app.state.config.data.db_path().display());
-    let mut other = <sqlx::SqliteConnection as sqlx::Connection>::connect(&url)
-        .await
-        .expect("second connection");
-    sqlx::query("BEGIN EXCLUSIVE")
-        .execute(&mut other)
-        .await
-        .expect("lock");
+    let mut other = hold_database(&app).await;
     tokio::time::sleep(std::time::Duration::from_millis(1200)).await;
-    sqlx::query("ROLLBACK")
-        .execute(&mut other)
-        .await
-        .expect("unlock");
+    let_go(&mut other).await;
     let done = job.await.expect("join");
     assert_eq!(
         done.expect("scored through the failed heartbeat"),
