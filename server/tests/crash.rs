@@ -1354,7 +1354,8 @@ mod scaleout {
         drop(rb);
     }
 
-    /// nginx running `docker/nginx.conf` (`SLAMBOARD_TEST_NGINX` names the binary; `.ci/run`
+    /// nginx running `docker/nginx.conf` in one process (`master_process off`, so that killing it
+    /// leaves no worker behind; `SLAMBOARD_TEST_NGINX` names the binary; `.ci/run`
     /// installs it), its two `server` lines pointed at `upstreams` and its `listen` at a free
     /// port; its base URL.
     struct Nginx {
@@ -1419,7 +1420,7 @@ mod scaleout {
         let proc = Proc(
             Command::new(bin)
                 .args(["-p", &prefix, "-c", conf_path.to_str().expect("utf-8")])
-                .args(["-g", &format!("daemon off; master_process on; pid {prefix}/nginx.pid; error_log {prefix}/error.log;")])
+                .args(["-g", &format!("daemon off; master_process off; pid {prefix}/nginx.pid; error_log {prefix}/error.log;")])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
