@@ -554,6 +554,111 @@ impl BoardCache {
     }
 }
 
+/// Values built from the database and kept under the same rule as the rendered tables: while
+/// the app's generation is unchanged, and past [`TTL_MS`] only when the database says nothing
+/// was committed since ([`Db::data_version`]). The ranked tables are kept so
+/// ([`crate::leaderboard::board`]): the JSON, CSV, LaTeX, page and every submission's standing
+/// of a track share one ranking instead of one each, and a submission's page no longer ranks
+/// the whole table at every view. At most [`MEMO_ENTRIES`] values are kept.
+pub struct Memo<K, T> {
+    entries: Mutex<lru::LruCache<K, Memoed<T>>>,
+    building: tokio::sync::Mutex<()>,
+}
+
+impl<K, T> std::fmt::Debug for Memo<K, T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Memo").finish_non_exhaustive()
+    }
+}
+
+/// Most values of a [`Memo`].
+pub const MEMO_ENTRIES: NonZeroUsize = NonZeroUsize::new(256).expect("256 is not zero");
+
+#[derive(Debug)]
+struct Memoed<T> {
+    generation: u64,
+    checked_at: i64,
+    version: Option<i64>,
+    value: Arc<T>,
+}
+
+impl<K: std::hash::Hash + Eq + Clone, T> Default for Memo<K, T> {
+    fn default() -> Self {
+        Self {
+            entries: Mutex::new(lru::LruCache::new(MEMO_ENTRIES)),
+            building: tokio::sync::Mutex::default(),
+        }
+    }
+}
+
+impl<K: std::hash::Hash + Eq + Clone, T> Memo<K, T> {
+    /// The value of `key` if it may still be used at `now` under generation `generation`.
+    fn fresh(&self, key: &K, generation: u64, now: i64) -> Option<Arc<T>> {
+        self.lock()
+            .get(key)
+            .filter(|e| e.generation == generation && now < e.checked_at)
+            .map(|e| Arc::clone(&e.value))
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, lru::LruCache<K, Memoed<T>>> {
+        self.entries.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl BoardCache {
+    /// The value of `key` in `memo`, or `build()`'s (one build at a time per memo; a
+    /// value that another caller built meanwhile is not built again).
+    ///
+    /// # Errors
+    /// `build`'s error (nothing is stored then).
+    pub async fn memoized<K, T, E, F>(
+        &self,
+        memo: &Memo<K, T>,
+        key: K,
+        now: i64,
+        build: impl FnOnce() -> F,
+    ) -> Result<Arc<T>, E>
+    where
+        K: std::hash::Hash + Eq + Clone,
+        F: std::future::Future<Output = Result<T, E>>,
+    {
+        self.pass_time(now);
+        let generation = self.generation.load(Ordering::SeqCst);
+        if let Some(v) = memo.fresh(&key, generation, now) {
+            return Ok(v);
+        }
+        let _building = memo.building.lock().await;
+        if let Some(v) = memo.fresh(&key, generation, now) {
+            return Ok(v);
+        }
+        let version = self.data_version().await;
+        let kept = {
+            let mut entries = memo.lock();
+            match entries.get_mut(&key) {
+                Some(e) if e.generation == generation && version.is_some() && e.version == version => {
+                    e.checked_at = now + TTL_MS;
+                    Some(Arc::clone(&e.value))
+                }
+                _ => None,
+            }
+        };
+        if let Some(v) = kept {
+            return Ok(v);
+        }
+        let value = Arc::new(build().await?);
+        memo.lock().put(
+            key,
+            Memoed {
+                generation,
+                checked_at: now + TTL_MS,
+                version,
+                value: Arc::clone(&value),
+            },
+        );
+        Ok(value)
+    }
+}
+
 #[cfg(test)]
 mod reveal_tests {
     use super::*;

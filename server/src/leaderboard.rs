@@ -5,13 +5,14 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use crate::clock::rfc3339;
 use crate::db::sequences::{self, SequenceRow};
 use crate::db::tracks::TrackRow;
-use crate::db::{results, submissions};
+use crate::db::submissions;
 use crate::domain::{Phase, PrimaryMetric};
 use crate::error::{ApiError, ApiResult};
 use crate::ranking::{self, Row};
@@ -95,39 +96,16 @@ pub fn parse_phase(text: Option<&str>) -> ApiResult<Option<Phase>> {
         .transpose()
 }
 
-/// A track's ranked table and the entries left out of it.
-#[derive(Debug, Clone)]
-pub struct Board {
-    /// The phase it ranks, and the sequences of that phase (its columns).
-    pub phase: Phase,
-    pub seqs: Vec<SequenceRow>,
-    /// Submissions after the close of a `post_challenge` track, ranked among themselves.
-    pub post_challenge: Vec<Row>,
-    /// The table stopped changing for the freeze (what the reader sees of it).
-    pub frozen: bool,
-    /// How many of the track's sequences are private (in the columns or not).
-    pub private: usize,
-    pub rows: Vec<Row>,
-    /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
-    /// ranked with the others; they are queued again and return once rescored.
-    pub stale: Vec<StaleJson>,
-}
-
-/// A submission left out of the table because its numbers come from another robustness mode.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
-pub struct StaleJson {
-    pub team: String,
-    pub method: String,
-    pub submission_id: String,
-    /// The mode its current results were computed in.
-    #[schema(value_type = String)]
-    pub robustness_mode: RobustnessMode,
-}
+pub use crate::ranking::{Board, StaleJson};
 
 /// Loads a track's candidates and ranks them on the sequences of `phase` (the others' results
 /// are left out: they neither count nor show). Submissions made after the close of a
 /// `post_challenge` track are ranked apart ([`Board::post_challenge`]); during a freeze the
 /// table for others than organisers holds only what was submitted before it began.
+///
+/// The table is built once per change and shared by every format, page and standing that
+/// asks for it ([`crate::cache::Memo`]); its candidates' scores are read incrementally
+/// ([`crate::candidates`]).
 ///
 /// # Errors
 /// Database errors.
@@ -136,8 +114,24 @@ pub async fn rows(
     track: &TrackRow,
     phase: Phase,
     organiser: bool,
-) -> ApiResult<Board> {
+) -> ApiResult<Arc<Board>> {
     let now = state.now();
+    state
+        .boards
+        .memoized(&state.tables, (track.id, phase, organiser), now, || {
+            build(state, track, phase, organiser, now)
+        })
+        .await
+}
+
+/// Builds what [`rows`] returns.
+async fn build(
+    state: &AppState,
+    track: &TrackRow,
+    phase: Phase,
+    organiser: bool,
+    now: i64,
+) -> ApiResult<Board> {
     // Whatever is built from this table changes at the opening, the reveal, the freeze's start
     // and the close, with no write to tell.
     for t in [
@@ -156,55 +150,77 @@ pub async fn rows(
     let seqs = track.phase_sequences(&all_seqs, phase);
     let choose = track.phase_sequences(&all_seqs, Phase::Public);
     let private = private_count(&all_seqs);
-    let mut subs = submissions::ranked_candidates(&state.db, track.id).await?;
+    let (mut subs, _) = state.candidates.load(&state.db, track.id).await?;
     if !organiser
         && track.frozen(now)
         && let Some(start) = track.freeze_start()
     {
         subs.retain(|s| s.created_at < start);
     }
-    let res = results::of_ranked_candidates(&state.db, track.id).await?;
     if phase == Phase::Public && private > 0 {
         // The public table's entries are decided by the public sequences alone: a submission
         // whose only scored results are private is no entry there, so that neither the table
         // nor its count tells whether a private sequence scored.
-        let entries = crate::submissions::public_entries(&res, &choose);
-        subs.retain(|s| entries.contains(s.id.as_str()));
+        subs.retain(|s| s.scores.scored_on(&choose));
     }
-    let stale_ids = results::stale_candidates(&state.db, track.id, track.robustness_mode).await?;
-    let mut stale = Vec::new();
-    if !stale_ids.is_empty() {
-        subs.retain(|s| match stale_ids.iter().find(|(id, _)| *id == s.id) {
-            None => true,
-            Some((_, mode)) => {
-                stale.push(StaleJson {
-                    team: s.team_name.clone(),
-                    method: s.metadata.method.clone(),
-                    submission_id: s.id.clone(),
-                    robustness_mode: mode.parse().unwrap_or_default(),
-                });
-                false
-            }
-        });
-    }
+    let mode = track.robustness_mode;
+    let (stale, subs): (Vec<_>, Vec<_>) = subs
+        .into_iter()
+        .partition(|s| s.scores.robustness_mode.is_some_and(|m| m != mode));
     let (after, subs): (Vec<_>, Vec<_>) = subs.into_iter().partition(|s| s.post_challenge);
     // Ranking a large table is CPU work: off the async executor.
-    let t = track.clone();
-    tokio::task::spawn_blocking(move || {
-        let rows = ranking::leaderboard(&t, &seqs, &choose, subs, &res);
-        let post_challenge = ranking::leaderboard(&t, &seqs, &choose, after, &res);
-        Board {
-            phase,
-            seqs,
-            rows,
-            post_challenge,
-            stale,
-            frozen: !organiser && t.frozen(now),
-            private,
-        }
+    let (t, columns) = (track.clone(), seqs.clone());
+    let (rows, post_challenge) = tokio::task::spawn_blocking(move || {
+        (
+            ranking::leaderboard(&t, &seqs, &choose, subs),
+            ranking::leaderboard(&t, &seqs, &choose, after),
+        )
     })
     .await
-    .map_err(ApiError::internal)
+    .map_err(ApiError::internal)?;
+    // The text of the entries (team names, methods) is read for them alone, now.
+    let ids: Vec<&str> = rows
+        .iter()
+        .chain(&post_challenge)
+        .map(|r| r.submission.id.as_str())
+        .chain(stale.iter().map(|s| s.id.as_str()))
+        .collect();
+    let mut full: std::collections::HashMap<String, crate::db::submissions::SubmissionRow> =
+        submissions::by_ids(&state.db, &ids)
+            .await?
+            .into_iter()
+            .map(|s| (s.id.clone(), s))
+            .collect();
+    let with_text = |rows: Vec<Row<ranking::Candidate>>| -> Vec<Row> {
+        rows.into_iter()
+            .filter_map(|r| {
+                let sub = full.get(&r.submission.id)?.clone();
+                Some(r.with(sub))
+            })
+            .collect()
+    };
+    let (rows, post_challenge) = (with_text(rows), with_text(post_challenge));
+    let stale = stale
+        .iter()
+        .filter_map(|c| {
+            let s = full.remove(&c.id)?;
+            Some(StaleJson {
+                team: s.team_name,
+                method: s.metadata.method,
+                submission_id: s.id,
+                robustness_mode: c.scores.robustness_mode.unwrap_or_default(),
+            })
+        })
+        .collect();
+    Ok(Board {
+        phase,
+        seqs: columns,
+        rows,
+        post_challenge,
+        stale,
+        frozen: !organiser && track.frozen(now),
+        private,
+    })
 }
 
 /// Sequences grouped by category (first appearance order): the column order of the table.

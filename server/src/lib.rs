@@ -8,6 +8,7 @@ pub mod archive;
 pub mod audit;
 pub mod auth;
 pub mod cache;
+pub mod candidates;
 pub mod challenge;
 pub mod cli;
 pub mod clock;

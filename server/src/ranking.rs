@@ -14,12 +14,14 @@
 
 use std::cmp::Ordering;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use crate::db::results::ResultRow;
 use crate::db::sequences::SequenceRow;
 use crate::db::submissions::SubmissionRow;
 use crate::db::tracks::TrackRow;
-use crate::domain::{Averaging, CountedEntry, PrimaryMetric, ResultStatus};
+use crate::domain::{Averaging, CountedEntry, Phase, PrimaryMetric, ResultStatus};
+use slamboard_evaluator::RobustnessMode;
 
 /// Headline numbers of one sequence of an entry.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -29,9 +31,110 @@ pub struct SequenceScore {
     pub r_r: f64,
 }
 
-/// One row of a leaderboard.
+/// What one scoring of a submission scored, per sequence: all the ranking needs of its
+/// results. A scoring's results never change once committed (a rescore makes a new
+/// scoring), so these are kept between builds ([`crate::candidates`]).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Scores {
+    /// The mode its R_p / R_r were computed in (COMPAT.md), where known.
+    pub robustness_mode: Option<RobustnessMode>,
+    /// By sequence id, ascending; `None` for a failed sequence (a missing one is absent).
+    by_sequence: Box<[(i64, Option<SequenceScore>)]>,
+}
+
+impl Scores {
+    /// From `(sequence id, status, ate, r_p, r_r)` of a scoring's results, in any order. A
+    /// result counts as scored when it is `done` with an ATE (a missing R_p / R_r is 0).
+    pub fn new(
+        robustness_mode: Option<RobustnessMode>,
+        results: impl IntoIterator<Item = (i64, ResultStatus, Option<f64>, Option<f64>, Option<f64>)>,
+    ) -> Self {
+        let mut by_sequence: Vec<(i64, Option<SequenceScore>)> = results
+            .into_iter()
+            .map(|(q, status, ate, r_p, r_r)| {
+                let score = match (status, ate) {
+                    (ResultStatus::Done, Some(ate)) => Some(SequenceScore {
+                        ate,
+                        r_p: r_p.unwrap_or(0.0),
+                        r_r: r_r.unwrap_or(0.0),
+                    }),
+                    _ => None,
+                };
+                (q, score)
+            })
+            .collect();
+        by_sequence.sort_by_key(|&(q, _)| q);
+        Self {
+            robustness_mode,
+            by_sequence: by_sequence.into_boxed_slice(),
+        }
+    }
+
+    /// From a submission's current results (the scoring's mode is not in them).
+    pub fn of_results<'a>(results: impl IntoIterator<Item = &'a ResultRow>) -> Self {
+        Self::new(
+            None,
+            results
+                .into_iter()
+                .map(|r| (r.sequence_id, r.status, r.ate, r.r_p, r.r_r)),
+        )
+    }
+
+    /// The numbers of sequence `q`: `None` when it failed or has no result.
+    pub fn get(&self, q: i64) -> Option<SequenceScore> {
+        self.by_sequence
+            .binary_search_by_key(&q, |&(id, _)| id)
+            .ok()
+            .and_then(|i| self.by_sequence[i].1)
+    }
+
+    /// True when one of `seqs` scored (the test of an entry of the public table).
+    pub fn scored_on(&self, seqs: &[SequenceRow]) -> bool {
+        seqs.iter().any(|q| self.get(q.id).is_some())
+    }
+
+    /// How many results the scoring has (scored or failed).
+    pub fn len(&self) -> usize {
+        self.by_sequence.len()
+    }
+
+    /// True when the scoring has no result.
+    pub fn is_empty(&self) -> bool {
+        self.by_sequence.is_empty()
+    }
+}
+
+/// A submission as the ranking sees it: who made it and when, whether it was selected, and
+/// its current scores. The leaderboard's candidates of a track are held so between builds;
+/// the full submission row is read only for the entries that make the table.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Row {
+pub struct Candidate {
+    pub id: String,
+    pub team_id: i64,
+    pub created_at: i64,
+    pub selected: bool,
+    pub post_challenge: bool,
+    pub scores: Arc<Scores>,
+}
+
+impl Candidate {
+    /// The candidate of `sub` with `scores`.
+    pub fn of(sub: &SubmissionRow, scores: Arc<Scores>) -> Self {
+        Self {
+            id: sub.id.clone(),
+            team_id: sub.team_id,
+            created_at: sub.created_at,
+            selected: sub.selected,
+            post_challenge: sub.post_challenge,
+            scores,
+        }
+    }
+}
+
+/// One row of a leaderboard: the ranked numbers of an entry and its submission (`S`: the
+/// full row for the tables, a [`Candidate`] straight out of [`leaderboard`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row<S = SubmissionRow> {
     pub rank: usize,
     pub ate_rank: usize,
     pub robustness_rank: usize,
@@ -42,9 +145,27 @@ pub struct Row {
     pub r_r: f64,
     /// In the track's sequence order; `None` for a missing or failed sequence.
     pub sequences: Vec<Option<SequenceScore>>,
-    pub submission: SubmissionRow,
+    pub submission: S,
     /// How many of the team's submissions were candidates (scored, not hidden) on the track.
     pub entries: usize,
+}
+
+impl<S> Row<S> {
+    /// The same row with another form of its submission.
+    pub fn with<T>(self, submission: T) -> Row<T> {
+        Row {
+            rank: self.rank,
+            ate_rank: self.ate_rank,
+            robustness_rank: self.robustness_rank,
+            complete: self.complete,
+            ate: self.ate,
+            r_p: self.r_p,
+            r_r: self.r_r,
+            sequences: self.sequences,
+            submission,
+            entries: self.entries,
+        }
+    }
 }
 
 struct Entry {
@@ -53,7 +174,7 @@ struct Entry {
     r_p: f64,
     r_r: f64,
     sequences: Vec<Option<SequenceScore>>,
-    submission: SubmissionRow,
+    submission: Candidate,
 }
 
 /// The track-level numbers of one submission, as its leaderboard row would show them.
@@ -72,11 +193,8 @@ pub fn summarize(
     sub: &SubmissionRow,
     results: &[ResultRow],
 ) -> Summary {
-    let by_key: HashMap<(&str, i64), &ResultRow> = results
-        .iter()
-        .map(|r| ((r.submission_id.as_str(), r.sequence_id), r))
-        .collect();
-    let e = entry(track, seqs, sub.clone(), &by_key);
+    let scores = Scores::of_results(results.iter().filter(|r| r.submission_id == sub.id));
+    let e = entry(track, seqs, Candidate::of(sub, Arc::new(scores)));
     Summary {
         complete: e.complete,
         ate: e.ate,
@@ -94,26 +212,9 @@ fn weighted_mean(values: impl Iterator<Item = (f64, f64)>) -> Option<f64> {
     (weights > 0.0).then(|| sum / weights)
 }
 
-fn entry(
-    track: &TrackRow,
-    seqs: &[SequenceRow],
-    sub: SubmissionRow,
-    results: &HashMap<(&str, i64), &ResultRow>,
-) -> Entry {
-    let sequences: Vec<Option<SequenceScore>> = seqs
-        .iter()
-        .map(|q| {
-            let r = results.get(&(sub.id.as_str(), q.id))?;
-            if r.status != ResultStatus::Done {
-                return None;
-            }
-            Some(SequenceScore {
-                ate: r.ate?,
-                r_p: r.r_p.unwrap_or(0.0),
-                r_r: r.r_r.unwrap_or(0.0),
-            })
-        })
-        .collect();
+fn entry(track: &TrackRow, seqs: &[SequenceRow], sub: Candidate) -> Entry {
+    let sequences: Vec<Option<SequenceScore>> =
+        seqs.iter().map(|q| sub.scores.get(q.id)).collect();
     let weight = |q: &SequenceRow| match track.averaging {
         Averaging::LengthWeighted => q.length_m.max(0.0),
         Averaging::Mean => 1.0,
@@ -194,25 +295,22 @@ fn ranks(entries: &[Entry], cmp: fn(&Entry, &Entry) -> Ordering) -> Vec<usize> {
 }
 
 /// The ranked table of a track from its candidates (`done`, not hidden submissions, any
-/// order) and their results, on `seqs`. `choose` are the sequences that pick the entry of a
-/// team that selected none where `counted_entry` is `selected` (the public ones).
+/// order), on `seqs`. `choose` are the sequences that pick the entry of a team that
+/// selected none where `counted_entry` is `selected` (the public ones). One pass over the
+/// candidates (each team's counted entry), then a sort of the entries: linear in the
+/// candidates, `n log n` in the teams.
 pub fn leaderboard(
     track: &TrackRow,
     seqs: &[SequenceRow],
     choose: &[SequenceRow],
-    candidates: Vec<SubmissionRow>,
-    results: &[ResultRow],
-) -> Vec<Row> {
-    let by_key: HashMap<(&str, i64), &ResultRow> = results
-        .iter()
-        .map(|r| ((r.submission_id.as_str(), r.sequence_id), r))
-        .collect();
+    candidates: Vec<Candidate>,
+) -> Vec<Row<Candidate>> {
     let cmp = primary(track);
     // The counted entry of each team.
     let mut best: HashMap<i64, Entry> = HashMap::new();
     let mut counts: HashMap<i64, usize> = HashMap::new();
     for sub in candidates {
-        let e = entry(track, seqs, sub, &by_key);
+        let e = entry(track, seqs, sub);
         let team = e.submission.team_id;
         *counts.entry(team).or_default() += 1;
         let replace = match (best.get(&team), track.counted_entry) {
@@ -231,8 +329,8 @@ pub fn leaderboard(
                     (true, true) => cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less,
                     (false, false) => {
                         let (a, b) = (
-                            entry(track, choose, e.submission.clone(), &by_key),
-                            entry(track, choose, cur.submission.clone(), &by_key),
+                            entry(track, choose, e.submission.clone()),
+                            entry(track, choose, cur.submission.clone()),
                         );
                         cmp(&a, &b).then_with(|| earlier(&a, &b)) == Ordering::Less
                     }
@@ -270,6 +368,65 @@ pub fn leaderboard(
             submission: e.submission,
         })
         .collect()
+}
+
+/// [`leaderboard`] of full submission rows and their current results (any order).
+pub fn leaderboard_of(
+    track: &TrackRow,
+    seqs: &[SequenceRow],
+    choose: &[SequenceRow],
+    subs: Vec<SubmissionRow>,
+    results: &[ResultRow],
+) -> Vec<Row> {
+    let mut by_sub: HashMap<&str, Vec<&ResultRow>> = HashMap::new();
+    for r in results {
+        by_sub.entry(r.submission_id.as_str()).or_default().push(r);
+    }
+    let candidates = subs
+        .iter()
+        .map(|s| {
+            let scores = Scores::of_results(by_sub.get(s.id.as_str()).into_iter().flatten().copied());
+            Candidate::of(s, Arc::new(scores))
+        })
+        .collect();
+    let mut full: HashMap<String, SubmissionRow> =
+        subs.into_iter().map(|s| (s.id.clone(), s)).collect();
+    leaderboard(track, seqs, choose, candidates)
+        .into_iter()
+        .filter_map(|row| {
+            let sub = full.remove(&row.submission.id)?;
+            Some(row.with(sub))
+        })
+        .collect()
+}
+
+/// A track's ranked table and the entries left out of it.
+#[derive(Debug, Clone)]
+pub struct Board {
+    /// The phase it ranks, and the sequences of that phase (its columns).
+    pub phase: Phase,
+    pub seqs: Vec<SequenceRow>,
+    /// Submissions after the close of a `post_challenge` track, ranked among themselves.
+    pub post_challenge: Vec<Row>,
+    /// The table stopped changing for the freeze (what the reader sees of it).
+    pub frozen: bool,
+    /// How many of the track's sequences are private (in the columns or not).
+    pub private: usize,
+    pub rows: Vec<Row>,
+    /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
+    /// ranked with the others; they are queued again and return once rescored.
+    pub stale: Vec<StaleJson>,
+}
+
+/// A submission left out of the table because its numbers come from another robustness mode.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq, utoipa::ToSchema)]
+pub struct StaleJson {
+    pub team: String,
+    pub method: String,
+    pub submission_id: String,
+    /// The mode its current results were computed in.
+    #[schema(value_type = String)]
+    pub robustness_mode: RobustnessMode,
 }
 
 #[cfg(test)]
@@ -358,7 +515,7 @@ mod tests {
             res("a", 2, 0.5, 0.5),
             res("b", 1, 0.01, 0.99),
         ];
-        let rows = leaderboard(
+        let rows = leaderboard_of(
             &track("ate", "best", "mean"),
             &seqs(),
             &seqs(),
@@ -388,7 +545,7 @@ mod tests {
             res("worse", 1, 0.2, 0.8),
             res("worse", 2, 0.2, 0.8),
         ];
-        let rows = leaderboard(
+        let rows = leaderboard_of(
             &track("ate", "best", "mean"),
             &seqs(),
             &seqs(),
@@ -411,7 +568,7 @@ mod tests {
             res("newer", 1, 0.3, 0.7),
             res("newer", 2, 0.3, 0.7),
         ];
-        let best = leaderboard(
+        let best = leaderboard_of(
             &track("ate", "best", "mean"),
             &seqs(),
             &seqs(),
@@ -420,7 +577,7 @@ mod tests {
         );
         assert_eq!(best.len(), 1);
         assert_eq!(best[0].submission.id, "good");
-        let latest = leaderboard(
+        let latest = leaderboard_of(
             &track("ate", "latest", "mean"),
             &seqs(),
             &seqs(),
@@ -432,7 +589,7 @@ mod tests {
         // best on the `choose` sequences (here the second only, where "newer" is better).
         let mut picked = subs.clone();
         picked[1].selected = true;
-        let selected = leaderboard(
+        let selected = leaderboard_of(
             &track("ate", "selected", "mean"),
             &seqs(),
             &seqs(),
@@ -440,7 +597,7 @@ mod tests {
             &results,
         );
         assert_eq!(selected[0].submission.id, "newer");
-        let none = leaderboard(
+        let none = leaderboard_of(
             &track("ate", "selected", "mean"),
             &seqs(),
             &seqs(),
@@ -459,7 +616,7 @@ mod tests {
             res("robust", 1, 0.3, 0.9),
             res("robust", 2, 0.5, 0.9),
         ];
-        let rows = leaderboard(
+        let rows = leaderboard_of(
             &track("r_p", "best", "length_weighted"),
             &seqs(),
             &seqs(),

@@ -22,6 +22,10 @@ pub struct AppState {
     pub metrics: Arc<crate::metrics::Metrics>,
     /// Rendered leaderboards.
     pub boards: Arc<crate::cache::BoardCache>,
+    /// The leaderboards' candidates and their scores, kept between builds.
+    pub candidates: Arc<crate::candidates::CandidateStore>,
+    /// Ranked tables by (track id, phase, organiser's view), kept until a change.
+    pub tables: Arc<crate::cache::Memo<(i64, crate::domain::Phase, bool), crate::ranking::Board>>,
     /// Login, registration and upload rate limits.
     pub limiter: Arc<crate::ratelimit::RateLimiter>,
     /// The slots for password hashing (one per core).
@@ -137,6 +141,8 @@ impl AppState {
             jobs_ready: Arc::new(Notify::new()),
             metrics: Arc::default(),
             boards,
+            candidates: Arc::default(),
+            tables: Arc::default(),
             ground_truths: Arc::default(),
             hashing: Arc::default(),
         })

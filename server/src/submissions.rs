@@ -687,22 +687,6 @@ pub fn public_status_of(
     }
 }
 
-/// The submissions among `results`' that are entries of the public phase's table: those with
-/// a scored result on a public sequence. Decided by the public sequences alone, so a
-/// submission whose only scored results are private ones is no entry there, whether those
-/// scored or failed. One pass over the results.
-pub fn public_entries<'a>(
-    results: &'a [ResultRow],
-    public: &[SequenceRow],
-) -> std::collections::HashSet<&'a str> {
-    let public: std::collections::HashSet<i64> = public.iter().map(|q| q.id).collect();
-    results
-        .iter()
-        .filter(|r| r.status == ResultStatus::Done && public.contains(&r.sequence_id))
-        .map(|r| r.submission_id.as_str())
-        .collect()
-}
-
 /// The submission `id` if the caller may see it: its team's members and organisers. Others
 /// get a 404, as for a submission that does not exist.
 ///

@@ -165,20 +165,47 @@ pub async fn history_of(
     .bind(submission_id), fetch_all)
 }
 
-/// The current headline results of every ranked candidate of a track (no reports: they are
-/// large).
+/// One result of a scoring as the ranking reads it, with the scoring's robustness mode; a
+/// scoring without results gives one row with no sequence.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct ScoreRow {
+    pub scoring_id: i64,
+    pub robustness_mode: String,
+    pub sequence_id: Option<i64>,
+    pub status: Option<ResultStatus>,
+    pub ate: Option<f64>,
+    pub r_p: Option<f64>,
+    pub r_r: Option<f64>,
+}
+
+/// The headline results of these scorings (any order), in queries of at most
+/// [`crate::db::submissions::IDS_PER_QUERY`] ids.
 ///
 /// # Errors
 /// Database errors.
-pub async fn of_ranked_candidates(
-    ex: impl Into<Ex<'_>>,
-    track_id: i64,
-) -> Result<Vec<ResultRow>, sqlx::Error> {
-    dual!(ex, sqlx::query_as(select_results!(
-        "NULL",
-        "JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE"
-    ))
-    .bind(track_id), fetch_all)
+pub async fn scores_of(db: &crate::db::Db, scorings: &[i64]) -> Result<Vec<ScoreRow>, sqlx::Error> {
+    use crate::db::submissions::{IDS_PER_QUERY, placeholders};
+    let mut out = Vec::with_capacity(scorings.len() * 20);
+    for chunk in scorings.chunks(IDS_PER_QUERY) {
+        let sql = format!(
+            "SELECT g.id AS scoring_id, g.robustness_mode, r.sequence_id, r.status, r.ate, r.r_p, r.r_r \
+             FROM scorings g LEFT JOIN results r ON r.scoring_id = g.id WHERE g.id IN ({})",
+            placeholders(chunk.len())
+        );
+        let rows: Vec<ScoreRow> = dual!(
+            db,
+            {
+                let mut q = sqlx::query_as(sqlx::AssertSqlSafe(sql.clone()));
+                for id in chunk {
+                    q = q.bind(*id);
+                }
+                q
+            },
+            fetch_all
+        )?;
+        out.extend(rows);
+    }
+    Ok(out)
 }
 
 /// Every scoring of a submission, newest first.
@@ -198,24 +225,6 @@ pub async fn scorings_of(
         .bind(submission_id),
         fetch_all
     )
-}
-
-/// Ids of a track's ranked candidates whose current scoring was computed in another
-/// robustness mode than `mode` (stale until rescored: never ranked with the others).
-///
-/// # Errors
-/// Database errors.
-pub async fn stale_candidates(
-    ex: impl Into<Ex<'_>>,
-    track_id: i64,
-    mode: slamboard_evaluator::RobustnessMode,
-) -> Result<Vec<(String, String)>, sqlx::Error> {
-    dual!(ex, sqlx::query_as(
-        "SELECT s.id, g.robustness_mode FROM submissions s JOIN scorings g ON g.id = s.scoring_id \
-         WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE AND g.robustness_mode <> $2",
-    )
-    .bind(track_id)
-    .bind(mode.name()), fetch_all)
 }
 
 /// The current robustness curves (`f1_v`, `f1_w` in the reports) of a submission.

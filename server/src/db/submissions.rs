@@ -190,18 +190,66 @@ pub async fn of_track(
     )
 }
 
-/// The `done`, not hidden submissions of a track by teams not disqualified on it, oldest
-/// first: the leaderboard's candidates.
-pub async fn ranked_candidates(
+/// What the ranking needs of a leaderboard candidate (a `done`, not hidden submission of a
+/// team not disqualified on its track), without its text: read for every candidate at every
+/// build of a table.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct CandidateKey {
+    pub id: String,
+    pub team_id: i64,
+    pub created_at: i64,
+    pub selected: bool,
+    pub post_challenge: bool,
+    /// Its current scoring (whose results never change).
+    pub scoring_id: Option<i64>,
+}
+
+/// The leaderboard candidates of a track, oldest first.
+pub async fn candidate_keys(
     ex: impl Into<Ex<'_>>,
     track_id: i64,
-) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    dual!(ex, sqlx::query_as(select_submissions!(
-        "WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE \
+) -> Result<Vec<CandidateKey>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
+        "SELECT s.id, s.team_id, s.created_at, s.selected, s.post_challenge, s.scoring_id FROM submissions s \
+         WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE \
          AND NOT EXISTS (SELECT 1 FROM disqualifications d WHERE d.track_id = s.track_id AND d.team_id = s.team_id) \
          ORDER BY s.created_at, s.rowid"
-    ))
+    )
     .bind(track_id), fetch_all)
+}
+
+/// Most ids in one `IN (...)` list of the queries below.
+pub const IDS_PER_QUERY: usize = 500;
+
+/// `$1, $2, ... $n`.
+pub fn placeholders(n: usize) -> String {
+    (1..=n).map(|i| format!("${i}")).collect::<Vec<_>>().join(", ")
+}
+
+/// The submissions with these ids (any order; unknown ids are left out), in queries of at
+/// most [`IDS_PER_QUERY`] ids.
+pub async fn by_ids(db: &crate::db::Db, ids: &[&str]) -> Result<Vec<SubmissionRow>, sqlx::Error> {
+    let mut out = Vec::with_capacity(ids.len());
+    for chunk in ids.chunks(IDS_PER_QUERY) {
+        let sql = format!(
+            "{} WHERE s.id IN ({})",
+            select_submissions!(""),
+            placeholders(chunk.len())
+        );
+        let rows: Vec<SubmissionRow> = dual!(
+            db,
+            {
+                let mut q = sqlx::query_as(sqlx::AssertSqlSafe(sql.clone()));
+                for id in chunk {
+                    q = q.bind(*id);
+                }
+                q
+            },
+            fetch_all
+        )?;
+        out.extend(rows);
+    }
+    Ok(out)
 }
 
 /// Submissions of a team on a track that count against its limits (never cancelled ones;

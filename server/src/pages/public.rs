@@ -58,7 +58,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
         // A hidden leaderboard is not ranked at all for those who may not see it.
         let (seqs, ranked) = if leaderboard_public {
             let b = rows(&state, &t, t.default_phase(user.now), user.is_organiser()).await?;
-            (b.seqs, b.rows)
+            (b.seqs.clone(), b.rows.clone())
         } else {
             (
                 crate::db::sequences::of_track(&state.db, t.id).await?,
@@ -376,7 +376,7 @@ async fn track_page(
             frozen: false,
         }
     } else {
-        rows(state, t, phase, user.is_organiser()).await?
+        (*rows(state, t, phase, user.is_organiser()).await?).clone()
     };
     let phases = (private > 0).then(|| {
         minijinja::context! {
