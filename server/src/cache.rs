@@ -635,7 +635,9 @@ impl BoardCache {
         let kept = {
             let mut entries = memo.lock();
             match entries.get_mut(&key) {
-                Some(e) if e.generation == generation && version.is_some() && e.version == version => {
+                Some(e)
+                    if e.generation == generation && version.is_some() && e.version == version =>
+                {
                     e.checked_at = now + TTL_MS;
                     Some(Arc::clone(&e.value))
                 }

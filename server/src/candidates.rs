@@ -118,3 +118,92 @@ fn candidate(k: CandidateKey, scores: Arc<Scores>) -> Candidate {
         scores,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    async fn exec(db: &Db, sql: &str) {
+        sqlx::query(sqlx::AssertSqlSafe(sql.to_owned()))
+            .execute(db.sqlite_pool().expect("sqlite"))
+            .await
+            .expect(sql);
+    }
+
+    /// A done submission `sid` of team 1 with scoring `scoring` (results on sequences 1, 2).
+    async fn scored(db: &Db, sid: &str, scoring: i64, ate: f64) {
+        exec(db, &format!("INSERT OR IGNORE INTO submissions (id, track_id, team_id, user_id, method, status, created_at) VALUES ('{sid}', 1, 1, 1, 'm', 'done', {scoring})")).await;
+        exec(db, &format!("INSERT INTO scorings (id, submission_id, status, params, evaluator_version, created_at) VALUES ({scoring}, '{sid}', 'done', '{{}}', 't', {scoring})")).await;
+        for q in [1, 2] {
+            exec(db, &format!("INSERT INTO results (scoring_id, submission_id, sequence_id, status, ate, r_p, r_r) VALUES ({scoring}, '{sid}', {q}, 'done', {ate}, 0.5, 0.5)")).await;
+        }
+        exec(
+            db,
+            &format!("UPDATE submissions SET scoring_id = {scoring} WHERE id = '{sid}'"),
+        )
+        .await;
+    }
+
+    #[tokio::test]
+    async fn a_new_result_reads_one_scoring_and_a_rescore_replaces_what_is_held() {
+        let dir = tempfile::tempdir().expect("dir");
+        let db = Db::open(
+            &dir.path().join("s.db"),
+            std::time::Duration::from_secs(5),
+            std::time::Duration::from_secs(60),
+        )
+        .await
+        .expect("db");
+        exec(
+            &db,
+            "INSERT INTO tracks (id, slug, name, created_at) VALUES (1, 't', 'T', 0)",
+        )
+        .await;
+        for q in [1, 2] {
+            exec(&db, &format!("INSERT INTO sequences (id, track_id, slug, name, gt_format, gt_sha256, poses, length_m, created_at) VALUES ({q}, 1, 's{q}', 's{q}', 'tum', 'x', 10, 1.0, 0)")).await;
+        }
+        exec(
+            &db,
+            "INSERT INTO teams (id, name, invite_code, created_at) VALUES (1, 'A', 'i', 0)",
+        )
+        .await;
+        exec(
+            &db,
+            "INSERT INTO users (id, username, password_hash, created_at) VALUES (1, 'a', 'x', 0)",
+        )
+        .await;
+        for n in 1..=50 {
+            scored(&db, &format!("s{n:03}"), n, 0.1 * n as f64).await;
+        }
+        let store = CandidateStore::default();
+        let (first, loaded) = store.load(&db, 1).await.expect("load");
+        assert_eq!(
+            loaded,
+            Loaded {
+                candidates: 50,
+                scorings_read: 50
+            }
+        );
+        assert_eq!(first[0].scores.get(1).map(|s| s.ate), Some(0.1));
+        // Nothing new: nothing read.
+        let (_, loaded) = store.load(&db, 1).await.expect("load");
+        assert_eq!(loaded.scorings_read, 0);
+        // One new submission scored: its scoring alone is read.
+        scored(&db, "s051", 51, 9.0).await;
+        let (_, loaded) = store.load(&db, 1).await.expect("load");
+        assert_eq!(
+            loaded,
+            Loaded {
+                candidates: 51,
+                scorings_read: 1
+            }
+        );
+        // A rescore of the first: its new scoring is read and shown, the old one dropped.
+        scored(&db, "s001", 100, 7.0).await;
+        let (now, loaded) = store.load(&db, 1).await.expect("load");
+        assert_eq!(loaded.scorings_read, 1);
+        assert_eq!(now[0].scores.get(1).map(|s| s.ate), Some(7.0));
+        assert_eq!(store.held(), 51, "the replaced scoring is no longer held");
+        db.close().await;
+    }
+}

@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::clock::rfc3339;
 use crate::db::sequences::{self, SequenceRow};
-use crate::db::tracks::TrackRow;
 use crate::db::submissions;
+use crate::db::tracks::TrackRow;
 use crate::domain::{Phase, PrimaryMetric};
 use crate::error::{ApiError, ApiResult};
 use crate::ranking::{self, Row};
@@ -132,6 +132,7 @@ async fn build(
     organiser: bool,
     now: i64,
 ) -> ApiResult<Board> {
+    let started = std::time::Instant::now();
     // Whatever is built from this table changes at the opening, the reveal, the freeze's start
     // and the close, with no write to tell.
     for t in [
@@ -150,7 +151,7 @@ async fn build(
     let seqs = track.phase_sequences(&all_seqs, phase);
     let choose = track.phase_sequences(&all_seqs, Phase::Public);
     let private = private_count(&all_seqs);
-    let (mut subs, _) = state.candidates.load(&state.db, track.id).await?;
+    let (mut subs, loaded) = state.candidates.load(&state.db, track.id).await?;
     if !organiser
         && track.frozen(now)
         && let Some(start) = track.freeze_start()
@@ -212,6 +213,9 @@ async fn build(
             })
         })
         .collect();
+    state
+        .metrics
+        .leaderboard_build(started.elapsed().as_secs_f64(), loaded.scorings_read);
     Ok(Board {
         phase,
         seqs: columns,

@@ -15,6 +15,7 @@ use crate::domain::JobState;
 
 const HTTP_BUCKETS: [f64; 10] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0];
 const EVAL_BUCKETS: [f64; 9] = [0.01, 0.05, 0.1, 0.5, 1.0, 5.0, 30.0, 120.0, 600.0];
+const BUILD_BUCKETS: [f64; 10] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0];
 
 /// The `Content-Type` of [`Metrics::render`]'s text.
 pub const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
@@ -55,6 +56,8 @@ pub struct Metrics {
     requests: Family<RequestLabels, Counter>,
     latency: HistogramFamily<RouteLabels>,
     evaluations: Histogram,
+    builds: Histogram,
+    scorings_read: Counter,
     failures: Family<KindLabels, Counter>,
     queue: Family<StateLabels, Gauge>,
     connections: Gauge,
@@ -67,6 +70,8 @@ impl Default for Metrics {
         let latency: HistogramFamily<RouteLabels> =
             Family::new_with_constructor(|| Histogram::new(HTTP_BUCKETS));
         let evaluations = Histogram::new(EVAL_BUCKETS);
+        let builds = Histogram::new(BUILD_BUCKETS);
+        let scorings_read = Counter::default();
         let failures = Family::<KindLabels, Counter>::default();
         let queue = Family::<StateLabels, Gauge>::default();
         let connections = Gauge::default();
@@ -87,6 +92,16 @@ impl Default for Metrics {
             "slamboard_evaluation_duration_seconds",
             "Duration of evaluation jobs",
             evaluations.clone(),
+        );
+        registry.register(
+            "slamboard_leaderboard_build_seconds",
+            "Duration of leaderboard builds (reading, ranking, the entries' text)",
+            builds.clone(),
+        );
+        registry.register(
+            "slamboard_leaderboard_scorings_read",
+            "Scorings whose results a leaderboard build read (those held from earlier builds are not read again)",
+            scorings_read.clone(),
         );
         registry.register(
             "slamboard_evaluation_failures",
@@ -113,6 +128,8 @@ impl Default for Metrics {
             requests,
             latency,
             evaluations,
+            builds,
+            scorings_read,
             failures,
             queue,
             connections,
@@ -139,6 +156,13 @@ impl Metrics {
     /// Records one evaluation job's duration.
     pub fn evaluation(&self, seconds: f64) {
         self.evaluations.observe(seconds);
+    }
+
+    /// Records one leaderboard build: its duration and how many scorings it read.
+    pub fn leaderboard_build(&self, seconds: f64, scorings_read: usize) {
+        self.builds.observe(seconds);
+        self.scorings_read
+            .inc_by(u64::try_from(scorings_read).unwrap_or(u64::MAX));
     }
 
     /// Sets the number of open HTTP connections.

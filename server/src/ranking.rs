@@ -213,8 +213,7 @@ fn weighted_mean(values: impl Iterator<Item = (f64, f64)>) -> Option<f64> {
 }
 
 fn entry(track: &TrackRow, seqs: &[SequenceRow], sub: Candidate) -> Entry {
-    let sequences: Vec<Option<SequenceScore>> =
-        seqs.iter().map(|q| sub.scores.get(q.id)).collect();
+    let sequences: Vec<Option<SequenceScore>> = seqs.iter().map(|q| sub.scores.get(q.id)).collect();
     let weight = |q: &SequenceRow| match track.averaging {
         Averaging::LengthWeighted => q.length_m.max(0.0),
         Averaging::Mean => 1.0,
@@ -385,7 +384,8 @@ pub fn leaderboard_of(
     let candidates = subs
         .iter()
         .map(|s| {
-            let scores = Scores::of_results(by_sub.get(s.id.as_str()).into_iter().flatten().copied());
+            let scores =
+                Scores::of_results(by_sub.get(s.id.as_str()).into_iter().flatten().copied());
             Candidate::of(s, Arc::new(scores))
         })
         .collect();

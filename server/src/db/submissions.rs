@@ -223,7 +223,10 @@ pub const IDS_PER_QUERY: usize = 500;
 
 /// `$1, $2, ... $n`.
 pub fn placeholders(n: usize) -> String {
-    (1..=n).map(|i| format!("${i}")).collect::<Vec<_>>().join(", ")
+    (1..=n)
+        .map(|i| format!("${i}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The submissions with these ids (any order; unknown ids are left out), in queries of at
