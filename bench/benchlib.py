@@ -1,6 +1,9 @@
-"""What the HTTP benchmarks share: JSON calls, multipart bodies, and a release `slamboard serve`
-started on a free 127.0.0.1 port. Standard library only."""
-import io, json, socket, subprocess, time, urllib.request
+"""What the HTTP benchmarks share: JSON calls, multipart bodies, a release `slamboard serve`
+started on a free 127.0.0.1 port, the open-loop load generator (tests/benches/http_load.rs)
+and nginx as a control. Standard library only."""
+import contextlib, io, json, os, re, shutil, socket, subprocess, tempfile, time, urllib.request
+
+root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def call(method, url, body=None, token=None, ctype="application/json"):
@@ -57,3 +60,72 @@ def rss_mb(pid):
     except OSError:
         pass
     return 0.0
+
+
+_http_load = []
+
+
+def http_load(**env):
+    """Runs the open-loop generator (built once, then run as a binary: a source edited during
+    a benchmark is not rebuilt under it) with `env`; its report lines."""
+    if not _http_load:
+        out = subprocess.run(["cargo", "bench", "--no-run", "--message-format=json", "-p", "slamboard-tests", "--bench", "http_load"], cwd=root, capture_output=True, text=True, check=True).stdout
+        for line in out.splitlines():
+            m = json.loads(line)
+            if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == "http_load":
+                _http_load.append(m["executable"])
+    out = subprocess.run([_http_load[0], "--bench"], cwd=os.path.join(root, "tests"), env=dict(os.environ, **env), capture_output=True, text=True, check=True).stdout
+    return "\n".join(l for l in out.splitlines() if l.startswith("http_load"))
+
+
+def open_loop(url, accept_encoding=None):
+    extra = {"SLAMBOARD_LOAD_ACCEPT_ENCODING": accept_encoding} if accept_encoding else {}
+    line = http_load(SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32", **extra)
+    return line[len("http_load: "):]
+
+
+def server_histograms(base):
+    """The server's request-duration histogram per route, from /metrics: {route: {le: count}}."""
+    text = urllib.request.urlopen(f"{base}/metrics", timeout=30).read().decode()
+    out = {}
+    for route, le, n in re.findall(r'^slamboard_http_request_duration_seconds_bucket\{route="([^"]*)",le="([^"]*)"\} (\d+)', text, re.M):
+        out.setdefault(route, {})[le] = int(n)
+    return out
+
+
+@contextlib.contextmanager
+def nginx_control(files):
+    """nginx serving `files` ({name: bytes}: the stylesheet and the leaderboard JSON as our server
+    answered it), for the same open-loop load: what a server that is not ours gets from this
+    machine for the same bytes. Yields its base URL, or None (and says so) without nginx."""
+    nginx = shutil.which("nginx") or (os.path.exists("/usr/sbin/nginx") and "/usr/sbin/nginx")
+    if not nginx:
+        print("nginx control: not run (apt-get install nginx-light to compare with nginx)")
+        yield None
+        return
+    with tempfile.TemporaryDirectory() as d:
+        os.chmod(d, 0o755)  # nginx's workers run as nobody
+        for name, body in files.items():
+            with open(os.path.join(d, name), "wb") as f:
+                f.write(body)
+            os.chmod(os.path.join(d, name), 0o644)
+        port = free_port()
+        temp = "".join(f" {k}_temp_path {d}/{k};" for k in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi"))
+        conf = os.path.join(d, "nginx.conf")
+        with open(conf, "w") as f:
+            f.write(f"worker_processes 2; pid {d}/nginx.pid; error_log {d}/error.log; daemon off;\n"
+                    f"events {{ worker_connections 1024; }}\n"
+                    f"http {{ access_log off;{temp} keepalive_requests 1000000; server {{ listen 127.0.0.1:{port}; root {d}; }} }}\n")
+        proc = subprocess.Popen([nginx, "-c", conf, "-e", f"{d}/error.log"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        url = f"http://127.0.0.1:{port}"
+        try:
+            for _ in range(100):
+                try:
+                    urllib.request.urlopen(f"{url}/{next(iter(files))}", timeout=5).read()
+                    break
+                except OSError:
+                    time.sleep(0.05)
+            yield url
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)

@@ -17,10 +17,10 @@ usage: [SLAMBOARD_LOAD_ROUNDS=3] bench/load.py   (needs wrk: apt-get install wrk
        for the control; run from the repository root)
 Bounded: every phase has a fixed duration or count, and the server is stopped at the end.
 """
-import contextlib, hashlib, io, json, math, os, random, re, shutil, sqlite3, subprocess, sys, tempfile, threading, time
+import hashlib, io, json, math, os, random, re, shutil, sqlite3, subprocess, sys, tempfile, threading, time
 import urllib.request, zipfile
 
-from benchlib import call, free_port, multipart, start_server
+from benchlib import call, http_load, multipart, nginx_control, open_loop, server_histograms, start_server
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if not shutil.which("wrk"):
@@ -50,64 +50,6 @@ def wrk(url, connections):
     errors = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
     sock = re.search(r"Socket errors: (.*)", out)
     return rps, lat.get("50"), lat.get("99"), int(errors.group(1)) if errors else 0, sock.group(1) if sock else "none"
-
-
-def http_load(**env):
-    out = subprocess.run(["cargo", "bench", "--quiet", "-p", "slamboard-tests", "--bench", "http_load"], cwd=root, env=dict(os.environ, **env), capture_output=True, text=True, check=True).stdout
-    return "\n".join(l for l in out.splitlines() if l.startswith("http_load"))
-
-
-def open_loop(url, accept_encoding=None):
-    extra = {"SLAMBOARD_LOAD_ACCEPT_ENCODING": accept_encoding} if accept_encoding else {}
-    line = http_load(SLAMBOARD_LOAD_URL=url, SLAMBOARD_LOAD_RATE="2000", SLAMBOARD_LOAD_SECONDS="10", SLAMBOARD_LOAD_CONNECTIONS="32", **extra)
-    return line[len("http_load: "):]
-
-
-def server_histograms(base):
-    """The server's request-duration histogram per route, from /metrics: {route: {le: count}}."""
-    text = urllib.request.urlopen(f"{base}/metrics", timeout=30).read().decode()
-    out = {}
-    for route, le, n in re.findall(r'^slamboard_http_request_duration_seconds_bucket\{route="([^"]*)",le="([^"]*)"\} (\d+)', text, re.M):
-        out.setdefault(route, {})[le] = int(n)
-    return out
-
-
-@contextlib.contextmanager
-def nginx_control(files):
-    """nginx serving `files` ({name: bytes}: the stylesheet and the leaderboard JSON as our server
-    answered it), for the same open-loop load: what a server that is not ours gets from this
-    machine for the same bytes. Yields its base URL, or None (and says so) without nginx."""
-    nginx = shutil.which("nginx") or (os.path.exists("/usr/sbin/nginx") and "/usr/sbin/nginx")
-    if not nginx:
-        print("nginx control: not run (apt-get install nginx-light to compare with nginx)")
-        yield None
-        return
-    with tempfile.TemporaryDirectory() as d:
-        os.chmod(d, 0o755)  # nginx's workers run as nobody
-        for name, body in files.items():
-            with open(os.path.join(d, name), "wb") as f:
-                f.write(body)
-            os.chmod(os.path.join(d, name), 0o644)
-        port = free_port()
-        temp = "".join(f" {k}_temp_path {d}/{k};" for k in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi"))
-        conf = os.path.join(d, "nginx.conf")
-        with open(conf, "w") as f:
-            f.write(f"worker_processes 2; pid {d}/nginx.pid; error_log {d}/error.log; daemon off;\n"
-                    f"events {{ worker_connections 1024; }}\n"
-                    f"http {{ access_log off;{temp} keepalive_requests 1000000; server {{ listen 127.0.0.1:{port}; root {d}; }} }}\n")
-        proc = subprocess.Popen([nginx, "-c", conf, "-e", f"{d}/error.log"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        url = f"http://127.0.0.1:{port}"
-        try:
-            for _ in range(100):
-                try:
-                    urllib.request.urlopen(f"{url}/{next(iter(files))}", timeout=5).read()
-                    break
-                except OSError:
-                    time.sleep(0.05)
-            yield url
-        finally:
-            proc.terminate()
-            proc.wait(timeout=30)
 
 
 # The machine check, before anything runs: how often the host stalls a running thread.

@@ -1,6 +1,6 @@
 """Seeds a challenge of a given size straight into a SQLite database, the way `bench/load.py`
-seeds its 1,000 entries: teams, users, done submissions with one scoring each and their
-per-sequence results, not scored by the evaluator. Standard library only."""
+seeds its 1,000 entries: teams, users, done submissions with their finished jobs, one scoring
+each and their per-sequence results, not scored by the evaluator. Standard library only."""
 import hashlib, math, random, sqlite3, time
 
 
@@ -44,6 +44,20 @@ def seed(db_path, track_id, seq_ids, submissions, teams, seed=7):
         db.executemany("INSERT INTO submissions (id, track_id, team_id, user_id, method, description, status, created_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, 'done', ?, ?)", subs)
         db.executemany("INSERT INTO scorings (id, submission_id, status, params, evaluator_version, created_at) VALUES (?, ?, 'done', '{}', 'seed', ?)", scorings)
         db.executemany("UPDATE submissions SET scoring_id = ? WHERE id = ?", links)
+        db.executemany("INSERT INTO jobs (submission_id, state, attempts, enqueued_at, started_at, finished_at) VALUES (?, 'done', 1, ?, ?, ?)",
+                       [(sid, c - 60_000, c - 30_000, c) for (_, sid, c) in scorings])
         db.executemany("INSERT INTO results (scoring_id, submission_id, sequence_id, status, error, ate, r_p, r_r) VALUES (?, ?, ?, ?, ?, ?, ?, ?)", results)
     db.close()
     return users
+
+
+def attach_files(db_path, track_id, model_id):
+    """Gives every submission of the track without files the files of submission `model_id`
+    (a real upload: the store is content-addressed, so they share its blobs)."""
+    db = sqlite3.connect(db_path, timeout=60)
+    with db:
+        db.execute("INSERT INTO submission_files (submission_id, sequence_id, file_name, format, sha256) "
+                   "SELECT s.id, f.sequence_id, f.file_name, f.format, f.sha256 FROM submissions s, submission_files f "
+                   "WHERE f.submission_id = ? AND s.track_id = ? AND s.id != ? "
+                   "AND NOT EXISTS (SELECT 1 FROM submission_files g WHERE g.submission_id = s.id)", (model_id, track_id, model_id))
+    db.close()

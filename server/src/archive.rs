@@ -74,77 +74,128 @@ fn csv(subs: &[SubmissionRow]) -> String {
     out
 }
 
+/// A piece of the zip, sent to the thread that writes it.
+enum Piece {
+    /// Starts an entry of this name.
+    Entry(String),
+    /// Bytes of the current entry.
+    Bytes(Vec<u8>),
+    /// The whole content of this file, as the current entry's.
+    File(std::path::PathBuf),
+}
+
 /// Writes the zip of `track`'s submissions to a temporary file, rewound; how many
 /// submissions it holds.
+///
+/// Its cost grows with the track, never with a query per submission: the submissions are
+/// read once (for the CSV), their results and files [`crate::db::IN_CHUNK`] submissions at a
+/// time, and each chunk is handed to the writing thread as soon as it is read, so the memory
+/// held is one chunk's reports, not the track's.
 ///
 /// # Errors
 /// Database and storage errors.
 pub async fn track_zip(state: &AppState, track: &TrackRow) -> ApiResult<(std::fs::File, usize)> {
     let subs = submissions::of_track(&state.db, track.id).await?;
-    let mut files = Vec::new();
-    let mut results_json = Map::new();
-    for s in &subs {
-        for f in submissions::files(&state.db, &s.id).await? {
-            files.push((s.id.clone(), f));
+    let csv = csv(&subs);
+    let heads: Vec<(String, Value)> = subs
+        .into_iter()
+        .map(|s| (s.id, json!({"team": s.team_name, "status": s.status})))
+        .collect();
+    let count = heads.len();
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Piece>(8);
+    let writer = tokio::task::spawn_blocking(move || -> std::io::Result<std::fs::File> {
+        let mut zip = zip::ZipWriter::new(tempfile::tempfile()?);
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .large_file(true);
+        while let Some(piece) = rx.blocking_recv() {
+            match piece {
+                Piece::Entry(name) => zip.start_file(name, options)?,
+                Piece::Bytes(b) => zip.write_all(&b)?,
+                Piece::File(path) => {
+                    std::io::copy(&mut std::fs::File::open(path)?, &mut zip)?;
+                }
+            }
         }
-        let mut seqs = Map::new();
-        for r in results::of_submission(&state.db, &s.id).await? {
+        let mut file = zip.finish()?;
+        file.rewind()?;
+        Ok(file)
+    });
+    let fed = feed(state, &tx, csv, &heads).await;
+    drop(tx);
+    let written = writer.await.map_err(ApiError::internal)?;
+    // A write error ends the writer, which ends the feed: the writer's error is the cause.
+    let file = written.map_err(crate::error::storage_error)?;
+    fed?;
+    Ok((file, count))
+}
+
+/// Sends the zip's pieces: the CSV, `results.json` chunk by chunk, then every file.
+async fn feed(
+    state: &AppState,
+    tx: &tokio::sync::mpsc::Sender<Piece>,
+    csv: String,
+    heads: &[(String, Value)],
+) -> ApiResult<()> {
+    let send = |piece: Piece| async move {
+        tx.send(piece)
+            .await
+            .map_err(|_| ApiError::internal("the zip's writer stopped"))
+    };
+    send(Piece::Entry("submissions.csv".into())).await?;
+    send(Piece::Bytes(csv.into_bytes())).await?;
+    send(Piece::Entry("results.json".into())).await?;
+    let mut text = String::from("{");
+    let mut first = true;
+    for chunk in heads.chunks(crate::db::IN_CHUNK) {
+        let ids: Vec<&str> = chunk.iter().map(|(id, _)| id.as_str()).collect();
+        let mut by_id: std::collections::HashMap<String, Map<String, Value>> =
+            std::collections::HashMap::new();
+        for r in results::of_submissions(&state.db, &ids).await? {
             let report = r
                 .report
                 .as_deref()
                 .and_then(|t| serde_json::from_str::<Value>(t).ok())
                 .unwrap_or(Value::Null);
-            seqs.insert(
+            by_id.entry(r.submission_id.clone()).or_default().insert(
                 r.slug.clone(),
                 json!({"status": r.status, "error": r.error_for(true), "ate": r.ate, "r_p": r.r_p, "r_r": r.r_r, "report": report}),
             );
         }
-        results_json.insert(
-            s.id.clone(),
-            json!({"team": s.team_name, "status": s.status, "sequences": seqs}),
-        );
-    }
-    let needed: Vec<(Kind, &str)> = files
-        .iter()
-        .map(|(_, f)| (Kind::Upload, f.sha256.as_str()))
-        .collect();
-    state
-        .store
-        .ensure(&needed)
-        .await
-        .map_err(crate::error::storage_error)?;
-    let entries: Vec<(String, std::path::PathBuf)> = files
-        .iter()
-        .map(|(id, f)| {
-            (
-                format!("files/{id}/{}.{}", f.slug, extension(f.format)),
-                state.store.path(Kind::Upload, &f.sha256),
-            )
-        })
-        .collect();
-    let csv = csv(&subs);
-    let results =
-        serde_json::to_vec_pretty(&Value::Object(results_json)).map_err(ApiError::internal)?;
-    let count = subs.len();
-    let file = tokio::task::spawn_blocking(move || -> std::io::Result<std::fs::File> {
-        let mut zip = zip::ZipWriter::new(tempfile::tempfile()?);
-        let options = zip::write::SimpleFileOptions::default()
-            .compression_method(zip::CompressionMethod::Deflated)
-            .large_file(true);
-        zip.start_file("submissions.csv", options)?;
-        zip.write_all(csv.as_bytes())?;
-        zip.start_file("results.json", options)?;
-        zip.write_all(&results)?;
-        for (name, path) in entries {
-            zip.start_file(name, options)?;
-            std::io::copy(&mut std::fs::File::open(path)?, &mut zip)?;
+        for (id, head) in chunk {
+            let mut entry = head.clone();
+            entry["sequences"] = Value::Object(by_id.remove(id).unwrap_or_default());
+            text.push_str(if first { "\n" } else { ",\n" });
+            first = false;
+            text.push_str(&serde_json::to_string(id).map_err(ApiError::internal)?);
+            text.push_str(": ");
+            text.push_str(&serde_json::to_string(&entry).map_err(ApiError::internal)?);
         }
-        let mut file = zip.finish()?;
-        file.rewind()?;
-        Ok(file)
-    })
-    .await
-    .map_err(ApiError::internal)?
-    .map_err(crate::error::storage_error)?;
-    Ok((file, count))
+        send(Piece::Bytes(std::mem::take(&mut text).into_bytes())).await?;
+    }
+    send(Piece::Bytes(b"\n}\n".to_vec())).await?;
+    for chunk in heads.chunks(crate::db::IN_CHUNK) {
+        let ids: Vec<&str> = chunk.iter().map(|(id, _)| id.as_str()).collect();
+        let files = submissions::files_of(&state.db, &ids).await?;
+        let needed: Vec<(Kind, &str)> = files
+            .iter()
+            .map(|f| (Kind::Upload, f.file.sha256.as_str()))
+            .collect();
+        state
+            .store
+            .ensure(&needed)
+            .await
+            .map_err(crate::error::storage_error)?;
+        for f in &files {
+            let name = format!(
+                "files/{}/{}.{}",
+                f.submission_id,
+                f.file.slug,
+                extension(f.file.format)
+            );
+            send(Piece::Entry(name)).await?;
+            send(Piece::File(state.store.path(Kind::Upload, &f.file.sha256))).await?;
+        }
+    }
+    Ok(())
 }

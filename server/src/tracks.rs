@@ -280,13 +280,7 @@ pub async fn rescore_track(state: &AppState, actor: &Actor, track: &TrackRow) ->
     check_writable(track)?;
     let now = state.now();
     let mut tx = state.db.begin_write().await?;
-    let ids = crate::db::submissions::rescorable(&mut tx, track.id).await?;
-    let mut queued = 0;
-    for id in &ids {
-        if crate::db::lifecycle::requeue_scored(&mut tx, id, now).await? {
-            queued += 1;
-        }
-    }
+    let queued = crate::db::lifecycle::requeue_track_scored(&mut tx, track.id, now).await?;
     let action = Action::new("track.rescore", Some(&track.slug), &track.slug).change(
         serde_json::Value::Null,
         serde_json::json!({"queued": queued}),

@@ -119,6 +119,49 @@ pub async fn requeue_scored(
     .await
 }
 
+/// [`requeue_scored`] for every scored submission of a track, in two statements and a
+/// chunked third rather than three per submission (a rescore of a 100,000-submission track
+/// was 300,000 statements in one transaction): the jobs that ended `done` or `failed` are
+/// queued again, then the submissions whose job was. Returns how many.
+///
+/// # Errors
+/// Database errors.
+pub async fn requeue_track_scored(
+    tx: &mut Tx,
+    track_id: i64,
+    now: i64,
+) -> Result<usize, sqlx::Error> {
+    let ids: Vec<String> = dual!(&mut *tx, sqlx::query_scalar(
+        "UPDATE jobs SET state = 'queued', attempts = 0, lease_expires_at = NULL, worker = NULL, last_error = NULL, \
+         enqueued_at = $1, started_at = NULL, finished_at = NULL WHERE state IN ('done', 'failed') \
+         AND submission_id IN (SELECT id FROM submissions WHERE track_id = $2 AND status IN ('done', 'failed')) \
+         RETURNING submission_id",
+    )
+    .bind(now)
+    .bind(track_id), fetch_all)?;
+    for chunk in ids.chunks(crate::db::IN_CHUNK) {
+        let sql = format!(
+            "UPDATE submissions SET status = 'queued', error = NULL, finished_at = NULL WHERE id IN ({})",
+            crate::db::placeholders(chunk.len())
+        );
+        dual!(
+            &mut *tx,
+            {
+                let mut q = sqlx::query(sqlx::AssertSqlSafe(sql.clone()));
+                for id in chunk {
+                    q = q.bind(id);
+                }
+                q
+            },
+            execute
+        )?;
+    }
+    if !ids.is_empty() {
+        crate::db::notify_jobs(tx).await?;
+    }
+    Ok(ids.len())
+}
+
 /// Claims the oldest queued job. SQLite has one writer at a time, so the subquery's row is
 /// still queued when the update runs.
 const CLAIM: &str = "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = $1, \

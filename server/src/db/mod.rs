@@ -53,6 +53,49 @@ macro_rules! dual {
     };
 }
 
+/// Rows for many keys without a query per key: `$sql` (a `String` built from `$ph`, the
+/// placeholder list `$1, ..., $n` of one chunk) is run once per [`IN_CHUNK`] keys of `$keys`
+/// (a slice of `&str` or `i64`), and the rows of every chunk are collected as `Vec<$row>`.
+/// Evaluates to `Result<Vec<$row>, sqlx::Error>`.
+#[macro_export]
+macro_rules! fetch_in_chunks {
+    ($db:expr, $keys:expr, $row:ty, |$ph:ident| $sql:expr) => {
+        async {
+            let mut out: Vec<$row> = Vec::new();
+            for chunk in $keys.chunks($crate::db::IN_CHUNK) {
+                let $ph = $crate::db::placeholders(chunk.len());
+                let sql: String = $sql;
+                let rows: Vec<$row> = $crate::dual!(
+                    $db,
+                    {
+                        let mut q = sqlx::query_as(sqlx::AssertSqlSafe(sql.clone()));
+                        for key in chunk {
+                            q = q.bind(*key);
+                        }
+                        q
+                    },
+                    fetch_all
+                )?;
+                out.extend(rows);
+            }
+            Ok::<Vec<$row>, sqlx::Error>(out)
+        }
+        .await
+    };
+}
+
+/// Keys per `IN (...)` list of [`fetch_in_chunks!`]: well under SQLite's 32,766 bound
+/// parameters and PostgreSQL's 65,535, and short enough to plan quickly.
+pub const IN_CHUNK: usize = 500;
+
+/// `$1, $2, ... $n`.
+pub fn placeholders(n: usize) -> String {
+    (1..=n)
+        .map(|i| format!("${i}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 pub mod announcements;
 pub mod audit;
 pub mod copy;

@@ -179,33 +179,30 @@ pub struct ScoreRow {
 }
 
 /// The headline results of these scorings (any order), in queries of at most
-/// [`crate::db::submissions::IDS_PER_QUERY`] ids.
+/// [`crate::db::IN_CHUNK`] ids.
 ///
 /// # Errors
 /// Database errors.
 pub async fn scores_of(db: &crate::db::Db, scorings: &[i64]) -> Result<Vec<ScoreRow>, sqlx::Error> {
-    use crate::db::submissions::{IDS_PER_QUERY, placeholders};
-    let mut out = Vec::with_capacity(scorings.len() * 20);
-    for chunk in scorings.chunks(IDS_PER_QUERY) {
-        let sql = format!(
-            "SELECT g.id AS scoring_id, g.robustness_mode, r.sequence_id, r.status, r.ate, r.r_p, r.r_r \
-             FROM scorings g LEFT JOIN results r ON r.scoring_id = g.id WHERE g.id IN ({})",
-            placeholders(chunk.len())
-        );
-        let rows: Vec<ScoreRow> = dual!(
-            db,
-            {
-                let mut q = sqlx::query_as(sqlx::AssertSqlSafe(sql.clone()));
-                for id in chunk {
-                    q = q.bind(*id);
-                }
-                q
-            },
-            fetch_all
-        )?;
-        out.extend(rows);
-    }
-    Ok(out)
+    crate::fetch_in_chunks!(db, scorings, ScoreRow, |ph| format!(
+        "SELECT g.id AS scoring_id, g.robustness_mode, r.sequence_id, r.status, r.ate, r.r_p, r.r_r \
+         FROM scorings g LEFT JOIN results r ON r.scoring_id = g.id WHERE g.id IN ({ph})"
+    ))
+}
+
+/// The current results of these submissions, with their reports, by submission, then in
+/// sequence order, in queries of at most [`crate::db::IN_CHUNK`] ids.
+///
+/// # Errors
+/// Database errors.
+pub async fn of_submissions(
+    db: &crate::db::Db,
+    ids: &[&str],
+) -> Result<Vec<ResultRow>, sqlx::Error> {
+    crate::fetch_in_chunks!(db, ids, ResultRow, |ph| format!(
+        "{}JOIN submissions s ON s.scoring_id = r.scoring_id WHERE s.id IN ({ph}) ORDER BY s.id, q.id",
+        select_results!("r.report", "")
+    ))
 }
 
 /// Every scoring of a submission, newest first.

@@ -218,41 +218,39 @@ pub async fn candidate_keys(
     .bind(track_id), fetch_all)
 }
 
-/// Most ids in one `IN (...)` list of the queries below.
-pub const IDS_PER_QUERY: usize = 500;
-
-/// `$1, $2, ... $n`.
-pub fn placeholders(n: usize) -> String {
-    (1..=n)
-        .map(|i| format!("${i}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+/// The submissions with these ids (any order; unknown ids are left out), in queries of at
+/// most [`crate::db::IN_CHUNK`] ids.
+///
+/// # Errors
+/// Database errors.
+pub async fn by_ids(db: &crate::db::Db, ids: &[&str]) -> Result<Vec<SubmissionRow>, sqlx::Error> {
+    crate::fetch_in_chunks!(db, ids, SubmissionRow, |ph| format!(
+        "{} WHERE s.id IN ({ph})",
+        select_submissions!("")
+    ))
 }
 
-/// The submissions with these ids (any order; unknown ids are left out), in queries of at
-/// most [`IDS_PER_QUERY`] ids.
-pub async fn by_ids(db: &crate::db::Db, ids: &[&str]) -> Result<Vec<SubmissionRow>, sqlx::Error> {
-    let mut out = Vec::with_capacity(ids.len());
-    for chunk in ids.chunks(IDS_PER_QUERY) {
-        let sql = format!(
-            "{} WHERE s.id IN ({})",
-            select_submissions!(""),
-            placeholders(chunk.len())
-        );
-        let rows: Vec<SubmissionRow> = dual!(
-            db,
-            {
-                let mut q = sqlx::query_as(sqlx::AssertSqlSafe(sql.clone()));
-                for id in chunk {
-                    q = q.bind(*id);
-                }
-                q
-            },
-            fetch_all
-        )?;
-        out.extend(rows);
-    }
-    Ok(out)
+/// A file of one of many submissions ([`files_of`]).
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct SubmissionFileRow {
+    pub submission_id: String,
+    #[sqlx(flatten)]
+    pub file: FileRow,
+}
+
+/// The files of these submissions, by submission, then in sequence order, in queries of at
+/// most [`crate::db::IN_CHUNK`] ids.
+///
+/// # Errors
+/// Database errors.
+pub async fn files_of(
+    db: &crate::db::Db,
+    ids: &[&str],
+) -> Result<Vec<SubmissionFileRow>, sqlx::Error> {
+    crate::fetch_in_chunks!(db, ids, SubmissionFileRow, |ph| format!(
+        "SELECT f.submission_id, f.sequence_id, q.slug, f.file_name, f.format, f.sha256 FROM submission_files f \
+         JOIN sequences q ON q.id = f.sequence_id WHERE f.submission_id IN ({ph}) ORDER BY f.submission_id, q.id"
+    ))
 }
 
 /// Submissions of a team on a track that count against its limits (never cancelled ones;
@@ -323,10 +321,4 @@ pub async fn set_flags(
         execute
     )?;
     Ok(())
-}
-
-/// Ids of a track's submissions that can be rescored (done or failed).
-pub async fn rescorable(ex: impl Into<Ex<'_>>, track_id: i64) -> Result<Vec<String>, sqlx::Error> {
-    dual!(ex, sqlx::query_scalar("SELECT id FROM submissions WHERE track_id = $1 AND status IN ('done', 'failed') ORDER BY created_at, rowid")
-        .bind(track_id), fetch_all)
 }
