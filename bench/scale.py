@@ -9,7 +9,7 @@ The submissions, their scorings and per-sequence results are seeded straight int
 not scored by the evaluator; the PostgreSQL challenge is the same database copied with
 `slamboard copy-db`. For each engine and size it measures:
 
-- the leaderboard's build, from the server's own `slamboard_leaderboard_build_seconds`: cold
+- the leaderboard's build, from the server's own `slamboard_leaderboard_build_duration_seconds`: cold
   (after a restart: every scoring is read) and after an organiser hides and shows an entry
   (what a commit costs the next reader; median of 5), with the client's time of that GET;
 - the server's RSS after those builds, and the database's size;
@@ -83,8 +83,8 @@ def evaluations(base):
 def build_stats(base):
     """(count, sum of seconds) of the server's leaderboard builds so far."""
     text = urllib.request.urlopen(f"{base}/metrics", timeout=60).read().decode()
-    count = re.search(r"^slamboard_leaderboard_build_seconds_count (\S+)", text, re.M)
-    total = re.search(r"^slamboard_leaderboard_build_seconds_sum (\S+)", text, re.M)
+    count = re.search(r"^slamboard_leaderboard_build_duration_seconds_count (\S+)", text, re.M)
+    total = re.search(r"^slamboard_leaderboard_build_duration_seconds_sum (\S+)", text, re.M)
     return (int(float(count.group(1))), float(total.group(1))) if count else (0, 0.0)
 
 

@@ -151,7 +151,7 @@ async fn build(
     let seqs = track.phase_sequences(&all_seqs, phase);
     let choose = track.phase_sequences(&all_seqs, Phase::Public);
     let private = private_count(&all_seqs);
-    let (mut subs, loaded) = state.candidates.load(&state.db, track.id).await?;
+    let (mut subs, _) = state.candidates.load(&state.db, track.id).await?;
     if !organiser
         && track.frozen(now)
         && let Some(start) = track.freeze_start()
@@ -215,7 +215,7 @@ async fn build(
         .collect();
     state
         .metrics
-        .leaderboard_build(started.elapsed().as_secs_f64(), loaded.scorings_read);
+        .leaderboard_build(started.elapsed().as_secs_f64());
     Ok(Board {
         phase,
         seqs: columns,

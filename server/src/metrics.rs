@@ -57,7 +57,6 @@ pub struct Metrics {
     latency: HistogramFamily<RouteLabels>,
     evaluations: Histogram,
     builds: Histogram,
-    scorings_read: Counter,
     failures: Family<KindLabels, Counter>,
     queue: Family<StateLabels, Gauge>,
     connections: Gauge,
@@ -71,7 +70,6 @@ impl Default for Metrics {
             Family::new_with_constructor(|| Histogram::new(HTTP_BUCKETS));
         let evaluations = Histogram::new(EVAL_BUCKETS);
         let builds = Histogram::new(BUILD_BUCKETS);
-        let scorings_read = Counter::default();
         let failures = Family::<KindLabels, Counter>::default();
         let queue = Family::<StateLabels, Gauge>::default();
         let connections = Gauge::default();
@@ -93,15 +91,12 @@ impl Default for Metrics {
             "Duration of evaluation jobs",
             evaluations.clone(),
         );
+        // How many builds there are follows the readers and the commits, as the request
+        // latencies do; what was scored does not change it.
         registry.register(
-            "slamboard_leaderboard_build_seconds",
-            "Duration of leaderboard builds (reading, ranking, the entries' text)",
+            "slamboard_leaderboard_build_duration_seconds",
+            "Duration of leaderboard builds (reading the scores not held, ranking, the entries' text)",
             builds.clone(),
-        );
-        registry.register(
-            "slamboard_leaderboard_scorings_read",
-            "Scorings whose results a leaderboard build read (those held from earlier builds are not read again)",
-            scorings_read.clone(),
         );
         registry.register(
             "slamboard_evaluation_failures",
@@ -129,7 +124,6 @@ impl Default for Metrics {
             latency,
             evaluations,
             builds,
-            scorings_read,
             failures,
             queue,
             connections,
@@ -158,11 +152,9 @@ impl Metrics {
         self.evaluations.observe(seconds);
     }
 
-    /// Records one leaderboard build: its duration and how many scorings it read.
-    pub fn leaderboard_build(&self, seconds: f64, scorings_read: usize) {
+    /// Records one leaderboard build's duration.
+    pub fn leaderboard_build(&self, seconds: f64) {
         self.builds.observe(seconds);
-        self.scorings_read
-            .inc_by(u64::try_from(scorings_read).unwrap_or(u64::MAX));
     }
 
     /// Sets the number of open HTTP connections.

@@ -8,6 +8,8 @@
 //! transition whose condition no longer holds writes nothing and returns `false`, so two
 //! workers, a worker and an organiser, or a worker and the reaper can never both win.
 
+use sqlx::AssertSqlSafe;
+
 use crate::db::Tx;
 
 use crate::domain::SubmissionStatus;
@@ -147,7 +149,7 @@ pub async fn requeue_track_scored(
         dual!(
             &mut *tx,
             {
-                let mut q = sqlx::query(sqlx::AssertSqlSafe(sql.clone()));
+                let mut q = sqlx::query(AssertSqlSafe(sql.clone()));
                 for id in chunk {
                     q = q.bind(id);
                 }
