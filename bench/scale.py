@@ -13,8 +13,9 @@ not scored by the evaluator; the PostgreSQL challenge is the same database copie
   (after a restart: every scoring is read) and after an organiser hides and shows an entry
   (what a commit costs the next reader; median of 5), with the client's time of that GET;
 - the server's RSS after those builds, and the database's size;
-- the leaderboard JSON and page, open loop at 2,000 req/s for 10 s (wrk2's method,
-  tests/benches/http_load.rs): p50 / p99 / p99.9, beside nginx serving the same JSON bytes;
+- the leaderboard JSON and page as a browser asks for them (Accept-Encoding: gzip, deflate,
+  br, zstd), open loop at 2,000 req/s for 10 s (wrk2's method,
+  tests/benches/http_load.rs): p50 / p99 / p99.9, beside nginx serving the same bytes;
 - the organiser's submissions list (page 1) and a search (`?q=`), median of 5;
 - `submissions.zip` of the whole track (time and size);
 - a rescore of the whole track: the time until its jobs are queued (the last step: the
@@ -212,12 +213,28 @@ def measure(base, server, db_size, figures):
     figures["change_build_s"] = statistics.median(b for _, b in changes)
     figures["rss_mb"] = rss_mb(server.pid)
     figures["db_mb"] = db_size() / 1e6
-    json_bytes = urllib.request.urlopen(json_url, timeout=60).read()
-    figures["json_kb"] = len(json_bytes) / 1e3
-    lines = {"json": open_loop(json_url), "page": open_loop(page_url)}
-    with nginx_control({"leaderboard.json": json_bytes}) as nginx_url:
+    # Asked as a browser asks (the 2,000-entry JSON is 2.8 MB as it is: 2,000 of them a second
+    # are more than this machine's loopback carries, for nginx too), and nginx serves the
+    # same bytes, as they were answered.
+    browser = "gzip, deflate, br, zstd"
+
+    def answered(url):
+        req = urllib.request.Request(url, headers={"Accept-Encoding": browser})
+        for _ in range(3):  # the first request that accepts gzip starts the table's gzip
+            with urllib.request.urlopen(req, timeout=60) as r:
+                body, encoding = r.read(), r.headers.get("Content-Encoding", "identity")
+            time.sleep(0.3)
+        return body, encoding
+
+    json_bytes, json_encoding = answered(json_url)
+    page_bytes, page_encoding = answered(page_url)
+    figures["json_kb"], figures["page_kb"] = len(json_bytes) / 1e3, len(page_bytes) / 1e3
+    figures["encoding"] = f"{json_encoding}/{page_encoding}"
+    lines = {"json": open_loop(json_url, browser), "page": open_loop(page_url, browser)}
+    with nginx_control({"leaderboard.json": json_bytes, "page.html": page_bytes}) as nginx_url:
         if nginx_url:
             lines["nginx"] = open_loop(f"{nginx_url}/leaderboard.json")
+            lines["nginx_page"] = open_loop(f"{nginx_url}/page.html")
     for name, line in lines.items():
         for q in ("p50", "p99", "p99.9"):
             m = re.search(rf"{re.escape(q)} ([\d.]+) ms", line)
@@ -443,12 +460,15 @@ if __name__ == "__main__":
                 rows.append(f)
                 print(f"{engine} {size}: " + json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in f.items() if k != "queue"}), flush=True)
     print()
-    print("| engine | submissions | results rows | DB MB | entries | build cold / after a change | GET after a change | RSS MB | JSON p50/p99/p99.9 ms | nginx same bytes | page p50/p99/p99.9 ms | list / search | zip | rescore queued |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| engine | submissions | results rows | DB MB | entries | build cold / after a change | GET after a change | RSS MB | JSON p50/p99/p99.9 ms | nginx, same bytes | page p50/p99/p99.9 ms | nginx, same bytes | list / search | zip | rescore queued |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for f in rows:
         print(f"| {f['engine']} | {SIZES[f['size']][0]:,} | {f['results_rows']:,} | {f['db_mb']:.0f} | {f['entries']:,} | {f['cold_build_s'] * 1e3:.0f} / {f['change_build_s'] * 1e3:.1f} ms | {f['change_client_s'] * 1e3:.1f} ms | {f['rss_mb']:.0f} | "
               f"{f['json_p50']:.2f} / {f['json_p99']:.2f} / {f['json_p99.9']:.2f} | {f.get('nginx_p50', float('nan')):.2f} / {f.get('nginx_p99', float('nan')):.2f} / {f.get('nginx_p99.9', float('nan')):.2f} | "
-              f"{f['page_p50']:.2f} / {f['page_p99']:.2f} / {f['page_p99.9']:.2f} | {f['list_s'] * 1e3:.0f} / {f['search_s'] * 1e3:.0f} ms | {f['zip_s']:.1f} s, {f['zip_mb']:.0f} MB | {f['rescore_queued']:,} in {f['rescore_s']:.2f} s |")
+              f"{f['page_p50']:.2f} / {f['page_p99']:.2f} / {f['page_p99.9']:.2f} | {f.get('nginx_page_p50', float('nan')):.2f} / {f.get('nginx_page_p99', float('nan')):.2f} / {f.get('nginx_page_p99.9', float('nan')):.2f} | {f['list_s'] * 1e3:.0f} / {f['search_s'] * 1e3:.0f} ms | {f['zip_s']:.1f} s, {f['zip_mb']:.0f} MB | {f['rescore_queued']:,} in {f['rescore_s']:.2f} s |")
+    print()
+    for f in rows:
+        print(f"{f['engine']} {f['size']}: JSON {f['json_kb']:.0f} KB, page {f['page_kb']:.0f} KB as sent ({f['encoding']}); cold: GET {f['cold_client_s'] * 1e3:.0f} ms, page {f['cold_page_s'] * 1e3:.0f} ms; seeded in {f['seed_s']:.0f} s")
     print()
     for f in rows:
         if "rate_alone" in f:

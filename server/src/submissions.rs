@@ -943,7 +943,13 @@ where
 /// Submissions per page of [`search_track`].
 pub const SEARCH_PAGE: usize = 50;
 
-/// One page of a track's submissions matching `search`, newest first, and how many match.
+/// One page of a track's submissions matching `search`, newest first, and how many match,
+/// with the track's [`submissions::SearchKey`]s (for the counts the organisers' page shows).
+///
+/// The match is read from one small row per submission and only the page's submissions are
+/// read whole: at 100,000 submissions reading every full row took most of a second per
+/// search. (`q` is matched in Rust, as Unicode lower case, which SQLite's `LIKE` and `lower`
+/// do not do.)
 ///
 /// # Errors
 /// 422 for an overlong text or page 0; database errors.
@@ -951,18 +957,7 @@ pub async fn search_track(
     state: &AppState,
     track: &TrackRow,
     search: &SubmissionSearch,
-) -> ApiResult<(Vec<SubmissionRow>, usize)> {
-    search_rows(submissions::of_track(&state.db, track.id).await?, search)
-}
-
-/// [`search_track`] over a track's submissions already read (newest first).
-///
-/// # Errors
-/// 422 for an overlong text or page 0.
-pub fn search_rows(
-    rows: Vec<SubmissionRow>,
-    search: &SubmissionSearch,
-) -> ApiResult<(Vec<SubmissionRow>, usize)> {
+) -> ApiResult<(Vec<SubmissionRow>, usize, Vec<submissions::SearchKey>)> {
     let q = search.q.trim().to_lowercase();
     if q.chars().count() > 100 {
         return Err(ApiError::Unprocessable(
@@ -973,21 +968,25 @@ pub fn search_rows(
     if page == 0 {
         return Err(ApiError::Unprocessable("page counts from 1".into()));
     }
-    let matching: Vec<_> = rows
-        .into_iter()
+    let keys = submissions::search_keys(&state.db, track.id).await?;
+    let matching: Vec<&str> = keys
+        .iter()
         .filter(|s| search.status.is_none_or(|st| s.status == st))
         .filter(|s| {
             q.is_empty()
                 || s.team_name.to_lowercase().contains(&q)
-                || s.metadata.method.to_lowercase().contains(&q)
+                || s.method.to_lowercase().contains(&q)
                 || s.id.contains(&q)
         })
+        .map(|s| s.id.as_str())
         .collect();
     let total = matching.len();
-    let rows = matching
+    let shown: Vec<&str> = matching
         .into_iter()
         .skip((page - 1).saturating_mul(SEARCH_PAGE))
         .take(SEARCH_PAGE)
         .collect();
-    Ok((rows, total))
+    let mut rows = submissions::by_ids(&state.db, &shown).await?;
+    rows.sort_by_key(|r| shown.iter().position(|id| *id == r.id));
+    Ok((rows, total, keys))
 }

@@ -230,6 +230,30 @@ pub async fn by_ids(db: &crate::db::Db, ids: &[&str]) -> Result<Vec<SubmissionRo
     ))
 }
 
+/// What the organisers' search of a track's submissions matches on, one small row each.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct SearchKey {
+    pub id: String,
+    pub team_name: String,
+    pub method: String,
+    pub status: SubmissionStatus,
+}
+
+/// The [`SearchKey`]s of a track's submissions, newest first.
+///
+/// # Errors
+/// Database errors.
+pub async fn search_keys(
+    ex: impl Into<Ex<'_>>,
+    track_id: i64,
+) -> Result<Vec<SearchKey>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
+        "SELECT s.id, t.name AS team_name, s.method, s.status FROM submissions s JOIN teams t ON t.id = s.team_id \
+         WHERE s.track_id = $1 ORDER BY s.created_at DESC, s.rowid DESC",
+    )
+    .bind(track_id), fetch_all)
+}
+
 /// A file of one of many submissions ([`files_of`]).
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct SubmissionFileRow {

@@ -309,7 +309,7 @@ async fn track_page_of(
         .collect();
     let disqualified = crate::db::teams::disqualified(&state.db, t.id).await?;
     let archived = t.archived;
-    let all = submissions::of_track(&state.db, t.id).await?;
+    let (found, matching, all) = crate::submissions::search_track(state, &t, search).await?;
     let rescorable = all
         .iter()
         .filter(|s| {
@@ -320,7 +320,6 @@ async fn track_page_of(
         })
         .count();
     let all_count = all.len();
-    let (found, matching) = crate::submissions::search_rows(all, search)?;
     let page = search.page.unwrap_or(1);
     let pages = matching.div_ceil(crate::submissions::SEARCH_PAGE).max(1);
     let subs: Vec<_> = found

@@ -177,7 +177,7 @@ pub async fn track_submissions(
     Json<Vec<TrackSubmission>>,
 )> {
     let track = visible_track(&state, &slug, true).await?;
-    let (found, total) = crate::submissions::search_track(&state, &track, &search).await?;
+    let (found, total, _) = crate::submissions::search_track(&state, &track, &search).await?;
     let rows = found
         .into_iter()
         .map(|s| TrackSubmission {
