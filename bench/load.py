@@ -7,8 +7,9 @@
    wrk measures the most requests/s; the open-loop generator `tests/benches/http_load.rs`
    (wrk2's method) measures p50 / p99 / p99.9 at the target rate of 2,000 req/s. Targets:
    >= 2,000 req/s, p99 < 50 ms, the JSON's p99.9 < 10 ms. The same for the 5 KB stylesheet,
-   and (when nginx is installed) for nginx serving the stylesheet and the JSON's bytes: a
-   control for what the machine allows. Before all of it, a 10 s probe counts how often the
+   the JSON and page as a browser asks for them (gzip), and (when nginx is installed) for
+   nginx serving the stylesheet's, the JSON's and the page's bytes: a control for what the
+   machine allows answers of those sizes. Before all of it, a 10 s probe counts how often the
    host stalls a spinning thread.
 2. 50 teams uploading at once (one 4-sequence submission of 2,000 poses per file each):
    time to accept all 50, and until all 50 are scored; p50 / p99 of the upload requests.
@@ -106,15 +107,18 @@ with tempfile.TemporaryDirectory() as data_dir:
         # nginx serves the same bytes: the stylesheet, and the JSON as our server answered it
         # (a control for the 600 KB answer's tail, which the loopback's bandwidth bounds).
         served = {"style.css": urllib.request.urlopen(f"{base}/static/style.css", timeout=30).read(),
-                  "leaderboard.json": urllib.request.urlopen(f"{base}/api/v1/tracks/load/leaderboard", timeout=30).read()}
+                  "leaderboard.json": urllib.request.urlopen(f"{base}/api/v1/tracks/load/leaderboard", timeout=30).read(),
+                  "page.html": urllib.request.urlopen(f"{base}/tracks/load", timeout=30).read()}
         # The JSON is also asked for as a browser asks (Accept-Encoding: gzip, deflate, br,
         # zstd): the body then comes compressed, as it is read, not decoded.
         browser = "gzip, deflate, br, zstd"
-        loop_targets = [(name, url, None) for name, url in targets] + [("JSON, as browser", targets[0][1], browser)]
+        loop_targets = [(name, url, None) for name, url in targets] + [("JSON, as browser", targets[0][1], browser), ("page, as browser", targets[1][1], browser)]
         with nginx_control(served) as nginx_url:
             if nginx_url:
                 loop_targets.append(("nginx, stylesheet", f"{nginx_url}/style.css", None))
                 loop_targets.append(("nginx, JSON", f"{nginx_url}/leaderboard.json", None))
+                # The page's very bytes too: what this machine allows an answer of its size.
+                loop_targets.append(("nginx, page", f"{nginx_url}/page.html", None))
             for r in range(ROUNDS):
                 for name, url, accept_encoding in loop_targets:
                     line = open_loop(url, accept_encoding)

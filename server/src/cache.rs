@@ -6,7 +6,8 @@
 //! bounds how stale a table can be when a separate `slamboard worker` process writes results.
 //! An expired entry of the current generation is served while a background task renews it:
 //! when the database says that nothing was committed since the entry was built
-//! ([`Db::data_version`], SQLite), the entry is kept for another [`TTL_MS`] without a build;
+//! ([`Db::data_version`]: SQLite's, or `pg_current_snapshot()` on PostgreSQL), the entry is kept
+//! for another [`TTL_MS`] without a build;
 //! otherwise its successor is built. An entry that draws text from the clock (a page's "in 3
 //! minutes" or "Time left", which the page's script counts down: [`Clock::Drawn`]) is kept so
 //! at most [`MAX_KEPT_MS`] after its build, so that text is at most a minute old; the JSON,
@@ -948,6 +949,70 @@ mod tests {
         );
         assert_eq!(builds.load(Ordering::SeqCst), 3);
         other.close().await;
+        db.close().await;
+    }
+
+    /// The test PostgreSQL's URL (`.ci/run` starts one; in CI its absence fails the test).
+    fn postgres_url() -> Option<String> {
+        match std::env::var("SLAMBOARD_TEST_DATABASE_URL") {
+            Ok(url) if !url.is_empty() => Some(url),
+            _ if std::env::var_os("CI").is_some() => {
+                panic!("the PostgreSQL cache test needs SLAMBOARD_TEST_DATABASE_URL in CI")
+            }
+            _ => {
+                eprintln!("SKIPPED the PostgreSQL cache test: set SLAMBOARD_TEST_DATABASE_URL");
+                None
+            }
+        }
+    }
+
+    #[tokio::test]
+    async fn on_postgresql_an_expired_table_is_kept_until_a_write_commits_anywhere() {
+        use sqlx::Connection;
+        let Some(url) = postgres_url() else {
+            return;
+        };
+        let options = crate::db::Options {
+            url: Some(url.clone()),
+            path: std::path::PathBuf::new(),
+            busy_timeout: std::time::Duration::from_secs(5),
+            lifetime: std::time::Duration::from_secs(60),
+            max_connections: 4,
+            migrate: false,
+        };
+        let db = crate::db::Db::connect(&options).await.expect("postgres");
+        let cache = Arc::new(BoardCache::new(Some(db.clone())));
+        let builds = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        assert_eq!(settle(&cache, 0, Clock::Free, &builds, "v1").await, "v1");
+        // Reads alone, by anyone, change nothing: never built again. (Another transaction
+        // that writes anywhere on the server, autovacuum's say, is a change: the first
+        // renewal may build once more.)
+        let mut other = sqlx::PgConnection::connect(&url).await.expect("other");
+        let mut now = 0;
+        for _ in 0..10 {
+            sqlx::query("SELECT 1")
+                .execute(&mut other)
+                .await
+                .expect("read");
+            now += TTL_MS + 1;
+            settle(&cache, now, Clock::Free, &builds, "v2").await;
+        }
+        let before = builds.load(Ordering::SeqCst);
+        assert!(before <= 2, "{before} builds without a write");
+        // Another connection commits a write: the next renewal builds.
+        sqlx::query("CREATE TEMP TABLE written_elsewhere (x INTEGER)")
+            .execute(&mut other)
+            .await
+            .expect("write");
+        now += TTL_MS + 1;
+        settle(&cache, now, Clock::Free, &builds, "v3").await;
+        assert_eq!(
+            settle(&cache, now + 1, Clock::Free, &builds, "v3").await,
+            "v3",
+            "a commit elsewhere renews the table"
+        );
+        assert_eq!(builds.load(Ordering::SeqCst), before + 1);
+        other.close().await.expect("close");
         db.close().await;
     }
 

@@ -488,11 +488,37 @@ impl Db {
 
     /// A number that changes when a change to the database is committed by any other
     /// connection, in this process or another (a `slamboard worker` or `slamboard admin` on the
-    /// same file): SQLite's `PRAGMA data_version`, asked on a connection kept for it. Lets a
-    /// cache that must notice other processes' writes skip rebuilding what has not changed.
-    /// `None` on PostgreSQL (other processes' writes arrive by `NOTIFY` there) and when the
-    /// file cannot be read: callers then assume a change.
+    /// same file or server). Lets a cache that must notice other processes' writes skip
+    /// rebuilding what has not changed.
+    ///
+    /// On SQLite it is `PRAGMA data_version`, asked on a connection kept for it. On PostgreSQL
+    /// it is a hash of `pg_current_snapshot()`: the oldest running and next transaction ids
+    /// and the running ones, which change when a transaction that writes takes its id and
+    /// again when it ends, and never for reads alone. (Notifications bring other processes'
+    /// writes at once; this is the check behind them, and without it every cached table was
+    /// rebuilt every second: 0.4 s of a core per second for a 100,000-submission track.) A
+    /// version read while a write is under way differs from the one read after its commit, so
+    /// what was built before the commit is never kept past it. `None` when the database
+    /// cannot be asked: callers then assume a change.
     pub async fn data_version(&self) -> Option<i64> {
+        if let Pool::Postgres(pool) = &self.pool {
+            let snapshot: Result<String, _> =
+                sqlx::query_scalar("SELECT pg_current_snapshot()::text")
+                    .fetch_one(pool)
+                    .await;
+            return match snapshot {
+                Ok(text) => {
+                    use std::hash::{Hash, Hasher};
+                    let mut h = std::collections::hash_map::DefaultHasher::new();
+                    text.hash(&mut h);
+                    Some(i64::from_ne_bytes(h.finish().to_ne_bytes()))
+                }
+                Err(e) => {
+                    tracing::debug!(error = %e, "pg_current_snapshot failed");
+                    None
+                }
+            };
+        }
         let watch = self.watch.as_ref()?;
         let mut conn = watch.conn.lock().await;
         if conn.is_none() {
