@@ -29,7 +29,8 @@ compared with the rate alone.
 
 It prints one table and writes bench/scale.svg (cost against size, log-log).
 
-usage: bench/scale.py [sizes, default 1k,10k,100k]   (from the repository root; needs wrk for
+usage: bench/scale.py [sizes, default 1k,10k,100k] > scale.log
+       bench/scale.py --plot scale.log [more.log]   (the table and figure from runs' logs)   (from the repository root; needs wrk for
        nothing, nginx-light for the control, postgresql-15 and root for the PostgreSQL runs;
        SLAMBOARD_SCALE_ENGINES=sqlite skips PostgreSQL)
 Bounded: every phase has a fixed count or duration, the servers and PostgreSQL are stopped.
@@ -342,7 +343,7 @@ def rush(base, tokens, figures):
     drained = time.perf_counter()
     figures.update(
         rush_uploads=len(users), rush_rate=rate, rush_failures=len(failures), rush_errors=failures[:3],
-        upload_p50=percentile(latencies, 0.5), upload_p99=percentile(latencies, 0.99),
+        rush_s=RUSH_S, upload_p50=percentile(latencies, 0.5), upload_p99=percentile(latencies, 0.99),
         queue_max=max(p for _, p in samples), drain_s=drained - rush_end,
         drain_left=left, drain_rate=left / max(1e-9, drained - rush_end), queue=samples,
     )
@@ -441,7 +442,43 @@ def svg(rows, path):
         f.write("\n".join(out) + "\n")
 
 
-if __name__ == "__main__":
+def report(rows):
+    """The table, the rush lines and bench/scale.svg from `rows`."""
+    print()
+    print("| engine | submissions | results rows | DB MB | entries | build cold / after a change | GET after a change | RSS MB | JSON p50/p99/p99.9 ms | nginx, same bytes | page p50/p99/p99.9 ms | nginx, same bytes | list / search | zip | rescore queued |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for f in rows:
+        print(f"| {f['engine']} | {SIZES[f['size']][0]:,} | {f['results_rows']:,} | {f['db_mb']:.0f} | {f['entries']:,} | {f['cold_build_s'] * 1e3:.0f} / {f['change_build_s'] * 1e3:.1f} ms | {f['change_client_s'] * 1e3:.1f} ms | {f['rss_mb']:.0f} | "
+              f"{f['json_p50']:.2f} / {f['json_p99']:.2f} / {f['json_p99.9']:.2f} | {f.get('nginx_p50', float('nan')):.2f} / {f.get('nginx_p99', float('nan')):.2f} / {f.get('nginx_p99.9', float('nan')):.2f} | "
+              f"{f['page_p50']:.2f} / {f['page_p99']:.2f} / {f['page_p99.9']:.2f} | {f.get('nginx_page_p50', float('nan')):.2f} / {f.get('nginx_page_p99', float('nan')):.2f} / {f.get('nginx_page_p99.9', float('nan')):.2f} | {f['list_s'] * 1e3:.0f} / {f['search_s'] * 1e3:.0f} ms | {f['zip_s']:.1f} s, {f['zip_mb']:.0f} MB | {f['rescore_queued']:,} in {f['rescore_s']:.2f} s |")
+    print()
+    for f in rows:
+        print(f"{f['engine']} {f['size']}: JSON {f['json_kb']:.0f} KB, page {f['page_kb']:.0f} KB as sent ({f['encoding']}); cold: GET {f['cold_client_s'] * 1e3:.0f} ms, page {f['cold_page_s'] * 1e3:.0f} ms; seeded in {f['seed_s']:.0f} s")
+    print()
+    for f in rows:
+        if "rate_alone" in f:
+            samples = f.get("queue", [])
+            q = ", ".join(f"{t:.0f}s:{n}" for t, n in samples[:: max(1, len(samples) // 20)]) or "(not in the log)"
+            print(f"deadline rush, {f['engine']} {f['size']}: scoring alone {f['rate_alone']:.2f}/s; {f['rush_uploads']} uploads at {f['rush_rate']:.2f}/s for {f.get('rush_s', RUSH_S)} s: "
+                  f"{f['rush_failures']} failed, upload p50 {f['upload_p50'] * 1e3:.0f} ms p99 {f['upload_p99'] * 1e3:.0f} ms, queue at most {f['queue_max']}, "
+                  f"the {f['drain_left']} left drained in {f['drain_s']:.1f} s after the last upload ({f['drain_rate']:.2f}/s), RSS {f['rush_rss_mb']:.0f} MB")
+            print(f"  queue (time: queued + running): {q}")
+            for e in f["rush_errors"]:
+                print("  error:", e)
+    svg(rows, os.path.join(root, "bench", "scale.svg"))
+    print("figure: bench/scale.svg")
+
+
+if __name__ == "__main__" and sys.argv[1:2] == ["--plot"]:
+    # The table and figure again from the logs of earlier runs (their "engine size: {...}"
+    # lines; the rush's queue samples are not in them).
+    rows = []
+    for path in sys.argv[2:]:
+        for line in open(path):
+            if line.startswith(("sqlite ", "postgres ")) and ": {" in line:
+                rows.append(json.loads(line[line.index("{"):]))
+    report(rows)
+elif __name__ == "__main__":
     sizes = (sys.argv[1] if len(sys.argv) > 1 else "1k,10k,100k").split(",")
     engines = os.environ.get("SLAMBOARD_SCALE_ENGINES", "sqlite,postgres").split(",")
     RUSH_SIZE = sizes[-1]
@@ -459,25 +496,4 @@ if __name__ == "__main__":
                 f = run(engine, size, pg)
                 rows.append(f)
                 print(f"{engine} {size}: " + json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in f.items() if k != "queue"}), flush=True)
-    print()
-    print("| engine | submissions | results rows | DB MB | entries | build cold / after a change | GET after a change | RSS MB | JSON p50/p99/p99.9 ms | nginx, same bytes | page p50/p99/p99.9 ms | nginx, same bytes | list / search | zip | rescore queued |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for f in rows:
-        print(f"| {f['engine']} | {SIZES[f['size']][0]:,} | {f['results_rows']:,} | {f['db_mb']:.0f} | {f['entries']:,} | {f['cold_build_s'] * 1e3:.0f} / {f['change_build_s'] * 1e3:.1f} ms | {f['change_client_s'] * 1e3:.1f} ms | {f['rss_mb']:.0f} | "
-              f"{f['json_p50']:.2f} / {f['json_p99']:.2f} / {f['json_p99.9']:.2f} | {f.get('nginx_p50', float('nan')):.2f} / {f.get('nginx_p99', float('nan')):.2f} / {f.get('nginx_p99.9', float('nan')):.2f} | "
-              f"{f['page_p50']:.2f} / {f['page_p99']:.2f} / {f['page_p99.9']:.2f} | {f.get('nginx_page_p50', float('nan')):.2f} / {f.get('nginx_page_p99', float('nan')):.2f} / {f.get('nginx_page_p99.9', float('nan')):.2f} | {f['list_s'] * 1e3:.0f} / {f['search_s'] * 1e3:.0f} ms | {f['zip_s']:.1f} s, {f['zip_mb']:.0f} MB | {f['rescore_queued']:,} in {f['rescore_s']:.2f} s |")
-    print()
-    for f in rows:
-        print(f"{f['engine']} {f['size']}: JSON {f['json_kb']:.0f} KB, page {f['page_kb']:.0f} KB as sent ({f['encoding']}); cold: GET {f['cold_client_s'] * 1e3:.0f} ms, page {f['cold_page_s'] * 1e3:.0f} ms; seeded in {f['seed_s']:.0f} s")
-    print()
-    for f in rows:
-        if "rate_alone" in f:
-            q = ", ".join(f"{t:.0f}s:{n}" for t, n in f["queue"][:: max(1, len(f["queue"]) // 20)])
-            print(f"deadline rush, {f['engine']} {f['size']}: scoring alone {f['rate_alone']:.2f}/s; {f['rush_uploads']} uploads at {f['rush_rate']:.2f}/s for {RUSH_S} s: "
-                  f"{f['rush_failures']} failed, upload p50 {f['upload_p50'] * 1e3:.0f} ms p99 {f['upload_p99'] * 1e3:.0f} ms, queue at most {f['queue_max']}, "
-                  f"the {f['drain_left']} left drained in {f['drain_s']:.1f} s after the last upload ({f['drain_rate']:.2f}/s), RSS {f['rush_rss_mb']:.0f} MB")
-            print(f"  queue (time: queued + running): {q}")
-            for e in f["rush_errors"]:
-                print("  error:", e)
-    svg(rows, os.path.join(root, "bench", "scale.svg"))
-    print("figure: bench/scale.svg")
+    report(rows)

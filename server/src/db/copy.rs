@@ -457,20 +457,37 @@ macro_rules! bind_values {
     }};
 }
 
-/// Inserts `rows` of `t` in `tx`.
+/// Most values bound by one statement of [`write`]: under SQLite's 32,766 and PostgreSQL's
+/// 65,535 parameters.
+const VALUES_PER_INSERT: usize = 30_000;
+
+/// Inserts `rows` of `t` in `tx`, as many rows per statement as [`VALUES_PER_INSERT`] allows
+/// (one statement per row took 9 minutes for the 4.5 million rows of a 100,000-submission
+/// challenge on PostgreSQL: a round trip each).
 async fn write(tx: &mut Tx, t: &Table, rows: &[Vec<Value>]) -> Result<(), sqlx::Error> {
     let names: Vec<&str> = t.columns.iter().map(|(n, _)| *n).collect();
-    let marks: Vec<String> = (1..=names.len()).map(|i| format!("${i}")).collect();
-    let sql = format!(
-        "INSERT INTO {} ({}) VALUES ({})",
-        t.name,
-        names.join(", "),
-        marks.join(", ")
-    );
-    for row in rows {
+    let per_statement = (VALUES_PER_INSERT / names.len().max(1)).max(1);
+    for chunk in rows.chunks(per_statement) {
+        let tuples: Vec<String> = (0..chunk.len())
+            .map(|r| {
+                let marks: Vec<String> = (1..=names.len())
+                    .map(|c| format!("${}", r * names.len() + c))
+                    .collect();
+                format!("({})", marks.join(", "))
+            })
+            .collect();
+        let sql = format!(
+            "INSERT INTO {} ({}) VALUES {}",
+            t.name,
+            names.join(", "),
+            tuples.join(", ")
+        );
         dual!(
             &mut *tx,
-            bind_values!(sqlx::query(AssertSqlSafe(sql.clone())), row),
+            bind_values!(
+                sqlx::query(AssertSqlSafe(sql.clone())),
+                chunk.iter().flatten()
+            ),
             execute
         )?;
     }
@@ -511,12 +528,30 @@ pub async fn copy(from: &Db, to: &Db) -> Result<Copied, sqlx::Error> {
         sqlx::query_as("SELECT id, scoring_id FROM submissions WHERE scoring_id IS NOT NULL"),
         fetch_all
     )?;
-    for (id, scoring) in &links {
+    // A thousand submissions a statement, not one.
+    for chunk in links.chunks(1000) {
+        let cases: String = (0..chunk.len())
+            .map(|i| format!(" WHEN ${} THEN ${}", 2 * i + 1, 2 * i + 2))
+            .collect();
+        let ids: Vec<String> = (0..chunk.len())
+            .map(|i| format!("${}", 2 * chunk.len() + i + 1))
+            .collect();
+        let sql = format!(
+            "UPDATE submissions SET scoring_id = CASE id{cases} END WHERE id IN ({})",
+            ids.join(", ")
+        );
         dual!(
             &mut tx,
-            sqlx::query("UPDATE submissions SET scoring_id = $1 WHERE id = $2")
-                .bind(*scoring)
-                .bind(id),
+            {
+                let mut q = sqlx::query(AssertSqlSafe(sql.clone()));
+                for (id, scoring) in chunk {
+                    q = q.bind(id).bind(*scoring);
+                }
+                for (id, _) in chunk {
+                    q = q.bind(id);
+                }
+                q
+            },
             execute
         )?;
     }
@@ -532,5 +567,12 @@ pub async fn copy(from: &Db, to: &Db) -> Result<Copied, sqlx::Error> {
         }
     }
     tx.commit().await?;
+    if let Some(pool) = to.pg_pool() {
+        // Statistics for the planner now, not at autovacuum's leisure: without them the
+        // first leaderboard build of a copied 100,000-submission challenge took 36 s instead
+        // of 5 (a scan of every result for each chunk of scorings), and autovacuum's analyze
+        // transactions, minutes later, counted as changes to every cached table.
+        sqlx::query("ANALYZE").execute(pool).await?;
+    }
     Ok(copied)
 }
