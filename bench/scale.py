@@ -410,7 +410,7 @@ def svg(rows, path):
     series = [("build after a change, ms", lambda f: f["change_build_s"] * 1e3), ("cold build, ms", lambda f: f["cold_build_s"] * 1e3),
               ("RSS, MB", lambda f: f["rss_mb"]), ("JSON p99.9, ms", lambda f: f["json_p99.9"]), ("page p99.9, ms", lambda f: f["page_p99.9"])]
     colours = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd"]
-    w, h, left, bottom, top, right = 640, 400, 60, 50, 20, 190
+    w, h, left, bottom, top, right = 720, 400, 60, 50, 20, 250
     xs = [SIZES[f["size"]][0] for f in rows]
     ys = [v for f in rows for _, g in series for v in [g(f)] if v > 0 and math.isfinite(v)]
     x0, x1 = math.log10(min(xs)) - 0.1, math.log10(max(xs)) + 0.1
