@@ -1,7 +1,7 @@
 """What the HTTP benchmarks share: JSON calls, multipart bodies, a release `slamboard serve`
 started on a free 127.0.0.1 port, the open-loop load generator (tests/benches/http_load.rs)
 and nginx as a control. Standard library only."""
-import contextlib, io, json, os, re, shutil, socket, subprocess, tempfile, time, urllib.request
+import contextlib, io, json, os, re, shutil, socket, subprocess, tempfile, threading, time, urllib.request
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -129,3 +129,23 @@ def nginx_control(files):
         finally:
             proc.terminate()
             proc.wait(timeout=30)
+
+
+class Uploads:
+    """Uploads from many threads at once, recorded: each one's latency and submission id, or
+    its error."""
+
+    def __init__(self, url):
+        self.url, self.latencies, self.ids, self.errors = url, [], [], []
+        self._lock = threading.Lock()
+
+    def upload(self, token, body, ctype):
+        t0 = time.perf_counter()
+        try:
+            sid = call("POST", self.url, body, token, ctype)["id"]
+            with self._lock:
+                self.latencies.append(time.perf_counter() - t0)
+                self.ids.append((sid, token))
+        except Exception as e:  # noqa: BLE001 - counted and printed
+            with self._lock:
+                self.errors.append(str(e))

@@ -21,7 +21,7 @@ Bounded: every phase has a fixed duration or count, and the server is stopped at
 import hashlib, io, json, math, os, random, re, shutil, sqlite3, subprocess, sys, tempfile, threading, time
 import urllib.request, zipfile
 
-from benchlib import call, http_load, multipart, nginx_control, open_loop, server_histograms, start_server
+from benchlib import Uploads, call, http_load, multipart, nginx_control, open_loop, server_histograms, start_server
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if not shutil.which("wrk"):
@@ -146,22 +146,10 @@ with tempfile.TemporaryDirectory() as data_dir:
             for i, slug in enumerate(SEQS):
                 z.writestr(f"{slug}.txt", tum(i, 0.02))
         body, ct = multipart({"method": "concurrent"}, [("file", "results.zip", zbuf.getvalue())])
-        latencies, ids, errors = [], [], []
-        lock = threading.Lock()
-
-        def upload(token):
-            t0 = time.perf_counter()
-            try:
-                sid = call("POST", f"{base}/api/v1/tracks/load/submissions", body, token, ct)["id"]
-                with lock:
-                    latencies.append(time.perf_counter() - t0)
-                    ids.append((sid, token))
-            except Exception as e:  # noqa: BLE001 - counted and printed
-                with lock:
-                    errors.append(str(e))
-
+        uploads = Uploads(f"{base}/api/v1/tracks/load/submissions")
+        latencies, ids, errors = uploads.latencies, uploads.ids, uploads.errors
         start = time.perf_counter()
-        threads = [threading.Thread(target=upload, args=(t,)) for t in tokens]
+        threads = [threading.Thread(target=uploads.upload, args=(t, body, ct)) for t in tokens]
         for t in threads:
             t.start()
         for t in threads:

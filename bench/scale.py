@@ -39,7 +39,7 @@ import contextlib, io, json, math, os, random, re, shutil, statistics, subproces
 import urllib.error, urllib.request, zipfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from benchlib import call, free_port, http_load, multipart, nginx_control, open_loop, rss_mb, start_server  # noqa: E402
+from benchlib import Uploads, call, free_port, http_load, multipart, nginx_control, open_loop, rss_mb, start_server  # noqa: E402
 from scaleseed import attach_files, seed  # noqa: E402
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -293,20 +293,8 @@ def rush(base, tokens, figures):
     rate = 1.5 * alone
     n = int(rate * RUSH_S)
     users = tokens[8:8 + n]
-    latencies, failures, ids = [], [], []
-    lock = threading.Lock()
-
-    def upload(i, token):
-        body, ct = bodies[i % len(bodies)]
-        t = time.perf_counter()
-        try:
-            sid = call("POST", f"{base}/api/v1/tracks/scale/submissions", body, token, ct)["id"]
-            with lock:
-                latencies.append(time.perf_counter() - t)
-                ids.append((sid, token))
-        except Exception as e:  # noqa: BLE001 - counted and printed
-            with lock:
-                failures.append(str(e))
+    uploads = Uploads(f"{base}/api/v1/tracks/scale/submissions")
+    latencies, failures, ids = uploads.latencies, uploads.errors, uploads.ids
 
     samples, stop = [], threading.Event()
     start = time.perf_counter()
@@ -325,7 +313,7 @@ def rush(base, tokens, figures):
         delay = start + i / rate - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-        th = threading.Thread(target=upload, args=(i, token))
+        th = threading.Thread(target=uploads.upload, args=(token, *bodies[i % len(bodies)]))
         th.start()
         threads.append(th)
     for th in threads:
