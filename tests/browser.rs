@@ -949,3 +949,186 @@ async fn a_captain_invites_by_link_removes_a_member_behind_a_confirm_step_and_re
     })
     .await;
 }
+
+/// The widths the layout check sees each page at: a laptop, a tablet, a phone.
+const WIDTHS: [u32; 3] = [1280, 768, 390];
+
+/// Runs the layout check at each of [`WIDTHS`] and axe at the widest and narrowest on the page
+/// open now; answers what it found, each line naming the width.
+async fn check_page(b: &Browser, what: &str) -> Result<Vec<String>, String> {
+    let mut found = Vec::new();
+    for w in WIDTHS {
+        b.set_size(w, 900).await?;
+        for p in b.layout_problems().await? {
+            found.push(format!("{what} at {w} px: {p}"));
+        }
+        if w != 768 {
+            for v in b.axe_violations().await? {
+                found.push(format!("{what} at {w} px: axe {v}"));
+            }
+        }
+    }
+    b.set_size(1280, 900).await?;
+    Ok(found)
+}
+
+/// Whether the message matched by `css` is in the window (a person sees it without
+/// scrolling) at each of [`WIDTHS`], the page loaded at that width.
+async fn message_in_view(b: &Browser, css: &str, what: &str) -> Result<Vec<String>, String> {
+    let mut found = Vec::new();
+    let script = format!(
+        "const e = document.querySelector({css:?}); if (!e) return -1; const r = e.getBoundingClientRect(); return r.height > 0 && r.top >= 0 && r.top < window.innerHeight ? 1 : 0;"
+    );
+    let width = b.number("return window.innerWidth;").await?;
+    let seen = b.number(&script).await?;
+    if seen != 1.0 {
+        found.push(format!(
+            "{what} at {width} px: the message {css} is {}",
+            if seen < 0.0 { "missing" } else { "out of view" }
+        ));
+    }
+    Ok(found)
+}
+
+/// The page routes the layout walk checks: the GET routes of `pages::catalog()`, as patterns.
+fn page_patterns() -> Vec<(&'static str, String)> {
+    slamboard_server::pages::catalog()
+        .into_iter()
+        .filter(|(method, ..)| *method == "GET")
+        .map(|(_, path, ..)| {
+            let mut re = String::from("^");
+            for seg in path.split('/').skip(1) {
+                re.push('/');
+                if seg.starts_with("{*") {
+                    re.push_str(".+");
+                } else if seg.starts_with('{') {
+                    re.push_str("[^/]+");
+                } else {
+                    re.push_str(&seg.replace('.', "\\."));
+                }
+            }
+            re.push('$');
+            (path, re)
+        })
+        .collect()
+}
+
+/// Walks the site as the signed-in user of `b` (or a visitor) from `starts`: every same-origin
+/// link whose path is a page route is followed, at most three links of each route; each HTML
+/// page is checked by [`check_page`]. Answers the problems and the routes it saw.
+async fn walk(
+    b: &Browser,
+    base: &str,
+    role: &str,
+    starts: &[String],
+) -> Result<(Vec<String>, std::collections::BTreeSet<&'static str>), String> {
+    let patterns = page_patterns();
+    let regexes: Vec<String> = patterns.iter().map(|(_, r)| r.clone()).collect();
+    let mut queue: std::collections::VecDeque<String> = starts.iter().cloned().collect();
+    let mut seen: std::collections::BTreeSet<String> = queue.iter().cloned().collect();
+    let mut per_route: std::collections::BTreeMap<&'static str, usize> = Default::default();
+    let mut routes = std::collections::BTreeSet::new();
+    let mut found = Vec::new();
+    let links_script = format!(
+        "const res = {regexes:?}.map((r) => new RegExp(r)); return JSON.stringify(Array.from(document.querySelectorAll('a[href]')).map((a) => new URL(a.href, location.href)).filter((u) => u.origin === location.origin && !u.pathname.startsWith('/api/v1') && !u.pathname.startsWith('/static/')).map((u) => {{ const i = res.findIndex((r) => r.test(u.pathname)); return i < 0 ? null : i + ' ' + u.pathname + u.search; }}).filter((x) => x));"
+    );
+    while let Some(path) = queue.pop_front() {
+        b.goto(&format!("{base}{path}")).await?;
+        let html = b
+            .number("return document.contentType === 'text/html' && !!document.querySelector('main, #swagger-ui') ? 1 : 0;")
+            .await?;
+        if html == 1.0 {
+            found.extend(check_page(b, &format!("{role} {path}")).await?);
+        }
+        for link in b.strings(&links_script).await? {
+            let Some((i, target)) = link.split_once(' ') else { continue };
+            let route = patterns[i.parse::<usize>().map_err(|e| e.to_string())?].0;
+            if route.ends_with(".atom") || route.ends_with(".zip") || route.contains("{*") || route == "/favicon.ico" {
+                continue;
+            }
+            let target = target.split('#').next().unwrap_or(target).to_owned();
+            let n = per_route.entry(route).or_default();
+            if *n < 3 && seen.insert(target.clone()) {
+                *n += 1;
+                routes.insert(route);
+                queue.push_back(target);
+            }
+        }
+    }
+    for s in starts {
+        let path = s.split('?').next().unwrap_or(s);
+        if let Some((route, _)) = patterns.iter().find(|(route, _)| route_matches(route, path)) {
+            routes.insert(route);
+        }
+    }
+    Ok((found, routes))
+}
+
+/// Whether `path` is one of `route`'s paths (a `{name}` segment is any one segment, a
+/// `{*name}` the rest).
+fn route_matches(route: &str, path: &str) -> bool {
+    let want: Vec<&str> = route.split('/').collect();
+    let got: Vec<&str> = path.split('/').collect();
+    if want.last().is_some_and(|w| w.starts_with("{*")) {
+        return got.len() >= want.len() && want.iter().zip(&got).all(|(w, g)| w.starts_with('{') || w == g);
+    }
+    want.len() == got.len() && want.iter().zip(&got).all(|(w, g)| (w.starts_with('{') && !g.is_empty()) || w == g)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_page_passes_the_layout_and_axe_checks_at_three_widths_for_every_role() {
+    run("layout", true, async |b, app| {
+        track_with_ground_truth(app).await;
+        let base = &app.base;
+        // The demo's tables are ranked before the walk.
+        let started = Instant::now();
+        while b.goto(&format!("{base}/tracks/lidar")).await.is_ok() && b.find_all("#leaderboard tbody tr").await?.len() < 5 {
+            ensure(started.elapsed() < Duration::from_secs(60), "the demo was not ranked within 60 s")?;
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+        let mut found = Vec::new();
+        let mut routes = std::collections::BTreeSet::new();
+        // A visitor, with the pages reached only from mail (a bad token shows its error page).
+        let visitor_starts: Vec<String> = ["/", "/tracks/t", "/verify/no-such-token", "/reset/no-such-token", "/join/no-such-code", "/unsubscribe/no-such-key/all", "/no-such-page", "/api/docs"].map(String::from).to_vec();
+        let (f, r) = walk(b, base, "visitor", &visitor_starts).await?;
+        found.extend(f);
+        routes.extend(r);
+        // A team with a scored submission.
+        register(b, base, "walker", "Walkers").await?;
+        b.goto(&format!("{base}/tracks/t/submit")).await?;
+        let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+        let file = dir.path().join("fr1.txt");
+        std::fs::copy(real_data("freiburg1_xyz-rgbdslam.txt"), &file).map_err(|e| e.to_string())?;
+        b.type_into("#file", &file.display().to_string()).await?;
+        b.type_into("#method", "Walking-odometry").await?;
+        b.click("#submit-button").await?;
+        b.wait_for_text("#status", "done", Duration::from_secs(60)).await?;
+        let (f, r) = walk(b, base, "team", &["/team".to_owned(), "/submissions".to_owned(), "/".to_owned()]).await?;
+        found.extend(f);
+        routes.extend(r);
+        // The organiser.
+        login(b, base, "org", "organiser-password").await?;
+        let (f, r) = walk(b, base, "organiser", &["/admin".to_owned(), "/".to_owned()]).await?;
+        found.extend(f);
+        routes.extend(r);
+        // Every HTML page route was seen by some role.
+        let missed: Vec<_> = page_patterns()
+            .into_iter()
+            .map(|(p, _)| p)
+            .filter(|p| !routes.contains(p) && !p.ends_with(".atom") && !p.ends_with(".zip") && !p.contains("{*") && *p != "/favicon.ico")
+            .collect();
+        ensure(missed.is_empty(), format!("the walk reached no link to {missed:?} (it saw {routes:?}): start it there"))?;
+        // One line per problem, with the pages and widths it was seen on.
+        let mut grouped: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+        for f in &found {
+            let (at, what) = f.split_once(": ").unwrap_or(("", f));
+            grouped.entry(what.to_owned()).or_default().push(at.to_owned());
+        }
+        let lines: Vec<String> = grouped
+            .iter()
+            .map(|(what, at)| format!("{what}\n    on {}{}", at[..at.len().min(4)].join(", "), if at.len() > 4 { format!(" and {} more", at.len() - 4) } else { String::new() }))
+            .collect();
+        ensure(found.is_empty(), format!("{} problems:\n{}", grouped.len(), lines.join("\n")))
+    })
+    .await;
+}

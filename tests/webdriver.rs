@@ -193,6 +193,51 @@ impl Browser {
             .ok_or_else(|| format!("{script} returned {v}, not a number"))
     }
 
+    /// Runs `script` (a function body that returns a JSON text of a list of strings).
+    pub async fn strings(&self, script: &str) -> Result<Vec<String>, String> {
+        let v = self
+            .client
+            .execute(script, Vec::new())
+            .await
+            .map_err(text_error("script"))?;
+        let text = v.as_str().ok_or_else(|| format!("the script returned {v}, not a text"))?;
+        serde_json::from_str(text).map_err(|e| format!("the script returned {text}: {e}"))
+    }
+
+    /// Runs `script` (a function body whose last argument is the callback to call with a
+    /// JSON text of a list of strings) and waits for its answer.
+    pub async fn strings_async(&self, script: &str) -> Result<Vec<String>, String> {
+        let v = self
+            .client
+            .execute_async(script, Vec::new())
+            .await
+            .map_err(text_error("async script"))?;
+        let text = v.as_str().ok_or_else(|| format!("the script returned {v}, not a text"))?;
+        serde_json::from_str(text).map_err(|e| format!("the script returned {text}: {e}"))
+    }
+
+    /// What the layout check (`tests/layout.js`) finds wrong with the page as shown now.
+    pub async fn layout_problems(&self) -> Result<Vec<String>, String> {
+        self.strings(include_str!("layout.js")).await
+    }
+
+    /// axe-core's serious and critical violations on the page (axe vendored from npm in
+    /// `tests/vendor/axe-core`, injected into the page once).
+    pub async fn axe_violations(&self) -> Result<Vec<String>, String> {
+        let loaded = self
+            .client
+            .execute("return typeof window.axe === 'object';", Vec::new())
+            .await
+            .map_err(text_error("axe"))?;
+        if loaded != json!(true) {
+            self.client
+                .execute(include_str!("vendor/axe-core/axe.min.js"), Vec::new())
+                .await
+                .map_err(text_error("loading axe"))?;
+        }
+        self.strings_async(AXE_RUN).await
+    }
+
     /// Saves a PNG screenshot of the page to `path`.
     pub async fn screenshot(&self, path: &Path) -> Result<(), String> {
         let png = self
@@ -219,6 +264,16 @@ impl Drop for Browser {
         let _ = self.driver.kill();
     }
 }
+
+/// Runs axe on the document and answers its serious and critical violations, one line each.
+const AXE_RUN: &str = r"
+const done = arguments[arguments.length - 1];
+axe.run(document, { resultTypes: ['violations'] })
+  .then((r) => done(JSON.stringify(r.violations
+    .filter((v) => v.impact === 'serious' || v.impact === 'critical')
+    .map((v) => `${v.id} (${v.impact}): ${v.help}; at ${v.nodes.slice(0, 3).map((n) => n.target.join(' ')).join(', ')}`))))
+  .catch((e) => done(JSON.stringify([`axe did not run: ${e}`])));
+";
 
 /// Where failure screenshots go: `tests/screenshots/NAME.png`.
 pub fn screenshot_path(name: &str) -> PathBuf {
