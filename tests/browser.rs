@@ -1041,9 +1041,15 @@ async fn walk(
             found.extend(check_page(b, &format!("{role} {path}")).await?);
         }
         for link in b.strings(&links_script).await? {
-            let Some((i, target)) = link.split_once(' ') else { continue };
+            let Some((i, target)) = link.split_once(' ') else {
+                continue;
+            };
             let route = patterns[i.parse::<usize>().map_err(|e| e.to_string())?].0;
-            if route.ends_with(".atom") || route.ends_with(".zip") || route.contains("{*") || route == "/favicon.ico" {
+            if route.ends_with(".atom")
+                || route.ends_with(".zip")
+                || route.contains("{*")
+                || route == "/favicon.ico"
+            {
                 continue;
             }
             let target = target.split('#').next().unwrap_or(target).to_owned();
@@ -1057,7 +1063,10 @@ async fn walk(
     }
     for s in starts {
         let path = s.split('?').next().unwrap_or(s);
-        if let Some((route, _)) = patterns.iter().find(|(route, _)| route_matches(route, path)) {
+        if let Some((route, _)) = patterns
+            .iter()
+            .find(|(route, _)| route_matches(route, path))
+        {
             routes.insert(route);
         }
     }
@@ -1070,9 +1079,17 @@ fn route_matches(route: &str, path: &str) -> bool {
     let want: Vec<&str> = route.split('/').collect();
     let got: Vec<&str> = path.split('/').collect();
     if want.last().is_some_and(|w| w.starts_with("{*")) {
-        return got.len() >= want.len() && want.iter().zip(&got).all(|(w, g)| w.starts_with('{') || w == g);
+        return got.len() >= want.len()
+            && want
+                .iter()
+                .zip(&got)
+                .all(|(w, g)| w.starts_with('{') || w == g);
     }
-    want.len() == got.len() && want.iter().zip(&got).all(|(w, g)| (w.starts_with('{') && !g.is_empty()) || w == g)
+    want.len() == got.len()
+        && want
+            .iter()
+            .zip(&got)
+            .all(|(w, g)| (w.starts_with('{') && !g.is_empty()) || w == g)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -1082,14 +1099,30 @@ async fn every_page_passes_the_layout_and_axe_checks_at_three_widths_for_every_r
         let base = &app.base;
         // The demo's tables are ranked before the walk.
         let started = Instant::now();
-        while b.goto(&format!("{base}/tracks/lidar")).await.is_ok() && b.find_all("#leaderboard tbody tr").await?.len() < 5 {
-            ensure(started.elapsed() < Duration::from_secs(60), "the demo was not ranked within 60 s")?;
+        while b.goto(&format!("{base}/tracks/lidar")).await.is_ok()
+            && b.find_all("#leaderboard tbody tr").await?.len() < 5
+        {
+            ensure(
+                started.elapsed() < Duration::from_secs(60),
+                "the demo was not ranked within 60 s",
+            )?;
             tokio::time::sleep(Duration::from_millis(500)).await;
         }
         let mut found = Vec::new();
         let mut routes = std::collections::BTreeSet::new();
         // A visitor, with the pages reached only from mail (a bad token shows its error page).
-        let visitor_starts: Vec<String> = ["/", "/tracks/t", "/verify/no-such-token", "/reset/no-such-token", "/join/no-such-code", "/unsubscribe/no-such-key/all", "/no-such-page", "/api/docs"].map(String::from).to_vec();
+        let visitor_starts: Vec<String> = [
+            "/",
+            "/tracks/t",
+            "/verify/no-such-token",
+            "/reset/no-such-token",
+            "/join/no-such-code",
+            "/unsubscribe/no-such-key/all",
+            "/no-such-page",
+            "/api/docs",
+        ]
+        .map(String::from)
+        .to_vec();
         let (f, r) = walk(b, base, "visitor", &visitor_starts).await?;
         found.extend(f);
         routes.extend(r);
@@ -1102,8 +1135,19 @@ async fn every_page_passes_the_layout_and_axe_checks_at_three_widths_for_every_r
         b.type_into("#file", &file.display().to_string()).await?;
         b.type_into("#method", "Walking-odometry").await?;
         b.click("#submit-button").await?;
-        b.wait_for_text("#status", "done", Duration::from_secs(60)).await?;
-        let (f, r) = walk(b, base, "team", &["/team".to_owned(), "/submissions".to_owned(), "/".to_owned()]).await?;
+        b.wait_for_text("#status", "done", Duration::from_secs(60))
+            .await?;
+        let (f, r) = walk(
+            b,
+            base,
+            "team",
+            &[
+                "/team".to_owned(),
+                "/submissions".to_owned(),
+                "/".to_owned(),
+            ],
+        )
+        .await?;
         found.extend(f);
         routes.extend(r);
         // The organiser.
@@ -1115,20 +1159,45 @@ async fn every_page_passes_the_layout_and_axe_checks_at_three_widths_for_every_r
         let missed: Vec<_> = page_patterns()
             .into_iter()
             .map(|(p, _)| p)
-            .filter(|p| !routes.contains(p) && !p.ends_with(".atom") && !p.ends_with(".zip") && !p.contains("{*") && *p != "/favicon.ico")
+            .filter(|p| {
+                !routes.contains(p)
+                    && !p.ends_with(".atom")
+                    && !p.ends_with(".zip")
+                    && !p.contains("{*")
+                    && *p != "/favicon.ico"
+            })
             .collect();
-        ensure(missed.is_empty(), format!("the walk reached no link to {missed:?} (it saw {routes:?}): start it there"))?;
+        ensure(
+            missed.is_empty(),
+            format!("the walk reached no link to {missed:?} (it saw {routes:?}): start it there"),
+        )?;
         // One line per problem, with the pages and widths it was seen on.
         let mut grouped: std::collections::BTreeMap<String, Vec<String>> = Default::default();
         for f in &found {
             let (at, what) = f.split_once(": ").unwrap_or(("", f));
-            grouped.entry(what.to_owned()).or_default().push(at.to_owned());
+            grouped
+                .entry(what.to_owned())
+                .or_default()
+                .push(at.to_owned());
         }
         let lines: Vec<String> = grouped
             .iter()
-            .map(|(what, at)| format!("{what}\n    on {}{}", at[..at.len().min(4)].join(", "), if at.len() > 4 { format!(" and {} more", at.len() - 4) } else { String::new() }))
+            .map(|(what, at)| {
+                format!(
+                    "{what}\n    on {}{}",
+                    at[..at.len().min(4)].join(", "),
+                    if at.len() > 4 {
+                        format!(" and {} more", at.len() - 4)
+                    } else {
+                        String::new()
+                    }
+                )
+            })
             .collect();
-        ensure(found.is_empty(), format!("{} problems:\n{}", grouped.len(), lines.join("\n")))
+        ensure(
+            found.is_empty(),
+            format!("{} problems:\n{}", grouped.len(), lines.join("\n")),
+        )
     })
     .await;
 }

@@ -16,7 +16,16 @@ const name = (el) => {
   const text = (el.innerText || el.textContent || '').trim().replace(/\s+/g, ' ').slice(0, 30);
   return text ? `${s} "${text}"` : s;
 };
+// Inside a closed <details> only its summary is drawn (Chrome still answers boxes for the rest).
+const folded = (el) => {
+  for (let d = el.closest('details:not([open])'); d; d = d.parentElement && d.parentElement.closest('details:not([open])')) {
+    const summary = d.querySelector(':scope > summary');
+    if (!summary || !summary.contains(el)) return true;
+  }
+  return false;
+};
 const shown = (el) => {
+  if (folded(el)) return false;
   const r = el.getBoundingClientRect();
   if (r.width === 0 || r.height === 0) return false;
   const s = getComputedStyle(el);

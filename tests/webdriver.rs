@@ -200,7 +200,9 @@ impl Browser {
             .execute(script, Vec::new())
             .await
             .map_err(text_error("script"))?;
-        let text = v.as_str().ok_or_else(|| format!("the script returned {v}, not a text"))?;
+        let text = v
+            .as_str()
+            .ok_or_else(|| format!("the script returned {v}, not a text"))?;
         serde_json::from_str(text).map_err(|e| format!("the script returned {text}: {e}"))
     }
 
@@ -212,7 +214,9 @@ impl Browser {
             .execute_async(script, Vec::new())
             .await
             .map_err(text_error("async script"))?;
-        let text = v.as_str().ok_or_else(|| format!("the script returned {v}, not a text"))?;
+        let text = v
+            .as_str()
+            .ok_or_else(|| format!("the script returned {v}, not a text"))?;
         serde_json::from_str(text).map_err(|e| format!("the script returned {text}: {e}"))
     }
 

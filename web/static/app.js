@@ -1,7 +1,8 @@
 // slamboard's only script: sortable tables (best first on the first click), the deadline
-// countdown, and upload progress on the submit form.
-// Every page works without it (a running submission's page refreshes itself through
-// <meta http-equiv="refresh">; a form without the script posts as any form does).
+// countdown, upload progress on the submit form, scrolling regions a keyboard can reach, and
+// the self-updating pages' refresh (with a pause).
+// Every page works without it (a running submission's page then refreshes itself through
+// <noscript><meta http-equiv="refresh"></noscript>; a form posts as any form does).
 "use strict";
 
 function sortableTables() {
@@ -104,8 +105,65 @@ function uploadProgress() {
   }
 }
 
+// A table or figure wider than its box scrolls inside it: such a box is marked `scrolls` (the
+// stylesheet then shows a hint), and becomes a named region a keyboard can focus and scroll
+// (WCAG 2.1.1; axe's scrollable-region-focusable). Boxes that fit are left alone.
+function scrollRegions() {
+  const boxes = Array.from(document.querySelectorAll(".table-wrap, figure.f1, pre"));
+  const mark = () => {
+    for (const box of boxes) {
+      const scrolls = box.scrollWidth > box.clientWidth + 1;
+      box.classList.toggle("scrolls", scrolls);
+      if (scrolls) {
+        box.tabIndex = 0;
+        box.setAttribute("role", "region");
+        const named = box.querySelector("caption, figcaption, h2, h3");
+        const label = named ? named.textContent.trim().slice(0, 80) : "";
+        box.setAttribute("aria-label", label ? `${label} (scrolls sideways)` : "Scrolls sideways");
+      } else {
+        box.removeAttribute("tabindex");
+        box.removeAttribute("role");
+        box.removeAttribute("aria-label");
+      }
+    }
+  };
+  mark();
+  window.addEventListener("resize", mark);
+}
+
+// A page that shows live progress (data-refresh="SECONDS" on <body>) reloads itself, unless
+// the reader pauses it or is typing in one of its forms (WCAG 2.2.1: timing adjustable).
+function liveRefresh() {
+  const seconds = Number(document.body.dataset.refresh);
+  if (!(seconds > 0)) return;
+  const main = document.querySelector("main");
+  const note = document.createElement("p");
+  note.className = "muted live-note";
+  note.id = "live-note";
+  const text = document.createElement("span");
+  text.textContent = `This page updates itself every ${seconds} s. `;
+  const pause = document.createElement("button");
+  pause.type = "button";
+  pause.className = "link";
+  pause.textContent = "Pause updates";
+  note.append(text, pause);
+  main.prepend(note);
+  let paused = false;
+  pause.addEventListener("click", () => {
+    paused = !paused;
+    text.textContent = paused ? "Updates paused. " : `This page updates itself every ${seconds} s. `;
+    pause.textContent = paused ? "Resume updates" : "Pause updates";
+  });
+  setInterval(() => {
+    const typing = document.activeElement && document.activeElement.closest("form");
+    if (!paused && !typing) window.location.reload();
+  }, seconds * 1000);
+}
+
 document.addEventListener("DOMContentLoaded", () => {
   sortableTables();
   countdowns();
   uploadProgress();
+  scrollRegions();
+  liveRefresh();
 });

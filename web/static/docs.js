@@ -5,7 +5,7 @@ window.addEventListener("DOMContentLoaded", () => {
   window.SwaggerUIBundle({
     url: "/api/openapi.json",
     dom_id: "#swagger-ui",
-    deepLinking: true,
+    deepLinking: false,
     // "Try it out" sends requests from this page; tokens go in "Authorize" (bearer).
     tryItOutEnabled: false,
     persistAuthorization: false,

@@ -82,7 +82,11 @@ pub fn check_password(password: &str, context: &[&str]) -> Result<(), ApiError> 
     let advice = estimate
         .feedback()
         .map(|f| {
-            let warning = f.warning().map(|w| format!(" {w}.")).unwrap_or_default();
+            // zxcvbn's warnings end with a full stop or not; one is added where missing.
+            let warning = f
+                .warning()
+                .map(|w| format!(" {}.", w.to_string().trim_end_matches('.')))
+                .unwrap_or_default();
             let tips: Vec<String> = f.suggestions().iter().map(ToString::to_string).collect();
             format!("{warning} {}", tips.join(" "))
         })
@@ -224,5 +228,18 @@ impl FromRequestParts<AppState> for ClientAddr {
             parts,
             &state.config.trusted_proxies,
         )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_refused_password_says_why_in_sentences_with_one_full_stop_each() {
+        let e = super::check_password("password12", &[]).expect_err("a very common password");
+        let m = e.public_message();
+        assert!(m.starts_with("this password is too easy to guess. "), "{m}");
+        assert!(!m.contains(".."), "{m}");
+        assert!(super::check_password("short", &[]).is_err());
+        assert!(super::check_password("violet-harbour-quietly-47", &[]).is_ok());
     }
 }

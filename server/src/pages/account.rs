@@ -120,11 +120,48 @@ pub async fn logout(State(state): State<AppState>, headers: HeaderMap) -> PageRe
     Ok(([(header::SET_COOKIE, cookie)], see_other("/")).into_response())
 }
 
+/// A refused form of the team page: which form (its `id` without `-form`), the message, and
+/// what was typed into its text fields (never a password), to fill them in again.
+pub(super) struct Refused {
+    pub form: &'static str,
+    pub message: String,
+    pub typed: Vec<(&'static str, String)>,
+}
+
+/// The team page again after a refused form, with the refusal's status: the message at the
+/// top of the page (in view on arrival) and beside the form, what was typed kept. A refused
+/// credential is a 403 here, not a 401, which pages turn into the login page while the
+/// user is signed in. Database and internal errors stay errors.
+pub(super) async fn team_refused(
+    state: &AppState,
+    user: &PageUser,
+    form: &'static str,
+    e: crate::error::ApiError,
+    typed: Vec<(&'static str, String)>,
+) -> PageResult {
+    use crate::error::ApiError;
+    let e = match e {
+        e @ (ApiError::Database(_) | ApiError::Internal(_)) => return Err(e.into()),
+        e if e.is_unavailable() => return Err(e.into()),
+        ApiError::Unauthorized(m) => ApiError::Forbidden(m),
+        e => e,
+    };
+    let status = e.status_and_code().0;
+    let refused = Refused {
+        form,
+        message: e.public_message(),
+        typed,
+    };
+    let page = team_page(state, user, None, None, Some(refused)).await?;
+    Ok((status, page).into_response())
+}
+
 async fn team_page(
     state: &AppState,
     user: &PageUser,
     new_token: Option<String>,
     notice: Option<String>,
+    refused: Option<Refused>,
 ) -> PageResult {
     let u = user.require()?;
     let team = match &user.team {
@@ -148,6 +185,11 @@ async fn team_page(
         tokens => toks,
         new_token => new_token,
         notice => notice,
+        refused => refused.map(|r| minijinja::context! {
+            form => r.form,
+            message => r.message,
+            typed => r.typed.into_iter().collect::<std::collections::BTreeMap<_, _>>(),
+        }),
     };
     Ok(render("team.html", user, ctx)?.into_response())
 }
@@ -159,7 +201,7 @@ pub async fn team(State(state): State<AppState>, user: PageUser) -> PageResult {
         Some((k, v)) if k == "notice" => (None, Some(v)),
         _ => (None, None),
     };
-    team_page(&state, &user, new_token, notice).await
+    team_page(&state, &user, new_token, notice, None).await
 }
 
 /// `POST /team/tokens`: a new API token, shown once on the page it redirects to.
@@ -202,7 +244,11 @@ pub async fn change_password(
         new_password: f.get("new_password").cloned().unwrap_or_default(),
     };
     let keep = crate::auth::accounts::Keep::Session(&session);
-    let ended = crate::auth::accounts::change_password(&state, u, change, keep, &client).await?;
+    let ended = match crate::auth::accounts::change_password(&state, u, change, keep, &client).await
+    {
+        Ok(ended) => ended,
+        Err(e) => return team_refused(&state, &user, "password", e, Vec::new()).await,
+    };
     let notice = format!(
         "Password changed; signed out elsewhere ({} other session{}, {} token{} revoked).",
         ended.sessions_ended,

@@ -674,8 +674,11 @@ pub async fn audit(
         .into_iter()
         .map(|r| {
             let e = crate::audit::AuditEntry::from(r);
-            let text = |v: &serde_json::Value| if v.is_null() { String::new() } else { v.to_string() };
-            minijinja::context! { at => e.at, actor => e.actor, actor_id => e.actor_id, action => e.action, track => e.track, target => e.target, before => text(&e.before), after => text(&e.after) }
+            let changes: Vec<_> = audit_changes(&e.before, &e.after)
+                .into_iter()
+                .map(|c| minijinja::context! { field => c.field, before => c.before, after => c.after })
+                .collect();
+            minijinja::context! { at => e.at, actor => e.actor, actor_id => e.actor_id, action => e.action, track => e.track, target => e.target, changes => changes }
         })
         .collect();
     let tracks = track_slugs(&state).await?;
@@ -685,6 +688,59 @@ pub async fn audit(
         minijinja::context! { entries => entries, tracks => tracks, track => track, older => older },
     )?
     .into_response())
+}
+
+/// One field an audited action changed, as the audit page shows it: the values as short text
+/// (times in the site's format), `None` where the field was absent on that side.
+#[derive(Debug, PartialEq)]
+pub struct AuditChange {
+    pub field: String,
+    pub before: Option<String>,
+    pub after: Option<String>,
+}
+
+/// What an audit entry changed, field by field: the fields of `before` and `after` (objects)
+/// whose values differ, by name (those of `after` first, then the removed); a side that is not
+/// an object is one field named `value`. Values that are epoch milliseconds under a name
+/// ending in `_at` are shown as UTC times.
+pub fn audit_changes(before: &serde_json::Value, after: &serde_json::Value) -> Vec<AuditChange> {
+    use serde_json::Value;
+    let fields = |v: &Value| -> Vec<(String, Value)> {
+        match v {
+            Value::Null => Vec::new(),
+            Value::Object(m) => m.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
+            other => vec![("value".to_owned(), other.clone())],
+        }
+    };
+    let show = |field: &str, v: &Value| -> String {
+        match v {
+            Value::Null => "none".to_owned(),
+            Value::String(s) => s.clone(),
+            Value::Number(n) if field.ends_with("_at") && n.as_i64().is_some() => {
+                crate::clock::human_utc(n.as_i64().unwrap_or_default())
+            }
+            other => other.to_string(),
+        }
+    };
+    let (old, new) = (fields(before), fields(after));
+    let mut names: Vec<&String> = new.iter().map(|(k, _)| k).collect();
+    names.extend(
+        old.iter()
+            .map(|(k, _)| k)
+            .filter(|k| !new.iter().any(|(n, _)| n == *k)),
+    );
+    names
+        .into_iter()
+        .filter_map(|name| {
+            let b = old.iter().find(|(k, _)| k == name).map(|(_, v)| v);
+            let a = new.iter().find(|(k, _)| k == name).map(|(_, v)| v);
+            (b != a).then(|| AuditChange {
+                field: name.clone(),
+                before: b.map(|v| show(name, v)),
+                after: a.map(|v| show(name, v)),
+            })
+        })
+        .collect()
 }
 
 /// A job as the queue tables show it.
@@ -754,4 +810,38 @@ pub async fn retry(
     user.stash(&state, "notice", &format!("Submission {id} queued again."))
         .await?;
     Ok(see_other("/admin/queue"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{AuditChange, audit_changes};
+
+    #[test]
+    fn an_audit_entry_shows_the_fields_that_changed_with_times_in_the_site_format() {
+        let before =
+            serde_json::json!({"name": "A", "closes_at": 1_766_232_000_000_i64, "same": 1});
+        let after = serde_json::json!({"name": "B", "closes_at": null, "same": 1, "public": true});
+        let change = |field: &str, before: Option<&str>, after: Option<&str>| AuditChange {
+            field: field.into(),
+            before: before.map(Into::into),
+            after: after.map(Into::into),
+        };
+        assert_eq!(
+            audit_changes(&before, &after),
+            vec![
+                change("closes_at", Some("2025-12-20 12:00 UTC"), Some("none")),
+                change("name", Some("A"), Some("B")),
+                change("public", None, Some("true")),
+            ]
+        );
+        // A created thing lists its fields; a deleted one lists what it was.
+        assert_eq!(
+            audit_changes(&serde_json::Value::Null, &serde_json::json!({"slug": "t"})),
+            vec![change("slug", None, Some("t"))]
+        );
+        assert_eq!(
+            audit_changes(&serde_json::json!("old"), &serde_json::Value::Null),
+            vec![change("value", Some("old"), None)]
+        );
+    }
 }

@@ -9,7 +9,8 @@ use axum::extract::{Path, State};
 use axum::http::{HeaderMap, header};
 use axum::response::IntoResponse;
 
-use super::{PageError, PageResult, PageUser, end_session, render, see_other};
+use super::account::team_refused;
+use super::{PageResult, PageUser, end_session, render, see_other};
 use crate::auth::ClientAddr;
 use crate::auth::email::{self, AccountPatch, Notifications};
 use crate::error::ApiError;
@@ -239,7 +240,13 @@ pub async fn join_form(
     user: PageUser,
     Form(f): Form<Fields>,
 ) -> PageResult {
-    join_with(&state, &user, &field(&f, "invite")).await
+    let code = field(&f, "invite");
+    match join_with(&state, &user, &code).await {
+        Err(super::PageError(e)) if user.user.is_some() => {
+            team_refused(&state, &user, "join", e, vec![("invite", code)]).await
+        }
+        done => done,
+    }
 }
 
 /// `GET /unsubscribe/{key}/{what}`: a button that turns the notification off (a mail
@@ -304,7 +311,9 @@ pub async fn update_account(
         current_password: f.get("current_password").cloned(),
     };
     let keep = crate::auth::accounts::Keep::Session(&session);
-    email::update_account(&state, u, patch, keep, &client).await?;
+    if let Err(e) = email::update_account(&state, u, patch, keep, &client).await {
+        return team_refused(&state, &user, "account", e, vec![("email", new_email)]).await;
+    }
     let notice = if changed && !new_email.is_empty() && state.mailer.is_some() {
         format!(
             "Saved. A confirmation link was mailed to {new_email}; the address changes when it is opened. Your other sessions were ended."
@@ -329,9 +338,7 @@ pub async fn delete_account(
     let u = user.require()?;
     let password = f.get("password").cloned().unwrap_or_default();
     match email::delete_account(&state, u, password, &client).await {
-        // On a page a 401 would send the signed-in user to the login page.
-        Err(ApiError::Unauthorized(m)) => Err(PageError(ApiError::Forbidden(m))),
-        Err(e) => Err(e.into()),
+        Err(e) => team_refused(&state, &user, "delete", e, Vec::new()).await,
         Ok(()) => {
             let cookie = end_session(&state, &headers).await?;
             Ok(([(header::SET_COOKIE, cookie)], see_other("/")).into_response())
@@ -347,7 +354,9 @@ async fn done(state: &AppState, user: &PageUser, notice: &str) -> PageResult {
 
 /// `POST /team/leave`.
 pub async fn leave(State(state): State<AppState>, user: PageUser) -> PageResult {
-    teamwork::leave(&state, &user.require_team()?).await?;
+    if let Err(e) = teamwork::leave(&state, &user.require_team()?).await {
+        return team_refused(&state, &user, "leave", e, Vec::new()).await;
+    }
     done(&state, &user, "You left the team.").await
 }
 
@@ -358,7 +367,9 @@ pub async fn transfer_captain(
     Form(f): Form<Fields>,
 ) -> PageResult {
     let name = field(&f, "username");
-    teamwork::transfer_captain(&state, &user.require_team()?, &name).await?;
+    if let Err(e) = teamwork::transfer_captain(&state, &user.require_team()?, &name).await {
+        return team_refused(&state, &user, "captain", e, Vec::new()).await;
+    }
     done(&state, &user, &format!("{name} is the captain now.")).await
 }
 
@@ -368,7 +379,9 @@ pub async fn remove_member(
     user: PageUser,
     Path(name): Path<String>,
 ) -> PageResult {
-    teamwork::remove_member(&state, &user.require_team()?, &name).await?;
+    if let Err(e) = teamwork::remove_member(&state, &user.require_team()?, &name).await {
+        return team_refused(&state, &user, "members", e, Vec::new()).await;
+    }
     done(&state, &user, &format!("{name} is no longer in the team.")).await
 }
 
@@ -379,7 +392,11 @@ pub async fn rename(
     Form(f): Form<Fields>,
 ) -> PageResult {
     let who = user.require_team()?;
-    let waits = teamwork::rename(&state, &who, &field(&f, "name")).await?;
+    let name = field(&f, "name");
+    let waits = match teamwork::rename(&state, &who, &name).await {
+        Ok(waits) => waits,
+        Err(e) => return team_refused(&state, &user, "rename", e, vec![("name", name)]).await,
+    };
     let notice = if waits {
         "The new name waits for the organisers' approval."
     } else {

@@ -132,12 +132,27 @@ fn templates() -> &'static Environment<'static> {
                 .unwrap_or_else(|e| panic!("template {name} is valid: {e}"));
         }
         env.add_filter("when", when);
+        env.add_filter("team_label", team_label);
         // Asset URLs are built from our own names and hex digits: nothing to escape.
         env.add_function("asset", |name: &str| {
             minijinja::Value::from_safe_string(asset_url(name))
         });
         env
     })
+}
+
+/// The template filter `team_label`: a team's name as a heading or link says it, `Team Delta`
+/// for the team "Delta", and a name that already says so as it is ("Team Delta", not
+/// "Team Team Delta").
+pub fn team_label(name: &str) -> String {
+    let says_team = name
+        .get(..5)
+        .is_some_and(|head| head.eq_ignore_ascii_case("team "));
+    if says_team {
+        name.to_owned()
+    } else {
+        format!("Team {name}")
+    }
 }
 
 /// The template filter `when`: a time (milliseconds or RFC 3339) in the one form the pages
@@ -951,4 +966,16 @@ pub fn router(state: &AppState) -> Router<AppState> {
 /// Redirect after a successful form post (303, so the browser GETs the target).
 pub fn see_other(to: &str) -> Response {
     Redirect::to(to).into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_team_is_labelled_team_once() {
+        assert_eq!(super::team_label("Delta"), "Team Delta");
+        assert_eq!(super::team_label("Team Delta"), "Team Delta");
+        assert_eq!(super::team_label("team rocket"), "team rocket");
+        assert_eq!(super::team_label("Teamwork"), "Team Teamwork");
+        assert_eq!(super::team_label("Té"), "Team Té");
+    }
 }

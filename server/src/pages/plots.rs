@@ -195,11 +195,12 @@ pub fn f1_figure(id: &str, title: &str, axis: &CurveAxis, series: &[(String, Vec
         H - 6.0,
         esc(&axis.label)
     );
+    // The axis's name above its ticks, beside the frame's top-left corner (drawn along the
+    // axis, it crossed the "0.50" tick).
     let _ = write!(
         svg,
-        r#"<text x="14" y="{}" font-size="{FONT}" text-anchor="middle" transform="rotate(-90 14 {})">F1</text>"#,
-        TOP + ph / 2.0,
-        TOP + ph / 2.0
+        r#"<text x="{LEFT}" y="{}" font-size="{FONT}">F1</text>"#,
+        TOP - 6.0
     );
     for (i, (label, f1)) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
