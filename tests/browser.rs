@@ -723,6 +723,9 @@ async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices
         b.goto(&format!("{base}/submissions")).await?;
         let listed = b.text_of("main table").await?;
         ensure(listed.contains("GammaVIO") && listed.contains("0.013"), format!("/submissions lists the scores: {listed}"))?;
+        // With three decimals, as the submission's page and the table show them.
+        let numbers = b.number(r"const c = Array.from(document.querySelectorAll('main table tbody td')).map(td => td.textContent.trim()).filter(t => /^\d+\.\d+\*?$/.test(t)); return c.length > 0 && c.every(t => /^\d+\.\d{3}\*?$/.test(t)) ? c.length : -c.length;").await?;
+        ensure(numbers >= 3.0, format!("every score on /submissions has three decimals ({numbers})"))?;
         // The quota is used up: the form says so and is disabled before anything is typed.
         b.goto(&format!("{base}/tracks/t/submit")).await?;
         ensure(b.text_of("#used-up").await?.contains("used today's submissions"), "the form says the quota is used")?;
@@ -753,6 +756,17 @@ async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices
         b.goto(&format!("{base}/admin/tracks/t")).await?;
         b.click("#settings-form button[type=submit]").await?;
         b.wait_for_text("#notice", "Saved.", Duration::from_secs(10)).await?;
+        // A refused save: the message spans the form and is in view, each input stays
+        // readable (the layout check), what was typed is kept.
+        b.type_into("#dt", "not-a-number").await?;
+        b.click("#settings-form button[type=submit]").await?;
+        b.wait_for_text("#form-error", "Not saved", Duration::from_secs(10)).await?;
+        ensure(b.value_of("#dt").await? == "not-a-number", "the typed value is kept")?;
+        let refused = check_refused(b, "#form-error", "track settings, refused save").await?;
+        ensure(refused.is_empty(), refused.join("\n"))?;
+        let spans = b.number("const f = document.querySelector('#settings-form').getBoundingClientRect(); const e = document.querySelector('#form-error').getBoundingClientRect(); return e.width / f.width;").await?;
+        ensure(spans > 0.95, format!("the message spans the form ({spans:.2} of its width)"))?;
+        b.goto(&format!("{base}/admin/tracks/t")).await?;
         b.click("#rescore summary").await?;
         let yes = b.text_of("#rescore-confirm").await?;
         ensure(yes == "Yes, rescore 1 submission", format!("the confirm button counts: {yes}"))?;

@@ -133,12 +133,21 @@ fn templates() -> &'static Environment<'static> {
         }
         env.add_filter("when", when);
         env.add_filter("team_label", team_label);
+        env.add_filter("metric", metric);
         // Asset URLs are built from our own names and hex digits: nothing to escape.
         env.add_function("asset", |name: &str| {
             minijinja::Value::from_safe_string(asset_url(name))
         });
         env
     })
+}
+
+/// The template filter `metric`: a score as every page shows one, with three decimals
+/// (`0.080`, never `0.08` or `0.46954897287383174`), and "—" for none. Numbers rounded for
+/// an `aggregate` track (SPEC 7) keep their three decimals; a `full` track's are rounded here
+/// only for display, as the leaderboard's cells are.
+fn metric(value: minijinja::Value) -> String {
+    f64::try_from(value).map_or_else(|_| "—".to_owned(), |v| format!("{v:.3}"))
 }
 
 /// The template filter `team_label`: a team's name as a heading or link says it, `Team Delta`
@@ -970,6 +979,16 @@ pub fn see_other(to: &str) -> Response {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_metric_has_three_decimals_everywhere() {
+        use minijinja::Value;
+        assert_eq!(super::metric(Value::from(0.08)), "0.080");
+        assert_eq!(super::metric(Value::from(0.469_548_972_873_831_74)), "0.470");
+        assert_eq!(super::metric(Value::from(2_i64)), "2.000");
+        assert_eq!(super::metric(Value::from(())), "—");
+        assert_eq!(super::metric(Value::UNDEFINED), "—");
+    }
+
     #[test]
     fn a_team_is_labelled_team_once() {
         assert_eq!(super::team_label("Delta"), "Team Delta");
