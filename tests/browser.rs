@@ -283,9 +283,16 @@ async fn the_demo_shows_ranked_rows_and_both_curve_figures() {
                 && home.contains("Multi-modal fusion"),
             "home lists the 3 tracks",
         )?;
+        // The cards' deadline is the timeline's "Final submissions".
+        let closes = b.text_of(".card .deadline").await?;
+        let final_at = b.text_of("ol.timeline li:nth-child(3) .when").await?;
+        let day = final_at.split(' ').next().unwrap_or_default().to_owned();
         ensure(
-            home.contains("No deadline"),
-            "deadlines (or their absence) are shown",
+            b.text_of("ol.timeline li:nth-child(3)").await?.contains("Final submissions")
+                && closes.starts_with("Closes ")
+                && !day.is_empty()
+                && closes.contains(&day),
+            format!("the tracks close when the timeline says: {closes} / {final_at}"),
         )
     })
     .await;

@@ -403,6 +403,10 @@ one by one, on the track's submit page or with the command line: \
 `SLAMBOARD_TOKEN=... slamboard submit --server URL --track lidar --method NAME --wait results.zip`. \
 Files are checked at once (a bad line is named with its number); scoring takes seconds.";
 
+/// The day, from today's UTC midnight, of the demo's final submissions: its timeline says so and
+/// its tracks close then.
+const FINAL_DAY: i64 = 30;
+
 /// The demo challenge's name, texts, timeline and first announcement (`now` in ms).
 async fn seed_challenge(state: &AppState, organiser: i64, now: i64) -> ApiResult<()> {
     let day = 86_400_000;
@@ -427,7 +431,7 @@ async fn seed_challenge(state: &AppState, organiser: i64, now: i64) -> ApiResult
             timeline: Some(vec![
                 event(-14, "Tracks and sample submissions published"),
                 event(-7, "Submissions open"),
-                event(30, "Final submissions"),
+                event(FINAL_DAY, "Final submissions"),
                 event(37, "Results and awards at the workshop"),
             ]),
             ..Default::default()
@@ -483,6 +487,10 @@ async fn seed(state: &AppState) -> ApiResult<String> {
             name: Some(dt.name.into()),
             modality: Some(dt.modality.into()),
             description: Some(dt.description.into()),
+            // The tracks close with the timeline's "Final submissions" (seed_challenge).
+            closes_at: Some(Some(crate::clock::rfc3339(
+                crate::clock::utc_day_start(now) + FINAL_DAY * 86_400_000,
+            ))),
             ..TrackSettings::default()
         };
         let track = match tracks::by_slug(&state.db, dt.slug).await? {

@@ -4766,6 +4766,15 @@ async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visit
         "{}",
         r.text()
     );
+    // A page asked for the final table before the reveal shows the public one and says why.
+    let page = app.get("/tracks/t?phase=final", None).await;
+    assert_eq!(page.status, StatusCode::OK);
+    let shown = visible(&page.text());
+    assert!(
+        shown.contains("The final leaderboard of track 't' opens at 2026-03-11 12:00 UTC; below is the public leaderboard."),
+        "{shown}"
+    );
+    assert!(!shown.contains("fr2"), "still no private sequence: {shown}");
     let a_cookie = app.login_cookie("alice", "a-long-password").await;
     let b_cookie = app.login_cookie("bob", "a-long-password").await;
     let mut seen = vec![

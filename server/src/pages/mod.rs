@@ -134,12 +134,25 @@ fn templates() -> &'static Environment<'static> {
         env.add_filter("when", when);
         env.add_filter("team_label", team_label);
         env.add_filter("metric", metric);
+        env.add_test("past", past);
         // Asset URLs are built from our own names and hex digits: nothing to escape.
         env.add_function("asset", |name: &str| {
             minijinja::Value::from_safe_string(asset_url(name))
         });
         env
     })
+}
+
+/// The template test `past`: whether a time (milliseconds or RFC 3339) is before the page's
+/// `now_ms` ("Closed 2026-12-20 12:00 UTC (4 days ago)", not "Closes ...").
+fn past(state: &minijinja::State, value: minijinja::Value) -> bool {
+    let ms = value.as_i64().or_else(|| {
+        value
+            .as_str()
+            .and_then(|s| crate::clock::parse_rfc3339(s).ok())
+    });
+    let now = state.lookup("now_ms").and_then(|v| v.as_i64());
+    matches!((ms, now), (Some(ms), Some(now)) if ms <= now)
 }
 
 /// The template filter `metric`: a score as every page shows one, with three decimals

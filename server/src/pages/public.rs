@@ -298,14 +298,14 @@ pub async fn track(
         let t = visible_track(&state, &slug, organiser).await?;
         // An unknown `?metric=` shows the track's own order, like no choice at all.
         let metric = asked.unwrap_or(t.primary_metric);
-        let phase = crate::leaderboard::phase_for(&t, phase, organiser, state.now())?;
+        let phase = page_phase(&t, phase, organiser, state.now())?;
         Ok::<_, PageError>((t, metric, phase))
     };
     if organiser && q.view.as_deref() == Some("visitor") {
         // Built for this request only (never cached: the track may be hidden).
         let t = visible_track(&state, &slug, true).await?;
         let metric = asked.unwrap_or(t.primary_metric);
-        let phase = crate::leaderboard::phase_for(&t, phase, false, state.now())?;
+        let phase = page_phase(&t, phase, false, state.now())?;
         let visitor = PageUser::anonymous(state.now());
         return Ok(track_page(&state, &t, metric, phase, &visitor)
             .await?
@@ -325,7 +325,7 @@ pub async fn track(
             .get_or_build(&key, state.now(), Clock::Drawn, move || async move {
                 let t = visible_track(&built, &slug, false).await?;
                 let metric = asked.unwrap_or(t.primary_metric);
-                let phase = crate::leaderboard::phase_for(&t, phase, false, built.now())?;
+                let phase = page_phase(&t, phase, false, built.now())?;
                 let visitor = PageUser::anonymous(built.now());
                 let page = track_page(&built, &t, metric, phase, &visitor).await?;
                 Ok::<_, PageError>(bytes::Bytes::from(page.0))
@@ -346,11 +346,33 @@ pub async fn track(
         .into_response())
 }
 
+/// The phase a page shows for `asked`, as the API's ([`crate::leaderboard::phase_for`]), but
+/// a final leaderboard asked for before its reveal is the public one with the reason, where
+/// the API answers 403: a shared `?phase=final` link opens the track, not an error page.
+fn page_phase(
+    t: &TrackRow,
+    asked: Option<crate::domain::Phase>,
+    organiser: bool,
+    now: i64,
+) -> Result<(crate::domain::Phase, Option<String>), PageError> {
+    match crate::leaderboard::phase_for(t, asked, organiser, now) {
+        Ok(phase) => Ok((phase, None)),
+        Err(crate::error::ApiError::Forbidden(why)) => {
+            let mut why = why;
+            if let Some(first) = why.get_mut(..1) {
+                first.make_ascii_uppercase();
+            }
+            Ok((crate::domain::Phase::Public, Some(why)))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
 async fn track_page(
     state: &AppState,
     t: &TrackRow,
     metric: PrimaryMetric,
-    phase: crate::domain::Phase,
+    (phase, phase_refused): (crate::domain::Phase, Option<String>),
     user: &PageUser,
 ) -> Result<axum::response::Html<String>, PageError> {
     // A hidden leaderboard: the track's description, dates and sequences, no ranking.
@@ -461,6 +483,7 @@ async fn track_page(
         stale => stale,
         metric => metric,
         phases => phases,
+        phase_refused => phase_refused,
         post_rows => post_rows,
         frozen => frozen.then(|| minijinja::context! { since => t.freeze_start(), until => t.closes_at }),
         last_updated => last_updated,

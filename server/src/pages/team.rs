@@ -125,9 +125,18 @@ async fn form_page(
     )
     .await?;
     let seqs = sequences::of_track(&state.db, t.id).await?;
-    let closed = crate::submissions::check_window(&t, now)
-        .err()
-        .map(|e| e.public_message());
+    // Why the window is shut, for the page to say in its own words (the API's message has
+    // the raw RFC 3339 time).
+    let closed = crate::submissions::check_window(&t, now).err().map(|_| {
+        let (kind, at) = if t.archived {
+            ("archived", None)
+        } else if t.opens_at.is_some_and(|o| now < o) {
+            ("opens", t.opens_at)
+        } else {
+            ("closed", t.closes_at)
+        };
+        minijinja::context! { kind => kind, at => at }
+    });
     let daily_left = t.daily_limit.map(|l| (l - today).max(0));
     let total_left = t.total_limit.map(|l| (l - total).max(0));
     let used_up = if total_left == Some(0) {
@@ -157,7 +166,7 @@ async fn form_page(
         rules_needed => rules_needed,
         accepted => accepted.map(|a| minijinja::context! { by => a.username, at => a.accepted_at }),
         notice => notice,
-        closes_at => t.closes_at.filter(|&c| c > now),
+        closes_at => t.closes_at,
         choices => choices(&values),
         failed_count => failed_count,
         min_coverage => (t.min_coverage > 0.0).then(|| format!("{}", (t.min_coverage * 1000.0).round() / 10.0)),
