@@ -600,6 +600,9 @@ async fn the_leaderboard_marks_the_best_sorts_best_first_and_links_entry_pages_a
             tokio::time::sleep(Duration::from_millis(500)).await;
         }
         keep_screenshot(b, "leaderboard").await?;
+        // At 1280 px the whole table fits its column: nothing is cut or scrolls.
+        let over = b.number("const w = document.querySelector('#leaderboard').closest('.table-wrap'); return w.scrollWidth - w.clientWidth;").await?;
+        ensure(over <= 0.0, format!("the leaderboard is {over} px wider than its column at 1280 px"))?;
         // Every sequence column and the average have their best value in bold.
         let columns = b.find_all("#leaderboard thead tr:nth-child(2) th").await?.len();
         let bold = b.number("return new Set(Array.from(document.querySelectorAll('#leaderboard td.best strong')).map(s => s.closest('td').cellIndex)).size;").await?;
