@@ -1180,6 +1180,14 @@ async fn every_page_passes_the_layout_and_axe_checks_at_three_widths_for_every_r
         let (f, r) = walk(b, base, "organiser", &["/admin".to_owned(), "/".to_owned()]).await?;
         found.extend(f);
         routes.extend(r);
+        // A submission's rows come in its leaderboard's column order, under the track's name.
+        b.goto(&format!("{base}/tracks/lidar")).await?;
+        let columns = b.strings("return JSON.stringify(Array.from(document.querySelectorAll('#leaderboard thead tr:nth-child(2) th')).map(th => th.textContent.trim()));").await?;
+        let entry = b.strings("return JSON.stringify([document.querySelector('#leaderboard a.entry-link').getAttribute('href').split('/').pop()]);").await?;
+        b.goto(&format!("{base}/submissions/{}", entry[0])).await?;
+        let rows = b.strings("return JSON.stringify(Array.from(document.querySelectorAll('#results tbody th')).map(th => th.textContent.trim()));").await?;
+        ensure(rows == columns, format!("submission rows {rows:?}, leaderboard columns {columns:?}"))?;
+        ensure(b.text_of("h1").await?.ends_with("on LiDAR-inertial"), "the heading names the track")?;
         // Every HTML page route was seen by some role.
         let missed: Vec<_> = page_patterns()
             .into_iter()

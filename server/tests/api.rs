@@ -4796,6 +4796,16 @@ async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visit
         app.get("/api/v1/submissions", Some(&a)).await.text(),
         app.get("/", None).await.text(),
     ];
+    // Both submission pages name the track and say alike that a private sequence is held back,
+    // whether it scored or failed.
+    for page in [&seen[6], &seen[7]] {
+        let shown = visible(page);
+        assert!(shown.contains("on Split"), "the heading names the track: {shown}");
+        assert!(
+            shown.contains("1 private sequence is scored too; its results are shown from 2026-03-11 12:00 UTC"),
+            "{shown}"
+        );
+    }
     // The team's own submission: public sequences only, the private failure withheld.
     let mine = app.submission(&sa, &a).await;
     assert_eq!(

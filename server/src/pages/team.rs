@@ -321,11 +321,22 @@ pub async fn submission(
     let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
-    let seqs = track.visible_sequences(
-        &sequences::of_track(&state.db, track.id).await?,
-        u.is_organiser,
-        state.now(),
-    );
+    let all_seqs = sequences::of_track(&state.db, track.id).await?;
+    let seqs = track.visible_sequences(&all_seqs, u.is_organiser, state.now());
+    // Private sequences not shown yet: the page says how many there are (the track page says
+    // so too), never how they fared.
+    let withheld = all_seqs.len().saturating_sub(seqs.len());
+    // The sequences in the leaderboard's column order (by category, then position); results
+    // of sequences no longer in the track come last.
+    let (order, _) = crate::leaderboard::grouped(&seqs);
+    let column = |slug: &str| {
+        order
+            .iter()
+            .position(|&i| seqs[i].slug == slug)
+            .unwrap_or(usize::MAX)
+    };
+    let mut in_order: Vec<_> = view.sequences.iter().collect();
+    in_order.sort_by_key(|(slug, _)| column(slug));
     let live = sub.status.is_pending();
     let mut figures = Vec::new();
     let mut plots_xy = Vec::new();
@@ -359,13 +370,11 @@ pub async fn submission(
         }
     }
     let f = |v: Option<f64>| v.map_or_else(|| "—".to_owned(), |v| format!("{v:.3}"));
-    let results: Vec<_> = view
-        .sequences
+    let results: Vec<_> = in_order
         .iter()
         .map(|(slug, r)| minijinja::context! { slug => slug, status => r.status, ate => f(r.ate), r_p => f(r.r_p), r_r => f(r.r_r), error => r.error })
         .collect();
-    let details: Vec<_> = view
-        .sequences
+    let details: Vec<_> = in_order
         .iter()
         .filter_map(|(slug, r)| {
             let report: slamboard_evaluator::Report =
@@ -377,6 +386,9 @@ pub async fn submission(
         minijinja::context! { ate => f(s.ate), r_p => f(Some(s.r_p)), r_r => f(Some(s.r_r)) }
     });
     let ctx = minijinja::context! {
+        track_name => track.name,
+        withheld => withheld,
+        reveal_at => track.reveal_time(),
         sub => view,
         results => results,
         summary => summary,
