@@ -389,10 +389,10 @@ Each sequence is evaluated on its own, then averaged over the track.
 
 - **ATE**: the RMSE of the translation error after aligning the estimate to the ground truth with SE(3) (Umeyama), \
 poses matched by timestamp within 10 ms, exactly as `evo_ape tum GT EST -a`. Lower is better.
-- **R_p and R_r**: the SubT-MRS robustness metrics. Both trajectories are resampled on a 0.2 s grid; the F1 score of \
-the linear (R_p) and angular (R_r) velocity errors is taken at ten thresholds and weighted towards the strict ones. \
-1 - e^-10 is a perfect score; a method that loses track scores low even where its ATE looks good.
-- **Incomplete entries** (marked `*`): a missing or failed sequence counts 0 in R_p and R_r, and is left out of the ATE \
+- **Rₚ and Rᵣ**: the SubT-MRS robustness metrics. Both trajectories are resampled on a 0.2 s grid; the F1 score of \
+the linear (Rₚ) and angular (Rᵣ) velocity errors is taken at ten thresholds and weighted towards the strict ones. \
+1 − e⁻¹⁰ (0.99995) is a perfect score; a method that loses track scores low even where its ATE looks good.
+- **Incomplete entries** (marked `*`): a missing or failed sequence counts 0 in Rₚ and Rᵣ, and is left out of the ATE \
 average. Complete entries rank above incomplete ones.
 
 The leaderboard shows 3 decimals; the ranking uses full precision.";

@@ -24,13 +24,37 @@ pub fn check_length(field: &str, text: &str) -> ApiResult<()> {
     Ok(())
 }
 
+/// An inline code span whose words do not break inside (a command's `--wait` stays whole):
+/// each run of non-blanks in a `<span>` that the stylesheet keeps on one line, so that a long
+/// command wraps between its words only. The words stay text events (escaped by the writer);
+/// a copy gives the same text.
+fn code_events(code: &str) -> Vec<Event<'static>> {
+    let mut events = vec![Event::InlineHtml("<code>".into())];
+    for (i, word) in code.split(' ').enumerate() {
+        if i > 0 {
+            events.push(Event::Text(" ".into()));
+        }
+        if !word.is_empty() {
+            events.push(Event::InlineHtml("<span>".into()));
+            events.push(Event::Text(word.to_owned().into()));
+            events.push(Event::InlineHtml("</span>".into()));
+        }
+    }
+    events.push(Event::InlineHtml("</code>".into()));
+    events
+}
+
 /// Markdown to sanitised HTML.
 pub fn render(markdown: &str) -> String {
     let options =
         Options::ENABLE_TABLES | Options::ENABLE_STRIKETHROUGH | Options::ENABLE_FOOTNOTES;
     // Raw HTML blocks and inline tags are left out altogether: the texts are Markdown.
     let events = Parser::new_ext(markdown, options)
-        .filter(|e| !matches!(e, Event::Html(_) | Event::InlineHtml(_)));
+        .filter(|e| !matches!(e, Event::Html(_) | Event::InlineHtml(_)))
+        .flat_map(|e| match e {
+            Event::Code(code) => code_events(&code),
+            e => vec![e],
+        });
     let mut html = String::with_capacity(markdown.len() * 3 / 2);
     pulldown_cmark::html::push_html(&mut html, events);
     ammonia::Builder::default()
@@ -43,6 +67,15 @@ pub fn render(markdown: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::render;
+
+    #[test]
+    fn a_code_span_keeps_its_words_whole_and_its_text_escaped() {
+        let html = render("Run `slamboard submit --wait a<b.zip` now.");
+        assert!(
+            html.contains("<code><span>slamboard</span> <span>submit</span> <span>--wait</span> <span>a&lt;b.zip</span></code>"),
+            "{html}"
+        );
+    }
 
     #[test]
     fn markdown_renders_and_scripts_event_attributes_and_script_links_do_not() {
