@@ -836,11 +836,20 @@ async fn the_challenge_pages_show_overview_timeline_rules_evaluation_and_announc
             .await?;
         let evaluation = b.text_of("#challenge-text").await?;
         ensure(
-            evaluation.contains("R_p and R_r")
+            evaluation.contains("Rₚ and Rᵣ")
+                && !evaluation.contains("R_p")
+                && !evaluation.contains("e^-10")
                 && evaluation.contains("How to submit")
                 && evaluation.contains("slamboard submit"),
             format!("evaluation and how to submit: {evaluation}"),
         )?;
+        // The command's words break between each other, never inside ("--wait" whole).
+        for w in WIDTHS {
+            b.set_size(w, 900).await?;
+            let whole = b.number("const s = Array.from(document.querySelectorAll('#challenge-text code span')).find(s => s.textContent === '--wait'); return s ? s.getClientRects().length : -1;").await?;
+            ensure(whole == 1.0, format!("--wait is drawn in {whole} pieces at {w} px"))?;
+        }
+        b.set_size(1280, 1600).await?;
         // An organiser posts an announcement for one track; it shows there and on the home page.
         login(b, base, "org", "organiser-password").await?;
         b.goto(&format!("{base}/admin")).await?;
