@@ -429,6 +429,11 @@ async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() 
             b.value_of("#seq-slug").await? == "cave-1",
             "the refused form keeps what was typed",
         )?;
+        // The page opens at its top, where it says what failed.
+        let top = b.text_of("#page-error").await?;
+        ensure(top.contains("bad_gt.txt:2"), format!("the top of the page says it: {top}"))?;
+        let refused = check_refused(b, "#page-error", "organiser, refused ground truth").await?;
+        ensure(refused.is_empty(), refused.join("\n"))?;
         b.type_into("#seq-category", "geometric").await?;
         let gt = real_data("fr2_desk_groundtruth.txt")
             .canonicalize()
@@ -442,6 +447,15 @@ async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() 
             table.contains("20957"),
             format!("the GT's pose count is shown: {table}"),
         )?;
+        // A refused replacement: the track's page with the reason at its top and in the
+        // sequence's opened form, not an error page.
+        b.click("#new-gt-cave-1 summary").await?;
+        b.type_into("#gt-cave-1", &bad.display().to_string()).await?;
+        b.click("#new-gt-cave-1 button.danger").await?;
+        b.wait_for_text("#page-error", "bad_gt.txt:2", Duration::from_secs(10)).await?;
+        ensure(b.text_of("#gt-error").await?.contains("bad_gt.txt:2"), "the reason in the form too")?;
+        let refused = check_refused(b, "#page-error", "organiser, refused replacement").await?;
+        ensure(refused.is_empty(), refused.join("\n"))?;
         b.goto(&format!("{}/tracks/caves", app.base)).await?;
         ensure(
             b.text_of("h1").await? == "Cave track",

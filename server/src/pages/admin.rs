@@ -365,7 +365,7 @@ async fn track_page_of(
         error => refused.as_ref().map(|r| r.message.clone()),
         error_form => refused.as_ref().map(|r| r.form),
         error_field => refused.as_ref().and_then(|r| r.field.clone()),
-        typed => refused.as_ref().filter(|r| r.form == "sequence").map(|r| r.typed.clone()).unwrap_or_default(),
+        typed => refused.as_ref().filter(|r| r.form == "sequence" || r.form == "ground-truth").map(|r| r.typed.clone()).unwrap_or_default(),
     };
     let status = if refused.is_some() {
         axum::http::StatusCode::UNPROCESSABLE_ENTITY
@@ -451,6 +451,20 @@ pub async fn add_sequence(
             track_page(&state, &user, &slug, Some(refusal), None).await
         }
     }
+}
+
+/// A refused new ground truth of sequence `seq` (its form in the sequences table): the track's
+/// page again, the message at its top and in the sequence's opened form.
+pub(super) async fn ground_truth_refused(
+    state: &AppState,
+    user: &PageUser,
+    track: &str,
+    seq: &str,
+    e: &ApiError,
+) -> PageResult {
+    let mut refusal = Refusal::new("ground-truth", e, &[], HashMap::from([("slug".to_owned(), seq.to_owned())]));
+    refusal.message = in_form_words(&refusal.message);
+    track_page(state, user, track, Some(refusal), None).await
 }
 
 /// A message of the ground-truth service in the words of the form: its labels rather than

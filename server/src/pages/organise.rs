@@ -94,8 +94,16 @@ pub async fn replace_ground_truth(
     let org = organiser(&user)?;
     let t = visible_track(&state, &track, true).await?;
     let mut form = multipart::read(&state.store, body).await?;
-    let files = crate::tracks::GroundTruthForm::from_form(&mut form)?;
-    let (seq, queued) = crate::tracks::replace_ground_truth(&state, &org, &t, &slug, files).await?;
+    let replaced = async {
+        let files = crate::tracks::GroundTruthForm::from_form(&mut form)?;
+        crate::tracks::replace_ground_truth(&state, &org, &t, &slug, files).await
+    }
+    .await;
+    let (seq, queued) = match replaced {
+        Ok(done) => done,
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => return Err(e.into()),
+        Err(e) => return super::admin::ground_truth_refused(&state, &user, &track, &slug, &e).await,
+    };
     let notice = format!(
         "New ground truth of sequence {slug} saved ({} poses); rescore queued ({queued} submission{}).",
         seq.poses,
