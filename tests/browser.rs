@@ -456,6 +456,9 @@ async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() 
         ensure(b.text_of("#gt-error").await?.contains("bad_gt.txt:2"), "the reason in the form too")?;
         let refused = check_refused(b, "#page-error", "organiser, refused replacement").await?;
         ensure(refused.is_empty(), refused.join("\n"))?;
+        // The page's "download all submissions" works with the browser's session.
+        let zip = b.strings_async("const done = arguments[arguments.length - 1]; fetch(document.querySelector('#download-all').href).then(r => done(JSON.stringify([String(r.status), r.headers.get('content-type') || '']))).catch(e => done(JSON.stringify(['failed', String(e)])));").await?;
+        ensure(zip == ["200", "application/zip"], format!("the download answers {zip:?}"))?;
         b.goto(&format!("{}/tracks/caves", app.base)).await?;
         ensure(
             b.text_of("h1").await? == "Cave track",

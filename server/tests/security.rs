@@ -738,6 +738,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             [303, 403, 403, 200],
         ),
         row(
+            "GET",
+            "/admin/tracks/{track}/submissions.zip",
+            "/admin/tracks/t/submissions.zip",
+            true,
+            none(),
+            [303, 403, 403, 200],
+        ),
+        row(
             "POST",
             "/admin/tracks/{track}",
             "/admin/tracks/t",

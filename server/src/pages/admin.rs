@@ -453,6 +453,17 @@ pub async fn add_sequence(
     }
 }
 
+/// `GET /admin/tracks/{track}/submissions.zip`: the API's download of every submission of the
+/// track, for an organiser's browser session.
+pub async fn track_zip(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(slug): Path<String>,
+) -> PageResult {
+    user.require_organiser()?;
+    Ok(crate::routes::admin::track_zip_response(&state, &slug).await?)
+}
+
 /// A refused new ground truth of sequence `seq` (its form in the sequences table): the track's
 /// page again, the message at its top and in the sequence's opened form.
 pub(super) async fn ground_truth_refused(

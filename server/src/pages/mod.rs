@@ -925,6 +925,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/admin/tracks/{track}", false, get(admin::track)),
         (
+            "GET",
+            "/admin/tracks/{track}/submissions.zip",
+            false,
+            get(admin::track_zip),
+        ),
+        (
             "POST",
             "/admin/tracks/{track}",
             false,

@@ -101,7 +101,10 @@ pub async fn replace_ground_truth(
     .await;
     let (seq, queued) = match replaced {
         Ok(done) => done,
-        Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => return Err(e.into()),
+        // An unknown sequence is the 404 page; a refused file is the track's page.
+        Err(e @ (ApiError::Database(_) | ApiError::Internal(_) | ApiError::NotFound(_))) => {
+            return Err(e.into());
+        }
         Err(e) => return super::admin::ground_truth_refused(&state, &user, &track, &slug, &e).await,
     };
     let notice = format!(

@@ -202,9 +202,21 @@ pub async fn track_zip(
     _: Organiser,
     Path(slug): Path<String>,
 ) -> ApiResult<axum::response::Response> {
+    track_zip_response(&state, &slug).await
+}
+
+/// The download of [`track_zip`], for the API (a bearer token) and the organiser's page (a
+/// session, `GET /admin/tracks/{track}/submissions.zip`).
+///
+/// # Errors
+/// 404 for an unknown track; storage and database errors.
+pub async fn track_zip_response(
+    state: &AppState,
+    slug: &str,
+) -> ApiResult<axum::response::Response> {
     use axum::response::IntoResponse;
-    let track = visible_track(&state, &slug, true).await?;
-    let (file, _) = crate::archive::track_zip(&state, &track).await?;
+    let track = visible_track(state, slug, true).await?;
+    let (file, _) = crate::archive::track_zip(state, &track).await?;
     let len = file.metadata().map_err(crate::error::storage_error)?.len();
     let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(
         tokio::fs::File::from_std(file),
