@@ -165,7 +165,11 @@ async fn register(b: &Browser, base: &str, user: &str, team: &str) -> Result<(),
     b.type_into("#password", "a-long-password").await?;
     b.type_into("#team", team).await?;
     b.click("form.form button[type=submit]").await?;
-    let heading = if team.starts_with("Team ") { team.to_owned() } else { format!("Team {team}") };
+    let heading = if team.starts_with("Team ") {
+        team.to_owned()
+    } else {
+        format!("Team {team}")
+    };
     b.wait_for_text("h1", &heading, Duration::from_secs(10))
         .await
         .map(|_| ())
@@ -283,12 +287,44 @@ async fn the_demo_shows_ranked_rows_and_both_curve_figures() {
                 && home.contains("Multi-modal fusion"),
             "home lists the 3 tracks",
         )?;
+        // A visitor finds how to take part, the sequences' names and lengths in the page, the
+        // API reference and where the command-line client comes from.
+        b.goto(&format!("{}/tracks/lidar", app.base)).await?;
+        let take = b.text_of("#take-part").await?;
+        ensure(
+            take.contains("register") && take.contains("command-line client"),
+            format!("take part: {take}"),
+        )?;
+        ensure(
+            b.find_all("#take-part a[href='/register']").await?.len() == 1,
+            "a register link",
+        )?;
+        let seqs = b.text_of("#sequences-table").await?;
+        ensure(
+            seqs.contains("long-corridor") && seqs.contains("Length (m)"),
+            format!("sequences listed: {seqs}"),
+        )?;
+        ensure(
+            b.find_all("footer a[href='/api/docs']").await?.len() == 1,
+            "the API reference is linked from every page",
+        )?;
+        b.click("footer a[href='/evaluation#tools']").await?;
+        let tools = b
+            .wait_for_text("#tools", "cargo install", Duration::from_secs(10))
+            .await?;
+        ensure(
+            tools.contains("slamboard submit --server http://localhost:"),
+            format!("the client's command names this site: {tools}"),
+        )?;
+        b.goto(&app.base).await?;
         // The cards' deadline is the timeline's "Final submissions".
         let closes = b.text_of(".card .deadline").await?;
         let final_at = b.text_of("ol.timeline li:nth-child(3) .when").await?;
         let day = final_at.split(' ').next().unwrap_or_default().to_owned();
         ensure(
-            b.text_of("ol.timeline li:nth-child(3)").await?.contains("Final submissions")
+            b.text_of("ol.timeline li:nth-child(3)")
+                .await?
+                .contains("Final submissions")
                 && closes.starts_with("Closes ")
                 && !day.is_empty()
                 && closes.contains(&day),
@@ -1281,53 +1317,107 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
         let mut found = Vec::new();
         // A team whose name says "Team" is labelled once.
         register(b, base, "rival", "Team Delta").await?;
-        ensure(b.text_of("h1").await? == "Team Delta", "the heading says Team once")?;
-        ensure(b.text_of("nav a[href='/team']").await? == "Team Delta", "so does the navigation")?;
+        ensure(
+            b.text_of("h1").await? == "Team Delta",
+            "the heading says Team once",
+        )?;
+        ensure(
+            b.text_of("nav a[href='/team']").await? == "Team Delta",
+            "so does the navigation",
+        )?;
         b.click("nav form[action='/logout'] button").await?;
         // Registration refuses a common password in sentences, and the label says what counts.
         b.goto(&format!("{base}/register")).await?;
-        ensure(b.text_of("label[for=password]").await?.contains("not easy to guess"), "the label names both rules")?;
+        ensure(
+            b.text_of("label[for=password]")
+                .await?
+                .contains("not easy to guess"),
+            "the label names both rules",
+        )?;
         b.type_into("#username", "dora").await?;
         b.type_into("#password", "password12").await?;
         b.type_into("#team", "Explorers").await?;
         b.click("form.form button[type=submit]").await?;
-        let message = b.wait_for_text("p.error", "too easy to guess", Duration::from_secs(10)).await?;
-        ensure(message.contains("too easy to guess") && !message.contains(".."), format!("the refusal: {message}"))?;
-        ensure(b.value_of("#team").await? == "Explorers", "the team name is kept")?;
+        let message = b
+            .wait_for_text("p.error", "too easy to guess", Duration::from_secs(10))
+            .await?;
+        ensure(
+            message.contains("too easy to guess") && !message.contains(".."),
+            format!("the refusal: {message}"),
+        )?;
+        ensure(
+            b.value_of("#team").await? == "Explorers",
+            "the team name is kept",
+        )?;
         found.extend(check_refused(b, "p.error", "register, weak password").await?);
         register(b, base, "dora", "Explorers").await?;
         // A wrong current password: still signed in, on the team page, told why.
         b.type_into("#current-password", "not-my-password").await?;
-        b.type_into("#new-password", "violet-harbour-quietly-47").await?;
+        b.type_into("#new-password", "violet-harbour-quietly-47")
+            .await?;
         b.click("#change-password").await?;
-        b.wait_for_text("#form-error", "Not done", Duration::from_secs(10)).await?;
-        ensure(b.text_of("h1").await? == "Team Explorers", "still the team page")?;
-        ensure(b.text_of("nav form[action='/logout'] button").await?.contains("dora"), "still signed in")?;
-        ensure(b.find_all("#password-error").await?.len() == 1, "the reason beside the form too")?;
+        b.wait_for_text("#form-error", "Not done", Duration::from_secs(10))
+            .await?;
+        ensure(
+            b.text_of("h1").await? == "Team Explorers",
+            "still the team page",
+        )?;
+        ensure(
+            b.text_of("nav form[action='/logout'] button")
+                .await?
+                .contains("dora"),
+            "still signed in",
+        )?;
+        ensure(
+            b.find_all("#password-error").await?.len() == 1,
+            "the reason beside the form too",
+        )?;
         found.extend(check_refused(b, "#form-error", "team, wrong current password").await?);
         // A weak new password.
         b.type_into("#current-password", "a-long-password").await?;
         b.type_into("#new-password", "password12").await?;
         b.click("#change-password").await?;
-        let top = b.wait_for_text("#form-error", "Not done", Duration::from_secs(10)).await?;
-        ensure(top.contains("too easy to guess"), format!("weak password: {top}"))?;
+        let top = b
+            .wait_for_text("#form-error", "Not done", Duration::from_secs(10))
+            .await?;
+        ensure(
+            top.contains("too easy to guess"),
+            format!("weak password: {top}"),
+        )?;
         found.extend(check_refused(b, "#form-error", "team, weak new password").await?);
         // A taken team name: refused, the typed name kept.
         b.type_into("#team-name", "Team Delta").await?;
         b.click("#rename-form button").await?;
-        b.wait_for_text("#form-error", "Not done", Duration::from_secs(10)).await?;
-        ensure(b.value_of("#team-name").await? == "Team Delta", "the typed name is kept")?;
-        ensure(b.text_of("#form-error").await?.contains("what you typed is kept"), "and the page says so")?;
+        b.wait_for_text("#form-error", "Not done", Duration::from_secs(10))
+            .await?;
+        ensure(
+            b.value_of("#team-name").await? == "Team Delta",
+            "the typed name is kept",
+        )?;
+        ensure(
+            b.text_of("#form-error")
+                .await?
+                .contains("what you typed is kept"),
+            "and the page says so",
+        )?;
         found.extend(check_refused(b, "#form-error", "team, taken name").await?);
         // Without a team: the account page is linked, and a bad code is refused there.
         b.click("#leave-team summary").await?;
         b.click("#leave-team button").await?;
-        b.wait_for_text("h1", "Your account", Duration::from_secs(10)).await?;
-        ensure(b.text_of("nav a[href='/team']").await? == "Your account", "a user without a team has a link to the account page")?;
+        b.wait_for_text("h1", "Your account", Duration::from_secs(10))
+            .await?;
+        ensure(
+            b.text_of("nav a[href='/team']").await? == "Your account",
+            "a user without a team has a link to the account page",
+        )?;
         b.type_into("#join-invite", "no-such-code").await?;
         b.click("#join-form button").await?;
-        b.wait_for_text("#form-error", "Not done", Duration::from_secs(10)).await?;
-        ensure(b.value_of("#join-invite").await? == "no-such-code", "the typed code is kept")?;
+        b.wait_for_text("#form-error", "Not done", Duration::from_secs(10))
+            .await?;
+        ensure(
+            b.value_of("#join-invite").await? == "no-such-code",
+            "the typed code is kept",
+        )?;
         found.extend(check_refused(b, "#form-error", "account, bad join code").await?);
         ensure(found.is_empty(), found.join("\n"))
     })

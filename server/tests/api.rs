@@ -4663,11 +4663,43 @@ async fn announcements_are_listed_where_they_belong_and_served_as_an_atom_feed()
     let entries: Vec<&str> = feed.entries().iter().map(|e| e.title().as_str()).collect();
     assert_eq!(entries, ["fr2 fixed", "Welcome"]);
     let welcome = &feed.entries()[1];
+    // Its id and link are its place on the announcements page, which has that anchor; the
+    // organisers are its author; relative links resolve against the site.
+    let anchor = format!("a-{}", all.json()["id"]);
     assert!(
         welcome.id().starts_with("http://")
-            && welcome
-                .id()
-                .ends_with(&format!("/announcements/{}", all.json()["id"]))
+            && welcome.id().ends_with(&format!("/announcements#{anchor}")),
+        "{}",
+        welcome.id()
+    );
+    assert!(
+        welcome
+            .links()
+            .iter()
+            .any(|l| l.rel() == "alternate" && l.href() == welcome.id())
+    );
+    assert!(
+        welcome
+            .authors()
+            .first()
+            .is_some_and(|a| a.name().starts_with("The organisers of ")),
+        "{:?}",
+        welcome.authors()
+    );
+    assert!(
+        welcome
+            .content()
+            .and_then(|c| c.base())
+            .is_some_and(|b| b.starts_with("http://"))
+    );
+    let page = app.get("/announcements", None).await;
+    assert_eq!(page.status, StatusCode::OK);
+    let page = page.text();
+    assert!(
+        page.contains(&format!("id=\"{anchor}\""))
+            && page.contains("fr2 fixed")
+            && page.contains("Welcome"),
+        "{page}"
     );
     let html = welcome.content().and_then(|c| c.value()).unwrap_or("");
     assert!(
@@ -4800,9 +4832,14 @@ async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visit
     // whether it scored or failed.
     for page in [&seen[6], &seen[7]] {
         let shown = visible(page);
-        assert!(shown.contains("on Split"), "the heading names the track: {shown}");
         assert!(
-            shown.contains("1 private sequence is scored too; its results are shown from 2026-03-11 12:00 UTC"),
+            shown.contains("on Split"),
+            "the heading names the track: {shown}"
+        );
+        assert!(
+            shown.contains(
+                "1 private sequence is scored too; its results are shown from 2026-03-11 12:00 UTC"
+            ),
             "{shown}"
         );
     }

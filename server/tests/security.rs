@@ -675,6 +675,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         ),
         row(
             "GET",
+            "/announcements",
+            "/announcements",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
             "/announcements.atom",
             "/announcements.atom",
             true,

@@ -473,7 +473,12 @@ pub(super) async fn ground_truth_refused(
     seq: &str,
     e: &ApiError,
 ) -> PageResult {
-    let mut refusal = Refusal::new("ground-truth", e, &[], HashMap::from([("slug".to_owned(), seq.to_owned())]));
+    let mut refusal = Refusal::new(
+        "ground-truth",
+        e,
+        &[],
+        HashMap::from([("slug".to_owned(), seq.to_owned())]),
+    );
     refusal.message = in_form_words(&refusal.message);
     track_page(state, user, track, Some(refusal), None).await
 }

@@ -1,4 +1,4 @@
-//! The challenge's pages: `/rules`, `/evaluation`, the announcements' Atom feed, and the
+//! The challenge's pages: `/rules`, `/evaluation`, `/announcements` and its Atom feed, and the
 //! rules acceptance of the submit page. The home page (in `public`) shows the overview,
 //! timeline and announcements.
 
@@ -73,7 +73,11 @@ pub async fn rules(State(state): State<AppState>, user: PageUser) -> PageResult 
 
 /// `GET /evaluation`: how entries are evaluated and how to submit, for the challenge and each
 /// track.
-pub async fn evaluation(State(state): State<AppState>, user: PageUser) -> PageResult {
+pub async fn evaluation(
+    State(state): State<AppState>,
+    user: PageUser,
+    headers: HeaderMap,
+) -> PageResult {
     let c = challenge::get(&state).await?;
     let tracks = track_texts(&state, user.is_organiser(), |t| {
         vec![
@@ -88,7 +92,7 @@ pub async fn evaluation(State(state): State<AppState>, user: PageUser) -> PageRe
         .map(|(title, text)| minijinja::context! { title => title, html => minijinja::Value::from_safe_string(markdown::render(text)) })
         .collect();
     let ctx = minijinja::context! {
-        page => "evaluation", title => "Evaluation", challenge => c.name,
+        page => "evaluation", title => "Evaluation", challenge => c.name, site => site(&state, &headers),
         empty => sections.is_empty(),
         sections => sections,
         tracks => tracks.into_iter().collect::<Vec<_>>(),
@@ -113,13 +117,32 @@ fn site(state: &AppState, headers: &HeaderMap) -> String {
     }
 }
 
+/// How many announcements `/announcements` and its feed show: the newest.
+const ANNOUNCEMENTS_SHOWN: i64 = 50;
+
+/// `GET /announcements`: the newest announcements of the challenge and its public tracks, each
+/// at its anchor `#a-<id>` (the feed's entries point there).
+pub async fn announcements_page(State(state): State<AppState>, user: PageUser) -> PageResult {
+    let c = challenge::get(&state).await?;
+    let list = for_page(&state, None, false, ANNOUNCEMENTS_SHOWN).await?;
+    let ctx = minijinja::context! { challenge => c.name, announcements => list };
+    Ok(render("announcements.html", &user, ctx)?.into_response())
+}
+
 /// `GET /announcements.atom`: the newest 50 announcements (of the challenge and the public
-/// tracks) as an Atom feed, bodies as sanitised HTML.
+/// tracks) as an Atom feed, bodies as sanitised HTML. Each entry's id and link are its place on
+/// `/announcements`; its author is the challenge's organisers; relative links in a body resolve
+/// against the site (`xml:base`).
 pub async fn feed(State(state): State<AppState>, headers: HeaderMap) -> PageResult {
-    use atom_syndication::{Content, Entry, Feed, Link, Text};
+    use atom_syndication::{Content, Entry, Feed, Link, Person, Text};
     let c = challenge::get(&state).await?;
     let base = site(&state, &headers);
-    let rows = announcements::list(&state.db, None, false, 50).await?;
+    let rows = announcements::list(&state.db, None, false, ANNOUNCEMENTS_SHOWN).await?;
+    let organisers = Person {
+        name: format!("The organisers of {}", c.name),
+        uri: Some(format!("{base}/")),
+        ..Person::default()
+    };
     let time = |ms: i64| {
         chrono::DateTime::from_timestamp_millis(ms)
             .unwrap_or_default()
@@ -135,16 +158,19 @@ pub async fn feed(State(state): State<AppState>, headers: HeaderMap) -> PageResu
         .iter()
         .map(|a| {
             let mut e = Entry::default();
-            let page = match &a.track_slug {
-                Some(slug) => format!("{base}/tracks/{slug}"),
-                None => format!("{base}/"),
-            };
+            let at = format!("{base}/announcements#a-{}", a.id);
             e.set_title(Text::plain(a.title.clone()));
-            e.set_id(format!("{base}/announcements/{}", a.id));
+            e.set_id(at.clone());
             e.set_updated(time(a.created_at));
             e.set_published(Some(time(a.created_at)));
-            e.set_links(vec![link(page, "alternate")]);
+            let mut links = vec![link(at, "alternate")];
+            if let Some(slug) = &a.track_slug {
+                links.push(link(format!("{base}/tracks/{slug}"), "related"));
+            }
+            e.set_links(links);
+            e.set_authors(vec![organisers.clone()]);
             let mut content = Content::default();
+            content.set_base(Some(format!("{base}/")));
             content.set_content_type(Some("html".to_owned()));
             content.set_value(Some(markdown::render(&a.body)));
             e.set_content(Some(content));
@@ -157,8 +183,9 @@ pub async fn feed(State(state): State<AppState>, headers: HeaderMap) -> PageResu
     f.set_updated(time(rows.first().map_or(0, |a| a.created_at)));
     f.set_links(vec![
         link(format!("{base}/announcements.atom"), "self"),
-        link(format!("{base}/"), "alternate"),
+        link(format!("{base}/announcements"), "alternate"),
     ]);
+    f.set_authors(vec![organisers]);
     f.set_entries(entries);
     Ok((
         [(header::CONTENT_TYPE, "application/atom+xml; charset=utf-8")],

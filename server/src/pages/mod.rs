@@ -127,6 +127,14 @@ fn templates() -> &'static Environment<'static> {
                 "docs.html",
                 include_str!("../../../web/templates/docs.html"),
             ),
+            (
+                "announcements.html",
+                include_str!("../../../web/templates/announcements.html"),
+            ),
+            (
+                "challenge_nav.html",
+                include_str!("../../../web/templates/challenge_nav.html"),
+            ),
         ] {
             env.add_template(name, source)
                 .unwrap_or_else(|e| panic!("template {name} is valid: {e}"));
@@ -716,6 +724,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("GET", "/tracks/{track}", false, get(public::track)),
         ("GET", "/rules", false, get(challenge::rules)),
         ("GET", "/evaluation", false, get(challenge::evaluation)),
+        (
+            "GET",
+            "/announcements",
+            false,
+            get(challenge::announcements_page),
+        ),
         ("GET", "/announcements.atom", false, get(challenge::feed)),
         (
             "POST",
@@ -1002,7 +1016,10 @@ mod tests {
     fn a_metric_has_three_decimals_everywhere() {
         use minijinja::Value;
         assert_eq!(super::metric(Value::from(0.08)), "0.080");
-        assert_eq!(super::metric(Value::from(0.469_548_972_873_831_74)), "0.470");
+        assert_eq!(
+            super::metric(Value::from(0.469_548_972_873_831_74)),
+            "0.470"
+        );
         assert_eq!(super::metric(Value::from(2_i64)), "2.000");
         assert_eq!(super::metric(Value::from(())), "—");
         assert_eq!(super::metric(Value::UNDEFINED), "—");

@@ -105,7 +105,9 @@ pub async fn replace_ground_truth(
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_) | ApiError::NotFound(_))) => {
             return Err(e.into());
         }
-        Err(e) => return super::admin::ground_truth_refused(&state, &user, &track, &slug, &e).await,
+        Err(e) => {
+            return super::admin::ground_truth_refused(&state, &user, &track, &slug, &e).await;
+        }
     };
     let notice = format!(
         "New ground truth of sequence {slug} saved ({} poses); rescore queued ({queued} submission{}).",
