@@ -962,13 +962,28 @@ async fn an_organiser_retires_a_sequence_and_disables_a_user_behind_confirm_step
         ensure(listed == 0.0, "a visitor no longer sees the retired sequence")?;
         b.goto(&format!("{base}/admin/people?q=car")).await?;
         let summaries = b.find_all("tr[data-user='carol'] details.confirm").await?;
-        ensure(summaries.len() == 2, format!("make organiser and disable: {}", summaries.len()))?;
+        ensure(summaries.len() == 3, format!("reset link, make organiser and disable: {}", summaries.len()))?;
+        let reset = b.number("const d = document.querySelector(\"tr[data-user='carol'] details.reset-link\"); return d && !d.open && !d.querySelector('button').classList.contains('danger') ? 1 : 0;").await?;
+        ensure(reset == 1.0, "a reset link is made behind a confirm step, not by a primary button")?;
         b.click("tr[data-user='carol'] td:last-child details.confirm summary").await?;
         b.click("tr[data-user='carol'] td:last-child details.confirm button.danger").await?;
         b.wait_for_text("#notice", "carol disabled", Duration::from_secs(10)).await?;
+        // The teams table lists members and submissions, and renames or removes behind steps.
+        let team = b.text_of("tr[data-team='Gamma']").await?;
+        ensure(team.contains("carol") && team.contains("captain"), format!("the team's row names its members: {team}"))?;
+        b.click("tr[data-team='Gamma'] details.rename-team summary").await?;
+        b.type_into("tr[data-team='Gamma'] details.rename-team input[name=name]", "Gamma Prime").await?;
+        b.click("tr[data-team='Gamma'] details.rename-team button").await?;
+        b.wait_for_text("#notice", "The team is now called Gamma Prime.", Duration::from_secs(10)).await?;
+        b.click("tr[data-team='Gamma Prime'] details.remove-member summary").await?;
+        b.click("tr[data-team='Gamma Prime'] details.remove-member button.danger").await?;
+        b.wait_for_text("#notice", "carol is no longer in the team", Duration::from_secs(10)).await?;
+        ensure(b.text_of("tr[data-team='Gamma Prime']").await?.contains("no member"), "the team is empty now")?;
         b.goto(&format!("{base}/admin/audit")).await?;
-        let rows = b.number("return document.querySelectorAll('#audit tr[data-action=\"sequence.retire\"], #audit tr[data-action=\"user.disable\"]').length;").await?;
-        ensure(rows == 2.0, format!("both actions are in the audit log: {rows}")).map(|_| ())
+        let rows = b.number("return document.querySelectorAll('#audit tr[data-action=\"sequence.retire\"], #audit tr[data-action=\"user.disable\"], #audit tr[data-action=\"team.rename\"], #audit tr[data-action=\"team.remove_member\"]').length;").await?;
+        ensure(rows == 4.0, format!("the four actions are in the audit log: {rows}"))?;
+        let renamed = b.text_of("#audit tr[data-action='team.rename'] ul.changes").await?;
+        ensure(renamed.contains("name: Gamma → Gamma Prime"), format!("the change, field by field: {renamed}")).map(|_| ())
     })
     .await;
 }

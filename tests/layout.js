@@ -6,7 +6,8 @@
 //   width of "0" in its own font) and shows its whole label (but the icon buttons of the
 //   vendored Swagger UI on /api/docs);
 // - no visible text box overlaps another (SVG labels and ticks included), after clipping each
-//   to the regions that scroll or clip it.
+//   to the regions that scroll or clip it;
+// - no table header is empty.
 const problems = [];
 const name = (el) => {
   let s = el.tagName.toLowerCase();
@@ -122,4 +123,10 @@ for (let i = 0; i < live.length; i++) {
   }
 }
 if (overlaps.length) problems.push(`text over text: ${overlaps.slice(0, 3).join('; ')}${overlaps.length > 3 ? ` (and ${overlaps.length - 3} more)` : ''}`);
+// 4. Every table header says what its column holds.
+for (const th of document.querySelectorAll('th')) {
+  if (shown(th) && !th.textContent.trim() && !th.querySelector('img[alt], svg title')) {
+    problems.push(`an empty table header in ${name(th.closest('table'))}`);
+  }
+}
 return JSON.stringify(problems);

@@ -363,6 +363,85 @@ pub async fn review_rename(
     Ok(name)
 }
 
+/// An organiser renames a team (audited), checked like a captain's rename; a name waiting for
+/// approval is dropped. Returns the new name.
+///
+/// # Errors
+/// 404 for an unknown team; 422 / 409 for a name refused as at registration.
+pub async fn organiser_rename(
+    state: &AppState,
+    actor: &Actor,
+    team_id: i64,
+    asked: &str,
+) -> ApiResult<String> {
+    crate::error::retry_contention(move || organiser_rename_once(state, actor, team_id, asked))
+        .await
+}
+
+/// One try of [`organiser_rename`] (one transaction).
+async fn organiser_rename_once(
+    state: &AppState,
+    actor: &Actor,
+    team_id: i64,
+    asked: &str,
+) -> ApiResult<String> {
+    let mut tx = state.db.begin_write().await?;
+    let team = teams::by_id(&mut tx, team_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("team"))?;
+    let name = checked_name(&mut tx, &team, asked).await?;
+    teams::rename(&mut tx, team.id, &name).await?;
+    teams::set_pending_name(&mut tx, team.id, None).await?;
+    let action = Action::new("team.rename", None, team.name.clone()).change(
+        serde_json::json!({"name": team.name}),
+        serde_json::json!({"name": name}),
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    state.boards.bump();
+    Ok(name)
+}
+
+/// An organiser takes `username` out of a team (audited): as a captain's removal, the
+/// invitation code is replaced; a removed captain's role passes to the earliest member left.
+///
+/// # Errors
+/// 404 for an unknown team or someone outside it.
+pub async fn organiser_remove_member(
+    state: &AppState,
+    actor: &Actor,
+    team_id: i64,
+    username: &str,
+) -> ApiResult<()> {
+    crate::error::retry_contention(move || {
+        organiser_remove_member_once(state, actor, team_id, username)
+    })
+    .await
+}
+
+/// One try of [`organiser_remove_member`] (one transaction).
+async fn organiser_remove_member_once(
+    state: &AppState,
+    actor: &Actor,
+    team_id: i64,
+    username: &str,
+) -> ApiResult<()> {
+    let mut tx = state.db.begin_write().await?;
+    let team = teams::by_id(&mut tx, team_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("team"))?;
+    let m = member(&mut tx, &team, username).await?;
+    leave_in(&mut tx, &team, m.user_id).await?;
+    teams::set_invite(&mut tx, team.id, &auth::random_secret("inv_")).await?;
+    let action = Action::new("team.remove_member", None, team.name.clone()).change(
+        serde_json::json!({"member": username}),
+        serde_json::Value::Null,
+    );
+    audit::record(&mut tx, actor, state.now(), action).await?;
+    tx.commit().await?;
+    Ok(())
+}
+
 /// The captain replaces the invitation code: the old one is refused at once.
 ///
 /// # Errors

@@ -1108,6 +1108,22 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             form(|_| "approve=true".into()),
             [303, 403, 403, 404],
         ),
+        row(
+            "POST",
+            "/admin/teams/{id}/rename",
+            "/admin/teams/99999/rename",
+            true,
+            form(|_| "name=Renamed".into()),
+            [303, 403, 403, 404],
+        ),
+        row(
+            "POST",
+            "/admin/teams/{id}/members/{username}/remove",
+            "/admin/teams/99999/members/alice/remove",
+            true,
+            none(),
+            [303, 403, 403, 404],
+        ),
         // ---- organiser tools (a team member gets 403 on each) ----
         row(
             "PATCH",

@@ -257,6 +257,30 @@ pub async fn members(ex: impl Into<Ex<'_>>, team_id: i64) -> Result<Vec<Member>,
         .bind(team_id), fetch_all)
 }
 
+/// A member of one of several teams, for the organisers' list.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct ListedMember {
+    pub team_id: i64,
+    pub username: String,
+    pub captain: bool,
+}
+
+/// The members of these teams (captains marked), by team in joining order, in queries of at
+/// most [`crate::db::IN_CHUNK`] ids.
+///
+/// # Errors
+/// Database errors.
+pub async fn members_of(
+    db: &crate::db::Db,
+    team_ids: &[i64],
+) -> Result<Vec<ListedMember>, sqlx::Error> {
+    crate::fetch_in_chunks!(db, team_ids, ListedMember, |ph| format!(
+        "SELECT m.team_id, u.username, (t.captain_id IS NOT NULL AND t.captain_id = u.id) AS captain \
+         FROM team_members m JOIN users u ON u.id = m.user_id JOIN teams t ON t.id = m.team_id \
+         WHERE m.team_id IN ({ph}) ORDER BY m.team_id, m.joined_at, u.id"
+    ))
+}
+
 /// Takes a user out of their team; false when they were in none.
 pub async fn remove_member(
     ex: impl Into<Ex<'_>>,

@@ -448,3 +448,30 @@ pub async fn review_rename(
     user.stash(&state, "notice", &notice).await?;
     Ok(see_other("/admin/people"))
 }
+
+/// `POST /admin/teams/{id}/rename` (`name`): an organiser renames a team.
+pub async fn organiser_rename(
+    State(state): State<AppState>,
+    user: PageUser,
+    super::PagePath(id): super::PagePath<i64>,
+    Form(f): Form<Fields>,
+) -> PageResult {
+    let org = crate::audit::Actor::user(user.require_organiser()?);
+    let name = teamwork::organiser_rename(&state, &org, id, &field(&f, "name")).await?;
+    user.stash(&state, "notice", &format!("The team is now called {name}."))
+        .await?;
+    Ok(see_other("/admin/people"))
+}
+
+/// `POST /admin/teams/{id}/members/{username}/remove`: an organiser takes a member out.
+pub async fn organiser_remove_member(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path((id, name)): Path<(i64, String)>,
+) -> PageResult {
+    let org = crate::audit::Actor::user(user.require_organiser()?);
+    teamwork::organiser_remove_member(&state, &org, id, &name).await?;
+    let notice = format!("{name} is no longer in the team; its invitation code was replaced.");
+    user.stash(&state, "notice", &notice).await?;
+    Ok(see_other("/admin/people"))
+}

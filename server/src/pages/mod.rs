@@ -822,6 +822,18 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         (
             "POST",
+            "/admin/teams/{id}/rename",
+            false,
+            post(membership::organiser_rename),
+        ),
+        (
+            "POST",
+            "/admin/teams/{id}/members/{username}/remove",
+            false,
+            post(membership::organiser_remove_member),
+        ),
+        (
+            "POST",
             "/admin/teams/{id}/name",
             false,
             post(membership::review_rename),

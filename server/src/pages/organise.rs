@@ -234,7 +234,20 @@ pub async fn people(
         _ => None,
     };
     let users = crate::people::users(&state, &q.q, q.after).await?;
-    let teams = crate::people::teams(&state, &q.q, 0).await?;
+    let listed = crate::people::teams(&state, &q.q, 0).await?;
+    let ids: Vec<i64> = listed.iter().map(|t| t.id).collect();
+    let members = crate::db::teams::members_of(&state.db, &ids).await?;
+    let teams: Vec<_> = listed
+        .iter()
+        .map(|t| {
+            let names: Vec<_> = members
+                .iter()
+                .filter(|m| m.team_id == t.id)
+                .map(|m| minijinja::context! { username => m.username, captain => m.captain })
+                .collect();
+            minijinja::context! { id => t.id, name => t.name, created_at => t.created_at, submissions => t.submissions, members => names }
+        })
+        .collect();
     let next = (users.len() == usize::try_from(crate::people::PAGE).unwrap_or(usize::MAX))
         .then(|| users.last().map(|u| u.id))
         .flatten();
