@@ -67,6 +67,12 @@ pub const EMAIL_CHANGE: Limit = Limit {
     window_ms: 3_600_000,
     what: "address changes",
 };
+/// Confirmation mails sent again on the account's request: 3 per hour.
+pub const CONFIRM_MAILS: Limit = Limit {
+    max: 3,
+    window_ms: 3_600_000,
+    what: "confirmation mails",
+};
 /// Uploads per team: 20 per minute.
 pub const UPLOAD: Limit = Limit {
     max: 20,

@@ -1046,6 +1046,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         ),
         row(
             "POST",
+            "/account/confirmation",
+            "/account/confirmation",
+            true,
+            none(),
+            [303, 409, 409, 409],
+        ),
+        row(
+            "POST",
             "/account/delete",
             "/account/delete",
             true,

@@ -121,6 +121,43 @@ pub async fn send_verification(
     Ok(())
 }
 
+/// Mails the confirmation link of the account's unconfirmed address again (a lost or expired
+/// mail); returns the address. A new address waiting for its link is sent again by saving it
+/// again on the account page (that asks for the password).
+///
+/// # Errors
+/// 409 when there is no unconfirmed address or the server sends no mail, 429 over
+/// [`ratelimit::CONFIRM_MAILS`], database errors.
+pub async fn resend_verification(state: &AppState, user: &UserRow) -> ApiResult<String> {
+    let email = match (&user.email, user.verified_email()) {
+        (Some(e), None) => e.clone(),
+        (Some(_), Some(_)) => {
+            return Err(ApiError::Conflict(
+                "your address is confirmed already".into(),
+            ));
+        }
+        (None, _) => {
+            return Err(ApiError::Conflict(
+                "your account has no e-mail address to confirm: add one first".into(),
+            ));
+        }
+    };
+    if state.mailer.is_none() {
+        return Err(ApiError::Conflict(
+            "this server sends no mail: the organisers can make you a confirmation link".into(),
+        ));
+    }
+    state
+        .limiter
+        .check(ratelimit::CONFIRM_MAILS, &format!("user:{}", user.id))
+        .await?;
+    let mut tx = state.db.begin_write().await?;
+    send_verification(state, &mut tx, user.id, &user.username, &email).await?;
+    tx.commit().await?;
+    state.mail_ready.notify_one();
+    Ok(email)
+}
+
 /// Takes a link for `purpose`: it must exist, be unused and unexpired; it is used up here
 /// (inside `tx`).
 async fn take_link(

@@ -475,3 +475,18 @@ pub async fn organiser_remove_member(
     user.stash(&state, "notice", &notice).await?;
     Ok(see_other("/admin/people"))
 }
+
+/// `POST /account/confirmation`: the confirmation mail of the account's address, again.
+pub async fn resend_confirmation(State(state): State<AppState>, user: PageUser) -> PageResult {
+    let u = user.require()?;
+    match email::resend_verification(&state, u).await {
+        Ok(to) => {
+            let notice = format!(
+                "A new confirmation link was mailed to {to}; the older ones no longer work."
+            );
+            user.stash(&state, "notice", &notice).await?;
+            Ok(see_other("/team"))
+        }
+        Err(e) => team_refused(&state, &user, "account", e, Vec::new()).await,
+    }
+}

@@ -789,6 +789,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("POST", "/account", false, post(membership::update_account)),
         (
             "POST",
+            "/account/confirmation",
+            false,
+            post(membership::resend_confirmation),
+        ),
+        (
+            "POST",
             "/account/delete",
             false,
             post(membership::delete_account),

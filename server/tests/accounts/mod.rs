@@ -662,3 +662,93 @@ async fn nobody_can_make_the_server_mail_an_address_at_will() {
         StatusCode::OK
     );
 }
+
+#[tokio::test]
+async fn a_lost_confirmation_mail_is_sent_again_from_the_account_page_a_few_times_an_hour() {
+    let app = TestApp::with_mail().await;
+    let r = app
+        .register(
+            "wren",
+            json!({"email": "wren@example.org", "team": "Wrens"}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    assert_eq!(app.send_mail().await, 1);
+    let first = the_mail("wren@example.org", "confirm your e-mail address")
+        .link("/verify/")
+        .expect("a link");
+    let cookie = app.login_cookie("wren", "a-long-password").await;
+    let page = app.get_with_cookie("/team", &cookie).await.text();
+    assert!(page.contains("Send the confirmation mail again"), "{page}");
+    let again = app
+        .with_headers(
+            "POST",
+            "/account/confirmation",
+            &[("cookie", cookie.clone())],
+            Some("application/x-www-form-urlencoded"),
+            Vec::new(),
+        )
+        .await;
+    assert_eq!(again.status, StatusCode::SEE_OTHER, "{}", again.text());
+    assert_eq!(app.send_mail().await, 1);
+    let mails = smtp().mails_to("wren@example.org");
+    assert_eq!(mails.len(), 2, "{mails:?}");
+    let second = mails
+        .iter()
+        .filter_map(|m| m.link("/verify/"))
+        .find(|l| *l != first)
+        .expect("a second, new link");
+    // The new link confirms; the first was replaced by it.
+    assert_eq!(app.get(&first, None).await.status, StatusCode::GONE);
+    // Three an hour: the fourth is refused on the page, and no mail goes.
+    let headers = [("cookie", cookie.clone())];
+    let resend = || {
+        app.with_headers(
+            "POST",
+            "/account/confirmation",
+            &headers,
+            Some("application/x-www-form-urlencoded"),
+            Vec::new(),
+        )
+    };
+    assert_eq!(resend().await.status, StatusCode::SEE_OTHER);
+    assert_eq!(resend().await.status, StatusCode::SEE_OTHER);
+    let over = resend().await;
+    assert_eq!(
+        over.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "{}",
+        over.text()
+    );
+    assert!(
+        over.text().contains("confirmation mails"),
+        "{}",
+        over.text()
+    );
+    assert_eq!(app.send_mail().await, 2);
+    let newest = smtp()
+        .mails_to("wren@example.org")
+        .iter()
+        .filter_map(|m| m.link("/verify/"))
+        .filter(|l| *l != first && *l != second)
+        .last()
+        .expect("the newest link");
+    assert_eq!(app.get(&second, None).await.status, StatusCode::GONE);
+    assert_eq!(app.get(&newest, None).await.status, StatusCode::OK);
+    // Confirmed: nothing to send again, and the page says why.
+    let done = app
+        .with_headers(
+            "POST",
+            "/account/confirmation",
+            &[("cookie", cookie.clone())],
+            Some("application/x-www-form-urlencoded"),
+            Vec::new(),
+        )
+        .await;
+    assert_eq!(done.status, StatusCode::CONFLICT);
+    assert!(
+        done.text().contains("your address is confirmed already"),
+        "{}",
+        done.text()
+    );
+}
