@@ -488,6 +488,7 @@ mod tests {
             evaluator_version: None,
             selected: false,
             post_challenge: false,
+            withdrawn: false,
         }
     }
 

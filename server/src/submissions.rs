@@ -354,6 +354,10 @@ pub struct SubmissionResponse {
     pub selected: bool,
     /// Made after the track's close: shown apart, never ranked in the official table.
     pub post_challenge: bool,
+    /// Withdrawn from the leaderboard by its own team (absent unless it was; the team may put
+    /// it back on its page).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub withdrawn: bool,
     /// Where it stands on the track's leaderboard.
     pub standing: Standing,
     /// Why its team is disqualified on the track (its submissions are no entries there).
@@ -427,6 +431,9 @@ pub struct SubmissionListItem {
     pub finished_at: Option<String>,
     pub complete: Option<bool>,
     pub summary: Option<Headline>,
+    /// Withdrawn from the leaderboard by its team (absent unless it was).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub withdrawn: bool,
     pub hidden: bool,
     pub flagged: bool,
     pub selected: bool,
@@ -468,6 +475,7 @@ pub async fn team_list(
             finished_at: view.finished_at,
             complete: view.complete,
             summary: view.summary,
+            withdrawn: view.withdrawn,
             hidden: view.hidden,
             flagged: view.flagged,
             selected: view.selected,
@@ -638,6 +646,7 @@ async fn describe_as(
         evaluator_version: sub.evaluator_version.clone(),
         selected: sub.selected,
         post_challenge: sub.post_challenge,
+        withdrawn: sub.withdrawn,
         standing: standing(sub, row.as_ref()),
         disqualified,
         history,
@@ -777,6 +786,28 @@ pub async fn select(
     selected: bool,
 ) -> ApiResult<SubmissionRow> {
     crate::error::retry_contention(move || select_once(state, who, id, selected)).await
+}
+
+/// The team withdraws its own submission from the leaderboard (`true`: a tried sample, a
+/// wrong upload), or puts it back (`false`). The submission, its results and its quota use
+/// stay; only its place in the table goes. A submission an organiser hid stays hidden either
+/// way. Returns it as it now is.
+///
+/// # Errors
+/// 404 for a submission of another team.
+pub async fn withdraw(
+    state: &AppState,
+    who: &TeamMember,
+    id: &str,
+    withdrawn: bool,
+) -> ApiResult<SubmissionRow> {
+    let sub = visible_submission(state, &who.user, id).await?;
+    if sub.team_id != who.team.id {
+        return Err(ApiError::not_found("submission"));
+    }
+    submissions::set_withdrawn(&state.db, id, withdrawn).await?;
+    state.boards_changed().await;
+    Ok(SubmissionRow { withdrawn, ..sub })
 }
 
 /// One try of [`select`] (one transaction).

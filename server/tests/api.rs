@@ -5174,3 +5174,95 @@ async fn a_malformed_query_or_path_is_a_400_in_the_error_envelope_or_the_error_p
     );
     assert!(page.text().contains("before"), "{}", page.text());
 }
+
+#[tokio::test]
+async fn a_team_withdraws_its_own_submission_from_the_table_and_puts_it_back() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (alice, _) = app.team("alice", "Alpha").await;
+    let (bob, _) = app.team("bob", "Beta").await;
+    let sample = app
+        .submit(
+            &alice,
+            &track,
+            &[("fr1", FR1_EST), ("fr2", FR2_EST)],
+            "tried-the-sample",
+        )
+        .await
+        .id();
+    app.submit(
+        &bob,
+        &track,
+        &[("fr1", FR1_EST), ("fr2", FR2_EST)],
+        "BetaSLAM",
+    )
+    .await;
+    assert_eq!(app.drain().await, 2);
+    let methods = || async {
+        let lb = app
+            .get(&format!("/api/v1/tracks/{track}/leaderboard"), None)
+            .await
+            .json();
+        lb["rows"]
+            .as_array()
+            .expect("rows")
+            .iter()
+            .filter_map(|r| r["method"].as_str().map(str::to_owned))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(methods().await.len(), 2);
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let withdraw = |value: &'static str| {
+        let (app, cookie, sample) = (&app, cookie.clone(), sample.clone());
+        async move {
+            app.with_headers(
+                "POST",
+                &format!("/submissions/{sample}/withdraw"),
+                &[("cookie", cookie)],
+                Some("application/x-www-form-urlencoded"),
+                format!("withdrawn={value}").into_bytes(),
+            )
+            .await
+        }
+    };
+    // Another team cannot touch it.
+    let bobs = app.login_cookie("bob", "a-long-password").await;
+    let r = app
+        .with_headers(
+            "POST",
+            &format!("/submissions/{sample}/withdraw"),
+            &[("cookie", bobs)],
+            Some("application/x-www-form-urlencoded"),
+            b"withdrawn=true".to_vec(),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND);
+    assert_eq!(methods().await.len(), 2);
+    // Its team withdraws it: gone from the table, still its team's, said so on its page.
+    assert_eq!(withdraw("true").await.status, StatusCode::SEE_OTHER);
+    assert_eq!(methods().await, ["BetaSLAM"]);
+    let mine = app.submission(&sample, &alice).await;
+    assert_eq!(
+        (mine["status"].as_str(), mine["withdrawn"].as_bool()),
+        (Some("done"), Some(true))
+    );
+    let page = visible(
+        &app.get_with_cookie(&format!("/submissions/{sample}"), &cookie)
+            .await
+            .text(),
+    );
+    assert!(
+        page.contains("Withdrawn from the leaderboard") && page.contains("withdrawn by the team"),
+        "{page}"
+    );
+    assert!(page.contains("Put it back on the leaderboard"), "{page}");
+    // And puts it back.
+    assert_eq!(withdraw("false").await.status, StatusCode::SEE_OTHER);
+    assert_eq!(methods().await.len(), 2);
+    let mine = app.submission(&sample, &alice).await;
+    assert!(
+        mine.get("withdrawn").is_none(),
+        "absent unless withdrawn: {mine}"
+    );
+}

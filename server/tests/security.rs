@@ -691,6 +691,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         ),
         row(
             "POST",
+            "/submissions/{id}/withdraw",
+            format!("/submissions/{sa}/withdraw"),
+            true,
+            form(|_| "withdrawn=false".to_owned()),
+            [303, 404, 303, 403],
+        ),
+        row(
+            "POST",
             "/submissions/{id}/select",
             format!("/submissions/{sa}/select"),
             true,

@@ -192,6 +192,7 @@ pub const TABLES: &[Table] = &[
             ("evaluator_version", Text),
             ("selected", Bool),
             ("post_challenge", Bool),
+            ("withdrawn", Bool),
         ],
         order: "rowid",
         identity: None,

@@ -31,6 +31,8 @@ pub struct SubmissionRow {
     pub selected: bool,
     /// Made after the track's close (a `post_challenge` track): never ranked officially.
     pub post_challenge: bool,
+    /// Withdrawn from the leaderboard by its own team (which may put it back).
+    pub withdrawn: bool,
 }
 
 /// The shared `SELECT ... FROM ... JOIN ...` followed by the given SQL, as one static string.
@@ -38,8 +40,8 @@ macro_rules! select_submissions {
     ($tail:literal) => {
         concat!("SELECT s.id, s.track_id, tr.slug AS track_slug, s.team_id, t.name AS team_name, s.user_id, s.method, \
     s.description, s.paper_url, s.code_url, s.odometry_type, s.sensors, s.hardware, s.runtime_ms, s.cpu_gpu, s.ram, s.status, \
-    s.error, s.hidden, s.baseline, s.flagged, s.created_at, s.started_at, s.finished_at, s.evaluator_version, s.selected, s.post_challenge \
-    FROM submissions s JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id", " ", $tail)
+    s.error, s.hidden, s.baseline, s.flagged, s.created_at, s.started_at, s.finished_at, s.evaluator_version, s.selected, s.post_challenge, \
+    s.withdrawn FROM submissions s JOIN teams t ON t.id = s.team_id JOIN tracks tr ON tr.id = s.track_id", " ", $tail)
     };
 }
 
@@ -190,6 +192,25 @@ pub async fn of_track(
     )
 }
 
+/// Withdraws a submission from the leaderboard (or puts it back) for its team.
+///
+/// # Errors
+/// Database errors.
+pub async fn set_withdrawn(
+    ex: impl Into<Ex<'_>>,
+    id: &str,
+    withdrawn: bool,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE submissions SET withdrawn = $1 WHERE id = $2")
+            .bind(withdrawn)
+            .bind(id),
+        execute
+    )?;
+    Ok(())
+}
+
 /// What the ranking needs of a leaderboard candidate (a `done`, not hidden submission of a
 /// team not disqualified on its track), without its text: read for every candidate at every
 /// build of a table.
@@ -211,7 +232,7 @@ pub async fn candidate_keys(
 ) -> Result<Vec<CandidateKey>, sqlx::Error> {
     dual!(ex, sqlx::query_as(
         "SELECT s.id, s.team_id, s.created_at, s.selected, s.post_challenge, s.scoring_id FROM submissions s \
-         WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE \
+         WHERE s.track_id = $1 AND s.status = 'done' AND s.hidden = FALSE AND s.withdrawn = FALSE \
          AND NOT EXISTS (SELECT 1 FROM disqualifications d WHERE d.track_id = s.track_id AND d.team_id = s.team_id) \
          ORDER BY s.created_at, s.rowid"
     )

@@ -873,6 +873,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         (
             "POST",
+            "/submissions/{id}/withdraw",
+            false,
+            post(team::withdraw),
+        ),
+        (
+            "POST",
             "/submissions/{id}/select",
             false,
             post(team::select),

@@ -309,6 +309,26 @@ pub async fn select(
     Ok(see_other("/submissions"))
 }
 
+/// `POST /submissions/{id}/withdraw`: `withdrawn=true` takes the team's submission off the
+/// leaderboard, `false` puts it back.
+pub async fn withdraw(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<String>,
+    axum::Form(f): axum::Form<std::collections::HashMap<String, String>>,
+) -> PageResult {
+    let who = user.require_team()?;
+    let withdrawn = f.get("withdrawn").is_none_or(|v| v != "false");
+    crate::submissions::withdraw(&state, &who, &id, withdrawn).await?;
+    let notice = if withdrawn {
+        "Withdrawn from the leaderboard: it stays here, with its results, and can be put back."
+    } else {
+        "Back on the leaderboard."
+    };
+    user.stash(&state, "notice", notice).await?;
+    Ok(see_other(&format!("/submissions/{id}")))
+}
+
 /// `GET /submissions/{id}`: its team and organisers; others get the 404 page.
 pub async fn submission(
     State(state): State<AppState>,
@@ -317,6 +337,8 @@ pub async fn submission(
 ) -> PageResult {
     let u = user.require()?;
     let sub = visible_submission(&state, u, &id).await?;
+    let notice = user.take_stash(&state, "notice").await?;
+    let own = user.team.as_ref().is_some_and(|t| t.id == sub.team_id);
     let view = describe(&state, &sub, u.is_organiser).await?;
     let track = tracks::by_id(&state.db, sub.track_id)
         .await?
@@ -387,6 +409,8 @@ pub async fn submission(
     });
     let ctx = minijinja::context! {
         track_name => track.name,
+        notice => notice,
+        own => own,
         withheld => withheld,
         reveal_at => track.reveal_time(),
         sub => view,
