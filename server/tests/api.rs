@@ -4195,7 +4195,7 @@ async fn the_challenge_s_texts_render_sanitised_and_its_timeline_is_checked_and_
     let evaluation = app.get("/evaluation", None).await.text();
     assert!(
         evaluation.contains("<strong>SE(3)</strong>")
-            && evaluation.contains("<code>&lt;sequence&gt;.txt</code>"),
+            && evaluation.contains("<code><span>&lt;sequence&gt;.txt</span></code>"),
         "{evaluation}"
     );
     // Bad input: a line-exact message, nothing saved.

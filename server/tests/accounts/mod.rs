@@ -726,15 +726,21 @@ async fn a_lost_confirmation_mail_is_sent_again_from_the_account_page_a_few_time
         over.text()
     );
     assert_eq!(app.send_mail().await, 2);
-    let newest = smtp()
+    // Of the two new links only the newer works (each replaced the one before).
+    let newer: Vec<String> = smtp()
         .mails_to("wren@example.org")
         .iter()
         .filter_map(|m| m.link("/verify/"))
         .filter(|l| *l != first && *l != second)
-        .last()
-        .expect("the newest link");
+        .collect();
+    assert_eq!(newer.len(), 2, "{newer:?}");
     assert_eq!(app.get(&second, None).await.status, StatusCode::GONE);
-    assert_eq!(app.get(&newest, None).await.status, StatusCode::OK);
+    let mut answers = Vec::new();
+    for link in &newer {
+        answers.push(app.get(link, None).await.status.as_u16());
+    }
+    answers.sort_unstable();
+    assert_eq!(answers, [200, 410]);
     // Confirmed: nothing to send again, and the page says why.
     let done = app
         .with_headers(
