@@ -1061,6 +1061,7 @@ async fn check_page(b: &Browser, what: &str) -> Result<Vec<String>, String> {
     let mut found = Vec::new();
     for w in WIDTHS {
         b.set_size(w, 900).await?;
+        let before = found.len();
         for p in b.layout_problems().await? {
             found.push(format!("{what} at {w} px: {p}"));
         }
@@ -1068,6 +1069,14 @@ async fn check_page(b: &Browser, what: &str) -> Result<Vec<String>, String> {
             for v in b.axe_violations().await? {
                 found.push(format!("{what} at {w} px: axe {v}"));
             }
+        }
+        if found.len() > before {
+            // The page as it failed, for the reader of the test's output.
+            let file: String = format!("layout {what} {w}")
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+                .collect();
+            b.screenshot(&screenshot_path(&file)).await?;
         }
     }
     b.set_size(1280, 900).await?;

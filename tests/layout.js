@@ -7,6 +7,8 @@
 //   vendored Swagger UI on /api/docs);
 // - no visible text box overlaps another (SVG labels and ticks included), after clipping each
 //   to the regions that scroll or clip it;
+// - a box that scrolls sideways says so and takes the keyboard's focus, and one that fits
+//   does not say so;
 // - no table header is empty.
 const problems = [];
 const name = (el) => {
@@ -123,7 +125,18 @@ for (let i = 0; i < live.length; i++) {
   }
 }
 if (overlaps.length) problems.push(`text over text: ${overlaps.slice(0, 3).join('; ')}${overlaps.length > 3 ? ` (and ${overlaps.length - 3} more)` : ''}`);
-// 4. Every table header says what its column holds.
+// 4. A box says "scroll sideways" exactly when it scrolls sideways, and one that does can be
+//    reached by keyboard (app.js marks such boxes `scrolls`, with a tab stop).
+for (const box of document.querySelectorAll('.table-wrap, figure.f1, pre')) {
+  if (!shown(box)) continue;
+  const scrolls = box.scrollWidth > box.clientWidth + 1;
+  const hinted = box.classList.contains('scrolls');
+  if (scrolls && !hinted) problems.push(`${name(box)} scrolls sideways with no hint`);
+  if (!scrolls && hinted) problems.push(`${name(box)} says it scrolls but fits`);
+  if (scrolls && box.tabIndex < 0) problems.push(`${name(box)} scrolls but a keyboard cannot reach it`);
+}
+
+// 5. Every table header says what its column holds.
 for (const th of document.querySelectorAll('th')) {
   if (shown(th) && !th.textContent.trim() && !th.querySelector('img[alt], svg title')) {
     problems.push(`an empty table header in ${name(th.closest('table'))}`);
