@@ -61,6 +61,13 @@ pub struct Metrics {
     queue: Family<StateLabels, Gauge>,
     connections: Gauge,
     closed: Family<ReasonLabels, Counter>,
+    claims: Family<ResultLabels, Counter>,
+    heartbeats: Family<ResultLabels, Counter>,
+}
+
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct ResultLabels {
+    result: &'static str,
 }
 
 impl Default for Metrics {
@@ -74,6 +81,8 @@ impl Default for Metrics {
         let queue = Family::<StateLabels, Gauge>::default();
         let connections = Gauge::default();
         let closed = Family::<ReasonLabels, Counter>::default();
+        let claims = Family::<ResultLabels, Counter>::default();
+        let heartbeats = Family::<ResultLabels, Counter>::default();
         let mut registry = Registry::default();
         // Counters get their `_total` suffix from the encoder.
         registry.register(
@@ -118,6 +127,16 @@ impl Default for Metrics {
             "HTTP connections closed by the server, by reason (header_timeout, idle_timeout, evicted, refused)",
             closed.clone(),
         );
+        registry.register(
+            "slamboard_worker_claims",
+            "Claims of a job by the workers of this process (result: job, none)",
+            claims.clone(),
+        );
+        registry.register(
+            "slamboard_worker_heartbeats",
+            "Lease renewals by the workers of this process (result: ok, stale, failed)",
+            heartbeats.clone(),
+        );
         Self {
             registry,
             requests,
@@ -128,11 +147,26 @@ impl Default for Metrics {
             queue,
             connections,
             closed,
+            claims,
+            heartbeats,
         }
     }
 }
 
 impl Metrics {
+    /// Records a claim: whether it got a job.
+    pub fn claim(&self, got_job: bool) {
+        let result = if got_job { "job" } else { "none" };
+        self.claims.get_or_create(&ResultLabels { result }).inc();
+    }
+
+    /// Records a lease renewal: `ok`, `stale` (the lease was lost) or `failed` (no answer).
+    pub fn heartbeat(&self, result: &'static str) {
+        self.heartbeats
+            .get_or_create(&ResultLabels { result })
+            .inc();
+    }
+
     /// Records one HTTP request.
     pub fn request(&self, route: &str, method: &str, status: u16, seconds: f64) {
         let labels = RequestLabels {
@@ -200,4 +234,35 @@ impl Metrics {
         let _ = prometheus_client::encoding::text::encode(&mut out, &self.registry);
         out
     }
+}
+
+/// Serves `metrics` as `GET /metrics` on `addr` until `cancel`: a worker process's own
+/// endpoint (`slamboard worker --metrics-bind`), which has no server of its own.
+///
+/// # Errors
+/// When `addr` cannot be bound.
+pub async fn serve(
+    addr: std::net::SocketAddr,
+    metrics: std::sync::Arc<Metrics>,
+    cancel: tokio_util::sync::CancellationToken,
+) -> std::io::Result<tokio::task::JoinHandle<()>> {
+    let listener = tokio::net::TcpListener::bind(addr).await?;
+    tracing::info!(%addr, "worker metrics at /metrics");
+    let app = axum::Router::new().route(
+        "/metrics",
+        axum::routing::get(move || {
+            let metrics = metrics.clone();
+            async move {
+                (
+                    [(axum::http::header::CONTENT_TYPE, CONTENT_TYPE)],
+                    metrics.render(&[]),
+                )
+            }
+        }),
+    );
+    Ok(tokio::spawn(async move {
+        let _ = axum::serve(listener, app)
+            .with_graceful_shutdown(async move { cancel.cancelled().await })
+            .await;
+    }))
 }

@@ -2928,6 +2928,11 @@ async fn the_worker_api_serves_only_the_held_job_s_files_and_refuses_stale_compl
     let remote = slamboard_server::queue::remote::RemoteWorker::new(
         &served.base(),
         &w2,
+        slamboard_server::queue::remote::Identity {
+            name: "gpu-box-2".into(),
+            started_at: T0,
+            tracks: Vec::new(),
+        },
         cache.path(),
         1 << 30,
     )
@@ -5264,5 +5269,218 @@ async fn a_team_withdraws_its_own_submission_from_the_table_and_puts_it_back() {
     assert!(
         mine.get("withdrawn").is_none(),
         "absent unless withdrawn: {mine}"
+    );
+}
+
+/// A worker token limited to tracks claims those tracks' jobs only; every worker, database or
+/// HTTP, is in the registry by its own name with the job in hand, and shown quiet once it has
+/// not been heard of for half a lease; the queue page lists them by name.
+#[tokio::test]
+async fn workers_are_listed_by_name_limited_to_their_tracks_and_shown_quiet_before_the_lease_ends()
+{
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    let t = app.standard_track(&org, json!({})).await;
+    assert_eq!(
+        app.create_track(&org, json!({"slug": "u", "name": "U track"}))
+            .await
+            .status,
+        StatusCode::CREATED
+    );
+    let r = app
+        .add_sequence(
+            &org,
+            "u",
+            "fr1",
+            "geometric",
+            "freiburg1_xyz-groundtruth.txt",
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let (a, _) = app.team("alice", "Alpha").await;
+    // The older job is on t, the newer on u.
+    let on_t = app
+        .submit(&a, &t, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "on-t")
+        .await
+        .id();
+    app.clock.advance(1000);
+    let on_u = app.submit(&a, "u", &[("fr1", FR1_EST)], "on-u").await.id();
+    // A token for an unknown track is refused; one for u takes u's job though t's is older.
+    let create = |body: Value| app.json("POST", "/api/v1/worker-tokens", Some(&org), body);
+    let r = create(json!({"name": "lab", "tracks": ["nope"]})).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(
+        r.text().contains("there is no track 'nope'"),
+        "{}",
+        r.text()
+    );
+    let r = create(json!({"name": "lab", "tracks": ["u"]})).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+    let limited = r.json()["token"].as_str().expect("token").to_owned();
+    let listed = app.get("/api/v1/worker-tokens", Some(&org)).await.json();
+    assert_eq!(listed[0]["tracks"], "u", "{listed}");
+    let claim = |token: &str, name: &str, query: &str| {
+        let headers = vec![
+            ("authorization", format!("Bearer {token}")),
+            ("x-slamboard-worker", name.to_owned()),
+            ("x-slamboard-worker-started", (T0 - 5000).to_string()),
+            ("x-slamboard-worker-version", "9.9.9".to_owned()),
+        ];
+        let (app, path) = (&app, format!("/api/v1/worker/claim{query}"));
+        async move {
+            app.with_headers(
+                "POST",
+                &path,
+                &headers,
+                Some("application/json"),
+                Vec::new(),
+            )
+            .await
+        }
+    };
+    // Asking for a track outside the token's is refused.
+    let r = claim(&limited, "gpu-box-1", "?tracks=t").await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN, "{}", r.text());
+    let r = claim(&limited, "gpu-box-1", "").await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    assert_eq!(
+        r.json()["job"]["submission_id"],
+        on_u.as_str(),
+        "{}",
+        r.text()
+    );
+    // Nothing else of u: none for it, though t's job waits.
+    let r = claim(&limited, "gpu-box-1", "").await;
+    assert_eq!(r.json()["job"], Value::Null, "{}", r.text());
+    // A database worker limited to t takes t's job.
+    let db = slamboard_server::queue::Worker::new(app.state.clone(), "db-worker-1")
+        .with_tracks(vec!["t".into()]);
+    let c = db.claim().await.expect("claim").expect("t's job");
+    assert_eq!(c.submission_id, on_t);
+    // The registry: both by name, kind, version, tracks and job.
+    let workers = app.get("/api/v1/workers", Some(&org)).await.json();
+    let find = |name: &str| {
+        workers
+            .as_array()
+            .expect("list")
+            .iter()
+            .find(|w| w["name"] == name)
+            .cloned()
+            .unwrap_or(Value::Null)
+    };
+    let http = find("gpu-box-1");
+    assert_eq!(
+        (
+            &http["kind"],
+            &http["version"],
+            &http["tracks"],
+            &http["job"],
+            &http["quiet"]
+        ),
+        (
+            &json!("http"),
+            &json!("9.9.9"),
+            &json!(["u"]),
+            &Value::Null,
+            &json!(false)
+        ),
+        "{workers}"
+    );
+    assert_eq!(
+        http["started_at"],
+        slamboard_server::clock::rfc3339(T0 - 5000)
+    );
+    let database = find("db-worker-1");
+    assert_eq!(
+        (&database["kind"], &database["tracks"], &database["job"]),
+        (&json!("database"), &json!(["t"]), &json!(on_t)),
+        "{workers}"
+    );
+    // Half a lease without a word: quiet, while its lease still holds.
+    let lease_ms = db.lease_ms();
+    app.clock.advance(lease_ms / 2 + 1000);
+    let workers = app.get("/api/v1/workers", Some(&org)).await.json();
+    let quiet: Vec<&str> = workers
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter(|w| w["quiet"] == true)
+        .filter_map(|w| w["name"].as_str())
+        .collect();
+    assert_eq!(quiet, ["db-worker-1", "gpu-box-1"], "{workers}");
+    assert!(
+        db.heartbeat(&c).await.expect("heartbeat"),
+        "the lease still holds"
+    );
+    let page = app
+        .get_with_cookie(
+            "/admin/queue",
+            &app.login_cookie("org", "organiser-password").await,
+        )
+        .await;
+    let shown = visible(&page.text());
+    assert!(
+        shown.contains("db-worker-1")
+            && shown.contains("gpu-box-1")
+            && shown.contains("quiet")
+            && shown.contains("working"),
+        "{shown}"
+    );
+    // Only organisers see the registry.
+    assert_eq!(
+        app.get("/api/v1/workers", Some(&a)).await.status,
+        StatusCode::FORBIDDEN
+    );
+}
+
+/// A long poll: an HTTP worker waiting in its claim starts a job within a second of the
+/// upload, over real TCP.
+#[tokio::test]
+async fn a_waiting_http_claim_gets_a_job_within_a_second_of_its_upload() {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    let t = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let token = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            json!({"name": "poller"}),
+        )
+        .await
+        .json()["token"]
+        .as_str()
+        .expect("token")
+        .to_owned();
+    let served = app.serve_tcp().await;
+    let url = format!("{}/api/v1/worker/claim?wait_s=8", served.base());
+    let waiting = tokio::spawn(async move {
+        let started = std::time::Instant::now();
+        let r = reqwest::Client::new()
+            .post(url)
+            .bearer_auth(token)
+            .send()
+            .await
+            .expect("claim");
+        let body: Value = r.json().await.expect("json");
+        (body, std::time::Instant::now(), started)
+    });
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let uploaded = std::time::Instant::now();
+    let id = app
+        .submit(&a, &t, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "polled")
+        .await
+        .id();
+    let (body, answered, started) = waiting.await.expect("the claim answered");
+    assert_eq!(body["job"]["submission_id"], id.as_str(), "{body}");
+    assert!(
+        answered.duration_since(started) >= Duration::from_millis(1400),
+        "it waited"
+    );
+    let delay = answered.duration_since(uploaded);
+    assert!(
+        delay < Duration::from_secs(1),
+        "the job started {delay:?} after its upload"
     );
 }

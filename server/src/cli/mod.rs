@@ -65,11 +65,19 @@ pub enum Command {
 pub struct WorkerArgs {
     #[command(flatten)]
     pub config: ServeConfig,
-    /// This worker's name, recorded on every job it claims (shown on the queue page):
-    /// `<hostname>-<pid>` by default. (A worker through `--server` is known to the server by
-    /// its token's name.)
+    /// This worker's name, recorded on every job it claims and in the registry of workers
+    /// (the queue page, `GET /api/v1/workers`): `<hostname>-<pid>` by default; a worker through
+    /// `--server` sends it with each request.
     #[arg(long, env = "SLAMBOARD_WORKER_NAME", default_value_t = crate::queue::default_worker_name())]
     pub worker_name: String,
+    /// Take jobs of these tracks only (slugs, comma-separated; every track by default). A
+    /// worker through `--server` is limited by its token as well.
+    #[arg(long, env = "SLAMBOARD_WORKER_TRACKS", value_delimiter = ',')]
+    pub tracks: Vec<String>,
+    /// Serve this worker's metrics (evaluations and their durations, failures, claims,
+    /// heartbeats) as `GET /metrics` on this address, e.g. `127.0.0.1:9101`.
+    #[arg(long, env = "SLAMBOARD_WORKER_METRICS_BIND")]
+    pub metrics_bind: Option<std::net::SocketAddr>,
     /// Work through this server's worker API (`https://board.example.org`) instead of its
     /// database: the worker then needs only HTTP(S) and a worker token (in
     /// SLAMBOARD_WORKER_TOKEN); `--data-dir` holds its cache of the jobs' files.
@@ -202,6 +210,10 @@ pub enum WorkerTokenAction {
     Create {
         #[arg(long)]
         name: String,
+        /// Limit its workers to these tracks (slugs, comma-separated): they claim, and read
+        /// the files of, those tracks' jobs only. Every track by default.
+        #[arg(long, value_delimiter = ',')]
+        tracks: Vec<String>,
     },
     /// List the tokens (never their secrets).
     List,
@@ -275,6 +287,8 @@ pub fn run(cli: Cli) -> ExitCode {
                 config,
                 server,
                 worker_name,
+                tracks,
+                metrics_bind,
             } = *args;
             init_tracing(config.log_format);
             let rt = match runtime() {
@@ -282,7 +296,12 @@ pub fn run(cli: Cli) -> ExitCode {
                 Err(e) => return fail(e),
             };
             if let Some(server) = server {
-                return rt.block_on(remote_worker(&server, &config));
+                let identity = crate::queue::remote::Identity {
+                    name: worker_name,
+                    started_at: crate::clock::Clock::now_ms(&SystemClock),
+                    tracks,
+                };
+                return rt.block_on(remote_worker(&server, &config, identity, metrics_bind));
             }
             rt.block_on(async move {
                 let state = match AppState::open(config, Arc::new(SystemClock)).await {
@@ -292,13 +311,24 @@ pub fn run(cli: Cli) -> ExitCode {
                 if let Err(e) = state.lock_data_dir() {
                     return fail(e);
                 }
+                let tracks = match crate::auth::workers::known_tracks(&state, &tracks).await {
+                    Ok(t) => t,
+                    Err(e) => return fail(e.public_message()),
+                };
                 let cancel = tokio_util::sync::CancellationToken::new();
                 let stop = cancel.clone();
                 tokio::spawn(async move {
                     crate::shutdown_signal().await;
                     stop.cancel();
                 });
+                if let Some(addr) = metrics_bind
+                    && let Err(e) =
+                        crate::metrics::serve(addr, state.metrics.clone(), cancel.clone()).await
+                {
+                    return fail(format!("--metrics-bind {addr}: {e}"));
+                }
                 crate::queue::Worker::new(state.clone(), worker_name)
+                    .with_tracks(tracks)
                     .run(cancel)
                     .await;
                 state.db.close().await;
@@ -410,7 +440,18 @@ pub fn run(cli: Cli) -> ExitCode {
 }
 
 /// `slamboard worker --server URL`.
-async fn remote_worker(server: &str, config: &ServeConfig) -> ExitCode {
+async fn remote_worker(
+    server: &str,
+    config: &ServeConfig,
+    identity: crate::queue::remote::Identity,
+    metrics_bind: Option<std::net::SocketAddr>,
+) -> ExitCode {
+    if !crate::auth::workers::valid_worker_name(&identity.name) {
+        return fail(format!(
+            "--worker-name must be 1 to {} of A-Z a-z 0-9 . _ : -",
+            crate::auth::workers::MAX_WORKER_NAME
+        ));
+    }
     let Ok(token) = std::env::var("SLAMBOARD_WORKER_TOKEN") else {
         return fail(
             "set SLAMBOARD_WORKER_TOKEN to a worker token (organisers create them: slamboard admin worker-token create, or the admin page)",
@@ -429,6 +470,7 @@ async fn remote_worker(server: &str, config: &ServeConfig) -> ExitCode {
     let worker = match crate::queue::remote::RemoteWorker::new(
         server,
         token.trim(),
+        identity,
         &config.data.data_dir,
         config.data.store.cache_limit_mb.saturating_mul(1024 * 1024),
     ) {
@@ -441,6 +483,11 @@ async fn remote_worker(server: &str, config: &ServeConfig) -> ExitCode {
         crate::shutdown_signal().await;
         stop.cancel();
     });
+    if let Some(addr) = metrics_bind
+        && let Err(e) = crate::metrics::serve(addr, worker.metrics(), cancel.clone()).await
+    {
+        return fail(format!("--metrics-bind {addr}: {e}"));
+    }
     match worker.run(cancel).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => fail(e),
@@ -609,23 +656,29 @@ async fn worker_token(
 ) -> Result<String, crate::error::ApiError> {
     use crate::db::worker_tokens;
     match action {
-        WorkerTokenAction::Create { name } => {
+        WorkerTokenAction::Create { name, tracks } => {
             let (id, token) = crate::auth::workers::create(
                 state,
                 &crate::audit::Actor::command_line("slamboard admin"),
                 &name,
+                &tracks,
             )
             .await?;
+            let limit = if tracks.is_empty() {
+                String::new()
+            } else {
+                format!(", tracks {}", tracks.join(","))
+            };
             Ok(format!(
-                "worker token {id} for '{}' (shown once): {token}",
+                "worker token {id} for '{}'{limit} (shown once): {token}",
                 name.trim()
             ))
         }
         WorkerTokenAction::List => {
             let rows = worker_tokens::list(&state.db).await?;
             let mut out = format!(
-                "{:>4}  {:<24} {:<14} {:<24} {}",
-                "id", "name", "prefix", "created", "state"
+                "{:>4}  {:<24} {:<14} {:<24} {:<8} {}",
+                "id", "name", "prefix", "created", "state", "tracks"
             );
             for t in rows {
                 let state = if t.revoked_at.is_some() {
@@ -633,8 +686,13 @@ async fn worker_token(
                 } else {
                     "live"
                 };
+                let tracks = if t.tracks.is_empty() {
+                    "every track"
+                } else {
+                    t.tracks.as_str()
+                };
                 out.push_str(&format!(
-                    "\n{:>4}  {:<24} {:<14} {:<24} {state}",
+                    "\n{:>4}  {:<24} {:<14} {:<24} {state:<8} {tracks}",
                     t.id,
                     t.name,
                     t.prefix,

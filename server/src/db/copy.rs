@@ -252,6 +252,7 @@ pub const TABLES: &[Table] = &[
             ("created_at", Int),
             ("last_used_at", Int),
             ("revoked_at", Int),
+            ("tracks", Text),
         ],
         order: "id",
         identity: Some("id"),
@@ -380,6 +381,20 @@ pub const TABLES: &[Table] = &[
         name: "deadline_notices",
         columns: &[("track_id", Int), ("closes_at", Int), ("sent_at", Int)],
         order: "track_id, closes_at",
+        identity: None,
+    },
+    Table {
+        name: "workers",
+        columns: &[
+            ("name", Text),
+            ("kind", Text),
+            ("version", Text),
+            ("tracks", Text),
+            ("started_at", Int),
+            ("last_contact_at", Int),
+            ("job", Text),
+        ],
+        order: "name",
         identity: None,
     },
 ];

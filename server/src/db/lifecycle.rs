@@ -168,7 +168,10 @@ pub async fn requeue_track_scored(
 /// still queued when the update runs.
 const CLAIM: &str = "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = $1, \
      worker = $2, started_at = $3 \
-     WHERE state = 'queued' AND submission_id = (SELECT submission_id FROM jobs WHERE state = 'queued' ORDER BY enqueued_at, rowid LIMIT 1) \
+     WHERE state = 'queued' AND submission_id = (SELECT j.submission_id FROM jobs j WHERE j.state = 'queued' \
+       AND ($4 = '' OR EXISTS (SELECT 1 FROM submissions s JOIN tracks t ON t.id = s.track_id \
+         WHERE s.id = j.submission_id AND instr($4, ',' || t.slug || ',') > 0)) \
+     ORDER BY j.enqueued_at, j.rowid LIMIT 1) \
      RETURNING submission_id, lease_token, attempts";
 
 /// [`CLAIM`] for PostgreSQL: the subquery locks the row it picks and skips rows that other
@@ -176,24 +179,57 @@ const CLAIM: &str = "UPDATE jobs SET state = 'running', attempts = attempts + 1,
 /// 500 jobs claimed 486 of them twice or more: SCALEOUT 2.4).
 const CLAIM_PG: &str = "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_token = lease_token + 1, lease_expires_at = $1, \
      worker = $2, started_at = $3 \
-     WHERE state = 'queued' AND submission_id = (SELECT submission_id FROM jobs WHERE state = 'queued' ORDER BY enqueued_at, rowid LIMIT 1 FOR UPDATE SKIP LOCKED) \
+     WHERE state = 'queued' AND submission_id = (SELECT j.submission_id FROM jobs j WHERE j.state = 'queued' \
+       AND ($4 = '' OR EXISTS (SELECT 1 FROM submissions s JOIN tracks t ON t.id = s.track_id \
+         WHERE s.id = j.submission_id AND strpos($4, ',' || t.slug || ',') > 0)) \
+     ORDER BY j.enqueued_at, j.rowid LIMIT 1 FOR UPDATE OF j SKIP LOCKED) \
      RETURNING submission_id, lease_token, attempts";
 
-/// Running: claims the oldest queued job (one more attempt, a new fencing token, a lease until
-/// `now + lease_ms`) and marks its submission running.
+/// Whether a job of `tracks` (every track when empty) is queued: a read, for a waiting
+/// claimer to look before it claims.
+///
+/// # Errors
+/// Database errors.
+pub async fn queued_exists(db: &crate::db::Db, tracks: &[String]) -> Result<bool, sqlx::Error> {
+    let filter = track_filter(tracks);
+    let n: i64 = dual!(db, pg => sqlx::query_scalar(if pg {
+        "SELECT COUNT(*) FROM (SELECT 1 FROM jobs j WHERE j.state = 'queued' AND ($1 = '' OR EXISTS (SELECT 1 FROM submissions s JOIN tracks t ON t.id = s.track_id WHERE s.id = j.submission_id AND strpos($1, ',' || t.slug || ',') > 0)) LIMIT 1) q"
+    } else {
+        "SELECT COUNT(*) FROM (SELECT 1 FROM jobs j WHERE j.state = 'queued' AND ($1 = '' OR EXISTS (SELECT 1 FROM submissions s JOIN tracks t ON t.id = s.track_id WHERE s.id = j.submission_id AND instr($1, ',' || t.slug || ',') > 0)) LIMIT 1) q"
+    })
+    .bind(&filter), fetch_one)?;
+    Ok(n > 0)
+}
+
+/// The tracks a claimer takes jobs of, as the claim statements read them: `,a,b,` for the
+/// slugs `a` and `b`, `''` for every track.
+pub fn track_filter(tracks: &[String]) -> String {
+    if tracks.is_empty() {
+        String::new()
+    } else {
+        format!(",{},", tracks.join(","))
+    }
+}
+
+/// Running: claims the oldest queued job of `tracks` (every track when empty; one more
+/// attempt, a new fencing token, a lease until `now + lease_ms`) and marks its submission
+/// running.
 ///
 /// # Errors
 /// Database errors.
 pub async fn claim_next(
     tx: &mut Tx,
     worker: &str,
+    tracks: &[String],
     now: i64,
     lease_ms: i64,
 ) -> Result<Option<Claim>, sqlx::Error> {
+    let filter = track_filter(tracks);
     let claim: Option<Claim> = dual!(&mut *tx, pg => sqlx::query_as(if pg { CLAIM_PG } else { CLAIM })
         .bind(now + lease_ms)
         .bind(worker)
-        .bind(now), fetch_optional)?;
+        .bind(now)
+        .bind(&filter), fetch_optional)?;
     if let Some(c) = &claim {
         dual!(
             &mut *tx,

@@ -115,6 +115,7 @@ pub mod tokens;
 pub mod tracks;
 pub mod users;
 pub mod worker_tokens;
+pub mod workers;
 
 /// The oldest SQLite the server accepts: 3.7.0 to 3.51.2 have a WAL-reset race that can corrupt
 /// a database when several connections of one process write and checkpoint at once (SQLite's

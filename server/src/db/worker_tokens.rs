@@ -9,6 +9,8 @@ use crate::store::Kind;
 pub struct WorkerTokenRow {
     pub id: i64,
     pub name: String,
+    /// The tracks its workers take jobs of, comma-separated (`""`: every track).
+    pub tracks: String,
     pub prefix: String,
     pub created_at: i64,
     pub last_used_at: Option<i64>,
@@ -19,17 +21,19 @@ pub struct WorkerTokenRow {
 pub async fn insert(
     ex: impl Into<Ex<'_>>,
     name: &str,
+    tracks: &str,
     token_hash: &str,
     prefix: &str,
     created_by: Option<i64>,
     now: i64,
 ) -> Result<i64, sqlx::Error> {
-    dual!(ex, sqlx::query_scalar("INSERT INTO worker_tokens (name, token_hash, prefix, created_by, created_at) VALUES ($1, $2, $3, $4, $5) RETURNING id")
+    dual!(ex, sqlx::query_scalar("INSERT INTO worker_tokens (name, tracks, token_hash, prefix, created_by, created_at) VALUES ($1, $6, $2, $3, $4, $5) RETURNING id")
         .bind(name)
         .bind(token_hash)
         .bind(prefix)
         .bind(created_by)
-        .bind(now), fetch_one)
+        .bind(now)
+        .bind(tracks), fetch_one)
 }
 
 /// Every token, newest first.
@@ -37,7 +41,7 @@ pub async fn list(ex: impl Into<Ex<'_>>) -> Result<Vec<WorkerTokenRow>, sqlx::Er
     dual!(
         ex,
         sqlx::query_as(
-            "SELECT id, name, prefix, created_at, last_used_at, revoked_at FROM worker_tokens ORDER BY id DESC"
+            "SELECT id, name, tracks, prefix, created_at, last_used_at, revoked_at FROM worker_tokens ORDER BY id DESC"
         ),
         fetch_all
     )
@@ -57,13 +61,14 @@ pub async fn revoke(ex: impl Into<Ex<'_>>, id: i64, now: i64) -> Result<bool, sq
     Ok(r == 1)
 }
 
-/// The id and name of a live token, recording its use.
+/// The id, name and tracks (comma-separated; `''` for every track) of a live token,
+/// recording its use.
 pub async fn use_token(
     ex: impl Into<Ex<'_>>,
     token_hash: &str,
     now: i64,
-) -> Result<Option<(i64, String)>, sqlx::Error> {
-    dual!(ex, sqlx::query_as("UPDATE worker_tokens SET last_used_at = $1 WHERE token_hash = $2 AND revoked_at IS NULL RETURNING id, name")
+) -> Result<Option<(i64, String, String)>, sqlx::Error> {
+    dual!(ex, sqlx::query_as("UPDATE worker_tokens SET last_used_at = $1 WHERE token_hash = $2 AND revoked_at IS NULL RETURNING id, name, tracks")
         .bind(now)
         .bind(token_hash), fetch_optional)
 }

@@ -547,14 +547,21 @@ pub async fn create_worker_token(
 ) -> PageResult {
     let org = user.require_organiser()?;
     let name = text(&f, "name").unwrap_or_default();
-    match crate::auth::workers::create(&state, &crate::audit::Actor::user(org), &name).await {
+    let tracks: Vec<String> = text(&f, "tracks")
+        .unwrap_or_default()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    match crate::auth::workers::create(&state, &crate::audit::Actor::user(org), &name, &tracks)
+        .await
+    {
         Ok((_, token)) => {
             user.stash(&state, "worker_token", &token).await?;
             Ok(see_other("/admin"))
         }
         Err(e @ (ApiError::Database(_) | ApiError::Internal(_))) => Err(e.into()),
         Err(e) => {
-            let refusal = Refusal::new("worker", &e, &["name"], f);
+            let refusal = Refusal::new("worker", &e, &["name", "tracks"], f);
             index_page(&state, &user, Some(refusal), None, None).await
         }
     }
@@ -824,7 +831,7 @@ pub async fn queue(
     Ok(render(
         "queue.html",
         &user,
-        minijinja::context! { jobs => rows, counts => counts, tracks => tracks, states => states, state => job_state.map(|s| s.to_string()), track => track, refresh => QUEUE_REFRESH_S, notice => notice },
+        minijinja::context! { jobs => rows, counts => counts, tracks => tracks, states => states, state => job_state.map(|s| s.to_string()), track => track, refresh => QUEUE_REFRESH_S, notice => notice, workers => crate::routes::admin::workers_now(&state).await? },
     )?
     .into_response())
 }

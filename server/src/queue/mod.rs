@@ -112,6 +112,14 @@ pub struct Worker {
     state: AppState,
     name: String,
     hook: Option<EvalHook>,
+    /// The tracks it takes jobs of (every track when empty).
+    tracks: Vec<String>,
+    /// How the registry lists it: `database`, or `http` for the worker API's claims made on
+    /// a remote worker's behalf.
+    kind: &'static str,
+    /// When it started (ms; `None`: an HTTP worker that did not say) and its version.
+    started_at: Option<i64>,
+    version: String,
 }
 
 impl std::fmt::Debug for Worker {
@@ -125,10 +133,48 @@ impl std::fmt::Debug for Worker {
 impl Worker {
     /// A worker called `name` on `state`.
     pub fn new(state: AppState, name: impl Into<String>) -> Self {
+        let started_at = Some(state.now());
         Self {
             state,
             name: name.into(),
             hook: hook_from_env(),
+            tracks: Vec::new(),
+            kind: "database",
+            started_at,
+            version: env!("CARGO_PKG_VERSION").to_owned(),
+        }
+    }
+
+    /// The worker takes jobs of these tracks only (slugs; every track when empty).
+    pub fn with_tracks(mut self, tracks: Vec<String>) -> Self {
+        self.tracks = tracks;
+        self
+    }
+
+    /// The worker API's stand-in for a remote worker: listed as `http`, with the start and
+    /// version it said (if it did).
+    pub fn for_http(mut self, started_at: Option<i64>, version: String) -> Self {
+        self.kind = "http";
+        self.started_at = started_at;
+        self.version = version;
+        self
+    }
+
+    /// Tells the registry that this worker is alive and holds `job`. A registry that cannot
+    /// be written is logged, never a reason to drop a job.
+    async fn report(&self, job: Option<&str>) {
+        let tracks = self.tracks.join(",");
+        let contact = crate::db::workers::Contact {
+            name: &self.name,
+            kind: self.kind,
+            version: &self.version,
+            tracks: &tracks,
+            started_at: self.started_at,
+            now: self.state.now(),
+            job,
+        };
+        if let Err(e) = crate::db::workers::touch(&self.state.db, contact).await {
+            tracing::debug!(error = %e, worker = %self.name, "cannot update the worker registry");
         }
     }
 
@@ -199,8 +245,12 @@ impl Worker {
         self.reap().await?;
         let now = self.queue_now().await?;
         let mut tx = self.state.db.begin_queue().await?;
-        let claim = lifecycle::claim_next(&mut tx, &self.name, now, self.lease_ms()).await?;
+        let claim =
+            lifecycle::claim_next(&mut tx, &self.name, &self.tracks, now, self.lease_ms()).await?;
         tx.commit().await?;
+        self.report(claim.as_ref().map(|c| c.submission_id.as_str()))
+            .await;
+        self.state.metrics.claim(claim.is_some());
         Ok(claim)
     }
 
@@ -210,7 +260,13 @@ impl Worker {
     /// Database errors.
     pub async fn heartbeat(&self, claim: &Claim) -> Result<bool, QueueError> {
         let now = self.queue_now().await?;
-        Ok(jobs::heartbeat(&self.state.db, claim, now, self.lease_ms()).await?)
+        let held = jobs::heartbeat(&self.state.db, claim, now, self.lease_ms()).await?;
+        self.report(held.then_some(claim.submission_id.as_str()))
+            .await;
+        self.state
+            .metrics
+            .heartbeat(if held { "ok" } else { "stale" });
+        Ok(held)
     }
 
     /// Gives the job of `claim` back to the queue without using up its attempt (a worker
@@ -222,6 +278,7 @@ impl Worker {
         let mut tx = self.state.db.begin_queue().await?;
         let released = lifecycle::release(&mut tx, claim).await?;
         tx.commit().await?;
+        self.report(None).await;
         Ok(released)
     }
 
@@ -343,6 +400,7 @@ impl Worker {
             crate::notify::scored(&self.state, &mut tx, &sub, &track, failed).await?;
         }
         tx.commit().await?;
+        self.report(None).await;
         self.state.mail_ready.notify_one();
         let public_failures = results.iter().filter(|r| {
             r.status == ResultStatus::Failed && shown.iter().any(|q| q.id == r.sequence_id)

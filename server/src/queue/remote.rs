@@ -34,7 +34,35 @@ struct Api {
     http: reqwest::Client,
     server: String,
     token: String,
+    /// Who this worker is, sent with every request (the server's registry of workers).
+    identity: Identity,
 }
+
+/// What a remote worker says of itself: its name, start (ms) and version, and the tracks
+/// it takes (within its token's; every track when empty).
+#[derive(Debug, Clone)]
+pub struct Identity {
+    pub name: String,
+    pub started_at: i64,
+    pub tracks: Vec<String>,
+}
+
+impl Api {
+    /// `req` with the token and this worker's identity headers.
+    fn signed(&self, req: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
+        req.bearer_auth(&self.token)
+            .header("x-slamboard-worker", &self.identity.name)
+            .header(
+                "x-slamboard-worker-started",
+                self.identity.started_at.to_string(),
+            )
+            .header("x-slamboard-worker-version", env!("CARGO_PKG_VERSION"))
+    }
+}
+
+/// How long a claim waits for a job on the server (a long poll; the server shortens it to a
+/// third of the lease): a queued job starts at once instead of at the next poll.
+const CLAIM_WAIT_S: u64 = 20;
 
 impl std::fmt::Debug for Api {
     /// Without the token.
@@ -67,7 +95,7 @@ impl Api {
         path: &str,
         body: Option<&impl serde::Serialize>,
     ) -> Answer<T> {
-        let mut req = self.http.post(self.url(path)).bearer_auth(&self.token);
+        let mut req = self.signed(self.http.post(self.url(path)));
         if let Some(b) = body {
             req = req.json(b);
         }
@@ -118,9 +146,7 @@ impl BlobStore for HttpBlobs {
             let sha = key.rsplit('/').next().unwrap_or(key);
             let resp = self
                 .0
-                .http
-                .get(self.0.url(&format!("files/{sha}")))
-                .bearer_auth(&self.0.token)
+                .signed(self.0.http.get(self.0.url(&format!("files/{sha}"))))
                 .send()
                 .await
                 .map_err(io::Error::other)?;
@@ -188,7 +214,7 @@ pub struct RemoteWorker {
     api: Api,
     store: Store,
     ground_truths: Arc<GroundTruths>,
-    metrics: crate::metrics::Metrics,
+    metrics: Arc<crate::metrics::Metrics>,
     hook: Option<EvalHook>,
 }
 
@@ -206,7 +232,13 @@ impl RemoteWorker {
     ///
     /// # Errors
     /// When the data directory cannot be prepared.
-    pub fn new(server: &str, token: &str, data_dir: &Path, cache_limit: u64) -> io::Result<Self> {
+    pub fn new(
+        server: &str,
+        token: &str,
+        identity: Identity,
+        data_dir: &Path,
+        cache_limit: u64,
+    ) -> io::Result<Self> {
         let api = Api {
             http: reqwest::Client::builder()
                 .connect_timeout(Duration::from_secs(10))
@@ -215,6 +247,7 @@ impl RemoteWorker {
                 .map_err(io::Error::other)?,
             server: server.trim_end_matches('/').to_owned(),
             token: token.to_owned(),
+            identity,
         };
         let store = Store::remote(data_dir, Arc::new(HttpBlobs(api.clone())), cache_limit)?;
         store.clear_tmp()?;
@@ -222,7 +255,7 @@ impl RemoteWorker {
             api,
             store,
             ground_truths: Arc::default(),
-            metrics: crate::metrics::Metrics::default(),
+            metrics: Arc::default(),
             hook: super::hook_from_env(),
         })
     }
@@ -234,14 +267,28 @@ impl RemoteWorker {
     pub async fn run(self, cancel: CancellationToken) -> Result<(), String> {
         tracing::info!(server = %self.api.server, "remote evaluator worker started");
         let mut backoff = Backoff::new();
+        let mut claim = format!("claim?wait_s={CLAIM_WAIT_S}");
+        if !self.api.identity.tracks.is_empty() {
+            claim.push_str(&format!("&tracks={}", self.api.identity.tracks.join(",")));
+        }
         while !cancel.is_cancelled() {
-            match self.api.post::<ClaimResponse>("claim", None::<&()>).await {
+            let asked = tokio::time::Instant::now();
+            let answer = tokio::select! {
+                a = self.api.post::<ClaimResponse>(&claim, None::<&()>) => a,
+                () = cancel.cancelled() => break,
+            };
+            match answer {
                 Answer::Ok(ClaimResponse { job: Some(job) }) => {
                     backoff = Backoff::new();
+                    self.metrics.claim(true);
                     self.work(job, &cancel).await;
                 }
                 Answer::Ok(ClaimResponse { job: None }) => {
-                    pause(POLL_INTERVAL, &cancel).await;
+                    self.metrics.claim(false);
+                    // A server that answered at once (it does not wait) is asked again later.
+                    if asked.elapsed() < Duration::from_secs(1) {
+                        pause(POLL_INTERVAL, &cancel).await;
+                    }
                 }
                 Answer::Refused(why) => {
                     return Err(format!("the server refused this worker: {why}"));
@@ -282,13 +329,17 @@ impl RemoteWorker {
             tokio::select! {
                 outcome = &mut scoring => break outcome,
                 _ = ticker.tick() => match self.api.post::<serde_json::Value>("heartbeat", Some(&lease)).await {
-                    Answer::Ok(_) => {}
+                    Answer::Ok(_) => self.metrics.heartbeat("ok"),
                     Answer::Stale => {
+                        self.metrics.heartbeat("stale");
                         tracing::warn!(submission.id = %lease.submission_id, "lease lost: another worker has the job");
                         return;
                     }
                     // The server is away: keep scoring, the completion decides.
-                    Answer::Retry(why) | Answer::Refused(why) => tracing::warn!(submission.id = %lease.submission_id, "heartbeat failed: {why}"),
+                    Answer::Retry(why) | Answer::Refused(why) => {
+                        self.metrics.heartbeat("failed");
+                        tracing::warn!(submission.id = %lease.submission_id, "heartbeat failed: {why}");
+                    }
                 },
                 () = cancel.cancelled() => {
                     self.give_back(&lease).await;
@@ -356,5 +407,12 @@ impl RemoteWorker {
 impl From<QueueError> for io::Error {
     fn from(e: QueueError) -> Self {
         io::Error::other(ApiError::from(e).to_string())
+    }
+}
+
+impl RemoteWorker {
+    /// This worker's metrics (evaluations, claims, heartbeats), for `--metrics-bind`.
+    pub fn metrics(&self) -> Arc<crate::metrics::Metrics> {
+        self.metrics.clone()
     }
 }

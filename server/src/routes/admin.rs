@@ -242,6 +242,10 @@ pub async fn track_zip_response(
 pub struct NewWorkerToken {
     /// Where the worker runs (shown in the queue and the token list).
     pub name: String,
+    /// The tracks (slugs) its workers take jobs of and read files of; every track when absent
+    /// or empty.
+    #[serde(default)]
+    pub tracks: Option<Vec<String>>,
 }
 
 /// A new worker token; `token` is shown once.
@@ -259,7 +263,9 @@ pub async fn create_worker_token(
     org: Organiser,
     crate::routes::JsonBody(req): crate::routes::JsonBody<NewWorkerToken>,
 ) -> ApiResult<(axum::http::StatusCode, Json<WorkerTokenCreated>)> {
-    let (id, token) = crate::auth::workers::create(&state, &org.actor(), &req.name).await?;
+    let tracks = req.tracks.clone().unwrap_or_default();
+    let (id, token) =
+        crate::auth::workers::create(&state, &org.actor(), &req.name, &tracks).await?;
     Ok((
         axum::http::StatusCode::CREATED,
         Json(WorkerTokenCreated {
@@ -397,4 +403,54 @@ pub async fn audit(
             .map(crate::audit::AuditEntry::from)
             .collect(),
     ))
+}
+
+/// A worker as the registry knows it (`GET /api/v1/workers`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct WorkerInfo {
+    pub name: String,
+    /// `database` (claims from the database) or `http` (through the worker API).
+    pub kind: String,
+    pub version: String,
+    /// The tracks it takes jobs of; empty for every track.
+    pub tracks: Vec<String>,
+    pub started_at: String,
+    pub last_contact_at: String,
+    /// The submission whose job it holds.
+    pub job: Option<String>,
+    /// Not heard of for longer than half a lease: stopped, cut off or stuck. Shown before
+    /// its lease ends, after which the server's reaper queues its job again.
+    pub quiet: bool,
+}
+
+/// The registry's workers as the API and the queue page show them.
+///
+/// # Errors
+/// Database errors.
+pub async fn workers_now(state: &AppState) -> ApiResult<Vec<WorkerInfo>> {
+    let now = state.now();
+    let quiet_after =
+        i64::try_from(state.config.lease_s.saturating_mul(1000) / 2).unwrap_or(i64::MAX);
+    Ok(crate::db::workers::list(&state.db, now)
+        .await?
+        .into_iter()
+        .map(|w| WorkerInfo {
+            quiet: now - w.last_contact_at > quiet_after,
+            tracks: crate::auth::workers::tracks_of(&w.tracks),
+            started_at: rfc3339(w.started_at),
+            last_contact_at: rfc3339(w.last_contact_at),
+            name: w.name,
+            kind: w.kind,
+            version: w.version,
+            job: w.job,
+        })
+        .collect())
+}
+
+/// `GET /api/v1/workers` (organiser).
+pub async fn list_workers(
+    State(state): State<AppState>,
+    _: Organiser,
+) -> ApiResult<Json<Vec<WorkerInfo>>> {
+    Ok(Json(workers_now(&state).await?))
 }

@@ -22,8 +22,31 @@ use crate::routes::JsonBody;
 use crate::state::AppState;
 
 fn worker(state: &AppState, caller: &WorkerCaller) -> Worker {
-    Worker::new(state.clone(), format!("remote:{}", caller.name))
+    Worker::new(state.clone(), caller.worker_name.clone())
+        .for_http(caller.started_at, caller.version.clone())
+        .with_tracks(caller.tracks.clone())
 }
+
+/// `POST /api/v1/worker/claim?wait_s=&tracks=`: how long to wait for a job when none is
+/// queued, and the tracks this worker takes (within its token's).
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ClaimQuery {
+    /// Seconds to wait for a job when none is queued (a long poll): the answer comes as soon
+    /// as one is, or with `job: null` at the end. At most a third of the lease and 25 s; 0
+    /// (the default) answers at once.
+    #[serde(default)]
+    pub wait_s: Option<u64>,
+    /// The tracks (slugs, comma-separated) this worker takes jobs of, within its token's.
+    #[serde(default)]
+    pub tracks: Option<String>,
+}
+
+/// Longest long poll of a claim.
+pub const MAX_CLAIM_WAIT: std::time::Duration = std::time::Duration::from_secs(25);
+/// How often a long poll looks for a job queued on another replica (this one's uploads wake
+/// it at once).
+const CLAIM_POLL: std::time::Duration = std::time::Duration::from_millis(400);
 
 /// The state of the job under the claim `r` if this token made that claim.
 async fn claim_state(
@@ -60,10 +83,49 @@ async fn own_claim(state: &AppState, caller: &WorkerCaller, r: &LeaseRef) -> Api
 /// `POST /api/v1/worker/claim`: the next queued job, claimed for this worker.
 pub async fn claim(
     State(state): State<AppState>,
-    caller: WorkerCaller,
+    mut caller: WorkerCaller,
+    axum::extract::Query(q): axum::extract::Query<ClaimQuery>,
 ) -> ApiResult<Json<ClaimResponse>> {
+    if let Some(asked) = q.tracks.as_deref() {
+        let asked = crate::auth::workers::tracks_of(asked);
+        if !asked.is_empty() {
+            let allowed: Vec<String> = if caller.tracks.is_empty() {
+                asked
+            } else {
+                asked
+                    .into_iter()
+                    .filter(|t| caller.tracks.contains(t))
+                    .collect()
+            };
+            if allowed.is_empty() {
+                return Err(ApiError::Forbidden(format!(
+                    "this worker token takes jobs of the tracks {} only",
+                    caller.tracks.join(", ")
+                )));
+            }
+            caller.tracks = allowed;
+        }
+    }
     let w = worker(&state, &caller);
-    let Some(claim) = w.claim().await? else {
+    let lease = std::time::Duration::from_millis(u64::try_from(w.lease_ms()).unwrap_or(0));
+    let wait = std::time::Duration::from_secs(q.wait_s.unwrap_or(0))
+        .min(MAX_CLAIM_WAIT)
+        .min(lease / 3);
+    let deadline = tokio::time::Instant::now() + wait;
+    let mut next = w.claim().await?;
+    // A long poll: wait for a job (woken by an upload here, or finding one queued elsewhere),
+    // reading the queue cheaply and claiming only when one of this worker's tracks waits.
+    while next.is_none() && tokio::time::Instant::now() < deadline {
+        tokio::select! {
+            () = state.jobs_ready.notified() => {}
+            () = tokio::time::sleep(CLAIM_POLL) => {}
+            () = tokio::time::sleep_until(deadline) => {}
+        }
+        if crate::db::lifecycle::queued_exists(&state.db, &caller.tracks).await? {
+            next = w.claim().await?;
+        }
+    }
+    let Some(claim) = next else {
         return Ok(Json(ClaimResponse { job: None }));
     };
     // Give the job back rather than hold one this worker is never told about.
@@ -78,7 +140,7 @@ pub async fn claim(
             return Err(e.into());
         }
     };
-    tracing::info!(submission.id = %claim.submission_id, worker = %caller.name, "job claimed by a remote worker");
+    tracing::info!(submission.id = %claim.submission_id, worker = %caller.worker_name, token = %caller.name, "job claimed by a remote worker");
     Ok(Json(ClaimResponse {
         job: Some(ClaimedJob {
             submission_id: claim.submission_id,
