@@ -403,6 +403,14 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         ),
         row(
             "GET",
+            "/api/v1/workers",
+            "/api/v1/workers",
+            false,
+            none(),
+            [401, 403, 403, 200],
+        ),
+        row(
+            "GET",
             "/api/v1/worker-tokens",
             "/api/v1/worker-tokens",
             false,

@@ -41,9 +41,9 @@ pub async fn touch(ex: impl Into<Ex<'_>>, c: Contact<'_>) -> Result<(), sqlx::Er
         ex,
         sqlx::query(
             "INSERT INTO workers (name, kind, version, tracks, started_at, last_contact_at, job) \
-             VALUES ($1, $2, $3, $4, COALESCE($5, $6), $6, $7) \
+             VALUES ($1, $2, $3, $4, COALESCE(CAST($5 AS BIGINT), CAST($6 AS BIGINT)), CAST($6 AS BIGINT), $7) \
              ON CONFLICT (name) DO UPDATE SET kind = excluded.kind, version = excluded.version, \
-             tracks = excluded.tracks, started_at = COALESCE($5, workers.started_at), \
+             tracks = excluded.tracks, started_at = COALESCE(CAST($5 AS BIGINT), workers.started_at), \
              last_contact_at = excluded.last_contact_at, job = excluded.job"
         )
         .bind(c.name)
