@@ -1085,3 +1085,128 @@ fn create_chief(d: &str) {
     .expect("password");
     assert!(child.wait().expect("exits").success());
 }
+
+/// A real HTTP worker process (`slamboard worker --server`) names itself, is listed by that
+/// name, starts a job within about a second of its upload (its claim waits on the server),
+/// and serves its own metrics on `--metrics-bind`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_http_worker_process_is_listed_by_its_name_starts_at_once_and_serves_its_metrics() {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, serde_json::json!({})).await;
+    let (team, _) = app.team("alice", "Alpha").await;
+    let served = app.serve_tcp().await;
+    let token = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            serde_json::json!({"name": "lab", "tracks": ["t"]}),
+        )
+        .await
+        .json()["token"]
+        .as_str()
+        .expect("token")
+        .to_owned();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let cache = tempfile::tempdir().expect("cache");
+    /// The worker process, stopped however the test ends.
+    struct Stopped(std::process::Child);
+    impl Drop for Stopped {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let _worker = Stopped(
+        Command::new(env!("CARGO_BIN_EXE_slamboard"))
+            .args([
+                "worker",
+                "--server",
+                &served.base(),
+                "--worker-name",
+                "box-7",
+            ])
+            .args(["--metrics-bind", &format!("127.0.0.1:{port}")])
+            .args(["--data-dir", &cache.path().display().to_string()])
+            .env("SLAMBOARD_WORKER_TOKEN", &token)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("the worker starts"),
+    );
+    let http = reqwest::Client::new();
+    let metrics = format!("http://127.0.0.1:{port}/metrics");
+    let listed = std::time::Instant::now();
+    loop {
+        let workers = app.get("/api/v1/workers", Some(&org)).await.json();
+        if workers.as_array().is_some_and(|w| {
+            w.iter()
+                .any(|w| w["name"] == "box-7" && w["kind"] == "http")
+        }) {
+            assert_eq!(workers[0]["tracks"], serde_json::json!(["t"]), "{workers}");
+            break;
+        }
+        assert!(
+            listed.elapsed() < std::time::Duration::from_secs(20),
+            "not listed: {workers}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    // Idle in its waiting claim: an upload is started at once, not at the next poll.
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    let uploaded = std::time::Instant::now();
+    let id = app
+        .submit(
+            &team,
+            "t",
+            &[
+                ("fr1", "freiburg1_xyz-rgbdslam.txt"),
+                ("fr2", "fr2_desk_ORB.txt"),
+            ],
+            "via-box-7",
+        )
+        .await
+        .id();
+    let mut started = None;
+    loop {
+        let s = app.submission(&id, &team).await;
+        if started.is_none() && s["status"] != "queued" {
+            started = Some(uploaded.elapsed());
+        }
+        if s["status"] == "done" {
+            break;
+        }
+        assert!(
+            uploaded.elapsed() < std::time::Duration::from_secs(60),
+            "{s}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    let started = started.expect("it started");
+    assert!(
+        started < std::time::Duration::from_millis(1500),
+        "started {started:?} after the upload"
+    );
+    let text = http
+        .get(&metrics)
+        .send()
+        .await
+        .expect("metrics")
+        .text()
+        .await
+        .expect("text");
+    assert!(
+        text.contains("slamboard_worker_claims_total{result=\"job\"} 1"),
+        "{text}"
+    );
+    assert!(
+        text.contains("slamboard_evaluation_duration_seconds_count 1"),
+        "{text}"
+    );
+    let jobs = app.get("/api/v1/queue", Some(&org)).await.text();
+    assert!(jobs.contains("box-7"), "the queue names the worker: {jobs}");
+}

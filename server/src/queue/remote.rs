@@ -314,6 +314,7 @@ impl RemoteWorker {
         };
         tracing::info!(submission.id = %c.submission_id, attempts = c.attempts, "job claimed");
         let beat = Duration::from_millis(u64::try_from(c.lease_ms / 3).unwrap_or(1000).max(10));
+        let started = std::time::Instant::now();
         let scoring = score_job(
             &self.store,
             &self.ground_truths,
@@ -327,7 +328,10 @@ impl RemoteWorker {
         ticker.tick().await;
         let outcome = loop {
             tokio::select! {
-                outcome = &mut scoring => break outcome,
+                outcome = &mut scoring => {
+                    self.metrics.evaluation(started.elapsed().as_secs_f64());
+                    break outcome;
+                }
                 _ = ticker.tick() => match self.api.post::<serde_json::Value>("heartbeat", Some(&lease)).await {
                     Answer::Ok(_) => self.metrics.heartbeat("ok"),
                     Answer::Stale => {
