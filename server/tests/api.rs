@@ -5431,6 +5431,35 @@ async fn workers_are_listed_by_name_limited_to_their_tracks_and_shown_quiet_befo
         app.get("/api/v1/workers", Some(&a)).await.status,
         StatusCode::FORBIDDEN
     );
+    // The admin page's form limits a token too, and names a refused track at its field.
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let post = |body: &'static str| {
+        let headers = vec![("cookie", cookie.clone())];
+        let app = &app;
+        async move {
+            app.with_headers(
+                "POST",
+                "/admin/worker-tokens",
+                &headers,
+                Some("application/x-www-form-urlencoded"),
+                body.as_bytes().to_vec(),
+            )
+            .await
+        }
+    };
+    let r = post("name=page-box&tracks=t%2C+nope").await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let shown = visible(&r.text());
+    assert!(shown.contains("there is no track 'nope'"), "{shown}");
+    assert_eq!(
+        post("name=page-box&tracks=t%2C+u").await.status,
+        StatusCode::SEE_OTHER
+    );
+    let listed = app.get("/api/v1/worker-tokens", Some(&org)).await.json();
+    assert_eq!(
+        (&listed[0]["name"], &listed[0]["tracks"]),
+        (&json!("page-box"), &json!("t,u"))
+    );
 }
 
 /// A long poll: an HTTP worker waiting in its claim starts a job within a second of the

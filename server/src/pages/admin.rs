@@ -56,7 +56,7 @@ async fn index_page(
     let workers: Vec<_> = crate::db::worker_tokens::list(&state.db)
         .await?
         .into_iter()
-        .map(|t| minijinja::context! { id => t.id, name => t.name, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
+        .map(|t| minijinja::context! { id => t.id, name => t.name, tracks => t.tracks, prefix => t.prefix, created_at => rfc3339(t.created_at), last_used_at => t.last_used_at.map(rfc3339), revoked => t.revoked_at.is_some() })
         .collect();
     let form = refused.as_ref().map(|r| r.form);
     let mut challenge = crate::challenge::get(state).await?;
@@ -96,6 +96,7 @@ async fn index_page(
         error_field => refused.as_ref().and_then(|r| r.field.clone()),
         values => refused.as_ref().filter(|r| r.form == "track").map(|r| r.typed.clone()).unwrap_or_default(),
         worker_name => refused.as_ref().filter(|r| r.form == "worker").and_then(|r| r.typed.get("name").cloned()),
+        worker_tracks => refused.as_ref().filter(|r| r.form == "worker").and_then(|r| r.typed.get("tracks").cloned()),
     };
     Ok((status, render("admin.html", user, ctx)?).into_response())
 }
