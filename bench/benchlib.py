@@ -1,9 +1,10 @@
 """What the HTTP benchmarks share: JSON calls, multipart bodies, a release `slamboard serve`
-started on a free 127.0.0.1 port, the open-loop load generator (tests/benches/http_load.rs)
-and nginx as a control. Standard library only."""
+started on a free 127.0.0.1 port, the open-loop load generator (tests/benches/http_load.rs),
+nginx as a control, and throwaway PostgreSQL and S3 (moto) servers. Standard library only."""
 import contextlib, io, json, os, re, shutil, socket, subprocess, tempfile, threading, time, urllib.request
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PGBIN = "/usr/lib/postgresql/15/bin"
 
 
 def call(method, url, body=None, token=None, ctype="application/json"):
@@ -149,3 +150,58 @@ class Uploads:
         except Exception as e:  # noqa: BLE001 - counted and printed
             with self._lock:
                 self.errors.append(str(e))
+
+
+@contextlib.contextmanager
+def postgres():
+    """A throwaway PostgreSQL 15 (as .ci/run starts it, without TLS): yields a function that
+    creates an empty database and returns its URL, and one that gives a database's size."""
+    d = tempfile.mkdtemp(prefix="slamboard-scale-pg.")
+    shutil.chown(d, "postgres", "postgres")
+    port = free_port()
+    as_pg = ["runuser", "-u", "postgres", "--"]
+    subprocess.run(as_pg + [f"{PGBIN}/initdb", "-D", f"{d}/data", "-U", "postgres", "-A", "trust", "-E", "UTF8", "--locale=C.UTF-8", "--no-sync", "-N"], check=True, stdout=subprocess.DEVNULL)
+    opts = f"-p {port} -k {d} -c listen_addresses=127.0.0.1 -c max_connections=200 -c shared_buffers=256MB"
+    subprocess.run(as_pg + [f"{PGBIN}/pg_ctl", "-D", f"{d}/data", "-l", f"{d}/log", "-w", "-o", opts, "start"], check=True, stdout=subprocess.DEVNULL)
+
+    def psql(sql):
+        return subprocess.run(as_pg + [f"{PGBIN}/psql", "-X", "-qAt", "-h", d, "-p", str(port), "-U", "postgres", "-c", sql], check=True, capture_output=True, text=True).stdout.strip()
+
+    def create(name):
+        psql(f"CREATE DATABASE {name}")
+        return f"postgres://postgres@127.0.0.1:{port}/{name}"
+
+    def size(name):
+        return int(psql(f"SELECT pg_database_size('{name}')"))
+
+    try:
+        yield create, size
+    finally:
+        subprocess.run(as_pg + [f"{PGBIN}/pg_ctl", "-D", f"{d}/data", "-m", "fast", "-w", "stop"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        shutil.rmtree(d, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def moto_s3(bucket="slamboard-bench"):
+    """moto's S3 server on a free port with `bucket` made: yields the `slamboard serve` /
+    `worker` options and environment that put the files there. moto_server from
+    SLAMBOARD_BENCH_MOTO, else PATH (`pip install 'moto[server]'`)."""
+    exe = os.environ.get("SLAMBOARD_BENCH_MOTO") or shutil.which("moto_server")
+    if not exe:
+        raise SystemExit("needs moto's S3 server: pip install 'moto[server]' (or set SLAMBOARD_BENCH_MOTO)")
+    port = free_port()
+    proc = subprocess.Popen([exe, "-H", "127.0.0.1", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    endpoint = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(200):
+            try:
+                urllib.request.urlopen(urllib.request.Request(f"{endpoint}/{bucket}", method="PUT"), timeout=2).read()
+                break
+            except OSError:
+                time.sleep(0.05)
+        env = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_REGION": "us-east-1"}
+        args = ["--store", f"s3://{bucket}", "--s3-endpoint", endpoint, "--s3-allow-http"]
+        yield args, env
+    finally:
+        proc.terminate()
+        proc.wait()

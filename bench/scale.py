@@ -39,7 +39,7 @@ import contextlib, io, json, math, os, random, re, shutil, statistics, subproces
 import urllib.error, urllib.request, zipfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from benchlib import Uploads, call, free_port, http_load, multipart, nginx_control, open_loop, rss_mb, start_server  # noqa: E402
+from benchlib import PGBIN, Uploads, call, free_port, http_load, multipart, nginx_control, open_loop, postgres, rss_mb, start_server  # noqa: E402
 from scaleseed import attach_files, seed  # noqa: E402
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -47,7 +47,6 @@ binary = os.path.join(root, "target", "release", "slamboard")
 SIZES = {"1k": (1000, 1000), "10k": (10_000, 2000), "100k": (100_000, 2000)}
 SEQS, GT_POSES = 20, 10_000
 RUSH_S = max(10, min(300, int(os.environ.get("SLAMBOARD_SCALE_RUSH_S", "40"))))
-PGBIN = "/usr/lib/postgresql/15/bin"
 
 
 def trajectory(seed_, noise, poses=GT_POSES):
@@ -97,35 +96,6 @@ def built(base, get):
     seconds = get()
     n1, s1 = build_stats(base)
     return seconds, (s1 - s0) if n1 > n0 else float("nan")
-
-
-@contextlib.contextmanager
-def postgres():
-    """A throwaway PostgreSQL 15 (as .ci/run starts it, without TLS): yields a function that
-    creates an empty database and returns its URL, and one that gives a database's size."""
-    d = tempfile.mkdtemp(prefix="slamboard-scale-pg.")
-    shutil.chown(d, "postgres", "postgres")
-    port = free_port()
-    as_pg = ["runuser", "-u", "postgres", "--"]
-    subprocess.run(as_pg + [f"{PGBIN}/initdb", "-D", f"{d}/data", "-U", "postgres", "-A", "trust", "-E", "UTF8", "--locale=C.UTF-8", "--no-sync", "-N"], check=True, stdout=subprocess.DEVNULL)
-    opts = f"-p {port} -k {d} -c listen_addresses=127.0.0.1 -c max_connections=200 -c shared_buffers=256MB"
-    subprocess.run(as_pg + [f"{PGBIN}/pg_ctl", "-D", f"{d}/data", "-l", f"{d}/log", "-w", "-o", opts, "start"], check=True, stdout=subprocess.DEVNULL)
-
-    def psql(sql):
-        return subprocess.run(as_pg + [f"{PGBIN}/psql", "-X", "-qAt", "-h", d, "-p", str(port), "-U", "postgres", "-c", sql], check=True, capture_output=True, text=True).stdout.strip()
-
-    def create(name):
-        psql(f"CREATE DATABASE {name}")
-        return f"postgres://postgres@127.0.0.1:{port}/{name}"
-
-    def size(name):
-        return int(psql(f"SELECT pg_database_size('{name}')"))
-
-    try:
-        yield create, size
-    finally:
-        subprocess.run(as_pg + [f"{PGBIN}/pg_ctl", "-D", f"{d}/data", "-m", "fast", "-w", "stop"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        shutil.rmtree(d, ignore_errors=True)
 
 
 def prepare(data_dir, size):
