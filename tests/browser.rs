@@ -1349,7 +1349,10 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
             b.text_of("nav a[href='/team']").await? == "Team Delta",
             "so does the navigation",
         )?;
-        b.click("nav form[action='/logout'] button").await?;
+        b.click_and_load("nav form[action='/logout'] button")
+            .await?;
+        b.wait_for_text("header nav", "Log in", Duration::from_secs(10))
+            .await?;
         // Registration refuses a common password in sentences, and the label says what counts.
         b.goto(&format!("{base}/register")).await?;
         ensure(
@@ -1361,7 +1364,7 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
         b.type_into("#username", "dora").await?;
         b.type_into("#password", "password12").await?;
         b.type_into("#team", "Explorers").await?;
-        b.click("form.form button[type=submit]").await?;
+        b.click_and_load("form.form button[type=submit]").await?;
         let message = b
             .wait_for_text("p.error", "too easy to guess", Duration::from_secs(10))
             .await?;
@@ -1379,7 +1382,7 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
         b.type_into("#current-password", "not-my-password").await?;
         b.type_into("#new-password", "violet-harbour-quietly-47")
             .await?;
-        b.click("#change-password").await?;
+        b.click_and_load("#change-password").await?;
         b.wait_for_text("#form-error", "Not done", Duration::from_secs(10))
             .await?;
         ensure(
@@ -1400,7 +1403,7 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
         // A weak new password.
         b.type_into("#current-password", "a-long-password").await?;
         b.type_into("#new-password", "password12").await?;
-        b.click("#change-password").await?;
+        b.click_and_load("#change-password").await?;
         let top = b
             .wait_for_text("#form-error", "Not done", Duration::from_secs(10))
             .await?;
@@ -1411,7 +1414,7 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
         found.extend(check_refused(b, "#form-error", "team, weak new password").await?);
         // A taken team name: refused, the typed name kept.
         b.type_into("#team-name", "Team Delta").await?;
-        b.click("#rename-form button").await?;
+        b.click_and_load("#rename-form button").await?;
         b.wait_for_text("#form-error", "Not done", Duration::from_secs(10))
             .await?;
         ensure(
@@ -1427,7 +1430,7 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
         found.extend(check_refused(b, "#form-error", "team, taken name").await?);
         // Without a team: the account page is linked, and a bad code is refused there.
         b.click("#leave-team summary").await?;
-        b.click("#leave-team button").await?;
+        b.click_and_load("#leave-team button").await?;
         b.wait_for_text("h1", "Your account", Duration::from_secs(10))
             .await?;
         ensure(
@@ -1435,7 +1438,7 @@ async fn refused_team_forms_stay_on_the_team_page_with_the_reason_in_view_and_wh
             "a user without a team has a link to the account page",
         )?;
         b.type_into("#join-invite", "no-such-code").await?;
-        b.click("#join-form button").await?;
+        b.click_and_load("#join-form button").await?;
         b.wait_for_text("#form-error", "Not done", Duration::from_secs(10))
             .await?;
         ensure(

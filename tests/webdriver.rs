@@ -132,6 +132,33 @@ impl Browser {
         self.find(css).await?.click().await.map_err(text_error(css))
     }
 
+    /// Clicks the first element matching `css` and waits until the page it leads to has
+    /// loaded (a form's answer), so that what is read next is not the page before.
+    pub async fn click_and_load(&self, css: &str) -> Result<(), String> {
+        self.client
+            .execute("window.__slamboard_before = true; return 0;", Vec::new())
+            .await
+            .map_err(text_error("mark the page"))?;
+        self.click(css).await?;
+        let started = Instant::now();
+        loop {
+            let v = self
+                .client
+                .execute(
+                    "return window.__slamboard_before !== true && document.readyState === 'complete' ? 1 : 0;",
+                    Vec::new(),
+                )
+                .await;
+            if v.is_ok_and(|v| v == json!(1)) {
+                return Ok(());
+            }
+            if started.elapsed() > Duration::from_secs(20) {
+                return Err(format!("clicking '{css}' loaded no new page within 20 s"));
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
     /// Types into an input, replacing its text (for a file input: the file's absolute path).
     pub async fn type_into(&self, css: &str, text: &str) -> Result<(), String> {
         let e = self.find(css).await?;
