@@ -1210,3 +1210,94 @@ async fn an_http_worker_process_is_listed_by_its_name_starts_at_once_and_serves_
     let jobs = app.get("/api/v1/queue", Some(&org)).await.text();
     assert!(jobs.contains("box-7"), "the queue names the worker: {jobs}");
 }
+
+/// A real HTTP worker process killed (SIGKILL) mid-job: it goes quiet in the registry while
+/// its lease holds, and the server's reaper queues the job again within seconds of the lease's
+/// end with no other worker claiming.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_http_worker_process_shows_quiet_and_its_job_is_queued_again_by_the_server() {
+    let app = TestApp::with_config(|c| c.in_process_worker = false).await;
+    let org = app.organiser().await;
+    app.standard_track(&org, serde_json::json!({})).await;
+    let (team, _) = app.team("alice", "Alpha").await;
+    let served = app.serve_tcp().await;
+    let token = app
+        .json(
+            "POST",
+            "/api/v1/worker-tokens",
+            Some(&org),
+            serde_json::json!({"name": "lab"}),
+        )
+        .await
+        .json()["token"]
+        .as_str()
+        .expect("token")
+        .to_owned();
+    let id = app
+        .submit(
+            &team,
+            "t",
+            &[("fr1", "freiburg1_xyz-rgbdslam.txt")],
+            "doomed",
+        )
+        .await
+        .id();
+    let cache = tempfile::tempdir().expect("cache");
+    let mut worker = Command::new(env!("CARGO_BIN_EXE_slamboard"))
+        .args([
+            "worker",
+            "--server",
+            &served.base(),
+            "--worker-name",
+            "box-9",
+        ])
+        .args(["--data-dir", &cache.path().display().to_string()])
+        .env("SLAMBOARD_WORKER_TOKEN", &token)
+        .env("SLAMBOARD_TEST_EVAL_DELAY_MS", "60000")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("the worker starts");
+    let q = format!("SELECT state FROM jobs WHERE submission_id = '{id}'");
+    let started = std::time::Instant::now();
+    while app.text(&q).await != "running" {
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(20),
+            "never claimed"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    worker.kill().expect("kill -9");
+    let _ = worker.wait();
+    let quiet = |body: &serde_json::Value| {
+        body.as_array()
+            .and_then(|w| w.iter().find(|w| w["name"] == "box-9"))
+            .map(|w| (w["quiet"].clone(), w["job"].clone()))
+    };
+    let workers = app.get("/api/v1/workers", Some(&org)).await.json();
+    assert_eq!(
+        quiet(&workers),
+        Some((serde_json::json!(false), serde_json::json!(id))),
+        "{workers}"
+    );
+    // Half the lease (30 s) later: quiet, the job still running under the lease.
+    app.clock.advance(16_000);
+    let workers = app.get("/api/v1/workers", Some(&org)).await.json();
+    assert_eq!(
+        quiet(&workers),
+        Some((serde_json::json!(true), serde_json::json!(id))),
+        "{workers}"
+    );
+    assert_eq!(app.text(&q).await, "running");
+    // The lease ends: the server's reaper queues it again, nobody claiming.
+    app.clock.advance(15_000);
+    let after = std::time::Instant::now();
+    while app.text(&q).await != "queued" {
+        assert!(
+            after.elapsed() < slamboard_server::queue::REAP_INTERVAL * 3,
+            "still running {:?} after the lease's end",
+            after.elapsed()
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+}
