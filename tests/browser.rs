@@ -1055,12 +1055,21 @@ async fn a_captain_invites_by_link_removes_a_member_behind_a_confirm_step_and_re
 /// The widths the layout check sees each page at: a laptop, a tablet, a phone.
 const WIDTHS: [u32; 3] = [1280, 768, 390];
 
+/// Sets the window to `width` and waits for the page to have answered it (its resize handlers
+/// run and a frame drawn: two animation frames, at most half a second), as a person sees it.
+async fn resize(b: &Browser, width: u32) -> Result<(), String> {
+    b.set_size(width, 900).await?;
+    b.strings_async("const done = arguments[arguments.length - 1]; const t = setTimeout(() => done('[]'), 500); requestAnimationFrame(() => requestAnimationFrame(() => { clearTimeout(t); done('[]'); }));")
+        .await
+        .map(|_| ())
+}
+
 /// Runs the layout check at each of [`WIDTHS`] and axe at the widest and narrowest on the page
 /// open now; answers what it found, each line naming the width.
 async fn check_page(b: &Browser, what: &str) -> Result<Vec<String>, String> {
     let mut found = Vec::new();
     for w in WIDTHS {
-        b.set_size(w, 900).await?;
+        resize(b, w).await?;
         let before = found.len();
         for p in b.layout_problems().await? {
             found.push(format!("{what} at {w} px: {p}"));
@@ -1326,7 +1335,7 @@ async fn every_page_passes_the_layout_and_axe_checks_at_three_widths_for_every_r
 async fn check_refused(b: &Browser, css: &str, what: &str) -> Result<Vec<String>, String> {
     let mut found = check_page(b, what).await?;
     for w in WIDTHS {
-        b.set_size(w, 900).await?;
+        resize(b, w).await?;
         b.number("window.scrollTo(0, 0); return 0;").await?;
         found.extend(message_in_view(b, css, what).await?);
     }
