@@ -120,6 +120,10 @@ pub struct Worker {
     /// When it started (ms; `None`: an HTTP worker that did not say) and its version.
     started_at: Option<i64>,
     version: String,
+    /// What it last told the registry, and when (ms): an unchanged report is written again
+    /// only after [`Worker::report_every`], so that an idle worker's polls do not write (each
+    /// commit would also count as a change of data for the cached tables).
+    reported: Arc<std::sync::Mutex<Option<(Option<String>, i64)>>>,
 }
 
 impl std::fmt::Debug for Worker {
@@ -142,7 +146,14 @@ impl Worker {
             kind: "database",
             started_at,
             version: env!("CARGO_PKG_VERSION").to_owned(),
+            reported: Arc::default(),
         }
+    }
+
+    /// How often an unchanged report is written: a quarter of the lease, at most 10 s, so
+    /// that a live worker is never shown quiet (after half a lease).
+    fn report_every(&self) -> i64 {
+        (self.lease_ms() / 4).min(10_000)
     }
 
     /// The worker takes jobs of these tracks only (slugs; every track when empty).
@@ -163,6 +174,20 @@ impl Worker {
     /// Tells the registry that this worker is alive and holds `job`. A registry that cannot
     /// be written is logged, never a reason to drop a job.
     async fn report(&self, job: Option<&str>) {
+        let now = self.state.now();
+        {
+            let mut last = self
+                .reported
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            if let Some((held, at)) = last.as_ref()
+                && held.as_deref() == job
+                && now - at < self.report_every()
+            {
+                return;
+            }
+            *last = Some((job.map(str::to_owned), now));
+        }
         let tracks = self.tracks.join(",");
         let contact = crate::db::workers::Contact {
             name: &self.name,
@@ -170,7 +195,7 @@ impl Worker {
             version: &self.version,
             tracks: &tracks,
             started_at: self.started_at,
-            now: self.state.now(),
+            now,
             job,
         };
         if let Err(e) = crate::db::workers::touch(&self.state.db, contact).await {
