@@ -123,8 +123,11 @@ pub struct Worker {
     /// What it last told the registry, and when (ms): an unchanged report is written again
     /// only after [`Worker::report_every`], so that an idle worker's polls do not write (each
     /// commit would also count as a change of data for the cached tables).
-    reported: Arc<std::sync::Mutex<Option<(Option<String>, i64)>>>,
+    reported: Arc<std::sync::Mutex<Option<LastReport>>>,
 }
+
+/// The job a worker last reported to the registry, and when (ms).
+type LastReport = (Option<String>, i64);
 
 impl std::fmt::Debug for Worker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
