@@ -1,24 +1,29 @@
 # The scaled setup (README, "Replicas, workers and object storage"): PostgreSQL, an S3 server
 # (MinIO), a one-shot migration, two web replicas behind nginx, and two evaluator workers.
 # Every slamboard process has its own scratch data directory (never shared: each takes a lock
-# on it). Start from the repository root:
-#   docker compose -f docker/compose.scaled.yaml up --build
-# The site is then at http://localhost:8080 (nginx, round robin, no sticky sessions).
+# on it). The passwords come from docker/.env (copy docker/.env.example and change them);
+# none is in this file. Start from the repository root:
+#   cp docker/.env.example docker/.env && $EDITOR docker/.env
+#   docker compose -f docker/compose.scaled.yaml --env-file docker/.env up --build
+# The site is then at http://localhost:8080 (nginx, round robin, no sticky sessions). Every
+# slamboard service runs one image (`image:` names it), built once. docker/test.sh runs this
+# file with podman-compose (docker/test/compose.scaled.test.yaml adapts it to the test machine).
 #
 # Connection budget (PostgreSQL's max_connections is 100 here): 2 replicas x 10 pooled + 2
 # workers x 4 pooled + 1 listener per process (4) + 1 migration = 33.
 x-slamboard: &slamboard
+  image: ${SLAMBOARD_IMAGE:-slamboard:latest}
   build:
     context: ..
     dockerfile: docker/Dockerfile
   environment: &env
-    SLAMBOARD_DATABASE_URL: postgres://slamboard:slamboard@db:5432/slamboard
+    SLAMBOARD_DATABASE_URL: postgres://slamboard:${POSTGRES_PASSWORD:?set it in docker/.env}@db:5432/slamboard
     SLAMBOARD_STORE: s3://slamboard
     SLAMBOARD_S3_ENDPOINT: http://s3:9000
     SLAMBOARD_S3_REGION: us-east-1
     SLAMBOARD_S3_ALLOW_HTTP: "true"
     AWS_ACCESS_KEY_ID: slamboard
-    AWS_SECRET_ACCESS_KEY: slamboard-secret
+    AWS_SECRET_ACCESS_KEY: ${S3_SECRET_KEY:?set it in docker/.env}
     SLAMBOARD_DATA_DIR: /data
     SLAMBOARD_LOG_FORMAT: json
   restart: unless-stopped
@@ -28,7 +33,7 @@ services:
     image: postgres:15
     environment:
       POSTGRES_USER: slamboard
-      POSTGRES_PASSWORD: slamboard
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set it in docker/.env}
       POSTGRES_DB: slamboard
     command: ["postgres", "-c", "max_connections=100"]
     volumes: [pg-data:/var/lib/postgresql/data]
@@ -42,7 +47,7 @@ services:
     command: ["server", "/data"]
     environment:
       MINIO_ROOT_USER: slamboard
-      MINIO_ROOT_PASSWORD: slamboard-secret
+      MINIO_ROOT_PASSWORD: ${S3_SECRET_KEY:?set it in docker/.env}
     volumes: [s3-data:/data]
     healthcheck:
       test: ["CMD", "mc", "ready", "local"]
@@ -53,7 +58,9 @@ services:
   bucket:
     image: minio/mc
     depends_on: { s3: { condition: service_healthy } }
-    entrypoint: ["sh", "-c", "mc alias set s3 http://s3:9000 slamboard slamboard-secret && mc mb --ignore-existing s3/slamboard && mc anonymous set none s3/slamboard"]
+    environment:
+      S3_SECRET_KEY: ${S3_SECRET_KEY:?set it in docker/.env}
+    entrypoint: ["sh", "-c", "mc alias set s3 http://s3:9000 slamboard \"$$S3_SECRET_KEY\" && mc mb --ignore-existing s3/slamboard && mc anonymous set none s3/slamboard"]
     restart: "no"
 
   migrate:
@@ -85,18 +92,28 @@ services:
   worker1: &worker
     <<: *slamboard
     command: ["worker"]
-    environment:
+    environment: &worker-env
       <<: *env
       SLAMBOARD_MIGRATE: skip
       SLAMBOARD_DB_MAX_CONNECTIONS: "4"
       SLAMBOARD_CACHE_LIMIT_MB: "2048"
+      # Each worker's name in the queue's records and the registry (the default,
+      # <hostname>-<pid>, would be a container id and PID 1).
+      SLAMBOARD_WORKER_NAME: worker1
     volumes: [worker1-cache:/data]
     depends_on:
       migrate: { condition: service_completed_successfully }
       bucket: { condition: service_completed_successfully }
     healthcheck: { disable: true }
+    # On SIGTERM a worker gives its job back to the queue at once (the other worker scores
+    # it); the grace period leaves time for that and for the database to close, well past
+    # compose's 10 s default.
+    stop_grace_period: 60s
   worker2:
     <<: *worker
+    environment:
+      <<: *worker-env
+      SLAMBOARD_WORKER_NAME: worker2
     volumes: [worker2-cache:/data]
 
   proxy:
