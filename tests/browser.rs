@@ -56,7 +56,7 @@ async fn app(demo: bool) -> App {
         })
         .await;
     });
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let started = Instant::now();
     while !http
         .get(format!("{base}/healthz"))
@@ -518,7 +518,7 @@ async fn another_team_s_submission_url_is_a_404_page() {
     run("other_team_404", false, async |b, app| {
         track_with_ground_truth(app).await;
         // Team Alpha submits through the API.
-        let http = reqwest::Client::new();
+        let http = slamboard_server::outbound::client();
         let base = &app.base;
         http.post(format!("{base}/api/v1/register"))
             .json(&serde_json::json!({"username": "alice", "password": "a-long-password", "team": "Alpha"}))
@@ -687,7 +687,7 @@ async fn the_leaderboard_marks_the_best_sorts_best_first_and_links_entry_pages_a
         ensure(desc == 1.0, "highest R_p first")?;
         // The exports are dated attachments named after the track.
         b.goto(&format!("{base}/tracks/lidar")).await?;
-        let http = reqwest::Client::new();
+        let http = slamboard_server::outbound::client();
         for (text, ext) in [("CSV", "csv"), ("JSON", "json"), ("LaTeX", "tex")] {
             let link = b.find(&format!("nav.switch a[href*='leaderboard']:nth-of-type({})", match ext { "csv" => 4, "json" => 5, _ => 6 })).await?;
             let label = link.text().await.map_err(|e| e.to_string())?;

@@ -34,7 +34,7 @@ async fn start() -> Server {
         .await
         .expect("server runs");
     });
-    let client = reqwest::Client::new();
+    let client = slamboard_server::outbound::client();
     for _ in 0..100 {
         if client
             .get(format!("{base}/healthz"))
@@ -72,7 +72,7 @@ fn report(gt: &str, est: &str) -> slamboard_evaluator::Report {
 async fn a_team_s_zip_is_scored_like_slamboard_eval_and_ranked() {
     let mut server = start().await;
     let base = server.base.clone();
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
 
     // The organiser, created as the CLI does, and a track with two real sequences.
     let state = slamboard_server::state::AppState::open(

@@ -161,9 +161,11 @@ pub struct AuditEntry {
     pub action: String,
     pub track: Option<String>,
     pub target: String,
-    #[schema(value_type = Object)]
+    /// The fields before (`null` for a creation).
+    #[schema(value_type = Option<Object>)]
     pub before: serde_json::Value,
-    #[schema(value_type = Object)]
+    /// The fields after (`null` for a deletion).
+    #[schema(value_type = Option<Object>)]
     pub after: serde_json::Value,
 }
 

@@ -61,6 +61,8 @@ enum Closed {
     IdleTimeout,
     Evicted,
     Refused,
+    /// A request hyper could not read (answered 400 or 431 before the app).
+    BadRequest,
 }
 
 impl Closed {
@@ -70,6 +72,7 @@ impl Closed {
             Self::IdleTimeout => "idle_timeout",
             Self::Evicted => "evicted",
             Self::Refused => "refused",
+            Self::BadRequest => "bad_request",
         }
     }
 }
@@ -365,10 +368,20 @@ async fn serve_connection(
     let mut timer = pin!(tokio::time::sleep_until(registry.instant(0)));
     let closed = poll_fn(|cx| {
         if let Poll::Ready(done) = connection.as_mut().poll(cx) {
-            if let Err(e) = done {
-                tracing::debug!(%peer, error = %e, "connection ended with an error");
-            }
-            return Poll::Ready(None);
+            return Poll::Ready(match done {
+                // A request hyper could not read (a bad request line, headers too large):
+                // answered 400 or 431 by hyper, before the app; counted here.
+                Err(e) if e.is_parse() || e.is_parse_too_large() => {
+                    // Not logged above debug: anyone can send these, as fast as they like.
+                    tracing::debug!(%peer, error = %e, "request refused: it could not be read");
+                    Some(Closed::BadRequest)
+                }
+                Err(e) => {
+                    tracing::debug!(%peer, error = %e, "connection ended with an error");
+                    None
+                }
+                Ok(()) => None,
+            });
         }
         if evicted.as_mut().poll(cx).is_ready() {
             return Poll::Ready(Some(Closed::Evicted));

@@ -286,6 +286,14 @@ pub struct RowJson {
     pub rank: usize,
     pub ate_rank: usize,
     pub robustness_rank: usize,
+    /// SPEC 3.9: 1 + the entries of this table significantly better on ATE (the Wilcoxon
+    /// signed-rank test over the sequences both have, p below the track's
+    /// `significance_alpha`); `null` when that is 0.
+    #[serde(default)]
+    pub ate_rank_ub: Option<usize>,
+    /// The same on R_p (over every sequence, 0 where missing or failed).
+    #[serde(default)]
+    pub robustness_rank_ub: Option<usize>,
     pub team: String,
     pub method: String,
     pub complete: bool,
@@ -341,6 +349,8 @@ pub fn to_json(track: &TrackRow, board: &Board) -> LeaderboardJson {
         rank: row.rank,
         ate_rank: row.ate_rank,
         robustness_rank: row.robustness_rank,
+        ate_rank_ub: row.ate_rank_ub,
+        robustness_rank_ub: row.robustness_rank_ub,
         team: row.submission.team_name.clone(),
         method: row.submission.metadata.method.clone(),
         complete: row.complete,
@@ -424,7 +434,8 @@ pub fn to_csv(lb: &LeaderboardJson) -> String {
     for s in &lb.sequences {
         let _ = write!(out, ",{s}_ate,{s}_r_p,{s}_r_r");
     }
-    out.push_str(",robustness_mode,robustness_max,phase\n");
+    // The rank bounds come last, so that the columns before keep their places.
+    out.push_str(",robustness_mode,robustness_max,phase,ate_rank_ub,robustness_rank_ub\n");
     for row in &lb.rows {
         let _ = write!(
             out,
@@ -452,10 +463,15 @@ pub fn to_csv(lb: &LeaderboardJson) -> String {
                 num(c.as_ref().map(|c| c.r_r))
             );
         }
+        let ub = |u: Option<usize>| u.map_or_else(String::new, |u| u.to_string());
         let _ = writeln!(
             out,
-            ",{},{},{}",
-            lb.robustness_mode, lb.robustness_max, lb.phase
+            ",{},{},{},{},{}",
+            lb.robustness_mode,
+            lb.robustness_max,
+            lb.phase,
+            ub(row.ate_rank_ub),
+            ub(row.robustness_rank_ub)
         );
     }
     out

@@ -27,6 +27,7 @@ pub mod markdown;
 pub mod metrics;
 pub mod names;
 pub mod notify;
+pub mod outbound;
 pub mod pages;
 pub mod people;
 pub mod queue;
@@ -34,6 +35,7 @@ pub mod ranking;
 pub mod ratelimit;
 pub mod routes;
 pub mod sample;
+pub mod significance;
 pub mod state;
 pub mod store;
 pub mod submissions;
@@ -107,10 +109,7 @@ pub fn router(state: AppState) -> Router {
     routes::api(&state)
         .merge(pages::router(&state))
         .route("/metrics", axum::routing::get(routes::metrics::scrape))
-        .route_layer(axum::middleware::from_fn_with_state(
-            state.clone(),
-            routes::metrics::track,
-        ))
+        .route_layer(axum::middleware::from_fn(routes::metrics::track))
         .fallback(pages::not_found)
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
@@ -141,15 +140,21 @@ pub fn router(state: AppState) -> Router {
             std::time::Duration::from_secs(state.config.request_timeout_s),
         ))
         .layer(tower::util::option_layer(hsts))
-        .layer(axum::middleware::from_fn(request_span))
+        .layer(axum::middleware::from_fn_with_state(
+            Arc::clone(&state.metrics),
+            request_span,
+        ))
         .with_state(state)
 }
 
 /// One span per request, with its id (the client's `X-Request-Id` if it sent a sane one, a
 /// random one otherwise, echoed in the response); logs method, matched route, status and
-/// latency once the response is ready. Never logs headers or bodies.
+/// latency once the response is ready, and counts the request in the metrics: every request
+/// the app reads, those no route took (404), those cut by a timeout (408) and those whose
+/// client left first (499) too. Never logs headers or bodies.
 async fn request_span(
-    req: Request<axum::body::Body>,
+    axum::extract::State(metrics): axum::extract::State<Arc<metrics::Metrics>>,
+    mut req: Request<axum::body::Body>,
     next: axum::middleware::Next,
 ) -> axum::response::Response {
     use tracing::Instrument;
@@ -165,13 +170,19 @@ async fn request_span(
         })
         .map_or_else(|| auth::random_id()[..16].to_owned(), str::to_owned);
     let span = tracing::info_span!("request", request.id = %id, http.method = %req.method(), http.route = tracing::field::Empty);
+    let route = routes::metrics::MatchedRoute::default();
+    req.extensions_mut().insert(route.clone());
     let mut pending = Pending {
         span: span.clone(),
         started: std::time::Instant::now(),
         answered: false,
+        metrics: Arc::clone(&metrics),
+        method: req.method().clone(),
+        route,
     };
     let mut response = next.run(req).instrument(span.clone()).await;
     pending.answered = true;
+    pending.count(response.status().as_u16());
     span.in_scope(|| {
         tracing::info!(
             http.status = response.status().as_u16(),
@@ -192,11 +203,26 @@ struct Pending {
     span: tracing::Span,
     started: std::time::Instant,
     answered: bool,
+    metrics: Arc<metrics::Metrics>,
+    method: axum::http::Method,
+    route: routes::metrics::MatchedRoute,
+}
+
+impl Pending {
+    fn count(&self, status: u16) {
+        self.metrics.request(
+            self.route.get(),
+            self.method.as_str(),
+            status,
+            self.started.elapsed().as_secs_f64(),
+        );
+    }
 }
 
 impl Drop for Pending {
     fn drop(&mut self) {
         if !self.answered {
+            self.count(metrics::ABANDONED);
             self.span.in_scope(|| {
                 tracing::warn!(
                     http.duration_ms = self.started.elapsed().as_millis() as u64,
@@ -355,19 +381,32 @@ mod tests {
             .with_ansi(false)
             .finish();
         let _guard = tracing::subscriber::set_default(subscriber);
+        let metrics = std::sync::Arc::new(crate::metrics::Metrics::default());
         let app = axum::Router::new()
             .route(
                 "/slow",
                 axum::routing::get(|| async { std::future::pending::<&str>().await }),
             )
-            .layer(axum::middleware::from_fn(super::request_span));
+            .route_layer(axum::middleware::from_fn(crate::routes::metrics::track))
+            .layer(axum::middleware::from_fn_with_state(
+                std::sync::Arc::clone(&metrics),
+                super::request_span,
+            ));
         let request = Request::get("/slow").body(Body::empty()).expect("request");
         let gave_up =
             tokio::time::timeout(std::time::Duration::from_millis(50), app.oneshot(request)).await;
         assert!(gave_up.is_err(), "the handler never answers");
         let log = String::from_utf8(lines.0.lock().expect("lock").clone()).expect("utf-8");
-        assert!(log.contains("request abandoned"), "{log}");
+        assert_eq!(log.matches("request abandoned").count(), 1, "{log}");
         assert!(log.contains("http.duration_ms"), "{log}");
+        // Counted once, under its route, as a request the client left (499).
+        let text = metrics.render(&[]);
+        assert!(
+            text.contains(
+                r#"slamboard_http_requests_total{route="/slow",method="GET",status="499"} 1"#
+            ),
+            "{text}"
+        );
     }
 
     /// The compression layer encodes a large text answer for a client that accepts gzip,

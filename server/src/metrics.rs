@@ -9,6 +9,7 @@ use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
 use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::Histogram;
+use prometheus_client::metrics::info::Info;
 use prometheus_client::registry::Registry;
 
 use crate::domain::JobState;
@@ -16,6 +17,18 @@ use crate::domain::JobState;
 const HTTP_BUCKETS: [f64; 10] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0];
 const EVAL_BUCKETS: [f64; 9] = [0.01, 0.05, 0.1, 0.5, 1.0, 5.0, 30.0, 120.0, 600.0];
 const BUILD_BUCKETS: [f64; 10] = [0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0, 5.0];
+
+/// The route label of a request no route took: a 404, or one refused before routing (a
+/// timeout, a limit). The path itself is never a label (one per URL a scanner tries).
+pub const UNMATCHED: &str = "unmatched";
+
+/// The status label of a request whose client closed the connection before the answer
+/// (nginx's 499).
+pub const ABANDONED: u16 = 499;
+
+/// The commit the binary was built from (`SLAMBOARD_COMMIT` at build time, else the git
+/// checkout's `HEAD`, else `unknown`: see `build.rs`).
+pub const COMMIT: &str = env!("SLAMBOARD_COMMIT");
 
 /// The `Content-Type` of [`Metrics::render`]'s text.
 pub const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
@@ -53,6 +66,7 @@ type HistogramFamily<L> = Family<L, Histogram, fn() -> Histogram>;
 #[derive(Debug)]
 pub struct Metrics {
     registry: Registry,
+    described: Vec<Described>,
     requests: Family<RequestLabels, Counter>,
     latency: HistogramFamily<RouteLabels>,
     evaluations: Histogram,
@@ -70,6 +84,51 @@ struct ResultLabels {
     result: &'static str,
 }
 
+/// One registered metric as the README lists it.
+#[derive(Debug, Clone)]
+pub struct Described {
+    /// The name a query uses (`_total` for counters, `_info` for info metrics).
+    pub name: String,
+    /// `counter`, `gauge`, `histogram`, `info`.
+    pub kind: &'static str,
+    /// Its labels (`route, method, status`), empty for none.
+    pub labels: &'static str,
+    pub help: &'static str,
+}
+
+/// The registry being filled, and what was put in it.
+struct Registrar {
+    registry: Registry,
+    described: Vec<Described>,
+}
+
+impl Registrar {
+    fn add(
+        &mut self,
+        name: &'static str,
+        labels: &'static str,
+        help: &'static str,
+        metric: impl prometheus_client::registry::Metric,
+    ) {
+        use prometheus_client::metrics::MetricType;
+        let (kind, scraped) = match metric.metric_type() {
+            // The encoder adds these suffixes.
+            MetricType::Counter => ("counter", format!("{name}_total")),
+            MetricType::Info => ("info", format!("{name}_info")),
+            MetricType::Gauge => ("gauge", name.to_owned()),
+            MetricType::Histogram => ("histogram", name.to_owned()),
+            _ => ("unknown", name.to_owned()),
+        };
+        self.described.push(Described {
+            name: scraped,
+            kind,
+            labels,
+            help,
+        });
+        self.registry.register(name, help, metric);
+    }
+}
+
 impl Default for Metrics {
     fn default() -> Self {
         let requests = Family::<RequestLabels, Counter>::default();
@@ -83,62 +142,84 @@ impl Default for Metrics {
         let closed = Family::<ReasonLabels, Counter>::default();
         let claims = Family::<ResultLabels, Counter>::default();
         let heartbeats = Family::<ResultLabels, Counter>::default();
-        let mut registry = Registry::default();
-        // Counters get their `_total` suffix from the encoder.
-        registry.register(
+        let mut r = Registrar {
+            registry: Registry::default(),
+            described: Vec::new(),
+        };
+        r.add(
             "slamboard_http_requests",
+            "route, method, status",
             "HTTP requests by matched route, method and status",
             requests.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_http_request_duration_seconds",
+            "route",
             "HTTP request latency by matched route",
             latency.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_evaluation_duration_seconds",
+            "",
             "Duration of evaluation jobs",
             evaluations.clone(),
         );
         // How many builds there are follows the readers and the commits, as the request
         // latencies do; what was scored does not change it.
-        registry.register(
+        r.add(
             "slamboard_leaderboard_build_duration_seconds",
+            "",
             "Duration of leaderboard builds (reading the scores not held, ranking, the entries' text)",
             builds.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_evaluation_failures",
-            "Failed evaluations by kind",
+            "kind",
+            "Failed evaluations by kind (panic, timeout, worker_lost, sequence)",
             failures.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_queue_jobs",
-            "Jobs in the queue by state",
+            "state",
+            "Jobs in the queue by state (queued, running, cancelled, finished)",
             queue.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_http_connections",
+            "",
             "Open HTTP connections",
             connections.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_http_connections_closed",
-            "HTTP connections closed by the server, by reason (header_timeout, idle_timeout, evicted, refused)",
+            "reason",
+            "HTTP connections closed by the server, by reason (header_timeout, idle_timeout, evicted, refused, bad_request)",
             closed.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_worker_claims",
+            "result",
             "Claims of a job by the workers of this process (result: job, none)",
             claims.clone(),
         );
-        registry.register(
+        r.add(
             "slamboard_worker_heartbeats",
+            "result",
             "Lease renewals by the workers of this process (result: ok, stale, failed)",
             heartbeats.clone(),
         );
+        r.add(
+            "slamboard_build",
+            "version, commit",
+            "The version and commit of this binary",
+            Info::new(vec![
+                ("version", env!("CARGO_PKG_VERSION")),
+                ("commit", COMMIT),
+            ]),
+        );
         Self {
-            registry,
+            registry: r.registry,
+            described: r.described,
             requests,
             latency,
             evaluations,
@@ -167,7 +248,8 @@ impl Metrics {
             .inc();
     }
 
-    /// Records one HTTP request.
+    /// Records one HTTP request: `route` is the matched route ([`UNMATCHED`] for none),
+    /// `status` the answer's ([`ABANDONED`] when the client left first).
     pub fn request(&self, route: &str, method: &str, status: u16, seconds: f64) {
         let labels = RequestLabels {
             route: route.to_owned(),
@@ -236,6 +318,23 @@ impl Metrics {
     }
 }
 
+/// Every metric the registry holds, in its order, as the README lists them between
+/// `<!-- metrics -->` and `<!-- /metrics -->` (a test compares them).
+pub fn markdown_list() -> String {
+    Metrics::default()
+        .described
+        .iter()
+        .map(|d| {
+            let labels = if d.labels.is_empty() {
+                String::new()
+            } else {
+                format!("{{{}}}", d.labels.replace(' ', ""))
+            };
+            format!("- `{}{labels}` ({}): {}.\n", d.name, d.kind, d.help)
+        })
+        .collect()
+}
+
 /// Serves `metrics` as `GET /metrics` on `addr` until `cancel`: a worker process's own
 /// endpoint (`slamboard worker --metrics-bind`), which has no server of its own.
 ///
@@ -265,4 +364,25 @@ pub async fn serve(
             .with_graceful_shutdown(async move { cancel.cancelled().await })
             .await;
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    /// The README's list of metrics is the registry's: a metric added, renamed or
+    /// re-described without the list fails here, with the list to paste.
+    #[test]
+    fn the_readme_lists_every_metric_of_the_registry() {
+        let readme = include_str!("../../README.md");
+        let listed = readme
+            .split_once("<!-- metrics -->\n")
+            .and_then(|(_, rest)| rest.split_once("<!-- /metrics -->"))
+            .map(|(list, _)| list)
+            .expect("the README has a <!-- metrics --> ... <!-- /metrics --> block");
+        let expected = super::markdown_list();
+        assert!(expected.lines().count() >= 10, "{expected}");
+        assert_eq!(
+            listed, expected,
+            "the README's metrics differ from the registry; the list is:\n{expected}"
+        );
+    }
 }

@@ -138,6 +138,13 @@ pub struct Row<S = SubmissionRow> {
     pub rank: usize,
     pub ate_rank: usize,
     pub robustness_rank: usize,
+    /// SPEC 3.9: 1 + the entries of the table significantly better on ATE / R_p; `None`
+    /// when the track's `significance_alpha` is 0.
+    pub ate_rank_ub: Option<usize>,
+    pub robustness_rank_ub: Option<usize>,
+    /// Not significantly apart from the row above on the primary metric (SPEC 3.9; false
+    /// for the first row and when the rank bounds are off).
+    pub tied_above: bool,
     pub complete: bool,
     /// Mean ATE over the present sequences, metres; `None` when none is present.
     pub ate: Option<f64>,
@@ -157,6 +164,9 @@ impl<S> Row<S> {
             rank: self.rank,
             ate_rank: self.ate_rank,
             robustness_rank: self.robustness_rank,
+            ate_rank_ub: self.ate_rank_ub,
+            robustness_rank_ub: self.robustness_rank_ub,
+            tied_above: self.tied_above,
             complete: self.complete,
             ate: self.ate,
             r_p: self.r_p,
@@ -279,6 +289,46 @@ fn earlier(a: &Entry, b: &Entry) -> Ordering {
 }
 
 /// Competition ranks (1, 2, 2, 4) of `entries` under `cmp`, indexed like `entries`.
+/// SPEC 3.9's rank bounds of the entries on ATE (over the sequences both have) and R_p (over
+/// every sequence, 0 where missing or failed), at full precision, and whether each entry is
+/// not significantly apart from the one before it (in table order) on the primary metric;
+/// `None` (and no ties) when the track's `significance_alpha` is 0.
+fn rank_bounds(
+    track: &TrackRow,
+    entries: &[Entry],
+) -> (Option<Vec<usize>>, Option<Vec<usize>>, Vec<bool>) {
+    use crate::significance::{Better, paired_p, rank_bounds};
+    let alpha = track.significance_alpha;
+    if alpha <= 0.0 {
+        return (None, None, Vec::new());
+    }
+    let ate: Vec<Vec<Option<f64>>> = entries
+        .iter()
+        .map(|e| e.sequences.iter().map(|s| s.map(|s| s.ate)).collect())
+        .collect();
+    let r_p: Vec<Vec<Option<f64>>> = entries
+        .iter()
+        .map(|e| {
+            e.sequences
+                .iter()
+                .map(|s| Some(s.map_or(0.0, |s| s.r_p)))
+                .collect()
+        })
+        .collect();
+    let primary = match track.primary_metric {
+        PrimaryMetric::Ate => &ate,
+        PrimaryMetric::RP | PrimaryMetric::RR => &r_p,
+    };
+    let tied = (0..entries.len())
+        .map(|i| i > 0 && paired_p(&primary[i - 1], &primary[i]) >= alpha)
+        .collect();
+    (
+        Some(rank_bounds(&ate, Better::Lower, alpha)),
+        Some(rank_bounds(&r_p, Better::Higher, alpha)),
+        tied,
+    )
+}
+
 fn ranks(entries: &[Entry], cmp: fn(&Entry, &Entry) -> Ordering) -> Vec<usize> {
     let mut order: Vec<usize> = (0..entries.len()).collect();
     order.sort_by(|&i, &j| cmp(&entries[i], &entries[j]));
@@ -351,6 +401,7 @@ pub fn leaderboard(
         ranks(&entries, by_ate),
         ranks(&entries, by_robustness),
     );
+    let (ate_ub, rob_ub, tied) = rank_bounds(track, &entries);
     entries
         .into_iter()
         .enumerate()
@@ -358,6 +409,9 @@ pub fn leaderboard(
             rank: rank[i],
             ate_rank: ate_rank[i],
             robustness_rank: rob_rank[i],
+            ate_rank_ub: ate_ub.as_ref().map(|u| u[i]),
+            robustness_rank_ub: rob_ub.as_ref().map(|u| u[i]),
+            tied_above: tied.get(i).copied().unwrap_or(false),
             complete: e.complete,
             ate: e.ate,
             r_p: e.r_p,

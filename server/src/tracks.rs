@@ -83,6 +83,9 @@ pub struct TrackSettings {
     /// During the last this many hours before `closes_at` the public table stops changing
     /// (0 to 720; teams still see their own results).
     pub freeze_hours: Option<f64>,
+    /// SPEC 3.9: rank differences with a Wilcoxon p below this are significant (0 to 0.5;
+    /// default 0.05; 0 turns the rank bounds `ate_rank_ub` and `robustness_rank_ub` off).
+    pub significance_alpha: Option<f64>,
     #[serde(default, with = "double_option")]
     pub daily_limit: Option<Option<i64>>,
     #[serde(default, with = "double_option")]
@@ -213,6 +216,14 @@ pub fn apply(t: &mut TrackRow, s: TrackSettings) -> ApiResult<()> {
             ));
         }
         t.freeze_hours = h;
+    }
+    if let Some(a) = s.significance_alpha {
+        if !(0.0..=0.5).contains(&a) {
+            return Err(ApiError::Unprocessable(
+                "significance_alpha must be 0 (off) to 0.5".into(),
+            ));
+        }
+        t.significance_alpha = a;
     }
     for (value, slot) in [
         (s.opens_at, &mut t.opens_at),
@@ -352,6 +363,8 @@ pub const DEFAULT_DAILY_LIMIT: i64 = 5;
 pub const DEFAULT_TOTAL_LIMIT: i64 = 100;
 /// The coverage floor of a new track (SPEC 3.8).
 pub const DEFAULT_MIN_COVERAGE: f64 = 0.5;
+/// SPEC 3.9: the default level of rank significance.
+pub const DEFAULT_SIGNIFICANCE_ALPHA: f64 = 0.05;
 
 /// A track with the SPEC defaults.
 pub fn default_track(slug: String, now: i64) -> TrackRow {
@@ -389,6 +402,7 @@ pub fn default_track(slug: String, now: i64) -> TrackRow {
         max_selected: 2,
         post_challenge: false,
         freeze_hours: 0.0,
+        significance_alpha: DEFAULT_SIGNIFICANCE_ALPHA,
         archived: false,
         created_at: now,
     }

@@ -1416,6 +1416,11 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
     let app = TestApp::new().await;
     let doc = app.get("/api/openapi.json", None).await.json();
     assert_eq!(doc["openapi"], "3.1.0");
+    // Each schema name is one type's: two types of one name would leave one of them out.
+    assert_eq!(
+        slamboard_server::routes::schema_name_clashes(),
+        Vec::<String>::new()
+    );
     // The closed sets are listed as the API sends them (`queued`), never as Rust names.
     assert_eq!(
         doc["components"]["schemas"]["SubmissionStatus"]["enum"],
@@ -1697,6 +1702,146 @@ async fn metrics_are_prometheus_text_and_move_when_a_submission_is_evaluated() {
             "slamboard_http_request_duration_seconds_count{route=\"/api/v1/tokens\"}"
         ) >= 2.0
     );
+}
+
+/// What an operator watching `/metrics` sees of the traffic no route takes (scanners'
+/// 404s) and of requests refused before the app reads them, and which build answers.
+#[tokio::test]
+async fn metrics_count_requests_no_route_took_and_requests_refused_before_the_app_and_name_the_build()
+ {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let app = TestApp::new().await;
+    for path in ["/nope", "/wp-login.php", "/api/v1/nope"] {
+        assert_eq!(
+            app.get(path, None).await.status,
+            StatusCode::NOT_FOUND,
+            "{path}"
+        );
+    }
+    // A request line hyper cannot read, over a real socket: 400 before the app.
+    let served = app.serve_tcp().await;
+    let mut conn = tokio::net::TcpStream::connect(served.addr)
+        .await
+        .expect("connect");
+    conn.write_all(b"GET /a b c HTTP/1.1\r\nHost: x\r\n\r\n")
+        .await
+        .expect("write");
+    let mut answer = Vec::new();
+    let _ = tokio::time::timeout(
+        std::time::Duration::from_secs(5),
+        conn.read_to_end(&mut answer),
+    )
+    .await;
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(answer.starts_with("HTTP/1.1 400"), "{answer}");
+    let m = samples(&app.get("/metrics", None).await.text());
+    assert_eq!(
+        sample(
+            &m,
+            r#"slamboard_http_requests_total{route="unmatched",method="GET",status="404"}"#
+        ),
+        3.0,
+        "the paths are not labels: {m:?}"
+    );
+    assert!(
+        !m.iter().any(|(n, _)| n.contains("wp-login")),
+        "no label holds a path no route took"
+    );
+    assert_eq!(
+        sample(
+            &m,
+            r#"slamboard_http_connections_closed_total{reason="bad_request"}"#
+        ),
+        1.0,
+        "{m:?}"
+    );
+    let build = format!(
+        r#"slamboard_build_info{{version="{}",commit="{}"}}"#,
+        env!("CARGO_PKG_VERSION"),
+        slamboard_server::metrics::COMMIT
+    );
+    assert_eq!(sample(&m, &build), 1.0, "{m:?}");
+    assert_ne!(
+        slamboard_server::metrics::COMMIT,
+        "",
+        "a commit or 'unknown'"
+    );
+}
+
+/// SPEC 3.9 on a served table: every row has its rank bounds, the track's level turns them
+/// off, and a level outside 0 to 0.5 is refused. (Two sequences: nothing can be significant,
+/// so every bound is 1; the p-values themselves are the significance module's tests.)
+#[tokio::test]
+async fn leaderboard_rows_carry_rank_bounds_that_the_track_s_level_turns_off() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    app.submit(&a, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "a")
+        .await;
+    app.submit(&b, &track, &[("fr1", FR1_EST)], "b").await;
+    app.drain().await;
+    let t = app
+        .get(&format!("/api/v1/tracks/{track}"), None)
+        .await
+        .json();
+    assert_eq!(t["significance_alpha"], 0.05, "{t}");
+    let lb = app
+        .get(&format!("/api/v1/tracks/{track}/leaderboard"), None)
+        .await
+        .json();
+    for row in lb["rows"].as_array().expect("rows") {
+        assert_eq!(row["ate_rank_ub"], 1, "{row}");
+        assert_eq!(row["robustness_rank_ub"], 1, "{row}");
+    }
+    let page = app.get(&format!("/tracks/{track}"), None).await.text();
+    assert!(
+        page.contains("UB&nbsp;1") && page.contains("/evaluation#rank-significance"),
+        "{page}"
+    );
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/tracks/{track}"),
+            Some(&org),
+            json!({"significance_alpha": 0.7}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.text());
+    assert!(
+        r.text()
+            .contains("significance_alpha must be 0 (off) to 0.5"),
+        "{}",
+        r.text()
+    );
+    let r = app
+        .json(
+            "PATCH",
+            &format!("/api/v1/tracks/{track}"),
+            Some(&org),
+            json!({"significance_alpha": 0.0}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    let lb = app
+        .get(&format!("/api/v1/tracks/{track}/leaderboard"), None)
+        .await
+        .json();
+    assert_eq!(lb["rows"][0]["ate_rank_ub"], Value::Null, "{lb}");
+    let csv = app
+        .get(
+            &format!("/api/v1/tracks/{track}/leaderboard?format=csv"),
+            None,
+        )
+        .await
+        .text();
+    assert!(
+        csv.lines().nth(1).is_some_and(|l| l.ends_with(",,")),
+        "{csv}"
+    );
+    let page = app.get(&format!("/tracks/{track}"), None).await.text();
+    assert!(!page.contains("rank-ub-note"), "no bounds, no note");
 }
 
 #[tokio::test]
@@ -2626,18 +2771,7 @@ async fn impossible_results_from_a_worker_are_refused_and_fail_the_job_with_the_
     let org = app.organiser().await;
     let track = app.standard_track(&org, json!({})).await;
     let (a, _) = app.team("alice", "Alpha").await;
-    let token = app
-        .json(
-            "POST",
-            "/api/v1/worker-tokens",
-            Some(&org),
-            json!({"name": "rogue"}),
-        )
-        .await
-        .json()["token"]
-        .as_str()
-        .expect("token")
-        .to_owned();
+    let token = app.worker_token(&org, json!({"name": "rogue"})).await;
     let good_report = {
         let p = Params::default();
         let gt = parse_path(
@@ -2740,24 +2874,8 @@ async fn the_worker_api_serves_only_the_held_job_s_files_and_refuses_stale_compl
         )
         .await
         .id();
-    let worker_token = |name: &'static str| {
-        let (app, org) = (&app, org.clone());
-        async move {
-            let r = app
-                .json(
-                    "POST",
-                    "/api/v1/worker-tokens",
-                    Some(&org),
-                    json!({"name": name}),
-                )
-                .await;
-            assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
-            let v = r.json();
-            assert!(v["token"].as_str().expect("token").starts_with("slbw_"));
-            v["token"].as_str().expect("token").to_owned()
-        }
-    };
-    let (w1, w2) = (worker_token("lab-1").await, worker_token("lab-2").await);
+    let w1 = app.worker_token(&org, json!({"name": "lab-1"})).await;
+    let w2 = app.worker_token(&org, json!({"name": "lab-2"})).await;
     let listed = app.get("/api/v1/worker-tokens", Some(&org)).await.text();
     assert!(
         listed.contains("lab-1") && !listed.contains(&w1),
@@ -3343,12 +3461,12 @@ async fn a_robustness_mode_scores_the_official_numbers_and_a_change_rescores_kee
         .text();
     let header = csv.lines().next().unwrap_or("");
     assert!(
-        header.ends_with(",robustness_mode,robustness_max,phase"),
+        header.ends_with(",robustness_mode,robustness_max,phase,ate_rank_ub,robustness_rank_ub"),
         "{header}"
     );
     assert!(
         csv.lines().nth(1).unwrap_or("").contains(",rm-head,0.778")
-            && csv.lines().nth(1).unwrap_or("").ends_with(",public"),
+            && csv.lines().nth(1).unwrap_or("").ends_with(",public,1,1"),
         "{csv}"
     );
     let tex = app
@@ -4788,7 +4906,14 @@ async fn before_the_reveal_nothing_of_a_private_sequence_reaches_a_team_or_visit
         .get("/api/v1/tracks/t/leaderboard?format=csv", None)
         .await
         .text();
-    assert!(!csv.contains("fr2") && csv.lines().next().expect("header").ends_with(",phase"));
+    assert!(
+        !csv.contains("fr2")
+            && csv
+                .lines()
+                .next()
+                .expect("header")
+                .ends_with(",phase,ate_rank_ub,robustness_rank_ub")
+    );
     let tex = app
         .get("/api/v1/tracks/t/leaderboard?format=latex", None)
         .await
@@ -5470,23 +5595,12 @@ async fn a_waiting_http_claim_gets_a_job_within_a_second_of_its_upload() {
     let org = app.organiser().await;
     let t = app.standard_track(&org, json!({})).await;
     let (a, _) = app.team("alice", "Alpha").await;
-    let token = app
-        .json(
-            "POST",
-            "/api/v1/worker-tokens",
-            Some(&org),
-            json!({"name": "poller"}),
-        )
-        .await
-        .json()["token"]
-        .as_str()
-        .expect("token")
-        .to_owned();
+    let token = app.worker_token(&org, json!({"name": "poller"})).await;
     let served = app.serve_tcp().await;
     let url = format!("{}/api/v1/worker/claim?wait_s=8", served.base());
     let waiting = tokio::spawn(async move {
         let started = std::time::Instant::now();
-        let r = reqwest::Client::new()
+        let r = slamboard_server::outbound::client()
             .post(url)
             .bearer_auth(token)
             .send()

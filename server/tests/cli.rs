@@ -49,6 +49,42 @@ fn eval_json_prints_the_spec_report_with_evo_s_ate() {
     })));
 }
 
+/// The binary carries the licences of what it links: the notices CI regenerates from the
+/// locked tree, each licence text with the crates it covers.
+#[test]
+fn licences_prints_the_notices_of_the_linked_crates() {
+    let out = slamboard(&["--licences"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with("# Third-party licences\n"),
+        "{}",
+        &text[..200.min(text.len())]
+    );
+    for (licence, krate) in [
+        ("## MIT License", "- tokio "),
+        ("## Mozilla Public License 2.0", "- cssparser "),
+        ("## ISC License", "- ring "),
+    ] {
+        // One section per distinct text (each copyright line makes its own).
+        let heading = licence.trim_start_matches("## ");
+        let section = text
+            .split("\n## ")
+            .filter(|s| s.lines().next() == Some(heading))
+            .find(|s| s.contains(krate))
+            .unwrap_or_else(|| panic!("{krate} under {licence}"));
+        assert!(section.contains("```text\n"), "{licence} has its text");
+    }
+    assert!(
+        !text.contains("slamboard-server"),
+        "our own crates are not third parties"
+    );
+    assert!(
+        !text.contains("- fantoccini "),
+        "test-only crates are not linked"
+    );
+}
+
 #[test]
 fn eval_in_a_robustness_mode_prints_the_official_numbers_and_refuses_what_its_reader_misreads() {
     let (gt, est) = (
@@ -514,7 +550,9 @@ async fn submit_wait_prints_the_results_and_the_leaderboard_has_the_row() {
         String::from_utf8_lossy(&public.stdout)
             .lines()
             .nth(1)
-            .is_some_and(|l| l.ends_with(",public"))
+            .is_some_and(|l| l.ends_with(",public,1,1")),
+        "the phase, then the rank bounds: {}",
+        String::from_utf8_lossy(&public.stdout)
     );
     let csv = cli(
         s(&[
@@ -565,6 +603,152 @@ async fn submit_wait_prints_the_results_and_the_leaderboard_has_the_row() {
     drop(r.org);
 }
 
+/// What scripts read of the client: `--json` on every command that prints data, failures
+/// that say why (the connection's own reason, a timeout), and the exit codes `--help` lists.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_client_prints_json_names_the_cause_of_a_failure_and_gives_up_after_its_timeout() {
+    let r = running().await;
+    let dir = tempfile::tempdir().expect("dir");
+    let f1 = dir.path().join("fr1.txt");
+    std::fs::copy(data("freiburg1_xyz-rgbdslam.txt"), &f1).expect("copy");
+    let bad = dir.path().join("fr2.txt");
+    std::fs::write(&bad, "1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0\n").expect("write");
+    let f1s = f1.to_str().expect("utf-8").to_owned();
+    let json_of = |o: &std::process::Output| -> serde_json::Value {
+        serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("one JSON object on stdout ({e}): {}", out(o)))
+    };
+
+    let ok = cli(
+        s(&[
+            "validate", "--server", &r.base, "--track", "t", "--json", &f1s,
+        ]),
+        None,
+    )
+    .await;
+    assert!(ok.status.success(), "{}", out(&ok));
+    let v = json_of(&ok);
+    assert_eq!(v["valid"], true, "{v}");
+    assert_eq!(v["files"][0]["sequence"], "fr1", "{v}");
+    assert_eq!(v["files"][0]["poses"], 788, "{v}");
+    assert_eq!(v["missing"], serde_json::json!(["fr2"]), "{v}");
+    let refused = cli(
+        s(&[
+            "validate",
+            "--sequences",
+            "fr1,fr2",
+            "--json",
+            &f1s,
+            bad.to_str().expect("utf-8"),
+        ]),
+        None,
+    )
+    .await;
+    assert_eq!(refused.status.code(), Some(2), "{}", out(&refused));
+    let v = json_of(&refused);
+    assert_eq!(v["valid"], false, "{v}");
+    assert!(
+        v["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("fr2.txt:2: expected 8 fields")),
+        "{v}"
+    );
+
+    let sub = cli(
+        s(&[
+            "submit",
+            "--server",
+            &r.base,
+            "--track",
+            "t",
+            "--method",
+            "JSON-SLAM",
+            "--wait",
+            "--json",
+            &f1s,
+        ]),
+        Some(r.team.clone()),
+    )
+    .await;
+    assert!(sub.status.success(), "{}", out(&sub));
+    let v = json_of(&sub);
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(v["sequences"]["fr1"]["status"], "done", "{v}");
+    let id = v["id"].as_str().expect("id").to_owned();
+    let st = cli(
+        s(&["status", "--server", &r.base, "--json", &id]),
+        Some(r.team.clone()),
+    )
+    .await;
+    assert!(st.status.success(), "{}", out(&st));
+    assert_eq!(json_of(&st)["id"], id.as_str());
+    let lb = cli(
+        s(&["leaderboard", "--server", &r.base, "--track", "t", "--json"]),
+        None,
+    )
+    .await;
+    assert!(lb.status.success(), "{}", out(&lb));
+    assert_eq!(json_of(&lb)["rows"][0]["submission_id"], id.as_str());
+
+    // Nothing listens: the connection's own reason is in the message.
+    let closed = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port");
+    let gone = format!("http://{closed}");
+    let o = cli(s(&["status", "--server", &gone, &id]), Some(r.team.clone())).await;
+    assert_eq!(o.status.code(), Some(1), "{}", out(&o));
+    assert!(out(&o).contains("Connection refused"), "{}", out(&o));
+    // A server that takes the connection and never answers: given up after --timeout-s.
+    let mute = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let mute_url = format!("http://{}", mute.local_addr().expect("addr"));
+    let held = tokio::spawn(async move {
+        let mut open = Vec::new();
+        while let Ok((c, _)) = mute.accept().await {
+            open.push(c);
+        }
+    });
+    let started = std::time::Instant::now();
+    let o = cli(
+        s(&[
+            "leaderboard",
+            "--server",
+            &mute_url,
+            "--track",
+            "t",
+            "--timeout-s",
+            "1",
+        ]),
+        None,
+    )
+    .await;
+    let took = started.elapsed();
+    held.abort();
+    assert_eq!(o.status.code(), Some(1), "{}", out(&o));
+    assert!(
+        out(&o).contains("no answer within 1 s (--timeout-s)"),
+        "{}",
+        out(&o)
+    );
+    assert!(
+        took < std::time::Duration::from_secs(10),
+        "gave up after {took:?}"
+    );
+
+    let help = cli(s(&["--help"]), None).await;
+    let text = out(&help);
+    assert!(text.contains("Exit codes:"), "{text}");
+    for line in [
+        "  0  success",
+        "  1  a failure on the way",
+        "  2  the input",
+    ] {
+        assert!(text.contains(line), "{line}: {text}");
+    }
+    drop(r.org);
+}
+
 /// A balancer in front of the app that answers the first upload (read to its end) with a
 /// JSON 503 and `Retry-After: 1`, as a replica whose database is out of reach does, and
 /// passes everything else through; it records each upload's `Idempotency-Key`.
@@ -573,7 +757,7 @@ async fn flaky_front(app: String) -> (String, std::sync::Arc<std::sync::Mutex<Ve
     use axum::http::Request;
     let keys: std::sync::Arc<std::sync::Mutex<Vec<String>>> = std::sync::Arc::default();
     let seen = std::sync::Arc::clone(&keys);
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let front = axum::Router::new().fallback(move |req: Request<Body>| {
         let (http, app, seen) = (http.clone(), app.clone(), std::sync::Arc::clone(&seen));
         async move {
@@ -1097,17 +1281,8 @@ async fn an_http_worker_process_is_listed_by_its_name_starts_at_once_and_serves_
     let (team, _) = app.team("alice", "Alpha").await;
     let served = app.serve_tcp().await;
     let token = app
-        .json(
-            "POST",
-            "/api/v1/worker-tokens",
-            Some(&org),
-            serde_json::json!({"name": "lab", "tracks": ["t"]}),
-        )
-        .await
-        .json()["token"]
-        .as_str()
-        .expect("token")
-        .to_owned();
+        .worker_token(&org, serde_json::json!({"name": "lab", "tracks": ["t"]}))
+        .await;
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .expect("a free port")
@@ -1138,7 +1313,7 @@ async fn an_http_worker_process_is_listed_by_its_name_starts_at_once_and_serves_
             .spawn()
             .expect("the worker starts"),
     );
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let metrics = format!("http://127.0.0.1:{port}/metrics");
     let listed = std::time::Instant::now();
     loop {
@@ -1222,17 +1397,8 @@ async fn a_killed_http_worker_process_shows_quiet_and_its_job_is_queued_again_by
     let (team, _) = app.team("alice", "Alpha").await;
     let served = app.serve_tcp().await;
     let token = app
-        .json(
-            "POST",
-            "/api/v1/worker-tokens",
-            Some(&org),
-            serde_json::json!({"name": "lab"}),
-        )
-        .await
-        .json()["token"]
-        .as_str()
-        .expect("token")
-        .to_owned();
+        .worker_token(&org, serde_json::json!({"name": "lab"}))
+        .await;
     let id = app
         .submit(
             &team,

@@ -259,7 +259,7 @@ async fn sql_count(dir: &Path, sql: &'static str) -> i64 {
 async fn acknowledged_submissions_survive_kill_9_and_are_scored_exactly_once() {
     let dir = tempfile::tempdir().expect("dir");
     organiser(dir.path());
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
     // Slow evaluations (400 ms each) so that the kills land while work is pending.
@@ -349,7 +349,7 @@ async fn acknowledged_submissions_survive_kill_9_and_are_scored_exactly_once() {
 async fn a_standalone_worker_killed_mid_job_loses_its_lease_and_another_finishes() {
     let dir = tempfile::tempdir().expect("dir");
     organiser(dir.path());
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
     let _server = serve(dir.path(), port, None, false);
@@ -461,7 +461,7 @@ async fn wait_status(
 async fn a_remote_worker_killed_mid_job_loses_its_lease_and_another_finishes() {
     let dir = tempfile::tempdir().expect("dir");
     organiser(dir.path());
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
     let _server = serve(dir.path(), port, None, false);
@@ -505,7 +505,7 @@ async fn a_remote_worker_killed_mid_job_loses_its_lease_and_another_finishes() {
 async fn a_remote_worker_keeps_its_outcome_while_the_server_restarts() {
     let dir = tempfile::tempdir().expect("dir");
     organiser(dir.path());
-    let http = reqwest::Client::new();
+    let http = slamboard_server::outbound::client();
     let port = free_port();
     let base = format!("http://127.0.0.1:{port}");
     let d = dir.path().to_str().expect("utf-8").to_owned();
@@ -782,7 +782,7 @@ mod scaleout {
             return;
         };
         let _alone = ONE_AT_A_TIME.lock().await;
-        let http = reqwest::Client::new();
+        let http = slamboard_server::outbound::client();
         let moto_port = free_port();
         let moto = start_moto(&moto_bin, moto_port, &http).await;
         assert!(
@@ -1022,7 +1022,7 @@ mod scaleout {
             2,
             "one ground truth and one (identical) upload: {keys:?}"
         );
-        slamboard_server::store::s3::install_tls();
+        slamboard_server::outbound::install_tls();
         let bucket = object_store::aws::AmazonS3Builder::new()
             .with_endpoint(&moto.url)
             .with_allow_http(true)
@@ -1510,7 +1510,7 @@ mod scaleout {
             return;
         };
         let _alone = ONE_AT_A_TIME.lock().await;
-        let http = reqwest::Client::new();
+        let http = slamboard_server::outbound::client();
         let moto = start_moto(&moto_bin, free_port(), &http).await;
         let db = common::fresh_database(&pg_server).await;
         let root = scratch_root();

@@ -126,18 +126,7 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
         .filter_map(|t| t["id"].as_i64())
         .collect();
     let (tok_api, tok_page) = (ids[0], ids[1]);
-    let worker_token = app
-        .json(
-            "POST",
-            "/api/v1/worker-tokens",
-            Some(&org),
-            json!({"name": "matrix"}),
-        )
-        .await
-        .json()["token"]
-        .as_str()
-        .expect("worker token")
-        .to_owned();
+    let worker_token = app.worker_token(&org, json!({"name": "matrix"})).await;
     let spare_worker = app
         .json(
             "POST",

@@ -13,7 +13,7 @@ pub use passwords::{Hashing, hash_password, verify_password};
 use axum::extract::FromRequestParts;
 use axum::http::header;
 use axum::http::request::Parts;
-use rand::RngCore;
+use rand::Rng;
 use sha2::{Digest, Sha256};
 
 use crate::db::teams::TeamRow;

@@ -5,8 +5,8 @@
 use std::sync::{Arc, OnceLock};
 
 use argon2::Argon2;
-use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
-use rand::RngCore;
+use argon2::password_hash::phc::PasswordHash;
+use argon2::password_hash::{PasswordHasher, PasswordVerifier};
 
 use crate::error::ApiError;
 
@@ -114,9 +114,9 @@ impl Hashing {
 pub async fn hash_password(hashing: &Hashing, password: String) -> Result<String, ApiError> {
     hashing
         .run(move || {
-            let salt = new_salt().map_err(ApiError::internal)?;
+            // A 16-byte random salt from the operating system (getrandom).
             Argon2::default()
-                .hash_password(password.as_bytes(), &salt)
+                .hash_password(password.as_bytes())
                 .map(|h| h.to_string())
                 .map_err(ApiError::internal)
         })
@@ -154,18 +154,9 @@ pub async fn verify_password(
 fn dummy_hash() -> &'static str {
     static DUMMY: OnceLock<String> = OnceLock::new();
     DUMMY.get_or_init(|| {
-        new_salt()
-            .and_then(|salt| {
-                Argon2::default()
-                    .hash_password(b"not a password of anyone", &salt)
-                    .map(|h| h.to_string())
-            })
+        Argon2::default()
+            .hash_password(b"not a password of anyone")
+            .map(|h| h.to_string())
             .unwrap_or_default()
     })
-}
-
-fn new_salt() -> Result<SaltString, argon2::password_hash::Error> {
-    let mut bytes = [0u8; 16];
-    rand::rng().fill_bytes(&mut bytes);
-    SaltString::encode_b64(&bytes)
 }

@@ -132,6 +132,36 @@ pub fn tracks_of(column: &str) -> Vec<String> {
         .collect()
 }
 
+impl WorkerCaller {
+    /// The caller taking jobs of the tracks it asked for (`a,b`; every track of its token
+    /// when empty) within its token's; forbidden when none of them is the token's.
+    ///
+    /// # Errors
+    /// [`ApiError::Forbidden`] when the token takes none of the asked tracks.
+    pub fn narrowed(mut self, asked: &str) -> Result<Self, ApiError> {
+        let asked = tracks_of(asked);
+        if asked.is_empty() {
+            return Ok(self);
+        }
+        let allowed: Vec<String> = if self.tracks.is_empty() {
+            asked
+        } else {
+            asked
+                .into_iter()
+                .filter(|t| self.tracks.contains(t))
+                .collect()
+        };
+        if allowed.is_empty() {
+            return Err(ApiError::Forbidden(format!(
+                "this worker token takes jobs of the tracks {} only",
+                self.tracks.join(", ")
+            )));
+        }
+        self.tracks = allowed;
+        Ok(self)
+    }
+}
+
 impl FromRequestParts<AppState> for WorkerCaller {
     type Rejection = ApiError;
 

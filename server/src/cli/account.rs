@@ -113,18 +113,15 @@ async fn call(
     body: Option<Value>,
     with_token: bool,
 ) -> CliResult<()> {
-    let url = format!("{}{path}", server.server.trim_end_matches('/'));
-    let mut req = reqwest::Client::new().request(method, &url);
+    let url = server.url(path);
+    let mut req = server.bounded(server.client()?.request(method, &url));
     if with_token {
         req = req.bearer_auth(token()?);
     }
     if let Some(b) = body {
         req = req.json(&b);
     }
-    let resp = req
-        .send()
-        .await
-        .map_err(|e| runtime_error(format!("{url}: {e}")))?;
+    let resp = req.send().await.map_err(|e| server.failed(&url, &e))?;
     let v = json_or_error(resp).await?;
     println!(
         "{}",
@@ -161,14 +158,10 @@ pub fn account(args: AccountArgs) -> ExitCode {
                 announcements,
             } => {
                 // What is not given is kept: read the current choices first.
-                let url = format!("{}/api/v1/account", s.server.trim_end_matches('/'));
-                let resp = reqwest::Client::new()
-                    .get(&url)
-                    .bearer_auth(token()?)
-                    .send()
-                    .await
-                    .map_err(|e| runtime_error(format!("{url}: {e}")))?;
-                let now = json_or_error(resp).await?["notifications"].clone();
+                let url = s.url("/api/v1/account");
+                let token = token()?;
+                let now =
+                    s.get_json(&s.client()?, &url, Some(&token)).await?["notifications"].clone();
                 let pick = |given: Option<bool>, k: &str| {
                     given.unwrap_or_else(|| now[k].as_bool().unwrap_or(false))
                 };

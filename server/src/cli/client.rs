@@ -13,7 +13,7 @@ use serde_json::Value;
 use crate::store::Store;
 use crate::upload::{self, ExpectedSequence, FileRules, IncomingFile};
 
-/// Where the server is.
+/// Where the server is, and how long to wait for it.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServerArgs {
     /// Base URL of the slamboard server.
@@ -23,6 +23,78 @@ pub struct ServerArgs {
         default_value = "http://127.0.0.1:8080"
     )]
     pub server: String,
+    /// Seconds to wait for the server: to connect, and for each answer (an upload's bytes may
+    /// take longer, as long as the connection moves: a read or write that stalls this long
+    /// ends it).
+    #[arg(long, env = "SLAMBOARD_TIMEOUT_S", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub timeout_s: u64,
+}
+
+impl ServerArgs {
+    /// The server's URL of `path` (`/api/v1/...`).
+    pub(super) fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.server.trim_end_matches('/'))
+    }
+
+    /// An HTTP client bounded by `--timeout-s`: to connect, and for each read from the
+    /// server. A request made with [`ServerArgs::bounded`] is bounded as a whole too.
+    pub(super) fn client(&self) -> CliResult<reqwest::Client> {
+        client_with_timeout(self.timeout_s)
+    }
+
+    /// `req` bounded as a whole by `--timeout-s` (not for uploads).
+    pub(super) fn bounded(&self, req: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
+        req.timeout(Duration::from_secs(self.timeout_s))
+    }
+
+    /// A failed request to `url` as the user reads it: its cause ("Connection refused", "invalid
+    /// peer certificate: UnknownIssuer"), or that no answer came within `--timeout-s`.
+    pub(super) fn failed(&self, url: &str, e: &reqwest::Error) -> Failure {
+        // reqwest's message names the URL; without one (a body cut later) it is added.
+        let what = crate::outbound::describe(e);
+        let what = if e.url().is_some() {
+            what
+        } else {
+            format!("{url}: {what}")
+        };
+        if e.is_timeout() {
+            runtime_error(format!(
+                "no answer within {} s (--timeout-s): {what}",
+                self.timeout_s
+            ))
+        } else {
+            runtime_error(what)
+        }
+    }
+
+    /// `GET url` (bounded) with the token if given: the JSON answer, or the server's error.
+    pub(super) async fn get_json(
+        &self,
+        http: &reqwest::Client,
+        url: &str,
+        token: Option<&str>,
+    ) -> CliResult<Value> {
+        let mut req = self.bounded(http.get(url));
+        if let Some(t) = token {
+            req = req.bearer_auth(t);
+        }
+        let resp = req.send().await.map_err(|e| self.failed(url, &e))?;
+        json_or_error(resp).await
+    }
+}
+
+fn client_with_timeout(timeout_s: u64) -> CliResult<reqwest::Client> {
+    let t = Duration::from_secs(timeout_s);
+    crate::outbound::client_builder()
+        .connect_timeout(t)
+        .read_timeout(t)
+        .build()
+        .map_err(|e| {
+            runtime_error(format!(
+                "cannot set up HTTPS: {}",
+                crate::outbound::describe(&e)
+            ))
+        })
 }
 
 /// `slamboard validate`.
@@ -37,6 +109,12 @@ pub struct ValidateArgs {
     /// Track whose sequences to fetch.
     #[arg(long)]
     pub track: Option<String>,
+    /// Seconds to wait for the server (with --server).
+    #[arg(long, env = "SLAMBOARD_TIMEOUT_S", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub timeout_s: u64,
+    /// Print the outcome as one JSON object (`valid`, `files`, `missing`, or `error`).
+    #[arg(long)]
+    pub json: bool,
     /// Most poses accepted per file.
     #[arg(long, default_value_t = 2_000_000)]
     pub max_poses: usize,
@@ -66,6 +144,9 @@ pub struct SubmitArgs {
     /// Follow the submission to `done` or `failed` and print its results (exit 1 on failed).
     #[arg(long)]
     pub wait: bool,
+    /// Print the server's JSON answer (with --wait: the finished submission) instead of text.
+    #[arg(long)]
+    pub json: bool,
     /// Trajectory files named <sequence>.<ext>, or one zip.
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
@@ -78,6 +159,9 @@ pub struct StatusArgs {
     pub server: ServerArgs,
     /// Submission id.
     pub id: String,
+    /// Print the server's JSON answer instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Output formats of `slamboard leaderboard`.
@@ -98,6 +182,9 @@ pub struct LeaderboardArgs {
     pub track: String,
     #[arg(long, value_enum, default_value = "table")]
     pub format: LeaderboardFormat,
+    /// The same as `--format json`: the server's JSON answer.
+    #[arg(long, conflicts_with = "format")]
+    pub json: bool,
     /// `public` (the public sequences) or `final` (after the reveal); the server's default
     /// when not given (`final` once the track's private sequences are revealed).
     #[arg(long, value_parser = ["public", "final"])]
@@ -129,13 +216,15 @@ fn finish(r: CliResult<()>) -> ExitCode {
 }
 
 pub(super) fn block_on<F: std::future::Future<Output = CliResult<()>>>(f: F) -> ExitCode {
-    match tokio::runtime::Builder::new_multi_thread()
+    finish(block_on_result(f))
+}
+
+fn block_on_result<T, F: std::future::Future<Output = CliResult<T>>>(f: F) -> CliResult<T> {
+    tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-    {
-        Ok(rt) => finish(rt.block_on(f)),
-        Err(e) => finish(Err(runtime_error(e.to_string()))),
-    }
+        .map_err(|e| runtime_error(e.to_string()))?
+        .block_on(f)
 }
 
 pub(super) fn token() -> CliResult<String> {
@@ -145,18 +234,6 @@ pub(super) fn token() -> CliResult<String> {
         .ok_or_else(|| {
             usage("set SLAMBOARD_TOKEN to an API token (from the team page or POST /api/v1/tokens)")
         })
-}
-
-async fn get_json(http: &reqwest::Client, url: &str, token: Option<&str>) -> CliResult<Value> {
-    let mut req = http.get(url);
-    if let Some(t) = token {
-        req = req.bearer_auth(t);
-    }
-    let resp = req
-        .send()
-        .await
-        .map_err(|e| runtime_error(format!("{url}: {e}")))?;
-    json_or_error(resp).await
 }
 
 pub(super) async fn json_or_error(resp: reqwest::Response) -> CliResult<Value> {
@@ -175,16 +252,13 @@ pub(super) async fn json_or_error(resp: reqwest::Response) -> CliResult<Value> {
 }
 
 async fn fetch_sequences(
+    server: &ServerArgs,
     http: &reqwest::Client,
-    server: &str,
     track: &str,
 ) -> CliResult<(Vec<ExpectedSequence>, FileRules)> {
-    let t = get_json(
-        http,
-        &format!("{}/api/v1/tracks/{track}", server.trim_end_matches('/')),
-        None,
-    )
-    .await?;
+    let t = server
+        .get_json(http, &server.url(&format!("/api/v1/tracks/{track}")), None)
+        .await?;
     let seqs = t["sequences"]
         .as_array()
         .map(|a| {
@@ -217,13 +291,51 @@ async fn fetch_sequences(
     ))
 }
 
+/// What `validate` found: the accepted files and the sequences no file is for.
+#[derive(Debug, serde::Serialize)]
+struct Checked {
+    files: Vec<CheckedFile>,
+    missing: Vec<String>,
+}
+
+#[derive(Debug, serde::Serialize)]
+struct CheckedFile {
+    file: String,
+    sequence: String,
+    format: String,
+    poses: usize,
+}
+
+impl Checked {
+    /// One line per accepted file, then the missing sequences.
+    fn lines(&self) -> Vec<String> {
+        let mut lines: Vec<String> = self
+            .files
+            .iter()
+            .map(|f| {
+                format!(
+                    "{}: sequence {} ({}, {} poses)",
+                    f.file, f.sequence, f.format, f.poses
+                )
+            })
+            .collect();
+        if !self.missing.is_empty() {
+            lines.push(format!(
+                "missing (the entry will be incomplete): {}",
+                self.missing.join(", ")
+            ));
+        }
+        lines
+    }
+}
+
 /// Validates files as the server would (without the GT pose count of KITTI files, which
-/// only the server knows): returns one line per accepted file.
+/// only the server knows).
 fn validate_files(
     expected: &[ExpectedSequence],
     files: &[PathBuf],
     rules: FileRules,
-) -> CliResult<Vec<String>> {
+) -> CliResult<Checked> {
     let dir = tempfile::tempdir().map_err(|e| runtime_error(e.to_string()))?;
     let store = Store::open(dir.path()).map_err(|e| runtime_error(e.to_string()))?;
     let mut incoming = Vec::new();
@@ -243,36 +355,34 @@ fn validate_files(
         .map_err(|e| usage(e.public_message()))?;
     let accepted = upload::validate_submission(expected, expanded, rules)
         .map_err(|e| usage(e.public_message()))?;
-    let names: Vec<&str> = expected.iter().map(|s| s.slug.as_str()).collect();
-    let mut lines: Vec<String> = accepted
+    let missing = expected
         .iter()
-        .map(|a| {
-            format!(
-                "{}: sequence {} ({}, {} poses)",
-                a.file_name, a.slug, a.format, a.poses
-            )
+        .filter(|s| !accepted.iter().any(|a| a.slug == s.slug))
+        .map(|s| s.slug.clone())
+        .collect();
+    let files = accepted
+        .into_iter()
+        .map(|a| CheckedFile {
+            file: a.file_name,
+            sequence: a.slug,
+            format: a.format.to_string(),
+            poses: a.poses,
         })
         .collect();
-    let missing: Vec<&str> = names
-        .iter()
-        .filter(|n| !accepted.iter().any(|a| a.slug == **n))
-        .copied()
-        .collect();
-    if !missing.is_empty() {
-        lines.push(format!(
-            "missing (the entry will be incomplete): {}",
-            missing.join(", ")
-        ));
-    }
-    Ok(lines)
+    Ok(Checked { files, missing })
 }
 
 /// `slamboard validate`.
 pub fn validate(args: ValidateArgs) -> ExitCode {
-    block_on(async move {
+    let json = args.json;
+    let done = block_on_result(async move {
         let (expected, rules) = match (&args.server, &args.track) {
             (Some(server), Some(track)) => {
-                fetch_sequences(&reqwest::Client::new(), server, track).await?
+                let server = ServerArgs {
+                    server: server.clone(),
+                    timeout_s: args.timeout_s,
+                };
+                fetch_sequences(&server, &server.client()?, track).await?
             }
             _ if !args.sequences.is_empty() => (
                 args.sequences
@@ -296,15 +406,31 @@ pub fn validate(args: ValidateArgs) -> ExitCode {
             }
         };
         let files = args.files.clone();
-        let lines = tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
+        tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
             .await
-            .map_err(|e| runtime_error(e.to_string()))??;
-        for l in lines {
-            println!("{l}");
+            .map_err(|e| runtime_error(e.to_string()))?
+    });
+    match (done, json) {
+        (Ok(checked), true) => {
+            let mut v = serde_json::to_value(&checked).unwrap_or(Value::Null);
+            v["valid"] = Value::Bool(true);
+            println!("{v}");
+            ExitCode::SUCCESS
         }
-        println!("valid");
-        Ok(())
-    })
+        (Ok(checked), false) => {
+            for l in checked.lines() {
+                println!("{l}");
+            }
+            println!("valid");
+            ExitCode::SUCCESS
+        }
+        // Refused files are the answer, on standard output; the exit code says which.
+        (Err(Failure(msg, code)), true) => {
+            println!("{}", serde_json::json!({"valid": false, "error": msg}));
+            ExitCode::from(code)
+        }
+        (Err(f), false) => finish(Err(f)),
+    }
 }
 
 /// The upload's progress bar (indicatif). On a terminal it is drawn in place; elsewhere
@@ -401,14 +527,13 @@ fn print_results(v: &Value) {
 pub fn submit(args: SubmitArgs) -> ExitCode {
     block_on(async move {
         let token = token()?;
-        let server = args.server.server.trim_end_matches('/').to_owned();
-        let http = reqwest::Client::new();
-        let (expected, rules) = fetch_sequences(&http, &server, &args.track).await?;
+        let http = args.server.client()?;
+        let (expected, rules) = fetch_sequences(&args.server, &http, &args.track).await?;
         let files = args.files.clone();
-        let lines = tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
+        let checked = tokio::task::spawn_blocking(move || validate_files(&expected, &files, rules))
             .await
             .map_err(|e| runtime_error(e.to_string()))??;
-        for l in &lines {
+        for l in checked.lines() {
             eprintln!("{l}");
         }
         let body = bytes::Bytes::from(zip_files(&args.files)?);
@@ -422,7 +547,7 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
         let mut tries = 0;
         let resp = loop {
             tries += 1;
-            let sent = send_upload(&http, &server, &token, &args, &key, body.clone()).await;
+            let sent = send_upload(&http, &token, &args, &key, body.clone()).await;
             let wait = match &sent {
                 Ok(r) if matches!(r.status().as_u16(), 502..=504) => {
                     let asked = r
@@ -432,7 +557,10 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
                         .and_then(|v| v.trim().parse::<u64>().ok());
                     Some((format!("the server answered {}", r.status()), asked))
                 }
-                Err(e) if !e.is_builder() => Some((format!("the upload failed ({e})"), None)),
+                Err(e) if !e.is_builder() => Some((
+                    format!("the upload failed ({})", crate::outbound::describe(e)),
+                    None,
+                )),
                 _ => None,
             };
             match wait {
@@ -447,14 +575,26 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
                     );
                     tokio::time::sleep(backoff).await;
                 }
-                _ => break sent.map_err(|e| runtime_error(format!("upload failed: {e}")))?,
+                _ => {
+                    let url = args
+                        .server
+                        .url(&format!("/api/v1/tracks/{}/submissions", args.track));
+                    break sent.map_err(|e| args.server.failed(&url, &e))?;
+                }
             }
         };
         let v = json_or_error(resp).await?;
         let id = v["id"].as_str().unwrap_or_default().to_owned();
-        println!("submission {id} {}", v["status"].as_str().unwrap_or(""));
         if !args.wait {
+            if args.json {
+                println!("{v}");
+            } else {
+                println!("submission {id} {}", v["status"].as_str().unwrap_or(""));
+            }
             return Ok(());
+        }
+        if !args.json {
+            println!("submission {id} {}", v["status"].as_str().unwrap_or(""));
         }
         let waiting = indicatif::ProgressBar::new_spinner().with_style(
             indicatif::ProgressStyle::with_template("{msg:<10} {spinner} {elapsed}")
@@ -462,12 +602,8 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
         );
         let mut last = String::new();
         loop {
-            let v = get_json(
-                &http,
-                &format!("{server}/api/v1/submissions/{id}"),
-                Some(&token),
-            )
-            .await?;
+            let url = args.server.url(&format!("/api/v1/submissions/{id}"));
+            let v = args.server.get_json(&http, &url, Some(&token)).await?;
             let status = v["status"].as_str().unwrap_or("").to_owned();
             if status != last {
                 // Off a terminal, each change of status is a line of its own.
@@ -479,7 +615,11 @@ pub fn submit(args: SubmitArgs) -> ExitCode {
             }
             if matches!(status.as_str(), "done" | "failed" | "cancelled") {
                 waiting.finish();
-                print_results(&v);
+                if args.json {
+                    println!("{v}");
+                } else {
+                    print_results(&v);
+                }
                 return if status == "done" {
                     Ok(())
                 } else {
@@ -500,7 +640,6 @@ const UPLOAD_PATIENCE: Duration = Duration::from_secs(120);
 /// Sends the upload once, with a progress bar.
 async fn send_upload(
     http: &reqwest::Client,
-    server: &str,
     token: &str,
     args: &SubmitArgs,
     key: &str,
@@ -530,7 +669,10 @@ async fn send_upload(
         }
     }
     let sent = http
-        .post(format!("{server}/api/v1/tracks/{}/submissions", args.track))
+        .post(
+            args.server
+                .url(&format!("/api/v1/tracks/{}/submissions", args.track)),
+        )
         .bearer_auth(token)
         .header("Idempotency-Key", key)
         .multipart(form)
@@ -544,17 +686,16 @@ async fn send_upload(
 pub fn status(args: StatusArgs) -> ExitCode {
     block_on(async move {
         let token = token()?;
-        let v = get_json(
-            &reqwest::Client::new(),
-            &format!(
-                "{}/api/v1/submissions/{}",
-                args.server.server.trim_end_matches('/'),
-                args.id
-            ),
-            Some(&token),
-        )
-        .await?;
-        print_results(&v);
+        let url = args.server.url(&format!("/api/v1/submissions/{}", args.id));
+        let v = args
+            .server
+            .get_json(&args.server.client()?, &url, Some(&token))
+            .await?;
+        if args.json {
+            println!("{v}");
+        } else {
+            print_results(&v);
+        }
         Ok(())
     })
 }
@@ -566,43 +707,43 @@ pub fn leaderboard(args: LeaderboardArgs) -> ExitCode {
             .phase
             .as_deref()
             .map_or_else(String::new, |p| format!("phase={p}"));
-        let base = format!(
-            "{}/api/v1/tracks/{}/leaderboard",
-            args.server.server.trim_end_matches('/'),
-            args.track
-        );
+        let base = args
+            .server
+            .url(&format!("/api/v1/tracks/{}/leaderboard", args.track));
+        let format = if args.json {
+            LeaderboardFormat::Json
+        } else {
+            args.format
+        };
         let json_url = if phase.is_empty() {
             base.clone()
         } else {
             format!("{base}?{phase}")
         };
-        let http = reqwest::Client::new();
-        match args.format {
+        let http = args.server.client()?;
+        let s = &args.server;
+        match format {
             LeaderboardFormat::Csv | LeaderboardFormat::Latex => {
-                let fmt = if args.format == LeaderboardFormat::Csv {
+                let fmt = if format == LeaderboardFormat::Csv {
                     "csv"
                 } else {
                     "latex"
                 };
                 let and = if phase.is_empty() { "" } else { "&" };
-                let resp = http
-                    .get(format!("{base}?format={fmt}{and}{phase}"))
+                let url = format!("{base}?format={fmt}{and}{phase}");
+                let resp = s
+                    .bounded(http.get(&url))
                     .send()
                     .await
-                    .map_err(|e| runtime_error(e.to_string()))?;
+                    .map_err(|e| s.failed(&url, &e))?;
                 if !resp.status().is_success() {
                     return json_or_error(resp).await.map(|_| ());
                 }
-                print!(
-                    "{}",
-                    resp.text()
-                        .await
-                        .map_err(|e| runtime_error(e.to_string()))?
-                );
+                print!("{}", resp.text().await.map_err(|e| s.failed(&url, &e))?);
             }
-            LeaderboardFormat::Json => println!("{}", get_json(&http, &json_url, None).await?),
+            LeaderboardFormat::Json => println!("{}", s.get_json(&http, &json_url, None).await?),
             LeaderboardFormat::Table => {
-                let lb = get_json(&http, &json_url, None).await?;
+                let lb = s.get_json(&http, &json_url, None).await?;
                 println!(
                     "{} leaderboard of track {}",
                     lb["phase"].as_str().unwrap_or("public"),

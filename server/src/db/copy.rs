@@ -134,6 +134,7 @@ pub const TABLES: &[Table] = &[
             ("max_selected", Int),
             ("post_challenge", Bool),
             ("freeze_hours", Real),
+            ("significance_alpha", Real),
             ("archived", Bool),
         ],
         order: "id",

@@ -52,6 +52,9 @@ pub struct TrackRow {
     pub post_challenge: bool,
     /// The public table stops changing this many hours before `closes_at`.
     pub freeze_hours: f64,
+    /// SPEC 3.9: the level below which a rank difference is significant; 0 turns the rank
+    /// bounds off.
+    pub significance_alpha: f64,
     /// Read-only: still public, takes no submissions and no setting changes but this flag.
     pub archived: bool,
     pub created_at: i64,
@@ -157,7 +160,7 @@ impl TrackRow {
 macro_rules! select_tracks {
     ($tail:literal) => {
         concat!("SELECT ", "id, slug, name, description, modality, opens_at, closes_at, visibility, leaderboard_visibility, \
-    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, max_selected, post_challenge, freeze_hours, archived, created_at", " FROM tracks ", $tail)
+    daily_limit, total_limit, primary_metric, counted_entry, diagnostics, averaging, align, max_diff, dt, gap_max, max_poses, min_coverage, robustness_mode, overview, rules, evaluation, submission_text, require_rules, reveal_at, final_ranking, max_selected, post_challenge, freeze_hours, archived, created_at, significance_alpha", " FROM tracks ", $tail)
     };
 }
 
@@ -186,7 +189,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
          leaderboard_visibility = $7, daily_limit = $8, total_limit = $9, primary_metric = $10, counted_entry = $11, diagnostics = $12, \
          averaging = $13, align = $14, max_diff = $15, dt = $16, gap_max = $17, max_poses = $18, min_coverage = $19, robustness_mode = $20, \
          overview = $21, rules = $22, evaluation = $23, submission_text = $24, require_rules = $25, \
-         reveal_at = $26, final_ranking = $27, max_selected = $28, post_challenge = $29, freeze_hours = $30, archived = $31 WHERE id = $32",
+         reveal_at = $26, final_ranking = $27, max_selected = $28, post_challenge = $29, freeze_hours = $30, archived = $31, significance_alpha = $32 WHERE id = $33",
     )
     .bind(&t.name)
     .bind(&t.description)
@@ -219,6 +222,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, t: &TrackRow) -> Result<(), sqlx::Err
     .bind(t.post_challenge)
     .bind(t.freeze_hours)
     .bind(t.archived)
+    .bind(t.significance_alpha)
     .bind(t.id), execute)?;
     Ok(())
 }

@@ -179,6 +179,7 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         max_selected: number(f, "max_selected")?,
         post_challenge: choice(f, "post_challenge")?,
         freeze_hours: number(f, "freeze_hours")?,
+        significance_alpha: number(f, "significance_alpha")?,
     })
 }
 
@@ -275,6 +276,7 @@ const SETTINGS_FIELDS: &[&str] = &[
     "max_selected",
     "post_challenge",
     "freeze_hours",
+    "significance_alpha",
 ];
 
 /// `1 submission`, `3 submissions`.
@@ -339,6 +341,7 @@ async fn track_page_of(
         "require_rules": t.require_rules.to_string(),
         "reveal_at": fmt_time(t.reveal_at), "final_ranking": t.final_ranking,
         "max_selected": t.max_selected, "post_challenge": t.post_challenge.to_string(), "freeze_hours": t.freeze_hours,
+        "significance_alpha": t.significance_alpha,
     });
     let acceptances: Vec<_> = crate::db::rules::of_track(&state.db, t.id)
         .await?

@@ -156,6 +156,10 @@ impl Cell {
 #[derive(Serialize)]
 struct TableRow {
     rank: usize,
+    /// The primary metric's rank bound (SPEC 3.9), where the track has them.
+    rank_ub: Option<usize>,
+    /// Not significantly apart from the row above on the primary metric.
+    tied_above: bool,
     ate_rank: usize,
     robustness_rank: usize,
     team: String,
@@ -243,6 +247,13 @@ fn table_rows(
             let star = if r.complete { "" } else { "*" };
             let row = TableRow {
                 rank: r.rank,
+                // The bound of the metric shown (R_r has none of its own: R_p's).
+                rank_ub: match metric {
+                    PrimaryMetric::Ate => r.ate_rank_ub,
+                    PrimaryMetric::RP | PrimaryMetric::RR => r.robustness_rank_ub,
+                },
+                // Ties are those of the table's own order (its primary metric's).
+                tied_above: r.tied_above && metric == track.primary_metric,
                 ate_rank: r.ate_rank,
                 robustness_rank: r.robustness_rank,
                 team: r.submission.team_name.clone(),

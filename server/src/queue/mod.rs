@@ -106,6 +106,12 @@ pub fn hook_from_env() -> Option<EvalHook> {
     }))
 }
 
+/// Longest long poll of a claim ([`Worker::claim_waiting`]).
+pub const MAX_CLAIM_WAIT: Duration = Duration::from_secs(25);
+/// How often a long poll looks for a job queued on another replica (this one's uploads wake
+/// it at once).
+const CLAIM_POLL: Duration = Duration::from_millis(400);
+
 /// An evaluator worker.
 #[derive(Clone)]
 pub struct Worker {
@@ -280,6 +286,31 @@ impl Worker {
             .await;
         self.state.metrics.claim(claim.is_some());
         Ok(claim)
+    }
+
+    /// Claims the next job like [`Worker::claim`], waiting up to `wait` (at most a third of
+    /// the lease and [`MAX_CLAIM_WAIT`]) for one when none is queued: a long poll, woken by an
+    /// upload on this process or finding a job queued on another replica every
+    /// [`CLAIM_POLL`], reading the queue cheaply and claiming only when one of this worker's
+    /// tracks waits.
+    ///
+    /// # Errors
+    /// Database errors.
+    pub async fn claim_waiting(&self, wait: Duration) -> Result<Option<Claim>, QueueError> {
+        let lease = Duration::from_millis(u64::try_from(self.lease_ms()).unwrap_or(0));
+        let deadline = tokio::time::Instant::now() + wait.min(MAX_CLAIM_WAIT).min(lease / 3);
+        let mut next = self.claim().await?;
+        while next.is_none() && tokio::time::Instant::now() < deadline {
+            tokio::select! {
+                () = self.state.jobs_ready.notified() => {}
+                () = tokio::time::sleep(CLAIM_POLL) => {}
+                () = tokio::time::sleep_until(deadline) => {}
+            }
+            if lifecycle::queued_exists(&self.state.db, &self.tracks).await? {
+                next = self.claim().await?;
+            }
+        }
+        Ok(next)
     }
 
     /// Extends the lease of `claim`; false when it is no longer the job's current claim.

@@ -240,7 +240,7 @@ impl RemoteWorker {
         cache_limit: u64,
     ) -> io::Result<Self> {
         let api = Api {
-            http: reqwest::Client::builder()
+            http: crate::outbound::client_builder()
                 .connect_timeout(Duration::from_secs(10))
                 .timeout(Duration::from_secs(600))
                 .build()

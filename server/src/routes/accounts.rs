@@ -140,7 +140,7 @@ pub async fn update_account(
 
 /// What an account deletion did.
 #[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct Deleted {
+pub struct AccountDeleted {
     /// The name the account's row keeps (`deleted-<id>`).
     pub username: String,
 }
@@ -151,9 +151,9 @@ pub async fn delete_account(
     who: CurrentUser,
     ClientAddr(client): ClientAddr,
     JsonBody(d): JsonBody<AccountDeletion>,
-) -> ApiResult<Json<Deleted>> {
+) -> ApiResult<Json<AccountDeleted>> {
     email::delete_account(&state, &who.user, d.password, &client).await?;
-    Ok(Json(Deleted {
+    Ok(Json(AccountDeleted {
         username: format!("deleted-{}", who.user.id),
     }))
 }

@@ -1,7 +1,7 @@
-//! `GET /metrics` and the route-level middleware that counts every request into
-//! [`crate::metrics::Metrics`].
+//! `GET /metrics` and the route-level middleware that names a request's matched route for
+//! the layer that counts every request into [`crate::metrics::Metrics`].
 
-use std::time::Instant;
+use std::sync::{Arc, OnceLock};
 
 use axum::extract::{MatchedPath, Request, State};
 use axum::middleware::Next;
@@ -9,25 +9,29 @@ use axum::response::{IntoResponse, Response};
 
 use crate::state::AppState;
 
-/// Route-level middleware: counts the request under its matched route and records the route
-/// on the request's span.
-pub async fn track(
-    State(state): State<AppState>,
-    path: MatchedPath,
-    req: Request,
-    next: Next,
-) -> Response {
-    let started = Instant::now();
-    let method = req.method().as_str().to_owned();
+/// The route a request matched, told by the route-level [`track`] to the outermost layer
+/// (`request_span` in the crate root), which logs and counts every request, also those no
+/// route took or that never reached theirs (a timeout, the client gone).
+#[derive(Debug, Clone, Default)]
+pub struct MatchedRoute(Arc<OnceLock<String>>);
+
+impl MatchedRoute {
+    /// The matched route, or [`crate::metrics::UNMATCHED`].
+    pub fn get(&self) -> &str {
+        self.0
+            .get()
+            .map_or(crate::metrics::UNMATCHED, String::as_str)
+    }
+}
+
+/// Route-level middleware: records the matched route on the request's span and for the
+/// counting layer.
+pub async fn track(path: MatchedPath, req: Request, next: Next) -> Response {
     tracing::Span::current().record("http.route", path.as_str());
-    let response = next.run(req).await;
-    state.metrics.request(
-        path.as_str(),
-        &method,
-        response.status().as_u16(),
-        started.elapsed().as_secs_f64(),
-    );
-    response
+    if let Some(slot) = req.extensions().get::<MatchedRoute>() {
+        let _ = slot.0.set(path.as_str().to_owned());
+    }
+    next.run(req).await
 }
 
 /// `GET /metrics`.

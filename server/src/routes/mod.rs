@@ -184,7 +184,7 @@ pub fn catalog() -> Vec<(RouteDoc, MethodRouter<AppState>)> {
         route!(POST "/api/v1/account/logout-everywhere" => accounts::log_out_everywhere, "accounts", User, N, 200 => named::<crate::auth::accounts::Ended>, "End every web session and revoke every API token of the caller, this one too"),
         route!(GET "/api/v1/account" => accounts::account, "accounts", User, N, 200 => named::<crate::auth::email::Account>, "The caller's account: address (verified or not), notification choices, team, whether mail is on"),
         route!(PATCH "/api/v1/account" => accounts::update_account, "accounts", User, J(named::<crate::auth::email::AccountPatch>), 200 => named::<crate::auth::email::Account>, "Change the address (a verification link is mailed to the new one; \"\" removes it) or the notification choices"),
-        route!(POST "/api/v1/account/delete" => accounts::delete_account, "accounts", User, J(named::<crate::auth::email::AccountDeletion>), 200 => named::<accounts::Deleted>, "Delete the caller's account (password asked): it leaves its team, its sessions and tokens end, its row is anonymised as deleted-<id>"),
+        route!(POST "/api/v1/account/delete" => accounts::delete_account, "accounts", User, J(named::<crate::auth::email::AccountDeletion>), 200 => named::<accounts::AccountDeleted>, "Delete the caller's account (password asked): it leaves its team, its sessions and tokens end, its row is anonymised as deleted-<id>"),
         route!(POST "/api/v1/account/verify" => accounts::verify, "accounts", Anyone, J(named::<accounts::VerifyRequest>), 200 => named::<accounts::Verified>, "Confirm an address with the secret of its link (valid 24 h, once)"),
         route!(POST "/api/v1/account/password-reset" => accounts::request_reset, "accounts", Anyone, J(named::<crate::auth::email::ResetRequest>), 202 => named::<accounts::ResetRequested>, "Mail a password-reset link (valid 1 h, once) to the verified address of the account with this username or address; the same answer for any login"),
         route!(POST "/api/v1/account/password-reset/confirm" => accounts::confirm_reset, "accounts", Anyone, J(named::<crate::auth::email::ResetConfirm>), 200 => named::<crate::auth::accounts::Ended>, "Set a new password with a reset link's secret; every session and token of the account ends"),
@@ -333,6 +333,31 @@ fn to_json(schema: &RefOr<Schema>) -> serde_json::Value {
 /// The OpenAPI 3.1 document of [`catalog`], with the request and response schemas derived
 /// from the handlers' own types.
 pub fn openapi() -> serde_json::Value {
+    document().0
+}
+
+/// The names that two different schemas were given (two types called `Deleted`, say): the
+/// document keeps one of them, so each name must belong to one type (a test checks).
+pub fn schema_name_clashes() -> Vec<String> {
+    let mut seen: std::collections::BTreeMap<String, serde_json::Value> =
+        std::collections::BTreeMap::new();
+    let mut clashes = Vec::new();
+    for (name, schema) in document().1 {
+        let schema = to_json(&schema);
+        match seen.get(&name) {
+            Some(other) if *other != schema => clashes.push(name),
+            Some(_) => {}
+            None => {
+                seen.insert(name, schema);
+            }
+        }
+    }
+    clashes.dedup();
+    clashes
+}
+
+/// The document and every named schema as it was met.
+fn document() -> (serde_json::Value, Components) {
     let mut components: Components = Vec::new();
     let error_ref = to_json(&named::<ErrorEnvelope>(&mut components));
     let error = serde_json::json!({"description": "error", "content": {"application/json": {"schema": error_ref}}});
@@ -398,7 +423,7 @@ pub fn openapi() -> serde_json::Value {
         .iter()
         .map(|(name, schema)| (name.clone(), to_json(schema)))
         .collect();
-    serde_json::json!({
+    let doc = serde_json::json!({
         "openapi": "3.1.0",
         "info": {"title": "slamboard API", "version": env!("CARGO_PKG_VERSION"), "description": "SLAM benchmark challenges: tracks, hidden ground truth, submissions, ranked leaderboards. Errors are {\"error\": {\"code\", \"message\"}}."},
         "paths": paths,
@@ -406,7 +431,8 @@ pub fn openapi() -> serde_json::Value {
             "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer", "description": "An API token from POST /api/v1/tokens"}},
             "schemas": schemas,
         },
-    })
+    });
+    (doc, components)
 }
 
 async fn openapi_json() -> Json<serde_json::Value> {

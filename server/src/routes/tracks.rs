@@ -81,6 +81,9 @@ pub struct TrackResponse {
     pub post_challenge: bool,
     /// The public table stops changing this many hours before the close.
     pub freeze_hours: f64,
+    /// SPEC 3.9: rank differences with a Wilcoxon p below this are significant (0: the
+    /// rank bounds are off).
+    pub significance_alpha: f64,
     pub visibility: Visibility,
     pub leaderboard_visibility: Visibility,
     pub diagnostics: Diagnostics,
@@ -135,6 +138,7 @@ impl TrackResponse {
             max_selected: t.max_selected,
             post_challenge: t.post_challenge,
             freeze_hours: t.freeze_hours,
+            significance_alpha: t.significance_alpha,
             visibility: t.visibility,
             leaderboard_visibility: t.leaderboard_visibility,
             diagnostics: t.diagnostics,

@@ -42,12 +42,6 @@ pub struct ClaimQuery {
     pub tracks: Option<String>,
 }
 
-/// Longest long poll of a claim.
-pub const MAX_CLAIM_WAIT: std::time::Duration = std::time::Duration::from_secs(25);
-/// How often a long poll looks for a job queued on another replica (this one's uploads wake
-/// it at once).
-const CLAIM_POLL: std::time::Duration = std::time::Duration::from_millis(400);
-
 /// The state of the job under the claim `r` if this token made that claim.
 async fn claim_state(
     state: &AppState,
@@ -83,48 +77,16 @@ async fn own_claim(state: &AppState, caller: &WorkerCaller, r: &LeaseRef) -> Api
 /// `POST /api/v1/worker/claim`: the next queued job, claimed for this worker.
 pub async fn claim(
     State(state): State<AppState>,
-    mut caller: WorkerCaller,
+    caller: WorkerCaller,
     axum::extract::Query(q): axum::extract::Query<ClaimQuery>,
 ) -> ApiResult<Json<ClaimResponse>> {
-    if let Some(asked) = q.tracks.as_deref() {
-        let asked = crate::auth::workers::tracks_of(asked);
-        if !asked.is_empty() {
-            let allowed: Vec<String> = if caller.tracks.is_empty() {
-                asked
-            } else {
-                asked
-                    .into_iter()
-                    .filter(|t| caller.tracks.contains(t))
-                    .collect()
-            };
-            if allowed.is_empty() {
-                return Err(ApiError::Forbidden(format!(
-                    "this worker token takes jobs of the tracks {} only",
-                    caller.tracks.join(", ")
-                )));
-            }
-            caller.tracks = allowed;
-        }
-    }
+    let caller = match q.tracks.as_deref() {
+        Some(asked) => caller.narrowed(asked)?,
+        None => caller,
+    };
     let w = worker(&state, &caller);
-    let lease = std::time::Duration::from_millis(u64::try_from(w.lease_ms()).unwrap_or(0));
-    let wait = std::time::Duration::from_secs(q.wait_s.unwrap_or(0))
-        .min(MAX_CLAIM_WAIT)
-        .min(lease / 3);
-    let deadline = tokio::time::Instant::now() + wait;
-    let mut next = w.claim().await?;
-    // A long poll: wait for a job (woken by an upload here, or finding one queued elsewhere),
-    // reading the queue cheaply and claiming only when one of this worker's tracks waits.
-    while next.is_none() && tokio::time::Instant::now() < deadline {
-        tokio::select! {
-            () = state.jobs_ready.notified() => {}
-            () = tokio::time::sleep(CLAIM_POLL) => {}
-            () = tokio::time::sleep_until(deadline) => {}
-        }
-        if crate::db::lifecycle::queued_exists(&state.db, &caller.tracks).await? {
-            next = w.claim().await?;
-        }
-    }
+    let wait = std::time::Duration::from_secs(q.wait_s.unwrap_or(0));
+    let next = w.claim_waiting(wait).await?;
     let Some(claim) = next else {
         return Ok(Json(ClaimResponse { job: None }));
     };

@@ -40,14 +40,6 @@ pub struct S3Options {
     pub timeout: Duration,
 }
 
-/// Makes rustls on ring the process's TLS provider (an S3 client needs one); a provider
-/// installed earlier is kept. rustls deprecates ring's provider for lacking post-quantum key
-/// exchange (aws-lc has it); ring is kept for its small build (aws-lc is a large C library).
-pub fn install_tls() {
-    #[allow(deprecated)]
-    let _ = rustls::crypto::ring::default_provider().install_default();
-}
-
 /// Files in an S3 bucket.
 #[derive(Debug)]
 pub struct S3Blobs {
@@ -61,7 +53,7 @@ impl S3Blobs {
     /// # Errors
     /// A message naming what is wrong with the options or the credentials.
     pub fn new(options: S3Options) -> Result<Self, String> {
-        install_tls();
+        crate::outbound::install_tls();
         let mut builder = AmazonS3Builder::from_env()
             .with_bucket_name(&options.bucket)
             .with_allow_http(options.allow_http)

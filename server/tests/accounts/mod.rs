@@ -680,15 +680,17 @@ async fn a_lost_confirmation_mail_is_sent_again_from_the_account_page_a_few_time
     let cookie = app.login_cookie("wren", "a-long-password").await;
     let page = app.get_with_cookie("/team", &cookie).await.text();
     assert!(page.contains("Send the confirmation mail again"), "{page}");
-    let again = app
-        .with_headers(
+    let headers = [("cookie", cookie.clone())];
+    let resend = || {
+        app.with_headers(
             "POST",
             "/account/confirmation",
-            &[("cookie", cookie.clone())],
+            &headers,
             Some("application/x-www-form-urlencoded"),
             Vec::new(),
         )
-        .await;
+    };
+    let again = resend().await;
     assert_eq!(again.status, StatusCode::SEE_OTHER, "{}", again.text());
     assert_eq!(app.send_mail().await, 1);
     let mails = smtp().mails_to("wren@example.org");
@@ -701,16 +703,6 @@ async fn a_lost_confirmation_mail_is_sent_again_from_the_account_page_a_few_time
     // The new link confirms; the first was replaced by it.
     assert_eq!(app.get(&first, None).await.status, StatusCode::GONE);
     // Three an hour: the fourth is refused on the page, and no mail goes.
-    let headers = [("cookie", cookie.clone())];
-    let resend = || {
-        app.with_headers(
-            "POST",
-            "/account/confirmation",
-            &headers,
-            Some("application/x-www-form-urlencoded"),
-            Vec::new(),
-        )
-    };
     assert_eq!(resend().await.status, StatusCode::SEE_OTHER);
     assert_eq!(resend().await.status, StatusCode::SEE_OTHER);
     let over = resend().await;
@@ -742,15 +734,7 @@ async fn a_lost_confirmation_mail_is_sent_again_from_the_account_page_a_few_time
     answers.sort_unstable();
     assert_eq!(answers, [200, 410]);
     // Confirmed: nothing to send again, and the page says why.
-    let done = app
-        .with_headers(
-            "POST",
-            "/account/confirmation",
-            &[("cookie", cookie.clone())],
-            Some("application/x-www-form-urlencoded"),
-            Vec::new(),
-        )
-        .await;
+    let done = resend().await;
     assert_eq!(done.status, StatusCode::CONFLICT);
     assert!(
         done.text().contains("your address is confirmed already"),

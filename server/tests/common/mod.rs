@@ -16,6 +16,8 @@ use slamboard_server::queue::Worker;
 use slamboard_server::state::AppState;
 use tower::ServiceExt;
 
+pub mod conformance;
+
 /// 2026-03-01T12:00:00Z.
 pub const T0: i64 = 1_772_366_400_000;
 
@@ -234,6 +236,7 @@ impl TestApp {
     }
 
     pub async fn send(&self, req: Request<Body>) -> Reply {
+        let (method, uri) = (req.method().clone(), req.uri().to_string());
         let resp = slamboard_server::router(self.state.clone())
             .oneshot(req)
             .await
@@ -247,6 +250,7 @@ impl TestApp {
             .expect("body")
             .to_bytes()
             .to_vec();
+        conformance::check(&method, &uri, status, &headers, &body);
         Reply {
             status,
             headers,
@@ -276,6 +280,17 @@ impl TestApp {
         self.get(&format!("/api/v1/submissions/{id}"), Some(token))
             .await
             .json()
+    }
+
+    /// A new worker token made by the organiser `org` (`body`: its name, tracks): the secret.
+    pub async fn worker_token(&self, org: &str, body: Value) -> String {
+        let r = self
+            .json("POST", "/api/v1/worker-tokens", Some(org), body)
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text());
+        let token = r.json()["token"].as_str().expect("token").to_owned();
+        assert!(token.starts_with("slbw_"), "{token}");
+        token
     }
 
     pub async fn json(&self, method: &str, path: &str, token: Option<&str>, body: Value) -> Reply {
