@@ -63,6 +63,46 @@ const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 /// rounded headline numbers do.
 pub const CURVE_DECIMALS: i32 = 2;
 
+/// The F1 curves (translation, rotation) of a submission on each of `seqs`, in their order,
+/// at full precision: `None` for a sequence without a scored report in `mode` (a stale
+/// scoring's curves are not this mode's).
+///
+/// # Errors
+/// Database errors.
+pub async fn sequence_curves(
+    state: &AppState,
+    submission_id: &str,
+    seqs: &[SequenceRow],
+    mode: slamboard_evaluator::RobustnessMode,
+) -> Result<Vec<Option<(Vec<f64>, Vec<f64>)>>, ApiError> {
+    let mut out = vec![None; seqs.len()];
+    for (slug, report) in results::reports_of(&state.db, submission_id).await? {
+        // Only the sequences the figure is of (a phase's, or those the reader may see).
+        let Some(at) = seqs.iter().position(|q| q.slug == slug) else {
+            continue;
+        };
+        out[at] = report
+            .as_deref()
+            .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
+            .and_then(|r| r.robustness)
+            .filter(|rb| rb.mode() == mode)
+            .map(|rb| {
+                let (v, w) = rb.curves();
+                (v.to_vec(), w.to_vec())
+            });
+    }
+    Ok(out)
+}
+
+/// A curve as a reader may see it: full precision when `full`, else at [`CURVE_DECIMALS`].
+pub fn curve_shown(curve: &[f64], full: bool) -> Vec<f64> {
+    let scale = 10f64.powi(CURVE_DECIMALS);
+    curve
+        .iter()
+        .map(|x| if full { *x } else { (x * scale).round() / scale })
+        .collect()
+}
+
 /// The mean F1 curves over `seqs` (missing ones count as 0; other sequences' reports are
 /// left out) of a submission, at full precision when `full`, else at [`CURVE_DECIMALS`].
 ///
@@ -75,43 +115,24 @@ pub async fn curves(
     full: bool,
     mode: slamboard_evaluator::RobustnessMode,
 ) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
-    let n_sequences = seqs.len();
     let points = mode
         .grid()
         .map_or(slamboard_evaluator::robustness::THRESHOLDS, |g| g.len());
     let mut v = vec![0.0; points];
     let mut w = vec![0.0; points];
-    for (slug, report) in results::reports_of(&state.db, submission_id).await? {
-        // Only the sequences the figure is of (a phase's, or those the reader may see).
-        if !seqs.iter().any(|q| q.slug == slug) {
-            continue;
-        }
-        // Curves of another mode (a stale scoring) are not added to this mode's.
-        let Some(rb) = report
-            .as_deref()
-            .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
-            .and_then(|r| r.robustness)
-            .filter(|rb| rb.mode() == mode)
-        else {
-            continue;
-        };
-        let (fv, fw) = rb.curves();
+    for (fv, fw) in sequence_curves(state, submission_id, seqs, mode)
+        .await?
+        .into_iter()
+        .flatten()
+    {
         for j in 0..points {
             v[j] += fv.get(j).copied().unwrap_or(0.0);
             w[j] += fw.get(j).copied().unwrap_or(0.0);
         }
     }
-    let n = n_sequences.max(1) as f64;
-    let scale = 10f64.powi(CURVE_DECIMALS);
-    let shown = |x: &f64| {
-        let mean = x / n;
-        if full {
-            mean
-        } else {
-            (mean * scale).round() / scale
-        }
-    };
-    Ok((v.iter().map(shown).collect(), w.iter().map(shown).collect()))
+    let n = seqs.len().max(1) as f64;
+    let mean = |c: Vec<f64>| curve_shown(&c.iter().map(|x| x / n).collect::<Vec<_>>(), full);
+    Ok((mean(v), mean(w)))
 }
 
 /// [`curves`] of submission `sub` with its figure label, `method (team)`.

@@ -171,10 +171,17 @@ async fn build(
     let (after, subs): (Vec<_>, Vec<_>) = subs.into_iter().partition(|s| s.post_challenge);
     // Ranking a large table is CPU work: off the async executor.
     let (t, columns) = (track.clone(), seqs.clone());
-    let (rows, post_challenge) = tokio::task::spawn_blocking(move || {
+    let (rows, post_challenge, mut progress) = tokio::task::spawn_blocking(move || {
+        // The leaders over time are drawn for the public phase only (the track page's figure).
+        let progress = if phase == Phase::Public {
+            ranking::leaders(&t, &seqs, &choose, &subs)
+        } else {
+            Vec::new()
+        };
         (
             ranking::leaderboard(&t, &seqs, &choose, subs),
             ranking::leaderboard(&t, &seqs, &choose, after),
+            progress,
         )
     })
     .await
@@ -185,6 +192,7 @@ async fn build(
         .chain(&post_challenge)
         .map(|r| r.submission.id.as_str())
         .chain(stale.iter().map(|s| s.id.as_str()))
+        .chain(progress.iter().map(|l| l.submission_id.as_str()))
         .collect();
     let mut full: std::collections::HashMap<String, crate::db::submissions::SubmissionRow> =
         submissions::by_ids(&state.db, &ids)
@@ -200,6 +208,12 @@ async fn build(
             })
             .collect()
     };
+    for lead in &mut progress {
+        if let Some(s) = full.get(&lead.submission_id) {
+            lead.team.clone_from(&s.team_name);
+            lead.method.clone_from(&s.metadata.method);
+        }
+    }
     let (rows, post_challenge) = (with_text(rows), with_text(post_challenge));
     let stale = stale
         .iter()
@@ -224,6 +238,7 @@ async fn build(
         stale,
         frozen: !organiser && track.frozen(now),
         private,
+        progress,
     })
 }
 
@@ -496,8 +511,11 @@ fn latex_escape(s: &str) -> String {
 
 /// The LaTeX form: a tabular like the paper's tables: a header row of categories over the
 /// sequence columns (ATE per sequence in metres), the average, R_p / R_r and both ranks; the
-/// best value of each number column in bold; `*` marks incomplete entries.
-pub fn to_latex(lb: &LeaderboardJson) -> String {
+/// best value of each number column in bold; `*` marks incomplete entries. With `rank_ub`
+/// (and rank bounds on the track) two more columns give both ranks' bounds (SPEC 3.9).
+pub fn to_latex(lb: &LeaderboardJson, rank_ub: bool) -> String {
+    let rank_ub = rank_ub && lb.rows.iter().any(|r| r.ate_rank_ub.is_some());
+    let extra = if rank_ub { 7 } else { 5 };
     let columns: Vec<&String> = lb.categories.iter().flat_map(|c| &c.sequences).collect();
     let mut out = String::new();
     let groups: Vec<String> = lb
@@ -505,7 +523,12 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
         .iter()
         .map(|c| "r".repeat(c.sequences.len()))
         .collect();
-    let _ = writeln!(out, "\\begin{{tabular}}{{l|{}|rrrrr}}", groups.join("|"));
+    let _ = writeln!(
+        out,
+        "\\begin{{tabular}}{{l|{}|{}}}",
+        groups.join("|"),
+        "r".repeat(extra)
+    );
     out.push_str("\\hline\n");
     let mut head = vec![String::new()];
     head.extend(lb.categories.iter().map(|c| {
@@ -515,11 +538,14 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
             latex_escape(&c.category)
         )
     }));
-    head.extend(std::iter::repeat_n(String::new(), 5));
+    head.extend(std::iter::repeat_n(String::new(), extra));
     let _ = writeln!(out, "{} \\\\", head.join(" & "));
     let mut head = vec!["Method".to_owned()];
     head.extend(columns.iter().map(|s| latex_escape(s)));
     head.extend(["Avg ATE (m)", "$R_p$", "$R_r$", "ATE rank", "Rob. rank"].map(str::to_owned));
+    if rank_ub {
+        head.extend(["ATE rank (UB)", "Rob. rank (UB)"].map(str::to_owned));
+    }
     let _ = writeln!(out, "{} \\\\", head.join(" & "));
     out.push_str("\\hline\n");
     // Best values as written (3 decimals): the lowest ATE, the highest R_p / R_r.
@@ -575,6 +601,11 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
         cells.push(bold(format!("{:.3}", row.r_r), &best_rr, ""));
         cells.push(row.ate_rank.to_string());
         cells.push(row.robustness_rank.to_string());
+        if rank_ub {
+            let ub = |u: Option<usize>| u.map_or_else(|| "--".to_owned(), |u| u.to_string());
+            cells.push(ub(row.ate_rank_ub));
+            cells.push(ub(row.robustness_rank_ub));
+        }
         let _ = writeln!(out, "{} \\\\", cells.join(" & "));
     }
     out.push_str("\\hline\n\\end{tabular}\n");
@@ -598,6 +629,9 @@ pub fn to_latex(lb: &LeaderboardJson) -> String {
         },
         max_shown(lb.robustness_max)
     );
+    if rank_ub {
+        out.push_str("% rank (UB): 1 + the entries significantly better (Wilcoxon signed-rank test over the sequences, SPEC 3.9)\n");
+    }
     out
 }
 
@@ -641,15 +675,15 @@ impl Export {
         }
     }
 
-    /// The leaderboard in this format.
+    /// The leaderboard in this format (`rank_ub`: LaTeX's optional rank-bound columns).
     ///
     /// # Errors
     /// Internal errors only (JSON serialisation).
-    pub fn render(self, lb: &LeaderboardJson) -> ApiResult<String> {
+    pub fn render(self, lb: &LeaderboardJson, rank_ub: bool) -> ApiResult<String> {
         Ok(match self {
             Self::Json => serde_json::to_string(lb).map_err(ApiError::internal)?,
             Self::Csv => to_csv(lb),
-            Self::Latex => to_latex(lb),
+            Self::Latex => to_latex(lb, rank_ub),
         })
     }
 }

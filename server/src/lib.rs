@@ -12,6 +12,7 @@ pub mod candidates;
 pub mod challenge;
 pub mod cli;
 pub mod clock;
+pub mod compare;
 pub mod config;
 pub mod db;
 pub mod demo;

@@ -343,6 +343,114 @@ fn ranks(entries: &[Entry], cmp: fn(&Entry, &Entry) -> Ordering) -> Vec<usize> {
     out
 }
 
+/// The order of a table's rows: the primary metric, then the earlier submission, then the id.
+fn table_order(cmp: fn(&Entry, &Entry) -> Ordering, a: &Entry, b: &Entry) -> Ordering {
+    cmp(a, b)
+        .then_with(|| earlier(a, b))
+        .then_with(|| a.submission.id.cmp(&b.submission.id))
+}
+
+/// True when `e` is its team's counted entry instead of `cur` (the track's `counted_entry`:
+/// the latest, the best, or the best selected one, else the best on `choose`).
+fn counts_instead(track: &TrackRow, choose: &[SequenceRow], e: &Entry, cur: &Entry) -> bool {
+    let cmp = primary(track);
+    let better = |a: &Entry, b: &Entry| cmp(a, b).then_with(|| earlier(a, b)) == Ordering::Less;
+    match track.counted_entry {
+        CountedEntry::Latest => {
+            (e.submission.created_at, &e.submission.id)
+                > (cur.submission.created_at, &cur.submission.id)
+        }
+        CountedEntry::Best => better(e, cur),
+        CountedEntry::Selected => match (e.submission.selected, cur.submission.selected) {
+            (true, false) => true,
+            (false, true) => false,
+            (true, true) => better(e, cur),
+            (false, false) => better(
+                &entry(track, choose, e.submission.clone()),
+                &entry(track, choose, cur.submission.clone()),
+            ),
+        },
+    }
+}
+
+/// One change of a table's leader (its first row), for the progress figure of a track page.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Lead {
+    /// When this entry took the lead: the submission time of the candidate whose arrival
+    /// changed the first row (milliseconds).
+    pub at: i64,
+    pub submission_id: String,
+    /// The leader's value of the track's primary metric (mean ATE, R_p or R_r), full precision.
+    pub value: Option<f64>,
+    pub complete: bool,
+    /// Its team and method (filled in with the table's texts).
+    pub team: String,
+    pub method: String,
+}
+
+/// The leaders of a table over time: `candidates` replayed in submission order, each team's
+/// counted entry chosen as [`leaderboard`] chooses it, and a [`Lead`] each time another
+/// submission heads the table. Linear in the candidates, except when the leading team's own
+/// entry changes (the table is searched again then).
+pub fn leaders(
+    track: &TrackRow,
+    seqs: &[SequenceRow],
+    choose: &[SequenceRow],
+    candidates: &[Candidate],
+) -> Vec<Lead> {
+    let cmp = primary(track);
+    let mut order: Vec<&Candidate> = candidates.iter().collect();
+    order.sort_by(|a, b| (a.created_at, &a.id).cmp(&(b.created_at, &b.id)));
+    let mut counted: HashMap<i64, Entry> = HashMap::new();
+    let mut leader: Option<i64> = None;
+    let mut out: Vec<Lead> = Vec::new();
+    for c in order {
+        let e = entry(track, seqs, c.clone());
+        let team = c.team_id;
+        if counted
+            .get(&team)
+            .is_some_and(|cur| !counts_instead(track, choose, &e, cur))
+        {
+            continue;
+        }
+        counted.insert(team, e);
+        let next = match leader {
+            Some(l) if l != team => {
+                if table_order(cmp, &counted[&team], &counted[&l]) == Ordering::Less {
+                    team
+                } else {
+                    l
+                }
+            }
+            // The leading team's entry changed (or the first arrived): search the table.
+            _ => counted
+                .iter()
+                .min_by(|a, b| table_order(cmp, a.1, b.1))
+                .map_or(team, |(t, _)| *t),
+        };
+        leader = Some(next);
+        let head = &counted[&next];
+        if out
+            .last()
+            .is_none_or(|l| l.submission_id != head.submission.id)
+        {
+            out.push(Lead {
+                at: c.created_at,
+                submission_id: head.submission.id.clone(),
+                value: match track.primary_metric {
+                    PrimaryMetric::Ate => head.ate,
+                    PrimaryMetric::RP => Some(head.r_p),
+                    PrimaryMetric::RR => Some(head.r_r),
+                },
+                complete: head.complete,
+                team: String::new(),
+                method: String::new(),
+            });
+        }
+    }
+    out
+}
+
 /// The ranked table of a track from its candidates (`done`, not hidden submissions, any
 /// order), on `seqs`. `choose` are the sequences that pick the entry of a team that
 /// selected none where `counted_entry` is `selected` (the public ones). One pass over the
@@ -362,40 +470,15 @@ pub fn leaderboard(
         let e = entry(track, seqs, sub);
         let team = e.submission.team_id;
         *counts.entry(team).or_default() += 1;
-        let replace = match (best.get(&team), track.counted_entry) {
-            (None, _) => true,
-            (Some(cur), CountedEntry::Latest) => {
-                (e.submission.created_at, &e.submission.id)
-                    > (cur.submission.created_at, &cur.submission.id)
-            }
-            (Some(cur), CountedEntry::Best) => {
-                cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less
-            }
-            (Some(cur), CountedEntry::Selected) => {
-                match (e.submission.selected, cur.submission.selected) {
-                    (true, false) => true,
-                    (false, true) => false,
-                    (true, true) => cmp(&e, cur).then_with(|| earlier(&e, cur)) == Ordering::Less,
-                    (false, false) => {
-                        let (a, b) = (
-                            entry(track, choose, e.submission.clone()),
-                            entry(track, choose, cur.submission.clone()),
-                        );
-                        cmp(&a, &b).then_with(|| earlier(&a, &b)) == Ordering::Less
-                    }
-                }
-            }
-        };
-        if replace {
+        if best
+            .get(&team)
+            .is_none_or(|cur| counts_instead(track, choose, &e, cur))
+        {
             best.insert(team, e);
         }
     }
     let mut entries: Vec<Entry> = best.into_values().collect();
-    entries.sort_by(|a, b| {
-        cmp(a, b)
-            .then_with(|| earlier(a, b))
-            .then_with(|| a.submission.id.cmp(&b.submission.id))
-    });
+    entries.sort_by(|a, b| table_order(cmp, a, b));
     let (rank, ate_rank, rob_rank) = (
         ranks(&entries, cmp),
         ranks(&entries, by_ate),
@@ -470,6 +553,8 @@ pub struct Board {
     /// Candidates scored under another robustness mode than the track's (COMPAT.md): never
     /// ranked with the others; they are queued again and return once rescored.
     pub stale: Vec<StaleJson>,
+    /// The table's leaders over time ([`leaders`]); empty but for the public phase.
+    pub progress: Vec<Lead>,
 }
 
 /// A submission left out of the table because its numbers come from another robustness mode.
@@ -587,6 +672,70 @@ mod tests {
             (2, 2, 2)
         );
         assert_eq!(rows[1].sequences[1], None);
+    }
+
+    /// Candidates of `(id, team, time, ate)` on both sequences.
+    fn candidates(list: &[(&str, i64, i64, f64)]) -> Vec<Candidate> {
+        list.iter()
+            .map(|&(id, team, at, ate)| {
+                let results = [res(id, 1, ate, 0.5), res(id, 2, ate, 0.5)];
+                Candidate::of(
+                    &sub(id, team, at),
+                    Arc::new(Scores::of_results(results.iter())),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_leaders_over_time_follow_the_table_s_first_row_as_submissions_arrive() {
+        let list = [
+            ("a1", 1, 10, 0.5),
+            ("b1", 2, 20, 0.4), // b leads
+            ("a2", 1, 30, 0.45), // a improves, still behind b
+            ("a3", 1, 40, 0.3), // a leads again
+            ("b2", 2, 50, 0.35),
+        ];
+        let leads = |counted: &str| -> Vec<(i64, String, Option<f64>)> {
+            leaders(&track("ate", counted, "mean"), &seqs(), &seqs(), &candidates(&list))
+                .into_iter()
+                .map(|l| (l.at, l.submission_id, l.value))
+                .collect()
+        };
+        let expect = |v: &[(i64, &str, f64)]| -> Vec<(i64, String, Option<f64>)> {
+            v.iter().map(|&(t, id, x)| (t, id.to_owned(), Some(x))).collect()
+        };
+        assert_eq!(
+            leads("best"),
+            expect(&[(10, "a1", 0.5), (20, "b1", 0.4), (40, "a3", 0.3)])
+        );
+        // Counting each team's latest: a's worse a2 replaces a1 (b1 still leads); b's
+        // latest b2 is behind a3.
+        assert_eq!(
+            leads("latest"),
+            expect(&[(10, "a1", 0.5), (20, "b1", 0.4), (40, "a3", 0.3)])
+        );
+        // The leader's own worse submission hands the lead on where the latest counts.
+        let list = [("a1", 1, 10, 0.2), ("b1", 2, 20, 0.4), ("a2", 1, 30, 0.9)];
+        let got: Vec<_> = leaders(
+            &track("ate", "latest", "mean"),
+            &seqs(),
+            &seqs(),
+            &candidates(&list),
+        )
+        .into_iter()
+        .map(|l| (l.at, l.submission_id))
+        .collect();
+        assert_eq!(got, [(10, "a1".to_owned()), (30, "b1".to_owned())]);
+        // The final leader is the table's first row.
+        let table = leaderboard(
+            &track("ate", "latest", "mean"),
+            &seqs(),
+            &seqs(),
+            candidates(&list),
+        );
+        assert_eq!(table[0].submission.id, "b1");
+        assert!(leaders(&track("ate", "best", "mean"), &seqs(), &seqs(), &[]).is_empty());
     }
 
     #[test]

@@ -51,59 +51,116 @@ fn cumulative() -> &'static [Vec<f64>] {
 /// The two-sided Wilcoxon signed-rank p-value of the paired differences `d` (SPEC 3.9): 1
 /// when no difference is non-zero.
 pub fn wilcoxon_p(d: &[f64]) -> f64 {
-    let mut scratch: Vec<u64> = d.iter().filter_map(|x| key(*x)).collect();
-    p_of(&mut scratch)
+    let mut diffs = Differences::default();
+    d.iter().for_each(|x| diffs.push(*x));
+    diffs.p()
 }
 
-/// A non-zero difference as one sortable number: the bits of |d| (a positive finite float
-/// orders as its bits do) shifted left, its sign in the lowest bit. `None` for 0.
-fn key(d: f64) -> Option<u64> {
-    (d != 0.0).then(|| (d.abs().to_bits() << 1) | u64::from(d > 0.0))
+/// Most differences counted without a sort (the rank of each |d| by comparing it with every
+/// other: n^2 comparisons that the compiler turns into vector instructions, several times
+/// faster than a sort of 20 numbers); longer lists are sorted.
+const COUNTED_MAX: usize = 64;
+
+/// The non-zero differences of one pair, as |d| and whether d > 0, in a buffer reused from
+/// pair to pair (no allocation in the tables' inner loop).
+#[derive(Default)]
+struct Differences {
+    magnitude: Vec<f64>,
+    positive: Vec<bool>,
 }
 
-/// [`wilcoxon_p`] of the non-zero differences given as [`key`]s, in any order (sorted here,
-/// in place): the tables' inner loop, without an allocation per pair.
-fn p_of(a: &mut [u64]) -> f64 {
-    let n = a.len();
-    if n == 0 {
-        return 1.0;
+impl Differences {
+    fn clear(&mut self) {
+        self.magnitude.clear();
+        self.positive.clear();
     }
-    a.sort_unstable();
-    // Average ranks over groups of equal |d|; T = the sum of the positive ones' ranks.
-    let (mut t, mut tie_term, mut tied) = (0.0_f64, 0.0_f64, false);
-    let mut i = 0;
-    while i < n {
-        let mut j = i + 1;
-        while j < n && a[j] >> 1 == a[i] >> 1 {
-            j += 1;
+
+    /// Adds one difference; zeros are dropped (SPEC 3.9).
+    fn push(&mut self, d: f64) {
+        if d != 0.0 {
+            self.magnitude.push(d.abs());
+            self.positive.push(d > 0.0);
         }
-        let len = (j - i) as f64;
-        let rank = (i + j + 1) as f64 / 2.0; // (i+1 + j) / 2
-        if j - i > 1 {
-            tied = true;
+    }
+
+    /// T (twice it, an integer), whether any |d| are tied, and the tie term
+    /// sum over groups (t^3 - t) = sum over differences (t_i^2 - 1), t_i the size of the group
+    /// of difference i: by counting for each difference the smaller and the equal ones.
+    fn counted(&self) -> (u64, bool, u64) {
+        let m = &self.magnitude;
+        let (mut t2, mut tied, mut tie_term) = (0u64, false, 0u64);
+        for (i, &mi) in m.iter().enumerate() {
+            let (mut less, mut equal) = (0u64, 0u64);
+            for &mj in m {
+                less += u64::from(mj < mi);
+                equal += u64::from(mj == mi);
+            }
+            // Average rank of the group: less + (equal + 1) / 2.
+            if self.positive[i] {
+                t2 += 2 * less + equal + 1;
+            }
+            tied |= equal > 1;
+            tie_term += equal * equal - 1;
+        }
+        (t2, tied, tie_term)
+    }
+
+    /// The same three by sorting, for long lists.
+    fn sorted(&self) -> (u64, bool, u64) {
+        let mut order: Vec<(f64, bool)> = self
+            .magnitude
+            .iter()
+            .copied()
+            .zip(self.positive.iter().copied())
+            .collect();
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let (mut t2, mut tied, mut tie_term) = (0u64, false, 0u64);
+        let mut i = 0;
+        while i < order.len() {
+            let mut j = i + 1;
+            while j < order.len() && order[j].0 == order[i].0 {
+                j += 1;
+            }
+            let len = (j - i) as u64;
+            tied |= len > 1;
             tie_term += len * len * len - len;
+            // Twice the average rank (i+1 + j) / 2.
+            let positives = order[i..j].iter().filter(|x| x.1).count() as u64;
+            t2 += positives * (i + 1 + j) as u64;
+            i = j;
         }
-        t += a[i..j].iter().filter(|x| *x & 1 == 1).count() as f64 * rank;
-        i = j;
+        (t2, tied, tie_term)
     }
-    let nf = n as f64;
-    if n <= EXACT_MAX && !tied {
-        let table = &cumulative()[n];
-        let total = table[table.len() - 1];
-        // T is an integer here; P(S <= T) and P(S >= T) = 1 - P(S <= T - 1).
-        let t = t as usize;
-        let below = table[t] / total;
-        let above = 1.0 - if t == 0 { 0.0 } else { table[t - 1] / total };
-        return (2.0 * below.min(above)).min(1.0);
+
+    fn p(&self) -> f64 {
+        let n = self.magnitude.len();
+        if n == 0 {
+            return 1.0;
+        }
+        let (t2, tied, tie_term) = if n <= COUNTED_MAX {
+            self.counted()
+        } else {
+            self.sorted()
+        };
+        if n <= EXACT_MAX && !tied {
+            let table = &cumulative()[n];
+            let total = table[table.len() - 1];
+            // T is an integer here; P(S <= T) and P(S >= T) = 1 - P(S <= T - 1).
+            let t = (t2 / 2) as usize;
+            let below = table[t] / total;
+            let above = 1.0 - if t == 0 { 0.0 } else { table[t - 1] / total };
+            return (2.0 * below.min(above)).min(1.0);
+        }
+        let nf = n as f64;
+        let mean = nf * (nf + 1.0) / 4.0;
+        let var = nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0 - tie_term as f64 / 48.0;
+        if var <= 0.0 {
+            return 1.0;
+        }
+        let z = (t2 as f64 / 2.0 - mean) / var.sqrt();
+        // 2 (1 - Phi(|z|)) = erfc(|z| / sqrt 2), without the cancellation of 1 - Phi.
+        libm::erfc(z.abs() / std::f64::consts::SQRT_2).min(1.0)
     }
-    let mean = nf * (nf + 1.0) / 4.0;
-    let var = nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0 - tie_term / 48.0;
-    if var <= 0.0 {
-        return 1.0;
-    }
-    let z = (t - mean) / var.sqrt();
-    // 2 (1 - Phi(|z|)) = erfc(|z| / sqrt 2), without the cancellation of 1 - Phi.
-    libm::erfc(z.abs() / std::f64::consts::SQRT_2).min(1.0)
 }
 
 /// The p-value of two entries' values over the sequences where both have one (1 for none).
@@ -125,37 +182,69 @@ pub enum Better {
     Higher,
 }
 
+/// What the test says of one pair of entries on one metric.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// The two-sided p-value over the paired sequences (1 for none).
+    pub p: f64,
+    /// How many sequences were paired (both entries have a value).
+    pub paired: usize,
+    /// Whether the first entry's mean of the paired values is the better one: `None` when the
+    /// means are equal or nothing is paired.
+    pub first_better: Option<bool>,
+}
+
+impl Outcome {
+    /// The better entry is significantly so at level `alpha` (0: never).
+    pub fn significant(&self, alpha: f64) -> bool {
+        self.first_better.is_some() && self.p < alpha
+    }
+}
+
+/// [`Outcome`] of `a` against `b` (values per sequence, `None` where an entry has none), in
+/// the buffer `d`.
+fn outcome(a: &[Option<f64>], b: &[Option<f64>], better: Better, d: &mut Differences) -> Outcome {
+    d.clear();
+    let (mut sum_a, mut sum_b, mut paired) = (0.0, 0.0, 0usize);
+    for (x, y) in a.iter().zip(b) {
+        if let (Some(x), Some(y)) = (x, y) {
+            d.push(x - y);
+            sum_a += x;
+            sum_b += y;
+            paired += 1;
+        }
+    }
+    // Equal counts: comparing sums is comparing means.
+    let first_better = (paired > 0 && sum_a != sum_b).then_some(match better {
+        Better::Lower => sum_a < sum_b,
+        Better::Higher => sum_a > sum_b,
+    });
+    Outcome {
+        p: d.p(),
+        paired,
+        first_better,
+    }
+}
+
+/// [`Outcome`] of entry `a` against entry `b` on one metric.
+pub fn pair(a: &[Option<f64>], b: &[Option<f64>], better: Better) -> Outcome {
+    outcome(a, b, better, &mut Differences::default())
+}
+
 /// The rank bound of each entry on one metric: 1 + the number of entries significantly
 /// better (p < `alpha` and a better mean over the paired values). `values[e][i]` is entry e's
 /// value on sequence i, `None` where it has none: a pair is compared over the sequences where
 /// both have a value (for R_p the caller gives 0 for a missing or failed sequence, SPEC 3.7).
 pub fn rank_bounds(values: &[Vec<Option<f64>>], better: Better, alpha: f64) -> Vec<usize> {
     let mut ub = vec![1; values.len()];
-    let mut d: Vec<u64> = Vec::new();
+    let mut d = Differences::default();
     for a in 0..values.len() {
         for b in a + 1..values.len() {
-            d.clear();
-            let (mut sum_a, mut sum_b, mut pairs) = (0.0, 0.0, 0usize);
-            for (x, y) in values[a].iter().zip(&values[b]) {
-                if let (Some(x), Some(y)) = (x, y) {
-                    d.extend(key(x - y));
-                    sum_a += x;
-                    sum_b += y;
-                    pairs += 1;
-                }
-            }
-            // Equal counts: comparing sums is comparing means.
-            let a_better = match better {
-                Better::Lower => sum_a < sum_b,
-                Better::Higher => sum_a > sum_b,
-            };
-            if pairs == 0 || sum_a == sum_b || p_of(&mut d) >= alpha {
-                continue;
-            }
-            if a_better {
-                ub[b] += 1;
-            } else {
-                ub[a] += 1;
+            let o = outcome(&values[a], &values[b], better, &mut d);
+            match o.first_better {
+                Some(true) if o.p < alpha => ub[b] += 1,
+                Some(false) if o.p < alpha => ub[a] += 1,
+                _ => {}
             }
         }
     }
@@ -244,6 +333,26 @@ mod tests {
     const SCIPY_TIES_8: f64 = 0.04181054297657881;
     const SCIPY_ASYMPTOTIC_60: f64 = 0.03590012321587811;
     const SCIPY_ZERO_DROPPED: f64 = 0.046875;
+
+    /// The counted ranks (short lists) and the sorted ones (long lists) agree, ties included.
+    #[test]
+    fn counting_and_sorting_give_the_same_statistic() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        for round in 0..200 {
+            let n = 1 + round % 90;
+            let mut d = Differences::default();
+            for _ in 0..n {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                // Few distinct magnitudes every other round, so that ties are common.
+                let levels = if round % 2 == 0 { 7 } else { 1 << 20 };
+                let magnitude = (state % levels) as f64 * 0.125;
+                d.push(if state >> 40 & 1 == 1 { magnitude } else { -magnitude });
+            }
+            assert_eq!(d.counted(), d.sorted(), "{:?}", d.magnitude);
+        }
+    }
 
     #[test]
     fn no_difference_or_too_few_is_never_significant() {

@@ -5627,3 +5627,254 @@ async fn a_waiting_http_claim_gets_a_job_within_a_second_of_its_upload() {
         "the job started {delay:?} after its upload"
     );
 }
+
+/// Rounds as the tables do on `aggregate` tracks.
+fn round3(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+#[tokio::test]
+async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_tests_and_curves()
+{
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    let sa = app
+        .submit(&a, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "Alpha-SLAM")
+        .await
+        .id();
+    let sb = app
+        .submit(
+            &b,
+            &track,
+            &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")],
+            "Beta-odometry",
+        )
+        .await
+        .id();
+    let hidden = app.submit(&b, &track, &[("fr2", FR2_EST)], "hidden").await.id();
+    app.drain().await;
+    app.json(
+        "PATCH",
+        &format!("/api/v1/submissions/{hidden}"),
+        Some(&org),
+        json!({"hidden": true}),
+    )
+    .await;
+    let board = app.get("/api/v1/tracks/t/leaderboard", None).await.json();
+    let row = |id: &str| {
+        board["rows"]
+            .as_array()
+            .and_then(|rows| rows.iter().find(|r| r["submission_id"] == id))
+            .cloned()
+            .expect("a row")
+    };
+    let (ra, rb) = (row(&sa), row(&sb));
+    let ate = |r: &Value, s: &str| r["sequences"][s]["ate"].as_f64().expect("an ATE");
+    // Beta first: it is the reference the other is compared with.
+    let url = format!("/api/v1/tracks/t/compare?entries={sb},{sa}");
+    let r = app.get(&url, None).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text());
+    let c = r.json();
+    let ids: Vec<&str> = c["entries"]
+        .as_array()
+        .expect("entries")
+        .iter()
+        .filter_map(|e| e["submission_id"].as_str())
+        .collect();
+    assert_eq!(ids, [sb.as_str(), sa.as_str()]);
+    assert_eq!(c["entries"][1]["method"], "Alpha-SLAM");
+    assert_eq!(c["entries"][1]["rank"], ra["rank"]);
+    let slugs: Vec<&str> = c["sequences"]
+        .as_array()
+        .expect("sequences")
+        .iter()
+        .filter_map(|s| s["sequence"].as_str())
+        .collect();
+    assert_eq!(slugs, ["fr1", "fr2"], "the table's column order");
+    let fr1 = &c["sequences"][0];
+    assert_eq!(fr1["cells"][0]["ate"].as_f64(), Some(ate(&rb, "fr1")));
+    assert_eq!(fr1["cells"][1]["ate"].as_f64(), Some(ate(&ra, "fr1")));
+    let difference = round3(ate(&ra, "fr1") - ate(&rb, "fr1"));
+    assert_eq!(fr1["differences"][1]["ate"].as_f64(), Some(difference));
+    assert!(fr1["differences"][0].is_null(), "the reference has none");
+    let lower = usize::from(ate(&ra, "fr1") < ate(&rb, "fr1"));
+    assert_eq!(fr1["best"]["ate"], json!([lower]));
+    // Beta has no fr2: no cell, no difference, and Alpha is the best there.
+    let fr2 = &c["sequences"][1];
+    assert!(fr2["cells"][0].is_null() && fr2["differences"][1].is_null(), "{fr2}");
+    assert_eq!(fr2["best"]["ate"], json!([1]));
+    // RPE is no headline number on an aggregate track.
+    assert_eq!(c["rpe_shown"], false);
+    assert!(fr1["cells"][1]["rpe"].is_null());
+    // One pair: one shared ATE sequence (never significant), R_p over both sequences.
+    let pair = &c["pairs"][0];
+    assert_eq!(c["pairs"].as_array().map(Vec::len), Some(1));
+    assert_eq!((pair["a"].as_u64(), pair["b"].as_u64()), (Some(0), Some(1)));
+    assert_eq!(pair["ate"]["sequences"], 1);
+    assert_eq!(pair["ate"]["p"].as_f64(), Some(1.0));
+    assert_eq!(pair["ate"]["significant"], false);
+    assert_eq!(pair["robustness"]["sequences"], 2);
+    let better_rp = if ra["r_p"].as_f64() > rb["r_p"].as_f64() { 1 } else { 0 };
+    assert_eq!(pair["robustness"]["better"], better_rp);
+    // Organisers see the RPE, as the report has it (rounded as the track's numbers are).
+    let co = app.get(&url, Some(&org)).await.json();
+    let report = &app.submission(&sa, &org).await["sequences"]["fr1"]["report"];
+    let rpe = report["rpe_trans"]["rmse"].as_f64().expect("rpe");
+    assert_eq!(co["rpe_shown"], true);
+    assert_eq!(co["sequences"][0]["cells"][1]["rpe"].as_f64(), Some(round3(rpe)));
+    // The CSV: one line per sequence and entry.
+    let csv = app.get(&format!("{url}&format=csv"), None).await;
+    assert_eq!(csv.status, StatusCode::OK);
+    let text = csv.text();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 5, "{text}");
+    assert!(lines[0].starts_with("sequence,category,submission_id,team,method,ate,rpe,r_p,r_r,ate_difference"));
+    let alpha_fr1 = lines[2];
+    assert!(
+        alpha_fr1.starts_with(&format!("fr1,geometric,{sa},Alpha,Alpha-SLAM,{},,", ate(&ra, "fr1"))),
+        "{alpha_fr1}"
+    );
+    assert!(alpha_fr1.contains(&format!(",{difference},")), "{alpha_fr1}");
+    assert!(lines[3].starts_with(&format!("fr2,visual,{sb},Beta,Beta-odometry,,,,,")), "{}", lines[3]);
+    // Bad requests say what is wrong; entries the reader may not see are a 404.
+    for (path, status) in [
+        (format!("/api/v1/tracks/t/compare?entries={sa}"), StatusCode::BAD_REQUEST),
+        (
+            format!("/api/v1/tracks/t/compare?entries={sa},{sb},a,b,c,d"),
+            StatusCode::BAD_REQUEST,
+        ),
+        (format!("{url}&format=xml"), StatusCode::BAD_REQUEST),
+        (format!("/api/v1/tracks/t/compare?entries={sa},{hidden}"), StatusCode::NOT_FOUND),
+        (
+            format!("/api/v1/tracks/t/compare?entries={sa},{}", "0".repeat(24)),
+            StatusCode::NOT_FOUND,
+        ),
+        (format!("/api/v1/tracks/nope/compare?entries={sa},{sb}"), StatusCode::NOT_FOUND),
+        (format!("/tracks/t/compare?entries={sa},{hidden}"), StatusCode::NOT_FOUND),
+        (format!("/tracks/t/compare?entries={sa}"), StatusCode::BAD_REQUEST),
+    ] {
+        let r = app.get(&path, None).await;
+        assert_eq!(r.status, status, "{path}: {}", r.text());
+    }
+    let r = app.get(&format!("/api/v1/tracks/t/compare?entries={sa}"), None).await;
+    assert!(r.text().contains("2 to 5 different entries"), "{}", r.text());
+    // The page, from the leaderboard's check boxes (repeated `entries`).
+    let page = app
+        .get(&format!("/tracks/t/compare?entries={sb}&entries={sa}"), None)
+        .await;
+    assert_eq!(page.status, StatusCode::OK, "{}", page.text());
+    let html = page.text();
+    let text = visible(&html);
+    assert!(text.contains("Compare 2 entries on Test track"), "{text}");
+    assert!(text.contains(&format!("({difference:+.3})")), "{text}");
+    assert!(html.contains(r#"id="compare-ate""#) && html.contains(r#"id="compare-pairs""#));
+    assert!(!html.contains(r#"id="compare-rpe""#), "no RPE for visitors here");
+    for figure in ["f1-position-fr1", "f1-rotation-fr1", "f1-position-fr2"] {
+        assert!(html.contains(&format!(r#"id="{figure}""#)), "{figure}");
+    }
+    // Both entries' curves on fr1, Alpha's alone on fr2.
+    let fr1_figure = html.split(r#"id="f1-position-fr1""#).nth(1).unwrap_or("");
+    let fr1_figure = fr1_figure.split("</svg>").next().unwrap_or("");
+    assert_eq!(fr1_figure.matches(r#"class="curve""#).count(), 2);
+    assert!(!html.contains("compare-trajectories"), "no GT plot on an aggregate track");
+    let cookie = app.login_cookie("org", "organiser-password").await;
+    let html = app
+        .get_with_cookie(&format!("/tracks/t/compare?entries={sb},{sa}"), &cookie)
+        .await
+        .text();
+    assert!(html.contains(r#"id="compare-rpe""#), "organisers see RPE");
+    assert!(html.contains(r#"id="trajectories-fr1""#), "and the trajectories");
+    // The track page: a box per row, a link to compare the first two, the leader's progress.
+    let board_page = app.get("/tracks/t", None).await.text();
+    assert!(board_page.contains(&format!(r#"name="entries" value="{sa}" form="compare""#)));
+    assert!(board_page.contains(r#"id="compare-top""#), "{board_page}");
+    assert!(board_page.contains(r#"id="progress-leader""#));
+    assert!(visible(&board_page).contains("Alpha-SLAM Alpha"), "the progress table names the leader");
+    // The entry page links to a comparison with the leader.
+    let entry = app.get(&format!("/tracks/t/entries/{sb}"), None).await.text();
+    assert!(
+        entry.contains(&format!("/tracks/t/compare?entries={sa},{sb}")),
+        "{entry}"
+    );
+}
+
+#[tokio::test]
+async fn a_full_track_s_comparison_shows_rpe_at_full_precision_and_the_trajectories() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app
+        .standard_track(&org, json!({"diagnostics": "full"}))
+        .await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    let (b, _) = app.team("bob", "Beta").await;
+    let sa = app.submit(&a, &track, &[("fr1", FR1_EST)], "A").await.id();
+    let sb = app
+        .submit(&b, &track, &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")], "B")
+        .await
+        .id();
+    app.drain().await;
+    let c = app
+        .get(&format!("/api/v1/tracks/t/compare?entries={sa},{sb}"), None)
+        .await
+        .json();
+    let report = &app.submission(&sb, &org).await["sequences"]["fr1"]["report"];
+    assert_eq!(c["rpe_shown"], true);
+    assert_eq!(
+        c["sequences"][0]["cells"][1]["rpe"].as_f64(),
+        report["rpe_trans"]["rmse"].as_f64()
+    );
+    assert_eq!(
+        c["sequences"][0]["cells"][1]["ate"].as_f64(),
+        report["ate"]["rmse"].as_f64()
+    );
+    let html = app
+        .get(&format!("/tracks/t/compare?entries={sa},{sb}"), None)
+        .await
+        .text();
+    let plot = html.split(r#"id="trajectories-fr1""#).nth(1).unwrap_or("");
+    let plot = plot.split("</svg>").next().unwrap_or("");
+    // The ground truth and both estimates, each named.
+    assert_eq!(plot.matches("<polyline").count(), 3, "{plot}");
+    assert!(plot.contains(">A (Alpha)<") && plot.contains(">B (Beta)<"), "{plot}");
+}
+
+#[tokio::test]
+async fn a_team_follows_its_progress_on_its_submissions_page() {
+    let app = TestApp::new().await;
+    let org = app.organiser().await;
+    let track = app.standard_track(&org, json!({})).await;
+    let (a, _) = app.team("alice", "Alpha").await;
+    app.submit(&a, &track, &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")], "first")
+        .await;
+    app.submit(&a, &track, &[("fr1", FR1_EST)], "second").await;
+    app.drain().await;
+    let cookie = app.login_cookie("alice", "a-long-password").await;
+    let html = app.get_with_cookie("/submissions", &cookie).await.text();
+    assert!(html.contains(r#"id="progress-t""#), "{html}");
+    let list = app.get("/api/v1/submissions", Some(&a)).await.json();
+    let ates: Vec<f64> = list
+        .as_array()
+        .expect("list")
+        .iter()
+        .rev()
+        .filter_map(|s| s["summary"]["ate"].as_f64())
+        .collect();
+    assert_eq!(ates.len(), 2);
+    // The table behind the figure: oldest first, each value and the best so far.
+    let table = html.split(r#"id="progress-t-table""#).nth(1).unwrap_or("");
+    let table = visible(table.split("</table>").next().unwrap_or(""));
+    let best = ates[0].min(ates[1]);
+    assert!(
+        table.contains(&format!("{:.3} {:.3} first", ates[0], ates[0]))
+            && table.contains(&format!("{:.3} {best:.3} second", ates[1])),
+        "{table}"
+    );
+    // A dot per submission and the step line of the best so far.
+    let svg = html.split(r#"id="progress-t""#).nth(1).unwrap_or("");
+    let svg = svg.split("</svg>").next().unwrap_or("");
+    assert_eq!(svg.matches("<circle").count(), 2, "{svg}");
+    assert!(svg.contains(r#"class="step""#));
+}

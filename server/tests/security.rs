@@ -447,6 +447,30 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             [401, 403, 403, 200],
         ),
         row(
+            "GET",
+            "/api/v1/tracks/{track}/compare",
+            format!("/api/v1/tracks/t/compare?entries={sa},{sb}"),
+            false,
+            none(),
+            [404, 404, 404, 404],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/compare",
+            format!("/api/v1/tracks/h/compare?entries={sa},{sb}"),
+            false,
+            none(),
+            [404, 404, 404, 404],
+        ),
+        row(
+            "GET",
+            "/api/v1/tracks/{track}/compare",
+            format!("/api/v1/tracks/t/compare?entries={sa}"),
+            false,
+            none(),
+            [400, 400, 400, 400],
+        ),
+        row(
             "POST",
             "/api/v1/tracks/{track}/accept-rules",
             "/api/v1/tracks/t/accept-rules",
@@ -548,6 +572,31 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [404, 404, 404, 404],
+        ),
+        // Queued submissions are no entries to compare either; a wrong count is a 400.
+        row(
+            "GET",
+            "/tracks/{track}/compare",
+            format!("/tracks/t/compare?entries={sa},{sb}"),
+            true,
+            none(),
+            [404, 404, 404, 404],
+        ),
+        row(
+            "GET",
+            "/tracks/{track}/compare",
+            format!("/tracks/h/compare?entries={sa},{sb}"),
+            true,
+            none(),
+            [404, 404, 404, 404],
+        ),
+        row(
+            "GET",
+            "/tracks/{track}/compare",
+            format!("/tracks/t/compare?entries={sa}"),
+            true,
+            none(),
+            [400, 400, 400, 400],
         ),
         row(
             "GET",
@@ -2504,6 +2553,17 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         )
         .await;
     let bad_id = bad.id();
+    // A second team's entry, to compare with.
+    let (bob, _) = app.team("bob", "Beta").await;
+    let other = app
+        .submit(
+            &bob,
+            &track,
+            &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")],
+            "b",
+        )
+        .await
+        .id();
     app.drain().await;
     let cookie = app.login_cookie("alice", "a-long-password").await;
     // Stamps and coordinates of both fixture GTs, as written in the files.
@@ -2539,6 +2599,18 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         app.get("/api/v1/tracks/t/leaderboard?format=latex", None)
             .await
             .text(),
+        app.get("/api/v1/tracks/t/leaderboard?format=latex&rank_ub=true", None)
+            .await
+            .text(),
+        app.get(&format!("/api/v1/tracks/t/compare?entries={id},{other}"), None)
+            .await
+            .text(),
+        app.get(
+            &format!("/api/v1/tracks/t/compare?entries={other},{id}&format=csv"),
+            None,
+        )
+        .await
+        .text(),
     ];
     for page in [
         "/",
@@ -2550,6 +2622,7 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         &format!("/submissions/{id}"),
         &format!("/submissions/{bad_id}"),
         &format!("/tracks/t/entries/{id}"),
+        &format!("/tracks/t/compare?entries={id},{other}"),
     ] {
         let r = app.get_with_cookie(page, &cookie).await;
         assert_eq!(r.status, StatusCode::OK, "{page}");
@@ -2578,6 +2651,7 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         "/tracks/t",
         &format!("/submissions/{id}"),
         &format!("/tracks/t/entries/{id}"),
+        &format!("/tracks/t/compare?entries={id},{other}"),
     ] {
         let drawn = drawn_f1(&app.get_with_cookie(page, &cookie).await.text());
         assert!(drawn.len() >= 10, "{page}: curves are drawn");

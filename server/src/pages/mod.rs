@@ -10,6 +10,7 @@
 pub mod account;
 pub mod admin;
 pub mod challenge;
+pub mod compare;
 pub mod membership;
 pub mod organise;
 pub mod plots;
@@ -56,6 +57,9 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/home.html"),
             ),
             (
+                "compare.html",
+                include_str!("../../../web/templates/compare.html"),
+            ),            (
                 "text.html",
                 include_str!("../../../web/templates/text.html"),
             ),
@@ -743,6 +747,7 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             false,
             get(public::entry),
         ),
+        ("GET", "/tracks/{track}/compare", false, get(compare::page)),
         (
             "GET",
             "/tracks/{track}/sample.zip",

@@ -125,6 +125,17 @@ pub fn f1_figures(
     pos: &[(String, Vec<f64>)],
     rot: &[(String, Vec<f64>)],
 ) -> (String, String) {
+    f1_figures_as(mode, pos, rot, "")
+}
+
+/// [`f1_figures`] with `suffix` after the figures' ids (`f1-position{suffix}`), for pages with
+/// several pairs.
+pub fn f1_figures_as(
+    mode: RobustnessMode,
+    pos: &[(String, Vec<f64>)],
+    rot: &[(String, Vec<f64>)],
+    suffix: &str,
+) -> (String, String) {
     let (what_t, what_r) = if mode.is_compat() {
         ("relative translation error", "relative rotation error")
     } else {
@@ -132,13 +143,13 @@ pub fn f1_figures(
     };
     (
         f1_figure(
-            "f1-position",
+            &format!("f1-position{suffix}"),
             &format!("F1 of {what_t} against threshold"),
             &CurveAxis::of(mode, false),
             pos,
         ),
         f1_figure(
-            "f1-rotation",
+            &format!("f1-rotation{suffix}"),
             &format!("F1 of {what_r} against threshold"),
             &CurveAxis::of(mode, true),
             rot,
@@ -250,7 +261,19 @@ pub fn trajectory_figure(
     est: &[(f64, f64)],
     axes: (&str, &str),
 ) -> String {
-    let all = gt.iter().chain(est);
+    overlay_figure(id, gt, &[(String::new(), est.to_vec())], axes)
+}
+
+/// [`trajectory_figure`] with several aligned estimates over one ground truth: one line per
+/// `(label, points)`, each with its colour and dash pattern, named in a legend below the plot
+/// (one series: "blue: aligned estimate").
+pub fn overlay_figure(
+    id: &str,
+    gt: &[(f64, f64)],
+    series: &[(String, Vec<(f64, f64)>)],
+    axes: (&str, &str),
+) -> String {
+    let all = gt.iter().chain(series.iter().flat_map(|s| &s.1));
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -277,14 +300,171 @@ pub fn trajectory_figure(
             .collect::<Vec<_>>()
             .join(" ")
     };
-    format!(
-        r##"<svg id="{id}" class="figure" viewBox="0 0 400 440" role="img" aria-label="The {h}-{v} plane: ground truth in grey, aligned estimate in blue" xmlns="http://www.w3.org/2000/svg"><g transform="translate(20 0)"><polyline fill="none" stroke="#888" stroke-width="2" points="{}"/><polyline fill="none" stroke="#1f77b4" stroke-width="1.5" points="{}"/></g><text class="axis" x="200" y="392" font-size="12" text-anchor="middle">{h} (m) →</text><text class="axis" x="12" y="190" font-size="12" text-anchor="middle" transform="rotate(-90 12 190)">{v} (m) →</text><text x="20" y="420" font-size="12">grey: ground truth, blue: aligned estimate; {:.1} m across</text></svg>"##,
+    let (h, v) = axes;
+    let one = series.len() == 1;
+    let height = 440.0 + if one { 0.0 } else { 20.0 * series.len() as f64 };
+    let mut svg = format!(
+        r##"<svg id="{id}" class="figure" viewBox="0 0 400 {height}" role="img" aria-label="The {h}-{v} plane: ground truth in grey, {}" xmlns="http://www.w3.org/2000/svg"><g transform="translate(20 0)"><polyline fill="none" stroke="#888" stroke-width="2" points="{}"/>"##,
+        if one {
+            "aligned estimate in blue".to_owned()
+        } else {
+            format!("{} aligned estimates", series.len())
+        },
         line(gt),
-        line(est),
-        span,
-        h = axes.0,
-        v = axes.1,
-    )
+    );
+    for (i, (_, pts)) in series.iter().enumerate() {
+        let dash = match DASHES[i % DASHES.len()] {
+            "" => String::new(),
+            d => format!(r#" stroke-dasharray="{d}""#),
+        };
+        let _ = write!(
+            svg,
+            r#"<polyline fill="none" stroke="{}" stroke-width="1.5"{dash} points="{}"/>"#,
+            COLOURS[i % COLOURS.len()],
+            line(pts)
+        );
+    }
+    let _ = write!(
+        svg,
+        r#"</g><text class="axis" x="200" y="392" font-size="12" text-anchor="middle">{h} (m) →</text><text class="axis" x="12" y="190" font-size="12" text-anchor="middle" transform="rotate(-90 12 190)">{v} (m) →</text>"#
+    );
+    if one {
+        let _ = write!(
+            svg,
+            r#"<text x="20" y="420" font-size="12">grey: ground truth, blue: aligned estimate; {span:.1} m across</text>"#
+        );
+    } else {
+        let _ = write!(
+            svg,
+            r#"<text x="20" y="420" font-size="12">grey: ground truth; {span:.1} m across</text>"#
+        );
+        for (i, (label, _)) in series.iter().enumerate() {
+            let y = 440.0 + 20.0 * i as f64;
+            let dash = match DASHES[i % DASHES.len()] {
+                "" => String::new(),
+                d => format!(r#" stroke-dasharray="{d}""#),
+            };
+            let _ = write!(
+                svg,
+                r#"<line x1="20" x2="44" y1="{}" y2="{}" stroke="{}" stroke-width="3"{dash}/><text x="50" y="{y}" font-size="12">{}</text>"#,
+                y - 4.0,
+                y - 4.0,
+                COLOURS[i % COLOURS.len()],
+                esc(&label.chars().take(48).collect::<String>())
+            );
+        }
+    }
+    svg.push_str("</svg>");
+    svg
+}
+
+/// A metric over time: a marker per point and a step line (a value holds until the next
+/// point and, at the end, until `until`), through the points' own values or, with
+/// `best_so_far`, through the best value so far (`lower_is_better` says which is best).
+/// Points are `(milliseconds, value)` in any order. Drawn in a 400-unit view box with
+/// 13-unit text, readable down to a phone's width without scrolling.
+pub fn progress_figure(
+    id: &str,
+    title: &str,
+    y_label: &str,
+    lower_is_better: bool,
+    points: &[(i64, f64)],
+    best_so_far: bool,
+    until: i64,
+) -> String {
+    let (w, h, left, right, top, bottom) = (400.0, 250.0, 60.0, 14.0, 28.0, 46.0);
+    let (pw, ph) = (w - left - right, h - top - bottom);
+    let mut pts: Vec<(i64, f64)> = points.iter().copied().filter(|p| p.1.is_finite()).collect();
+    pts.sort_by_key(|p| p.0);
+    let t0 = pts.first().map_or(until, |p| p.0);
+    // At least an hour across, so that points of one moment still spread from the edge.
+    let t1 = until.max(pts.last().map_or(until, |p| p.0)).max(t0 + 3_600_000);
+    let (mut lo, mut hi) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1), hi.max(p.1))
+        });
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let pad = if hi > lo {
+        (hi - lo) * 0.08
+    } else {
+        (lo.abs() * 0.1).max(0.05)
+    };
+    let (lo, hi) = ((lo - pad).max(if lo >= 0.0 { 0.0 } else { f64::MIN }), hi + pad);
+    let x = |t: i64| left + (t - t0) as f64 / (t1 - t0) as f64 * pw;
+    let y = |v: f64| top + (1.0 - (v - lo) / (hi - lo)) * ph;
+    let mut svg = format!(
+        r##"<svg id="{id}" class="figure progress" viewBox="0 0 {w} {h}" role="img" aria-labelledby="{id}-title" xmlns="http://www.w3.org/2000/svg"><title id="{id}-title">{}</title><rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#999"/><text x="{left}" y="{}" font-size="{FONT}">{}</text>"##,
+        esc(title),
+        top - 9.0,
+        esc(y_label)
+    );
+    for k in 0..=4 {
+        let v = lo + (hi - lo) * f64::from(k) / 4.0;
+        let _ = write!(
+            svg,
+            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{v:.3}</text>"##,
+            left + pw,
+            left - 6.0,
+            y(v) + 4.0,
+            yy = y(v)
+        );
+    }
+    // Three dates: the start, the middle and the end (with the time of day under two days).
+    let short_span = t1 - t0 < 2 * 86_400_000;
+    let day = |t: i64| {
+        chrono::DateTime::from_timestamp_millis(t).map_or_else(String::new, |d| {
+            if short_span {
+                d.format("%m-%d %H:%M").to_string()
+            } else {
+                d.format("%Y-%m-%d").to_string()
+            }
+        })
+    };
+    for (t, anchor) in [(t0, "start"), ((t0 + t1) / 2, "middle"), (t1, "end")] {
+        let _ = write!(
+            svg,
+            r#"<text x="{:.1}" y="{}" font-size="{FONT}" text-anchor="{anchor}">{}</text>"#,
+            x(t),
+            top + ph + 17.0,
+            day(t)
+        );
+    }
+    let _ = write!(
+        svg,
+        r#"<text x="{}" y="{}" font-size="{FONT}" text-anchor="middle">submitted (UTC)</text>"#,
+        left + pw / 2.0,
+        h - 6.0
+    );
+    let better = |a: f64, b: f64| if lower_is_better { a < b } else { a > b };
+    let mut path = String::new();
+    let mut held: Option<f64> = None;
+    for &(t, v) in &pts {
+        let next = match held {
+            Some(b) if best_so_far && !better(v, b) => b,
+            _ => v,
+        };
+        if held.is_none() {
+            let _ = write!(path, "M{:.1} {:.1}", x(t), y(next));
+        } else {
+            let _ = write!(path, "H{:.1}V{:.1}", x(t), y(next));
+        }
+        held = Some(next);
+    }
+    if held.is_some() {
+        let _ = write!(path, "H{:.1}", x(t1));
+        let _ = write!(
+            svg,
+            r##"<path class="step" d="{path}" fill="none" stroke="#d62728" stroke-width="2"/>"##
+        );
+    }
+    for &(t, v) in &pts {
+        svg.push_str(&marker(0, x(t), y(v), COLOURS[0]));
+    }
+    svg.push_str("</svg>");
+    svg
 }
 
 /// The translation error of each pose pair against time (`(t, metres)`, `t` in seconds or,
@@ -428,6 +608,47 @@ mod tests {
             !svg.contains("font-size=\"11\""),
             "text of 13 units, not 11"
         );
+    }
+
+    #[test]
+    fn a_progress_figure_steps_through_the_best_so_far_and_holds_it_until_now() {
+        let day = 86_400_000;
+        let points = [(0, 0.5), (day, 0.7), (2 * day, 0.3), (3 * day, 0.4)];
+        let step = |svg: &str| -> Vec<String> {
+            let d = svg
+                .split(r#"class="step" d=""#)
+                .nth(1)
+                .and_then(|s| s.split('"').next())
+                .unwrap_or("");
+            // The heights after each vertical move (the values the line holds).
+            d.split('V').skip(1).map(|v| v.split('H').next().unwrap_or("").to_owned()).collect()
+        };
+        let best = super::progress_figure("p", "t", "ATE", true, &points, true, 5 * day);
+        let own = super::progress_figure("p", "t", "ATE", true, &points, false, 5 * day);
+        let (b, o) = (step(&best), step(&own));
+        // Best so far: 0.5 held at day 1 (0.7 is worse), 0.3 at day 2, held at day 3.
+        assert_eq!(b.len(), 3);
+        assert!(b[1] != b[0] && b[2] == b[1], "{b:?}");
+        // Its own values: every point moves the line.
+        assert!(o.windows(2).all(|w| w[0] != w[1]), "{o:?}");
+        // A marker per point, and the line runs on to the right edge (now).
+        assert_eq!(best.matches("<circle").count(), 4);
+        assert!(best.contains("H386.0\""), "{best}");
+        // Dates on the axis, whole days over a span of five.
+        assert!(best.contains(">1970-01-01<"), "{best}");
+    }
+
+    #[test]
+    fn an_overlay_names_each_estimate_in_its_legend() {
+        let gt = [(0.0, 0.0), (10.0, 40.0)];
+        let series = vec![
+            ("A (one)".to_owned(), gt.to_vec()),
+            ("B (two)".to_owned(), gt.to_vec()),
+        ];
+        let svg = super::overlay_figure("o", &gt, &series, ("x", "y"));
+        assert_eq!(svg.matches("<polyline").count(), 3);
+        assert!(svg.contains(">A (one)<") && svg.contains(">B (two)<"), "{svg}");
+        assert!(svg.contains("2 aligned estimates"), "{svg}");
     }
 
     #[test]

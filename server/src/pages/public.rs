@@ -360,7 +360,7 @@ pub async fn track(
 /// The phase a page shows for `asked`, as the API's ([`crate::leaderboard::phase_for`]), but
 /// a final leaderboard asked for before its reveal is the public one with the reason, where
 /// the API answers 403: a shared `?phase=final` link opens the track, not an error page.
-fn page_phase(
+pub(super) fn page_phase(
     t: &TrackRow,
     asked: Option<crate::domain::Phase>,
     organiser: bool,
@@ -407,6 +407,7 @@ async fn track_page(
             post_challenge: Vec::new(),
             stale: Vec::new(),
             frozen: false,
+            progress: Vec::new(),
         }
     } else {
         (*rows(state, t, phase, user.is_organiser()).await?).clone()
@@ -472,6 +473,11 @@ async fn track_page(
         rot.push((label, w));
     }
     let figures = (!ranked.is_empty()).then(|| plots::f1_figures(t.robustness_mode, &pos, &rot));
+    let progress = if hidden {
+        None
+    } else {
+        leader_progress(state, t, user.now).await?
+    };
     let md = |text: &str| {
         (!text.trim().is_empty())
             .then(|| minijinja::Value::from_safe_string(crate::markdown::render(text)))
@@ -504,6 +510,8 @@ async fn track_page(
         groups => groups.into_iter().map(|(category, span)| Group { category, span }).collect::<Vec<_>>(),
         columns => columns,
         rows => table,
+        progress => progress,
+        compare_top => (ranked.len() >= 2).then(|| format!("{},{}", ranked[0].submission.id, ranked[1].submission.id)),
         figure_position => figures.as_ref().map(|f| f.0.clone()),
         figure_rotation => figures.as_ref().map(|f| f.1.clone()),
     };
@@ -511,6 +519,56 @@ async fn track_page(
     tokio::task::spawn_blocking(move || render("track.html", &user, ctx))
         .await
         .map_err(|e| PageError(ApiError::internal(e)))?
+}
+
+/// The words of a primary metric on the pages' figures: its name with its unit, and whether
+/// lower is better.
+pub fn metric_words(metric: PrimaryMetric) -> (&'static str, bool) {
+    match metric {
+        PrimaryMetric::Ate => ("ATE (m), lower is better", true),
+        PrimaryMetric::RP => ("R_p, higher is better", false),
+        PrimaryMetric::RR => ("R_r, higher is better", false),
+    }
+}
+
+/// The track page's progress figure: the leading entry's primary metric over time, on the
+/// public phase's table as the public sees it (its public entries), with the same points as
+/// a table (`None` before any entry).
+async fn leader_progress(
+    state: &AppState,
+    t: &TrackRow,
+    now: i64,
+) -> Result<Option<minijinja::Value>, PageError> {
+    let board = rows(state, t, crate::domain::Phase::Public, false).await?;
+    let leads: Vec<_> = board
+        .progress
+        .iter()
+        .filter_map(|l| Some((l, shown(t, l.value?))))
+        .collect();
+    if leads.is_empty() {
+        return Ok(None);
+    }
+    let (words, lower) = metric_words(t.primary_metric);
+    let points: Vec<(i64, f64)> = leads.iter().map(|(l, v)| (l.at, *v)).collect();
+    let svg = plots::progress_figure(
+        "progress-leader",
+        &format!("The leading entry's {words}, over time"),
+        words,
+        lower,
+        &points,
+        false,
+        now,
+    );
+    let table: Vec<_> = leads
+        .iter()
+        .map(|(l, v)| {
+            minijinja::context! {
+                at => l.at, value => format!("{v:.3}{}", if l.complete { "" } else { "*" }),
+                method => l.method, team => l.team, id => l.submission_id,
+            }
+        })
+        .collect();
+    Ok(Some(minijinja::context! { svg => svg, rows => table, metric => words }))
 }
 
 /// `GET /tracks/{track}/entries/{id}`: a method's public page, for a submission that is a
@@ -561,6 +619,8 @@ pub async fn entry(
             mine => user.team.as_ref().is_some_and(|team| team.id == row.submission.team_id),
             id => row.submission.id,
         },
+        // The first entry of the table to compare this one with (itself excepted).
+        compare_with => board.rows.iter().map(|r| &r.submission.id).find(|first| **first != row.submission.id),
         sequences => sequences,
         figures => [fp, fr],
         robustness => crate::pages::team::robustness_note(&t),

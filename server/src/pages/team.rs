@@ -256,6 +256,7 @@ pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageR
     let now = state.now();
     // The tracks whose final ranking counts the team's selected submissions.
     let mut selections = Vec::new();
+    let mut progress = Vec::new();
     let mut seen = std::collections::HashSet::new();
     for s in &subs {
         if !seen.insert(s.track.clone()) {
@@ -264,6 +265,7 @@ pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageR
         let Some(t) = tracks::by_slug(&state.db, &s.track).await? else {
             continue;
         };
+        progress.extend(team_progress(&t, &subs, now));
         if t.counted_entry == crate::domain::CountedEntry::Selected {
             let n = subs
                 .iter()
@@ -284,9 +286,63 @@ pub async fn submissions(State(state): State<AppState>, user: PageUser) -> PageR
     Ok(render(
         "submissions.html",
         &user,
-        minijinja::context! { submissions => subs, selections => selections, open_tracks => open, notice => notice },
+        minijinja::context! { submissions => subs, selections => selections, open_tracks => open, notice => notice, progress => progress },
     )?
     .into_response())
+}
+
+/// The figure of a team's submissions on track `t` over time: each scored one's value of the
+/// track's primary metric (as the list shows it) and the best so far, with the same points as
+/// a table; `None` before the first scored submission.
+fn team_progress(
+    t: &crate::db::tracks::TrackRow,
+    subs: &[crate::submissions::SubmissionListItem],
+    now: i64,
+) -> Option<minijinja::Value> {
+    use crate::domain::PrimaryMetric;
+    let mut points: Vec<(i64, f64, &crate::submissions::SubmissionListItem)> = subs
+        .iter()
+        .filter(|s| s.track == t.slug)
+        .filter_map(|s| {
+            let h = s.summary?;
+            let v = match t.primary_metric {
+                PrimaryMetric::Ate => h.ate?,
+                PrimaryMetric::RP => h.r_p,
+                PrimaryMetric::RR => h.r_r,
+            };
+            Some((crate::clock::parse_rfc3339(&s.created_at).ok()?, v, s))
+        })
+        .collect();
+    if points.is_empty() {
+        return None;
+    }
+    points.sort_by_key(|p| p.0);
+    let (words, lower) = super::public::metric_words(t.primary_metric);
+    let id = format!("progress-{}", t.slug);
+    let svg = super::plots::progress_figure(
+        &id,
+        &format!("Your submissions' {words} on {}, with the best so far", t.name),
+        words,
+        lower,
+        &points.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
+        true,
+        now,
+    );
+    let mut best: Option<f64> = None;
+    let rows: Vec<_> = points
+        .iter()
+        .map(|(at, v, s)| {
+            let improves = best.is_none_or(|b| if lower { *v < b } else { *v > b });
+            if improves {
+                best = Some(*v);
+            }
+            minijinja::context! {
+                at => at, value => format!("{v:.3}"), best => format!("{:.3}", best.unwrap_or(*v)),
+                method => s.method, id => s.id, improves => improves,
+            }
+        })
+        .collect();
+    Some(minijinja::context! { track => t.slug, name => t.name, svg => svg, rows => rows, metric => words, id => id })
 }
 
 /// `POST /submissions/{id}/select`: `selected=true` or `false`, the team's choice for the

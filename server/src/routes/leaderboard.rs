@@ -1,7 +1,7 @@
 //! `GET /api/v1/tracks/{track}/leaderboard`: JSON (default), `?format=csv`, `?format=latex`.
 //! The rules and exports are in [`crate::leaderboard`].
 
-use axum::extract::{Path, State};
+use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, header};
 use axum::response::Response;
 use serde::Deserialize;
@@ -21,6 +21,8 @@ pub struct LeaderboardQuery {
     pub format: Option<String>,
     /// `public` or `final` (default: `final` once the track's private sequences are revealed).
     pub phase: Option<String>,
+    /// LaTeX only: `true` adds the rank-bound columns (SPEC 3.9) where the track has them.
+    pub rank_ub: Option<bool>,
 }
 
 /// `GET /api/v1/tracks/{track}/leaderboard`.
@@ -46,10 +48,12 @@ pub async fn show(
     // Keyed by what the caller may see and asked for, so that a cached answer needs no query
     // at all; the visibility rules (and the reveal) run when the entry is built (refusals are
     // never cached).
+    let rank_ub = format == Export::Latex && q.rank_ub == Some(true);
     let key = format!(
-        "{}:{slug}:{format:?}:{}",
+        "{}:{slug}:{format:?}:{}{}",
         if organiser { "org" } else { "pub" },
-        asked.map_or("default", crate::domain::Phase::as_str)
+        asked.map_or("default", crate::domain::Phase::as_str),
+        if rank_ub { ":ub" } else { "" }
     );
     let built = state.clone();
     let disposition = format.disposition(&slug, state.now());
@@ -60,7 +64,7 @@ pub async fn show(
             let phase = crate::leaderboard::phase_for(&track, asked, organiser, built.now())?;
             let board = rows(&built, &track, phase, organiser).await?;
             tokio::task::spawn_blocking(move || {
-                let text = format.render(&to_json(&track, &board))?;
+                let text = format.render(&to_json(&track, &board), rank_ub)?;
                 Ok::<_, ApiError>(bytes::Bytes::from(text))
             })
             .await
@@ -74,4 +78,47 @@ pub async fn show(
             (header::CONTENT_DISPOSITION, disposition),
         ],
     ))
+}
+
+/// `GET /api/v1/tracks/{track}/compare?entries=ID,ID[,...]`: 2 to 5 entries of the leaderboard
+/// side by side ([`crate::compare`]); `?format=csv` for the CSV form. Built per request from
+/// the cached table (an entry the caller may not see is a 404).
+pub async fn compare(
+    State(state): State<AppState>,
+    who: MaybeUser,
+    Path(slug): Path<String>,
+    RawQuery(raw): RawQuery,
+) -> ApiResult<Response> {
+    use axum::response::IntoResponse;
+    let asked = crate::compare::CompareQuery::parse(raw.as_deref())?;
+    let csv = match asked.format.as_deref() {
+        None | Some("json") => false,
+        Some("csv") => true,
+        Some(other) => {
+            return Err(ApiError::BadRequest(format!(
+                "unknown format '{other}' (json or csv)"
+            )));
+        }
+    };
+    let organiser = who.is_organiser();
+    let phase = crate::leaderboard::parse_phase(asked.phase.as_deref())?;
+    let track = visible_leaderboard(&state, &slug, organiser).await?;
+    let phase = crate::leaderboard::phase_for(&track, phase, organiser, state.now())?;
+    let board = rows(&state, &track, phase, organiser).await?;
+    let c = crate::compare::compare(&state, &track, &board, &asked.entries, organiser).await?;
+    Ok(if csv {
+        (
+            [
+                (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()),
+                (
+                    header::CONTENT_DISPOSITION,
+                    format!("attachment; filename=\"{slug}-compare.csv\""),
+                ),
+            ],
+            crate::compare::to_csv(&c),
+        )
+            .into_response()
+    } else {
+        axum::Json(c).into_response()
+    })
 }
