@@ -357,7 +357,9 @@ fn build(
             significant: o.significant(alpha),
         }
     };
-    let ate = |row: &Row| -> Vec<Option<f64>> { row.sequences.iter().map(|s| s.map(|s| s.ate)).collect() };
+    let ate = |row: &Row| -> Vec<Option<f64>> {
+        row.sequences.iter().map(|s| s.map(|s| s.ate)).collect()
+    };
     let r_p = |row: &Row| -> Vec<Option<f64>> {
         row.sequences
             .iter()
@@ -446,7 +448,12 @@ mod tests {
             .expect("three entries");
         assert_eq!(asked.entries, ["a", "b", "c"]);
         assert_eq!(asked.phase.as_deref(), Some("public"));
-        for bad in [None, Some("entries=a"), Some("entries=a,a"), Some("entries=1,2,3,4,5,6")] {
+        for bad in [
+            None,
+            Some("entries=a"),
+            Some("entries=a,a"),
+            Some("entries=1,2,3,4,5,6"),
+        ] {
             let e = CompareQuery::parse(bad).expect_err("outside 2..=5");
             assert!(e.to_string().contains("2 to 5"), "{e}");
         }
@@ -454,7 +461,10 @@ mod tests {
 
     #[test]
     fn the_best_marks_every_equal_value() {
-        assert_eq!(best_of(&[Some(0.2), None, Some(0.1), Some(0.1)], true), [2, 3]);
+        assert_eq!(
+            best_of(&[Some(0.2), None, Some(0.1), Some(0.1)], true),
+            [2, 3]
+        );
         assert_eq!(best_of(&[Some(0.2), None, Some(0.1)], false), [0]);
         assert!(best_of(&[None, None], true).is_empty());
     }

@@ -99,7 +99,13 @@ pub fn curve_shown(curve: &[f64], full: bool) -> Vec<f64> {
     let scale = 10f64.powi(CURVE_DECIMALS);
     curve
         .iter()
-        .map(|x| if full { *x } else { (x * scale).round() / scale })
+        .map(|x| {
+            if full {
+                *x
+            } else {
+                (x * scale).round() / scale
+            }
+        })
         .collect()
 }
 

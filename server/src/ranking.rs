@@ -691,19 +691,26 @@ mod tests {
     fn the_leaders_over_time_follow_the_table_s_first_row_as_submissions_arrive() {
         let list = [
             ("a1", 1, 10, 0.5),
-            ("b1", 2, 20, 0.4), // b leads
+            ("b1", 2, 20, 0.4),  // b leads
             ("a2", 1, 30, 0.45), // a improves, still behind b
-            ("a3", 1, 40, 0.3), // a leads again
+            ("a3", 1, 40, 0.3),  // a leads again
             ("b2", 2, 50, 0.35),
         ];
         let leads = |counted: &str| -> Vec<(i64, String, Option<f64>)> {
-            leaders(&track("ate", counted, "mean"), &seqs(), &seqs(), &candidates(&list))
-                .into_iter()
-                .map(|l| (l.at, l.submission_id, l.value))
-                .collect()
+            leaders(
+                &track("ate", counted, "mean"),
+                &seqs(),
+                &seqs(),
+                &candidates(&list),
+            )
+            .into_iter()
+            .map(|l| (l.at, l.submission_id, l.value))
+            .collect()
         };
         let expect = |v: &[(i64, &str, f64)]| -> Vec<(i64, String, Option<f64>)> {
-            v.iter().map(|&(t, id, x)| (t, id.to_owned(), Some(x))).collect()
+            v.iter()
+                .map(|&(t, id, x)| (t, id.to_owned(), Some(x)))
+                .collect()
         };
         assert_eq!(
             leads("best"),

@@ -348,7 +348,11 @@ mod tests {
                 // Few distinct magnitudes every other round, so that ties are common.
                 let levels = if round % 2 == 0 { 7 } else { 1 << 20 };
                 let magnitude = (state % levels) as f64 * 0.125;
-                d.push(if state >> 40 & 1 == 1 { magnitude } else { -magnitude });
+                d.push(if state >> 40 & 1 == 1 {
+                    magnitude
+                } else {
+                    -magnitude
+                });
             }
             assert_eq!(d.counted(), d.sorted(), "{:?}", d.magnitude);
         }

@@ -1465,7 +1465,11 @@ async fn every_route_is_in_the_openapi_document_and_every_documented_route_exist
     for (path, names) in [
         (
             "/api/v1/tracks/{track}/leaderboard",
-            vec!["format", "phase"],
+            vec!["format", "phase", "rank_ub"],
+        ),
+        (
+            "/api/v1/tracks/{track}/compare",
+            vec!["entries", "format", "phase"],
         ),
         (
             "/api/v1/tracks/{track}/submissions",
@@ -5628,33 +5632,62 @@ async fn a_waiting_http_claim_gets_a_job_within_a_second_of_its_upload() {
     );
 }
 
+/// A TUM estimate of the fixtures with x moved by `amplitude` metres, back and forth along
+/// the path: a worse estimate than the file's.
+fn shaken(file: &str, amplitude: f64) -> Vec<u8> {
+    let text = std::fs::read_to_string(data(file)).expect("estimate");
+    let mut out = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let mut fields: Vec<String> = line.split_whitespace().map(str::to_owned).collect();
+        if line.starts_with('#') || fields.len() != 8 {
+            continue;
+        }
+        let x: f64 = fields[1].parse().expect("x");
+        fields[1] = format!("{:.6}", x + amplitude * (i as f64 * 0.1).sin());
+        out.push_str(&fields.join(" "));
+        out.push('\n');
+    }
+    out.into_bytes()
+}
+
 /// Rounds as the tables do on `aggregate` tracks.
 fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
 #[tokio::test]
-async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_tests_and_curves()
-{
+async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_tests_and_curves() {
     let app = TestApp::new().await;
     let org = app.organiser().await;
     let track = app.standard_track(&org, json!({})).await;
     let (a, _) = app.team("alice", "Alpha").await;
     let (b, _) = app.team("bob", "Beta").await;
     let sa = app
-        .submit(&a, &track, &[("fr1", FR1_EST), ("fr2", FR2_EST)], "Alpha-SLAM")
-        .await
-        .id();
-    let sb = app
         .submit(
-            &b,
+            &a,
             &track,
-            &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")],
-            "Beta-odometry",
+            &[("fr1", FR1_EST), ("fr2", FR2_EST)],
+            "Alpha-SLAM",
         )
         .await
         .id();
-    let hidden = app.submit(&b, &track, &[("fr2", FR2_EST)], "hidden").await.id();
+    let sb = app
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&b),
+            Multipart::default().text("method", "Beta-odometry").file(
+                "file",
+                "fr1.txt",
+                &shaken(FR1_EST, 0.05),
+            ),
+            &[],
+        )
+        .await
+        .id();
+    let hidden = app
+        .submit(&b, &track, &[("fr2", FR2_EST)], "hidden")
+        .await
+        .id();
     app.drain().await;
     app.json(
         "PATCH",
@@ -5700,11 +5733,17 @@ async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_
     let difference = round3(ate(&ra, "fr1") - ate(&rb, "fr1"));
     assert_eq!(fr1["differences"][1]["ate"].as_f64(), Some(difference));
     assert!(fr1["differences"][0].is_null(), "the reference has none");
-    let lower = usize::from(ate(&ra, "fr1") < ate(&rb, "fr1"));
-    assert_eq!(fr1["best"]["ate"], json!([lower]));
+    assert!(
+        ate(&ra, "fr1") < ate(&rb, "fr1"),
+        "the shaken estimate is worse"
+    );
+    assert_eq!(fr1["best"]["ate"], json!([1]));
     // Beta has no fr2: no cell, no difference, and Alpha is the best there.
     let fr2 = &c["sequences"][1];
-    assert!(fr2["cells"][0].is_null() && fr2["differences"][1].is_null(), "{fr2}");
+    assert!(
+        fr2["cells"][0].is_null() && fr2["differences"][1].is_null(),
+        "{fr2}"
+    );
     assert_eq!(fr2["best"]["ate"], json!([1]));
     // RPE is no headline number on an aggregate track.
     assert_eq!(c["rpe_shown"], false);
@@ -5717,53 +5756,98 @@ async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_
     assert_eq!(pair["ate"]["p"].as_f64(), Some(1.0));
     assert_eq!(pair["ate"]["significant"], false);
     assert_eq!(pair["robustness"]["sequences"], 2);
-    let better_rp = if ra["r_p"].as_f64() > rb["r_p"].as_f64() { 1 } else { 0 };
+    let better_rp = if ra["r_p"].as_f64() > rb["r_p"].as_f64() {
+        1
+    } else {
+        0
+    };
     assert_eq!(pair["robustness"]["better"], better_rp);
     // Organisers see the RPE, as the report has it (rounded as the track's numbers are).
     let co = app.get(&url, Some(&org)).await.json();
     let report = &app.submission(&sa, &org).await["sequences"]["fr1"]["report"];
     let rpe = report["rpe_trans"]["rmse"].as_f64().expect("rpe");
     assert_eq!(co["rpe_shown"], true);
-    assert_eq!(co["sequences"][0]["cells"][1]["rpe"].as_f64(), Some(round3(rpe)));
+    assert_eq!(
+        co["sequences"][0]["cells"][1]["rpe"].as_f64(),
+        Some(round3(rpe))
+    );
     // The CSV: one line per sequence and entry.
     let csv = app.get(&format!("{url}&format=csv"), None).await;
     assert_eq!(csv.status, StatusCode::OK);
     let text = csv.text();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 5, "{text}");
-    assert!(lines[0].starts_with("sequence,category,submission_id,team,method,ate,rpe,r_p,r_r,ate_difference"));
+    assert!(
+        lines[0].starts_with(
+            "sequence,category,submission_id,team,method,ate,rpe,r_p,r_r,ate_difference"
+        )
+    );
     let alpha_fr1 = lines[2];
     assert!(
-        alpha_fr1.starts_with(&format!("fr1,geometric,{sa},Alpha,Alpha-SLAM,{},,", ate(&ra, "fr1"))),
+        alpha_fr1.starts_with(&format!(
+            "fr1,geometric,{sa},Alpha,Alpha-SLAM,{},,",
+            ate(&ra, "fr1")
+        )),
         "{alpha_fr1}"
     );
-    assert!(alpha_fr1.contains(&format!(",{difference},")), "{alpha_fr1}");
-    assert!(lines[3].starts_with(&format!("fr2,visual,{sb},Beta,Beta-odometry,,,,,")), "{}", lines[3]);
+    assert!(
+        alpha_fr1.contains(&format!(",{difference},")),
+        "{alpha_fr1}"
+    );
+    assert!(
+        lines[3].starts_with(&format!("fr2,visual,{sb},Beta,Beta-odometry,,,,,")),
+        "{}",
+        lines[3]
+    );
     // Bad requests say what is wrong; entries the reader may not see are a 404.
     for (path, status) in [
-        (format!("/api/v1/tracks/t/compare?entries={sa}"), StatusCode::BAD_REQUEST),
+        (
+            format!("/api/v1/tracks/t/compare?entries={sa}"),
+            StatusCode::BAD_REQUEST,
+        ),
         (
             format!("/api/v1/tracks/t/compare?entries={sa},{sb},a,b,c,d"),
             StatusCode::BAD_REQUEST,
         ),
         (format!("{url}&format=xml"), StatusCode::BAD_REQUEST),
-        (format!("/api/v1/tracks/t/compare?entries={sa},{hidden}"), StatusCode::NOT_FOUND),
+        (
+            format!("/api/v1/tracks/t/compare?entries={sa},{hidden}"),
+            StatusCode::NOT_FOUND,
+        ),
         (
             format!("/api/v1/tracks/t/compare?entries={sa},{}", "0".repeat(24)),
             StatusCode::NOT_FOUND,
         ),
-        (format!("/api/v1/tracks/nope/compare?entries={sa},{sb}"), StatusCode::NOT_FOUND),
-        (format!("/tracks/t/compare?entries={sa},{hidden}"), StatusCode::NOT_FOUND),
-        (format!("/tracks/t/compare?entries={sa}"), StatusCode::BAD_REQUEST),
+        (
+            format!("/api/v1/tracks/nope/compare?entries={sa},{sb}"),
+            StatusCode::NOT_FOUND,
+        ),
+        (
+            format!("/tracks/t/compare?entries={sa},{hidden}"),
+            StatusCode::NOT_FOUND,
+        ),
+        (
+            format!("/tracks/t/compare?entries={sa}"),
+            StatusCode::BAD_REQUEST,
+        ),
     ] {
         let r = app.get(&path, None).await;
         assert_eq!(r.status, status, "{path}: {}", r.text());
     }
-    let r = app.get(&format!("/api/v1/tracks/t/compare?entries={sa}"), None).await;
-    assert!(r.text().contains("2 to 5 different entries"), "{}", r.text());
+    let r = app
+        .get(&format!("/api/v1/tracks/t/compare?entries={sa}"), None)
+        .await;
+    assert!(
+        r.text().contains("2 to 5 different entries"),
+        "{}",
+        r.text()
+    );
     // The page, from the leaderboard's check boxes (repeated `entries`).
     let page = app
-        .get(&format!("/tracks/t/compare?entries={sb}&entries={sa}"), None)
+        .get(
+            &format!("/tracks/t/compare?entries={sb}&entries={sa}"),
+            None,
+        )
         .await;
     assert_eq!(page.status, StatusCode::OK, "{}", page.text());
     let html = page.text();
@@ -5771,7 +5855,10 @@ async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_
     assert!(text.contains("Compare 2 entries on Test track"), "{text}");
     assert!(text.contains(&format!("({difference:+.3})")), "{text}");
     assert!(html.contains(r#"id="compare-ate""#) && html.contains(r#"id="compare-pairs""#));
-    assert!(!html.contains(r#"id="compare-rpe""#), "no RPE for visitors here");
+    assert!(
+        !html.contains(r#"id="compare-rpe""#),
+        "no RPE for visitors here"
+    );
     for figure in ["f1-position-fr1", "f1-rotation-fr1", "f1-position-fr2"] {
         assert!(html.contains(&format!(r#"id="{figure}""#)), "{figure}");
     }
@@ -5779,22 +5866,34 @@ async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_
     let fr1_figure = html.split(r#"id="f1-position-fr1""#).nth(1).unwrap_or("");
     let fr1_figure = fr1_figure.split("</svg>").next().unwrap_or("");
     assert_eq!(fr1_figure.matches(r#"class="curve""#).count(), 2);
-    assert!(!html.contains("compare-trajectories"), "no GT plot on an aggregate track");
+    assert!(
+        !html.contains("compare-trajectories"),
+        "no GT plot on an aggregate track"
+    );
     let cookie = app.login_cookie("org", "organiser-password").await;
     let html = app
         .get_with_cookie(&format!("/tracks/t/compare?entries={sb},{sa}"), &cookie)
         .await
         .text();
     assert!(html.contains(r#"id="compare-rpe""#), "organisers see RPE");
-    assert!(html.contains(r#"id="trajectories-fr1""#), "and the trajectories");
+    assert!(
+        html.contains(r#"id="trajectories-fr1""#),
+        "and the trajectories"
+    );
     // The track page: a box per row, a link to compare the first two, the leader's progress.
     let board_page = app.get("/tracks/t", None).await.text();
     assert!(board_page.contains(&format!(r#"name="entries" value="{sa}" form="compare""#)));
     assert!(board_page.contains(r#"id="compare-top""#), "{board_page}");
     assert!(board_page.contains(r#"id="progress-leader""#));
-    assert!(visible(&board_page).contains("Alpha-SLAM Alpha"), "the progress table names the leader");
+    assert!(
+        visible(&board_page).contains("Alpha-SLAM Alpha"),
+        "the progress table names the leader"
+    );
     // The entry page links to a comparison with the leader.
-    let entry = app.get(&format!("/tracks/t/entries/{sb}"), None).await.text();
+    let entry = app
+        .get(&format!("/tracks/t/entries/{sb}"), None)
+        .await
+        .text();
     assert!(
         entry.contains(&format!("/tracks/t/compare?entries={sa},{sb}")),
         "{entry}"
@@ -5812,7 +5911,16 @@ async fn a_full_track_s_comparison_shows_rpe_at_full_precision_and_the_trajector
     let (b, _) = app.team("bob", "Beta").await;
     let sa = app.submit(&a, &track, &[("fr1", FR1_EST)], "A").await.id();
     let sb = app
-        .submit(&b, &track, &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")], "B")
+        .multipart(
+            "/api/v1/tracks/t/submissions",
+            Some(&b),
+            Multipart::default().text("method", "B").file(
+                "file",
+                "fr1.txt",
+                &shaken(FR1_EST, 0.05),
+            ),
+            &[],
+        )
         .await
         .id();
     app.drain().await;
@@ -5838,7 +5946,10 @@ async fn a_full_track_s_comparison_shows_rpe_at_full_precision_and_the_trajector
     let plot = plot.split("</svg>").next().unwrap_or("");
     // The ground truth and both estimates, each named.
     assert_eq!(plot.matches("<polyline").count(), 3, "{plot}");
-    assert!(plot.contains(">A (Alpha)<") && plot.contains(">B (Beta)<"), "{plot}");
+    assert!(
+        plot.contains(">A (Alpha)<") && plot.contains(">B (Beta)<"),
+        "{plot}"
+    );
 }
 
 #[tokio::test]
@@ -5847,8 +5958,17 @@ async fn a_team_follows_its_progress_on_its_submissions_page() {
     let org = app.organiser().await;
     let track = app.standard_track(&org, json!({})).await;
     let (a, _) = app.team("alice", "Alpha").await;
-    app.submit(&a, &track, &[("fr1", "freiburg1_xyz-rgbdslam_drift.txt")], "first")
-        .await;
+    app.multipart(
+        "/api/v1/tracks/t/submissions",
+        Some(&a),
+        Multipart::default().text("method", "first").file(
+            "file",
+            "fr1.txt",
+            &shaken(FR1_EST, 0.05),
+        ),
+        &[],
+    )
+    .await;
     app.submit(&a, &track, &[("fr1", FR1_EST)], "second").await;
     app.drain().await;
     let cookie = app.login_cookie("alice", "a-long-password").await;

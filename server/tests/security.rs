@@ -2599,12 +2599,18 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         app.get("/api/v1/tracks/t/leaderboard?format=latex", None)
             .await
             .text(),
-        app.get("/api/v1/tracks/t/leaderboard?format=latex&rank_ub=true", None)
-            .await
-            .text(),
-        app.get(&format!("/api/v1/tracks/t/compare?entries={id},{other}"), None)
-            .await
-            .text(),
+        app.get(
+            "/api/v1/tracks/t/leaderboard?format=latex&rank_ub=true",
+            None,
+        )
+        .await
+        .text(),
+        app.get(
+            &format!("/api/v1/tracks/t/compare?entries={id},{other}"),
+            None,
+        )
+        .await
+        .text(),
         app.get(
             &format!("/api/v1/tracks/t/compare?entries={other},{id}&format=csv"),
             None,

@@ -75,7 +75,9 @@ pub async fn page(
     let full = t.full_diagnostics();
     let mut curves = Vec::with_capacity(chosen.len());
     for (row, _) in &chosen {
-        curves.push(sequence_curves(&state, &row.submission.id, &board.seqs, t.robustness_mode).await?);
+        curves.push(
+            sequence_curves(&state, &row.submission.id, &board.seqs, t.robustness_mode).await?,
+        );
     }
     let mut f1 = Vec::new();
     for &i in &order {
@@ -115,7 +117,8 @@ pub async fn page(
                 }
             }
             if let Some((gt, axes)) = gt {
-                let svg = plots::overlay_figure(&format!("trajectories-{}", q.slug), &gt, &series, axes);
+                let svg =
+                    plots::overlay_figure(&format!("trajectories-{}", q.slug), &gt, &series, axes);
                 paths.push(minijinja::context! { sequence => q.slug, name => q.name, svg => svg });
             }
         }
@@ -138,14 +141,38 @@ pub async fn page(
         })
         .collect();
     let mut tables = vec![
-        metric_table(&c, "ate", "ATE (m), lower is better", |x| Some(x.ate), |b| &b.ate),
-        metric_table(&c, "r_p", "R<sub>p</sub>, higher is better", |x| Some(x.r_p), |b| &b.r_p),
-        metric_table(&c, "r_r", "R<sub>r</sub>, higher is better", |x| Some(x.r_r), |b| &b.r_r),
+        metric_table(
+            &c,
+            "ate",
+            "ATE (m), lower is better",
+            |x| Some(x.ate),
+            |b| &b.ate,
+        ),
+        metric_table(
+            &c,
+            "r_p",
+            "R<sub>p</sub>, higher is better",
+            |x| Some(x.r_p),
+            |b| &b.r_p,
+        ),
+        metric_table(
+            &c,
+            "r_r",
+            "R<sub>r</sub>, higher is better",
+            |x| Some(x.r_r),
+            |b| &b.r_r,
+        ),
     ];
     if c.rpe_shown {
         tables.insert(
             1,
-            metric_table(&c, "rpe", "RPE (m, translation RMSE), lower is better", |x| x.rpe, |b| &b.rpe),
+            metric_table(
+                &c,
+                "rpe",
+                "RPE (m, translation RMSE), lower is better",
+                |x| x.rpe,
+                |b| &b.rpe,
+            ),
         );
     }
     let ids = c
@@ -177,8 +204,10 @@ pub async fn page(
         robustness => crate::pages::team::robustness_note(&t),
     };
     let user = user.clone();
-    Ok(tokio::task::spawn_blocking(move || render("compare.html", &user, ctx))
-        .await
-        .map_err(|e| super::PageError(crate::error::ApiError::internal(e)))??
-        .into_response())
+    Ok(
+        tokio::task::spawn_blocking(move || render("compare.html", &user, ctx))
+            .await
+            .map_err(|e| super::PageError(crate::error::ApiError::internal(e)))??
+            .into_response(),
+    )
 }

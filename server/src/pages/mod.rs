@@ -59,7 +59,8 @@ fn templates() -> &'static Environment<'static> {
             (
                 "compare.html",
                 include_str!("../../../web/templates/compare.html"),
-            ),            (
+            ),
+            (
                 "text.html",
                 include_str!("../../../web/templates/text.html"),
             ),

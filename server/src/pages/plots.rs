@@ -378,7 +378,9 @@ pub fn progress_figure(
     pts.sort_by_key(|p| p.0);
     let t0 = pts.first().map_or(until, |p| p.0);
     // At least an hour across, so that points of one moment still spread from the edge.
-    let t1 = until.max(pts.last().map_or(until, |p| p.0)).max(t0 + 3_600_000);
+    let t1 = until
+        .max(pts.last().map_or(until, |p| p.0))
+        .max(t0 + 3_600_000);
     let (mut lo, mut hi) = pts
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
@@ -392,7 +394,10 @@ pub fn progress_figure(
     } else {
         (lo.abs() * 0.1).max(0.05)
     };
-    let (lo, hi) = ((lo - pad).max(if lo >= 0.0 { 0.0 } else { f64::MIN }), hi + pad);
+    let (lo, hi) = (
+        (lo - pad).max(if lo >= 0.0 { 0.0 } else { f64::MIN }),
+        hi + pad,
+    );
     let x = |t: i64| left + (t - t0) as f64 / (t1 - t0) as f64 * pw;
     let y = |v: f64| top + (1.0 - (v - lo) / (hi - lo)) * ph;
     let mut svg = format!(
@@ -621,7 +626,10 @@ mod tests {
                 .and_then(|s| s.split('"').next())
                 .unwrap_or("");
             // The heights after each vertical move (the values the line holds).
-            d.split('V').skip(1).map(|v| v.split('H').next().unwrap_or("").to_owned()).collect()
+            d.split('V')
+                .skip(1)
+                .map(|v| v.split('H').next().unwrap_or("").to_owned())
+                .collect()
         };
         let best = super::progress_figure("p", "t", "ATE", true, &points, true, 5 * day);
         let own = super::progress_figure("p", "t", "ATE", true, &points, false, 5 * day);
@@ -647,7 +655,10 @@ mod tests {
         ];
         let svg = super::overlay_figure("o", &gt, &series, ("x", "y"));
         assert_eq!(svg.matches("<polyline").count(), 3);
-        assert!(svg.contains(">A (one)<") && svg.contains(">B (two)<"), "{svg}");
+        assert!(
+            svg.contains(">A (one)<") && svg.contains(">B (two)<"),
+            "{svg}"
+        );
         assert!(svg.contains("2 aligned estimates"), "{svg}");
     }
 

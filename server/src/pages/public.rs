@@ -568,7 +568,9 @@ async fn leader_progress(
             }
         })
         .collect();
-    Ok(Some(minijinja::context! { svg => svg, rows => table, metric => words }))
+    Ok(Some(
+        minijinja::context! { svg => svg, rows => table, metric => words },
+    ))
 }
 
 /// `GET /tracks/{track}/entries/{id}`: a method's public page, for a submission that is a

@@ -316,12 +316,17 @@ fn team_progress(
     if points.is_empty() {
         return None;
     }
+    // The list is newest first: oldest first, and in the order made where times are equal.
+    points.reverse();
     points.sort_by_key(|p| p.0);
     let (words, lower) = super::public::metric_words(t.primary_metric);
     let id = format!("progress-{}", t.slug);
     let svg = super::plots::progress_figure(
         &id,
-        &format!("Your submissions' {words} on {}, with the best so far", t.name),
+        &format!(
+            "Your submissions' {words} on {}, with the best so far",
+            t.name
+        ),
         words,
         lower,
         &points.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
@@ -342,7 +347,9 @@ fn team_progress(
             }
         })
         .collect();
-    Some(minijinja::context! { track => t.slug, name => t.name, svg => svg, rows => rows, metric => words, id => id })
+    Some(
+        minijinja::context! { track => t.slug, name => t.name, svg => svg, rows => rows, metric => words, id => id },
+    )
 }
 
 /// `POST /submissions/{id}/select`: `selected=true` or `false`, the team's choice for the
