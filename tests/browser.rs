@@ -732,6 +732,79 @@ async fn the_leaderboard_marks_the_best_sorts_best_first_and_links_entry_pages_a
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_visitor_ticks_two_entries_compares_them_and_follows_the_leader_s_progress() {
+    run("compare", true, async |b, app| {
+        let base = &app.base;
+        let started = Instant::now();
+        loop {
+            b.goto(&format!("{base}/tracks/lidar")).await?;
+            if b.find_all("#leaderboard tbody tr").await?.len() == 5 {
+                break;
+            }
+            ensure(started.elapsed() < Duration::from_secs(60), "the demo was not ranked within 60 s")?;
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+        let sequences = b.find_all("#leaderboard thead tr:nth-child(2) th").await?.len();
+        // The leader's progress, with its points as a table behind a disclosure.
+        ensure(b.find_all("#progress-leader path.step").await?.len() == 1, "the leader's progress line")?;
+        let points = b.find_all("#progress-table tbody tr").await?.len();
+        ensure(points >= 1, "the progress table has the leader's changes")?;
+        let first_leader = b.text_of("#progress-table tbody tr:last-child").await?;
+        let leader = b.text_of("#leaderboard tbody tr:first-child td.method summary").await?;
+        ensure(
+            leader.split_whitespace().next().is_some_and(|m| first_leader.contains(m)),
+            format!("the last change of leader is the table's first row: {first_leader} / {leader}"),
+        )?;
+        // Tick the first and the third rows, then compare.
+        let ids = b.strings("return JSON.stringify([1, 3].map(i => document.querySelector(`#leaderboard tbody tr:nth-child(${i})`).dataset.submission));").await?;
+        b.click("#leaderboard tbody tr:nth-child(1) input[name=entries]").await?;
+        b.click("#leaderboard tbody tr:nth-child(3) input[name=entries]").await?;
+        b.click_and_load("#compare button").await?;
+        b.wait_for_text("h1", "Compare 2 entries", Duration::from_secs(10)).await?;
+        let url = b.url().await?;
+        ensure(ids.iter().all(|id| url.contains(id.as_str())), format!("the URL names both entries: {url}"))?;
+        keep_screenshot(b, "compare").await?;
+        let entries = b.strings("return JSON.stringify(Array.from(document.querySelectorAll('#compare-entries tbody tr')).map(r => r.dataset.submission));").await?;
+        ensure(entries == ids, format!("the entries in the order ticked: {entries:?} / {ids:?}"))?;
+        // Each sequence a row, in the leaderboard's column order, each with its best in bold and
+        // the second entry's difference to the first.
+        let rows = b.find_all("#compare-ate tbody tr").await?.len();
+        ensure(rows == sequences, format!("{rows} rows for {sequences} sequences"))?;
+        let bold = b.number("return Array.from(document.querySelectorAll('#compare-ate tbody tr')).filter(r => r.querySelector('td.best strong')).length;").await?;
+        ensure(bold as usize == sequences, format!("a best value in {bold} of {sequences} rows"))?;
+        let differences = b.number(r"return Array.from(document.querySelectorAll('#compare-ate tbody tr td:nth-child(3) .difference')).filter(d => /^\([+-]\d+\.\d{3}\)$/.test(d.textContent.trim())).length;").await?;
+        ensure(differences as usize == sequences, format!("{differences} signed differences"))?;
+        let pair = b.text_of("#compare-pairs tbody tr").await?;
+        ensure(pair.contains(" vs ") && pair.contains(&format!("({sequences})")), format!("the pair's test: {pair}"))?;
+        // The curves of both entries overlaid on each sequence's figures.
+        let figures = b.find_all("#compare-f1 svg[id^='f1-position-']").await?.len();
+        ensure(figures == sequences, format!("{figures} position figures for {sequences} sequences"))?;
+        let series = b.number("return document.querySelector(\"#compare-f1 svg[id^='f1-position-']\").querySelectorAll('g.series').length;").await?;
+        ensure(series == 2.0, format!("both entries' curves on the first figure: {series}"))?;
+        ensure(b.find_all("#compare-trajectories").await?.is_empty(), "no ground truth on an aggregate track")?;
+        // On a phone the page fits, its figure text stays readable and the tables scroll.
+        b.set_size(390, 844).await?;
+        let compare = url.trim_start_matches(base.as_str()).to_owned();
+        fits_a_phone(b, base, &compare, "compare").await?;
+        let px = b.number("const s = document.querySelector('#compare-f1 svg.f1'); return s.getBoundingClientRect().width / 520 * 13;").await?;
+        ensure(px >= 11.0, format!("the compare figures' text is {px:.1} px on a phone"))?;
+        fits_a_phone(b, base, "/tracks/lidar", "leaderboard").await?;
+        let px = b.number("const s = document.querySelector('#progress-leader'); return s.getBoundingClientRect().width / 400 * 13;").await?;
+        ensure(px >= 11.0, format!("the progress figure's text is {px:.1} px on a phone"))?;
+        let problems: Vec<String> = b.layout_problems().await?;
+        ensure(problems.is_empty(), format!("the track page on a phone: {problems:?}"))?;
+        b.goto(&format!("{base}{compare}")).await?;
+        let problems: Vec<String> = b.layout_problems().await?;
+        ensure(problems.is_empty(), format!("the compare page on a phone: {problems:?}"))?;
+        b.set_size(1280, 900).await?;
+        b.goto(&format!("{base}{compare}")).await?;
+        let problems: Vec<String> = b.layout_problems().await?;
+        ensure(problems.is_empty(), format!("the compare page at 1280 px: {problems:?}"))
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices_and_confirm_steps()
 {
     run("team_flow", false, async |b, app| {
@@ -789,6 +862,20 @@ async fn a_team_sees_its_deadline_quota_choices_numbers_and_row_and_gets_notices
         // With three decimals, as the submission's page and the table show them.
         let numbers = b.number(r"const c = Array.from(document.querySelectorAll('main table tbody td')).map(td => td.textContent.trim()).filter(t => /^\d+\.\d+\*?$/.test(t)); return c.length > 0 && c.every(t => /^\d+\.\d{3}\*?$/.test(t)) ? c.length : -c.length;").await?;
         ensure(numbers >= 3.0, format!("every score on /submissions has three decimals ({numbers})"))?;
+        // The team's progress: a dot for its scored submission, the best so far, and the
+        // same as a table; its text readable on a phone.
+        ensure(b.find_all("#progress-t circle").await?.len() == 1, "a dot per scored submission")?;
+        ensure(b.find_all("#progress-t path.step").await?.len() == 1, "the best-so-far line")?;
+        b.click("#progress-t-data summary").await?;
+        let row = b.text_of("#progress-t-table tbody tr").await?;
+        ensure(row.contains("0.013") && row.contains("GammaVIO"), format!("the progress table: {row}"))?;
+        b.set_size(390, 844).await?;
+        fits_a_phone(b, base, "/submissions", "submissions").await?;
+        let px = b.number("const s = document.querySelector('#progress-t'); return s.getBoundingClientRect().width / 400 * 13;").await?;
+        ensure(px >= 11.0, format!("the progress figure's text is {px:.1} px on a phone"))?;
+        let problems: Vec<String> = b.layout_problems().await?;
+        ensure(problems.is_empty(), format!("/submissions on a phone: {problems:?}"))?;
+        b.set_size(1280, 900).await?;
         // The quota is used up: the form says so and is disabled before anything is typed.
         b.goto(&format!("{base}/tracks/t/submit")).await?;
         ensure(b.text_of("#used-up").await?.contains("used today's submissions"), "the form says the quota is used")?;
