@@ -749,11 +749,15 @@ async fn a_visitor_ticks_two_entries_compares_them_and_follows_the_leader_s_prog
         ensure(b.find_all("#progress-leader path.step").await?.len() == 1, "the leader's progress line")?;
         let points = b.find_all("#progress-table tbody tr").await?.len();
         ensure(points >= 1, "the progress table has the leader's changes")?;
-        let first_leader = b.text_of("#progress-table tbody tr:last-child").await?;
+        // (The table is folded: its text as the page holds it.)
+        let last_change = b
+            .strings("return JSON.stringify([document.querySelector('#progress-table tbody tr:last-child').textContent]);")
+            .await?
+            .concat();
         let leader = b.text_of("#leaderboard tbody tr:first-child td.method summary").await?;
         ensure(
-            leader.split_whitespace().next().is_some_and(|m| first_leader.contains(m)),
-            format!("the last change of leader is the table's first row: {first_leader} / {leader}"),
+            leader.split_whitespace().next().is_some_and(|m| last_change.contains(m)),
+            format!("the last change of leader is the table's first row: {last_change} / {leader}"),
         )?;
         // Tick the first and the third rows, then compare.
         let ids = b.strings("return JSON.stringify([1, 3].map(i => document.querySelector(`#leaderboard tbody tr:nth-child(${i})`).dataset.submission));").await?;

@@ -23,6 +23,13 @@ pub struct ServerArgs {
         default_value = "http://127.0.0.1:8080"
     )]
     pub server: String,
+    #[command(flatten)]
+    pub wait: Wait,
+}
+
+/// How long the client waits for a server (`--timeout-s`), for every command that asks one.
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct Wait {
     /// Seconds to wait for the server: to connect, and for each answer (an upload's bytes may
     /// take longer, as long as the connection moves: a read or write that stalls this long
     /// ends it).
@@ -39,12 +46,12 @@ impl ServerArgs {
     /// An HTTP client bounded by `--timeout-s`: to connect, and for each read from the
     /// server. A request made with [`ServerArgs::bounded`] is bounded as a whole too.
     pub(super) fn client(&self) -> CliResult<reqwest::Client> {
-        client_with_timeout(self.timeout_s)
+        client_with_timeout(self.wait.timeout_s)
     }
 
     /// `req` bounded as a whole by `--timeout-s` (not for uploads).
     pub(super) fn bounded(&self, req: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
-        req.timeout(Duration::from_secs(self.timeout_s))
+        req.timeout(Duration::from_secs(self.wait.timeout_s))
     }
 
     /// A failed request to `url` as the user reads it: its cause ("Connection refused", "invalid
@@ -60,7 +67,7 @@ impl ServerArgs {
         if e.is_timeout() {
             runtime_error(format!(
                 "no answer within {} s (--timeout-s): {what}",
-                self.timeout_s
+                self.wait.timeout_s
             ))
         } else {
             runtime_error(what)
@@ -109,9 +116,9 @@ pub struct ValidateArgs {
     /// Track whose sequences to fetch.
     #[arg(long)]
     pub track: Option<String>,
-    /// Seconds to wait for the server (with --server).
-    #[arg(long, env = "SLAMBOARD_TIMEOUT_S", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
-    pub timeout_s: u64,
+    // `--timeout-s`, used with --server.
+    #[command(flatten)]
+    pub wait: Wait,
     /// Print the outcome as one JSON object (`valid`, `files`, `missing`, or `error`).
     #[arg(long)]
     pub json: bool,
@@ -380,7 +387,7 @@ pub fn validate(args: ValidateArgs) -> ExitCode {
             (Some(server), Some(track)) => {
                 let server = ServerArgs {
                     server: server.clone(),
-                    timeout_s: args.timeout_s,
+                    wait: args.wait,
                 };
                 fetch_sequences(&server, &server.client()?, track).await?
             }
