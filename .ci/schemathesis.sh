@@ -19,6 +19,13 @@ mkdir -p "$data"
 "$bin" serve --demo --data-dir "$data" --bind "127.0.0.1:$port" >"$scratch/schemathesis-server.log" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null || true' EXIT
+# A failed run shows what the server logged last (it says whether the server died or stalled).
+failed() {
+  echo "error: schemathesis failed; the server's last log lines (is it alive: $(kill -0 $server 2>/dev/null && echo yes || echo no)):" >&2
+  grep -v ' INFO ' "$scratch/schemathesis-server.log" | tail -20 >&2
+  tail -5 "$scratch/schemathesis-server.log" >&2
+  exit 1
+}
 base="http://127.0.0.1:$port"
 for _ in $(seq 1 60); do
   curl -fsS -o /dev/null "$base/readyz" 2>/dev/null && break
@@ -34,14 +41,14 @@ echo "schemathesis: seed $seed"
 cd "$scratch"
 # As a visitor.
 "$ST_VENV/bin/st" run "$base/api/openapi.json" -c "$checks" -n 25 --max-time 60 --seed "$seed" \
-  --no-color --warnings off
+  --no-color --warnings off || failed
 # As the organiser, without the operations that would end the run's own token or account
 # (log out everywhere, revoking tokens, disabling users); everything else may change the demo.
 "$ST_VENV/bin/st" run "$base/api/openapi.json" -c "$checks" -n 25 --max-time 120 --seed "$seed" \
   --no-color --warnings off -H "Authorization: Bearer $token" \
   --exclude-operation-id post_api_v1_account_logout-everywhere \
   --exclude-operation-id delete_api_v1_tokens__id_ \
-  --exclude-operation-id patch_api_v1_users__id_
+  --exclude-operation-id patch_api_v1_users__id_ || failed
 # Still signed in at the end: the organiser's run tested what it meant to.
 curl -fsS -o /dev/null -H "Authorization: Bearer $token" "$base/api/v1/account" \
   || { echo "error: the organiser's token stopped working during the run" >&2; exit 1; }

@@ -481,7 +481,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
         members.push(TeamMember { user, team });
     }
     let mut seed = 1u64;
-    for dt in &TRACKS {
+    for (track_index, dt) in TRACKS.iter().enumerate() {
         let settings = TrackSettings {
             slug: Some(dt.slug.into()),
             name: Some(dt.name.into()),
@@ -569,7 +569,7 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 ram: format!("{:.1} GB", 1.5 + ti as f64),
                 ..Metadata::default()
             };
-            crate::submissions::create(
+            let id = crate::submissions::create(
                 state,
                 who,
                 &track,
@@ -583,6 +583,10 @@ async fn seed(state: &AppState) -> ApiResult<String> {
                 },
             )
             .await?;
+            // A history to show: the teams submitted over the past week, the strongest last,
+            // so that the progress figures have a leader that changes.
+            let hours_ago = (ti as i64 + 1) * 36 + track_index as i64 * 3;
+            crate::db::submissions::backdate(&state.db, &id, now - hours_ago * 3_600_000).await?;
         }
         let track_seqs = crate::db::sequences::of_track(&state.db, track.id).await?;
         let sample: Vec<(String, String)> = gts

@@ -333,6 +333,21 @@ pub async fn set_selected(
     Ok(())
 }
 
+/// Sets when a submission was made: the demo's history (entries of the past days).
+///
+/// # Errors
+/// Database errors.
+pub async fn backdate(ex: impl Into<Ex<'_>>, id: &str, created_at: i64) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query("UPDATE submissions SET created_at = $1 WHERE id = $2")
+            .bind(created_at)
+            .bind(id),
+        execute
+    )?;
+    Ok(())
+}
+
 /// How many submissions a team has selected on a track.
 pub async fn selected_count(
     ex: impl Into<Ex<'_>>,

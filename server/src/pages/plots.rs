@@ -361,20 +361,22 @@ pub fn overlay_figure(
 /// A metric over time: a marker per point and a step line (a value holds until the next
 /// point and, at the end, until `until`), through the points' own values or, with
 /// `best_so_far`, through the best value so far (`lower_is_better` says which is best).
-/// Points are `(milliseconds, value)` in any order. Drawn in a 400-unit view box with
-/// 13-unit text, readable down to a phone's width without scrolling.
+/// Points are `(milliseconds, value, complete)` in any order; an incomplete entry's marker is
+/// hollow. Drawn in a 400-unit view box with 13-unit text, readable down to a phone's width
+/// without scrolling.
 pub fn progress_figure(
     id: &str,
     title: &str,
     y_label: &str,
     lower_is_better: bool,
-    points: &[(i64, f64)],
+    points: &[(i64, f64, bool)],
     best_so_far: bool,
     until: i64,
 ) -> String {
     let (w, h, left, right, top, bottom) = (400.0, 250.0, 60.0, 14.0, 28.0, 46.0);
     let (pw, ph) = (w - left - right, h - top - bottom);
-    let mut pts: Vec<(i64, f64)> = points.iter().copied().filter(|p| p.1.is_finite()).collect();
+    let mut pts: Vec<(i64, f64, bool)> =
+        points.iter().copied().filter(|p| p.1.is_finite()).collect();
     pts.sort_by_key(|p| p.0);
     let t0 = pts.first().map_or(until, |p| p.0);
     // At least an hour across, so that points of one moment still spread from the edge.
@@ -446,7 +448,7 @@ pub fn progress_figure(
     let better = |a: f64, b: f64| if lower_is_better { a < b } else { a > b };
     let mut path = String::new();
     let mut held: Option<f64> = None;
-    for &(t, v) in &pts {
+    for &(t, v, _) in &pts {
         let next = match held {
             Some(b) if best_so_far && !better(v, b) => b,
             _ => v,
@@ -465,8 +467,18 @@ pub fn progress_figure(
             r##"<path class="step" d="{path}" fill="none" stroke="#d62728" stroke-width="2"/>"##
         );
     }
-    for &(t, v) in &pts {
-        svg.push_str(&marker(0, x(t), y(v), COLOURS[0]));
+    for &(t, v, complete) in &pts {
+        if complete {
+            svg.push_str(&marker(0, x(t), y(v), COLOURS[0]));
+        } else {
+            let _ = write!(
+                svg,
+                r##"<circle class="incomplete" cx="{:.1}" cy="{:.1}" r="3.5" fill="#fff" stroke="{}" stroke-width="2"/>"##,
+                x(t),
+                y(v),
+                COLOURS[0]
+            );
+        }
     }
     svg.push_str("</svg>");
     svg
@@ -618,7 +630,12 @@ mod tests {
     #[test]
     fn a_progress_figure_steps_through_the_best_so_far_and_holds_it_until_now() {
         let day = 86_400_000;
-        let points = [(0, 0.5), (day, 0.7), (2 * day, 0.3), (3 * day, 0.4)];
+        let points = [
+            (0, 0.5, true),
+            (day, 0.7, true),
+            (2 * day, 0.3, true),
+            (3 * day, 0.4, false),
+        ];
         let step = |svg: &str| -> Vec<String> {
             let d = svg
                 .split(r#"class="step" d=""#)
@@ -639,8 +656,10 @@ mod tests {
         assert!(b[1] != b[0] && b[2] == b[1], "{b:?}");
         // Its own values: every point moves the line.
         assert!(o.windows(2).all(|w| w[0] != w[1]), "{o:?}");
-        // A marker per point, and the line runs on to the right edge (now).
+        // A marker per point (hollow for the incomplete one), and the line runs on to the
+        // right edge (now).
         assert_eq!(best.matches("<circle").count(), 4);
+        assert_eq!(best.matches(r#"class="incomplete""#).count(), 1);
         assert!(best.contains("H386.0\""), "{best}");
         // Dates on the axis, whole days over a span of five.
         assert!(best.contains(">1970-01-01<"), "{best}");

@@ -549,7 +549,7 @@ async fn leader_progress(
         return Ok(None);
     }
     let (words, lower) = metric_words(t.primary_metric);
-    let points: Vec<(i64, f64)> = leads.iter().map(|(l, v)| (l.at, *v)).collect();
+    let points: Vec<(i64, f64, bool)> = leads.iter().map(|(l, v)| (l.at, *v, l.complete)).collect();
     let svg = plots::progress_figure(
         "progress-leader",
         &format!("The leading entry's {words}, over time"),

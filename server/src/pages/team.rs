@@ -329,7 +329,10 @@ fn team_progress(
         ),
         words,
         lower,
-        &points.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
+        &points
+            .iter()
+            .map(|p| (p.0, p.1, p.2.complete != Some(false)))
+            .collect::<Vec<_>>(),
         true,
         now,
     );
