@@ -558,6 +558,22 @@ async fn another_team_s_submission_url_is_a_404_page() {
     .await;
 }
 
+/// Waits (up to 60 s) until the demo's LiDAR table has its five rows, and leaves it open.
+async fn demo_ranked(b: &Browser, base: &str) -> Result<(), String> {
+    let started = Instant::now();
+    loop {
+        b.goto(&format!("{base}/tracks/lidar")).await?;
+        if b.find_all("#leaderboard tbody tr").await?.len() == 5 {
+            return Ok(());
+        }
+        ensure(
+            started.elapsed() < Duration::from_secs(60),
+            "the demo was not ranked within 60 s",
+        )?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+}
+
 /// With `SLAMBOARD_SCREENSHOTS=1`, saves the page as `docs/screenshots/NAME.png`.
 async fn keep_screenshot(b: &Browser, name: &str) -> Result<(), String> {
     if std::env::var_os("SLAMBOARD_SCREENSHOTS").is_some() {
@@ -643,15 +659,7 @@ const F1_TEXT_PX: &str = "const s = document.querySelector('#f1-position'); retu
 async fn the_leaderboard_marks_the_best_sorts_best_first_and_links_entry_pages_and_exports() {
     run("leaderboard_details", true, async |b, app| {
         let base = &app.base;
-        let started = Instant::now();
-        loop {
-            b.goto(&format!("{base}/tracks/lidar")).await?;
-            if b.find_all("#leaderboard tbody tr").await?.len() == 5 {
-                break;
-            }
-            ensure(started.elapsed() < Duration::from_secs(60), "the demo was not ranked within 60 s")?;
-            tokio::time::sleep(Duration::from_millis(500)).await;
-        }
+        demo_ranked(b, base).await?;
         keep_screenshot(b, "leaderboard").await?;
         // At 1280 px the whole table fits its column: nothing is cut or scrolls.
         let over = b.number("const w = document.querySelector('#leaderboard').closest('.table-wrap'); return w.scrollWidth - w.clientWidth;").await?;
@@ -735,15 +743,7 @@ async fn the_leaderboard_marks_the_best_sorts_best_first_and_links_entry_pages_a
 async fn a_visitor_ticks_two_entries_compares_them_and_follows_the_leader_s_progress() {
     run("compare", true, async |b, app| {
         let base = &app.base;
-        let started = Instant::now();
-        loop {
-            b.goto(&format!("{base}/tracks/lidar")).await?;
-            if b.find_all("#leaderboard tbody tr").await?.len() == 5 {
-                break;
-            }
-            ensure(started.elapsed() < Duration::from_secs(60), "the demo was not ranked within 60 s")?;
-            tokio::time::sleep(Duration::from_millis(500)).await;
-        }
+        demo_ranked(b, base).await?;
         let sequences = b.find_all("#leaderboard thead tr:nth-child(2) th").await?.len();
         // The leader's progress, with its points as a table behind a disclosure.
         ensure(b.find_all("#progress-leader path.step").await?.len() == 1, "the leader's progress line")?;

@@ -5650,6 +5650,19 @@ fn shaken(file: &str, amplitude: f64) -> Vec<u8> {
     out.into_bytes()
 }
 
+/// Submits the fr1 estimate moved by 5 cm ([`shaken`]) to track `t` as `method`.
+async fn submit_shaken(app: &TestApp, token: &str, method: &str) -> Reply {
+    app.multipart(
+        "/api/v1/tracks/t/submissions",
+        Some(token),
+        Multipart::default()
+            .text("method", method)
+            .file("file", "fr1.txt", &shaken(FR1_EST, 0.05)),
+        &[],
+    )
+    .await
+}
+
 /// Rounds as the tables do on `aggregate` tracks.
 fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
@@ -5671,19 +5684,7 @@ async fn a_comparison_puts_two_entries_side_by_side_with_differences_best_marks_
         )
         .await
         .id();
-    let sb = app
-        .multipart(
-            "/api/v1/tracks/t/submissions",
-            Some(&b),
-            Multipart::default().text("method", "Beta-odometry").file(
-                "file",
-                "fr1.txt",
-                &shaken(FR1_EST, 0.05),
-            ),
-            &[],
-        )
-        .await
-        .id();
+    let sb = submit_shaken(&app, &b, "Beta-odometry").await.id();
     let hidden = app
         .submit(&b, &track, &[("fr2", FR2_EST)], "hidden")
         .await
@@ -5910,19 +5911,7 @@ async fn a_full_track_s_comparison_shows_rpe_at_full_precision_and_the_trajector
     let (a, _) = app.team("alice", "Alpha").await;
     let (b, _) = app.team("bob", "Beta").await;
     let sa = app.submit(&a, &track, &[("fr1", FR1_EST)], "A").await.id();
-    let sb = app
-        .multipart(
-            "/api/v1/tracks/t/submissions",
-            Some(&b),
-            Multipart::default().text("method", "B").file(
-                "file",
-                "fr1.txt",
-                &shaken(FR1_EST, 0.05),
-            ),
-            &[],
-        )
-        .await
-        .id();
+    let sb = submit_shaken(&app, &b, "B").await.id();
     app.drain().await;
     let c = app
         .get(&format!("/api/v1/tracks/t/compare?entries={sa},{sb}"), None)
@@ -5958,17 +5947,7 @@ async fn a_team_follows_its_progress_on_its_submissions_page() {
     let org = app.organiser().await;
     let track = app.standard_track(&org, json!({})).await;
     let (a, _) = app.team("alice", "Alpha").await;
-    app.multipart(
-        "/api/v1/tracks/t/submissions",
-        Some(&a),
-        Multipart::default().text("method", "first").file(
-            "file",
-            "fr1.txt",
-            &shaken(FR1_EST, 0.05),
-        ),
-        &[],
-    )
-    .await;
+    submit_shaken(&app, &a, "first").await;
     app.submit(&a, &track, &[("fr1", FR1_EST)], "second").await;
     app.drain().await;
     let cookie = app.login_cookie("alice", "a-long-password").await;

@@ -29,6 +29,30 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// Series `i`'s dash pattern as an attribute (none for the first, a solid line).
+fn dash(i: usize) -> String {
+    match DASHES[i % DASHES.len()] {
+        "" => String::new(),
+        d => format!(r#" stroke-dasharray="{d}""#),
+    }
+}
+
+/// Five horizontal grid lines from `lo` to `hi` with their values (3 decimals) left of the
+/// plot, which starts at `left` and is `pw` wide; `y` places a value.
+fn value_grid(svg: &mut String, left: f64, pw: f64, (lo, hi): (f64, f64), y: impl Fn(f64) -> f64) {
+    for k in 0..=4 {
+        let v = lo + (hi - lo) * f64::from(k) / 4.0;
+        let _ = write!(
+            svg,
+            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{v:.3}</text>"##,
+            left + pw,
+            left - 6.0,
+            y(v) + 4.0,
+            yy = y(v)
+        );
+    }
+}
+
 /// The marker shapes, one per series (with its colour and dash pattern).
 const MARKERS: [&str; 6] = ["circle", "square", "triangle", "diamond", "cross", "plus"];
 
@@ -215,10 +239,7 @@ pub fn f1_figure(id: &str, title: &str, axis: &CurveAxis, series: &[(String, Vec
     );
     for (i, (label, f1)) in series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        let dash = match DASHES[i % DASHES.len()] {
-            "" => String::new(),
-            d => format!(r#" stroke-dasharray="{d}""#),
-        };
+        let dash = dash(i);
         let pts: Vec<(f64, f64)> = f1
             .iter()
             .enumerate()
@@ -313,10 +334,7 @@ pub fn overlay_figure(
         line(gt),
     );
     for (i, (_, pts)) in series.iter().enumerate() {
-        let dash = match DASHES[i % DASHES.len()] {
-            "" => String::new(),
-            d => format!(r#" stroke-dasharray="{d}""#),
-        };
+        let dash = dash(i);
         let _ = write!(
             svg,
             r#"<polyline fill="none" stroke="{}" stroke-width="1.5"{dash} points="{}"/>"#,
@@ -340,10 +358,7 @@ pub fn overlay_figure(
         );
         for (i, (label, _)) in series.iter().enumerate() {
             let y = 440.0 + 20.0 * i as f64;
-            let dash = match DASHES[i % DASHES.len()] {
-                "" => String::new(),
-                d => format!(r#" stroke-dasharray="{d}""#),
-            };
+            let dash = dash(i);
             let _ = write!(
                 svg,
                 r#"<line x1="20" x2="44" y1="{}" y2="{}" stroke="{}" stroke-width="3"{dash}/><text x="50" y="{y}" font-size="12">{}</text>"#,
@@ -408,17 +423,7 @@ pub fn progress_figure(
         top - 9.0,
         esc(y_label)
     );
-    for k in 0..=4 {
-        let v = lo + (hi - lo) * f64::from(k) / 4.0;
-        let _ = write!(
-            svg,
-            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{v:.3}</text>"##,
-            left + pw,
-            left - 6.0,
-            y(v) + 4.0,
-            yy = y(v)
-        );
-    }
+    value_grid(&mut svg, left, pw, (lo, hi), y);
     // Three dates: the start, the middle and the end (with the time of day under two days).
     let short_span = t1 - t0 < 2 * 86_400_000;
     let day = |t: i64| {
@@ -511,17 +516,7 @@ pub fn error_figure(id: &str, errors: &[(f64, f64)], rmse: f64, indexed: bool) -
     let mut svg = format!(
         r##"<svg id="{id}" class="figure errors" viewBox="0 0 {w} {h}" role="img" aria-label="Translation error of each matched pose against time; ATE RMSE {rmse:.3} m" xmlns="http://www.w3.org/2000/svg"><rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#999"/>"##
     );
-    for k in 0..=4 {
-        let e = top_err * f64::from(k) / 4.0;
-        let _ = write!(
-            svg,
-            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{e:.3}</text>"##,
-            left + pw,
-            left - 6.0,
-            y(e) + 4.0,
-            yy = y(e)
-        );
-    }
+    value_grid(&mut svg, left, pw, (0.0, top_err), y);
     for k in 0..=4 {
         let t = t0 + span * f64::from(k) / 4.0;
         let _ = write!(
