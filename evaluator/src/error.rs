@@ -49,6 +49,10 @@ pub enum ParseErrorKind {
     TimesCount { expected: usize, found: usize },
     #[error("more than {limit} poses (the limit for this track)")]
     TooManyPoses { limit: usize },
+    /// The file as a whole cannot be scored as it is (a robustness mode's refusal of its
+    /// format or name); the reason is the message.
+    #[error("{0}")]
+    Refused(String),
     /// The official reader of a robustness compatibility mode would read the file
     /// differently from SPEC 3.1, or cannot read it.
     #[error("robustness mode {mode}: {reason}")]

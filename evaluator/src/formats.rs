@@ -162,6 +162,58 @@ fn capacity_for(len: u64, max_poses: usize) -> usize {
         .min(max_poses.saturating_add(1))
 }
 
+/// A trajectory from rows of `t tx ty tz qx qy qz qw` already in memory (the Python
+/// package's arrays), with the checks a TUM file's lines get: finite values, non-decreasing
+/// stamps, a non-zero quaternion (normalised, with the same warning), the pose limit. Errors
+/// give the 1-based row as their line. A `t` column that is NaN in every row means no stamps:
+/// a KITTI trajectory without its times, paired by index.
+///
+/// # Errors
+/// A [`ParseError`] naming `name` and the row.
+pub fn parse_rows(name: &str, rows: &[[f64; 8]], max_poses: usize) -> Result<Parsed, ParseError> {
+    let unstamped = !rows.is_empty() && rows.iter().all(|r| r[0].is_nan());
+    let room = u64::try_from(rows.len())
+        .unwrap_or(u64::MAX)
+        .saturating_mul(16);
+    let mut sink = PoseSink::new(name, Format::Tum, max_poses, room);
+    sink.expect_exactly(rows.len().min(max_poses));
+    for (i, row) in rows.iter().enumerate() {
+        let line = i + 1;
+        if sink.count >= max_poses {
+            return Err(ParseError {
+                file: name.to_owned(),
+                line: Some(line),
+                kind: ParseErrorKind::TooManyPoses { limit: max_poses },
+            });
+        }
+        let checked = usize::from(unstamped);
+        if let Some(field) = (checked..8).find(|&f| !row[f].is_finite()) {
+            return Err(ParseError {
+                file: name.to_owned(),
+                line: Some(line),
+                kind: ParseErrorKind::NonFinite {
+                    field: field + 1,
+                    name: TUM_NAMES[field],
+                    text: row[field].to_string(),
+                },
+            });
+        }
+        // Unstamped rows are numbered, so that no stamp check or warning applies to them.
+        let stamp = if unstamped { i as f64 } else { row[0] };
+        sink.push_quaternion_pose(
+            line,
+            stamp,
+            [row[1], row[2], row[3]],
+            [row[7], row[4], row[5], row[6]],
+        )?;
+    }
+    let mut parsed = sink.finish()?;
+    if unstamped {
+        parsed.trajectory.clear_stamps();
+    }
+    Ok(parsed)
+}
+
 /// Parses a KITTI `times.txt` from disk.
 ///
 /// # Errors
@@ -733,6 +785,13 @@ impl<'a> PoseSink<'a> {
         let n = usize::try_from(self.room / per_line / 100 * 97)
             .unwrap_or(usize::MAX)
             .min(self.max_poses);
+        self.stamps.expect(n);
+        self.positions.expect(n);
+        self.quats.expect(n);
+    }
+
+    /// Tells the columns that exactly `n` poses come ([`Column::expect`]).
+    fn expect_exactly(&mut self, n: usize) {
         self.stamps.expect(n);
         self.positions.expect(n);
         self.quats.expect(n);

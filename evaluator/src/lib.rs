@@ -15,6 +15,7 @@ mod column;
 pub mod compat;
 pub mod error;
 pub mod formats;
+pub mod input;
 pub mod params;
 pub mod report;
 pub mod robustness;

@@ -266,6 +266,11 @@ impl Trajectory {
         self.stamps = Some(std::sync::Arc::new(stamps.into()));
     }
 
+    /// Drops the stamps: the trajectory is paired by index, as a KITTI file without times.
+    pub(crate) fn clear_stamps(&mut self) {
+        self.stamps = None;
+    }
+
     /// Positions in metres.
     pub fn positions(&self) -> &[Vector3<f64>] {
         &self.positions

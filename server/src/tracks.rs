@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 use slamboard_evaluator::formats::{self, Format};
+use slamboard_evaluator::input::{Role, compat_read};
 use slamboard_evaluator::{AlignMode, RobustnessMode};
 
 use crate::audit::{self, Action, Actor};
@@ -17,7 +18,7 @@ use crate::error::{ApiError, ApiResult};
 use crate::state::AppState;
 use crate::store::Kind;
 use crate::upload::multipart::Form;
-use crate::upload::{IncomingFile, Role, compat_read, parse_named};
+use crate::upload::{IncomingFile, parse_named};
 
 /// The track `slug` if the caller may see it (hidden tracks: organisers only; others 404).
 ///
@@ -348,6 +349,7 @@ pub async fn check_mode(state: &AppState, t: &TrackRow) -> ApiResult<()> {
                 Role::GroundTruth,
                 params.max_poses,
             )
+            .map_err(|e| e.to_string())
         })
         .await
         .map_err(ApiError::internal)?
@@ -605,7 +607,8 @@ async fn store_ground_truth(
             parsed.format,
             Role::GroundTruth,
             params.max_poses,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         Ok::<_, String>((gt_file, times_file, parsed, samples))
     })
     .await

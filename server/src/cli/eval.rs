@@ -1,15 +1,12 @@
 //! `slamboard eval`: one estimate against one ground truth, printed as a table or as the
-//! report JSON of SPEC 4. Both files are read at once ([`formats::parse_files`]).
+//! report JSON of SPEC 4. Both files are read at once, as the server reads them
+//! ([`input::read`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use slamboard_evaluator::{
-    AlignMode, CompatInputs, Format, Params, ParseError, Parsed, Report, RobustnessMode,
-    RobustnessReport, Trajectory, formats,
-};
-
-use crate::upload::{Role, compat_read};
+use slamboard_evaluator::input::{self, Role, Source};
+use slamboard_evaluator::{AlignMode, Format, Params, Report, RobustnessMode, RobustnessReport};
 
 /// Options of `slamboard eval`.
 #[derive(Debug, clap::Args)]
@@ -67,20 +64,33 @@ pub fn run(args: &EvalArgs) -> ExitCode {
     }
     let started = std::time::Instant::now();
     let timing = std::env::var_os("SLAMBOARD_EVAL_TIMING").is_some();
-    let ((gt, gt_compat), (est, est_compat)) = match read_pair(args, &params) {
-        Ok(pair) => pair,
-        Err(e) => {
+    let sources = [
+        Source {
+            path: &args.gt,
+            format: args.gt_format,
+            times: args.gt_times.as_deref(),
+            role: Role::GroundTruth,
+        },
+        Source {
+            path: &args.est,
+            format: args.est_format,
+            times: None,
+            role: Role::Estimate,
+        },
+    ];
+    let mut read = input::read(&sources, &params).into_iter();
+    let (Some(gt), Some(est)) = (read.next(), read.next()) else {
+        unreachable!("one result per file");
+    };
+    let (gt, est) = match (gt, est) {
+        (Ok(gt), Ok(est)) => (gt, est),
+        (Err(e), _) | (_, Err(e)) => {
             eprintln!("{e}");
             return ExitCode::from(2);
         }
     };
     let parsed = started.elapsed();
-    let inputs = CompatInputs {
-        gt: gt_compat.as_ref(),
-        est: est_compat.as_ref(),
-    };
-    let result =
-        slamboard_evaluator::evaluate_with(&gt.trajectory, &est.trajectory, &params, inputs);
+    let result = input::score(gt, est, &params);
     if timing {
         eprintln!(
             "eval.parse_ms={} eval.score_ms={}",
@@ -89,11 +99,7 @@ pub fn run(args: &EvalArgs) -> ExitCode {
         );
     }
     match result {
-        Ok(mut report) => {
-            let mut warnings = gt.warnings;
-            warnings.extend(est.warnings);
-            warnings.append(&mut report.warnings);
-            report.warnings = warnings;
+        Ok(report) => {
             if args.json {
                 match serde_json::to_string(&report) {
                     Ok(s) => println!("{s}"),
@@ -112,68 +118,6 @@ pub fn run(args: &EvalArgs) -> ExitCode {
             ExitCode::from(1)
         }
     }
-}
-
-/// A file as SPEC 3.1 parsed it, and as the robustness mode reads it where that differs.
-type Read = (Parsed, Option<Trajectory>);
-
-/// Reads both files at once, then each with the checks of the track's robustness mode that the
-/// server makes at upload ([`compat_read`]); messages name the file (and line).
-fn read_pair(args: &EvalArgs, params: &Params) -> Result<(Read, Read), String> {
-    let max_poses = params.max_poses;
-    let compat = |path: &std::path::Path, parsed: &Parsed, role: Role| {
-        compat_read(
-            params.robustness_mode,
-            path,
-            &formats::display_name(path),
-            parsed.format,
-            role,
-            max_poses,
-        )
-    };
-    let open = |path: &std::path::Path| {
-        std::fs::File::open(path).map_err(|e| {
-            ParseError {
-                file: formats::display_name(path),
-                line: None,
-                kind: slamboard_evaluator::ParseErrorKind::Io(e.to_string()),
-            }
-            .to_string()
-        })
-    };
-    let (gt_file, est_file) = (open(&args.gt)?, open(&args.est)?);
-    let (gt_name, est_name) = (
-        formats::display_name(&args.gt),
-        formats::display_name(&args.est),
-    );
-    let mut parsed = formats::parse_files(
-        &[
-            (gt_name.as_str(), &gt_file, args.gt_format),
-            (est_name.as_str(), &est_file, args.est_format),
-        ],
-        max_poses,
-    )
-    .into_iter();
-    let (Some(gt), Some(est)) = (parsed.next(), parsed.next()) else {
-        unreachable!("one result per file");
-    };
-    let mut gt = gt.map_err(|e| e.to_string())?;
-    let mut est = est.map_err(|e| e.to_string())?;
-    if let Some(times) = &args.gt_times {
-        let stamps = formats::parse_times_path(times, max_poses).map_err(|e| e.to_string())?;
-        formats::attach_times(&mut gt, stamps, &times.display().to_string())
-            .map_err(|e: ParseError| e.to_string())?;
-    }
-    est.trajectory.share_stamps(&gt.trajectory);
-    let (gt_compat, est_compat) = std::thread::scope(|s| {
-        let gt_compat = s.spawn(|| compat(&args.gt, &gt, Role::GroundTruth));
-        let est_compat = compat(&args.est, &est, Role::Estimate);
-        let gt_compat = gt_compat
-            .join()
-            .unwrap_or_else(|_| Err(format!("{}: the reader thread failed", args.gt.display())));
-        (gt_compat, est_compat)
-    });
-    Ok(((gt, gt_compat?), (est, est_compat?)))
 }
 
 fn table(r: &Report) -> String {

@@ -11,6 +11,7 @@
 //! and `full` tracks.
 
 use slamboard_evaluator::compat::CompatError;
+use slamboard_evaluator::input::compat_input;
 use slamboard_evaluator::{CompatInputs, EvalError, Params, Report, Trajectory, evaluate_with};
 
 use crate::db::results::NewResult;
@@ -19,7 +20,7 @@ use crate::db::submissions::FileRow;
 use crate::domain::ResultStatus;
 use crate::ground_truths::GroundTruths;
 use crate::store::{Kind, Store};
-use crate::upload::{compat_input, parse_named};
+use crate::upload::parse_named;
 
 /// The coverage of an evaluated estimate (module doc).
 pub fn coverage(report: &Report, gt: &Trajectory) -> f64 {
@@ -100,7 +101,7 @@ pub fn score(
             est.trajectory.share_stamps(&gt);
             let est_compat = match compat_input(params.robustness_mode, &path, &f.file_name, est.format, params.max_poses) {
                 Ok(t) => t,
-                Err(e) => return failed(e),
+                Err(e) => return failed(e.to_string()),
             };
             let inputs = CompatInputs {
                 gt: gt_compat.as_deref(),

@@ -11,8 +11,8 @@ pub mod multipart;
 use std::io::Read;
 use std::path::Path;
 
-use slamboard_evaluator::compat::reader;
 use slamboard_evaluator::formats::{self, Format, Parsed};
+use slamboard_evaluator::input::{Role, compat_read};
 use slamboard_evaluator::{ParseError, RobustnessMode, Trajectory};
 
 use crate::error::ApiError;
@@ -293,86 +293,6 @@ impl From<&slamboard_evaluator::Params> for FileRules {
     }
 }
 
-/// Whose file a robustness mode checks: an estimate, or a ground truth (which `rm-dec2024`
-/// and `rm-superloc` take in EuRoC form, converted to TUM as COMPAT.md says).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    Estimate,
-    GroundTruth,
-}
-
-fn is_csv_name(name: &str) -> bool {
-    name.to_ascii_lowercase().ends_with(".csv")
-}
-
-/// What a compatibility mode (COMPAT.md) asks of a file that SPEC 3.1 read as `format`: the
-/// official reader of the mode must read it, and read the same values, or the file is
-/// refused here, at upload, rather than scored differently later. Returns the trajectory the
-/// mode reads instead of SPEC 3.1's where it has a reader of its own (`rm-head`'s `.csv`).
-///
-/// # Errors
-/// A message naming the file (and the line where there is one).
-pub fn compat_read(
-    mode: RobustnessMode,
-    path: &Path,
-    name: &str,
-    format: Format,
-    role: Role,
-    max_poses: usize,
-) -> Result<Option<Trajectory>, String> {
-    let open = || std::fs::File::open(path).map_err(|e| format!("{name}: {e}"));
-    match format {
-        _ if !mode.is_compat() => Ok(None),
-        Format::Kitti | Format::Auto => Err(format!(
-            "{name}: robustness mode {mode} cannot score KITTI files (the official scripts read only TUM files{}); send a TUM file with timestamps",
-            if mode.reads_csv() { " and .csv" } else { "" }
-        )),
-        Format::Euroc if mode.reads_csv() => {
-            if role == Role::Estimate && !is_csv_name(name) {
-                return Err(format!(
-                    "{name}: comma-separated, but robustness mode {mode}'s official reader reads a file not named .csv as TUM; name it .csv or send TUM"
-                ));
-            }
-            reader::read_csv(mode, name, open()?, max_poses)
-                .map(Some)
-                .map_err(|e| e.to_string())
-        }
-        Format::Euroc if role == Role::GroundTruth => Ok(None),
-        Format::Euroc => Err(format!(
-            "{name}: robustness mode {mode} reads TUM files only (its official script has no CSV reader); send the estimate as TUM (timestamp tx ty tz qx qy qz qw)"
-        )),
-        Format::Tum => {
-            if mode.reads_csv() && is_csv_name(name) {
-                return Err(format!(
-                    "{name}: TUM text named .csv, which robustness mode {mode}'s official reader reads as CSV; name it .txt"
-                ));
-            }
-            reader::check_tum(mode, name, open()?)
-                .map(|()| None)
-                .map_err(|e| e.to_string())
-        }
-    }
-}
-
-/// What a compatibility mode reads of an already validated file at scoring time: `rm-head`'s
-/// own reading of a `.csv` ([`compat_read`] without repeating the upload checks), else `None`.
-///
-/// # Errors
-/// A message naming the file.
-pub fn compat_input(
-    mode: RobustnessMode,
-    path: &Path,
-    name: &str,
-    format: Format,
-    max_poses: usize,
-) -> Result<Option<Trajectory>, String> {
-    if mode.reads_csv() && format == Format::Euroc {
-        compat_read(mode, path, name, format, Role::GroundTruth, max_poses)
-    } else {
-        Ok(None)
-    }
-}
-
 /// Checks one estimate file against its sequence: it is not larger than
 /// [`max_file_bytes`], it parses, a KITTI estimate has exactly the GT's pose count, and the
 /// track's robustness mode can read it ([`compat_read`]).
@@ -414,7 +334,8 @@ pub fn check_estimate(
         parsed.format,
         Role::Estimate,
         max_poses,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     Ok((parsed.format, parsed.trajectory))
 }
 
