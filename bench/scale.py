@@ -27,7 +27,7 @@ from distinct teams at 1.5x that rate for SLAMBOARD_SCALE_RUSH_S seconds (defaul
 latency and failures, the queue's length over time, and the time to drain, whose rate is
 compared with the rate alone.
 
-It prints one table and writes bench/scale.svg (cost against size, log-log).
+It prints one table and writes docs/src/benchmarks/scale.svg (cost against size, log-log).
 
 usage: bench/scale.py [sizes, default 1k,10k,100k] > scale.log
        bench/scale.py --plot scale.log [more.log]   (the table and figure from runs' logs)   (from the repository root; needs wrk for
@@ -401,7 +401,7 @@ def svg(rows, path):
 
 
 def report(rows):
-    """The table, the rush lines and bench/scale.svg from `rows`."""
+    """The table, the rush lines and docs/src/benchmarks/scale.svg from `rows`."""
     print()
     print("| engine | submissions | results rows | DB MB | entries | build cold / after a change | GET after a change | RSS MB | JSON p50/p99/p99.9 ms | nginx, same bytes | page p50/p99/p99.9 ms | nginx, same bytes | list / search | zip | rescore queued |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -423,8 +423,8 @@ def report(rows):
             print(f"  queue (time: queued + running): {q}")
             for e in f["rush_errors"]:
                 print("  error:", e)
-    svg(rows, os.path.join(root, "bench", "scale.svg"))
-    print("figure: bench/scale.svg")
+    svg(rows, os.path.join(root, "docs", "src", "benchmarks", "scale.svg"))
+    print("figure: docs/src/benchmarks/scale.svg")
 
 
 if __name__ == "__main__" and sys.argv[1:2] == ["--plot"]:

@@ -1,4 +1,4 @@
-# The scaled setup (README, "Replicas, workers and object storage"): PostgreSQL, an S3 server
+# The scaled setup (the book: docs/src/operators/scale-out.md): PostgreSQL, an S3 server
 # (MinIO), a one-shot migration, two web replicas behind nginx, and two evaluator workers.
 # Every slamboard process has its own scratch data directory (never shared: each takes a lock
 # on it). The passwords come from docker/.env (copy docker/.env.example and change them);

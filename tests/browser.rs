@@ -427,6 +427,18 @@ async fn a_bad_file_shows_the_error_with_its_line_and_keeps_the_form() {
             b.value_of("#method").await? == "Typed-Method",
             "the form keeps what was typed",
         )?;
+        // The message links to the book's table of file errors, which has this one.
+        b.click_and_load("#formats-help").await?;
+        let table = b
+            .wait_for_text("#errors-a-file-can-get", "Errors a file can get", Duration::from_secs(10))
+            .await?;
+        ensure(!table.is_empty(), "the anchor")?;
+        let seen = b.number("const r = document.querySelector('#errors-a-file-can-get').getBoundingClientRect(); return r.top > -4 && r.bottom < window.innerHeight / 2 ? 1 : 0;").await?;
+        ensure(seen == 1.0, "the book opens at the errors' heading")?;
+        ensure(
+            b.text_of("#book-chapter").await?.contains("expected 8 fields (timestamp tx ty tz qx qy qz qw)"),
+            "the chapter lists the message the upload got",
+        )?;
         b.goto(&format!("{}/submissions", app.base)).await?;
         ensure(
             b.text_of("main").await?.contains("None yet"),
@@ -437,10 +449,46 @@ async fn a_bad_file_shows_the_error_with_its_line_and_keeps_the_form() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_book_is_served_from_the_binary_and_reads_at_every_width() {
+    run("book", false, async |b, app| {
+        b.goto(&app.base).await?;
+        b.click_and_load("footer a[href='/book']").await?;
+        ensure(b.text_of("h1").await? == "slamboard", "the book's first chapter")?;
+        let mut problems = check_page(b, "the book's introduction").await?;
+        // Its contents list every chapter; the widest table and the pictures hold too.
+        let chapters = b.find_all("#book-contents li a").await?.len();
+        ensure(chapters >= 35, format!("{chapters} chapters in the contents"))?;
+        for (path, what) in [
+            ("/book/reference/configuration.html", "the configuration reference"),
+            ("/book/organisers/walkthrough.html", "the organisers' walkthrough"),
+        ] {
+            b.goto(&format!("{}{path}", app.base)).await?;
+            problems.extend(check_page(b, what).await?);
+        }
+        let broken = b
+            .number("return Array.from(document.querySelectorAll('#book-chapter img')).filter((i) => !i.complete || i.naturalWidth === 0).length;")
+            .await?;
+        let shown = b.find_all("#book-chapter img").await?.len();
+        ensure(shown >= 3 && broken == 0.0, format!("{broken} of {shown} pictures did not load"))?;
+        ensure(problems.is_empty(), problems.join("\n"))?;
+        // The pager walks on, and a chapter that does not exist is the site's 404.
+        b.click_and_load("a[rel='next']").await?;
+        ensure(
+            b.text_of("h1").await? == "The challenge's texts, rules and announcements",
+            "the next chapter",
+        )?;
+        b.goto(&format!("{}/book/none.html", app.base)).await?;
+        ensure(b.text_of("main").await?.contains("no such chapter"), "a 404 page")
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() {
     run("organiser", false, async |b, app| {
         login(b, &app.base, "org", "organiser-password").await?;
         b.goto(&format!("{}/admin", app.base)).await?;
+        keep_screenshot(b, "admin").await?;
         b.type_into("#slug", "caves").await?;
         b.type_into("#name", "Cave track").await?;
         b.type_into("#modality", "lidar").await?;
@@ -470,6 +518,7 @@ async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() 
         ensure(top.contains("bad_gt.txt:2"), format!("the top of the page says it: {top}"))?;
         let refused = check_refused(b, "#page-error", "organiser, refused ground truth").await?;
         ensure(refused.is_empty(), refused.join("\n"))?;
+        keep_screenshot(b, "admin-refused-ground-truth").await?;
         b.type_into("#seq-category", "geometric").await?;
         let gt = real_data("fr2_desk_groundtruth.txt")
             .canonicalize()
@@ -483,6 +532,9 @@ async fn an_organiser_creates_a_track_uploads_ground_truth_and_sees_it_public() 
             table.contains("20957"),
             format!("the GT's pose count is shown: {table}"),
         )?;
+        b.number("document.querySelector('#sequences').scrollIntoView(); return 1;")
+            .await?;
+        keep_screenshot(b, "admin-track").await?;
         // A refused replacement: the track's page with the reason at its top and in the
         // sequence's opened form, not an error page.
         b.click("#new-gt-cave-1 summary").await?;
@@ -574,18 +626,30 @@ async fn demo_ranked(b: &Browser, base: &str) -> Result<(), String> {
     }
 }
 
-/// With `SLAMBOARD_SCREENSHOTS=1`, saves the page as `docs/screenshots/NAME.png`.
+/// Saves the page as `target/book-screenshots/NAME.png` on every run: CI builds the book with
+/// these in place of the committed pictures, so a picture the book shows that no test makes
+/// any more is a broken link there. With `SLAMBOARD_SCREENSHOTS=1` it also replaces the
+/// committed `docs/src/screenshots/NAME.png` (the README's, and the book the server compiles
+/// in).
 async fn keep_screenshot(b: &Browser, name: &str) -> Result<(), String> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let fresh = root.join("target/book-screenshots");
+    std::fs::create_dir_all(&fresh).map_err(|e| e.to_string())?;
+    b.screenshot(&fresh.join(format!("{name}.png"))).await?;
     if std::env::var_os("SLAMBOARD_SCREENSHOTS").is_some() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/screenshots");
-        b.screenshot(&dir.join(format!("{name}.png"))).await?;
+        b.screenshot(
+            &root
+                .join("docs/src/screenshots")
+                .join(format!("{name}.png")),
+        )
+        .await?;
     }
     Ok(())
 }
 
 /// Whether the page at `path` fits a phone's width: nothing wider than the viewport (wide
-/// tables scroll inside their own box). With `SLAMBOARD_SCREENSHOTS=1` the page is also saved
-/// to `docs/screenshots/phone-NAME.png`.
+/// tables scroll inside their own box). The page is also kept as `phone-NAME.png`
+/// ([`keep_screenshot`]).
 async fn fits_a_phone(b: &Browser, base: &str, path: &str, name: &str) -> Result<(), String> {
     b.goto(&format!("{base}{path}")).await?;
     let viewport = b

@@ -7,6 +7,7 @@
 pub mod archive;
 pub mod audit;
 pub mod auth;
+pub mod book;
 pub mod cache;
 pub mod candidates;
 pub mod challenge;

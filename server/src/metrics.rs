@@ -84,7 +84,7 @@ struct ResultLabels {
     result: &'static str,
 }
 
-/// One registered metric as the README lists it.
+/// One registered metric as the book's metrics page lists it.
 #[derive(Debug, Clone)]
 pub struct Described {
     /// The name a query uses (`_total` for counters, `_info` for info metrics).
@@ -318,8 +318,8 @@ impl Metrics {
     }
 }
 
-/// Every metric the registry holds, in its order, as the README lists them between
-/// `<!-- metrics -->` and `<!-- /metrics -->` (a test compares them).
+/// Every metric the registry holds, in its order, as the book's metrics page
+/// (`docs/src/reference/metrics.md`) lists them (a test compares them).
 pub fn markdown_list() -> String {
     Metrics::default()
         .described
@@ -364,25 +364,4 @@ pub async fn serve(
             .with_graceful_shutdown(async move { cancel.cancelled().await })
             .await;
     }))
-}
-
-#[cfg(test)]
-mod tests {
-    /// The README's list of metrics is the registry's: a metric added, renamed or
-    /// re-described without the list fails here, with the list to paste.
-    #[test]
-    fn the_readme_lists_every_metric_of_the_registry() {
-        let readme = include_str!("../../README.md");
-        let listed = readme
-            .split_once("<!-- metrics -->\n")
-            .and_then(|(_, rest)| rest.split_once("<!-- /metrics -->"))
-            .map(|(list, _)| list)
-            .expect("the README has a <!-- metrics --> ... <!-- /metrics --> block");
-        let expected = super::markdown_list();
-        assert!(expected.lines().count() >= 10, "{expected}");
-        assert_eq!(
-            listed, expected,
-            "the README's metrics differ from the registry; the list is:\n{expected}"
-        );
-    }
 }

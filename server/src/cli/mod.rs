@@ -15,6 +15,8 @@ pub mod account;
 pub mod client;
 pub mod eval;
 pub mod organise;
+#[cfg(test)]
+mod reference;
 
 /// slamboard: SLAM benchmark challenges with evo-exact ATE and SubT-MRS robustness.
 #[derive(Debug, Parser)]

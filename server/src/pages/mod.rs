@@ -133,6 +133,10 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/docs.html"),
             ),
             (
+                "book.html",
+                include_str!("../../../web/templates/book.html"),
+            ),
+            (
                 "announcements.html",
                 include_str!("../../../web/templates/announcements.html"),
             ),
@@ -697,6 +701,37 @@ async fn static_asset(axum::extract::Path(path): axum::extract::Path<String>) ->
     }
 }
 
+/// `GET /book`: to the book's first chapter.
+async fn book_root() -> Response {
+    axum::response::Redirect::permanent("/book/").into_response()
+}
+
+/// `GET /book/` and `GET /book/{*path}`: a chapter of the book compiled into the binary
+/// ([`crate::book`]), or one of its pictures.
+async fn book_page(user: PageUser, path: Option<axum::extract::Path<String>>) -> PageResult {
+    let path = path.map(|p| p.0).unwrap_or_default();
+    if let Some((kind, body)) = crate::book::file(&path) {
+        return Ok((
+            [
+                (header::CONTENT_TYPE, kind),
+                (header::CACHE_CONTROL, "public, max-age=3600"),
+            ],
+            body,
+        )
+            .into_response());
+    }
+    let chapter = crate::book::chapter(&path)
+        .ok_or_else(|| ApiError::NotFound("the book has no such chapter".into()))?;
+    let ctx = minijinja::context! {
+        chapter => minijinja::context! { title => chapter.title, href => chapter.href },
+        html => minijinja::Value::from_safe_string(chapter.html),
+        chapter_previous => chapter.previous,
+        chapter_next => chapter.next,
+        contents => crate::book::contents(),
+    };
+    Ok(render("book.html", &user, ctx)?.into_response())
+}
+
 async fn api_docs(user: PageUser) -> PageResult {
     Ok(render("docs.html", &user, minijinja::context! {})?.into_response())
 }
@@ -1012,6 +1047,9 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/favicon.ico", false, get(favicon)),
         ("GET", "/static/{*path}", false, get(static_asset)),
+        ("GET", "/book", false, get(book_root)),
+        ("GET", "/book/", false, get(book_page)),
+        ("GET", "/book/{*path}", false, get(book_page)),
         ("GET", "/api/docs", false, get(api_docs)),
     ]
 }

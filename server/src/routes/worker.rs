@@ -3,7 +3,7 @@
 //! leases, fencing and attempts are the queue's own (`crate::queue::Worker`); a worker token
 //! opens these routes and nothing else, and `files` is the one route that serves ground
 //! truth: only the files of the job the token holds, while it holds it (SPEC 7 amendment in
-//! the README).
+//! the book, docs/src/reference/amendments.md).
 
 use axum::Json;
 use axum::body::Body;
