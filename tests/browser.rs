@@ -401,6 +401,79 @@ async fn a_new_team_registers_uploads_a_zip_and_sees_its_row_ranked() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_team_edits_and_withdraws_its_entry_and_an_organiser_reads_stats_team_and_preview() {
+    run("self_service", false, async |b, app| {
+        track_with_ground_truth(app).await;
+        let base = &app.base;
+        register(b, base, "alice", "Alpha").await?;
+        let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+        let est = dir.path().join("fr1.txt");
+        std::fs::copy(real_data("freiburg1_xyz-rgbdslam.txt"), &est).map_err(|e| e.to_string())?;
+        b.goto(&format!("{base}/tracks/t/submit")).await?;
+        b.type_into("#file", &est.display().to_string()).await?;
+        b.type_into("#method", "First-Name").await?;
+        b.click("#submit-button").await?;
+        b.wait_for_text("#status", "done", Duration::from_secs(60)).await?;
+        let page = b.url().await?;
+        // A refused edit: the reason at the top and in the form, what was typed kept.
+        b.click("#edit summary").await?;
+        b.number("document.querySelector('#edit-method').value = 'Typed-Name'; document.querySelector('#edit-paper_url').type = 'text'; document.querySelector('#edit-paper_url').value = 'ftp://x'; return 1;").await?;
+        b.click_and_load("#save-edit").await?;
+        ensure(b.text_of("#page-error").await?.contains("paper_url"), "the reason is said")?;
+        ensure(b.value_of("#edit-method").await? == "Typed-Name", "what was typed is kept")?;
+        let mut problems = check_refused(b, "#page-error", "refused edit").await?;
+        // The edit saved: the page, the table and the history say so.
+        b.number("document.querySelector('#edit-paper_url').value = 'https://arxiv.org/abs/2401.1'; return 1;").await?;
+        b.click_and_load("#save-edit").await?;
+        ensure(b.text_of("#notice").await?.starts_with("Saved"), "saved")?;
+        ensure(b.text_of("h1").await?.starts_with("Typed-Name"), "the new name")?;
+        let history = b.text_of("#edits").await?;
+        ensure(history.contains("alice") && history.contains("method"), format!("history: {history}"))?;
+        problems.extend(check_page(b, "the edited submission").await?);
+        // Withdrawn: no row; back: the row again.
+        b.click("#withdraw summary").await?;
+        b.click_and_load("#withdraw button.danger").await?;
+        b.goto(&format!("{base}/tracks/t")).await?;
+        ensure(b.find_all("#leaderboard tbody tr").await?.is_empty(), "withdrawn: no row")?;
+        b.goto(&page).await?;
+        b.click_and_load("#restore").await?;
+        b.goto(&format!("{base}/tracks/t")).await?;
+        let row = b.text_of("#leaderboard tbody tr").await?;
+        ensure(row.contains("Typed-Name"), format!("the table shows the new text: {row}"))?;
+        // The download of the team's own files answers a zip to the browser's session.
+        b.goto(&page).await?;
+        let zip = b.strings_async("const done = arguments[arguments.length - 1]; fetch(document.querySelector('#download-files').href).then(r => done(JSON.stringify([String(r.status), r.headers.get('content-type') || '']))).catch(e => done(JSON.stringify(['failed', String(e)])));").await?;
+        ensure(zip == ["200", "application/zip"], format!("the download answers {zip:?}"))?;
+        // The data page, reached from the track page.
+        b.goto(&format!("{base}/tracks/t")).await?;
+        b.click_and_load("#data-link").await?;
+        ensure(b.text_of("#data-sequences").await?.contains("fr1.txt"), "the expected file")?;
+        problems.extend(check_page(b, "the data page").await?);
+        // The organiser: statistics, the team's page, a picker and the live preview.
+        b.click_and_load("form[action='/logout'] button").await?;
+        login(b, base, "org", "organiser-password").await?;
+        b.goto(&format!("{base}/admin")).await?;
+        b.click_and_load("#stats-link").await?;
+        ensure(b.text_of("#stat-submissions").await?.starts_with("1 "), "one submission")?;
+        problems.extend(check_page(b, "the statistics").await?);
+        b.goto(&format!("{base}/admin/people")).await?;
+        b.click_and_load("#teams a").await?;
+        ensure(b.text_of("#team-members").await?.contains("alice"), "the members")?;
+        ensure(b.text_of("#team-submissions").await?.contains("Typed-Name"), "its submissions")?;
+        problems.extend(check_page(b, "the team's page").await?);
+        b.goto(&format!("{base}/admin/tracks/t")).await?;
+        let kind = b.strings("return JSON.stringify([document.querySelector('#closes_at').type]);").await?;
+        ensure(kind == ["datetime-local"], format!("a picker: {kind:?}"))?;
+        b.type_into("#overview", "A **bold** start").await?;
+        let preview = b.wait_for_text("#overview-preview strong", "bold", Duration::from_secs(10)).await?;
+        ensure(preview == "bold", "the preview renders the Markdown")?;
+        problems.extend(check_page(b, "the track settings with a preview").await?);
+        ensure(problems.is_empty(), problems.join("\n"))
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_bad_file_shows_the_error_with_its_line_and_keeps_the_form() {
     run("bad_file", false, async |b, app| {
         track_with_ground_truth(app).await;

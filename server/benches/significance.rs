@@ -30,6 +30,7 @@ fn main() {
             split: slamboard_server::domain::Split::Public,
             position: 0,
             retired: false,
+            data_url: String::new(),
         })
         .collect();
     // A deterministic spread: each entry's level plus per-sequence noise.

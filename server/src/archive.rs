@@ -199,3 +199,74 @@ async fn feed(
     }
     Ok(())
 }
+
+/// One submission's files as its team uploaded them, in a zip of `<sequence>.<ext>` entries
+/// (named from the slugs), written to a temporary file off the executor and rewound: the
+/// download of a team's own upload, for its team and organisers.
+///
+/// # Errors
+/// Database and storage errors.
+pub async fn submission_zip(state: &AppState, id: &str) -> ApiResult<std::fs::File> {
+    let files = submissions::files(&state.db, id).await?;
+    let needed: Vec<(Kind, &str)> = files
+        .iter()
+        .map(|f| (Kind::Upload, f.sha256.as_str()))
+        .collect();
+    state
+        .store
+        .ensure(&needed)
+        .await
+        .map_err(crate::error::storage_error)?;
+    let entries: Vec<(String, std::path::PathBuf)> = files
+        .iter()
+        .map(|f| {
+            (
+                format!("{}.{}", f.slug, extension(f.format)),
+                state.store.path(Kind::Upload, &f.sha256),
+            )
+        })
+        .collect();
+    let written = tokio::task::spawn_blocking(move || -> std::io::Result<std::fs::File> {
+        let mut zip = zip::ZipWriter::new(tempfile::tempfile()?);
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .large_file(true);
+        for (name, path) in entries {
+            zip.start_file(name, options)?;
+            std::io::copy(&mut std::fs::File::open(path)?, &mut zip)?;
+        }
+        let mut file = zip.finish()?;
+        file.rewind()?;
+        Ok(file)
+    })
+    .await
+    .map_err(ApiError::internal)?;
+    written.map_err(crate::error::storage_error)
+}
+
+/// A zip written by this module as a download named `name` (`Content-Disposition:
+/// attachment`, never cached), streamed from its file.
+///
+/// # Errors
+/// Storage errors (its size).
+pub fn zip_download(file: std::fs::File, name: &str) -> ApiResult<axum::response::Response> {
+    use axum::response::IntoResponse;
+    let len = file.metadata().map_err(crate::error::storage_error)?.len();
+    let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(
+        tokio::fs::File::from_std(file),
+    ));
+    let header = axum::http::header::HeaderName::from_static;
+    Ok((
+        [
+            (header("content-type"), crate::routes::ZIP.to_owned()),
+            (header("content-length"), len.to_string()),
+            (
+                header("content-disposition"),
+                format!("attachment; filename=\"{name}\""),
+            ),
+            (header("cache-control"), "no-store".to_owned()),
+        ],
+        body,
+    )
+        .into_response())
+}

@@ -42,6 +42,10 @@ pub struct Challenge {
     /// How to submit.
     pub submission: String,
     pub timeline: Vec<TimelineEvent>,
+    /// Where participants talk (a forum, GitHub Discussions, a mailing list): `http(s)://` or
+    /// `mailto:`, `""` for none; linked from the challenge's pages and each track's data page.
+    #[serde(default)]
+    pub discussion_url: String,
     #[serde(flatten)]
     pub accounts: AccountRules,
 }
@@ -84,6 +88,8 @@ pub struct ChallengePatch {
     pub evaluation: Option<String>,
     pub submission: Option<String>,
     pub timeline: Option<Vec<TimelineEvent>>,
+    /// `http(s)://` or `mailto:`; `""` removes it.
+    pub discussion_url: Option<String>,
     pub require_email: Option<bool>,
     /// `0` removes the limit.
     pub max_team_size: Option<u32>,
@@ -131,6 +137,9 @@ pub async fn get(state: &AppState) -> ApiResult<Challenge> {
         evaluation,
         submission,
         timeline,
+        discussion_url: settings::get(&state.db, &key("discussion_url"))
+            .await?
+            .unwrap_or_default(),
     })
 }
 
@@ -196,6 +205,21 @@ pub async fn update(
             check_length(field, &v)?;
             writes.push((key(field), v));
         }
+    }
+    if let Some(url) = patch.discussion_url {
+        let url = url.trim().to_owned();
+        if let Some(address) = url.strip_prefix("mailto:") {
+            if !address.contains('@')
+                || address.chars().any(|c| c.is_whitespace() || c.is_control())
+            {
+                return Err(ApiError::Unprocessable(
+                    "discussion_url: a mailto: link needs one address, e.g. mailto:challenge@example.org".into(),
+                ));
+            }
+        } else {
+            crate::names::check_link("discussion_url", &url)?;
+        }
+        writes.push((key("discussion_url"), url));
     }
     if let Some(events) = patch.timeline {
         let events = checked_timeline(events)?;

@@ -208,6 +208,7 @@ mod tests {
             split: crate::domain::Split::Public,
             position: 0,
             retired: false,
+            data_url: String::new(),
         }
     }
 

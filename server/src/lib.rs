@@ -39,6 +39,7 @@ pub mod routes;
 pub mod sample;
 pub mod significance;
 pub mod state;
+pub mod stats;
 pub mod store;
 pub mod submissions;
 pub mod teamwork;

@@ -365,6 +365,10 @@ pub struct SubmissionResponse {
     /// Every scoring, newest first: organisers only (absent for teams).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<ScoringView>>,
+    /// Its changes after the upload (description, withdrawal), oldest first: its team's and
+    /// organisers'.
+    #[serde(default)]
+    pub edits: Vec<SubmissionEdit>,
 }
 
 /// What became of a submission on its track's leaderboard, for a reader who may see that
@@ -650,6 +654,7 @@ async fn describe_as(
         standing: standing(sub, row.as_ref()),
         disqualified,
         history,
+        edits: edits(state, &sub.id).await?,
     })
 }
 
@@ -788,13 +793,93 @@ pub async fn select(
     crate::error::retry_contention(move || select_once(state, who, id, selected)).await
 }
 
-/// The team withdraws its own submission from the leaderboard (`true`: a tried sample, a
-/// wrong upload), or puts it back (`false`). The submission, its results and its quota use
-/// stay; only its place in the table goes. A submission an organiser hid stays hidden either
-/// way. Returns it as it now is.
+/// Whether the team may still change its submission on `track` (its texts, its withdrawal):
+/// until the track closes, and never on an archived track.
 ///
 /// # Errors
-/// 404 for a submission of another team.
+/// 409 saying why not.
+fn check_team_may_change(track: &TrackRow, now: i64) -> ApiResult<()> {
+    if track.archived {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' is archived: its submissions are final",
+            track.slug
+        )));
+    }
+    if let Some(closes) = track.closes_at
+        && now >= closes
+    {
+        return Err(ApiError::Conflict(format!(
+            "track '{}' closed at {}: its submissions' texts and places on the leaderboard are final",
+            track.slug,
+            rfc3339(closes)
+        )));
+    }
+    Ok(())
+}
+
+/// The submission `id` for a change by `user`: its team's member (who may change it until
+/// the close), or an organiser (at any time). Answers it, its track, and whether the change
+/// is an organiser's (recorded in the audit log too).
+async fn changeable(
+    state: &AppState,
+    user: &crate::db::users::UserRow,
+    id: &str,
+) -> ApiResult<(SubmissionRow, TrackRow, bool)> {
+    let sub = visible_submission(state, user, id).await?;
+    let track = tracks::by_id(&state.db, sub.track_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("track"))?;
+    let own = crate::db::teams::of_user(&state.db, user.id)
+        .await?
+        .is_some_and(|t| t.id == sub.team_id);
+    if own || !user.is_organiser {
+        check_team_may_change(&track, state.now())?;
+    }
+    Ok((sub, track, user.is_organiser && !own))
+}
+
+/// A change of a submission after its upload: its name in the history (`metadata`,
+/// `withdrawn`, `restored`) and in the audit log, and the fields before and after.
+struct Change {
+    action: &'static str,
+    audited: &'static str,
+    before: serde_json::Value,
+    after: serde_json::Value,
+}
+
+/// Records `change` of submission `id` in its history (and, for an organiser's, the audit
+/// log), inside `tx`.
+async fn record_change(
+    tx: &mut crate::db::Tx,
+    state: &AppState,
+    user: &crate::db::users::UserRow,
+    organiser: bool,
+    (track, id): (&TrackRow, &str),
+    change: Change,
+) -> ApiResult<()> {
+    let Change {
+        action,
+        audited,
+        before,
+        after,
+    } = change;
+    let changes = serde_json::json!({"before": before, "after": after}).to_string();
+    submissions::record_edit(&mut *tx, id, state.now(), user, action, &changes).await?;
+    if organiser {
+        let entry = Action::new(audited, Some(&track.slug), id).change(before, after);
+        audit::record(&mut *tx, &Actor::user(user), state.now(), entry).await?;
+    }
+    Ok(())
+}
+
+/// The team withdraws its own submission from the leaderboard (`true`: a tried sample, a
+/// wrong upload), or puts it back (`false`), until the track closes. The submission, its
+/// results and its quota use stay; only its place in the table goes. A submission an
+/// organiser hid stays hidden either way. The change is in the submission's history. Returns
+/// it as it now is.
+///
+/// # Errors
+/// 404 for a submission of another team, 409 after the close.
 pub async fn withdraw(
     state: &AppState,
     who: &TeamMember,
@@ -805,9 +890,165 @@ pub async fn withdraw(
     if sub.team_id != who.team.id {
         return Err(ApiError::not_found("submission"));
     }
-    submissions::set_withdrawn(&state.db, id, withdrawn).await?;
+    let track = tracks::by_id(&state.db, sub.track_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("track"))?;
+    check_team_may_change(&track, state.now())?;
+    if sub.withdrawn == withdrawn {
+        return Ok(sub);
+    }
+    let mut tx = state.db.begin_write().await?;
+    submissions::set_withdrawn(&mut tx, id, withdrawn).await?;
+    let change = Change {
+        action: if withdrawn { "withdrawn" } else { "restored" },
+        audited: "submission.withdrawal",
+        before: serde_json::json!({"withdrawn": sub.withdrawn}),
+        after: serde_json::json!({"withdrawn": withdrawn}),
+    };
+    record_change(&mut tx, state, &who.user, false, (&track, id), change).await?;
+    tx.commit().await?;
     state.boards_changed().await;
     Ok(SubmissionRow { withdrawn, ..sub })
+}
+
+/// A change of a submission's description (Table 2's fields): each field given replaces the
+/// stored one, the others stay.
+#[derive(Debug, Clone, Default, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MetadataChange {
+    pub method: Option<String>,
+    pub description: Option<String>,
+    pub paper_url: Option<String>,
+    pub code_url: Option<String>,
+    pub odometry_type: Option<String>,
+    pub sensors: Option<String>,
+    pub hardware: Option<String>,
+    pub runtime_ms: Option<String>,
+    pub cpu_gpu: Option<String>,
+    pub ram: Option<String>,
+}
+
+/// The longest description an edit keeps, and the longest of the other fields (characters).
+pub const MAX_DESCRIPTION: usize = 10_000;
+pub const MAX_FIELD: usize = 500;
+
+/// `m` with `change` applied, checked: a method name, links that are `http(s)://`, and at
+/// most [`MAX_DESCRIPTION`] / [`MAX_FIELD`] characters.
+///
+/// # Errors
+/// 422 naming the field.
+pub fn changed_metadata(m: &Metadata, change: MetadataChange) -> ApiResult<Metadata> {
+    let mut out = m.clone();
+    for (name, value, slot) in [
+        ("method", change.method, &mut out.method),
+        ("description", change.description, &mut out.description),
+        ("paper_url", change.paper_url, &mut out.paper_url),
+        ("code_url", change.code_url, &mut out.code_url),
+        (
+            "odometry_type",
+            change.odometry_type,
+            &mut out.odometry_type,
+        ),
+        ("sensors", change.sensors, &mut out.sensors),
+        ("hardware", change.hardware, &mut out.hardware),
+        ("runtime_ms", change.runtime_ms, &mut out.runtime_ms),
+        ("cpu_gpu", change.cpu_gpu, &mut out.cpu_gpu),
+        ("ram", change.ram, &mut out.ram),
+    ] {
+        let Some(v) = value else { continue };
+        let limit = if name == "description" {
+            MAX_DESCRIPTION
+        } else {
+            MAX_FIELD
+        };
+        if v.chars().count() > limit {
+            return Err(ApiError::Unprocessable(format!(
+                "{name} must be at most {limit} characters"
+            )));
+        }
+        *slot = v.trim().to_owned();
+    }
+    if out.method.is_empty() {
+        return Err(ApiError::Unprocessable(
+            "method must not be empty: the table names the entry by it".into(),
+        ));
+    }
+    crate::names::check_link("paper_url", &out.paper_url)?;
+    crate::names::check_link("code_url", &out.code_url)?;
+    Ok(out)
+}
+
+/// Edits a submission's description: its team until the track closes, an organiser at any
+/// time (recorded in the audit log too). The leaderboard shows the new text at once; the
+/// change is in the submission's history with the fields before and after. Returns the
+/// submission as it now is.
+///
+/// # Errors
+/// 404 for another team's, 409 after the close, 422 for a bad field.
+pub async fn edit_metadata(
+    state: &AppState,
+    user: &crate::db::users::UserRow,
+    id: &str,
+    change: MetadataChange,
+) -> ApiResult<SubmissionRow> {
+    let (sub, track, organiser) = changeable(state, user, id).await?;
+    let metadata = changed_metadata(&sub.metadata, change)?;
+    if metadata == sub.metadata {
+        return Ok(sub);
+    }
+    let mut tx = state.db.begin_write().await?;
+    submissions::set_metadata(&mut tx, id, &metadata).await?;
+    let (before, after) = audit::diff(&sub.metadata, &metadata);
+    let change = Change {
+        action: "metadata",
+        audited: "submission.metadata",
+        before,
+        after,
+    };
+    record_change(&mut tx, state, user, organiser, (&track, id), change).await?;
+    tx.commit().await?;
+    state.boards_changed().await;
+    Ok(SubmissionRow { metadata, ..sub })
+}
+
+/// One change of a submission after its upload, as its team and organisers see it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct SubmissionEdit {
+    pub at: String,
+    /// Who made it (a username).
+    pub by: String,
+    /// Made by an organiser (also in the audit log).
+    pub organiser: bool,
+    /// `metadata`, `withdrawn` or `restored`.
+    pub action: String,
+    /// The fields that changed, before and after.
+    #[schema(value_type = Object)]
+    pub before: serde_json::Value,
+    #[schema(value_type = Object)]
+    pub after: serde_json::Value,
+}
+
+/// The submission's history of changes, oldest first.
+///
+/// # Errors
+/// Database errors.
+pub async fn edits(state: &AppState, id: &str) -> ApiResult<Vec<SubmissionEdit>> {
+    Ok(submissions::edits(&state.db, id)
+        .await?
+        .into_iter()
+        .map(|e| {
+            let changes: serde_json::Value =
+                serde_json::from_str(&e.changes).unwrap_or(serde_json::Value::Null);
+            SubmissionEdit {
+                at: rfc3339(e.at),
+                by: e.actor,
+                organiser: e.organiser,
+                action: e.action,
+                before: changes["before"].clone(),
+                after: changes["after"].clone(),
+            }
+        })
+        .collect())
 }
 
 /// One try of [`select`] (one transaction).

@@ -692,6 +692,7 @@ pub async fn add_ground_truth(
         split,
         position: 0,
         retired: false,
+        data_url: String::new(),
     };
     stored.write_to(&mut seq);
     let mut tx = state.db.begin_write().await?;
@@ -741,6 +742,9 @@ pub struct SequencePatch {
     pub retired: Option<bool>,
     /// `public` or `private`.
     pub split: Option<crate::domain::Split>,
+    /// Where its sensor data can be downloaded (`http://` or `https://`; `""` removes it),
+    /// shown on the track's data page.
+    pub data_url: Option<String>,
 }
 
 /// Edits a sequence (recorded in the audit log); the leaderboards follow at once. A
@@ -785,6 +789,10 @@ pub async fn edit_sequence(
             }
             *slot = v;
         }
+    }
+    if let Some(url) = patch.data_url {
+        crate::names::check_link("data_url", &url)?;
+        seq.data_url = url.trim().to_owned();
     }
     seq.retired = patch.retired.unwrap_or(seq.retired);
     seq.split = patch.split.unwrap_or(seq.split);

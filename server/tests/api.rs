@@ -5,6 +5,7 @@
 mod accounts;
 mod common;
 mod organiser;
+mod selfservice;
 mod teams;
 
 use std::sync::Arc;

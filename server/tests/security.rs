@@ -162,6 +162,7 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             .expect("announcement id")
     };
     let (api_news, page_news) = (announcement().await, announcement().await);
+    let shown_news = announcement().await;
     let lease = || json_body(json!({"submission_id": "0".repeat(24), "lease_token": 1}));
     let bearer = [None, Some(b.clone()), Some(a.clone()), Some(org.clone())];
     let cookies = [
@@ -365,6 +366,38 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             false,
             json_body(json!({"selected": true})),
             [401, 404, 409, 403],
+        ),
+        row(
+            "PATCH",
+            "/api/v1/submissions/{id}/metadata",
+            format!("/api/v1/submissions/{sa}/metadata"),
+            false,
+            json_body(json!({"description": "Edited"})),
+            [401, 404, 200, 200],
+        ),
+        row(
+            "POST",
+            "/api/v1/submissions/{id}/withdrawal",
+            format!("/api/v1/submissions/{sa}/withdrawal"),
+            false,
+            json_body(json!({"withdrawn": false})),
+            [401, 404, 200, 403],
+        ),
+        row(
+            "GET",
+            "/api/v1/submissions/{id}/files.zip",
+            format!("/api/v1/submissions/{sa}/files.zip"),
+            false,
+            none(),
+            [401, 404, 200, 200],
+        ),
+        row(
+            "GET",
+            "/api/v1/stats",
+            "/api/v1/stats",
+            false,
+            none(),
+            [401, 403, 403, 200],
         ),
         row(
             "POST",
@@ -694,6 +727,78 @@ async fn every_route_answers_each_role_as_the_matrix_says() {
             true,
             none(),
             [303, 303, 404, 409],
+        ),
+        row(
+            "GET",
+            "/submissions/{id}/files.zip",
+            format!("/submissions/{sa}/files.zip"),
+            true,
+            none(),
+            [303, 404, 200, 200],
+        ),
+        row(
+            "POST",
+            "/submissions/{id}/metadata",
+            format!("/submissions/{sa}/metadata"),
+            true,
+            form(|_| "description=Edited".into()),
+            [303, 404, 303, 303],
+        ),
+        row(
+            "GET",
+            "/tracks/{track}/data",
+            "/tracks/t/data",
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/tracks/{track}/data",
+            "/tracks/h/data",
+            true,
+            none(),
+            [404, 404, 404, 200],
+        ),
+        row(
+            "GET",
+            "/announcements/{id}",
+            format!("/announcements/{shown_news}"),
+            true,
+            none(),
+            [200, 200, 200, 200],
+        ),
+        row(
+            "GET",
+            "/admin/stats",
+            "/admin/stats",
+            true,
+            none(),
+            [303, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/admin/tracks/{track}/stats",
+            "/admin/tracks/t/stats",
+            true,
+            none(),
+            [303, 403, 403, 200],
+        ),
+        row(
+            "GET",
+            "/admin/teams/{id}",
+            "/admin/teams/99999",
+            true,
+            none(),
+            [303, 403, 403, 404],
+        ),
+        row(
+            "POST",
+            "/admin/markdown-preview",
+            "/admin/markdown-preview",
+            true,
+            form(|_| "text=**x**".into()),
+            [303, 403, 403, 200],
         ),
         row(
             "GET",
@@ -2665,6 +2770,7 @@ async fn no_participant_facing_response_carries_ground_truth_values_or_more_than
         "/tracks/t?metric=r_p",
         "/tracks/t?metric=r_r",
         "/tracks/t/submit",
+        "/tracks/t/data",
         "/submissions",
         &format!("/submissions/{id}"),
         &format!("/submissions/{bad_id}"),

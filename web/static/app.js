@@ -160,7 +160,45 @@ function liveRefresh() {
   }, seconds * 1000);
 }
 
+// A Markdown field (textarea[data-markdown]) gets a live preview below it, rendered by the
+// server's own sanitiser (POST /admin/markdown-preview), so it shows what the published page
+// will: the same allowed tags, the same dropped HTML. Without script the field is a textarea.
+function markdownPreviews() {
+  for (const field of document.querySelectorAll("textarea[data-markdown]")) {
+    const box = document.createElement("div");
+    box.className = "md-preview prose";
+    box.id = `${field.id}-preview`;
+    box.setAttribute("aria-live", "polite");
+    box.setAttribute("aria-label", `Preview of ${field.labels.length ? field.labels[0].textContent.trim() : "the text"}`);
+    field.after(box);
+    let timer = null;
+    let asked = 0;
+    const render = async () => {
+      const mine = ++asked;
+      try {
+        const r = await fetch("/admin/markdown-preview", {
+          method: "POST",
+          headers: { "Content-Type": "application/x-www-form-urlencoded" },
+          body: new URLSearchParams({ text: field.value }),
+        });
+        if (mine !== asked) return;
+        if (!r.ok) throw new Error(`the server answered ${r.status}`);
+        const html = await r.text();
+        box.innerHTML = html.trim() ? `<p class="md-preview-title">Preview</p>${html}` : "";
+      } catch (e) {
+        if (mine === asked) box.textContent = `No preview: ${e.message}`;
+      }
+    };
+    field.addEventListener("input", () => {
+      clearTimeout(timer);
+      timer = setTimeout(render, 300);
+    });
+    render();
+  }
+}
+
 document.addEventListener("DOMContentLoaded", () => {
+  markdownPreviews();
   sortableTables();
   countdowns();
   uploadProgress();

@@ -206,6 +206,9 @@ pub enum ChallengeAction {
         /// Whether a team's new name waits for an organiser's approval.
         #[arg(long)]
         approve_team_names: Option<bool>,
+        /// Where participants talk (`https://...` or `mailto:...`; `""` removes it).
+        #[arg(long)]
+        discussion_url: Option<String>,
     },
     /// Post an announcement (its text, Markdown, from a file).
     Announce {
@@ -623,6 +626,7 @@ async fn challenge(
             require_email,
             max_team_size,
             approve_team_names,
+            discussion_url,
         } => {
             let timeline = read(timeline_file)?
                 .map(|t| {
@@ -637,6 +641,7 @@ async fn challenge(
                 evaluation: read(evaluation_file)?,
                 submission: read(submission_file)?,
                 timeline,
+                discussion_url,
                 require_email,
                 max_team_size,
                 approve_team_names,

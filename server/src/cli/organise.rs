@@ -103,6 +103,10 @@ pub enum OrganiseCommand {
         /// `true` (out of ranking and uploads, results kept) or `false`.
         #[arg(long)]
         retired: Option<bool>,
+        /// Where its sensor data can be downloaded (`https://...`; `""` removes the link),
+        /// shown on the track's data page.
+        #[arg(long)]
+        data_url: Option<String>,
     },
     /// Delete a sequence that has no results.
     DeleteSequence {
@@ -429,6 +433,7 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
             description,
             position,
             retired,
+            data_url,
             ..
         } => {
             let t = visible_track(state, &track, true).await?;
@@ -439,6 +444,7 @@ pub async fn run(state: &AppState, command: OrganiseCommand) -> Result<String, A
                 position,
                 retired,
                 split: None,
+                data_url,
             };
             let s = crate::tracks::edit_sequence(state, &me, &t, &slug, patch).await?;
             Ok(format!(

@@ -49,6 +49,21 @@ pub async fn list(
     .bind(limit), fetch_all)
 }
 
+/// One announcement a reader may see (a hidden track's only for organisers).
+pub async fn by_id(
+    ex: impl Into<Ex<'_>>,
+    id: i64,
+    organiser: bool,
+) -> Result<Option<AnnouncementRow>, sqlx::Error> {
+    dual!(ex, sqlx::query_as(
+        "SELECT a.id, a.track_id, t.slug AS track_slug, a.title, a.body, a.created_at FROM announcements a \
+         LEFT JOIN tracks t ON t.id = a.track_id \
+         WHERE a.id = $1 AND (a.track_id IS NULL OR t.visibility = 'public' OR $2)",
+    )
+    .bind(id)
+    .bind(organiser), fetch_optional)
+}
+
 /// Deletes an announcement; what it was (`None` when there was none). Call it inside a
 /// transaction.
 pub async fn delete(

@@ -54,3 +54,21 @@ pub async fn list(
     .bind(before_id)
     .bind(limit), fetch_all)
 }
+
+/// The newest `limit` entries about `target` (a team's name, a submission's id), newest first.
+pub async fn of_target(
+    ex: impl Into<Ex<'_>>,
+    target: &str,
+    limit: i64,
+) -> Result<Vec<AuditRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT id, at, actor_id, actor, action, track, target, before, after FROM audit_log \
+         WHERE target = $1 ORDER BY id DESC LIMIT $2",
+        )
+        .bind(target)
+        .bind(limit),
+        fetch_all
+    )
+}

@@ -32,6 +32,9 @@ pub struct SequenceRow {
     /// Left out of ranking, uploads and scoring; kept with its results in their history.
     #[serde(default)]
     pub retired: bool,
+    /// Where its sensor data can be downloaded (`http(s)://`, set by organisers; `""`: none).
+    #[serde(default)]
+    pub data_url: String,
 }
 
 fn public_split() -> crate::domain::Split {
@@ -41,7 +44,7 @@ fn public_split() -> crate::domain::Split {
 /// `SELECT <columns> FROM sequences ` followed by the given SQL, as one static string.
 macro_rules! select_sequences {
     ($tail:literal) => {
-        concat!("SELECT ", "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at, split, position, retired", " FROM sequences ", $tail)
+        concat!("SELECT ", "id, track_id, slug, name, category, description, gt_format, gt_sha256, times_sha256, poses, duration_s, length_m, created_at, split, position, retired, data_url", " FROM sequences ", $tail)
     };
 }
 
@@ -102,10 +105,11 @@ pub async fn all(ex: impl Into<Ex<'_>>) -> Result<Vec<SequenceRow>, sqlx::Error>
     )
 }
 
-/// Writes a sequence's name, category, description, position, split and retired flag.
+/// Writes a sequence's name, category, description, position, split, retired flag and data
+/// link.
 pub async fn update(ex: impl Into<Ex<'_>>, s: &SequenceRow) -> Result<(), sqlx::Error> {
     dual!(ex, sqlx::query(
-        "UPDATE sequences SET name = $1, category = $2, description = $3, position = $4, split = $5, retired = $6 WHERE id = $7",
+        "UPDATE sequences SET name = $1, category = $2, description = $3, position = $4, split = $5, retired = $6, data_url = $7 WHERE id = $8",
     )
     .bind(&s.name)
     .bind(&s.category)
@@ -113,6 +117,7 @@ pub async fn update(ex: impl Into<Ex<'_>>, s: &SequenceRow) -> Result<(), sqlx::
     .bind(s.position)
     .bind(s.split)
     .bind(s.retired)
+    .bind(&s.data_url)
     .bind(s.id), execute)?;
     Ok(())
 }

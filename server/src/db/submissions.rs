@@ -382,3 +382,108 @@ pub async fn set_flags(
     )?;
     Ok(())
 }
+
+/// Writes a submission's metadata (its team's or an organiser's edit).
+pub async fn set_metadata(
+    ex: impl Into<Ex<'_>>,
+    id: &str,
+    m: &crate::domain::Metadata,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query(
+            "UPDATE submissions SET method = $1, description = $2, paper_url = $3, code_url = $4, odometry_type = $5, \
+             sensors = $6, hardware = $7, runtime_ms = $8, cpu_gpu = $9, ram = $10 WHERE id = $11"
+        )
+        .bind(&m.method)
+        .bind(&m.description)
+        .bind(&m.paper_url)
+        .bind(&m.code_url)
+        .bind(&m.odometry_type)
+        .bind(&m.sensors)
+        .bind(&m.hardware)
+        .bind(&m.runtime_ms)
+        .bind(&m.cpu_gpu)
+        .bind(&m.ram)
+        .bind(id),
+        execute
+    )?;
+    Ok(())
+}
+
+/// One change in a submission's history, as stored.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct EditRow {
+    pub at: i64,
+    pub actor: String,
+    pub organiser: bool,
+    pub action: String,
+    /// JSON: `{"field": {"before": ..., "after": ...}}`.
+    pub changes: String,
+}
+
+/// Appends a change to a submission's history.
+pub async fn record_edit(
+    ex: impl Into<Ex<'_>>,
+    id: &str,
+    at: i64,
+    user: &crate::db::users::UserRow,
+    action: &str,
+    changes: &str,
+) -> Result<(), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query(
+            "INSERT INTO submission_edits (submission_id, at, user_id, actor, organiser, action, changes) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7)"
+        )
+        .bind(id)
+        .bind(at)
+        .bind(user.id)
+        .bind(&user.username)
+        .bind(user.is_organiser)
+        .bind(action)
+        .bind(changes),
+        execute
+    )?;
+    Ok(())
+}
+
+/// A submission's history of changes, oldest first.
+pub async fn edits(ex: impl Into<Ex<'_>>, id: &str) -> Result<Vec<EditRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT at, actor, organiser, action, changes FROM submission_edits WHERE submission_id = $1 ORDER BY id"
+        )
+        .bind(id),
+        fetch_all
+    )
+}
+
+/// A submission's times and state, for the statistics.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct TimesRow {
+    pub team_id: i64,
+    pub user_id: i64,
+    pub status: String,
+    pub created_at: i64,
+    pub started_at: Option<i64>,
+    pub finished_at: Option<i64>,
+}
+
+/// Every submission's times and state: of one track, or of the challenge (`None`).
+pub async fn times(
+    ex: impl Into<Ex<'_>>,
+    track_id: Option<i64>,
+) -> Result<Vec<TimesRow>, sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT team_id, user_id, status, created_at, started_at, finished_at FROM submissions \
+             WHERE CAST($1 AS BIGINT) IS NULL OR track_id = $1"
+        )
+        .bind(track_id),
+        fetch_all
+    )
+}

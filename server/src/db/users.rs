@@ -347,3 +347,14 @@ pub async fn subscribers(
         .bind(team)
         .bind(which), fetch_all)
 }
+
+/// How many accounts (not deleted) and teams there are.
+pub async fn counts(ex: impl Into<Ex<'_>>) -> Result<(i64, i64), sqlx::Error> {
+    dual!(
+        ex,
+        sqlx::query_as(
+            "SELECT (SELECT COUNT(*) FROM users WHERE username NOT LIKE 'deleted-%'), (SELECT COUNT(*) FROM teams)"
+        ),
+        fetch_one
+    )
+}

@@ -73,6 +73,7 @@ async fn index_page(
             ("rules", &mut challenge.rules),
             ("evaluation", &mut challenge.evaluation),
             ("submission", &mut challenge.submission),
+            ("discussion_url", &mut challenge.discussion_url),
             ("timeline", &mut timeline_text),
         ] {
             if let Some(v) = r.typed.get(k) {
@@ -132,6 +133,28 @@ where
     }
 }
 
+/// A `datetime-local` picker's value (`2026-12-31T23:59` or `2026-12-31T23:59:30`: no zone,
+/// the form says the times are UTC) as RFC 3339 in UTC; any other text as it is, for the
+/// parser to accept (an offset typed by hand) or refuse with its message.
+fn from_picker(v: String) -> String {
+    let b = v.as_bytes();
+    let local = v.is_ascii()
+        && b.get(10) == Some(&b'T')
+        && b.get(4) == Some(&b'-')
+        && b.iter().skip(11).all(|c| c.is_ascii_digit() || *c == b':');
+    match v.len() {
+        16 if local => format!("{v}:00Z"),
+        19 if local => format!("{v}Z"),
+        _ => v,
+    }
+}
+
+/// A time as a `datetime-local` picker shows it, in UTC (`2026-12-31T23:59:00`).
+fn to_picker(ms: Option<i64>) -> String {
+    ms.map(|ms| rfc3339(ms).chars().take(19).collect())
+        .unwrap_or_default()
+}
+
 /// Settings from a form: empty text keeps a setting; empty limits and times clear them.
 fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError> {
     let clearable_int = |k: &str| -> Result<Option<Option<i64>>, ApiError> {
@@ -141,9 +164,9 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
             Ok(None)
         }
     };
-    let clearable_text = |k: &str| {
+    let clearable_time = |k: &str| {
         f.contains_key(k)
-            .then(|| text(f, k).filter(|v| !v.is_empty()))
+            .then(|| text(f, k).filter(|v| !v.is_empty()).map(from_picker))
     };
     let keep = |k: &str| text(f, k).filter(|v| !v.is_empty());
     Ok(TrackSettings {
@@ -167,14 +190,14 @@ fn settings_from(f: &HashMap<String, String>) -> Result<TrackSettings, ApiError>
         counted_entry: choice(f, "counted_entry")?,
         daily_limit: clearable_int("daily_limit")?,
         total_limit: clearable_int("total_limit")?,
-        opens_at: clearable_text("opens_at"),
-        closes_at: clearable_text("closes_at"),
+        opens_at: clearable_time("opens_at"),
+        closes_at: clearable_time("closes_at"),
         overview: f.get("overview").cloned(),
         rules: f.get("rules").cloned(),
         evaluation: f.get("evaluation").cloned(),
         submission: f.get("submission").cloned(),
         require_rules: choice(f, "require_rules")?,
-        reveal_at: clearable_text("reveal_at"),
+        reveal_at: clearable_time("reveal_at"),
         final_ranking: choice(f, "final_ranking")?,
         max_selected: number(f, "max_selected")?,
         post_challenge: choice(f, "post_challenge")?,
@@ -329,7 +352,7 @@ async fn track_page_of(
         .into_iter()
         .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
         .collect();
-    let fmt_time = |ms: Option<i64>| ms.map(rfc3339).unwrap_or_default();
+    let fmt_time = to_picker;
     let mut track = serde_json::json!({
         "slug": t.slug, "name": t.name, "description": t.description, "modality": t.modality,
         "visibility": t.visibility, "leaderboard_visibility": t.leaderboard_visibility, "diagnostics": t.diagnostics,
@@ -607,8 +630,25 @@ fn timeline_from(text: &str) -> Result<Vec<crate::challenge::TimelineEvent>, Api
         .collect()
 }
 
+/// The timeline's text with the event of the form's picker (`new_event_at`, in UTC, and
+/// `new_event_title`) added as its last line.
+fn timeline_with_new_event(f: &HashMap<String, String>) -> Option<String> {
+    let at = text(f, "new_event_at").filter(|v| !v.is_empty());
+    let title = text(f, "new_event_title").filter(|v| !v.trim().is_empty());
+    let mut timeline = f.get("timeline").cloned();
+    if let (Some(at), Some(title)) = (at, title) {
+        let line = format!("{} {}", from_picker(at), title.trim());
+        timeline = Some(match timeline {
+            Some(t) if !t.trim().is_empty() => format!("{}\n{line}", t.trim_end()),
+            _ => line,
+        });
+    }
+    timeline
+}
+
 const CHALLENGE_FIELDS: &[&str] = &[
     "name",
+    "discussion_url",
     "overview",
     "rules",
     "evaluation",
@@ -631,7 +671,10 @@ pub async fn update_challenge(
             rules: f.get("rules").cloned(),
             evaluation: f.get("evaluation").cloned(),
             submission: f.get("submission").cloned(),
-            timeline: f.get("timeline").map(|t| timeline_from(t)).transpose()?,
+            timeline: timeline_with_new_event(&f)
+                .map(|t| timeline_from(&t))
+                .transpose()?,
+            discussion_url: f.get("discussion_url").cloned(),
             // The account rules' checkboxes are sent only when ticked: the form marks that it
             // carries them.
             require_email: f
@@ -711,8 +754,19 @@ pub async fn audit(
     let older = (rows.len() == usize::try_from(PER_PAGE).unwrap_or(usize::MAX))
         .then(|| rows.last().map(|r| r.id))
         .flatten();
-    let entries: Vec<_> = rows
-        .into_iter()
+    let entries = audit_contexts(rows);
+    let tracks = track_slugs(&state).await?;
+    Ok(render(
+        "audit.html",
+        &user,
+        minijinja::context! { entries => entries, tracks => tracks, track => track, older => older },
+    )?
+    .into_response())
+}
+
+/// Audit entries as the audit page (and a team's page) lists them.
+pub fn audit_contexts(rows: Vec<crate::db::audit::AuditRow>) -> Vec<minijinja::Value> {
+    rows.into_iter()
         .map(|r| {
             let e = crate::audit::AuditEntry::from(r);
             let changes: Vec<_> = audit_changes(&e.before, &e.after)
@@ -721,14 +775,109 @@ pub async fn audit(
                 .collect();
             minijinja::context! { at => e.at, actor => e.actor, actor_id => e.actor_id, action => e.action, track => e.track, target => e.target, changes => changes }
         })
+        .collect()
+}
+
+/// `GET /admin/stats` and `GET /admin/tracks/{track}/stats`: the challenge's or a track's
+/// statistics ([`crate::stats`]), with the submissions of each day as a figure.
+pub async fn stats_page(
+    State(state): State<AppState>,
+    user: PageUser,
+    path: Option<Path<String>>,
+) -> PageResult {
+    user.require_organiser()?;
+    let track = match path {
+        Some(Path(slug)) => Some(crate::tracks::visible_track(&state, &slug, true).await?),
+        None => None,
+    };
+    let s = crate::stats::of(&state, track.as_ref()).await?;
+    let per_day: Vec<(String, i64)> = s
+        .days
+        .iter()
+        .map(|d| (d.date.clone(), d.submissions))
         .collect();
-    let tracks = track_slugs(&state).await?;
-    Ok(render(
-        "audit.html",
-        &user,
-        minijinja::context! { entries => entries, tracks => tracks, track => track, older => older },
-    )?
-    .into_response())
+    let teams_per_day: Vec<(String, i64)> = s
+        .days
+        .iter()
+        .map(|d| (d.date.clone(), d.active_teams))
+        .collect();
+    let figure =
+        super::plots::day_bars("submissions-per-day", "Submissions per day (UTC)", &per_day);
+    let teams_figure = super::plots::day_bars(
+        "teams-per-day",
+        "Active teams per day (UTC)",
+        &teams_per_day,
+    );
+    let seconds = |v: Option<f64>| {
+        v.map_or_else(
+            || "—".to_owned(),
+            |v| {
+                if v < 120.0 {
+                    format!("{v:.1} s")
+                } else {
+                    format!("{:.1} min", v / 60.0)
+                }
+            },
+        )
+    };
+    let tracks = if track.is_none() {
+        tracks::list(&state.db, true)
+            .await?
+            .into_iter()
+            .map(|t| minijinja::context! { slug => t.slug, name => t.name })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let ctx = minijinja::context! {
+        track => track.as_ref().map(|t| minijinja::context! { slug => t.slug, name => t.name }),
+        stats => s.clone(),
+        failure_rate => s.failure_rate.map_or_else(|| "—".to_owned(), |r| format!("{:.1} %", r * 100.0)),
+        queue_wait => seconds(s.median_queue_wait_s),
+        scoring => seconds(s.median_scoring_s),
+        figure => minijinja::Value::from_safe_string(figure),
+        teams_figure => minijinja::Value::from_safe_string(teams_figure),
+        tracks => tracks,
+    };
+    Ok(render("stats.html", &user, ctx)?.into_response())
+}
+
+/// `GET /admin/teams/{id}`: one team for organisers: members and captain, submissions, rules
+/// acceptances, disqualifications and its audit entries, with rename and member removal.
+pub async fn team_page(
+    State(state): State<AppState>,
+    user: PageUser,
+    super::PagePath(id): super::PagePath<i64>,
+) -> PageResult {
+    user.require_organiser()?;
+    let team = crate::db::teams::by_id(&state.db, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("team"))?;
+    let notice = user.take_stash(&state, "notice").await?;
+    let members: Vec<_> = crate::db::teams::members(&state.db, id)
+        .await?
+        .into_iter()
+        .map(|m| minijinja::context! { username => m.username, joined_at => m.joined_at, captain => team.captain_id == Some(m.user_id) })
+        .collect();
+    let subs = crate::submissions::team_list(&state, id, true).await?;
+    let mut per_track = Vec::new();
+    for t in tracks::list(&state.db, true).await? {
+        let rules = crate::db::rules::of_team(&state.db, id, t.id).await?;
+        let dq = crate::db::teams::disqualification(&state.db, t.id, id).await?;
+        if t.require_rules || rules.is_some() || dq.is_some() {
+            per_track.push(minijinja::context! {
+                slug => t.slug, name => t.name, require_rules => t.require_rules,
+                accepted => rules.map(|r| minijinja::context! { by => r.username, at => r.accepted_at }),
+                disqualified => dq,
+            });
+        }
+    }
+    let audit = audit_contexts(crate::db::audit::of_target(&state.db, &team.name, 100).await?);
+    let ctx = minijinja::context! {
+        team => minijinja::context! { id => team.id, name => team.name, pending_name => team.pending_name, created_at => team.created_at },
+        members => members, submissions => subs, tracks => per_track, audit => audit, notice => notice,
+    };
+    Ok(render("admin_team.html", &user, ctx)?.into_response())
 }
 
 /// One field an audited action changed, as the audit page shows it: the values as short text
@@ -851,6 +1000,26 @@ pub async fn retry(
     user.stash(&state, "notice", &format!("Submission {id} queued again."))
         .await?;
     Ok(see_other("/admin/queue"))
+}
+
+/// `POST /admin/markdown-preview` (organisers): `text` rendered as the published pages render
+/// it (CommonMark, then the sanitiser's allow-list), as an HTML fragment, for the live preview
+/// beside each Markdown field (web/static/app.js).
+pub async fn markdown_preview(
+    user: PageUser,
+    Form(f): Form<HashMap<String, String>>,
+) -> PageResult {
+    user.require_organiser()?;
+    let text = f.get("text").map_or("", String::as_str);
+    crate::markdown::check_length("text", text)?;
+    Ok((
+        [
+            (axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8"),
+            (axum::http::header::CACHE_CONTROL, "no-store"),
+        ],
+        crate::markdown::render(text),
+    )
+        .into_response())
 }
 
 #[cfg(test)]

@@ -63,7 +63,7 @@ pub async fn rules(State(state): State<AppState>, user: PageUser) -> PageResult 
     })
     .await?;
     let ctx = minijinja::context! {
-        page => "rules", title => "Rules", challenge => c.name,
+        page => "rules", title => "Rules", challenge => c.name, discussion_url => c.discussion_url,
         sections => [minijinja::context! { title => "", html => minijinja::Value::from_safe_string(markdown::render(&c.rules)) }],
         empty => c.rules.trim().is_empty(),
         tracks => tracks,
@@ -93,6 +93,7 @@ pub async fn evaluation(
         .collect();
     let ctx = minijinja::context! {
         page => "evaluation", title => "Evaluation", challenge => c.name, site => site(&state, &headers),
+        discussion_url => c.discussion_url,
         empty => sections.is_empty(),
         sections => sections,
         tracks => tracks.into_iter().collect::<Vec<_>>(),
@@ -101,7 +102,7 @@ pub async fn evaluation(
 }
 
 /// The site's address for absolute links: the public URL, else this request's host.
-fn site(state: &AppState, headers: &HeaderMap) -> String {
+pub(crate) fn site(state: &AppState, headers: &HeaderMap) -> String {
     match &state.config.public_url {
         Some(u) => u.origin().to_owned(),
         None => format!(
@@ -125,8 +126,31 @@ const ANNOUNCEMENTS_SHOWN: i64 = 50;
 pub async fn announcements_page(State(state): State<AppState>, user: PageUser) -> PageResult {
     let c = challenge::get(&state).await?;
     let list = for_page(&state, None, false, ANNOUNCEMENTS_SHOWN).await?;
-    let ctx = minijinja::context! { challenge => c.name, announcements => list };
+    let ctx = minijinja::context! { challenge => c.name, announcements => list, discussion_url => c.discussion_url };
     Ok(render("announcements.html", &user, ctx)?.into_response())
+}
+
+/// `GET /announcements/{id}`: one announcement on a page of its own (the feed's entries link
+/// here); a hidden track's is a 404 except for organisers.
+pub async fn announcement_page(
+    State(state): State<AppState>,
+    user: PageUser,
+    axum::extract::Path(id): axum::extract::Path<String>,
+) -> PageResult {
+    let c = challenge::get(&state).await?;
+    let not_found = || ApiError::NotFound("there is no such announcement".into());
+    let id: i64 = id.parse().map_err(|_| not_found())?;
+    let a = announcements::by_id(&state.db, id, user.is_organiser())
+        .await?
+        .ok_or_else(not_found)?;
+    let ctx = minijinja::context! {
+        challenge => c.name, discussion_url => c.discussion_url,
+        a => minijinja::context! {
+            id => a.id, title => a.title, at => a.created_at, track => a.track_slug,
+            html => minijinja::Value::from_safe_string(markdown::render(&a.body)),
+        },
+    };
+    Ok(render("announcement.html", &user, ctx)?.into_response())
 }
 
 /// `GET /announcements.atom`: the newest 50 announcements (of the challenge and the public
@@ -158,7 +182,7 @@ pub async fn feed(State(state): State<AppState>, headers: HeaderMap) -> PageResu
         .iter()
         .map(|a| {
             let mut e = Entry::default();
-            let at = format!("{base}/announcements#a-{}", a.id);
+            let at = format!("{base}/announcements/{}", a.id);
             e.set_title(Text::plain(a.title.clone()));
             e.set_id(at.clone());
             e.set_updated(time(a.created_at));

@@ -454,13 +454,24 @@ pub async fn organiser_rename(
     State(state): State<AppState>,
     user: PageUser,
     super::PagePath(id): super::PagePath<i64>,
+    back: axum::extract::RawQuery,
     Form(f): Form<Fields>,
 ) -> PageResult {
     let org = crate::audit::Actor::user(user.require_organiser()?);
     let name = teamwork::organiser_rename(&state, &org, id, &field(&f, "name")).await?;
     user.stash(&state, "notice", &format!("The team is now called {name}."))
         .await?;
-    Ok(see_other("/admin/people"))
+    Ok(see_other(&back_to(&back, id)))
+}
+
+/// Where an organiser's team action returns: the team's page when its form says
+/// `?back=team`, else the people page.
+fn back_to(back: &axum::extract::RawQuery, id: i64) -> String {
+    if back.0.as_deref() == Some("back=team") {
+        format!("/admin/teams/{id}")
+    } else {
+        "/admin/people".to_owned()
+    }
 }
 
 /// `POST /admin/teams/{id}/members/{username}/remove`: an organiser takes a member out.
@@ -468,12 +479,13 @@ pub async fn organiser_remove_member(
     State(state): State<AppState>,
     user: PageUser,
     Path((id, name)): Path<(i64, String)>,
+    back: axum::extract::RawQuery,
 ) -> PageResult {
     let org = crate::audit::Actor::user(user.require_organiser()?);
     teamwork::organiser_remove_member(&state, &org, id, &name).await?;
     let notice = format!("{name} is no longer in the team; its invitation code was replaced.");
     user.stash(&state, "notice", &notice).await?;
-    Ok(see_other("/admin/people"))
+    Ok(see_other(&back_to(&back, id)))
 }
 
 /// `POST /account/confirmation`: the confirmation mail of the account's address, again.

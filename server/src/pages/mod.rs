@@ -137,6 +137,22 @@ fn templates() -> &'static Environment<'static> {
                 include_str!("../../../web/templates/book.html"),
             ),
             (
+                "data.html",
+                include_str!("../../../web/templates/data.html"),
+            ),
+            (
+                "stats.html",
+                include_str!("../../../web/templates/stats.html"),
+            ),
+            (
+                "admin_team.html",
+                include_str!("../../../web/templates/admin_team.html"),
+            ),
+            (
+                "announcement.html",
+                include_str!("../../../web/templates/announcement.html"),
+            ),
+            (
                 "announcements.html",
                 include_str!("../../../web/templates/announcements.html"),
             ),
@@ -772,6 +788,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/announcements.atom", false, get(challenge::feed)),
         (
+            "GET",
+            "/announcements/{id}",
+            false,
+            get(challenge::announcement_page),
+        ),
+        (
             "POST",
             "/tracks/{track}/accept-rules",
             false,
@@ -784,6 +806,7 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
             get(public::entry),
         ),
         ("GET", "/tracks/{track}/compare", false, get(compare::page)),
+        ("GET", "/tracks/{track}/data", false, get(public::data)),
         (
             "GET",
             "/tracks/{track}/sample.zip",
@@ -908,6 +931,18 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ("GET", "/submissions/{id}", false, get(team::submission)),
         (
             "POST",
+            "/submissions/{id}/metadata",
+            false,
+            post(team::edit_submission),
+        ),
+        (
+            "GET",
+            "/submissions/{id}/files.zip",
+            false,
+            get(team::files_zip),
+        ),
+        (
+            "POST",
             "/submissions/{id}/cancel",
             false,
             post(team::cancel),
@@ -926,6 +961,14 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/admin", false, get(admin::index)),
         ("GET", "/admin/audit", false, get(admin::audit)),
+        ("GET", "/admin/stats", false, get(admin::stats_page)),
+        (
+            "GET",
+            "/admin/tracks/{track}/stats",
+            false,
+            get(admin::stats_page),
+        ),
+        ("GET", "/admin/teams/{id}", false, get(admin::team_page)),
         ("GET", "/admin/queue", false, get(admin::queue)),
         ("GET", "/admin/people", false, get(organise::people)),
         (
@@ -1047,6 +1090,12 @@ pub fn catalog() -> Vec<(&'static str, &'static str, bool, MethodRouter<AppState
         ),
         ("GET", "/favicon.ico", false, get(favicon)),
         ("GET", "/static/{*path}", false, get(static_asset)),
+        (
+            "POST",
+            "/admin/markdown-preview",
+            false,
+            post(admin::markdown_preview),
+        ),
         ("GET", "/book", false, get(book_root)),
         ("GET", "/book/", false, get(book_page)),
         ("GET", "/book/{*path}", false, get(book_page)),

@@ -58,6 +58,7 @@ pub async fn edit_sequence(
         position,
         retired: flag(&f, "retired")?,
         split: None,
+        data_url: text(&f, "data_url"),
     };
     let seq = crate::tracks::edit_sequence(&state, &org, &t, &slug, patch).await?;
     let notice = if seq.retired {

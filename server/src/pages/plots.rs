@@ -547,6 +547,78 @@ pub fn error_figure(id: &str, errors: &[(f64, f64)], rmse: f64, indexed: bool) -
     svg
 }
 
+/// A bar per day of `days` (`(YYYY-MM-DD, count)`, oldest first), for the statistics page:
+/// whole-number gridlines, the first, middle and last dates under the axis. Drawn in a
+/// 400-unit view box with 13-unit text, readable down to a phone's width.
+pub fn day_bars(id: &str, title: &str, days: &[(String, i64)]) -> String {
+    let (w, h, left, right, top, bottom) = (400.0, 220.0, 44.0, 10.0, 26.0, 36.0);
+    let (pw, ph) = (w - left - right, h - top - bottom);
+    let max = days.iter().map(|d| d.1).max().unwrap_or(0).max(4);
+    // Gridlines at whole numbers: a quarter of the rounded-up maximum each.
+    let step = (max + 3) / 4;
+    let hi = (step * 4) as f64;
+    let y = |v: f64| top + (1.0 - v / hi) * ph;
+    let mut svg = format!(
+        r##"<svg id="{id}" class="figure bars" viewBox="0 0 {w} {h}" role="img" aria-labelledby="{id}-title" xmlns="http://www.w3.org/2000/svg"><title id="{id}-title">{}</title><text x="{left}" y="{}" font-size="{FONT}">{}</text>"##,
+        esc(title),
+        top - 9.0,
+        esc(title)
+    );
+    for k in 0..=4 {
+        let v = (step * k) as f64;
+        let _ = write!(
+            svg,
+            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{}</text>"##,
+            left + pw,
+            left - 6.0,
+            y(v) + 4.0,
+            step * k,
+            yy = y(v)
+        );
+    }
+    let n = days.len().max(1) as f64;
+    let slot = pw / n;
+    for (i, (_, count)) in days.iter().enumerate() {
+        let x = left + i as f64 * slot + slot * 0.15;
+        let top_y = y(*count as f64);
+        let _ = write!(
+            svg,
+            r##"<rect x="{x:.1}" y="{top_y:.1}" width="{:.1}" height="{:.1}" fill="#3366aa"/>"##,
+            slot * 0.7,
+            (top + ph - top_y).max(0.0)
+        );
+    }
+    let _ = write!(
+        svg,
+        r##"<line x1="{left}" x2="{}" y1="{base:.1}" y2="{base:.1}" stroke="#999"/>"##,
+        left + pw,
+        base = top + ph
+    );
+    let label = |i: usize| days.get(i).map_or("", |d| d.0.get(5..).unwrap_or(&d.0));
+    if !days.is_empty() {
+        for (i, anchor) in [
+            (0, "start"),
+            (days.len() / 2, "middle"),
+            (days.len() - 1, "end"),
+        ] {
+            let x = left + (i as f64 + 0.5) * slot;
+            let x = match anchor {
+                "start" => left,
+                "end" => left + pw,
+                _ => x,
+            };
+            let _ = write!(
+                svg,
+                r##"<text x="{x:.1}" y="{:.1}" font-size="{FONT}" text-anchor="{anchor}">{}</text>"##,
+                top + ph + 18.0,
+                esc(label(i))
+            );
+        }
+    }
+    svg.push_str("</svg>");
+    svg
+}
+
 #[cfg(test)]
 mod tests {
     use super::{f1_figure, trajectory_figure};

@@ -111,6 +111,7 @@ pub async fn home(State(state): State<AppState>, user: PageUser) -> PageResult {
         &user,
         minijinja::context! {
             title => title, tracks => cards, timeline => timeline, next => next, announcements => news,
+            discussion_url => challenge.discussion_url,
             overview => minijinja::Value::from_safe_string(crate::markdown::render(&challenge.overview)),
         },
     )?
@@ -670,4 +671,73 @@ fn stale_note(page: &crate::cache::Rendered, age_s: u64) -> crate::cache::Render
     let marker = "<main id=\"main\">";
     let noted = text.replacen(marker, &format!("{marker}{note}"), 1);
     page.with_bytes(bytes::Bytes::from(noted))
+}
+
+/// `GET /tracks/{track}/data`: what a team needs to take part in a track: each sequence in the
+/// table's column order (name, category, description, split, duration and length at the
+/// precision the track shows, the file it expects and where its sensor data is), the sample
+/// submission, and the command that checks files locally. Private sequences are listed too:
+/// teams upload every sequence. On `aggregate` tracks durations are whole seconds and lengths
+/// whole metres (the API's precision); organisers and `full` tracks see a decimal more.
+pub async fn data(
+    State(state): State<AppState>,
+    user: PageUser,
+    headers: axum::http::HeaderMap,
+    Path(slug): Path<String>,
+) -> PageResult {
+    let organiser = user.is_organiser();
+    let t = visible_track(&state, &slug, organiser).await?;
+    let seqs = crate::db::sequences::of_track(&state.db, t.id).await?;
+    let (order, _) = crate::leaderboard::grouped(&seqs);
+    let full = organiser || t.full_diagnostics();
+    let mode = t.robustness_mode;
+    let rows: Vec<minijinja::Value> = order
+        .iter()
+        .map(|&i| {
+            let s = &seqs[i];
+            let duration = s.duration_s.map(|d| {
+                if full {
+                    format!("{d:.1} s")
+                } else {
+                    format!("{d:.0} s")
+                }
+            });
+            let length = if full {
+                format!("{:.1} m", s.length_m)
+            } else {
+                format!("{:.0} m", s.length_m)
+            };
+            let files = if mode.is_compat() {
+                if mode.reads_csv() {
+                    format!("TUM {0}.txt, or EuRoC CSV {0}.csv", s.slug)
+                } else {
+                    format!("TUM {}.txt", s.slug)
+                }
+            } else if s.gt_format == slamboard_evaluator::Format::Kitti {
+                format!(
+                    "TUM {0}.txt in the ground truth's clock, or KITTI {0}.txt with exactly {1} poses",
+                    s.slug, s.poses
+                )
+            } else {
+                format!("TUM {0}.txt, or EuRoC CSV {0}.csv", s.slug)
+            };
+            minijinja::context! {
+                slug => s.slug, name => s.name, category => s.category, description => s.description,
+                split => s.split, duration => duration, length => length, files => files,
+                data_url => (!s.data_url.is_empty()).then(|| s.data_url.clone()),
+            }
+        })
+        .collect();
+    let c = crate::challenge::get(&state).await?;
+    let site = super::challenge::site(&state, &headers);
+    let ctx = minijinja::context! {
+        track => minijinja::context! { slug => t.slug, name => t.name, modality => t.modality },
+        sequences => rows,
+        discussion_url => c.discussion_url,
+        challenge => c.name,
+        site => site,
+        compat => mode.is_compat().then(|| mode.to_string()),
+        closes_at => t.closes_at,
+    };
+    Ok(render("data.html", &user, ctx)?.into_response())
 }

@@ -401,9 +401,87 @@ pub async fn submission(
     user: PageUser,
     Path(id): Path<String>,
 ) -> PageResult {
+    submission_page(&state, &user, &id, None).await
+}
+
+/// A refused edit of a submission's description: the message and what was typed.
+#[derive(Debug)]
+struct RefusedEdit {
+    status: axum::http::StatusCode,
+    message: String,
+    typed: std::collections::HashMap<String, String>,
+}
+
+/// `POST /submissions/{id}/metadata`: its team (until the close) or an organiser changes the
+/// method's name, description, links and Table-2 fields. A refused change shows the page again
+/// with the reason and what was typed.
+pub async fn edit_submission(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<String>,
+    axum::Form(f): axum::Form<std::collections::HashMap<String, String>>,
+) -> PageResult {
+    let u = user.require()?;
+    let field = |name: &str| f.get(name).cloned();
+    let change = crate::submissions::MetadataChange {
+        method: field("method"),
+        description: field("description"),
+        paper_url: field("paper_url"),
+        code_url: field("code_url"),
+        odometry_type: field("odometry_type"),
+        sensors: field("sensors"),
+        hardware: field("hardware"),
+        runtime_ms: field("runtime_ms"),
+        cpu_gpu: field("cpu_gpu"),
+        ram: field("ram"),
+    };
+    match crate::submissions::edit_metadata(&state, u, &id, change).await {
+        Ok(_) => {
+            user.stash(&state, "notice", "Saved: the leaderboard and this page show the new text; the change is in the history below.")
+                .await?;
+            Ok(see_other(&format!("/submissions/{id}")))
+        }
+        Err(e @ (ApiError::Unprocessable(_) | ApiError::Conflict(_))) => {
+            let refused = RefusedEdit {
+                status: e.status_and_code().0,
+                message: e.public_message(),
+                typed: f,
+            };
+            submission_page(&state, &user, &id, Some(refused)).await
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// `GET /submissions/{id}/files.zip`: the files its team uploaded (its team and organisers).
+pub async fn files_zip(
+    State(state): State<AppState>,
+    user: PageUser,
+    Path(id): Path<String>,
+) -> PageResult {
     let u = user.require()?;
     let sub = visible_submission(&state, u, &id).await?;
-    let notice = user.take_stash(&state, "notice").await?;
+    let file = crate::archive::submission_zip(&state, &sub.id).await?;
+    Ok(crate::archive::zip_download(
+        file,
+        &format!("{}-{}.zip", sub.track_slug, sub.id),
+    )?)
+}
+
+async fn submission_page(
+    state: &AppState,
+    user: &PageUser,
+    id: &str,
+    refused: Option<RefusedEdit>,
+) -> PageResult {
+    let state = state.clone();
+    let u = user.require()?;
+    let sub = visible_submission(&state, u, id).await?;
+    let notice = if refused.is_some() {
+        None
+    } else {
+        user.take_stash(&state, "notice").await?
+    };
     let own = user.team.as_ref().is_some_and(|t| t.id == sub.team_id);
     let view = describe(&state, &sub, u.is_organiser).await?;
     let track = tracks::by_id(&state.db, sub.track_id)
@@ -489,8 +567,35 @@ pub async fn submission(
         details => details,
         full => track.full_diagnostics() || u.is_organiser,
         robustness => robustness_note(&track),
+        editable => u.is_organiser || (own && !track.archived && track.closes_at.is_none_or(|c| state.now() < c)),
+        closes_at => track.closes_at,
+        edit_error => refused.as_ref().map(|r| r.message.clone()),
+        typed => refused.as_ref().map(|r| r.typed.clone()),
+        metadata_fields => metadata_fields(&sub.metadata),
     };
-    Ok(render("submission.html", &user, ctx)?.into_response())
+    let status = refused.map_or(axum::http::StatusCode::OK, |r| r.status);
+    Ok((status, render("submission.html", user, ctx)?).into_response())
+}
+
+/// The edit form's fields: `(name, label, value, long)`, in Table 2's order.
+fn metadata_fields(m: &crate::domain::Metadata) -> Vec<minijinja::Value> {
+    let labels = [
+        "Method",
+        "Description",
+        "Paper link",
+        "Code link",
+        "Odometry type",
+        "Sensors",
+        "Hardware",
+        "Runtime per frame (ms)",
+        "CPU / GPU use (%)",
+        "Memory use",
+    ];
+    m.pairs()
+        .iter()
+        .zip(labels)
+        .map(|((name, value), label)| minijinja::context! { name => name, label => label, value => value, long => *name == "description" })
+        .collect()
 }
 
 /// Every number of one sequence's report, as the submission page's details table shows it

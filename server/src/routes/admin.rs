@@ -214,27 +214,9 @@ pub async fn track_zip_response(
     state: &AppState,
     slug: &str,
 ) -> ApiResult<axum::response::Response> {
-    use axum::response::IntoResponse;
     let track = visible_track(state, slug, true).await?;
     let (file, _) = crate::archive::track_zip(state, &track).await?;
-    let len = file.metadata().map_err(crate::error::storage_error)?.len();
-    let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(
-        tokio::fs::File::from_std(file),
-    ));
-    let header = axum::http::header::HeaderName::from_static;
-    Ok((
-        [
-            (header("content-type"), crate::routes::ZIP.to_owned()),
-            (header("content-length"), len.to_string()),
-            (
-                header("content-disposition"),
-                format!("attachment; filename=\"{}-submissions.zip\"", track.slug),
-            ),
-            (header("cache-control"), "no-store".to_owned()),
-        ],
-        body,
-    )
-        .into_response())
+    crate::archive::zip_download(file, &format!("{}-submissions.zip", track.slug))
 }
 
 /// `POST /api/v1/worker-tokens`: what to call the worker.
@@ -453,4 +435,25 @@ pub async fn list_workers(
     _: Organiser,
 ) -> ApiResult<Json<Vec<WorkerInfo>>> {
     Ok(Json(workers_now(&state).await?))
+}
+
+/// Query of the statistics: one track, or the whole challenge.
+#[derive(Debug, Default, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct StatsQuery {
+    /// A track's slug; absent: the whole challenge.
+    pub track: Option<String>,
+}
+
+/// `GET /api/v1/stats?track=`: the challenge's or a track's statistics (organisers).
+pub async fn stats(
+    State(state): State<AppState>,
+    _: Organiser,
+    QueryParams(q): QueryParams<StatsQuery>,
+) -> ApiResult<Json<crate::stats::Stats>> {
+    let track = match q.track.as_deref().filter(|t| !t.is_empty()) {
+        Some(slug) => Some(visible_track(&state, slug, true).await?),
+        None => None,
+    };
+    Ok(Json(crate::stats::of(&state, track.as_ref()).await?))
 }

@@ -85,3 +85,48 @@ pub async fn cancel(
     let status = SubmissionStatus::Cancelled;
     Ok(Json(StatusResponse { id, status }))
 }
+
+/// `PATCH /api/v1/submissions/{id}/metadata`: its team (until the close) or an organiser
+/// changes the method's name, description, links or Table-2 fields.
+pub async fn edit(
+    State(state): State<AppState>,
+    CurrentUser { user, .. }: CurrentUser,
+    Path(id): Path<String>,
+    crate::routes::JsonBody(change): crate::routes::JsonBody<crate::submissions::MetadataChange>,
+) -> ApiResult<Json<crate::domain::Metadata>> {
+    let sub = crate::submissions::edit_metadata(&state, &user, &id, change).await?;
+    Ok(Json(sub.metadata))
+}
+
+/// `POST /api/v1/submissions/{id}/withdrawal`: whether it is withdrawn from the leaderboard.
+#[derive(Debug, Clone, serde::Deserialize, Serialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Withdrawal {
+    pub withdrawn: bool,
+}
+
+/// `POST /api/v1/submissions/{id}/withdrawal`: its team withdraws it from the leaderboard
+/// (`true`) or puts it back (`false`), until the close.
+pub async fn withdrawal(
+    State(state): State<AppState>,
+    who: TeamMember,
+    Path(id): Path<String>,
+    crate::routes::JsonBody(w): crate::routes::JsonBody<Withdrawal>,
+) -> ApiResult<Json<Withdrawal>> {
+    let sub = crate::submissions::withdraw(&state, &who, &id, w.withdrawn).await?;
+    Ok(Json(Withdrawal {
+        withdrawn: sub.withdrawn,
+    }))
+}
+
+/// `GET /api/v1/submissions/{id}/files.zip`: the files its team uploaded (`<sequence>.<ext>`),
+/// for its team and organisers.
+pub async fn files_zip(
+    State(state): State<AppState>,
+    CurrentUser { user, .. }: CurrentUser,
+    Path(id): Path<String>,
+) -> ApiResult<axum::response::Response> {
+    let sub = visible_submission(&state, &user, &id).await?;
+    let file = crate::archive::submission_zip(&state, &sub.id).await?;
+    crate::archive::zip_download(file, &format!("{}-{}.zip", sub.track_slug, sub.id))
+}

@@ -43,6 +43,8 @@ pub struct SequenceResponse {
     /// Retired: kept with its results, left out of ranking and uploads (listed to organisers
     /// only).
     pub retired: bool,
+    /// Where its sensor data can be downloaded (`""`: the organisers gave no link).
+    pub data_url: String,
 }
 
 impl SequenceResponse {
@@ -58,6 +60,7 @@ impl SequenceResponse {
             split: s.split,
             position: s.position,
             retired: s.retired,
+            data_url: s.data_url.clone(),
         }
     }
 }
