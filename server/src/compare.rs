@@ -19,10 +19,10 @@ use std::fmt::Write;
 
 use serde::{Deserialize, Serialize};
 
-use crate::db::results;
 use crate::db::tracks::TrackRow;
 use crate::domain::{Phase, PrimaryMetric};
 use crate::error::{ApiError, ApiResult};
+use crate::figures::Reports;
 use crate::leaderboard::{Board, csv_field, grouped, shown};
 use crate::ranking::Row;
 use crate::significance::{Better, pair};
@@ -203,22 +203,15 @@ pub fn chosen<'a>(board: &'a Board, ids: &[String]) -> ApiResult<Vec<(&'a Row, b
         .collect()
 }
 
-/// The translational RPE RMSE of a submission on each of `seqs` (from its reports).
-async fn rpe_of(
-    state: &AppState,
-    submission_id: &str,
-    seqs: &[crate::db::sequences::SequenceRow],
-) -> ApiResult<Vec<Option<f64>>> {
+/// The translational RPE RMSE of a submission's `reports` on each of `seqs`.
+fn rpe_of(reports: &Reports, seqs: &[crate::db::sequences::SequenceRow]) -> Vec<Option<f64>> {
     let mut out = vec![None; seqs.len()];
-    for (slug, report) in results::reports_of(&state.db, submission_id).await? {
-        if let Some(at) = seqs.iter().position(|q| q.slug == slug) {
-            out[at] = report
-                .as_deref()
-                .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
-                .map(|r| r.rpe_trans.rmse);
+    for (slug, report) in reports {
+        if let Some(at) = seqs.iter().position(|q| &q.slug == slug) {
+            out[at] = Some(report.rpe_trans.rmse);
         }
     }
-    Ok(out)
+    out
 }
 
 /// The indices of the best values (`lower` or higher), equal ones all marked.
@@ -238,28 +231,49 @@ fn best_of(values: &[Option<f64>], lower: bool) -> Vec<usize> {
         .collect()
 }
 
-/// Compares the entries `ids` of `board` (a table of `track` the reader may see).
+/// A comparison with what it was made from: the entries' rows (and whether each is a
+/// post-challenge one) and their reports, read once for the figures as well.
+#[derive(Debug)]
+pub struct Compared<'b> {
+    pub json: CompareJson,
+    pub rows: Vec<(&'b Row, bool)>,
+    pub reports: Vec<Reports>,
+}
+
+/// Compares the entries `ids` of `board` (a table of `track` the reader may see), reading
+/// each entry's reports once.
 ///
 /// # Errors
 /// 404 for an id that is no row of the table; database errors.
-pub async fn compare(
+pub async fn compare<'b>(
     state: &AppState,
     track: &TrackRow,
-    board: &Board,
+    board: &'b Board,
     ids: &[String],
     organiser: bool,
-) -> ApiResult<CompareJson> {
+) -> ApiResult<Compared<'b>> {
     let rows = chosen(board, ids)?;
     let rpe_shown = track.full_diagnostics() || organiser;
-    let mut rpe = Vec::with_capacity(rows.len());
+    let mut reports = Vec::with_capacity(rows.len());
     for (r, _) in &rows {
-        rpe.push(if rpe_shown {
-            rpe_of(state, &r.submission.id, &board.seqs).await?
-        } else {
-            vec![None; board.seqs.len()]
-        });
+        reports.push(crate::figures::reports(state, &r.submission.id).await?);
     }
-    Ok(build(track, board, &rows, &rpe, rpe_shown))
+    let rpe: Vec<Vec<Option<f64>>> = reports
+        .iter()
+        .map(|rep| {
+            if rpe_shown {
+                rpe_of(rep, &board.seqs)
+            } else {
+                vec![None; board.seqs.len()]
+            }
+        })
+        .collect();
+    let json = build(track, board, &rows, &rpe, rpe_shown);
+    Ok(Compared {
+        json,
+        rows,
+        reports,
+    })
 }
 
 /// [`compare`] once the RPE values are read (`rpe[e][i]`, full precision).

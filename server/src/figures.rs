@@ -63,35 +63,49 @@ const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
 /// rounded headline numbers do.
 pub const CURVE_DECIMALS: i32 = 2;
 
-/// The F1 curves (translation, rotation) of a submission on each of `seqs`, in their order,
-/// at full precision: `None` for a sequence without a scored report in `mode` (a stale
-/// scoring's curves are not this mode's).
+/// A submission's current reports by sequence slug, parsed: the one read that its figures
+/// and a comparison share (sequences without a report are left out).
+pub type Reports = Vec<(String, slamboard_evaluator::Report)>;
+
+/// Reads and parses a submission's current reports ([`Reports`]).
 ///
 /// # Errors
 /// Database errors.
-pub async fn sequence_curves(
-    state: &AppState,
-    submission_id: &str,
+pub async fn reports(state: &AppState, submission_id: &str) -> Result<Reports, ApiError> {
+    Ok(results::reports_of(&state.db, submission_id)
+        .await?
+        .into_iter()
+        .filter_map(|(slug, report)| {
+            let r = serde_json::from_str::<slamboard_evaluator::Report>(report.as_deref()?).ok()?;
+            Some((slug, r))
+        })
+        .collect())
+}
+
+/// The F1 curves (translation, rotation) of a submission's `reports` on each of `seqs`, in
+/// their order, at full precision: `None` for a sequence without a scored report in `mode` (a
+/// stale scoring's curves are not this mode's).
+pub fn sequence_curves(
+    reports: &Reports,
     seqs: &[SequenceRow],
     mode: slamboard_evaluator::RobustnessMode,
-) -> Result<Vec<Option<(Vec<f64>, Vec<f64>)>>, ApiError> {
+) -> Vec<Option<(Vec<f64>, Vec<f64>)>> {
     let mut out = vec![None; seqs.len()];
-    for (slug, report) in results::reports_of(&state.db, submission_id).await? {
+    for (slug, report) in reports {
         // Only the sequences the figure is of (a phase's, or those the reader may see).
-        let Some(at) = seqs.iter().position(|q| q.slug == slug) else {
+        let Some(at) = seqs.iter().position(|q| &q.slug == slug) else {
             continue;
         };
         out[at] = report
-            .as_deref()
-            .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok())
-            .and_then(|r| r.robustness)
+            .robustness
+            .as_ref()
             .filter(|rb| rb.mode() == mode)
             .map(|rb| {
                 let (v, w) = rb.curves();
                 (v.to_vec(), w.to_vec())
             });
     }
-    Ok(out)
+    out
 }
 
 /// A curve as a reader may see it: full precision when `full`, else at [`CURVE_DECIMALS`].
@@ -126,11 +140,8 @@ pub async fn curves(
         .map_or(slamboard_evaluator::robustness::THRESHOLDS, |g| g.len());
     let mut v = vec![0.0; points];
     let mut w = vec![0.0; points];
-    for (fv, fw) in sequence_curves(state, submission_id, seqs, mode)
-        .await?
-        .into_iter()
-        .flatten()
-    {
+    let reports = reports(state, submission_id).await?;
+    for (fv, fw) in sequence_curves(&reports, seqs, mode).into_iter().flatten() {
         for j in 0..points {
             v[j] += fv.get(j).copied().unwrap_or(0.0);
             w[j] += fw.get(j).copied().unwrap_or(0.0);
@@ -204,20 +215,19 @@ pub async fn trajectories(
     track: &TrackRow,
     seqs: &[SequenceRow],
     sub: &SubmissionRow,
+    reports: &Reports,
 ) -> Result<Vec<TrajectoryPlot>, ApiError> {
     let files = submissions::files(&state.db, &sub.id).await?;
     let params = track.params();
     let mut out = Vec::new();
-    for (slug, report) in results::reports_of(&state.db, &sub.id).await? {
-        let (Some(seq), Some(file), Some(report)) = (
-            seqs.iter().find(|s| s.slug == slug),
-            files.iter().find(|f| f.slug == slug),
-            report
-                .as_deref()
-                .and_then(|r| serde_json::from_str::<slamboard_evaluator::Report>(r).ok()),
+    for (slug, report) in reports {
+        let (Some(seq), Some(file)) = (
+            seqs.iter().find(|s| &s.slug == slug),
+            files.iter().find(|f| &f.slug == slug),
         ) else {
             continue;
         };
+        let (slug, report) = (slug.clone(), report.clone());
         let (seq, file): (SequenceRow, FileRow) = (seq.clone(), file.clone());
         let mut needed = crate::ground_truths::files_of(&seq);
         needed.push((Kind::Upload, file.sha256.as_str()));

@@ -4800,11 +4800,15 @@ async fn announcements_are_listed_where_they_belong_and_served_as_an_atom_feed()
         "{}",
         welcome.id()
     );
+    // Its link is its own page.
+    let own = format!("/announcements/{}", all.json()["id"]);
     assert!(
         welcome
             .links()
             .iter()
-            .any(|l| l.rel() == "alternate" && l.href() == welcome.id())
+            .any(|l| l.rel() == "alternate" && l.href().ends_with(&own)),
+        "{:?}",
+        welcome.links()
     );
     assert!(
         welcome

@@ -350,7 +350,7 @@ async fn track_page_of(
     let pages = matching.div_ceil(crate::submissions::SEARCH_PAGE).max(1);
     let subs: Vec<_> = found
         .into_iter()
-        .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, created_at => rfc3339(s.created_at) })
+        .map(|s| minijinja::context! { id => s.id, team => s.team_name, method => s.metadata.method, status => s.status, hidden => s.hidden, baseline => s.baseline, flagged => s.flagged, withdrawn => s.withdrawn, created_at => rfc3339(s.created_at) })
         .collect();
     let fmt_time = to_picker;
     let mut track = serde_json::json!({

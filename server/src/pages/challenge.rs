@@ -154,8 +154,8 @@ pub async fn announcement_page(
 }
 
 /// `GET /announcements.atom`: the newest 50 announcements (of the challenge and the public
-/// tracks) as an Atom feed, bodies as sanitised HTML. Each entry's id and link are its place on
-/// `/announcements`; its author is the challenge's organisers; relative links in a body resolve
+/// tracks) as an Atom feed, bodies as sanitised HTML. Each entry's id is its place on
+/// `/announcements`, its link its own page `/announcements/{id}`; its author is the challenge's organisers; relative links in a body resolve
 /// against the site (`xml:base`).
 pub async fn feed(State(state): State<AppState>, headers: HeaderMap) -> PageResult {
     use atom_syndication::{Content, Entry, Feed, Link, Person, Text};
@@ -182,12 +182,13 @@ pub async fn feed(State(state): State<AppState>, headers: HeaderMap) -> PageResu
         .iter()
         .map(|a| {
             let mut e = Entry::default();
-            let at = format!("{base}/announcements/{}", a.id);
+            // The id stays the entry's anchor on the announcements page (feed readers know
+            // entries by it); the link is its own page.
             e.set_title(Text::plain(a.title.clone()));
-            e.set_id(at.clone());
+            e.set_id(format!("{base}/announcements#a-{}", a.id));
             e.set_updated(time(a.created_at));
             e.set_published(Some(time(a.created_at)));
-            let mut links = vec![link(at, "alternate")];
+            let mut links = vec![link(format!("{base}/announcements/{}", a.id), "alternate")];
             if let Some(slug) = &a.track_slug {
                 links.push(link(format!("{base}/tracks/{slug}"), "related"));
             }

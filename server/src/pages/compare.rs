@@ -68,17 +68,15 @@ pub async fn page(
     let phase = crate::leaderboard::parse_phase(asked.phase.as_deref())?;
     let (phase, _) = super::public::page_phase(&t, phase, organiser, user.now)?;
     let board = rows(&state, &t, phase, organiser).await?;
-    let c = crate::compare::compare(&state, &t, &board, &asked.entries, organiser).await?;
-    let chosen = crate::compare::chosen(&board, &asked.entries)?;
+    let compared = crate::compare::compare(&state, &t, &board, &asked.entries, organiser).await?;
+    let (c, chosen, reports) = (compared.json, compared.rows, compared.reports);
     let (order, _) = grouped(&board.seqs);
     // The F1 curves of each entry on each sequence, at the precision the track's figures use.
     let full = t.full_diagnostics();
-    let mut curves = Vec::with_capacity(chosen.len());
-    for (row, _) in &chosen {
-        curves.push(
-            sequence_curves(&state, &row.submission.id, &board.seqs, t.robustness_mode).await?,
-        );
-    }
+    let curves: Vec<_> = reports
+        .iter()
+        .map(|r| sequence_curves(r, &board.seqs, t.robustness_mode))
+        .collect();
     let mut f1 = Vec::new();
     for &i in &order {
         let q = &board.seqs[i];
@@ -103,8 +101,8 @@ pub async fn page(
     let mut paths = Vec::new();
     if full || organiser {
         let mut plots_of = Vec::with_capacity(chosen.len());
-        for (row, _) in &chosen {
-            plots_of.push(trajectories(&state, &t, &board.seqs, &row.submission).await?);
+        for ((row, _), r) in chosen.iter().zip(&reports) {
+            plots_of.push(trajectories(&state, &t, &board.seqs, &row.submission, r).await?);
         }
         for &i in &order {
             let q = &board.seqs[i];

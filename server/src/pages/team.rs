@@ -513,7 +513,8 @@ async fn submission_page(
         let (fp, fr) = plots::f1_figures(mode, &[(label.clone(), v)], &[(label, w)]);
         figures.extend([fp, fr]);
         if track.full_diagnostics() {
-            for p in figures::trajectories(&state, &track, &seqs, &sub).await? {
+            let reports = figures::reports(&state, &sub.id).await?;
+            for p in figures::trajectories(&state, &track, &seqs, &sub, &reports).await? {
                 let svg = plots::trajectory_figure(
                     &format!("trajectory-{}", p.slug),
                     &p.gt,

@@ -161,6 +161,8 @@ pub struct TrackSubmission {
     pub hidden: bool,
     pub baseline: bool,
     pub flagged: bool,
+    /// Withdrawn from the leaderboard by its team (which may put it back until the close).
+    pub withdrawn: bool,
     pub created_at: String,
 }
 
@@ -188,6 +190,7 @@ pub async fn track_submissions(
             hidden: s.hidden,
             baseline: s.baseline,
             flagged: s.flagged,
+            withdrawn: s.withdrawn,
             created_at: rfc3339(s.created_at),
         })
         .collect();

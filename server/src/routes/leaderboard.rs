@@ -105,7 +105,9 @@ pub async fn compare(
     let track = visible_leaderboard(&state, &slug, organiser).await?;
     let phase = crate::leaderboard::phase_for(&track, phase, organiser, state.now())?;
     let board = rows(&state, &track, phase, organiser).await?;
-    let c = crate::compare::compare(&state, &track, &board, &asked.entries, organiser).await?;
+    let c = crate::compare::compare(&state, &track, &board, &asked.entries, organiser)
+        .await?
+        .json;
     Ok(if csv {
         (
             [

@@ -11,20 +11,51 @@ use crate::common::{T0, TestApp};
 
 const FR1_EST: &str = "freiburg1_xyz-rgbdslam.txt";
 
-#[tokio::test]
-async fn a_team_edits_its_description_until_the_close_and_the_table_and_history_show_it() {
+const DAY: i64 = 86_400_000;
+
+/// What the self-service tests start from: a track closing two days after `T0`, teams Alpha
+/// and Beta, and Alpha's scored submission named `method`.
+struct Started {
+    app: TestApp,
+    org: String,
+    track: String,
+    a: String,
+    b: String,
+    id: String,
+}
+
+async fn started(method: &str) -> Started {
     let app = TestApp::new().await;
     let org = app.organiser().await;
-    let day = 86_400_000;
-    let closes = slamboard_server::clock::rfc3339(T0 + 2 * day);
+    let closes = slamboard_server::clock::rfc3339(T0 + 2 * DAY);
     let track = app.standard_track(&org, json!({"closes_at": closes})).await;
     let (a, _) = app.team("alice", "Alpha").await;
     let (b, _) = app.team("bob", "Beta").await;
     let id = app
-        .submit(&a, &track, &[("fr1", FR1_EST)], "First name")
+        .submit(&a, &track, &[("fr1", FR1_EST)], method)
         .await
         .id();
     app.drain().await;
+    Started {
+        app,
+        org,
+        track,
+        a,
+        b,
+        id,
+    }
+}
+
+#[tokio::test]
+async fn a_team_edits_its_description_until_the_close_and_the_table_and_history_show_it() {
+    let Started {
+        app,
+        org,
+        track,
+        a,
+        b,
+        id,
+    } = started("First name").await;
     let path = format!("/api/v1/submissions/{id}/metadata");
     let edit = app
         .json(
@@ -111,7 +142,7 @@ async fn a_team_edits_its_description_until_the_close_and_the_table_and_history_
     let edits = app.submission(&id, &a).await["edits"].clone();
     assert_eq!(edits[1]["organiser"], true);
     // After the close the team's texts are final; organisers may still moderate.
-    app.clock.set(T0 + 3 * day);
+    app.clock.set(T0 + 3 * DAY);
     let late = app
         .json("PATCH", &path, Some(&a), json!({"method": "Too late"}))
         .await;
@@ -127,18 +158,14 @@ async fn a_team_edits_its_description_until_the_close_and_the_table_and_history_
 
 #[tokio::test]
 async fn a_team_withdraws_and_restores_until_the_close_and_downloads_its_own_files() {
-    let app = TestApp::new().await;
-    let org = app.organiser().await;
-    let day = 86_400_000;
-    let closes = slamboard_server::clock::rfc3339(T0 + 2 * day);
-    let track = app.standard_track(&org, json!({"closes_at": closes})).await;
-    let (a, _) = app.team("alice", "Alpha").await;
-    let (b, _) = app.team("bob", "Beta").await;
-    let id = app
-        .submit(&a, &track, &[("fr1", FR1_EST)], "Mine")
-        .await
-        .id();
-    app.drain().await;
+    let Started {
+        app,
+        org,
+        track,
+        a,
+        b,
+        id,
+    } = started("Mine").await;
     let path = format!("/api/v1/submissions/{id}/withdrawal");
     let board = format!("/api/v1/tracks/{track}/leaderboard");
     let rows = async |app: &TestApp| {
@@ -153,6 +180,11 @@ async fn a_team_withdraws_and_restores_until_the_close_and_downloads_its_own_fil
     assert_eq!(w.status, StatusCode::OK, "{}", w.text());
     assert_eq!(w.json()["withdrawn"], true);
     assert_eq!(rows(&app).await, 0, "withdrawn: no row");
+    let listed = app
+        .get(&format!("/api/v1/tracks/{track}/submissions"), Some(&org))
+        .await
+        .json();
+    assert_eq!(listed[0]["withdrawn"], true, "organisers see it: {listed}");
     assert_eq!(
         app.json("POST", &path, Some(&b), json!({"withdrawn": false}))
             .await
@@ -203,7 +235,7 @@ async fn a_team_withdraws_and_restores_until_the_close_and_downloads_its_own_fil
         StatusCode::OK
     );
     // After the close the place on the table is final.
-    app.clock.set(T0 + 3 * day);
+    app.clock.set(T0 + 3 * DAY);
     let late = app
         .json("POST", &path, Some(&a), json!({"withdrawn": true}))
         .await;
