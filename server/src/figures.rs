@@ -124,24 +124,20 @@ pub fn curve_shown(curve: &[f64], full: bool) -> Vec<f64> {
 }
 
 /// The mean F1 curves over `seqs` (missing ones count as 0; other sequences' reports are
-/// left out) of a submission, at full precision when `full`, else at [`CURVE_DECIMALS`].
-///
-/// # Errors
-/// Database errors.
-pub async fn curves(
-    state: &AppState,
-    submission_id: &str,
+/// left out) of a submission's `reports`, at full precision when `full`, else at
+/// [`CURVE_DECIMALS`].
+pub fn curves(
+    reports: &Reports,
     seqs: &[SequenceRow],
     full: bool,
     mode: slamboard_evaluator::RobustnessMode,
-) -> Result<(Vec<f64>, Vec<f64>), ApiError> {
+) -> (Vec<f64>, Vec<f64>) {
     let points = mode
         .grid()
         .map_or(slamboard_evaluator::robustness::THRESHOLDS, |g| g.len());
     let mut v = vec![0.0; points];
     let mut w = vec![0.0; points];
-    let reports = reports(state, submission_id).await?;
-    for (fv, fw) in sequence_curves(&reports, seqs, mode).into_iter().flatten() {
+    for (fv, fw) in sequence_curves(reports, seqs, mode).into_iter().flatten() {
         for j in 0..points {
             v[j] += fv.get(j).copied().unwrap_or(0.0);
             w[j] += fw.get(j).copied().unwrap_or(0.0);
@@ -149,22 +145,19 @@ pub async fn curves(
     }
     let n = seqs.len().max(1) as f64;
     let mean = |c: Vec<f64>| curve_shown(&c.iter().map(|x| x / n).collect::<Vec<_>>(), full);
-    Ok((mean(v), mean(w)))
+    (mean(v), mean(w))
 }
 
-/// [`curves`] of submission `sub` with its figure label, `method (team)`.
-///
-/// # Errors
-/// Database errors.
-pub async fn labelled_curves(
-    state: &AppState,
+/// [`curves`] of submission `sub` (its `reports`) with its figure label, `method (team)`.
+pub fn labelled_curves(
     sub: &SubmissionRow,
+    reports: &Reports,
     seqs: &[SequenceRow],
     full: bool,
     mode: slamboard_evaluator::RobustnessMode,
-) -> Result<(String, Vec<f64>, Vec<f64>), ApiError> {
-    let (v, w) = curves(state, &sub.id, seqs, full, mode).await?;
-    Ok((format!("{} ({})", sub.metadata.method, sub.team_name), v, w))
+) -> (String, Vec<f64>, Vec<f64>) {
+    let (v, w) = curves(reports, seqs, full, mode);
+    (format!("{} ({})", sub.metadata.method, sub.team_name), v, w)
 }
 
 /// Aligned estimate and GT positions of one sequence in the GT's [`plot_plane`], with the

@@ -55,6 +55,81 @@ fn metric_table(
     minijinja::context! { key => key, metric => minijinja::Value::from_safe_string(metric.to_owned()), rows => rows }
 }
 
+/// The F1 curves of each entry, overlaid per sequence in column `order`, at the precision the
+/// track's figures use (`full`, else [`crate::figures::CURVE_DECIMALS`]).
+fn f1_per_sequence(
+    c: &CompareJson,
+    seqs: &[crate::db::sequences::SequenceRow],
+    order: &[usize],
+    reports: &[crate::figures::Reports],
+    mode: slamboard_evaluator::RobustnessMode,
+    full: bool,
+) -> Vec<minijinja::Value> {
+    let curves: Vec<_> = reports
+        .iter()
+        .map(|r| sequence_curves(r, seqs, mode))
+        .collect();
+    let mut f1 = Vec::new();
+    for &i in order {
+        let q = &seqs[i];
+        let series = |rot: bool| -> Vec<(String, Vec<f64>)> {
+            curves
+                .iter()
+                .enumerate()
+                .filter_map(|(e, per)| {
+                    let (v, w) = per[i].as_ref()?;
+                    Some((label(c, e), curve_shown(if rot { w } else { v }, full)))
+                })
+                .collect()
+        };
+        let (pos, rot) = (series(false), series(true));
+        if pos.is_empty() {
+            continue;
+        }
+        let (fp, fr) = plots::f1_figures_as(mode, &pos, &rot, &format!("-{}", q.slug));
+        f1.push(minijinja::context! { sequence => q.slug, name => q.name, figures => [fp, fr] });
+    }
+    f1
+}
+
+/// The entries' aligned trajectories overlaid on the ground truth, per sequence in column
+/// `order`: for callers that may see the ground truth only (`full` tracks, organisers).
+///
+/// # Errors
+/// Database errors.
+async fn trajectory_overlays(
+    state: &AppState,
+    t: &crate::db::tracks::TrackRow,
+    c: &CompareJson,
+    seqs: &[crate::db::sequences::SequenceRow],
+    order: &[usize],
+    chosen: &[(&crate::ranking::Row, bool)],
+    reports: &[crate::figures::Reports],
+) -> Result<Vec<minijinja::Value>, crate::error::ApiError> {
+    let mut plots_of = Vec::with_capacity(chosen.len());
+    for ((row, _), r) in chosen.iter().zip(reports) {
+        plots_of.push(trajectories(state, t, seqs, &row.submission, r).await?);
+    }
+    let mut paths = Vec::new();
+    for &i in order {
+        let q = &seqs[i];
+        let mut gt = None;
+        let mut series = Vec::new();
+        for (e, plots_e) in plots_of.iter().enumerate() {
+            if let Some(p) = plots_e.iter().find(|p| p.slug == q.slug) {
+                gt.get_or_insert((p.gt.clone(), p.axes));
+                series.push((label(c, e), p.est.clone()));
+            }
+        }
+        if let Some((gt, axes)) = gt {
+            let svg =
+                plots::overlay_figure(&format!("trajectories-{}", q.slug), &gt, &series, axes);
+            paths.push(minijinja::context! { sequence => q.slug, name => q.name, svg => svg });
+        }
+    }
+    Ok(paths)
+}
+
 /// `GET /tracks/{track}/compare`.
 pub async fn page(
     State(state): State<AppState>,
@@ -71,56 +146,14 @@ pub async fn page(
     let compared = crate::compare::compare(&state, &t, &board, &asked.entries, organiser).await?;
     let (c, chosen, reports) = (compared.json, compared.rows, compared.reports);
     let (order, _) = grouped(&board.seqs);
-    // The F1 curves of each entry on each sequence, at the precision the track's figures use.
     let full = t.full_diagnostics();
-    let curves: Vec<_> = reports
-        .iter()
-        .map(|r| sequence_curves(r, &board.seqs, t.robustness_mode))
-        .collect();
-    let mut f1 = Vec::new();
-    for &i in &order {
-        let q = &board.seqs[i];
-        let series = |rot: bool| -> Vec<(String, Vec<f64>)> {
-            curves
-                .iter()
-                .enumerate()
-                .filter_map(|(e, per)| {
-                    let (v, w) = per[i].as_ref()?;
-                    Some((label(&c, e), curve_shown(if rot { w } else { v }, full)))
-                })
-                .collect()
-        };
-        let (pos, rot) = (series(false), series(true));
-        if pos.is_empty() {
-            continue;
-        }
-        let (fp, fr) = plots::f1_figures_as(t.robustness_mode, &pos, &rot, &format!("-{}", q.slug));
-        f1.push(minijinja::context! { sequence => q.slug, name => q.name, figures => [fp, fr] });
-    }
+    let f1 = f1_per_sequence(&c, &board.seqs, &order, &reports, t.robustness_mode, full);
     // Trajectories over the ground truth: only for readers who may see it (SPEC 7).
-    let mut paths = Vec::new();
-    if full || organiser {
-        let mut plots_of = Vec::with_capacity(chosen.len());
-        for ((row, _), r) in chosen.iter().zip(&reports) {
-            plots_of.push(trajectories(&state, &t, &board.seqs, &row.submission, r).await?);
-        }
-        for &i in &order {
-            let q = &board.seqs[i];
-            let mut gt = None;
-            let mut series = Vec::new();
-            for (e, plots_e) in plots_of.iter().enumerate() {
-                if let Some(p) = plots_e.iter().find(|p| p.slug == q.slug) {
-                    gt.get_or_insert((p.gt.clone(), p.axes));
-                    series.push((label(&c, e), p.est.clone()));
-                }
-            }
-            if let Some((gt, axes)) = gt {
-                let svg =
-                    plots::overlay_figure(&format!("trajectories-{}", q.slug), &gt, &series, axes);
-                paths.push(minijinja::context! { sequence => q.slug, name => q.name, svg => svg });
-            }
-        }
-    }
+    let paths = if full || organiser {
+        trajectory_overlays(&state, &t, &c, &board.seqs, &order, &chosen, &reports).await?
+    } else {
+        Vec::new()
+    };
     let pairs: Vec<_> = c
         .pairs
         .iter()

@@ -462,14 +462,14 @@ async fn track_page(
     let mut pos = Vec::new();
     let mut rot = Vec::new();
     for r in ranked.iter().take(TOP) {
+        let reports = crate::figures::reports(state, &r.submission.id).await?;
         let (label, v, w) = crate::figures::labelled_curves(
-            state,
             &r.submission,
+            &reports,
             &seqs,
             t.full_diagnostics(),
             t.robustness_mode,
-        )
-        .await?;
+        );
         pos.push((label.clone(), v));
         rot.push((label, w));
     }
@@ -602,14 +602,14 @@ pub async fn entry(
             }
         })
         .collect();
+    let reports = crate::figures::reports(&state, &row.submission.id).await?;
     let (label, v, w) = crate::figures::labelled_curves(
-        &state,
         &row.submission,
+        &reports,
         &board.seqs,
         t.full_diagnostics(),
         t.robustness_mode,
-    )
-    .await?;
+    );
     let (fp, fr) = plots::f1_figures(t.robustness_mode, &[(label.clone(), v)], &[(label, w)]);
     let ctx = minijinja::context! {
         track => minijinja::context! { slug => t.slug, name => t.name },

@@ -509,11 +509,12 @@ async fn submission_page(
     if view.status == SubmissionStatus::Done {
         let full = u.is_organiser || track.full_diagnostics();
         let mode = track.robustness_mode;
-        let (label, v, w) = figures::labelled_curves(&state, &sub, &seqs, full, mode).await?;
+        // One read of the reports for the curves and the trajectory plots.
+        let reports = figures::reports(&state, &sub.id).await?;
+        let (label, v, w) = figures::labelled_curves(&sub, &reports, &seqs, full, mode);
         let (fp, fr) = plots::f1_figures(mode, &[(label.clone(), v)], &[(label, w)]);
         figures.extend([fp, fr]);
         if track.full_diagnostics() {
-            let reports = figures::reports(&state, &sub.id).await?;
             for p in figures::trajectories(&state, &track, &seqs, &sub, &reports).await? {
                 let svg = plots::trajectory_figure(
                     &format!("trajectory-{}", p.slug),
