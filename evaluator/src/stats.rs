@@ -118,7 +118,12 @@ fn median_of_ranks(a: &mut [f64], upper: usize, odd: bool) -> f64 {
     (l + u) / 2.0
 }
 
-fn median(a: &mut [f64]) -> f64 {
+/// The median of `a` as numpy computes it (the mean of the two middle values for an even
+/// count), reordering `a`.
+///
+/// # Panics
+/// When `a` is empty.
+pub fn median(a: &mut [f64]) -> f64 {
     let n = a.len();
     median_of_ranks(a, n / 2, n % 2 == 1)
 }

@@ -74,6 +74,25 @@ fn csv(subs: &[SubmissionRow]) -> String {
     out
 }
 
+/// A zip being written to an anonymous temporary file, and the options of its entries
+/// (deflated, large files allowed).
+fn new_zip() -> std::io::Result<(zip::ZipWriter<std::fs::File>, zip::write::SimpleFileOptions)> {
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .large_file(true);
+    Ok((zip::ZipWriter::new(tempfile::tempfile()?), options))
+}
+
+/// Makes the uploads of these hashes local (a bucket's are fetched into the cache).
+async fn fetch_uploads(state: &AppState, hashes: impl Iterator<Item = &str>) -> ApiResult<()> {
+    let needed: Vec<(Kind, &str)> = hashes.map(|h| (Kind::Upload, h)).collect();
+    state
+        .store
+        .ensure(&needed)
+        .await
+        .map_err(crate::error::storage_error)
+}
+
 /// A piece of the zip, sent to the thread that writes it.
 enum Piece {
     /// Starts an entry of this name.
@@ -104,10 +123,7 @@ pub async fn track_zip(state: &AppState, track: &TrackRow) -> ApiResult<(std::fs
     let count = heads.len();
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Piece>(8);
     let writer = tokio::task::spawn_blocking(move || -> std::io::Result<std::fs::File> {
-        let mut zip = zip::ZipWriter::new(tempfile::tempfile()?);
-        let options = zip::write::SimpleFileOptions::default()
-            .compression_method(zip::CompressionMethod::Deflated)
-            .large_file(true);
+        let (mut zip, options) = new_zip()?;
         while let Some(piece) = rx.blocking_recv() {
             match piece {
                 Piece::Entry(name) => zip.start_file(name, options)?,
@@ -177,15 +193,7 @@ async fn feed(
     for chunk in heads.chunks(crate::db::IN_CHUNK) {
         let ids: Vec<&str> = chunk.iter().map(|(id, _)| id.as_str()).collect();
         let files = submissions::files_of(&state.db, &ids).await?;
-        let needed: Vec<(Kind, &str)> = files
-            .iter()
-            .map(|f| (Kind::Upload, f.file.sha256.as_str()))
-            .collect();
-        state
-            .store
-            .ensure(&needed)
-            .await
-            .map_err(crate::error::storage_error)?;
+        fetch_uploads(state, files.iter().map(|f| f.file.sha256.as_str())).await?;
         for f in &files {
             let name = format!(
                 "files/{}/{}.{}",
@@ -208,15 +216,7 @@ async fn feed(
 /// Database and storage errors.
 pub async fn submission_zip(state: &AppState, id: &str) -> ApiResult<std::fs::File> {
     let files = submissions::files(&state.db, id).await?;
-    let needed: Vec<(Kind, &str)> = files
-        .iter()
-        .map(|f| (Kind::Upload, f.sha256.as_str()))
-        .collect();
-    state
-        .store
-        .ensure(&needed)
-        .await
-        .map_err(crate::error::storage_error)?;
+    fetch_uploads(state, files.iter().map(|f| f.sha256.as_str())).await?;
     let entries: Vec<(String, std::path::PathBuf)> = files
         .iter()
         .map(|f| {
@@ -227,10 +227,7 @@ pub async fn submission_zip(state: &AppState, id: &str) -> ApiResult<std::fs::Fi
         })
         .collect();
     let written = tokio::task::spawn_blocking(move || -> std::io::Result<std::fs::File> {
-        let mut zip = zip::ZipWriter::new(tempfile::tempfile()?);
-        let options = zip::write::SimpleFileOptions::default()
-            .compression_method(zip::CompressionMethod::Deflated)
-            .large_file(true);
+        let (mut zip, options) = new_zip()?;
         for (name, path) in entries {
             zip.start_file(name, options)?;
             std::io::copy(&mut std::fs::File::open(path)?, &mut zip)?;

@@ -45,17 +45,9 @@ pub struct Stats {
     pub days: Vec<Day>,
 }
 
+/// The median (numpy's, as the evaluator computes it), `None` of nothing.
 fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        f64::midpoint(v[n / 2 - 1], v[n / 2])
-    })
+    (!v.is_empty()).then(|| slamboard_evaluator::stats::median(&mut v))
 }
 
 /// The statistics now, of the challenge or of `track`.

@@ -37,14 +37,20 @@ fn dash(i: usize) -> String {
     }
 }
 
-/// Five horizontal grid lines from `lo` to `hi` with their values (3 decimals) left of the
-/// plot, which starts at `left` and is `pw` wide; `y` places a value.
-fn value_grid(svg: &mut String, left: f64, pw: f64, (lo, hi): (f64, f64), y: impl Fn(f64) -> f64) {
+/// Five horizontal grid lines from `lo` to `hi` with their values (`decimals` of them) left of
+/// the plot, which starts at `left` and is `pw` wide; `y` places a value.
+fn value_grid(
+    svg: &mut String,
+    (left, pw): (f64, f64),
+    (lo, hi): (f64, f64),
+    decimals: usize,
+    y: impl Fn(f64) -> f64,
+) {
     for k in 0..=4 {
         let v = lo + (hi - lo) * f64::from(k) / 4.0;
         let _ = write!(
             svg,
-            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{v:.3}</text>"##,
+            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{v:.decimals$}</text>"##,
             left + pw,
             left - 6.0,
             y(v) + 4.0,
@@ -423,7 +429,7 @@ pub fn progress_figure(
         top - 9.0,
         esc(y_label)
     );
-    value_grid(&mut svg, left, pw, (lo, hi), y);
+    value_grid(&mut svg, (left, pw), (lo, hi), 3, y);
     // Three dates: the start, the middle and the end (with the time of day under two days).
     let short_span = t1 - t0 < 2 * 86_400_000;
     let day = |t: i64| {
@@ -516,7 +522,7 @@ pub fn error_figure(id: &str, errors: &[(f64, f64)], rmse: f64, indexed: bool) -
     let mut svg = format!(
         r##"<svg id="{id}" class="figure errors" viewBox="0 0 {w} {h}" role="img" aria-label="Translation error of each matched pose against time; ATE RMSE {rmse:.3} m" xmlns="http://www.w3.org/2000/svg"><rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#999"/>"##
     );
-    value_grid(&mut svg, left, pw, (0.0, top_err), y);
+    value_grid(&mut svg, (left, pw), (0.0, top_err), 3, y);
     for k in 0..=4 {
         let t = t0 + span * f64::from(k) / 4.0;
         let _ = write!(
@@ -564,18 +570,8 @@ pub fn day_bars(id: &str, title: &str, days: &[(String, i64)]) -> String {
         top - 9.0,
         esc(title)
     );
-    for k in 0..=4 {
-        let v = (step * k) as f64;
-        let _ = write!(
-            svg,
-            r##"<line x1="{left}" x2="{}" y1="{yy:.1}" y2="{yy:.1}" stroke="#eee"/><text x="{}" y="{:.1}" font-size="{FONT}" text-anchor="end">{}</text>"##,
-            left + pw,
-            left - 6.0,
-            y(v) + 4.0,
-            step * k,
-            yy = y(v)
-        );
-    }
+    // Whole-number gridlines: the top is four times a whole step.
+    value_grid(&mut svg, (left, pw), (0.0, hi), 0, y);
     let n = days.len().max(1) as f64;
     let slot = pw / n;
     for (i, (_, count)) in days.iter().enumerate() {

@@ -474,16 +474,15 @@ async fn submission_page(
     id: &str,
     refused: Option<RefusedEdit>,
 ) -> PageResult {
-    let state = state.clone();
     let u = user.require()?;
-    let sub = visible_submission(&state, u, id).await?;
+    let sub = visible_submission(state, u, id).await?;
     let notice = if refused.is_some() {
         None
     } else {
-        user.take_stash(&state, "notice").await?
+        user.take_stash(state, "notice").await?
     };
     let own = user.team.as_ref().is_some_and(|t| t.id == sub.team_id);
-    let view = describe(&state, &sub, u.is_organiser).await?;
+    let view = describe(state, &sub, u.is_organiser).await?;
     let track = tracks::by_id(&state.db, sub.track_id)
         .await?
         .ok_or_else(|| ApiError::not_found("track"))?;
@@ -510,12 +509,12 @@ async fn submission_page(
         let full = u.is_organiser || track.full_diagnostics();
         let mode = track.robustness_mode;
         // One read of the reports for the curves and the trajectory plots.
-        let reports = figures::reports(&state, &sub.id).await?;
+        let reports = figures::reports(state, &sub.id).await?;
         let (label, v, w) = figures::labelled_curves(&sub, &reports, &seqs, full, mode);
         let (fp, fr) = plots::f1_figures(mode, &[(label.clone(), v)], &[(label, w)]);
         figures.extend([fp, fr]);
         if track.full_diagnostics() {
-            for p in figures::trajectories(&state, &track, &seqs, &sub, &reports).await? {
+            for p in figures::trajectories(state, &track, &seqs, &sub, &reports).await? {
                 let svg = plots::trajectory_figure(
                     &format!("trajectory-{}", p.slug),
                     &p.gt,
